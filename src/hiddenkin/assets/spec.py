@@ -72,6 +72,10 @@ class ArticulatedObject:
         part_extent: ``(3,)`` half extents of the closed target part's box.
         params: the generator parameters (JSON-serialisable), for reproduction.
         mjcf: MJCF XML of the object alone (a ``<mujoco>`` document).
+        handle_geom: MuJoCo geom name of the target handle's grasp element (its centre is
+            ``handle.pos``); empty when unknown.
+        root_body: MuJoCo body name of the object's root (welded where the environment
+            places it); empty when unknown.
     """
 
     name: str
@@ -85,3 +89,5 @@ class ArticulatedObject:
     part_extent: np.ndarray
     mjcf: str
     params: dict = field(default_factory=dict)
+    handle_geom: str = ""
+    root_body: str = ""
