@@ -1,0 +1,654 @@
+"""The articulation belief: a batched particle filter over the target part's joint.
+
+A belief over N environments holds K weighted hypotheses each (:class:`Hypotheses`). An
+update takes the current positions of M tracked points on the target part, scores every
+hypothesis by how well its closed-form least-squares motion explains the observed motion
+(:mod:`hiddenkin.articulation.fit`), re-weights in log space (paper Eq. posterior),
+resamples when the effective sample size falls, and moves the particles so that a coarse
+prior still converges to a precise estimate.
+
+Two observation modes:
+
+* ``"anchored"`` (default): the motion is scored from the first observation to the current
+  one, as a tracker that registers every frame to the first (ICP, as in the paper) gives
+  it. The posterior after frame t is ``prior(theta) * L(D_{0->t} | theta)^tau``; it is
+  reached with incremental weights ``log L_t - log L_{t-1}`` per particle, and the moves
+  are Metropolis-Hastings steps that leave exactly this posterior invariant: a random walk
+  (axis on the sphere, pivot in the plane normal to the axis) and a data-driven
+  independence proposal around the screw axis of a robust rigid fit of the observed
+  motion. Independent per-frame noise is paid once, not per pair, and small motions
+  accumulate instead of drowning in noise.
+* ``"pairs"``: the paper's recursion over consecutive frames, ``w_k <- w_k L(D_t | theta_k)``,
+  with regularising jitter after resampling (the posterior then has no closed form to
+  anchor an acceptance test to).
+
+Resampling is systematic and stratified by joint type: every type that still has mass keeps
+at least ``min_type_fraction * K`` particles carrying exactly that mass, so a type that is
+unlikely now (a door that has not moved yet looks fixed) can win later, and the type
+probabilities pass through resampling unchanged.
+
+Bad input: non-finite points count as not observed; an update with fewer than
+``min_points`` correspondences, or with all points coincident, leaves that environment's
+belief unchanged and says so in :class:`UpdateInfo`. Zero motion is evidence (for "fixed")
+and is scored like any other motion.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+from hiddenkin.articulation.fit import (
+    MotionStats,
+    OccamMode,
+    log_likelihood,
+    motion_stats,
+    robust_rigid_fit,
+    screw_from_rigid,
+)
+from hiddenkin.articulation.joints import Hypotheses, JointType
+
+__all__ = [
+    "BeliefConfig",
+    "BeliefState",
+    "UpdateInfo",
+    "init_belief",
+    "update_belief",
+    "stratified_resample",
+    "effective_sample_size",
+    "ArticulationBelief",
+]
+
+_F64 = torch.float64
+
+
+@dataclass(frozen=True)
+class BeliefConfig:
+    """Settings of the particle filter.
+
+    Attributes:
+        mode: ``"anchored"`` (motion from the first observation) or ``"pairs"``
+            (consecutive frames, as the paper writes the recursion).
+        sigma: residual noise std per coordinate in metres; ``None`` estimates it robustly
+            at every update from the rigid-fit residuals (floored at ``sigma_min``).
+        sigma_min: floor of the estimated sigma (m): keeps noise-free data from making the
+            likelihood infinitely sharp.
+        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior to
+            compensate for correlated, non-Gaussian real noise (calibration).
+        occam: how the free displacement is integrated out ("laplace", "bic", "none").
+        dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
+        opening_only: the first observation is the least-open state, so the displacement
+            since then is >= 0 (revolute in [0, pi]); makes the axis sign identifiable.
+        trim: drop tracks beyond a chi-square cut of a robust rigid fit before scoring.
+        trim_chi2: the cut, in units of the robust scale squared (99.9% of chi2_3 = 16.27).
+        ess_threshold: resample when ESS < ess_threshold * K.
+        min_type_fraction: share of K every surviving type keeps through resampling.
+        mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
+        rw_axis_deg: random-walk axis step (deg); a second kernel uses 5x this.
+        rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
+        proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
+        proposal_pivot: spreads (m) of the data-driven pivot proposal mixture.
+        min_points: fewest valid correspondences an update needs.
+    """
+
+    mode: Literal["anchored", "pairs"] = "anchored"
+    sigma: float | None = None
+    sigma_min: float = 1e-3
+    temperature: float = 1.0
+    occam: OccamMode = "laplace"
+    dq_range: tuple[float, float] = (math.pi, 0.6)
+    opening_only: bool = True
+    trim: bool = True
+    trim_chi2: float = 16.27
+    ess_threshold: float = 0.5
+    min_type_fraction: float = 0.05
+    mh_sweeps: int = 2
+    rw_axis_deg: float = 0.5
+    rw_pivot: float = 0.002
+    proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
+    proposal_pivot: tuple[float, ...] = (0.005, 0.02)
+    min_points: int = 3
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("anchored", "pairs"):
+            raise ValueError(f"mode must be 'anchored' or 'pairs', got {self.mode!r}")
+        if self.sigma is not None and not self.sigma > 0:
+            raise ValueError(f"sigma must be > 0 or None, got {self.sigma}")
+        if not self.sigma_min > 0:
+            raise ValueError(f"sigma_min must be > 0, got {self.sigma_min}")
+        if not 0 < self.temperature <= 1:
+            raise ValueError(f"temperature must be in (0, 1], got {self.temperature}")
+        if self.occam not in ("laplace", "bic", "none"):
+            raise ValueError(f"occam must be laplace|bic|none, got {self.occam!r}")
+        if not (self.dq_range[0] > 0 and self.dq_range[1] > 0):
+            raise ValueError(f"dq_range must be positive, got {self.dq_range}")
+        if not 0 <= self.ess_threshold <= 1:
+            raise ValueError(f"ess_threshold must be in [0, 1], got {self.ess_threshold}")
+        if not 0 <= self.min_type_fraction <= 1 / 3:
+            raise ValueError(f"min_type_fraction must be in [0, 1/3], got {self.min_type_fraction}")
+        if self.mh_sweeps < 0:
+            raise ValueError(f"mh_sweeps must be >= 0, got {self.mh_sweeps}")
+        if len(self.proposal_axis_deg) != len(self.proposal_pivot) or not self.proposal_pivot:
+            raise ValueError("proposal_axis_deg and proposal_pivot need the same non-zero length")
+        if min(self.proposal_axis_deg) <= 0 or min(self.proposal_pivot) <= 0:
+            raise ValueError("proposal spreads must be positive")
+        if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
+            raise ValueError("random-walk steps must be positive")
+        if self.min_points < 3:
+            raise ValueError(f"min_points must be >= 3, got {self.min_points}")
+
+    @property
+    def limits(self) -> tuple[tuple[float, float], tuple[float, float]] | tuple[None, None]:
+        """``(lower, upper)`` per-type displacement limits used by the fit."""
+        if self.opening_only:
+            return (0.0, 0.0), (math.pi, math.inf)
+        return None, None
+
+
+@dataclass(frozen=True)
+class BeliefState:
+    """Everything an update needs: particles, their last log-likelihood, the anchor frame.
+
+    Attributes:
+        hypotheses: the weighted particles.
+        loglik: ``(N, K)`` float64 tempered log-likelihood of each particle for the frame
+            last scored (anchored mode; zeros before the first motion).
+        anchor: ``(N, M, 3)`` the first observation (None before it).
+        previous: ``(N, M, 3)`` the last observation (None before it).
+        steps: ``(N,)`` number of updates that changed the belief.
+    """
+
+    hypotheses: Hypotheses
+    loglik: Tensor
+    anchor: Tensor | None = None
+    previous: Tensor | None = None
+    steps: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.int64))
+
+
+@dataclass(frozen=True)
+class UpdateInfo:
+    """Diagnostics of one update, per environment.
+
+    Attributes:
+        skipped: ``(N,)`` bool, the belief was left unchanged (no usable data).
+        reason: a human-readable reason when every environment was skipped, else "".
+        ess: ``(N,)`` effective sample size after re-weighting (before resampling).
+        resampled: ``(N,)`` bool.
+        sigma: ``(N,)`` noise std used (m).
+        inlier_fraction: ``(N,)`` share of valid tracks kept by trimming.
+        accept_rw: ``(N,)`` acceptance rate of random-walk moves.
+        accept_data: ``(N,)`` acceptance rate of data-driven moves.
+    """
+
+    skipped: Tensor
+    reason: str
+    ess: Tensor
+    resampled: Tensor
+    sigma: Tensor
+    inlier_fraction: Tensor
+    accept_rw: Tensor
+    accept_data: Tensor
+
+
+def init_belief(hypotheses: Hypotheses) -> BeliefState:
+    """A belief at its prior, before any observation."""
+    n, k = hypotheses.types.shape
+    dev = hypotheses.types.device
+    return BeliefState(
+        hypotheses=hypotheses,
+        loglik=torch.zeros(n, k, dtype=_F64, device=dev),
+        steps=torch.zeros(n, dtype=torch.int64, device=dev),
+    )
+
+
+def effective_sample_size(log_weights: Tensor) -> Tensor:
+    """``(N,)`` ESS = 1 / sum w^2 of normalised weights given as ``(N, K)`` log-weights."""
+    lw = log_weights - torch.logsumexp(log_weights, -1, keepdim=True)
+    return torch.exp(-torch.logsumexp(2 * lw, -1))
+
+
+def stratified_resample(
+    h: Hypotheses, generator: torch.Generator, min_type_fraction: float = 0.05
+) -> tuple[Hypotheses, Tensor]:
+    """Systematic resampling within each joint-type branch.
+
+    Type ``c`` with mass ``P(c) > 0`` receives ``max(n_min, floor(K P(c)))`` slots (the most
+    probable type absorbs the rounding), filled by systematic resampling of its own
+    particles; each new particle carries ``P(c) / n_c``. Type probabilities are therefore
+    preserved exactly.
+
+    Args:
+        h: the particles.
+        generator: randomness.
+        min_type_fraction: ``n_min / K``.
+
+    Returns:
+        The resampled particles and the ``(N, K)`` index of each new particle's parent.
+    """
+    n, k = h.types.shape
+    dev = h.types.device
+    lw = h.log_weights.to(_F64)
+    onehot = torch.nn.functional.one_hot(h.types, 3).to(torch.bool)  # (N, K, 3)
+    neg = torch.full_like(lw, -math.inf)
+    log_mass = torch.stack(
+        [torch.logsumexp(torch.where(onehot[..., c], lw, neg), -1) for c in range(3)], -1
+    )  # (N, 3)
+    alive = torch.isfinite(log_mass)
+    mass = log_mass.exp()
+    n_min = max(1, int(math.floor(min_type_fraction * k))) if min_type_fraction > 0 else 0
+    counts = torch.where(alive, torch.floor(k * mass).to(torch.int64).clamp_min(n_min), 0)
+    top = mass.argmax(-1)
+    others = counts.sum(-1) - counts.gather(1, top[:, None]).squeeze(1)
+    counts = counts.scatter(1, top[:, None], (k - others)[:, None])
+    # Slot j of env n belongs to branch c_j; its systematic position within the branch.
+    starts = torch.cumsum(counts, -1) - counts  # (N, 3)
+    slots = torch.arange(k, device=dev).expand(n, k)
+    branch = (slots[..., None] >= torch.cumsum(counts, -1)[:, None, :]).sum(-1).clamp_max(2)
+    within = slots - starts.gather(1, branch)
+    u0 = torch.rand(n, 1, generator=generator, dtype=_F64, device=dev)
+    pos = (within.to(_F64) + u0) / counts.gather(1, branch).clamp_min(1).to(_F64)
+    # Global cumulative over particles sorted by type; live branch b occupies [B_b, B_b + 1].
+    order = torch.argsort(h.types, dim=-1, stable=True)
+    t_sorted = h.types.gather(1, order)
+    lw_sorted = lw.gather(1, order)
+    norm = (lw_sorted - log_mass.gather(1, t_sorted)).exp()
+    norm = torch.where(alive.gather(1, t_sorted), norm, torch.zeros_like(norm))
+    cum = torch.cumsum(norm, -1)
+    base = torch.cumsum(alive.to(_F64), -1) - alive.to(_F64)  # live branches before c
+    target = base.gather(1, branch) + pos
+    idx_sorted = torch.searchsorted(cum.contiguous(), target.contiguous(), right=True)
+    # Keep every index inside its branch despite round-off at the branch ends.
+    first = torch.searchsorted(t_sorted.contiguous(), branch.contiguous(), right=False)
+    last = torch.searchsorted(t_sorted.contiguous(), branch.contiguous(), right=True) - 1
+    idx_sorted = torch.minimum(torch.maximum(idx_sorted, first), last)
+    parent = order.gather(1, idx_sorted)
+    new_lw = (log_mass.gather(1, branch) - torch.log(counts.gather(1, branch).to(_F64)))
+    new = h.replace(
+        types=h.types.gather(1, parent),
+        axis=h.axis.gather(1, parent[..., None].expand(-1, -1, 3)),
+        pivot=h.pivot.gather(1, parent[..., None].expand(-1, -1, 3)),
+        log_weights=new_lw.to(h.log_weights.dtype),
+    )
+    return new, parent
+
+
+# --- sampling on the sphere and in the plane normal to an axis --------------------------
+
+
+def _kappa(deg: float) -> float:
+    s = math.radians(deg)
+    return 1.0 / (s * s)
+
+
+def _vmf_log_density(u: Tensor, mu: Tensor, kappa: float) -> Tensor:
+    """log density of the von Mises-Fisher distribution on S^2 (w.r.t. area)."""
+    lc = math.log(kappa) - math.log(2 * math.pi) - math.log1p(-math.exp(-2 * kappa)) - kappa
+    return lc + kappa * (u * mu).sum(-1)
+
+
+def _vmf_sample(mu: Tensor, kappa: Tensor, generator: torch.Generator) -> Tensor:
+    """Samples around unit ``mu`` ``(..., 3)`` with concentrations ``kappa`` ``(...)``."""
+    xi = torch.rand(mu.shape[:-1], generator=generator, dtype=mu.dtype, device=mu.device)
+    w = 1 + torch.log(xi + (1 - xi) * torch.exp(-2 * kappa)) / kappa
+    w = w.clamp(-1.0, 1.0)
+    g = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+    v = g - (g * mu).sum(-1, keepdim=True) * mu
+    v = v / v.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    out = w[..., None] * mu + torch.sqrt((1 - w * w).clamp_min(0))[..., None] * v
+    return out / out.norm(dim=-1, keepdim=True)
+
+
+def _plane_project(p: Tensor, u: Tensor, ref: Tensor) -> Tensor:
+    """Point of the plane through ``ref`` normal to ``u`` below ``p`` (canonical pivot)."""
+    d = p - ref
+    return ref + d - (d * u).sum(-1, keepdim=True) * u
+
+
+def _plane_noise(u: Tensor, scale: Tensor, generator: torch.Generator) -> Tensor:
+    g = torch.randn(u.shape, generator=generator, dtype=u.dtype, device=u.device)
+    g = g - (g * u).sum(-1, keepdim=True) * u
+    return g * scale[..., None]
+
+
+def _log_n2(d: Tensor, s: float | Tensor) -> Tensor:
+    """log density of an isotropic 2-D Gaussian in the plane, at in-plane offset ``d``."""
+    s = torch.as_tensor(s, dtype=d.dtype, device=d.device)
+    return -(d * d).sum(-1) / (2 * s * s) - torch.log(2 * math.pi * s * s)
+
+
+# --- moves ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Proposal:
+    """Centre of the data-driven proposal per environment."""
+
+    rev_axis: Tensor  # (N, 3)
+    rev_pivot: Tensor  # (N, 3)
+    pri_axis: Tensor  # (N, 3)
+
+
+def _data_proposal(x: Tensor, y: Tensor, inliers: Tensor, ref: Tensor) -> _Proposal:
+    from hiddenkin.articulation.fit import kabsch
+
+    x0 = torch.nan_to_num(x.to(_F64))
+    y0 = torch.nan_to_num(y.to(_F64))
+    w = inliers.to(_F64)
+    r, t = kabsch(x0, y0, w)
+    axis, _, pivot, _ = screw_from_rigid(r, t, ref.to(_F64))
+    sd = (w[..., None] * (y0 - x0)).sum(1)
+    n = sd.norm(dim=-1, keepdim=True)
+    pri = torch.where(n > 1e-12, sd / n.clamp_min(1e-300), axis)
+    return _Proposal(axis, pivot, pri)
+
+
+class _Scorer:
+    """Evaluates the MH target (tempered log-likelihood) for candidate particles."""
+
+    def __init__(self, stats: MotionStats, sigma: Tensor, cfg: BeliefConfig) -> None:
+        self.stats, self.sigma, self.cfg = stats, sigma, cfg
+        self.lower, self.upper = cfg.limits
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ll, _ = log_likelihood(
+            self.stats, types, axis, pivot, self.sigma,
+            temperature=self.cfg.temperature, occam=self.cfg.occam,
+            dq_range=self.cfg.dq_range, lower=self.lower, upper=self.upper,
+        )
+        return ll
+
+
+def _random_walk(
+    types: Tensor, axis: Tensor, pivot: Tensor, ref: Tensor, cfg: BeliefConfig,
+    gen: torch.Generator,
+) -> tuple[Tensor, Tensor, Tensor]:
+    """Symmetric-axis random walk; returns new axis, pivot and log q(old|new)/q(new|old)."""
+    big = torch.rand(types.shape, generator=gen, device=types.device) < 0.5
+    step_deg = torch.where(big, cfg.rw_axis_deg * 5, cfg.rw_axis_deg).to(_F64)
+    kappa = 1.0 / torch.deg2rad(step_deg) ** 2
+    step_p = torch.where(big, cfg.rw_pivot * 5, cfg.rw_pivot).to(_F64)
+    u_new = _vmf_sample(axis, kappa, gen)
+    c_fwd = _plane_project(pivot, u_new, ref)
+    p_new = c_fwd + _plane_noise(u_new, step_p, gen)
+    c_bwd = _plane_project(p_new, axis, ref)
+    log_ratio = _log_n2(pivot - c_bwd, step_p) - _log_n2(p_new - c_fwd, step_p)
+    rev = types == JointType.REVOLUTE
+    p_new = torch.where(rev[..., None], p_new, pivot)
+    log_ratio = torch.where(rev, log_ratio, torch.zeros_like(log_ratio))
+    return u_new, p_new, log_ratio
+
+
+def _data_log_q(
+    types: Tensor, axis: Tensor, pivot: Tensor, prop: _Proposal, ref: Tensor, cfg: BeliefConfig
+) -> Tensor:
+    """log density of the independence proposal at the given particles."""
+    comps = []
+    n_comp = len(cfg.proposal_axis_deg)
+    rev = types == JointType.REVOLUTE
+    mu = torch.where(rev[..., None], prop.rev_axis[:, None], prop.pri_axis[:, None])
+    centre = _plane_project(prop.rev_pivot[:, None].expand_as(pivot), axis, ref)
+    for deg, sp in zip(cfg.proposal_axis_deg, cfg.proposal_pivot, strict=True):
+        kap = _kappa(deg)
+        lq = _vmf_log_density(axis, mu, kap)
+        if not cfg.opening_only:
+            lq = torch.logaddexp(lq, _vmf_log_density(axis, -mu, kap)) - math.log(2)
+        lq = lq + torch.where(rev, _log_n2(pivot - centre, sp), torch.zeros_like(lq))
+        comps.append(lq - math.log(n_comp))
+    return torch.logsumexp(torch.stack(comps, -1), -1)
+
+
+def _data_sample(
+    types: Tensor, prop: _Proposal, ref: Tensor, cfg: BeliefConfig, gen: torch.Generator
+) -> tuple[Tensor, Tensor]:
+    n, k = types.shape
+    dev = types.device
+    comp = torch.randint(len(cfg.proposal_axis_deg), (n, k), generator=gen, device=dev)
+    kap = torch.tensor([_kappa(d) for d in cfg.proposal_axis_deg], dtype=_F64, device=dev)
+    sp = torch.tensor(cfg.proposal_pivot, dtype=_F64, device=dev)
+    rev = types == JointType.REVOLUTE
+    mu = torch.where(rev[..., None], prop.rev_axis[:, None], prop.pri_axis[:, None])
+    if not cfg.opening_only:
+        flip = torch.rand(n, k, generator=gen, device=dev) < 0.5
+        mu = torch.where(flip[..., None], -mu, mu)
+    u = _vmf_sample(mu.expand(n, k, 3).contiguous(), kap[comp], gen)
+    centre = _plane_project(prop.rev_pivot[:, None].expand(n, k, 3), u, ref)
+    p = centre + _plane_noise(u, sp[comp], gen)
+    p = torch.where(rev[..., None], p, ref.expand(n, k, 3))
+    return u, p
+
+
+def _mh_moves(
+    h: Hypotheses, ll: Tensor, score: _Scorer, prop: _Proposal | None, cfg: BeliefConfig,
+    gen: torch.Generator,
+) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
+    types = h.types
+    axis, pivot = h.axis.to(_F64), h.pivot.to(_F64)
+    ref = h.reference.to(_F64)[:, None]
+    moving = types != JointType.FIXED
+    acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
+    acc_dd = torch.zeros_like(acc_rw)
+    for _ in range(cfg.mh_sweeps):
+        u_new, p_new, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
+        ll_new = score(types, u_new, p_new)
+        log_a = ll_new - ll + log_ratio
+        acc = moving & (torch.log(torch.rand(ll.shape, generator=gen, dtype=_F64)) < log_a)
+        axis = torch.where(acc[..., None], u_new, axis)
+        pivot = torch.where(acc[..., None], p_new, pivot)
+        ll = torch.where(acc, ll_new, ll)
+        acc_rw += acc
+        if prop is not None:
+            u_new, p_new = _data_sample(types, prop, ref, cfg, gen)
+            ll_new = score(types, u_new, p_new)
+            log_a = (
+                ll_new - ll
+                + _data_log_q(types, axis, pivot, prop, ref, cfg)
+                - _data_log_q(types, u_new, p_new, prop, ref, cfg)
+            )
+            acc = moving & (torch.log(torch.rand(ll.shape, generator=gen, dtype=_F64)) < log_a)
+            axis = torch.where(acc[..., None], u_new, axis)
+            pivot = torch.where(acc[..., None], p_new, pivot)
+            ll = torch.where(acc, ll_new, ll)
+            acc_dd += acc
+    nm = moving.sum(-1).clamp_min(1).to(_F64) * max(cfg.mh_sweeps, 1)
+    dt = h.axis.dtype
+    new = h.replace(axis=axis.to(dt), pivot=pivot.to(dt))
+    return new, ll, acc_rw.sum(-1) / nm, acc_dd.sum(-1) / nm
+
+
+def _jitter(h: Hypotheses, cfg: BeliefConfig, gen: torch.Generator) -> Hypotheses:
+    """Regularising jitter (pairs mode): random-walk moves accepted unconditionally."""
+    ref = h.reference.to(_F64)[:, None]
+    u_new, p_new, _ = _random_walk(h.types, h.axis.to(_F64), h.pivot.to(_F64), ref, cfg, gen)
+    moving = (h.types != JointType.FIXED)[..., None]
+    dt = h.axis.dtype
+    return h.replace(
+        axis=torch.where(moving, u_new, h.axis.to(_F64)).to(dt),
+        pivot=torch.where(moving, p_new, h.pivot.to(_F64)).to(dt),
+    )
+
+
+# --- the update -------------------------------------------------------------------------
+
+
+def _check_points(points: Tensor, state: BeliefState) -> Tensor:
+    n = state.hypotheses.num_envs
+    if points.ndim != 3 or points.shape[0] != n or points.shape[-1] != 3:
+        raise ValueError(f"points must be (N, M, 3) with N = {n}, got {tuple(points.shape)}")
+    if state.anchor is not None and points.shape != state.anchor.shape:
+        raise ValueError(
+            f"points must keep the shape of the first observation {tuple(state.anchor.shape)}, "
+            f"got {tuple(points.shape)}"
+        )
+    if points.is_complex() or not points.is_floating_point():
+        raise ValueError(f"points must be a real floating tensor, got {points.dtype}")
+    finite = torch.isfinite(points).all(-1, keepdim=True)
+    return torch.where(finite, points, torch.full_like(points, math.nan))
+
+
+def update_belief(
+    state: BeliefState, points: Tensor, config: BeliefConfig, generator: torch.Generator
+) -> tuple[BeliefState, UpdateInfo]:
+    """One Bayes-filter step from the current positions of the tracked points.
+
+    The first call only records the anchor frame. Later calls score the motion (from the
+    anchor, or from the previous frame in ``"pairs"`` mode), re-weight, resample if the ESS
+    is low, and move the particles.
+
+    Args:
+        state: the belief.
+        points: ``(N, M, 3)`` current positions of the M tracked points, same order every
+            call; NaN (or any non-finite value) where a point is not observed.
+        config: filter settings.
+        generator: randomness (same seed, same result).
+
+    Returns:
+        The new state and diagnostics.
+    """
+    points = _check_points(points, state)
+    h = state.hypotheses
+    n, k = h.types.shape
+    dev = h.types.device
+    zeros = torch.zeros(n, dtype=_F64, device=dev)
+    if state.anchor is None:
+        info = UpdateInfo(
+            torch.ones(n, dtype=torch.bool, device=dev), "first observation (anchor recorded)",
+            effective_sample_size(h.log_weights).to(_F64), torch.zeros_like(zeros, dtype=torch.bool),
+            zeros, zeros, zeros, zeros,
+        )
+        return replace(state, anchor=points, previous=points), info
+
+    x = state.anchor if config.mode == "anchored" else state.previous
+    y = points
+    valid = torch.isfinite(x).all(-1) & torch.isfinite(y).all(-1)
+    n_valid = valid.sum(-1)
+    xv = torch.where(valid[..., None], x, torch.zeros_like(x)).to(_F64)
+    cen = xv.sum(1) / n_valid.clamp_min(1)[:, None]
+    spread = torch.where(valid, (xv - cen[:, None]).norm(dim=-1), torch.zeros_like(valid, dtype=_F64))
+    usable = (n_valid >= config.min_points) & (spread.amax(-1) > 1e-6)
+
+    if config.trim:
+        rf = robust_rigid_fit(x, y, chi2_cut=config.trim_chi2, min_scale=config.sigma_min / 4)
+        inliers = rf.inliers & valid
+        scale = rf.scale
+    else:
+        rf = robust_rigid_fit(x, y, chi2_cut=math.inf, min_scale=config.sigma_min / 4)
+        inliers = valid
+        scale = rf.scale
+    usable = usable & (inliers.sum(-1) >= config.min_points)
+    sigma = (
+        torch.full((n,), config.sigma, dtype=_F64, device=dev)
+        if config.sigma is not None
+        else scale.clamp_min(config.sigma_min)
+    )
+    stats = motion_stats(x, y, inliers.to(_F64))
+    score = _Scorer(stats, sigma, config)
+    ll_new = score(h.types, h.axis, h.pivot)
+    incr = ll_new - state.loglik if config.mode == "anchored" else ll_new
+    lw = h.log_weights.to(_F64) + incr
+    lw = lw - torch.logsumexp(lw, -1, keepdim=True)
+    h1 = h.replace(log_weights=lw.to(h.log_weights.dtype))
+    ess = effective_sample_size(lw)
+    do_resample = ess < config.ess_threshold * k
+    resampled_h, parent = stratified_resample(h1, generator, config.min_type_fraction)
+    sel = do_resample[:, None]
+    h2 = _where_env(sel, resampled_h, h1)
+    ll2 = torch.where(sel, ll_new.gather(1, parent), ll_new)
+    if config.mode == "anchored":
+        prop = _data_proposal(x, y, inliers, h.reference)
+        h3, ll3, acc_rw, acc_dd = _mh_moves(h2, ll2, score, prop, config, generator)
+    else:
+        h3 = _where_env(sel, _jitter(h2, config, generator), h2)
+        ll3, acc_rw, acc_dd = ll2, sel.squeeze(1).to(_F64), zeros
+
+    keep = usable[:, None]
+    h_out = _where_env(keep, h3, h)
+    ll_out = torch.where(keep, ll3, state.loglik) if config.mode == "anchored" else state.loglik
+    prev = torch.where(usable[:, None, None], points, state.previous)
+    new_state = BeliefState(
+        hypotheses=h_out, loglik=ll_out, anchor=state.anchor, previous=prev,
+        steps=state.steps + usable.to(torch.int64),
+    )
+    skipped = ~usable
+    reason = ""
+    if bool(skipped.all()):
+        reason = (
+            f"fewer than {config.min_points} usable correspondences or coincident points"
+        )
+    frac = inliers.sum(-1).to(_F64) / n_valid.clamp_min(1).to(_F64)
+    info = UpdateInfo(
+        skipped, reason, ess, do_resample & usable, sigma, frac,
+        torch.where(usable, acc_rw, zeros), torch.where(usable, acc_dd, zeros),
+    )
+    return new_state, info
+
+
+def _where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
+    """Per-environment choice between two particle sets; ``sel`` is ``(N, 1)``."""
+    return Hypotheses(
+        types=torch.where(sel, a.types, b.types),
+        axis=torch.where(sel[..., None], a.axis, b.axis),
+        pivot=torch.where(sel[..., None], a.pivot, b.pivot),
+        log_weights=torch.where(sel, a.log_weights, b.log_weights),
+        reference=b.reference,
+    )
+
+
+class ArticulationBelief:
+    """A stateful convenience wrapper over :func:`update_belief` and the belief readouts.
+
+    Example:
+        >>> belief = ArticulationBelief(prior_hypotheses, BeliefConfig(), seed=0)
+        >>> for frame in tracks:            # (N, M, 3) per step, NaN where unobserved
+        ...     belief.update(frame)
+        >>> belief.estimate().type, belief.entropy()
+    """
+
+    def __init__(
+        self,
+        hypotheses: Hypotheses,
+        config: BeliefConfig | None = None,
+        *,
+        seed: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> None:
+        self.config = config or BeliefConfig()
+        if generator is None:
+            generator = torch.Generator(device=hypotheses.types.device)
+            generator.manual_seed(0 if seed is None else seed)
+        self.generator = generator
+        self.state = init_belief(hypotheses)
+
+    @property
+    def hypotheses(self) -> Hypotheses:
+        return self.state.hypotheses
+
+    def update(self, points: Tensor) -> UpdateInfo:
+        """Fold in the current tracked-point positions ``(N, M, 3)``."""
+        self.state, info = update_belief(self.state, points, self.config, self.generator)
+        return info
+
+    def entropy(self) -> Tensor:
+        """``(N,)`` belief entropy (paper Eq. belief_entropy)."""
+        from hiddenkin.articulation.entropy import belief_entropy
+
+        return belief_entropy(self.state.hypotheses)
+
+    def flow(self, points: Tensor, mask: Tensor | None = None) -> Tensor:
+        """``(N, P, 3)`` articulation flow of the belief at ``points`` (zero off ``mask``)."""
+        from hiddenkin.articulation.flow import belief_flow
+
+        return belief_flow(self.state.hypotheses, points, mask)
+
+    def type_probs(self) -> Tensor:
+        """``(N, 3)`` posterior mass of revolute, prismatic, fixed."""
+        return self.state.hypotheses.type_probs()
+
+    def estimate(self):
+        """The point estimate (:class:`hiddenkin.articulation.metrics.JointEstimate`)."""
+        from hiddenkin.articulation.metrics import point_estimate
+
+        return point_estimate(self.state.hypotheses)
