@@ -1,0 +1,608 @@
+"""Robots that take the paper's action: a target end-effector pose and two finger targets.
+
+Both robots share one end-effector frame, the ``ee`` site between the finger pads:
+
+* local **z is the approach axis**, pointing from the palm towards the fingertips (into
+  the object while grasping);
+* local **y is the finger-closing axis**: finger 0 sits on the +y side, finger 1 on the
+  -y side, and each finger's opening is its distance in metres from the closed position
+  (``0`` = closed, ``0.04`` = fully open, so the jaw gap is about the sum of the two);
+* local x = y cross z (right-handed).
+
+The ``ee`` site is 2 cm behind the fingertips, so a handle held at the ``ee`` origin sits
+between the pads. An action is ``(pos (3,), quat wxyz (4,), fingers (2,))`` in the world
+frame; :meth:`Robot.apply_action` turns it into actuator targets (``data.ctrl``).
+
+* :class:`FloatingGripper`: a parallel-jaw hand on six actuated joints (x, y, z slides,
+  then yaw, pitch, roll hinges, intrinsic z-y-x, roll about the approach axis) with
+  position actuators and gravity compensation. The target pose maps to joint targets in
+  closed form (Euler angles unwrapped next to the current ones).
+* :class:`Franka`: the Franka Panda of gymnasium-robotics (``kitchen_franka`` assets) on
+  a base that slides in x and y under position control, driven by damped-least-squares IK
+  (``mj_jacSite`` on the ``ee`` site, base columns down-weighted, a null-space pull to a
+  ready posture) to joint position targets.
+
+Robots are added to a scene's ``MjSpec`` with :meth:`add_to_spec` (every element named
+``robot/...``) and bound to the compiled model by name afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hiddenkin.sim.transforms import mat_to_quat, quat_to_mat, rotation_error
+
+__all__ = [
+    "Robot",
+    "FloatingGripper",
+    "GripperConfig",
+    "Franka",
+    "FrankaConfig",
+    "make_robot",
+    "add_robot",
+    "PREFIX",
+    "FINGER_MAX",
+]
+
+PREFIX = "robot/"
+FINGER_MAX = 0.04  # metres of travel per finger
+
+
+def _sanitize(
+    pos: np.ndarray, quat: np.ndarray, fingers: np.ndarray, cur_pos, cur_quat, cur_fing
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Replace non-finite or degenerate action parts by the current state."""
+    ok = True
+    pos = np.asarray(pos, dtype=float).reshape(-1)
+    quat = np.asarray(quat, dtype=float).reshape(-1)
+    fingers = np.asarray(fingers, dtype=float).reshape(-1)
+    if pos.shape != (3,) or quat.shape != (4,) or fingers.shape != (2,):
+        raise ValueError(
+            f"action must be pos (3,), quat (4,), fingers (2,); got {pos.shape}, "
+            f"{quat.shape}, {fingers.shape}"
+        )
+    if not np.isfinite(pos).all():
+        pos, ok = np.array(cur_pos, dtype=float), False
+    n = np.linalg.norm(quat)
+    if not np.isfinite(quat).all() or n < 1e-6:
+        quat, ok = np.array(cur_quat, dtype=float), False
+    else:
+        quat = quat / n
+    if not np.isfinite(fingers).all():
+        fingers, ok = np.array(cur_fing, dtype=float), False
+    return pos, quat, np.clip(fingers, 0.0, FINGER_MAX), ok
+
+
+class Robot:
+    """Common interface of the robots; bind one to a compiled model by name.
+
+    Attributes:
+        name: ``"gripper"`` or ``"franka"``.
+        model: the compiled scene model.
+        ee_site_id: id of the ``robot/ee`` site.
+        joint_names: names of the robot's joints in proprio order.
+        qpos_adr, dof_adr: ``(J,)`` addresses of those joints.
+        base_body_id: the body reported as ``base_pos`` in :meth:`proprio`.
+        last_action_valid: ``False`` when the last action had non-finite parts (they were
+            replaced by the current state).
+    """
+
+    name: str = "robot"
+
+    def __init__(self, model: mujoco.MjModel, joint_names: list[str], base_body: str):
+        self.model = model
+        self.ee_site_id = self._id(mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self.joint_names = list(joint_names)
+        jids = [self._id(mujoco.mjtObj.mjOBJ_JOINT, j) for j in joint_names]
+        self.joint_ids = np.array(jids)
+        self.qpos_adr = model.jnt_qposadr[self.joint_ids].copy()
+        self.dof_adr = model.jnt_dofadr[self.joint_ids].copy()
+        self.base_body_id = self._id(mujoco.mjtObj.mjOBJ_BODY, base_body)
+        self.finger_qpos_adr = self.qpos_adr[-2:]
+        self.last_action_valid = True
+        body_ids = [
+            b for b in range(model.nbody) if (model.body(b).name or "").startswith(PREFIX)
+        ]
+        self.body_ids = np.array(body_ids, dtype=np.int32)
+
+    def _id(self, kind: mujoco.mjtObj, name: str) -> int:
+        i = mujoco.mj_name2id(self.model, kind, PREFIX + name)
+        if i < 0:
+            raise ValueError(f"robot element {PREFIX + name!r} not found in the model")
+        return int(i)
+
+    def _act(self, name: str) -> int:
+        return self._id(mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+    # -- state -----------------------------------------------------------------------
+    def ee_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of the ``ee`` site: ``pos (3,)``, ``quat (4,)`` wxyz."""
+        pos = data.site_xpos[self.ee_site_id].copy()
+        quat = mat_to_quat(data.site_xmat[self.ee_site_id].reshape(3, 3))
+        return pos, quat
+
+    def finger_opening(self, data: mujoco.MjData) -> np.ndarray:
+        """``(2,)`` opening of finger 0 (+y side) and finger 1 (-y side) in metres."""
+        return data.qpos[self.finger_qpos_adr].copy()
+
+    def proprio_names(self) -> list[str]:
+        """Names of the :meth:`proprio` dimensions, in order."""
+        short = [j.split(":")[-1] for j in self.joint_names]
+        return (
+            [f"qpos/{j}" for j in short]
+            + [f"qvel/{j}" for j in short]
+            + ["base_pos/x", "base_pos/y", "base_pos/z"]
+            + ["ee_pos/x", "ee_pos/y", "ee_pos/z"]
+            + ["ee_quat/w", "ee_quat/x", "ee_quat/y", "ee_quat/z"]
+        )
+
+    def proprio(self, data: mujoco.MjData) -> np.ndarray:
+        """Proprioception ``(2 J + 10,)`` float32: joint positions ``(J,)`` (m / rad),
+        joint velocities ``(J,)``, base position ``(3,)``, end-effector position ``(3,)``
+        and quaternion ``(4,)`` wxyz (sign fixed to ``w >= 0``). See :meth:`proprio_names`.
+        """
+        pos, quat = self.ee_pose(data)
+        return np.concatenate(
+            [
+                data.qpos[self.qpos_adr],
+                data.qvel[self.dof_adr],
+                data.xpos[self.base_body_id],
+                pos,
+                quat,
+            ]
+        ).astype(np.float32)
+
+    @property
+    def proprio_dim(self) -> int:
+        return 2 * len(self.joint_names) + 10
+
+    # -- control ---------------------------------------------------------------------
+    def apply_action(
+        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray, fingers: np.ndarray
+    ) -> bool:
+        """Set ``data.ctrl`` from a world-frame target pose and finger openings.
+
+        Args:
+            data: the scene's data (kinematics of the current state must be computed,
+                as they are after ``mj_step`` / ``mj_forward``).
+            pos: ``(3,)`` target ``ee`` position.
+            quat: ``(4,)`` target ``ee`` orientation, wxyz (normalised here).
+            fingers: ``(2,)`` target openings, clipped to ``[0, 0.04]``.
+
+        Returns:
+            ``True`` when the action was finite; otherwise non-finite parts were replaced
+            by the current state and ``False`` is returned (never raises on values).
+        """
+        raise NotImplementedError
+
+    def reset(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> None:
+        """Put the robot in its ready configuration (qpos, qvel = 0, ctrl holding it)."""
+        raise NotImplementedError
+
+
+# ---------------------------------------------------------------------------------------
+# Floating gripper
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class GripperConfig:
+    """Floating parallel-jaw gripper."""
+
+    home_pos: tuple[float, float, float] = (0.0, 0.0, 0.6)
+    """Position of the ``ee`` site in the ready configuration (world, m); at zero joint
+    angles the approach axis is world +x and the closing axis world +y."""
+    kp_lin: float = 3000.0
+    """Stiffness of the x/y/z position actuators (N/m)."""
+    kp_ang: float = 150.0
+    """Stiffness of the yaw/pitch/roll position actuators (N m/rad)."""
+    force_lin: float = 150.0
+    """Force limit of each slide actuator (N)."""
+    torque_ang: float = 20.0
+    """Torque limit of each hinge actuator (N m)."""
+    kp_finger: float = 2000.0
+    """Finger actuator stiffness (N/m)."""
+    force_finger: float = 40.0
+    """Finger force limit (N): the grip force."""
+    finger_friction: float = 1.5
+    """Sliding friction of the finger pads (condim 4 adds torsional friction)."""
+    workspace: tuple[float, float, float, float, float, float] = (-3, 3, -3, 3, 0.02, 2.5)
+    """Target position box ``(xmin, xmax, ymin, ymax, zmin, zmax)``; targets are clipped."""
+
+    def __post_init__(self) -> None:
+        for f in ("kp_lin", "kp_ang", "force_lin", "torque_ang", "kp_finger", "force_finger"):
+            if not getattr(self, f) > 0:
+                raise ValueError(f"GripperConfig.{f} must be > 0")
+        if not self.finger_friction > 0:
+            raise ValueError("GripperConfig.finger_friction must be > 0")
+        w = self.workspace
+        if not (w[0] < w[1] and w[2] < w[3] and w[4] < w[5]):
+            raise ValueError("GripperConfig.workspace must be (min < max) per axis")
+
+
+# hand frame relative to the carriage after yaw/pitch/roll: hand z = carriage x (approach),
+# hand y = carriage y (closing), hand x = -carriage z.  R0 = Ry(+90 deg).
+_R0 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+_R0_QUAT = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
+
+
+def _gripper_xml(cfg: GripperConfig) -> str:
+    kvl = 2 * np.sqrt(cfg.kp_lin * 2.0)
+    kva = 2 * np.sqrt(cfg.kp_ang * 0.02)
+    kvf = 2 * np.sqrt(cfg.kp_finger * 0.1)
+    fr = cfg.finger_friction
+    return f"""<mujoco model="gripper">
+  <default>
+    <default class="g">
+      <geom rgba="0.25 0.25 0.3 1" group="0" condim="3" friction="0.8 0.01 0.001"/>
+      <default class="pad">
+        <geom condim="4" friction="{fr} 0.02 0.002" rgba="0.15 0.15 0.15 1"
+              solref="0.005 1" solimp="0.95 0.99 0.001"/>
+      </default>
+    </default>
+  </default>
+  <worldbody>
+    <body name="mount">
+      <body name="carriage" gravcomp="1" childclass="g">
+        <joint name="x" type="slide" axis="1 0 0" armature="0.5" damping="5"/>
+        <joint name="y" type="slide" axis="0 1 0" armature="0.5" damping="5"/>
+        <joint name="z" type="slide" axis="0 0 1" armature="0.5" damping="5"/>
+        <joint name="yaw" type="hinge" axis="0 0 1" armature="0.02" damping="0.5"/>
+        <joint name="pitch" type="hinge" axis="0 1 0" armature="0.02" damping="0.5"/>
+        <joint name="roll" type="hinge" axis="1 0 0" armature="0.02" damping="0.5"/>
+        <inertial pos="0 0 0" mass="1.0" diaginertia="0.002 0.002 0.002"/>
+        <body name="hand" quat="{_R0_QUAT[0]} {_R0_QUAT[1]} {_R0_QUAT[2]} {_R0_QUAT[3]}"
+              gravcomp="1">
+          <site name="ee" pos="0 0 0" size="0.005" rgba="1 0 0 0.5" group="4"/>
+          <geom name="palm" type="box" pos="0 0 -0.055" size="0.025 0.055 0.012" mass="0.5"/>
+          <geom name="wrist" type="cylinder" pos="0 0 -0.09" size="0.02 0.025" mass="0.2"/>
+          <body name="finger0" pos="0 0 0" gravcomp="1">
+            <joint name="finger0" type="slide" axis="0 1 0" range="0 {FINGER_MAX}"
+                   armature="0.05" damping="2"/>
+            <geom name="finger0_link" type="box" pos="0 0.012 -0.03" size="0.01 0.004 0.015"
+                  mass="0.03"/>
+            <geom name="finger0_pad" class="pad" type="box" pos="0 0.006 -0.004"
+                  size="0.011 0.004 0.024" mass="0.02"/>
+          </body>
+          <body name="finger1" pos="0 0 0" gravcomp="1">
+            <joint name="finger1" type="slide" axis="0 -1 0" range="0 {FINGER_MAX}"
+                   armature="0.05" damping="2"/>
+            <geom name="finger1_link" type="box" pos="0 -0.012 -0.03" size="0.01 0.004 0.015"
+                  mass="0.03"/>
+            <geom name="finger1_pad" class="pad" type="box" pos="0 -0.006 -0.004"
+                  size="0.011 0.004 0.024" mass="0.02"/>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <contact>
+    <exclude body1="finger0" body2="finger1"/>
+  </contact>
+  <actuator>
+    <position name="x" joint="x" kp="{cfg.kp_lin}" kv="{kvl:.3f}"
+              forcerange="{-cfg.force_lin} {cfg.force_lin}"/>
+    <position name="y" joint="y" kp="{cfg.kp_lin}" kv="{kvl:.3f}"
+              forcerange="{-cfg.force_lin} {cfg.force_lin}"/>
+    <position name="z" joint="z" kp="{cfg.kp_lin}" kv="{kvl:.3f}"
+              forcerange="{-cfg.force_lin} {cfg.force_lin}"/>
+    <position name="yaw" joint="yaw" kp="{cfg.kp_ang}" kv="{kva:.3f}"
+              forcerange="{-cfg.torque_ang} {cfg.torque_ang}"/>
+    <position name="pitch" joint="pitch" kp="{cfg.kp_ang}" kv="{kva:.3f}"
+              forcerange="{-cfg.torque_ang} {cfg.torque_ang}"/>
+    <position name="roll" joint="roll" kp="{cfg.kp_ang}" kv="{kva:.3f}"
+              forcerange="{-cfg.torque_ang} {cfg.torque_ang}"/>
+    <position name="finger0" joint="finger0" kp="{cfg.kp_finger}" kv="{kvf:.3f}"
+              ctrlrange="0 {FINGER_MAX}" forcerange="{-cfg.force_finger} {cfg.force_finger}"/>
+    <position name="finger1" joint="finger1" kp="{cfg.kp_finger}" kv="{kvf:.3f}"
+              ctrlrange="0 {FINGER_MAX}" forcerange="{-cfg.force_finger} {cfg.force_finger}"/>
+  </actuator>
+</mujoco>"""
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _zyx_from_mat(r: np.ndarray) -> np.ndarray:
+    """Intrinsic z-y-x angles ``(yaw, pitch, roll)`` of ``R = Rz Ry Rx``."""
+    yaw = np.arctan2(r[1, 0], r[0, 0])
+    pitch = np.arctan2(-r[2, 0], np.hypot(r[2, 1], r[2, 2]))
+    roll = np.arctan2(r[2, 1], r[2, 2])
+    return np.array([yaw, pitch, roll])
+
+
+class FloatingGripper(Robot):
+    """Floating parallel-jaw gripper on six actuated joints (see module docstring).
+
+    Joints (proprio order): ``x, y, z`` slides (m, world axes, relative to the mount at
+    ``home_pos`` minus nothing: the mount is the world origin), ``yaw, pitch, roll``
+    hinges (rad), ``finger0, finger1`` slides (m). ``base_pos`` is the carriage position.
+    """
+
+    name = "gripper"
+    JOINTS = ["x", "y", "z", "yaw", "pitch", "roll", "finger0", "finger1"]
+
+    def __init__(self, model: mujoco.MjModel, config: GripperConfig | None = None):
+        super().__init__(model, self.JOINTS, "carriage")
+        self.config = config or GripperConfig()
+        self.act_ids = np.array([self._act(j) for j in self.JOINTS])
+
+    @staticmethod
+    def add_to_spec(spec: mujoco.MjSpec, config: GripperConfig | None = None) -> None:
+        """Attach the gripper (mount at the world origin) to ``spec``, names ``robot/*``."""
+        child = mujoco.MjSpec.from_string(_gripper_xml(config or GripperConfig()))
+        frame = spec.worldbody.add_frame()
+        spec.attach(child, prefix=PREFIX, frame=frame)
+
+    def joint_targets(
+        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray
+    ) -> np.ndarray:
+        """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form."""
+        w = self.config.workspace
+        p = np.clip(pos, [w[0], w[2], w[4]], [w[1], w[3], w[5]])
+        r = quat_to_mat(quat) @ _R0.T
+        ang = _zyx_from_mat(r)
+        cur = data.qpos[self.qpos_adr[3:6]]
+        # both Euler solutions; keep the one nearer the current angles, unwrapped
+        alt = np.array([ang[0] + np.pi, np.pi - ang[1], ang[2] + np.pi])
+        c1 = cur + _wrap(ang - cur)
+        c2 = cur + _wrap(alt - cur)
+        ang = c1 if np.abs(c1 - cur).sum() <= np.abs(c2 - cur).sum() else c2
+        return np.concatenate([p, ang])
+
+    def apply_action(self, data, pos, quat, fingers) -> bool:
+        cur_p, cur_q = self.ee_pose(data)
+        pos, quat, fingers, ok = _sanitize(
+            pos, quat, fingers, cur_p, cur_q, self.finger_opening(data)
+        )
+        self.last_action_valid = ok
+        data.ctrl[self.act_ids[:6]] = self.joint_targets(data, pos, quat)
+        data.ctrl[self.act_ids[6:]] = fingers
+        return ok
+
+    def reset(self, data, rng=None) -> None:
+        q = np.zeros(8)
+        q[:3] = self.config.home_pos
+        q[6:] = FINGER_MAX
+        data.qpos[self.qpos_adr] = q
+        data.qvel[self.dof_adr] = 0.0
+        data.ctrl[self.act_ids] = q
+
+
+# ---------------------------------------------------------------------------------------
+# Franka Panda on a sliding base
+# ---------------------------------------------------------------------------------------
+
+_ARM = [f"robot:panda0_joint{i}" for i in range(1, 8)]
+_FINGERS = ["robot:panda0_finger_joint1", "robot:panda0_finger_joint2"]
+# ready posture: hand horizontal, approach along +x, closing axis along +y
+_READY = np.array([0.0, -0.35, 0.0, -2.45, 0.0, 2.1, 0.785398])
+
+
+@dataclass(frozen=True)
+class FrankaConfig:
+    """Franka Panda on an x/y sliding base, driven by damped-least-squares IK."""
+
+    mount_height: float = 0.2
+    """Height of the arm's base (link0) above the floor, on a pedestal (m)."""
+    base_home: tuple[float, float] = (-0.45, 0.0)
+    """Home position of the sliding base in the world (m)."""
+    ready_q: tuple[float, ...] = tuple(_READY)
+    """Ready arm posture (7 joint angles, rad), also the null-space rest posture."""
+    base_range: float = 1.5
+    """The base slides within ``home +- base_range`` on each axis (m)."""
+    damping: float = 0.05
+    """DLS damping lambda (in the units of the stacked m / rad error)."""
+    base_weight: float = 0.3
+    """Relative weight of the base columns in the weighted DLS (arm columns weigh 1)."""
+    max_pos_step: float = 0.06
+    """Clip of the position error fed to IK per control step (m)."""
+    max_rot_step: float = 0.35
+    """Clip of the rotation error fed to IK per control step (rad)."""
+    nullspace_gain: float = 0.05
+    """Gain of the null-space pull towards ``ready_q`` per control step."""
+    ik_iters: int = 2
+    """DLS iterations per control step (on a kinematics-only scratch copy)."""
+    kp_finger: float = 2000.0
+    """Finger actuator stiffness (N/m); the grip force is ``kp`` times the squeeze."""
+    arm_damping: tuple[float, float] = (40.0, 5.0)
+    """Joint damping of joints 1-4 and 5-7 (the asset has 100 / 10: sluggish at 50 Hz)."""
+
+    def __post_init__(self) -> None:
+        if len(self.ready_q) != 7:
+            raise ValueError("FrankaConfig.ready_q must have 7 joint angles")
+        if not (self.damping > 0 and self.base_weight >= 0 and self.ik_iters >= 1):
+            raise ValueError("FrankaConfig: damping > 0, base_weight >= 0, ik_iters >= 1")
+        if not (self.max_pos_step > 0 and self.max_rot_step > 0 and self.base_range > 0):
+            raise ValueError("FrankaConfig: step clips and base_range must be > 0")
+        if not (self.kp_finger > 0 and min(self.arm_damping) > 0 and self.mount_height >= 0):
+            raise ValueError("FrankaConfig: kp_finger, arm_damping > 0; mount_height >= 0")
+
+
+def franka_asset_dir() -> str:
+    """Directory of gymnasium-robotics' Franka assets (chain.xml, meshes, ...)."""
+    try:
+        import gymnasium_robotics
+    except ImportError as e:  # pragma: no cover - dependency of the sim extra
+        raise ImportError("the Franka robot needs gymnasium-robotics (pip install "
+                          "'hiddenkin[sim]')") from e
+    d = os.path.join(
+        os.path.dirname(gymnasium_robotics.__file__),
+        "envs", "assets", "kitchen_franka", "franka_assets",
+    )
+    if not os.path.isfile(os.path.join(d, "chain.xml")):
+        raise FileNotFoundError(f"Franka assets not found in {d}")
+    return d
+
+
+def _inner(path: str) -> str:
+    txt = open(path).read()
+    txt = re.sub(r"<!--.*?-->", "", txt, flags=re.S)
+    txt = re.sub(r"</?mujocoinclude>", "", txt)
+    return txt
+
+
+def _franka_xml(cfg: FrankaConfig) -> str:
+    d = franka_asset_dir()
+    assets = _inner(os.path.join(d, "assets.xml"))
+    assets = re.sub(r"<(compiler|option|size)[^>]*/>", "", assets)
+    assets = assets.replace('<joint damping="100"/>', f'<joint damping="{cfg.arm_damping[0]}"/>')
+    assets = assets.replace('<joint damping="10"/>', f'<joint damping="{cfg.arm_damping[1]}"/>')
+    chain = _inner(os.path.join(d, "chain.xml"))
+    ee = '<site name="ee" pos="0 0 0.2404" size="0.005" euler="0 0 -0.785398" group="4"/>'
+    chain = chain.replace("<site name='end_effector'", ee + "\n<site name='end_effector'")
+    act = _inner(os.path.join(d, "actuator.xml"))
+    act = act.replace('kp="500"', f'kp="{cfg.kp_finger}"')
+    h = cfg.mount_height
+    bx, by = cfg.base_home
+    r = cfg.base_range
+    return f"""<mujoco model="franka">
+  <compiler angle="radian" meshdir="{os.path.join(d, 'meshes')}" autolimits="true"/>
+  {assets}
+  <worldbody>
+    <body name="base" pos="0 0 0">
+      <joint name="base_x" type="slide" axis="1 0 0" range="{bx - r} {bx + r}" damping="50"/>
+      <joint name="base_y" type="slide" axis="0 1 0" range="{by - r} {by + r}" damping="50"/>
+      <inertial pos="0 0 {h / 2}" mass="20" diaginertia="1 1 1"/>
+      <geom name="pedestal" type="box" pos="0 0 {h / 2 + 0.005}" size="0.12 0.12 {h / 2}"
+            rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
+      <body name="mount" pos="0 0 {h + 0.01}">
+        {chain}
+      </body>
+    </body>
+  </worldbody>
+  {act}
+  <actuator>
+    <position name="base_x" joint="base_x" kp="20000" kv="2000" forcerange="-1500 1500"
+              ctrlrange="{bx - r} {bx + r}"/>
+    <position name="base_y" joint="base_y" kp="20000" kv="2000" forcerange="-1500 1500"
+              ctrlrange="{by - r} {by + r}"/>
+  </actuator>
+</mujoco>"""
+
+
+class Franka(Robot):
+    """Franka Panda on an x/y sliding base with DLS IK (see module docstring).
+
+    Joints (proprio order): ``base_x, base_y`` (m, world offsets of the base; the base
+    body sits at ``(base_x, base_y, 0)``), ``panda0_joint1..7`` (rad),
+    ``panda0_finger_joint1`` (finger 0, +y side) and ``panda0_finger_joint2`` (finger 1).
+    """
+
+    name = "franka"
+
+    def __init__(self, model: mujoco.MjModel, config: FrankaConfig | None = None):
+        self.config = config or FrankaConfig()
+        super().__init__(model, ["base_x", "base_y", *_ARM, *_FINGERS], "base")
+        self.arm_act = np.array(
+            [self._act(n) for n in ["base_x", "base_y"]
+             + [f"panda0_joint{i}" for i in range(1, 8)]]
+        )
+        self.finger_act = np.array(
+            [self._act("r_gripper_finger_joint"), self._act("l_gripper_finger_joint")]
+        )
+        self.ik_qpos = self.qpos_adr[:9]
+        self.ik_dof = self.dof_adr[:9]
+        self.lo = model.jnt_range[self.joint_ids[:9], 0].copy()
+        self.hi = model.jnt_range[self.joint_ids[:9], 1].copy()
+        self.rest = np.concatenate([self.config.base_home, self.config.ready_q])
+        w = np.ones(9)
+        w[:2] = self.config.base_weight
+        self.w = w
+        self._scratch = mujoco.MjData(model)
+        self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
+
+    @staticmethod
+    def add_to_spec(spec: mujoco.MjSpec, config: FrankaConfig | None = None) -> None:
+        """Attach the Franka (base at the world origin) to ``spec``, names ``robot/*``."""
+        cfg = config or FrankaConfig()
+        child = mujoco.MjSpec.from_string(_franka_xml(cfg))
+        for b in child.bodies:
+            b.gravcomp = 1.0  # the real arm compensates gravity in its controller
+        frame = spec.worldbody.add_frame()
+        spec.attach(child, prefix=PREFIX, frame=frame)
+
+    def ik(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """``(9,)`` base and arm joint targets moving the ``ee`` site towards the target.
+
+        Weighted damped least squares from the current configuration, ``ik_iters``
+        iterations on a kinematics-only scratch copy, errors clipped per control step,
+        a null-space pull to the ready posture, and joint limits enforced.
+        """
+        cfg = self.config
+        m, s = self.model, self._scratch
+        s.qpos[:] = data.qpos
+        q = data.qpos[self.ik_qpos].copy()
+        lam2 = cfg.damping**2
+        for it in range(cfg.ik_iters):
+            if it > 0:
+                s.qpos[self.ik_qpos] = q
+            mujoco.mj_kinematics(m, s)
+            mujoco.mj_comPos(m, s)
+            cur_p = s.site_xpos[self.ee_site_id]
+            cur_q = mat_to_quat(s.site_xmat[self.ee_site_id].reshape(3, 3))
+            ep = pos - cur_p
+            n = np.linalg.norm(ep)
+            if n > cfg.max_pos_step:
+                ep *= cfg.max_pos_step / n
+            er = rotation_error(quat, cur_q)
+            n = np.linalg.norm(er)
+            if n > cfg.max_rot_step:
+                er *= cfg.max_rot_step / n
+            mujoco.mj_jacSite(m, s, self._jacp, self._jacr, self.ee_site_id)
+            jac = np.concatenate([self._jacp[:, self.ik_dof], self._jacr[:, self.ik_dof]])
+            jw = jac * self.w  # J W
+            a = jw @ jac.T + lam2 * np.eye(6)
+            e = np.concatenate([ep, er])
+            sol = np.linalg.solve(a, np.concatenate([e[:, None], jac], 1))
+            dq = jw.T @ sol[:, 0]
+            pinv_j = jw.T @ sol[:, 1:]  # (9, 9) = W J^T (J W J^T + l^2)^-1 J
+            dn = cfg.nullspace_gain * (self.rest - q)
+            dn[:2] = 0.0
+            dq += dn - pinv_j @ dn
+            q = np.clip(q + dq, self.lo, self.hi)
+        return q
+
+    def apply_action(self, data, pos, quat, fingers) -> bool:
+        cur_p, cur_q = self.ee_pose(data)
+        pos, quat, fingers, ok = _sanitize(
+            pos, quat, fingers, cur_p, cur_q, self.finger_opening(data)
+        )
+        self.last_action_valid = ok
+        data.ctrl[self.arm_act] = self.ik(data, pos, quat)
+        data.ctrl[self.finger_act] = fingers
+        return ok
+
+    def reset(self, data, rng=None) -> None:
+        q = np.concatenate([self.rest, [FINGER_MAX, FINGER_MAX]])
+        data.qpos[self.qpos_adr] = q
+        data.qvel[self.dof_adr] = 0.0
+        data.ctrl[self.arm_act] = self.rest
+        data.ctrl[self.finger_act] = FINGER_MAX
+
+
+def add_robot(spec: mujoco.MjSpec, kind: str, config=None) -> None:
+    """Attach robot ``kind`` (``"gripper"`` or ``"franka"``) to ``spec``."""
+    if kind == "gripper":
+        FloatingGripper.add_to_spec(spec, config)
+    elif kind == "franka":
+        Franka.add_to_spec(spec, config)
+    else:
+        raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
+
+
+def make_robot(model: mujoco.MjModel, kind: str, config=None) -> Robot:
+    """Bind robot ``kind`` to a compiled model that contains it."""
+    if kind == "gripper":
+        return FloatingGripper(model, config)
+    if kind == "franka":
+        return Franka(model, config)
+    raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
+
