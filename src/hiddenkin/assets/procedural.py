@@ -171,7 +171,7 @@ def _sample_motion(r: np.random.Generator, p: dict, part: dict, ncols: int) -> d
     return {
         "type": "revolute",
         "edge": edge,
-        "upper": round(float(upper), 4),
+        "upper": math.ceil(float(upper) * 1e4) / 1e4,
         "damping": round(float(r.uniform(0.2, 0.8)), 3),
         "frictionloss": round(float(r.uniform(0.08, 0.25)), 3),
     }
@@ -182,7 +182,8 @@ def _sample_handle(r: np.random.Generator, p: dict, part: dict, style: dict) -> 
     look, motion = part["look"], part["motion"]
     y0, y1, z0, z1 = _front_rect(p, part["row"], part["col"])
     fw, fh = y1 - y0, z1 - z0
-    kind = style["handle_pref"] if r.random() < 0.75 else str(r.choice(["bar", "knob", "edge"]))
+    # Most cabinets share one handle kind; a few mix kinds (e.g. knobs on small drawers).
+    kind = style["object_handle"] if r.random() < 0.9 else str(r.choice(["bar", "knob", "edge"]))
     edge = motion.get("edge")
     if look == "drawer" or look == "flap":
         orient = "horizontal"
@@ -268,6 +269,8 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
         raise ValueError(f"family must be non-negative, got {family}")
     style = _family_style(family)
     r = np.random.default_rng([_SEED_SALT, family, seed, _KIND_CODE[kind]])
+    style["object_handle"] = (style["handle_pref"] if r.random() < 0.75
+                              else str(r.choice(["bar", "knob", "edge"])))
 
     tc = _jitter(r, style["carcass_t"], 0.1, 0.012, 0.03)
     width = _jitter(r, style["width"], 0.12, 0.4, 1.2)
