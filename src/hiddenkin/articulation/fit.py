@@ -180,6 +180,9 @@ def fit_displacement(
         curvature ``d^2 sse / d dq^2`` at ``dq`` ``(N, K)`` (0 for fixed), all float64.
     """
     u = axis.to(_F64)
+    # Re-normalise in float64: the sums are large, so a float32 axis's 1e-7 deviation from
+    # unit length would otherwise show up in the residual.
+    u = u / u.norm(dim=-1, keepdim=True)
     c = pivot.to(_F64) - stats.origin[:, None]
     m = stats.m[:, None]
     sx, sy = stats.sx[:, None], stats.sy[:, None]
