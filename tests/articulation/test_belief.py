@@ -1,0 +1,296 @@
+"""The particle filter: convergence, invariances, resampling, and bad input."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hiddenkin.articulation.belief import (
+    ArticulationBelief,
+    BeliefConfig,
+    effective_sample_size,
+    init_belief,
+    stratified_resample,
+    update_belief,
+)
+from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.priors.base import PartObservation
+from hiddenkin.priors.uniform import UniformPrior
+
+
+def line_angle_deg(a, b):
+    c = abs(float(np.dot(a, b)) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.degrees(math.acos(min(1.0, c)))
+
+
+def line_distance(u1, p1, u2, p2):
+    n = np.cross(u1, u2)
+    d = p2 - p1
+    if np.linalg.norm(n) < 1e-9:
+        return float(np.linalg.norm(d - np.dot(d, u1) * u1))
+    return float(abs(np.dot(d, n / np.linalg.norm(n))))
+
+
+def map_estimate(h: Hypotheses, env: int = 0):
+    w = h.weights[env].double().numpy()
+    types = h.types[env].numpy()
+    mt = int(h.type_probs()[env].argmax())
+    sel = types == mt
+    u = (w[sel, None] * h.axis[env].double().numpy()[sel]).sum(0)
+    u = u / np.linalg.norm(u)
+    p = (w[sel, None] * h.pivot[env].double().numpy()[sel]).sum(0) / w[sel].sum()
+    return JointType(mt), u, p
+
+
+def run_filter(joint_type, seed, noise, steps=8, total=None, k=200, m=200, config=None,
+               transform=None):
+    rng = np.random.default_rng(seed)
+    pts, frame = random_panel(rng, m)
+    joint = random_joint(rng, pts, frame, joint_type)
+    if total is None:
+        total = 0.5 if joint_type == JointType.REVOLUTE else 0.15
+    tracks = make_tracks(pts, joint, np.linspace(0, total, steps + 1), noise, rng)
+    if transform is not None:
+        r, t = transform
+        tracks = tracks @ r.T + t
+        pts = pts @ r.T + t
+    obs = PartObservation(torch.tensor(pts[None], dtype=torch.float32))
+    gen = torch.Generator().manual_seed(seed)
+    h = UniformPrior().sample(obs, k, gen)
+    belief = ArticulationBelief(h, config or BeliefConfig(), generator=gen)
+    infos = [belief.update(torch.tensor(f[None], dtype=torch.float32)) for f in tracks]
+    return belief, joint, infos
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 100_000), jt=st.sampled_from(list(JointType)))
+def test_converges_from_uniform_prior(seed, jt):
+    belief, joint, _ = run_filter(jt, seed, TrackNoise(sigma=0.002))
+    t, u, p = map_estimate(belief.hypotheses)
+    assert t == jt
+    if jt != JointType.FIXED:
+        assert line_angle_deg(u, joint.axis) < 2.0
+        assert np.dot(u, joint.axis) > 0  # opening direction
+    if jt == JointType.REVOLUTE:
+        assert line_distance(u, p, joint.axis, joint.pivot) < 0.01
+
+
+@pytest.mark.parametrize("jt", list(JointType))
+def test_converges_under_tracker_glitches_and_missing_points(jt):
+    noise = TrackNoise(sigma=0.0015, glitch_prob=0.1, glitch_scale=0.05, missing_prob=0.2)
+    belief, joint, infos = run_filter(jt, 11, noise, steps=12)
+    t, u, p = map_estimate(belief.hypotheses)
+    assert t == jt
+    if jt != JointType.FIXED:
+        assert line_angle_deg(u, joint.axis) < 2.0
+    if jt == JointType.REVOLUTE:
+        assert line_distance(u, p, joint.axis, joint.pivot) < 0.01
+    assert 0.8 < float(infos[-1].inlier_fraction) < 0.95
+
+
+def test_trimming_keeps_a_glitchy_fixed_part_fixed():
+    noise = TrackNoise(sigma=0.0015, glitch_prob=0.1, glitch_scale=0.05)
+    for seed in (3, 4, 5):
+        trimmed, _, infos = run_filter(JointType.FIXED, seed, noise, steps=6,
+                                       config=BeliefConfig(sigma=0.0015))
+        assert map_estimate(trimmed.hypotheses)[0] == JointType.FIXED
+        assert float(trimmed.type_probs()[0, JointType.FIXED]) > 0.9
+        assert float(infos[-1].inlier_fraction) < 0.95
+
+
+def test_pairs_mode_finds_the_type():
+    for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
+        belief, joint, _ = run_filter(jt, 5, TrackNoise(sigma=0.001), steps=8,
+                                      config=BeliefConfig(mode="pairs"))
+        t, u, _ = map_estimate(belief.hypotheses)
+        assert t == jt
+        assert line_angle_deg(u, joint.axis) < 20.0
+
+
+def test_rigid_transform_of_the_scene_transforms_the_estimate():
+    rng = np.random.default_rng(0)
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    t = np.array([0.3, -1.2, 0.5])
+    noise = TrackNoise(sigma=0.0015)
+    b0, j0, _ = run_filter(JointType.REVOLUTE, 21, noise)
+    b1, _, _ = run_filter(JointType.REVOLUTE, 21, noise, transform=(q, t))
+    _, u0, p0 = map_estimate(b0.hypotheses)
+    _, u1, p1 = map_estimate(b1.hypotheses)
+    assert line_angle_deg(q @ u0, u1) < 1.0
+    assert line_distance(q @ u0, q @ p0 + t, u1, p1) < 0.005
+
+
+def test_point_order_does_not_matter():
+    rng = np.random.default_rng(4)
+    pts, frame = random_panel(rng, 150)
+    joint = random_joint(rng, pts, frame, JointType.REVOLUTE)
+    tracks = make_tracks(pts, joint, np.linspace(0, 0.4, 7), TrackNoise(sigma=0.0015), rng)
+    perm = rng.permutation(150)
+    results = []
+    for order in (np.arange(150), perm):
+        obs = PartObservation(torch.tensor(pts[None, order], dtype=torch.float32))
+        gen = torch.Generator().manual_seed(0)
+        b = ArticulationBelief(UniformPrior().sample(obs, 200, gen), generator=gen)
+        for f in tracks:
+            b.update(torch.tensor(f[None, order], dtype=torch.float32))
+        results.append(map_estimate(b.hypotheses))
+    assert results[0][0] == results[1][0]
+    assert line_angle_deg(results[0][1], results[1][1]) < 0.5
+
+
+def test_batched_environments_are_independent():
+    rng = np.random.default_rng(2)
+    frames, parts, joints = [], [], []
+    for jt in JointType:
+        pts, frame = random_panel(rng, 120)
+        j = random_joint(rng, pts, frame, jt)
+        total = 0.5 if jt == JointType.REVOLUTE else 0.15
+        frames.append(make_tracks(pts, j, np.linspace(0, total, 9), TrackNoise(sigma=0.0015), rng))
+        parts.append(pts)
+        joints.append(j)
+    obs = PartObservation(torch.tensor(np.stack(parts), dtype=torch.float32))
+    gen = torch.Generator().manual_seed(1)
+    b = ArticulationBelief(UniformPrior().sample(obs, 150, gen), generator=gen)
+    tracks = np.stack(frames, 1)  # (T+1, N, M, 3)
+    for f in tracks:
+        b.update(torch.tensor(f, dtype=torch.float32))
+    for env, jt in enumerate(JointType):
+        assert map_estimate(b.hypotheses, env)[0] == jt
+
+
+def _belief_with_masses(masses, k=60, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    types = torch.arange(k) % 3
+    axis = torch.randn(1, k, 3, generator=gen)
+    pivot = torch.randn(1, k, 3, generator=gen)
+    lw = torch.randn(1, k, generator=gen) + torch.log(torch.tensor(masses))[types][None]
+    return Hypotheses.create(types[None], axis, pivot, torch.zeros(1, 3), lw), gen
+
+
+@pytest.mark.parametrize("masses", [(0.6, 0.3, 0.1), (1 - 2e-9, 1e-9, 1e-9), (0.2, 0.5, 0.3)])
+def test_stratified_resampling_preserves_type_mass_and_keeps_every_type(masses):
+    h, gen = _belief_with_masses(masses)
+    new, parent = stratified_resample(h, gen, min_type_fraction=0.05)
+    torch.testing.assert_close(new.type_probs(), h.type_probs(), atol=1e-6, rtol=1e-5)
+    counts = torch.bincount(new.types[0], minlength=3)
+    assert (counts >= 3).all()
+    assert torch.equal(new.types, h.types.gather(1, parent))
+    assert torch.allclose(torch.logsumexp(new.log_weights, -1), torch.zeros(1), atol=1e-6)
+
+
+def test_resampling_follows_the_weights():
+    k = 3000
+    types = torch.zeros(1, k, dtype=torch.int64)
+    lw = torch.full((1, k), -30.0)
+    lw[0, 7] = 0.0
+    lw[0, 8] = math.log(3.0)
+    h = Hypotheses.create(types, torch.randn(1, k, 3), torch.randn(1, k, 3), torch.zeros(1, 3), lw)
+    new, parent = stratified_resample(h, torch.Generator().manual_seed(0), 0.0)
+    share = (parent == 8).float().mean()
+    assert float(share) == pytest.approx(0.75, abs=0.01)
+
+
+def test_ess():
+    assert float(effective_sample_size(torch.zeros(1, 50))) == pytest.approx(50.0)
+    lw = torch.full((1, 50), -math.inf)
+    lw[0, 3] = 0
+    assert float(effective_sample_size(lw)) == pytest.approx(1.0)
+
+
+# --- bad input --------------------------------------------------------------------------
+
+
+def _fresh(m=50, k=30):
+    rng = np.random.default_rng(0)
+    pts, _ = random_panel(rng, m)
+    obs = PartObservation(torch.tensor(pts[None], dtype=torch.float32))
+    gen = torch.Generator().manual_seed(0)
+    return ArticulationBelief(UniformPrior().sample(obs, k, gen), generator=gen), pts
+
+
+def test_unobserved_frames_leave_the_belief_unchanged():
+    b, pts = _fresh()
+    b.update(torch.tensor(pts[None], dtype=torch.float32))
+    before = b.hypotheses
+    h0 = b.entropy() if _has("entropy") else None
+    nan = torch.full((1, 50, 3), math.nan)
+    info = b.update(nan)
+    assert bool(info.skipped.all()) and "fewer than" in info.reason
+    assert torch.equal(b.hypotheses.log_weights, before.log_weights)
+    assert torch.equal(b.hypotheses.axis, before.axis)
+    few = nan.clone()
+    few[0, :2] = torch.tensor(pts[:2], dtype=torch.float32)
+    assert bool(b.update(few).skipped.all())
+    inf = torch.tensor(pts[None], dtype=torch.float32)
+    inf[0, :] = math.inf
+    assert bool(b.update(inf).skipped.all())
+    if h0 is not None:
+        assert float(b.entropy() - h0) == 0.0
+
+
+def test_coincident_points_are_skipped():
+    b, pts = _fresh()
+    same = torch.zeros(1, 50, 3)
+    b.update(same)
+    info = b.update(same + 0.01)
+    assert bool(info.skipped.all())
+    assert torch.isfinite(b.hypotheses.log_weights).any()
+
+
+def test_zero_motion_favours_fixed_without_nan():
+    b, pts = _fresh(m=200, k=60)
+    f = torch.tensor(pts[None], dtype=torch.float32)
+    g = torch.Generator().manual_seed(3)
+    for _ in range(3):
+        b.update(f + 0.001 * torch.randn(f.shape, generator=g))
+    assert not torch.isnan(b.hypotheses.log_weights).any()
+    assert int(b.type_probs()[0].argmax()) == JointType.FIXED
+
+
+def test_shape_errors_name_the_problem():
+    b, pts = _fresh()
+    with pytest.raises(ValueError, match=r"\(N, M, 3\)"):
+        b.update(torch.zeros(50, 3))
+    with pytest.raises(ValueError, match=r"N = 1"):
+        b.update(torch.zeros(2, 50, 3))
+    b.update(torch.tensor(pts[None], dtype=torch.float32))
+    with pytest.raises(ValueError, match="shape of the first observation"):
+        b.update(torch.zeros(1, 49, 3))
+    with pytest.raises(ValueError, match="floating"):
+        ArticulationBelief(b.hypotheses).update(torch.zeros(1, 50, 3, dtype=torch.int64))
+
+
+def test_config_validation():
+    for kw in [dict(mode="x"), dict(temperature=0), dict(temperature=1.5), dict(sigma=-1.0),
+               dict(min_type_fraction=0.5), dict(min_points=2)]:
+        with pytest.raises(ValueError):
+            BeliefConfig(**kw)
+
+
+def test_same_seed_same_result():
+    outs = []
+    for _ in range(2):
+        b, _, _ = run_filter(JointType.PRISMATIC, 9, TrackNoise(sigma=0.002), steps=4)
+        outs.append(b.hypotheses)
+    assert torch.equal(outs[0].axis, outs[1].axis)
+    assert torch.equal(outs[0].log_weights, outs[1].log_weights)
+
+
+def test_state_api_is_pure():
+    b, pts = _fresh()
+    s0 = init_belief(b.hypotheses)
+    f = torch.tensor(pts[None], dtype=torch.float32)
+    s1, _ = update_belief(s0, f, BeliefConfig(), torch.Generator().manual_seed(0))
+    assert s0.anchor is None and s1.anchor is not None
+
+
+def _has(mod):
+    import importlib.util
+
+    return importlib.util.find_spec(f"hiddenkin.articulation.{mod}") is not None
