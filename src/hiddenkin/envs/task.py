@@ -1,0 +1,470 @@
+"""OpenPart: open the target part (door or drawer) of an object whose joint is hidden.
+
+One task per file with fixed hooks (``_load_scene``, ``_initialize_episode``, ``evaluate``,
+``compute_dense_reward``) and ``default_config()`` beside it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from hiddenkin.articulation.joints import JointType
+from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardConfig
+from hiddenkin.envs.pool import ObjectPool, make_pool
+from hiddenkin.envs.rewards import RewardTerms, task_reward
+from hiddenkin.envs.spaces import NanBox
+from hiddenkin.envs.tracks import make_tracker
+from hiddenkin.sim.cameras import (
+    CameraNoise,
+    CameraSpec,
+    default_cameras,
+    downsample,
+    randomize_cameras,
+    render_point_cloud,
+)
+from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.scene import Placement, Scene, build_scene, default_placement
+
+__all__ = ["OpenPartEnv", "default_config", "PRIVILEGED_NAMES", "ACTION_LOW", "ACTION_HIGH"]
+
+PRIVILEGED_NAMES = (
+    ["type/revolute", "type/prismatic", "type/fixed"]
+    + ["axis/x", "axis/y", "axis/z", "pivot/x", "pivot/y", "pivot/z", "q", "dq"]
+    + ["handle_pos/x", "handle_pos/y", "handle_pos/z"]
+    + ["handle_quat/w", "handle_quat/x", "handle_quat/y", "handle_quat/z"]
+)
+"""Names of the 18 ``privileged`` dimensions, in order."""
+
+# action bounds: target ee position (world, m), quaternion wxyz, finger openings (m)
+ACTION_LOW = np.array([-1.5, -1.5, 0.0, -1, -1, -1, -1, 0.0, 0.0], dtype=np.float32)
+ACTION_HIGH = np.array([2.0, 1.5, 2.0, 1, 1, 1, 1, FINGER_MAX, FINGER_MAX], dtype=np.float32)
+
+_MAX_SCENES = 8  # compiled scenes kept per environment (LRU)
+
+
+def default_config() -> OpenPartConfig:
+    """The task's default configuration (Franka, training doors, 4000-point clouds)."""
+    return OpenPartConfig()
+
+
+def _quat_from_mat(mat9: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat9, dtype=np.float64))
+    return -q if q[0] < 0 else q
+
+
+class OpenPartEnv(gym.Env):
+    """Open the target part of an articulated object without seeing its joint.
+
+    **Task Description.** A robot (Franka Panda on a sliding base, or a floating
+    parallel gripper) faces a cabinet and must open its target part (a door or a drawer,
+    marked by its centre in the proprioception and by its segmentation mask in the point
+    cloud). The part's joint is not observed: what the part *looks* like (``obj.kind``)
+    may disagree with what it *does* (ArticuRiddle). Each step the policy sends a target
+    end-effector pose and two finger openings; the robot converts them into joint targets
+    (closed form for the gripper, damped-least-squares IK for the Franka) and the physics
+    runs ``control_substeps`` steps.
+
+    **Randomizations.** Per episode: the object drawn uniformly from the pool; its root
+    offset uniformly by ``+-object_pos_range`` in x and y and rotated by
+    ``+-object_yaw_range`` about z; the initial joint state (``initial_q_range``, default
+    closed); each camera's position and look-at jittered and a calibration bias drawn (a
+    small rigid error of that camera's points). Per frame: depth noise along each ray.
+
+    **Success Conditions.** The joint coordinate exceeds ``success_door`` (30 deg) for a
+    revolute target or ``success_drawer`` (0.2 m) for a prismatic one; thresholds follow
+    the true joint, not the part's look. ``terminate_on_success`` ends the episode then.
+    A physics fault (non-finite state, instability warning, speed blow-up) ends the episode
+    with ``terminated=True`` and ``info["fault"]=True``.
+
+    **Action** ``Box(9,)``: target ``ee`` position (3, world, m), target orientation
+    quaternion wxyz (4, normalised inside; a zero quaternion is an error), finger openings
+    (2, m, ``0`` closed to ``0.04`` open). Values outside the bounds are clipped.
+
+    **Observation** (``gymnasium.spaces.Dict``):
+
+    - ``"proprio"`` ``(2 J + 13,)``: joint positions ``(J,)`` and velocities ``(J,)`` of
+      the robot's joints (gripper, ``J = 8``: ``x, y, z`` slides, ``yaw, pitch, roll``
+      hinges, two finger slides; Franka, ``J = 11``: ``base_x, base_y``, seven arm joints,
+      two finger joints), base position ``(3,)``, ``ee`` position ``(3,)`` and quaternion
+      wxyz ``(4,)`` (``w >= 0``), the current target-part centre ``(3,)``. Gripper: 29
+      dims, Franka: 35 dims; names in :attr:`proprio_names`.
+    - ``"privileged"`` ``(18,)``: true joint type one-hot (revolute, prismatic, fixed),
+      axis ``(3,)`` (world, signed: positive opens), pivot ``(3,)`` (revolute: point on the
+      axis closest to the closed part centre; prismatic: the closed part centre), joint
+      state ``q`` and ``dq``, handle position ``(3,)`` and quaternion wxyz ``(4,)``
+      (see :data:`PRIVILEGED_NAMES`).
+    - ``"tracks"`` ``(M, 3)``: current world positions of ``M`` tracked points on the
+      target part, NaN where unobserved; ``"tracks_initial"`` ``(M, 3)``: their positions
+      in the episode's first observation.
+    - ``"pointcloud"`` ``(P, 6)`` (obs mode ``"pointcloud"`` only): fused cloud of the
+      three depth cameras, xyz (world, m) and rgb in ``[0, 1]``; ``"pointcloud_mask"``
+      ``(P,)`` int8: 1 on points of the target part.
+
+    **Reward** (``hiddenkin.envs.rewards``): ``lambda_r R_rot + lambda_d R_dist +
+    lambda_s R_succ`` with each term in ``info`` (``reward_rot``, ``reward_dist``,
+    ``reward_succ``), plus ``info["success"]``, ``info["q"]``, ``info["fault"]``.
+
+    Args:
+        config: the task configuration (``default_config()`` when omitted).
+        render_mode: ``None`` or ``"rgb_array"``.
+        **overrides: fields of ``OpenPartConfig`` replacing those of ``config``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        config: OpenPartConfig | None = None,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ):
+        cfg = config if config is not None else default_config()
+        if overrides:
+            if isinstance(overrides.get("randomization"), dict):
+                overrides["randomization"] = RandomizationConfig(**overrides["randomization"])
+            if isinstance(overrides.get("reward"), dict):
+                overrides["reward"] = RewardConfig(**overrides["reward"])
+            if isinstance(overrides.get("splits"), list | str):
+                s = overrides["splits"]
+                overrides["splits"] = (s,) if isinstance(s, str) else tuple(s)
+            if isinstance(overrides.get("objects"), list):
+                overrides["objects"] = tuple(overrides["objects"])
+            names = {f.name for f in dataclasses.fields(OpenPartConfig)}
+            bad = sorted(set(overrides) - names)
+            if bad:
+                raise ValueError(f"unknown OpenPartConfig field(s) {bad}")
+            cfg = dataclasses.replace(cfg, **overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config = cfg
+        self.render_mode = render_mode
+        self.pool: ObjectPool = make_pool(cfg.splits, cfg.objects, cfg.max_objects)
+        r = cfg.randomization
+        self.camera_noise = CameraNoise(
+            pos_jitter=r.camera_pos_jitter,
+            angle_jitter=r.camera_rot_jitter,
+            depth_sigma=r.depth_noise,
+            calib_pos=r.calibration_pos_bias,
+            calib_rot=r.calibration_rot_bias,
+        )
+        self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray]] = {}
+        self.scene: Scene | None = None
+        self._renderer: mujoco.Renderer | None = None
+        self._renderer_model: mujoco.MjModel | None = None
+        # the spaces depend only on the robot, P and M: probe them on the first object
+        probe = self._load_scene(0)
+        self._J = len(probe.robot.joint_names)
+        self._proprio_names = probe.robot.proprio_names() + [
+            "part_center/x", "part_center/y", "part_center/z"
+        ]
+        self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+        self._needs_reset = True
+        self._last_obs: dict[str, np.ndarray] | None = None
+
+    # -- spaces ----------------------------------------------------------------------
+    def _make_observation_space(self) -> spaces.Dict:
+        cfg = self.config
+        inf = np.inf
+        groups: dict[str, spaces.Space] = {
+            "proprio": spaces.Box(-inf, inf, (len(self._proprio_names),), np.float32),
+            "privileged": spaces.Box(-inf, inf, (len(PRIVILEGED_NAMES),), np.float32),
+            "tracks": NanBox(-inf, inf, (cfg.num_tracks, 3), np.float32),
+            "tracks_initial": NanBox(-inf, inf, (cfg.num_tracks, 3), np.float32),
+        }
+        if cfg.obs_mode == "pointcloud":
+            groups["pointcloud"] = spaces.Box(-inf, inf, (cfg.num_points, 6), np.float32)
+            groups["pointcloud_mask"] = spaces.MultiBinary(cfg.num_points)
+        return spaces.Dict(groups)
+
+    @property
+    def proprio_names(self) -> list[str]:
+        """Names of the ``proprio`` dimensions, in order."""
+        return list(self._proprio_names)
+
+    # -- hooks -----------------------------------------------------------------------
+    def _load_scene(self, index: int) -> Scene:
+        """The compiled scene of pool object ``index`` (built once, then cached).
+
+        Scenes are compiled at the nominal placement; an episode's placement moves the
+        object's root body in the compiled model (``body_pos`` / ``body_quat``), which is
+        exact for a static root and ~100x cheaper than recompiling the Franka scene.
+        """
+        hit = self._scenes.pop(index, None)
+        if hit is None:
+            obj = self.pool[index]
+            scene = build_scene(
+                obj,
+                self.config.robot,
+                default_placement(),
+                cameras=default_cameras(default_placement(), self.config.camera_size),
+                timestep=self.config.timestep,
+            )
+            if int(scene.model.body_jntnum[scene.object_root_id]) != 0:
+                raise ValueError(f"object {obj.name!r}: its root body must be static")
+            nominal = scene.placement
+            rid = scene.object_root_id
+            # root pose relative to the placement frame, so a new placement composes with it
+            rq = nominal.quat
+            inv = np.empty(4)
+            mujoco.mju_negQuat(inv, rq)
+            local_pos = np.empty(3)
+            mujoco.mju_rotVecQuat(local_pos, scene.model.body_pos[rid] - nominal.pos, inv)
+            local_quat = np.empty(4)
+            mujoco.mju_mulQuat(local_quat, inv, scene.model.body_quat[rid].copy())
+            hit = (scene, local_pos, local_quat)
+            if len(self._scenes) >= _MAX_SCENES:
+                self._scenes.pop(next(iter(self._scenes)))
+        self._scenes[index] = hit
+        return hit[0]
+
+    def _place(self, index: int, placement: Placement) -> Scene:
+        scene = self._load_scene(index)
+        _, local_pos, local_quat = self._scenes[index]
+        rid = scene.object_root_id
+        q = placement.quat
+        p = np.empty(3)
+        mujoco.mju_rotVecQuat(p, local_pos, q)
+        scene.model.body_pos[rid] = placement.pos + p
+        out = np.empty(4)
+        mujoco.mju_mulQuat(out, q, local_quat)
+        scene.model.body_quat[rid] = out
+        scene.placement = placement
+        return scene
+
+    def _initialize_episode(self, rng: np.random.Generator, options: dict) -> None:
+        """Draw the object, its pose, the cameras and the initial joint state."""
+        cfg, r = self.config, self.config.randomization
+        if "object_index" in options:
+            index = int(options["object_index"])
+            if not 0 <= index < len(self.pool):
+                raise ValueError(f"object_index {index} outside the pool of {len(self.pool)}")
+        else:
+            index = int(rng.integers(len(self.pool)))
+        nominal = default_placement()
+        offset = rng.uniform(-1, 1, 2) * r.object_pos_range
+        yaw = nominal.yaw + rng.uniform(-1, 1) * r.object_yaw_range
+        placement = Placement(nominal.pos + np.array([offset[0], offset[1], 0.0]), yaw)
+        scene = self._place(index, placement)
+        self.scene = scene
+        self.object_index = index
+        obj = scene.obj
+        j = obj.joint
+        q0 = float(rng.uniform(0.0, r.initial_q_range * j.upper)) if r.initial_q_range else 0.0
+        scene.reset(rng, q0)
+        self.cameras: list[CameraSpec] = randomize_cameras(
+            default_cameras(placement, cfg.camera_size), rng, self.camera_noise
+        )
+        m, d = scene.model, scene.data
+        self._target_lut = np.zeros(m.nbody, dtype=np.int8)
+        self._target_lut[scene.target_body_ids] = 1
+        # part geometry in the moving body's frame (from the closed configuration)
+        bid = scene.target_body_id
+        rot = d.xmat[bid].reshape(3, 3)
+        hp, hq = scene.handle_world()
+        self._handle_local = (hp - d.xpos[bid]) @ rot
+        inv = np.empty(4)
+        mujoco.mju_negQuat(inv, d.xquat[bid].copy())
+        self._handle_quat_local = np.empty(4)
+        mujoco.mju_mulQuat(self._handle_quat_local, inv, np.asarray(hq, dtype=np.float64))
+        self._center_local = (scene.part_center_world() - d.xpos[bid]) @ rot
+        normal_world = placement.dir_to_world(np.array([1.0, 0.0, 0.0]))
+        self._normal_local = normal_world @ rot
+        jw = scene.joint_world()
+        onehot = np.zeros(3)
+        onehot[int(jw.type)] = 1.0
+        self._joint_static = np.concatenate([onehot, jw.axis, jw.pivot])
+        self.joint_type = JointType(int(jw.type))
+        rc = cfg.reward
+        revolute = self.joint_type == JointType.REVOLUTE
+        self._bonus_threshold = rc.bonus_door if revolute else min(rc.bonus_drawer, 0.95 * j.upper)
+        self._success_threshold = rc.success_door if revolute else rc.success_drawer
+        self._bonus_paid = False
+        self.tracker = make_tracker(cfg.num_tracks, scene, self.cameras)
+        self.tracker.reset(m, d, rng)
+        self._tracks_initial: np.ndarray | None = None
+
+    def evaluate(self) -> dict[str, Any]:
+        """Task state: joint state, success."""
+        d = self.scene.data
+        q = float(d.qpos[self.scene.target_qpos_adr])
+        dq = float(d.qvel[self.scene.target_dof_adr])
+        return {"q": q, "dq": dq, "success": bool(q > self._success_threshold)}
+
+    def compute_dense_reward(self) -> RewardTerms:
+        """The paper's task reward of the current state (pays the bonus at most once)."""
+        d, robot = self.scene.data, self.scene.robot
+        bid = self.scene.target_body_id
+        rot = d.xmat[bid].reshape(3, 3)
+        handle = d.xpos[bid] + rot @ self._handle_local
+        normal = rot @ self._normal_local
+        sid = robot.ee_site_id
+        approach = d.site_xmat[sid].reshape(3, 3)[:, 2]
+        terms = task_reward(
+            approach, normal, d.site_xpos[sid], handle,
+            np.float64(d.qpos[self.scene.target_qpos_adr]), np.float64(self._bonus_threshold),
+            np.bool_(self._bonus_paid), self.config.reward,
+        )
+        self._bonus_paid = bool(terms.bonus_paid)
+        return terms
+
+    # -- observations ----------------------------------------------------------------
+    def _proprio(self) -> np.ndarray:
+        s = self.scene
+        d, robot = s.data, s.robot
+        sid, bid = robot.ee_site_id, s.target_body_id
+        center = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
+        return np.concatenate(
+            [
+                d.qpos[robot.qpos_adr],
+                d.qvel[robot.dof_adr],
+                d.xpos[robot.base_body_id],
+                d.site_xpos[sid],
+                _quat_from_mat(d.site_xmat[sid]),
+                center,
+            ]
+        ).astype(np.float32)
+
+    def _privileged(self) -> np.ndarray:
+        s = self.scene
+        d, bid = s.data, s.target_body_id
+        handle = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
+        hq = np.empty(4)
+        mujoco.mju_mulQuat(hq, d.xquat[bid].copy(), self._handle_quat_local)
+        if hq[0] < 0:
+            hq = -hq
+        qd = [d.qpos[s.target_qpos_adr], d.qvel[s.target_dof_adr]]
+        return np.concatenate([self._joint_static, qd, handle, hq]).astype(np.float32)
+
+    def _pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        s, cfg = self.scene, self.config
+        pc = render_point_cloud(s.model, s.data, self.cameras, rng, self.camera_noise)
+        if len(pc) == 0:  # nothing in view: an all-zero cloud with an empty mask
+            return (np.zeros((cfg.num_points, 6), np.float32), np.zeros(cfg.num_points, np.int8))
+        idx = downsample(pc.xyz, cfg.num_points, rng)
+        cloud = np.concatenate([pc.xyz[idx], pc.rgb[idx]], axis=1).astype(np.float32)
+        return cloud, self._target_lut[pc.body_id[idx]]
+
+    def _observe(self) -> dict[str, np.ndarray]:
+        rng = self.np_random
+        tracks = np.asarray(self.tracker.observe(self.scene.data, rng), dtype=np.float32)
+        if self._tracks_initial is None:
+            self._tracks_initial = tracks.copy()
+        obs = {
+            "proprio": self._proprio(),
+            "privileged": self._privileged(),
+            "tracks": tracks,
+            "tracks_initial": self._tracks_initial.copy(),
+        }
+        if self.config.obs_mode == "pointcloud":
+            obs["pointcloud"], obs["pointcloud_mask"] = self._pointcloud(rng)
+        return obs
+
+    # -- gymnasium API ---------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Start an episode.
+
+        Args:
+            seed: seeds ``self.np_random`` (all randomness of the episode comes from it).
+            options: ``{"object_index": i}`` picks pool object ``i`` instead of a random one.
+
+        Returns:
+            ``(obs, info)``; ``info`` names the object and its true joint type.
+        """
+        super().reset(seed=seed)
+        self._initialize_episode(self.np_random, dict(options or {}))
+        self._t = 0
+        self._needs_reset = False
+        obs = self._observe()
+        self._last_obs = obs
+        ev = self.evaluate()
+        info = {
+            "object_name": self.scene.obj.name,
+            "object_index": self.object_index,
+            "object_kind": self.scene.obj.kind,
+            "joint_type": int(self.joint_type),
+            "q": ev["q"],
+            "success": ev["success"],
+        }
+        return {k: v.copy() for k, v in obs.items()}, info
+
+    def _check_action(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (9,):
+            raise ValueError(f"action must have 9 values (pos 3, quat 4, fingers 2), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action must be finite, got {a}")
+        a = np.clip(a, ACTION_LOW, ACTION_HIGH)
+        n = np.linalg.norm(a[3:7])
+        if n < 1e-6:
+            raise ValueError("action quaternion (entries 3..6) must not be zero")
+        return a[:3], a[3:7] / n, a[7:9]
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
+        pos, quat, fingers = self._check_action(action)
+        s = self.scene
+        s.robot.apply_action(s.data, pos, quat, fingers)
+        fault = s.step(self.config.control_substeps)
+        self._t += 1
+        truncated = self._t >= self.config.episode_length
+        if fault:
+            self._needs_reset = True
+            info = {
+                "fault": True, "fault_reason": s.last_fault, "success": False, "q": math.nan,
+                "reward_rot": 0.0, "reward_dist": 0.0, "reward_succ": 0.0,
+            }
+            obs = {k: v.copy() for k, v in self._last_obs.items()}
+            return obs, 0.0, True, False, info
+        ev = self.evaluate()
+        terms = self.compute_dense_reward()
+        obs = self._observe()
+        self._last_obs = obs
+        terminated = bool(ev["success"] and self.config.terminate_on_success)
+        if terminated or truncated:
+            self._needs_reset = True
+        info = {
+            "fault": False,
+            "success": ev["success"],
+            "q": ev["q"],
+            "dq": ev["dq"],
+            "reward_rot": float(terms.rot),
+            "reward_dist": float(terms.dist),
+            "reward_succ": float(terms.succ),
+            "bonus_paid": self._bonus_paid,
+        }
+        obs = {k: v.copy() for k, v in obs.items()}
+        return obs, float(terms.reward), terminated, truncated, info
+
+    def render(self):
+        """An RGB image ``(H, W, 3)`` uint8 of the scene (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode='rgb_array'")
+            return None
+        if self.scene is None:
+            raise RuntimeError("render() before reset()")
+        h, w = self.config.render_size
+        if self._renderer is None or self._renderer_model is not self.scene.model:
+            if self._renderer is not None:
+                self._renderer.close()
+            self._renderer = mujoco.Renderer(self.scene.model, h, w)
+            self._renderer_model = self.scene.model
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = self.scene.placement.pos + np.array([0.0, 0.0, 0.5])
+        cam.distance, cam.azimuth, cam.elevation = 2.4, -25.0, -25.0
+        self._renderer.update_scene(self.scene.data, camera=cam)
+        return self._renderer.render().copy()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
