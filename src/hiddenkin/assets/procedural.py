@@ -603,12 +603,14 @@ def build_object(params: dict) -> ArticulatedObject:
     root = BodyDesc(pre + "root", (0.0, 0.0, 0.0), None, _carcass_geoms(p, pre))
     handles: dict[int, HandleSpec | None] = {}
     for k in range(len(p["parts"])):
+        if p["parts"][k]["look"] == "open":  # an open shelf has no front
+            continue
         body, handle, fixed = _part_body(p, k, pre)
         root.children.append(body)
         root.geoms.extend(fixed)
         handles[k] = handle
     t = p["target"]
-    tbody = root.children[t]
+    tbody = next(b for b in root.children if b.name == f"{pre}part{t}")
     lo, hi = body_aabb(tbody, np.asarray(tbody.pos))
     centre, extent = (lo + hi) / 2, (hi - lo) / 2
     j = tbody.joint
