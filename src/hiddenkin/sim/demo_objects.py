@@ -156,6 +156,7 @@ def simple_cabinet(
         hsize = np.array([0.016, 0.016, 0.016])
     bp = " ".join(f"{v:.4f}" for v in body_pos)
     mjcf = f"""<mujoco model="{name}">
+  <compiler angle="radian"/>
   <worldbody>
     <body name="{name}_root">
       {''.join(walls)}

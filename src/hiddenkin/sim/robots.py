@@ -382,7 +382,7 @@ class FloatingGripper(Robot):
 _ARM = [f"robot:panda0_joint{i}" for i in range(1, 8)]
 _FINGERS = ["robot:panda0_finger_joint1", "robot:panda0_finger_joint2"]
 # ready posture: hand horizontal, approach along +x, closing axis along +y
-_READY = np.array([0.0, -0.35, 0.0, -2.45, 0.0, 2.1, 0.785398])
+_READY = np.array([0.0, 0.1, 0.0, -1.75, 0.0, 1.85, 0.0])
 
 
 @dataclass(frozen=True)
@@ -470,8 +470,9 @@ def _franka_xml(cfg: FrankaConfig) -> str:
       <joint name="base_x" type="slide" axis="1 0 0" range="{bx - r} {bx + r}" damping="50"/>
       <joint name="base_y" type="slide" axis="0 1 0" range="{by - r} {by + r}" damping="50"/>
       <inertial pos="0 0 {h / 2}" mass="20" diaginertia="1 1 1"/>
-      <geom name="pedestal" type="box" pos="0 0 {h / 2 + 0.005}" size="0.12 0.12 {h / 2}"
-            rgba="0.3 0.3 0.32 1" contype="0" conaffinity="0"/>
+      <geom name="pedestal" type="box" pos="0 0 {max(h, 0.01) / 2}"
+            size="0.12 0.12 {max(h, 0.01) / 2}" rgba="0.3 0.3 0.32 1" contype="0"
+            conaffinity="0"/>
       <body name="mount" pos="0 0 {h + 0.01}">
         {chain}
       </body>

@@ -139,6 +139,7 @@ class Scene:
     target_dof_adr: int
     _handle_in_body: tuple[np.ndarray, np.ndarray] = field(repr=False, default=None)
     _center_in_body: np.ndarray = field(repr=False, default=None)
+    _front_in_body: np.ndarray = field(repr=False, default=None)
     last_fault: str = ""
 
     # -- ground truth ------------------------------------------------------------------
@@ -166,6 +167,11 @@ class Scene:
         bp, bq = self.body_pose(self.target_body_id)
         hp, hq = self._handle_in_body
         return bp + rotate(bq, hp), quat_mul(bq, hq)
+
+    def front_normal_world(self) -> np.ndarray:
+        """``(3,)`` outward normal of the part's front (object +x, carried by the part)."""
+        _, bq = self.body_pose(self.target_body_id)
+        return rotate(quat_mul(bq, self._front_in_body), np.array([1.0, 0.0, 0.0]))
 
     def part_center_world(self) -> np.ndarray:
         """``(3,)`` current world position of the closed part's centre, moved with it."""
@@ -336,6 +342,7 @@ def build_scene(
     hq_w = quat_mul(placement.quat, np.asarray(obj.handle.quat, dtype=float))
     inv = quat_conj(bq)
     scene._handle_in_body = (rotate(inv, hp_w - bp), quat_mul(inv, hq_w))
+    scene._front_in_body = quat_mul(inv, placement.quat)
     scene._center_in_body = rotate(inv, placement.point_to_world(obj.part_center) - bp)
     scene.reset()
     return scene

@@ -1,0 +1,281 @@
+"""A privileged scripted expert: grasp the handle, then open along the true joint.
+
+It reads ground truth from a :class:`~hiddenkin.sim.scene.Scene` (the true joint in the
+world, the handle pose at the current configuration, the joint coordinate, the robot's
+end-effector pose) and outputs the robots' action ``(pos (3,), quat (4,), fingers (2,))``.
+
+Phases:
+
+1. ``pregrasp``: move (speed-limited) to a point in front of the handle, fingers open,
+   in the grasp orientation: approach axis into the front, closing axis across the
+   handle's long direction (bars), horizontal for knobs. Of the two equivalent parallel
+   -jaw orientations the one nearer the current hand is taken; low handles are reached
+   with the approach tilted down (the Franka's wrist cannot hold a horizontal hand low).
+2. ``approach``: slide along the approach axis onto the handle.
+3. ``close``: close the fingers for a few steps.
+4. ``open``: closed loop on the current handle pose: the desired handle pose is the
+   current one moved by a small joint step (a rotation by ``dtheta`` about the true axis
+   for revolute joints, a translation by ``dstep`` along it for prismatic ones); the
+   hand target keeps the grasp offset measured at grasp time. If the hand loses the
+   handle it lets go and starts again (a limited number of times).
+5. ``done``: hold once the joint reaches the goal opening.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiddenkin.articulation.joints import JointType
+from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.scene import Scene
+from hiddenkin.sim.transforms import (
+    mat_to_quat,
+    quat_angle,
+    quat_conj,
+    quat_from_axis_angle,
+    quat_mul,
+    rotate,
+    rotation_error,
+)
+
+__all__ = ["ExpertConfig", "ScriptedExpert", "Action", "success"]
+
+Action = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+PHASES = ("pregrasp", "approach", "close", "open", "done")
+
+
+def success(scene: Scene, door_angle: float = np.deg2rad(30.0), drawer_dist: float = 0.2) -> bool:
+    """The paper's success: a door beyond 30 degrees, a drawer beyond 0.2 m."""
+    q = scene.target_q()
+    if scene.obj.joint.type == JointType.REVOLUTE:
+        return q > door_angle
+    return q > drawer_dist
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Scripted expert parameters (per control step where a rate is given)."""
+
+    pregrasp_dist: float = 0.12
+    """Stand-off of the pre-grasp point in front of the handle (m)."""
+    grasp_depth: float = 0.0
+    """Extra depth of the grasp point beyond the handle centre along the approach (m)."""
+    max_lin_step: float = 0.03
+    """Largest hand displacement commanded per step while reaching (m)."""
+    max_ang_step: float = 0.15
+    """Largest hand rotation commanded per step while reaching (rad)."""
+    pos_tol: float = 0.012
+    """Reach tolerance of the pre-grasp point (m)."""
+    grasp_tol: float = 0.008
+    """Reach tolerance of the grasp point (m)."""
+    ang_tol: float = np.deg2rad(6.0)
+    """Orientation tolerance before grasping (rad)."""
+    close_steps: int = 12
+    """Steps spent closing the fingers."""
+    dtheta: float = 0.035
+    """Revolute opening step (rad per control step)."""
+    dstep: float = 0.012
+    """Prismatic opening step (m per control step)."""
+    door_goal: float = 0.75
+    """Stop opening a door at this angle (rad), or at the joint limit."""
+    drawer_goal: float = 0.28
+    """Stop opening a drawer at this distance (m), or at the joint limit."""
+    lost_dist: float = 0.05
+    """Grasp declared lost when the hand is this far from where the grasp should be (m)."""
+    max_retries: int = 2
+    """Regrasp attempts after a lost grasp."""
+    reach_timeout: int = 60
+    """Steps allowed for each reaching phase before moving on anyway."""
+    tilt_max: float = 0.7
+    """Largest downward tilt of the approach axis for low handles (rad)."""
+    tilt_full_below: float = 0.25
+    """Handle height above the arm base at which the full tilt applies (m)."""
+    tilt_none_above: float = 0.6
+    """Handle height above the arm base from which the approach is horizontal (m)."""
+
+    def __post_init__(self) -> None:
+        pos = ("pregrasp_dist", "max_lin_step", "max_ang_step", "pos_tol", "grasp_tol",
+               "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal", "lost_dist")
+        for f in pos:
+            if not getattr(self, f) > 0:
+                raise ValueError(f"ExpertConfig.{f} must be > 0")
+        if self.close_steps < 1 or self.reach_timeout < 1 or self.max_retries < 0:
+            raise ValueError("ExpertConfig: close_steps, reach_timeout >= 1, max_retries >= 0")
+        if not self.tilt_full_below < self.tilt_none_above:
+            raise ValueError("ExpertConfig: tilt_full_below must be < tilt_none_above")
+
+
+def _limit_step(cur_p, cur_q, goal_p, goal_q, lin: float, ang: float) -> tuple[np.ndarray, np.ndarray]:
+    d = goal_p - cur_p
+    n = np.linalg.norm(d)
+    p = goal_p if n <= lin else cur_p + d * (lin / n)
+    e = rotation_error(goal_q, cur_q)
+    a = np.linalg.norm(e)
+    if a <= ang:
+        return p, goal_q
+    return p, quat_mul(quat_from_axis_angle(e / a, ang), cur_q)
+
+
+class ScriptedExpert:
+    """Privileged state machine for one scene (see module docstring).
+
+    Args:
+        scene: the scene it acts in (ground truth is read from it every step).
+        config: parameters.
+    """
+
+    def __init__(self, scene: Scene, config: ExpertConfig | None = None):
+        self.scene = scene
+        self.config = config or ExpertConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new episode (call after ``scene.reset``)."""
+        self.phase = "pregrasp"
+        self.t_phase = 0
+        self.retries = 0
+        self.grasp_offset: tuple[np.ndarray, np.ndarray] | None = None
+        self.hold: tuple[np.ndarray, np.ndarray] | None = None
+
+    # -- grasp geometry ------------------------------------------------------------------
+    def _tilt(self, handle_z: float) -> float:
+        sc, c = self.scene, self.config
+        if sc.robot.name != "franka":
+            return 0.0
+        rel = handle_z - float(sc.data.xpos[sc.robot.base_body_id][2]) - sc.robot.config.mount_height
+        f = (c.tilt_none_above - rel) / (c.tilt_none_above - c.tilt_full_below)
+        return float(np.clip(f, 0.0, 1.0) * c.tilt_max)
+
+    def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World pose of the ``ee`` site that grasps the handle now: ``pos``, ``quat``."""
+        sc = self.scene
+        hp, hq = sc.handle_world()
+        n = sc.front_normal_world()
+        a = -n
+        kind = sc.obj.handle.kind
+        if kind == "knob":
+            long_dir = np.array([0.0, 0.0, 1.0])
+        else:
+            long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+        c = np.cross(a, long_dir)
+        if np.linalg.norm(c) < 1e-6:  # bar along the approach: close horizontally
+            c = np.cross(a, np.array([0.0, 0.0, 1.0]))
+        c /= np.linalg.norm(c)
+        tilt = self._tilt(hp[2])
+        if tilt > 0:
+            k = np.cross(a, np.array([0.0, 0.0, -1.0]))
+            if np.linalg.norm(k) > 1e-6:
+                rq = quat_from_axis_angle(k / np.linalg.norm(k), tilt)
+                a, c = rotate(rq, a), rotate(rq, c)
+        r = np.stack([np.cross(c, a), c, a], 1)
+        q1 = mat_to_quat(r)
+        q2 = mat_to_quat(r @ np.diag([-1.0, -1.0, 1.0]))  # same grasp, fingers swapped
+        _, cur_q = sc.robot.ee_pose(sc.data)
+        q = q1 if quat_angle(q1, cur_q) <= quat_angle(q2, cur_q) else q2
+        return hp + a * self.config.grasp_depth, q
+
+    # -- policy --------------------------------------------------------------------------
+    def act(self) -> Action:
+        """The action for the current state; advances the phase machine."""
+        sc, c = self.scene, self.config
+        cur_p, cur_q = sc.robot.ee_pose(sc.data)
+        opened = np.full(2, FINGER_MAX)
+        closed = np.zeros(2)
+        self.t_phase += 1
+        if self.phase in ("pregrasp", "approach"):
+            gp, gq = self.grasp_pose()
+            a = rotate(gq, np.array([0.0, 0.0, 1.0]))
+            if self.phase == "pregrasp":
+                goal = gp - a * c.pregrasp_dist
+                tol = c.pos_tol
+            else:
+                goal, tol = gp, c.grasp_tol
+            p, q = _limit_step(cur_p, cur_q, goal, gq, c.max_lin_step, c.max_ang_step)
+            err = np.linalg.norm(goal - cur_p)
+            aerr = quat_angle(gq, cur_q)
+            if (err < tol and aerr < c.ang_tol) or self.t_phase > c.reach_timeout:
+                self._goto("approach" if self.phase == "pregrasp" else "close")
+            return p, q, opened
+        if self.phase == "close":
+            gp, gq = self.grasp_pose()
+            if self.t_phase >= c.close_steps:
+                hp, hq = sc.handle_world()
+                inv = quat_conj(hq)
+                self.grasp_offset = (rotate(inv, cur_p - hp), quat_mul(inv, cur_q))
+                self._goto("open")
+            return gp, gq, closed
+        if self.phase == "open":
+            return self._open_step(cur_p, cur_q)
+        # done: hold the last target with closed fingers
+        p, q = self.hold if self.hold is not None else (cur_p, cur_q)
+        return p, q, closed
+
+    def _goto(self, phase: str) -> None:
+        self.phase = phase
+        self.t_phase = 0
+
+    def _goal(self) -> float:
+        j = self.scene.obj.joint
+        g = self.config.door_goal if j.type == JointType.REVOLUTE else self.config.drawer_goal
+        return min(g, j.upper - 0.02 * (j.upper - j.lower))
+
+    def _open_step(self, cur_p: np.ndarray, cur_q: np.ndarray) -> Action:
+        sc, c = self.scene, self.config
+        closed = np.zeros(2)
+        hp, hq = sc.handle_world()
+        op, oq = self.grasp_offset
+        want_p = hp + rotate(hq, op)
+        if np.linalg.norm(want_p - cur_p) > c.lost_dist:
+            if self.retries < c.max_retries:
+                self.retries += 1
+                self._goto("pregrasp")
+                return cur_p, cur_q, np.full(2, FINGER_MAX)
+            self._goto("done")
+        q_now = sc.target_q()
+        if q_now >= self._goal():
+            self.hold = (cur_p, cur_q)
+            self._goto("done")
+            return cur_p, cur_q, closed
+        j = sc.joint_world()
+        if j.type == JointType.REVOLUTE:
+            step = min(c.dtheta, self._goal() + 0.05 - q_now)
+            rq = quat_from_axis_angle(j.axis, step)
+            hp2 = j.pivot + rotate(rq, hp - j.pivot)
+            hq2 = quat_mul(rq, hq)
+        else:
+            step = min(c.dstep, self._goal() + 0.02 - q_now)
+            hp2, hq2 = hp + j.axis * step, hq
+        return hp2 + rotate(hq2, op), quat_mul(hq2, oq), closed
+
+
+def rollout(scene: Scene, expert: ScriptedExpert, max_steps: int = 250) -> dict:
+    """Run one episode from the scene's current state; returns a summary dict.
+
+    Keys: ``success`` (bool), ``steps`` (int, control steps until success or the
+    budget), ``q`` (final joint coordinate), ``fault`` (bool), ``phase`` (last phase).
+    """
+    fault = False
+    steps = max_steps
+    for t in range(max_steps):
+        pos, quat, fingers = expert.act()
+        scene.apply_action(pos, quat, fingers)
+        if scene.step():
+            fault = True
+            steps = t + 1
+            break
+        if success(scene) and expert.phase == "done":
+            steps = t + 1
+            break
+    return dict(
+        success=bool(success(scene)) and not fault,
+        steps=steps,
+        q=scene.target_q(),
+        fault=fault,
+        phase=expert.phase,
+    )
+
+
+
