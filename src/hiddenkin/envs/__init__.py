@@ -1,1 +1,20 @@
+"""Gymnasium environments: the part-opening task, its registry and a batched vector env.
 
+Importing this package registers the ids of ``hiddenkin.envs.registry.ENV_IDS``.
+"""
+
+from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardConfig
+from hiddenkin.envs.registry import ENV_IDS, register_envs
+from hiddenkin.envs.task import OpenPartEnv, default_config
+
+register_envs()
+
+__all__ = [
+    "ENV_IDS",
+    "OpenPartConfig",
+    "OpenPartEnv",
+    "RandomizationConfig",
+    "RewardConfig",
+    "default_config",
+    "register_envs",
+]

@@ -114,7 +114,8 @@ class OpenPartConfig:
     objects: tuple[ArticulatedObject, ...] | None = None
     """Explicit objects to draw from instead of splits."""
     max_objects: int | None = None
-    """Keep only the first this many objects of the pool (``None``: all)."""
+    """Keep only the first this many objects of each split, or of ``objects``
+    (``None``: all)."""
     obs_mode: Literal["state", "pointcloud"] = "pointcloud"
     """``"state"``: proprio, privileged and tracks only; ``"pointcloud"`` adds the fused
     coloured cloud and its target-part mask."""

@@ -82,8 +82,6 @@ def _split_pool(splits: tuple[str, ...], max_objects: int | None) -> ObjectPool:
                 entries = entries[:max_objects]
             loaders += [_entry_loader(e) for e in entries]
             names += [f"{s}/{e[0]}" for e in entries]
-    if max_objects is not None:
-        loaders, names = loaders[:max_objects], names[:max_objects]
     return ObjectPool(loaders, names)
 
 
@@ -97,7 +95,8 @@ def make_pool(
     Args:
         splits: split names (``hiddenkin.assets.splits.split_names()``).
         objects: explicit objects (take precedence over ``splits``).
-        max_objects: keep only the first this many objects of the pool.
+        max_objects: keep only the first this many objects of each split (or of the
+            explicit list).
     """
     if objects is not None:
         objs = list(objects)[:max_objects] if max_objects is not None else list(objects)

@@ -47,6 +47,8 @@ ACTION_LOW = np.array([-1.5, -1.5, 0.0, -1, -1, -1, -1, 0.0, 0.0], dtype=np.floa
 ACTION_HIGH = np.array([2.0, 1.5, 2.0, 1, 1, 1, 1, FINGER_MAX, FINGER_MAX], dtype=np.float32)
 
 _MAX_SCENES = 8  # compiled scenes kept per environment (LRU)
+_POS_BOUND = 10.0  # m; cameras cut rays at 5 m, the workspace is ~2 m wide
+_STATE_BOUND = 1.0e3  # joint states and speeds (the scene faults above 50 rad/s or m/s)
 
 
 def default_config() -> OpenPartConfig:
@@ -172,16 +174,23 @@ class OpenPartEnv(gym.Env):
 
     # -- spaces ----------------------------------------------------------------------
     def _make_observation_space(self) -> spaces.Dict:
+        # finite, generous bounds: positions within _POS_BOUND of the origin, speeds below
+        # the scene's fault threshold, colours in [0, 1]
         cfg = self.config
-        inf = np.inf
+        b, v = _POS_BOUND, _STATE_BOUND
+        cloud_lo = np.array([-b, -b, -b, 0, 0, 0], np.float32)
+        cloud_hi = np.array([b, b, b, 1, 1, 1], np.float32)
         groups: dict[str, spaces.Space] = {
-            "proprio": spaces.Box(-inf, inf, (len(self._proprio_names),), np.float32),
-            "privileged": spaces.Box(-inf, inf, (len(PRIVILEGED_NAMES),), np.float32),
-            "tracks": NanBox(-inf, inf, (cfg.num_tracks, 3), np.float32),
-            "tracks_initial": NanBox(-inf, inf, (cfg.num_tracks, 3), np.float32),
+            "proprio": spaces.Box(-v, v, (len(self._proprio_names),), np.float32),
+            "privileged": spaces.Box(-v, v, (len(PRIVILEGED_NAMES),), np.float32),
+            "tracks": NanBox(-b, b, (cfg.num_tracks, 3), np.float32),
+            "tracks_initial": NanBox(-b, b, (cfg.num_tracks, 3), np.float32),
         }
         if cfg.obs_mode == "pointcloud":
-            groups["pointcloud"] = spaces.Box(-inf, inf, (cfg.num_points, 6), np.float32)
+            groups["pointcloud"] = spaces.Box(
+                np.tile(cloud_lo, (cfg.num_points, 1)), np.tile(cloud_hi, (cfg.num_points, 1)),
+                dtype=np.float32,
+            )
             groups["pointcloud_mask"] = spaces.MultiBinary(cfg.num_points)
         return spaces.Dict(groups)
 
