@@ -49,6 +49,7 @@ from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = [
     "DEFAULT_MIN_BANDWIDTH",
+    "INTRINSIC_DIM",
     "BranchKDE",
     "branch_coordinates",
     "branch_kde",
@@ -64,7 +65,8 @@ __all__ = [
 DEFAULT_MIN_BANDWIDTH = 1e-4
 """Bandwidth floor per coordinate (axis units and metres)."""
 
-_INTRINSIC_DIM = {JointType.REVOLUTE: 4, JointType.PRISMATIC: 2}
+INTRINSIC_DIM = {JointType.REVOLUTE: 4, JointType.PRISMATIC: 2}
+"""Intrinsic dimension ``m_c`` of each moving branch (a line; a direction on the sphere)."""
 _MOVING = (JointType.REVOLUTE, JointType.PRISMATIC)
 
 Count = Literal["ess", "particles"]
@@ -301,7 +303,7 @@ def belief_entropy_terms(
     total = terms["type"]
     for jt in _MOVING:
         coords, mask = branch_coordinates(h, jt)
-        kde = branch_kde(coords, mask, h.log_weights, _INTRINSIC_DIM[jt], min_bandwidth, count)
+        kde = branch_kde(coords, mask, h.log_weights, INTRINSIC_DIM[jt], min_bandwidth, count)
         wbar = kde.wbar
         hc = -_weighted_mean_log(wbar, branch_log_density(kde, coords))
         hc = torch.where(kde.empty, torch.zeros_like(hc), hc)
@@ -431,7 +433,7 @@ def belief_kl(
     pa, pb = smooth(h_after.type_probs()), smooth(h_before.type_probs())
     kl = (pa * (pa.log() - pb.log())).sum(-1)
     for jt in _MOVING:
-        m = _INTRINSIC_DIM[jt]
+        m = INTRINSIC_DIM[jt]
         ca, ma = branch_coordinates(h_after, jt)
         cb, mb = branch_coordinates(h_before, jt)
         ka = branch_kde(ca, ma, h_after.log_weights, m, min_bandwidth, count)
