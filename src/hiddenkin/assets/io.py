@@ -168,7 +168,8 @@ def to_urdf(obj: ArticulatedObject, folder: str | Path) -> Path:
         if m.body_mass[b] > 0:
             inert = ET.SubElement(link, "inertial")
             rot = _quat_to_mat(m.body_iquat[b])
-            ET.SubElement(inert, "origin", xyz=_fmt(m.body_ipos[b] - off), rpy=_fmt(_mat_to_rpy(rot)))
+            ET.SubElement(inert, "origin", xyz=_fmt(m.body_ipos[b] - off),
+                          rpy=_fmt(_mat_to_rpy(rot)))
             ET.SubElement(inert, "mass", value=f"{float(m.body_mass[b]):.9g}")
             i1, i2, i3 = m.body_inertia[b]
             ET.SubElement(inert, "inertia", ixx=f"{i1:.9g}", iyy=f"{i2:.9g}", izz=f"{i3:.9g}",

@@ -62,6 +62,9 @@ def render_object(
     Returns:
         ``(height, width, 3)`` uint8 image.
     """
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")  # effective only before mujoco's first import
     import mujoco
 
     m, d = compile_object(obj, scene=True)
