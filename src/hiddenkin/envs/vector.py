@@ -1,0 +1,249 @@
+"""A batched vector env of ``N`` tasks with torch tensors, auto-reset, and an rsl-rl adapter.
+
+``HiddenkinVecEnv`` owns ``N`` ``OpenPartEnv`` instances (each its own MuJoCo model: the
+objects differ) and returns every observation group stacked to ``(N, ...)`` torch
+tensors. The per-environment work is MuJoCo C calls (physics, ray casts); the only Python
+loop is the one over the ``N`` models, which cannot share one ``mj_step`` call.
+
+Auto-reset (same step): when environment ``i`` terminates or is truncated, its row of the
+returned observation is already the first observation of its next episode; the last
+observation of the ended episode is in ``info["final_obs"]`` (rows of the environments
+that did not end hold their current observation) and ``info["done"]`` marks the rows.
+
+``RslRlVecEnv`` adapts it to ``rsl_rl.env.VecEnv`` (rsl-rl-lib >= 5: observations are a
+``TensorDict`` of groups, NaN-free).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiddenkin.envs.config import OpenPartConfig
+from hiddenkin.envs.task import OpenPartEnv
+
+__all__ = ["HiddenkinVecEnv", "RslRlVecEnv", "make_vec_env"]
+
+
+def _stack(rows: Sequence[dict[str, np.ndarray]], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: torch.from_numpy(np.stack([r[k] for r in rows])).to(device) for k in rows[0]}
+
+
+class HiddenkinVecEnv:
+    """``N`` part-opening environments stepped together.
+
+    Args:
+        num_envs: ``N >= 1``.
+        config: task configuration shared by every environment.
+        seed: environment ``i`` is seeded with ``seed + i`` at the first reset.
+        device: device of the returned tensors.
+        **overrides: ``OpenPartConfig`` fields replacing those of ``config``.
+
+    Attributes:
+        num_envs: ``N``.
+        num_actions: 9 (target ee position 3, quaternion wxyz 4, fingers 2).
+        max_episode_length: control steps before truncation.
+        episode_length_buf: ``(N,)`` int64 steps taken in each current episode; writable
+            (rsl-rl randomises it at the start of training), truncation follows it.
+        envs: the ``N`` environments.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: OpenPartConfig | None = None,
+        *,
+        seed: int = 0,
+        device: str | torch.device = "cpu",
+        **overrides: Any,
+    ):
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.envs = [OpenPartEnv(config, **overrides)]
+        cfg = self.envs[0].config
+        for _ in range(1, num_envs):
+            e = OpenPartEnv(cfg)
+            e.pool = self.envs[0].pool  # one pool: objects are built once for all N
+            self.envs.append(e)
+        self.config = cfg
+        self.num_envs = num_envs
+        self.num_actions = int(self.envs[0].action_space.shape[0])
+        self.max_episode_length = cfg.episode_length
+        self.device = torch.device(device)
+        self.single_observation_space = self.envs[0].observation_space
+        self.single_action_space = self.envs[0].action_space
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        self._seed = int(seed)
+        self._obs: list[dict[str, np.ndarray]] | None = None
+
+    def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
+        """Reset every environment (environment ``i`` gets ``seed + i``).
+
+        Returns:
+            ``(obs, info)``: obs groups ``(N, ...)``; ``info["object_name"]`` lists the
+            objects drawn.
+        """
+        base = self._seed if seed is None else int(seed)
+        rows, names = [], []
+        for i, e in enumerate(self.envs):
+            o, inf = e.reset(seed=base + i)
+            rows.append(o)
+            names.append(inf["object_name"])
+        self._obs = rows
+        self.episode_length_buf.zero_()
+        return _stack(rows, self.device), {"object_name": names}
+
+    def get_observations(self) -> dict[str, torch.Tensor]:
+        """The current observation groups ``(N, ...)`` (resets first if never reset)."""
+        if self._obs is None:
+            self.reset()
+        return _stack(self._obs, self.device)
+
+    def step(
+        self, actions: torch.Tensor | np.ndarray
+    ) -> tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """Step every environment; ended ones are reset in the same call.
+
+        Args:
+            actions: ``(N, 9)`` actions (see ``OpenPartEnv``).
+
+        Returns:
+            ``(obs, reward (N,), terminated (N,) bool, truncated (N,) bool, info)``;
+            ``info`` holds ``(N,)`` tensors ``success``, ``q``, ``fault``, ``done``,
+            ``reward_rot``, ``reward_dist``, ``reward_succ``, and ``final_obs`` (the
+            stacked last observations when any environment ended this step, else None).
+        """
+        if self._obs is None:
+            raise RuntimeError("step() before reset()")
+        a = actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else actions
+        a = np.asarray(a, dtype=np.float64)
+        if a.shape != (self.num_envs, self.num_actions):
+            raise ValueError(
+                f"actions must be (N, 9) = ({self.num_envs}, {self.num_actions}), got {a.shape}"
+            )
+        n = self.num_envs
+        rew = np.zeros(n)
+        term = np.zeros(n, dtype=bool)
+        trunc = np.zeros(n, dtype=bool)
+        keys = ("success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")
+        vals = {k: np.zeros(n) for k in keys}
+        lengths = self.episode_length_buf.cpu().numpy() + 1
+        final: list[dict[str, np.ndarray]] = []
+        rows = []
+        for i, e in enumerate(self.envs):
+            o, r, te, tr, inf = e.step(a[i])
+            rew[i], term[i] = r, te
+            trunc[i] = (tr or lengths[i] >= self.max_episode_length) and not te
+            for k in keys:
+                vals[k][i] = float(inf.get(k, 0.0))
+            final.append(o)
+            if te or trunc[i]:
+                o, _ = e.reset()
+                lengths[i] = 0
+            rows.append(o)
+        self._obs = rows
+        done = term | trunc
+        self.episode_length_buf = torch.as_tensor(lengths, dtype=torch.long, device=self.device)
+        dev = self.device
+        info: dict[str, Any] = {k: torch.as_tensor(v, device=dev) for k, v in vals.items()}
+        info["success"] = info["success"].bool()
+        info["fault"] = info["fault"].bool()
+        info["done"] = torch.as_tensor(done, device=dev)
+        info["final_obs"] = _stack(final, dev) if done.any() else None
+        return (
+            _stack(rows, dev),
+            torch.as_tensor(rew, dtype=torch.float32, device=dev),
+            torch.as_tensor(term, device=dev),
+            torch.as_tensor(trunc, device=dev),
+            info,
+        )
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+def make_vec_env(
+    num_envs: int, env_id: str = "hiddenkin/OpenPart-v0", *, seed: int = 0,
+    device: str | torch.device = "cpu", **overrides: Any,
+) -> HiddenkinVecEnv:
+    """A vector env of a registered id (``hiddenkin.envs.registry.ENV_IDS``)."""
+    from hiddenkin.envs.registry import ENV_IDS
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; registered: {sorted(ENV_IDS)}")
+    kw = {**ENV_IDS[env_id], **overrides}
+    return HiddenkinVecEnv(num_envs, seed=seed, device=device, **kw)
+
+
+try:  # rsl-rl is optional (extra "rl")
+    from rsl_rl.env import VecEnv as _RslVecEnv
+except ImportError:  # pragma: no cover - exercised only without rsl-rl
+    _RslVecEnv = object
+
+
+class RslRlVecEnv(_RslVecEnv):
+    """``rsl_rl.env.VecEnv`` over a ``HiddenkinVecEnv``.
+
+    Observation groups (a ``TensorDict`` with batch size ``[N]``, never NaN):
+    ``"policy"`` (= ``proprio``), ``"proprio"``, ``"privileged"``, ``"tracks"`` and
+    ``"tracks_initial"`` ``(N, M, 3)`` with unobserved points set to 0, ``"tracks_mask"``
+    ``(N, M)`` (1 where observed in both), and in point-cloud mode ``"pointcloud"``
+    ``(N, P, 6)`` and ``"pointcloud_mask"`` ``(N, P)`` float. Select groups with the
+    runner's ``obs_groups``, e.g. ``{"actor": ["proprio"], "critic": ["proprio",
+    "privileged"]}``.
+
+    ``step`` returns ``dones`` as int64 (terminated or truncated) and ``extras`` with
+    ``"time_outs"`` (truncations) and ``"log"`` (means of the reward terms and success).
+
+    Args:
+        env: the vector env.
+    """
+
+    def __init__(self, env: HiddenkinVecEnv):
+        if _RslVecEnv is object:
+            raise ImportError("RslRlVecEnv needs rsl-rl-lib (pip install 'hiddenkin[rl]')")
+        self.env = env
+        self.num_envs = env.num_envs
+        self.num_actions = env.num_actions
+        self.max_episode_length = env.max_episode_length
+        self.device = env.device
+        self.cfg = env.config
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self.env.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.episode_length_buf = value.to(dtype=torch.long, device=self.env.device)
+
+    def _groups(self, obs: dict[str, torch.Tensor]):
+        from tensordict import TensorDict
+
+        out = {}
+        for k, v in obs.items():
+            v = v.float()
+            if k in ("tracks", "tracks_initial"):
+                v = torch.nan_to_num(v, nan=0.0)
+            out[k] = v
+        seen = ~(obs["tracks"].isnan().any(-1) | obs["tracks_initial"].isnan().any(-1))
+        out["tracks_mask"] = seen.float()
+        out["policy"] = out["proprio"]
+        return TensorDict(out, batch_size=[self.num_envs], device=self.device)
+
+    def get_observations(self):
+        return self._groups(self.env.get_observations())
+
+    def step(self, actions: torch.Tensor):
+        obs, rew, term, trunc, info = self.env.step(actions)
+        dones = (term | trunc).long()
+        log = {f"/reward/{k[7:]}": info[k].float().mean() for k in
+               ("reward_rot", "reward_dist", "reward_succ")}
+        log["/task/success"] = info["success"].float().mean()
+        log["/task/fault"] = info["fault"].float().mean()
+        extras = {"time_outs": trunc.long(), "log": log}
+        return self._groups(obs), rew, dones, extras

@@ -1,0 +1,107 @@
+"""Vector env: stacking, auto-reset, agreement with single envs, and the rsl-rl adapter."""
+
+import numpy as np
+import pytest
+import torch
+
+from hiddenkin.envs.task import OpenPartEnv
+from hiddenkin.envs.vector import HiddenkinVecEnv, RslRlVecEnv, make_vec_env
+
+SMALL = dict(robot="gripper", max_objects=2, num_points=128, num_tracks=16, camera_size=32,
+             episode_length=3)
+
+
+def hold(obs: dict[str, torch.Tensor], j: int = 8) -> torch.Tensor:
+    p = obs["proprio"]
+    fingers = torch.full((p.shape[0], 2), 0.04)
+    return torch.cat([p[:, 2 * j + 3: 2 * j + 10], fingers], 1)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_shapes_and_auto_reset(n):
+    venv = HiddenkinVecEnv(n, seed=10, **SMALL)
+    obs, info = venv.reset()
+    single = venv.single_observation_space
+    for k, space in single.spaces.items():
+        assert tuple(obs[k].shape) == (n, *space.shape), k
+    assert len(info["object_name"]) == n
+    for t in range(1, 7):
+        obs, rew, term, trunc, info = venv.step(hold(obs))
+        assert rew.shape == (n,) and rew.dtype == torch.float32
+        ended = (t % 3) == 0
+        assert bool(trunc.all()) == ended and not term.any()
+        assert bool(info["done"].all()) == ended
+        if ended:
+            assert info["final_obs"] is not None and venv.episode_length_buf.eq(0).all()
+            # the returned row is a fresh episode: tracks equal their initial positions
+            assert torch.equal(obs["tracks"], obs["tracks_initial"])
+        else:
+            assert info["final_obs"] is None
+            assert venv.episode_length_buf.eq(t % 3).all()
+    venv.close()
+
+
+def test_rows_match_single_environments():
+    venv = make_vec_env(2, "hiddenkin/OpenDoor-v0", seed=4, **SMALL)
+    obs, _ = venv.reset()
+    act = hold(obs)
+    vobs = venv.step(act)[0]
+    for i in range(2):
+        e = OpenPartEnv(splits=("train_door",), **SMALL)
+        o, _ = e.reset(seed=4 + i)
+        o1 = e.step(act[i].numpy())[0]
+        for k in o:
+            np.testing.assert_array_equal(vobs[k][i].numpy(), o1[k])
+
+
+def test_bad_actions_and_sizes():
+    with pytest.raises(ValueError, match="num_envs"):
+        HiddenkinVecEnv(0, **SMALL)
+    venv = HiddenkinVecEnv(2, **SMALL)
+    with pytest.raises(RuntimeError):
+        venv.step(torch.zeros(2, 9))
+    venv.reset()
+    with pytest.raises(ValueError, match=r"\(N, 9\)"):
+        venv.step(torch.zeros(3, 9))
+    with pytest.raises(ValueError, match="unknown env id"):
+        make_vec_env(2, "hiddenkin/Nope-v0")
+
+
+def test_external_episode_length_buf_truncates():
+    venv = HiddenkinVecEnv(2, **SMALL)
+    obs, _ = venv.reset()
+    venv.episode_length_buf = torch.tensor([2, 0])
+    _, _, _, trunc, _ = venv.step(hold(obs))
+    assert trunc.tolist() == [True, False]
+
+
+def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
+    pytest.importorskip("rsl_rl")
+    from rsl_rl.env import VecEnv
+    from rsl_rl.runners import OnPolicyRunner
+
+    env = RslRlVecEnv(HiddenkinVecEnv(2, obs_mode="state", **{**SMALL, "episode_length": 5}))
+    assert isinstance(env, VecEnv)
+    assert env.num_envs == 2 and env.num_actions == 9 and env.max_episode_length == 5
+    td = env.get_observations()
+    assert td.batch_size == torch.Size([2])
+    assert {"policy", "proprio", "privileged", "tracks", "tracks_mask"} <= set(td.keys())
+    assert not any(torch.isnan(v).any() for v in td.values())
+    cfg = {
+        "algorithm": {"class_name": "PPO", "num_learning_epochs": 1, "num_mini_batches": 1},
+        "actor": {"class_name": "MLPModel", "hidden_dims": [16],
+                  "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.01}},
+        "critic": {"class_name": "MLPModel", "hidden_dims": [16]},
+        "obs_groups": {"actor": ["proprio"], "critic": ["proprio", "privileged"]},
+        "num_steps_per_env": 6,
+        "save_interval": 1000,
+        "run_name": "test",
+        "logger": "tensorboard",
+        "multi_gpu": None,
+    }
+    runner = OnPolicyRunner(env, cfg, log_dir=None, device="cpu")
+    runner.learn(1, init_at_random_ep_len=True)
+    obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
+        [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
+    assert dones.dtype == torch.long and extras["time_outs"].shape == (2,)
+    assert "/reward/rot" in extras["log"]
