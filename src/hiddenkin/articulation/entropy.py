@@ -110,10 +110,14 @@ class BranchKDE:
         return _masked_exp(self.log_wbar, self.valid)
 
 
-_EXP_FLOOR = -60.0
-"""Shifted log-terms below this are clamped before ``exp``: their relative contribution
-(``< K e^-60``) is far below float64 resolution, and ``exp`` of very negative numbers or
-``-inf`` takes a slow (denormal) path on common CPUs, tens of times slower."""
+_EXP_FLOOR = -80.0
+"""Shifted log-terms below this are clamped before ``exp``. Their relative contribution
+(``< K e^-80``, about 1e-33 for K = 1000) is far below float32 and float64 resolution, and
+``exp`` of very negative numbers or of ``-inf`` takes a slow (denormal) path on common CPUs,
+tens of times slower. Kernels of particles outside the branch or of zero weight enter the
+sums with a finite sentinel log-weight, so they add at most that much."""
+
+_SENTINEL = -1e30
 
 
 def _masked_exp(x: Tensor, valid: Tensor) -> Tensor:
@@ -227,6 +231,11 @@ def branch_kde(
 def branch_log_density(kde: BranchKDE, query: Tensor) -> Tensor:
     """Log of the branch KDE ``log f_c`` at query points.
 
+    With ``z`` the centred, bandwidth-scaled coordinates, the log-kernel term
+    ``log wbar_j - |z_q - z_j|^2 / 2`` splits into ``b_j + z_q . z_j - |z_q|^2 / 2`` with
+    ``b_j = log wbar_j - |z_j|^2 / 2``; the last part is constant along the sum, so the whole
+    ``(N, Q, K)`` block is one ``baddbmm`` followed by an in-place log-sum-exp.
+
     Args:
         kde: the branch KDE (``N`` environments, ``K`` kernels in ``D`` dimensions).
         query: ``(N, Q, D)`` query points.
@@ -237,15 +246,14 @@ def branch_log_density(kde: BranchKDE, query: Tensor) -> Tensor:
     h = kde.bandwidth[:, None, :]
     zs = (kde.coords - kde.mean[:, None, :]) / h  # (N, K, D)
     zq = (query - kde.mean[:, None, :]) / h  # (N, Q, D)
-    sq = (
-        zq.square().sum(-1)[:, :, None]
-        + zs.square().sum(-1)[:, None, :]
-        - 2.0 * zq @ zs.transpose(-1, -2)
-    ).clamp_min(0)
+    b = torch.where(kde.valid, kde.log_wbar - 0.5 * zs.square().sum(-1), _SENTINEL)  # (N, K)
+    a = torch.baddbmm(b[:, None, :], zq, zs.transpose(-1, -2))  # (N, Q, K)
+    m = a.amax(-1, keepdim=True)
+    s = a.sub_(m).clamp_min_(_EXP_FLOOR).exp_().sum(-1)  # >= 1 where any kernel is valid
     d = kde.coords.shape[-1]
     log_norm = 0.5 * d * math.log(2 * math.pi) + kde.bandwidth.log().sum(-1)  # (N,)
-    logits = kde.log_wbar[:, None, :] - 0.5 * sq
-    return _masked_logsumexp(logits, kde.valid[:, None, :].expand_as(logits)) - log_norm[:, None]
+    out = s.log() + m.squeeze(-1) - 0.5 * zq.square().sum(-1) - log_norm[:, None]
+    return torch.where(kde.empty[:, None], -math.inf, out)
 
 
 def _weighted_mean_log(wbar: Tensor, logf: Tensor) -> Tensor:
@@ -267,18 +275,21 @@ def type_entropy(type_probs: Tensor) -> Tensor:
 
 
 def log_type_probs(h: Hypotheses) -> Tensor:
-    """``(N, 3)`` log type masses ``log P(c)``, computed in log space (``-inf`` if empty).
+    """``(N, 3)`` log type masses ``log P(c)`` (``-inf`` for a type without mass).
 
-    Normalised by the log-sum of all weights, so a single-type belief has exactly
-    ``log P = 0`` and a type entropy of exactly 0.
+    The masses are renormalised by their sum, so a single-type belief has exactly
+    ``P = 1``, ``log P = 0`` and a type entropy of exactly 0.
     """
-    lw = h.log_weights
-    valid = lw > -math.inf
-    per_type = torch.stack(
-        [_masked_logsumexp(lw, valid & (h.types == c)) for c in range(3)], dim=-1
-    )
-    total = _masked_logsumexp(lw, valid)
-    return per_type - total[:, None]
+    p = _type_probs(h)
+    return torch.where(p > 0, torch.where(p > 0, p, 1.0).log(), -math.inf)
+
+
+def _type_probs(h: Hypotheses) -> Tensor:
+    valid = h.log_weights > -math.inf
+    w = _masked_exp(h.log_weights, valid)
+    onehot = torch.nn.functional.one_hot(h.types, 3).to(w.dtype)
+    p = (w[:, None, :] @ onehot).squeeze(1)  # (N, 3)
+    return p / p.sum(-1, keepdim=True)
 
 
 def belief_entropy_terms(
@@ -297,9 +308,8 @@ def belief_entropy_terms(
         ``H_c`` themselves (0 for an empty branch); ``total = type + revolute + prismatic``.
     """
     _check(h)
-    log_p = log_type_probs(h)
-    p = _masked_exp(log_p, log_p > -math.inf)
-    terms: dict[str, Tensor] = {"type": -_weighted_mean_log(p, log_p)}
+    p = _type_probs(h)
+    terms: dict[str, Tensor] = {"type": type_entropy(p)}
     total = terms["type"]
     for jt in _MOVING:
         coords, mask = branch_coordinates(h, jt)
