@@ -49,8 +49,8 @@ class GeometricPrior:
     """Panel-edge hinges, a normal slide and the fixed joint, weighted by appearance.
 
     Attributes:
-        hinge_depth: distance (m) of the hinge lines behind the visible front face (about
-            half a panel's thickness).
+        hinge_depth: distance (m) of the hinge lines behind the visible front face (0:
+            hinges on the front face's outer edge, as on the procedural cabinets).
         axis_jitter_deg: standard deviation (deg) of the axis tilt around each component;
             the first particle of each component is left exact.
         pivot_jitter: standard deviation (m) of the pivot shift normal to the axis.
@@ -58,16 +58,19 @@ class GeometricPrior:
         floor: least mass of every moving component (so no plausible joint gets zero).
         side_offset: normalised handle offset from the centre (0 centre, 1 edge) at which
             a handle counts as "near" an edge.
+        edge_offset: normalised vertical handle offset beyond which a centred handle hugs
+            the top or bottom edge (a flap's handle rather than a drawer's).
         cue_softness: width of the soft step around ``side_offset`` (normalised units).
         name: registry name.
     """
 
-    hinge_depth: float = 0.01
+    hinge_depth: float = 0.0
     axis_jitter_deg: float = 2.0
     pivot_jitter: float = 0.005
     fixed_mass: float = 0.02
     floor: float = 0.02
     side_offset: float = 0.25
+    edge_offset: float = 0.6
     cue_softness: float = 0.08
     name: str = "geometric"
 
@@ -79,6 +82,7 @@ class GeometricPrior:
             "fixed_mass": 0 < self.fixed_mass < 1,
             "floor": 0 < self.floor and self.fixed_mass + _NUM_MOVING * self.floor < 1,
             "side_offset": 0 <= self.side_offset < 1,
+            "edge_offset": 0 <= self.edge_offset < 1.5,
             "cue_softness": self.cue_softness > 0,
         }
         for field_name, ok in checks.items():
@@ -104,17 +108,18 @@ class GeometricPrior:
         step = lambda a: torch.sigmoid((a - self.side_offset) / self.cue_softness)  # noqa: E731
         at_pos_h, at_neg_h = step(hh), step(-hh)
         mid_h = (1.0 - at_pos_h - at_neg_h).clamp_min(0.0)
-        top, bottom = step(hv), step(-hv)
-        mid_v = (1.0 - top - bottom).clamp_min(0.0)
+        near = lambda a: torch.sigmoid((a - self.edge_offset) / self.cue_softness)  # noqa: E731
+        near_top, near_bottom = near(hv), near(-hv)
         w, h = panel.half_extent.unbind(-1)
         wide = torch.sigmoid(torch.log(w / h) / 0.3)
-        # The hinge sits on the edge opposite the handle.
+        # The hinge sits on the edge opposite the handle; a handle centred left-right is a
+        # drawer's, unless it hugs the top (bottom-hinged flap) or bottom (top-hinged flap).
         s_left = at_pos_h * (0.5 + vert)
         s_right = at_neg_h * (0.5 + vert)
-        s_bottom = horiz * top * mid_h * 0.8
-        s_top = horiz * bottom * mid_h * 0.8
-        s_prism = mid_h * (horiz * (mid_v + 0.6 * top + 0.4 * bottom) + 0.3 * vert) * (
-            0.5 + wide)
+        s_bottom = mid_h * near_top * (0.5 + horiz) * 0.8
+        s_top = mid_h * near_bottom * (0.5 + horiz) * 0.8
+        s_prism = (mid_h * (1.0 - 0.6 * (near_top + near_bottom)).clamp_min(0.0)
+                   * (0.5 + wide) * (0.5 + horiz))
         cue = torch.stack([s_left, s_right, s_bottom, s_top, s_prism], -1) + 0.02
         cue = cue / cue.sum(-1, keepdim=True)
         even = torch.full_like(cue, 1.0 / _NUM_MOVING)
