@@ -389,7 +389,7 @@ _READY = np.array([0.0, 0.1, 0.0, -1.75, 0.0, 1.85, 0.0])
 class FrankaConfig:
     """Franka Panda on an x/y sliding base, driven by damped-least-squares IK."""
 
-    mount_height: float = 0.2
+    mount_height: float = 0.05
     """Height of the arm's base (link0) above the floor, on a pedestal (m)."""
     base_home: tuple[float, float] = (-0.45, 0.0)
     """Home position of the sliding base in the world (m)."""
@@ -559,15 +559,21 @@ class Franka(Robot):
                 er *= cfg.max_rot_step / n
             mujoco.mj_jacSite(m, s, self._jacp, self._jacr, self.ee_site_id)
             jac = np.concatenate([self._jacp[:, self.ik_dof], self._jacr[:, self.ik_dof]])
-            jw = jac * self.w  # J W
-            a = jw @ jac.T + lam2 * np.eye(6)
             e = np.concatenate([ep, er])
-            sol = np.linalg.solve(a, np.concatenate([e[:, None], jac], 1))
-            dq = jw.T @ sol[:, 0]
-            pinv_j = jw.T @ sol[:, 1:]  # (9, 9) = W J^T (J W J^T + l^2)^-1 J
-            dn = cfg.nullspace_gain * (self.rest - q)
-            dn[:2] = 0.0
-            dq += dn - pinv_j @ dn
+            w = self.w.copy()
+            for _ in range(2):  # a joint pushed into its limit is frozen and IK re-solved
+                jw = jac * w  # J W
+                a = jw @ jac.T + lam2 * np.eye(6)
+                sol = np.linalg.solve(a, np.concatenate([e[:, None], jac], 1))
+                dq = jw.T @ sol[:, 0]
+                pinv_j = jw.T @ sol[:, 1:]  # (9, 9) = W J^T (J W J^T + l^2)^-1 J
+                dn = cfg.nullspace_gain * (self.rest - q) * (w > 0)
+                dn[:2] = 0.0
+                dq += dn - pinv_j @ dn
+                stuck = ((q + dq > self.hi) & (dq > 0)) | ((q + dq < self.lo) & (dq < 0))
+                if not stuck.any():
+                    break
+                w = np.where(stuck, 0.0, w)
             q = np.clip(q + dq, self.lo, self.hi)
         return q
 
