@@ -46,3 +46,27 @@ def geom_table(m: mujoco.MjModel, d: mujoco.MjData, prefix: str) -> dict[str, tu
             d.geom_xmat[i].copy(), m.geom_rgba[i].copy(),
         )
     return out
+
+
+def opening_force(obj: ArticulatedObject) -> float:
+    """Static force (N) at the handle that starts the target part moving, anywhere in range.
+
+    Dry friction plus the worst net gravity load (after counterbalancing) over the range,
+    divided by the handle's lever arm for a revolute joint.
+    """
+    m, d = compile_obj(obj)
+    j = m.joint(obj.target_joint).id
+    dof, adr = int(m.jnt_dofadr[j]), int(m.jnt_qposadr[j])
+    worst = 0.0
+    for q in np.linspace(obj.joint.lower, obj.joint.upper, 9):
+        d.qpos[:] = 0.0
+        d.qpos[adr] = q
+        mujoco.mj_forward(m, d)
+        worst = max(worst, float(d.qfrc_bias[dof] - d.qfrc_gravcomp[dof]))
+    load = float(m.dof_frictionloss[dof]) + worst
+    if obj.joint.type == JointType.REVOLUTE:
+        r = obj.handle.pos - obj.joint.pivot
+        lever = float(np.linalg.norm(r - np.dot(r, obj.joint.axis) * obj.joint.axis))
+        assert lever > 0.05, f"{obj.name}: handle {lever:.3f} m from the hinge"
+        return load / lever
+    return load

@@ -385,6 +385,7 @@ def load_urdf_folder(
     target_link: str,
     name: str | None = None,
     kind: str | None = None,
+    counterbalance: bool = True,
 ) -> ArticulatedObject:
     """Load a URDF folder (``mobility.urdf`` or the only ``*.urdf``) as an object.
 
@@ -394,6 +395,9 @@ def load_urdf_folder(
         name: object name (MuJoCo prefix); default: ``meta.json``'s name or the folder name.
         kind: ``"door"`` or ``"drawer"``; default: ``meta.json``'s kind, else ``"drawer"``
             for prismatic and ``"door"`` for revolute joints.
+        counterbalance: cancel the weight (``gravcomp=1``) of moving bodies whose joint
+            gravity loads (a horizontal hinge, a slide with a vertical component), as the
+            generator does; URDF has no field for it.
 
     Returns:
         The object, its MJCF built with ``mujoco.MjSpec``.
@@ -447,8 +451,13 @@ def load_urdf_folder(
     flips: dict[str, float] = {}
     inertials: dict[int, list] = {}
 
-    def add_link(parent_body, lname: str, pos: np.ndarray, rot: np.ndarray) -> None:
-        """Add ``lname``; fixed children merge into it, moving children become bodies."""
+    def add_link(parent_body, lname: str, pos: np.ndarray, rot: np.ndarray,
+                 body_rot: np.ndarray) -> None:
+        """Add ``lname``; fixed children merge into it, moving children become bodies.
+
+        ``pos, rot``: the link frame in ``parent_body``; ``body_rot``: that body's world
+        orientation.
+        """
         lk = links[lname]
         add_geoms(parent_body, lk, pos, rot)
         if lk.inertial is not None:
@@ -459,7 +468,7 @@ def load_urdf_folder(
             cj = links[c].parent_joint
             cpos, crot = pos + rot @ cj["pos"], rot @ cj["rot"]
             if cj["type"] == "fixed":
-                add_link(parent_body, c, cpos, crot)
+                add_link(parent_body, c, cpos, crot, body_rot)
                 continue
             if cj["type"] not in ("revolute", "continuous", "prismatic"):
                 raise ValueError(f"joint {cj['name']!r}: type {cj['type']!r} is not supported")
@@ -474,10 +483,15 @@ def load_urdf_folder(
                 axis=axis, range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 damping=cj["damping"], frictionloss=cj["friction"], armature=0.01,
             )
-            add_link(body, c, np.zeros(3), np.eye(3))
+            world_axis = body_rot @ crot @ axis
+            is_slide = cj["type"] == "prismatic"
+            if counterbalance and (abs(world_axis[2]) > 1e-9 if is_slide
+                                   else abs(world_axis[2]) < 1 - 1e-9):
+                body.gravcomp = 1.0
+            add_link(body, c, np.zeros(3), np.eye(3), body_rot @ crot)
 
     root_body = spec.worldbody.add_body(name=pre + links[root_name].name)
-    add_link(root_body, root_name, np.zeros(3), np.eye(3))
+    add_link(root_body, root_name, np.zeros(3), np.eye(3), np.eye(3))
     for body, *parts in inertials.values():
         comb = _combine_inertials(parts)
         if comb is None:

@@ -136,6 +136,7 @@ class BodyDesc:
         joint: the joint to the parent, or None for a welded body.
         geoms: primitives in this body's frame.
         children: child bodies.
+        gravcomp: fraction of the body's weight cancelled (1 = counterbalanced part).
     """
 
     name: str
@@ -143,6 +144,7 @@ class BodyDesc:
     joint: JointDesc | None = None
     geoms: list[GeomDesc] = field(default_factory=list)
     children: list[BodyDesc] = field(default_factory=list)
+    gravcomp: float = 0.0
 
 
 def _f(x: float) -> str:
@@ -156,7 +158,8 @@ def _v(xs) -> str:
 
 def _body_xml(b: BodyDesc, indent: int) -> list[str]:
     pad = "  " * indent
-    lines = [f"{pad}<body name={quoteattr(b.name)} pos=\"{_v(b.pos)}\">"]
+    gc = f" gravcomp=\"{_f(b.gravcomp)}\"" if b.gravcomp else ""
+    lines = [f"{pad}<body name={quoteattr(b.name)} pos=\"{_v(b.pos)}\"{gc}>"]
     if b.joint is not None:
         j = b.joint
         lines.append(

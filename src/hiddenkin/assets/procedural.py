@@ -16,9 +16,10 @@ Shape families fix the style (layout grid, proportions, handle preferences, pale
 seed draws one instance of the style. Splits hold out whole families.
 
 Hinges sit on the front face's outer edge (``x = D/2 + t_front``), which lets a panel swing
-out by well over 90 degrees without sweeping through its neighbours. Gravity: flaps (fronts
-on a horizontal hinge) get a dry friction larger than twice the gravity torque at the
-closed configuration, so a closed part stays put while a robot opens it with a few newtons.
+out by well over 90 degrees without sweeping through its neighbours. Gravity: a part whose
+joint gravity would load (a flap on a horizontal hinge, a front sliding up) is
+counterbalanced (MuJoCo ``gravcomp=1``, a gas strut), so every part stays put when closed
+and opens against its dry friction and damping only, a few newtons at the handle.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from hiddenkin.assets.mjcf import (
     GeomDesc,
     JointDesc,
     body_aabb,
-    body_com,
     iter_bodies,
     to_mjcf_string,
 )
@@ -54,7 +54,6 @@ PARAMS_VERSION = 1
 HANDLE_HEIGHT_RANGE = (0.25, 1.0)
 """Target handle height above the floor reachable by a Panda standing in front (m)."""
 
-GRAVITY = 9.81
 _FAMILY_SALT = 0x5EED_CAB
 _SEED_SALT = 0xD00D
 _KIND_CODE = {"door": 0, "drawer": 1}
@@ -548,18 +547,17 @@ def _part_body(p: dict, k: int, pre: str) -> tuple[BodyDesc, HandleSpec | None, 
     if axis is not None:
         jtype = "hinge" if m["type"] == "revolute" else "slide"
         damping, friction = float(m["damping"]), float(m["frictionloss"])
-        if m["type"] == "revolute" and edge in ("bottom", "top"):
-            tmp = BodyDesc(ppre, tuple(anchor_a), None, body_geoms)
-            mass, com = body_com(tmp, anchor_a)
-            torque = mass * GRAVITY * abs(com[0] - anchor_a[0])
-            friction = max(friction, 2.0 * torque + 0.05)
-        if m["type"] == "prismatic" and abs(axis[2]) > 1e-9:
-            tmp = BodyDesc(ppre, tuple(anchor_a), None, body_geoms)
-            mass, _ = body_com(tmp, anchor_a)
-            friction = max(friction, 0.2 * mass * GRAVITY)
+        # A part whose joint gravity loads (a flap, a vertical slide) is counterbalanced,
+        # like a lid on a gas strut: it stays put and opens with the same few newtons.
+        ax = np.asarray(axis, dtype=float)
+        loaded = abs(ax[2]) < 1 - 1e-9 if jtype == "hinge" else abs(ax[2]) > 1e-9
+        gravcomp = 1.0 if loaded else 0.0
         joint = JointDesc(ppre + "joint", jtype, tuple(axis), (0.0, float(m["upper"])),
-                          damping, round(friction, 4))
-    body = BodyDesc(f"{pre}part{k}", tuple(float(a) for a in anchor_a), joint, body_geoms)
+                          damping, friction)
+    else:
+        gravcomp = 0.0
+    body = BodyDesc(f"{pre}part{k}", tuple(float(a) for a in anchor_a), joint, body_geoms,
+                    gravcomp=gravcomp)
     return body, handle, fixed_geoms
 
 
