@@ -225,17 +225,13 @@ def test_credible_set_mass_and_ranking():
         assert (mass >= level - 1e-9).all()
         # Smallest prefix: dropping any single member falls below the level.
         assert (mass - (h.weights * s).amax(-1) < level + 1e-9).all()
-    # Weighted particles: an isolated high-weight particle ranks before a diffuse crowd.
-    lw = torch.zeros(1, 5, dtype=D64)
-    lw[0, 0] = math.log(20.0)
-    h2 = make(
-        [[P] * 5],
-        [[[0, 0, 1.0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [1, 0, 1]]],
-        [[[0.0] * 3] * 5],
-        lw=lw.tolist(),
-    )
-    s2 = credible_set(h2, 0.5)
-    assert s2[0].tolist() == [True, False, False, False, False]
+    # A cluster (holding a heavy particle) is ranked before an isolated light particle.
+    ax = [[0, 0, 1.0], [0.01, 0, 1], [-0.01, 0, 1], [0.02, 0, 1], [1, 0, 0]]
+    lw = [[math.log(5.0), 0.0, 0.0, 0.0, 0.0]]
+    h2 = make([[P] * 5], [ax], [[[0.0] * 3] * 5], lw=lw)
+    assert credible_set(h2, 0.5)[0].tolist() == [True, True, True, True, False]
+    assert credible_set(h2, 0.85)[0].tolist() == [True, True, True, True, False]
+    assert credible_set(h2, 0.9)[0].all()
 
 
 def test_credible_set_contains_truth():
@@ -258,8 +254,26 @@ def test_credible_set_contains_truth():
     hc = make([[R] * 10], [[[0, 0, 1.0]] * 10], [[[0.2, 0, 0]] * 10])
     assert credible_set_contains(hc, torch.tensor([R]), t([[0, 0, 1.0]]), t([[0.2, 0, 0]])).all()
     off = t([[math.sin(0.01), 0, math.cos(0.01)]])
-    assert not credible_set_contains(hc, torch.tensor([R]), off, t([[0.2, 0, 0]])).all()
-    assert credible_set_contains(hc, torch.tensor([R]), off, t([[0.2, 0, 0]]), radius=0.02).all()
+    assert not credible_set_contains(hc, torch.tensor([R]), off, t([[0.2, 0, 0]])).any()
+    # The sign of the axis is not identified by motion: a flipped truth is covered.
+    assert credible_set_contains(hc, torch.tensor([R]), t([[0, 0, -1.0]]), t([[0.2, 0, 0]])).all()
+
+
+@pytest.mark.parametrize("jt", [R, P])
+def test_credible_set_is_calibrated_for_a_gaussian_posterior(jt):
+    # Particles and truth from the same distribution: coverage ~ level. Measured at
+    # N=400, K=200: revolute 0.51 / 0.92 and prismatic 0.50 / 0.91 at levels 0.5 / 0.9.
+    n, k = 200, 150
+    g = torch.Generator().manual_seed(jt)
+    ax = t([0.0, 0.0, 1.0]) + 0.1 * torch.randn(n, k + 1, 3, generator=g, dtype=D64)
+    pv = t([0.2, 0.0, 0.0]) + 0.03 * torch.randn(n, k + 1, 3, generator=g, dtype=D64)
+    h = Hypotheses.create(
+        torch.full((n, k), jt), ax[:, :k], pv[:, :k], torch.zeros(n, 3, dtype=D64)
+    )
+    tt = torch.full((n,), jt)
+    for level, tol in ((0.5, 0.12), (0.9, 0.07)):
+        cov = credible_set_contains(h, tt, ax[:, k], pv[:, k], level=level).double().mean()
+        assert abs(cov.item() - level) < tol, (level, cov)
 
 
 def test_credible_set_invariant_to_particle_order():

@@ -37,7 +37,6 @@ __all__ = [
     "point_estimate",
     "credible_set",
     "credible_set_contains",
-    "hypothesis_distance",
     "asr",
     "type_correct",
     "type_accuracy",
@@ -177,46 +176,41 @@ def point_estimate(h: Hypotheses, min_resultant: float = 1e-2) -> JointEstimate:
     return JointEstimate(map_type, probs, axis, pivot)
 
 
-def hypothesis_distance(
-    types: Tensor,
-    axis: Tensor,
-    pivot: Tensor,
-    true_type: Tensor,
-    true_axis: Tensor,
-    true_pivot: Tensor,
-    length_scale: float = 0.1,
-) -> Tensor:
-    """Distance from each particle to a true joint of the same type.
+def _smoothed_mass(h: Hypotheses, min_bandwidth: float) -> tuple[Tensor, dict]:
+    """Kernel-smoothed posterior mass at every particle, and the branch KDEs.
 
-    ``angle between the axis lines (radians) + [revolute] line distance / length_scale``
-    (0.1 m counts as 1 rad by default). Particles of another type are at ``inf``; fixed
-    particles are at 0 from a fixed truth.
-
-    Args:
-        types: ``(N, K)`` particle types.
-        axis: ``(N, K, 3)`` particle axes.
-        pivot: ``(N, K, 3)`` particle pivots.
-        true_type: ``(N,)`` true types.
-        true_axis: ``(N, 3)`` true axes (unused for a fixed truth).
-        true_pivot: ``(N, 3)`` a point on the true axis line (used for revolute only).
-        length_scale: metres per radian, > 0.
+    ``g_k = sum_{j: c_j = c_k} w_j exp(-|B_c^{-1/2} (d_k - d_j)|^2 / 2)`` (the branch KDE in
+    kernel units times the branch mass); fixed particles score ``P(fixed)``.
 
     Returns:
-        ``(N, K)`` distances.
+        ``(N, K)`` scores ``g`` and ``{type: (kde, log_norm (N,))}``.
     """
-    if not length_scale > 0:
-        raise ValueError(f"length_scale must be > 0, got {length_scale}")
-    moving = (true_type != _F)[:, None]
-    ez = torch.tensor([0.0, 0.0, 1.0], dtype=axis.dtype, device=axis.device)
-    ta = torch.where(moving, true_axis.to(axis.dtype), ez)
-    tp = torch.where((true_type == _R)[:, None], true_pivot.to(axis.dtype), 0.0)
-    ax = torch.where((types == _F)[..., None], ez, axis)  # fixed axes are arbitrary
-    ang = torch.deg2rad(axis_angle_error(ax, ta[:, None, :]))
-    rev_p = torch.where((types == _R)[..., None], pivot, 0.0)
-    line = pivot_line_distance(ax, rev_p, ta[:, None, :], tp[:, None, :])
-    d = torch.where((true_type == _R)[:, None], ang + line / length_scale, ang)
-    d = torch.where((true_type == _F)[:, None], torch.zeros_like(d), d)
-    return torch.where(types == true_type[:, None], d, math.inf)
+    p = log_type_probs(h).exp()
+    g = torch.where(h.types == _F, p[:, _F, None], 0.0)
+    kdes = {}
+    for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
+        coords, mask = branch_coordinates(h, jt)
+        kde = branch_kde(coords, mask, h.log_weights, INTRINSIC_DIM[jt], min_bandwidth)
+        log_norm = 0.5 * coords.shape[-1] * math.log(2 * math.pi) + kde.bandwidth.log().sum(-1)
+        lg = branch_log_density(kde, coords) + log_norm[:, None]
+        g = torch.where(mask, p[:, int(jt), None] * lg.exp(), g)
+        kdes[int(jt)] = (kde, log_norm, p[:, int(jt)])
+    return g, kdes
+
+
+def _hpd(h: Hypotheses, level: float, min_bandwidth: float) -> tuple[Tensor, Tensor, dict]:
+    if not 0 < level <= 1:
+        raise ValueError(f"level must be in (0, 1], got {level}")
+    g, kdes = _smoothed_mass(h, min_bandwidth)
+    w = h.weights
+    loo = torch.where(w > 0, (g - w).clamp_min(0), -1.0)  # leave-one-out score
+    order = torch.argsort(loo, dim=-1, descending=True, stable=True)
+    ws = torch.gather(w, 1, order)
+    before = torch.cumsum(ws, -1) - ws
+    inside_sorted = (before < level) & (ws > 0)
+    inside = torch.zeros_like(inside_sorted).scatter(1, order, inside_sorted)
+    threshold = torch.where(inside, loo, math.inf).amin(-1)
+    return inside, threshold, kdes
 
 
 def credible_set(
@@ -224,14 +218,14 @@ def credible_set(
 ) -> Tensor:
     """Particles of the ``level`` highest-density credible set.
 
-    Each particle is scored by its kernel-smoothed posterior mass
-    ``g_k = sum_{j: c_j = c_k} w_j exp(-|B_c^{-1/2} (d_k - d_j)|^2 / 2)``, the branch KDE of
-    the entropy (same floored Scott bandwidth) scaled to kernel units and multiplied by the
-    branch mass, so it is dimensionless and comparable across branches of different
-    dimension; fixed particles all score ``P(fixed)``. Particles are ranked by ``g`` and the
-    smallest prefix whose weights reach ``level`` is the set. For importance-weighted
-    particles ``g`` follows the weights; for resampled (uniform) particles it follows the
-    local particle density. Zero-weight particles are never in the set.
+    Each particle is scored by the kernel-smoothed posterior mass the OTHER particles put at
+    it (leave-one-out), ``g_k = sum_{j != k, c_j = c_k} w_j exp(-|B_c^{-1/2}(d_k - d_j)|^2/2)``,
+    with the branch bandwidths of the entropy (floored Scott). In kernel units times the
+    branch mass the score is dimensionless and comparable across branches of different
+    dimension; all fixed particles sit at one point, ``g_k = P(fixed) - w_k``. Particles
+    are ranked by ``g`` and the smallest prefix whose weights reach ``level`` is the set.
+    Leaving the particle itself out makes its score the same estimate as that of a new
+    point (the truth) in ``credible_set_contains``. Zero-weight particles are never in it.
 
     Args:
         h: particle set.
@@ -241,23 +235,7 @@ def credible_set(
     Returns:
         ``(N, K)`` bool membership.
     """
-    if not 0 < level <= 1:
-        raise ValueError(f"level must be in (0, 1], got {level}")
-    log_p = log_type_probs(h)
-    score = torch.where(h.types == _F, log_p[:, _F, None], -math.inf)
-    for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
-        coords, mask = branch_coordinates(h, jt)
-        kde = branch_kde(coords, mask, h.log_weights, INTRINSIC_DIM[jt], min_bandwidth)
-        log_norm = 0.5 * coords.shape[-1] * math.log(2 * math.pi) + kde.bandwidth.log().sum(-1)
-        lg = branch_log_density(kde, coords) + (log_norm + log_p[:, int(jt)])[:, None]
-        score = torch.where(mask, lg, score)
-    w = h.weights
-    score = torch.where(w > 0, score, -math.inf)
-    order = torch.argsort(score, dim=-1, descending=True, stable=True)
-    ws = torch.gather(w, 1, order)
-    before = torch.cumsum(ws, -1) - ws
-    inside_sorted = (before < level) & (ws > 0)
-    return torch.zeros_like(inside_sorted).scatter(1, order, inside_sorted)
+    return _hpd(h, level, min_bandwidth)[0]
 
 
 def credible_set_contains(
@@ -266,51 +244,52 @@ def credible_set_contains(
     true_axis: Tensor,
     true_pivot: Tensor,
     level: float = 0.9,
-    length_scale: float = 0.1,
-    radius: float | None = None,
     min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
 ) -> Tensor:
-    """Whether the true joint lies in the ``level`` credible set of the belief.
+    """Whether the true joint lies in the ``level`` highest-density credible region.
 
-    The set is ``credible_set(h, level)``. A fixed truth is inside when the set holds a
-    fixed particle. A moving truth is inside when the set holds particles of its type and
-    the nearest of them (``hypothesis_distance``: line angle in radians plus, for revolute,
-    line distance / ``length_scale``) is within ``radius``. By default the radius is the
-    resolution of the branch's density estimate, the length of its bandwidth box in the same
-    metric: ``|h_u|`` (+ ``|h_p| / length_scale`` for revolute), with ``h_u``, ``h_p`` the
-    per-coordinate Scott bandwidths of axis and pivot used by the entropy. A collapsed
-    (overconfident) belief therefore only covers a truth within ``~ sqrt(3) min_bandwidth``.
+    The region is the set of hypotheses whose kernel-smoothed mass ``g`` (see
+    ``credible_set``) is at least that of the last particle admitted to the ``level``
+    credible set. The truth's ``g`` is computed from the particles of its type; a revolute
+    truth uses the pivot on its line closest to the belief's reference (the canonical form
+    of the particles). The axis sign is not identified by motion (a flipped axis with the
+    opposite displacement explains the same tracks), so the truth is scored at both ``+u``
+    and ``-u`` and the larger value counts: coverage is of the line and, for prismatic, of
+    the direction up to sign. A truth of a type without posterior mass is never inside.
+    Calibration check: for particles and truth drawn from one Gaussian, the measured
+    coverage is close to ``level`` (see the tests).
 
     Args:
         h: particle set.
         true_type: ``(N,)`` true types.
-        true_axis: ``(N, 3)`` true axes.
-        true_pivot: ``(N, 3)`` a point on the true axis line (revolute).
+        true_axis: ``(N, 3)`` true axes (unused for a fixed truth; may be NaN there).
+        true_pivot: ``(N, 3)`` a point on the true axis line (revolute only).
         level: credible level in ``(0, 1]``.
-        length_scale: metres per radian in the distance.
-        radius: fixed containment radius in the distance's units (overrides the bandwidth).
         min_bandwidth: bandwidth floor.
 
     Returns:
         ``(N,)`` bool.
     """
-    inside = credible_set(h, level, min_bandwidth)
+    _, threshold, kdes = _hpd(h, level, min_bandwidth)
     tt = true_type.to(torch.int64)
-    dist = hypothesis_distance(h.types, h.axis, h.pivot, tt, true_axis, true_pivot, length_scale)
-    nearest = torch.where(inside, dist, math.inf).amin(-1)
-    if radius is None:
-        rad = torch.zeros_like(nearest)
-        for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
-            coords, mask = branch_coordinates(h, jt)
-            kde = branch_kde(coords, mask, h.log_weights, INTRINSIC_DIM[jt], min_bandwidth)
-            bw = kde.bandwidth
-            r = torch.linalg.vector_norm(bw[:, :3], dim=-1)
-            if jt == JointType.REVOLUTE:
-                r = r + torch.linalg.vector_norm(bw[:, 3:], dim=-1) / length_scale
-            rad = torch.where(tt == int(jt), r, rad)
-    else:
-        rad = torch.full_like(nearest, float(radius))
-    return nearest <= rad
+    dt = h.axis.dtype
+    p_fixed = log_type_probs(h).exp()[:, _F]
+    g_true = torch.where(tt == _F, p_fixed, 0.0)
+    moving = (tt != _F)[:, None]
+    ez = torch.tensor([0.0, 0.0, 1.0], dtype=dt, device=h.axis.device)
+    ua = torch.where(moving, true_axis.to(dt), ez)
+    ua = _unit(ua, "true_axis")
+    rev = (tt == _R)[:, None]
+    tp = torch.where(rev, true_pivot.to(dt), h.reference)
+    if not bool(torch.isfinite(tp).all()):
+        raise ValueError("true_pivot of a revolute truth must be finite")
+    tp = canonical_pivot(ua, tp, h.reference)
+    for jt, (kde, log_norm, mass) in kdes.items():
+        signs = torch.stack([ua, -ua], 1)  # (N, 2, 3)
+        q = torch.cat([signs, tp[:, None, :].expand(-1, 2, -1)], -1) if jt == _R else signs
+        lg = branch_log_density(kde, q).amax(-1) + log_norm
+        g_true = torch.where(tt == jt, mass * lg.exp(), g_true)
+    return (g_true > 0) & (g_true >= threshold)
 
 
 def type_correct(est: JointEstimate, true_type: Tensor) -> Tensor:
