@@ -1,0 +1,151 @@
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hiddenkin.sim.cameras import (
+    CameraNoise,
+    CameraSpec,
+    downsample,
+    randomize_cameras,
+    render_point_cloud,
+)
+from hiddenkin.sim.tracking import PointTracker, TrackerConfig
+
+
+def test_point_cloud_shapes_and_segmentation(drawer_gripper):
+    sc = drawer_gripper
+    sc.reset()
+    rng = np.random.default_rng(0)
+    pc = render_point_cloud(sc.model, sc.data, sc.cameras, rng, CameraNoise.none())
+    xyz, rgb, body = pc
+    q = len(pc)
+    assert q > 1000
+    assert xyz.shape == (q, 3) and rgb.shape == (q, 3) and body.shape == (q,)
+    assert xyz.dtype == np.float32 and rgb.dtype == np.float32 and body.dtype == np.int32
+    assert rgb.min() >= 0 and rgb.max() <= 1
+    seg = np.isin(body, sc.target_body_ids)
+    assert seg.sum() > 100
+    # brute force: every target point lies on one of the target geoms (exact boxes/capsules)
+    m, d = sc.model, sc.data
+    pts = xyz[seg].astype(float)
+    best = np.full(len(pts), np.inf)
+    for g in np.flatnonzero(np.isin(m.geom_bodyid, sc.target_body_ids)):
+        loc = (pts - d.geom_xpos[g]) @ d.geom_xmat[g].reshape(3, 3)
+        s = m.geom_size[g]
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            out = np.abs(loc) - s
+            dist = np.linalg.norm(np.maximum(out, 0), axis=1) + np.minimum(out.max(1), 0)
+        elif m.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            z = np.clip(loc[:, 2], -s[1], s[1])
+            dist = np.linalg.norm(loc - np.stack([0 * z, 0 * z, z], 1), axis=1) - s[0]
+        else:
+            continue
+        best = np.minimum(best, np.abs(dist))
+    assert np.quantile(best, 0.99) < 1e-3
+    # the rest is not the target
+    assert not np.isin(body[~seg], sc.target_body_ids).any()
+
+
+def test_depth_noise_and_calibration_bias(drawer_gripper):
+    sc = drawer_gripper
+    sc.reset()
+    rng = np.random.default_rng(1)
+    clean = render_point_cloud(sc.model, sc.data, sc.cameras)
+    noisy = render_point_cloud(sc.model, sc.data, sc.cameras, rng, CameraNoise(depth_sigma=0.003))
+    assert len(clean) == len(noisy)
+    err = np.linalg.norm(clean.xyz - noisy.xyz, axis=1)
+    assert 1e-4 < np.median(err) < 0.02
+    with pytest.raises(ValueError, match="rng"):
+        render_point_cloud(sc.model, sc.data, sc.cameras, None, CameraNoise())
+    cams = randomize_cameras(sc.cameras, rng, CameraNoise())
+    assert all(np.any(c.bias_pos != 0) for c in cams)
+    shifted = render_point_cloud(sc.model, sc.data, cams)
+    assert len(shifted) > 0.5 * len(clean)
+
+
+def test_camera_spec_validation():
+    with pytest.raises(ValueError, match="lookat"):
+        CameraSpec((0, 0, 1), (0, 0, 1))
+    with pytest.raises(ValueError, match="fovy"):
+        CameraSpec((0, 0, 1), (1, 0, 1), fovy=0.0)
+    with pytest.raises(ValueError, match="pos"):
+        CameraSpec((0, np.nan, 1), (1, 0, 1))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    q=st.integers(1, 300),
+    p=st.integers(1, 400),
+    method=st.sampled_from(["random", "voxel", "fps"]),
+    seed=st.integers(0, 10),
+)
+def test_downsample_fixed_size_and_index_map(q, p, method, seed):
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(q, 3)).astype(np.float32)
+    idx = downsample(pts, p, rng, method=method, voxel=0.3)
+    assert idx.shape == (p,) and idx.dtype == np.int64
+    assert idx.min() >= 0 and idx.max() < q
+    if method == "random":
+        # every point is used before any repeats
+        assert len(np.unique(idx)) == min(p, q)
+
+
+def test_downsample_errors():
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="empty"):
+        downsample(np.zeros((0, 3)), 10, rng)
+    with pytest.raises(ValueError, match="unknown method"):
+        downsample(np.zeros((5, 3)), 10, rng, method="magic")
+
+
+def test_exact_tracker_follows_the_part(door_gripper):
+    sc = door_gripper
+    sc.reset()
+    rng = np.random.default_rng(0)
+    tr = PointTracker.for_scene(sc, TrackerConfig.exact(128)).reset(sc.model, sc.data, rng)
+    x0 = tr.observe(sc.data, rng).astype(float)
+    assert x0.shape == (128, 3) and np.isfinite(x0).all()
+    # points start on the target part (the visible front / handle)
+    assert np.isin(tr.point_body, sc.target_body_ids).all()
+    bp0, bq0 = sc.body_pose(sc.target_body_id)
+    sc.reset(q_object=0.6)
+    x1 = tr.observe(sc.data, rng).astype(float)
+    bp1, bq1 = sc.body_pose(sc.target_body_id)
+    # brute force: the rigid motion of the body applied to the first-frame points
+    from hiddenkin.sim.transforms import quat_to_mat
+
+    r0, r1 = quat_to_mat(bq0), quat_to_mat(bq1)
+    expect = (x0 - bp0) @ r0 @ r1.T + bp1
+    assert np.abs(x1 - expect).max() < 1e-5
+    sc.reset()
+
+
+def test_noisy_tracker_statistics(door_gripper):
+    sc = door_gripper
+    sc.reset()
+    rng = np.random.default_rng(3)
+    cfg = TrackerConfig(num_points=256)
+    tr = PointTracker.for_scene(sc, cfg).reset(sc.model, sc.data, rng)
+    truth = tr.true_positions(sc.data)
+    obs = np.stack([tr.observe(sc.data, rng) for _ in range(20)])
+    assert obs.shape == (20, 256, 3) and obs.dtype == np.float32
+    miss = np.isnan(obs).any(-1)
+    assert 0.12 < miss.mean() < 0.3
+    err = np.linalg.norm(obs - truth, axis=-1)[~miss]
+    assert 0.001 < np.median(err) < 0.004  # ~1.5 mm per axis
+    assert 0.02 < (err > 0.02).mean() < 0.09  # glitches
+
+
+def test_occluded_points_are_missing(door_gripper):
+    sc = door_gripper
+    sc.reset()
+    rng = np.random.default_rng(0)
+    cfg = TrackerConfig(num_points=64, noise_sigma=0, glitch_prob=0, missing_prob=0)
+    tr = PointTracker.for_scene(sc, cfg).reset(sc.model, sc.data, rng)
+    assert np.isfinite(tr.observe(sc.data, rng)).all()
+    # move the points behind the back wall of the carcass: nobody sees them there
+    tr.local = tr.local + np.array([-0.3, 0.0, 0.0]) @ np.eye(3)
+    hidden = tr.visible(sc.model, sc.data, tr.true_positions(sc.data))
+    assert hidden.mean() < 0.5
