@@ -58,6 +58,7 @@ _FAMILY_SALT = 0x5EED_CAB
 _SEED_SALT = 0xD00D
 _KIND_CODE = {"door": 0, "drawer": 1}
 _FACE_KEEP_OUT = 0.03  # handle clearance from a front's border (m)
+_MAX_DRAWER_ROW = 0.32  # tallest compartment that holds a single drawer (m)
 _BAR_QUAT = {
     "vertical": (1.0, 0.0, 0.0, 0.0),
     "horizontal": (math.sqrt(0.5), -math.sqrt(0.5), 0.0, 0.0),
@@ -373,7 +374,24 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
             return min(z1, HANDLE_HEIGHT_RANGE[1]) - max(z0, HANDLE_HEIGHT_RANGE[0])
 
         best = max(range(nrows), key=overlap)
-        looks[best] = want[0]
+        bz0, bz1 = rows[best]["z"]
+        bh = bz1 - bz0
+        if kind == "drawer" and bh > _MAX_DRAWER_ROW:
+            # A tall compartment becomes a stack of drawers, not one tall drawer.
+            n = int(math.ceil((bh + tc) / (_MAX_DRAWER_ROW + tc)))
+            sub = (bh - (n - 1) * tc) / n
+            new_rows = [dict(rows[best], z=[round(bz0 + i * (sub + tc), 4),
+                                            round(bz0 + i * (sub + tc) + sub, 4)])
+                        for i in range(n)]
+            new_rows[-1]["z"][1] = bz1
+            rows[best:best + 1] = new_rows
+            looks[best:best + 1] = ["drawer"] * n
+            nrows = len(rows)
+        elif kind == "drawer":
+            looks[best] = "drawer"
+        else:
+            cw = rows[best]["cols"][0][1] - rows[best]["cols"][0][0]
+            looks[best] = "flap" if cw > 1.2 * bh and bh < 0.2 else "door"
         parts = make_parts()
         cands = [k for k, q in enumerate(parts) if q["look"] in want and _handle_height_ok(p, q)]
     if not cands:
