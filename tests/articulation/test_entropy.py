@@ -309,3 +309,14 @@ def test_kl_new_type_is_finite_and_large():
     b = a.replace(types=torch.full((1, k), R))
     kl = belief_kl(a, b)
     assert torch.isfinite(kl).all() and kl.item() > 10
+
+
+def test_chunked_kernel_blocks_match_one_block():
+    from hiddenkin.articulation.entropy import branch_coordinates, branch_kde, branch_log_density
+
+    h = random_belief(23, 7, 30)
+    coords, mask = branch_coordinates(h, JointType.REVOLUTE)
+    kde = branch_kde(coords, mask, h.log_weights, 4)
+    full = branch_log_density(kde, coords)
+    for budget in (1, 900, 2000):
+        torch.testing.assert_close(branch_log_density(kde, coords, max_elements=budget), full)

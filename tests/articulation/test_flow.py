@@ -196,3 +196,14 @@ def test_bad_input_raises():
         belief_flow(h, bad, mask)
     with pytest.raises(ValueError, match="dtype"):
         belief_flow(h, pts.float(), mask)
+
+
+def test_chunked_normalizers_match_one_block(monkeypatch):
+    import hiddenkin.articulation.flow as flow_mod
+
+    h, pts, mask = random_case(8, 5, 20, 50)
+    full = belief_flow(h, pts, mask)
+    monkeypatch.setattr(flow_mod, "MAX_BLOCK_ELEMENTS", 1)
+    torch.testing.assert_close(belief_flow(h, pts, mask), full)
+    monkeypatch.setattr(flow_mod, "MAX_BLOCK_ELEMENTS", 2500)
+    torch.testing.assert_close(belief_flow(h, pts, mask), full)

@@ -39,7 +39,7 @@ Sizes: ``N`` environments, ``K`` particles.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Literal
 
 import torch
@@ -50,6 +50,7 @@ from hiddenkin.articulation.joints import Hypotheses, JointType
 __all__ = [
     "DEFAULT_MIN_BANDWIDTH",
     "INTRINSIC_DIM",
+    "MAX_BLOCK_ELEMENTS",
     "BranchKDE",
     "branch_coordinates",
     "branch_kde",
@@ -64,6 +65,10 @@ __all__ = [
 
 DEFAULT_MIN_BANDWIDTH = 1e-4
 """Bandwidth floor per coordinate (axis units and metres)."""
+
+MAX_BLOCK_ELEMENTS = 1 << 24
+"""Largest ``(n, K, K)`` kernel block formed at once (64 MB in float32); more environments
+are processed in chunks."""
 
 INTRINSIC_DIM = {JointType.REVOLUTE: 4, JointType.PRISMATIC: 2}
 """Intrinsic dimension ``m_c`` of each moving branch (a line; a direction on the sphere)."""
@@ -98,6 +103,10 @@ class BranchKDE:
     def empty(self) -> Tensor:
         """``(N,)`` bool, the branch holds no particle of positive weight."""
         return ~torch.isfinite(self.log_mass)
+
+    def slice(self, start: int, stop: int) -> BranchKDE:
+        """The KDE of environments ``start:stop``."""
+        return BranchKDE(*(getattr(self, f.name)[start:stop] for f in fields(self)))
 
     @property
     def valid(self) -> Tensor:
@@ -228,21 +237,35 @@ def branch_kde(
     return BranchKDE(x, mask, log_mass, log_wbar, mean, bandwidth, n_eff)
 
 
-def branch_log_density(kde: BranchKDE, query: Tensor) -> Tensor:
+def branch_log_density(
+    kde: BranchKDE, query: Tensor, max_elements: int = MAX_BLOCK_ELEMENTS
+) -> Tensor:
     """Log of the branch KDE ``log f_c`` at query points.
 
     With ``z`` the centred, bandwidth-scaled coordinates, the log-kernel term
     ``log wbar_j - |z_q - z_j|^2 / 2`` splits into ``b_j + z_q . z_j - |z_q|^2 / 2`` with
     ``b_j = log wbar_j - |z_j|^2 / 2``; the last part is constant along the sum, so the whole
-    ``(N, Q, K)`` block is one ``baddbmm`` followed by an in-place log-sum-exp.
+    ``(N, Q, K)`` block is one ``baddbmm`` followed by an in-place log-sum-exp. Environments
+    are processed in chunks so that a block holds at most ``max_elements`` entries.
 
     Args:
         kde: the branch KDE (``N`` environments, ``K`` kernels in ``D`` dimensions).
         query: ``(N, Q, D)`` query points.
+        max_elements: memory bound on one ``(n, Q, K)`` block (at least one environment).
 
     Returns:
         ``(N, Q)`` log-densities (``-inf`` everywhere for an empty branch).
     """
+    n, q, k = query.shape[0], query.shape[1], kde.coords.shape[1]
+    step = max(1, max_elements // max(1, q * k))
+    if step >= n:
+        return _log_density_block(kde, query)
+    return torch.cat(
+        [_log_density_block(kde.slice(i, i + step), query[i : i + step]) for i in range(0, n, step)]
+    )
+
+
+def _log_density_block(kde: BranchKDE, query: Tensor) -> Tensor:
     h = kde.bandwidth[:, None, :]
     zs = (kde.coords - kde.mean[:, None, :]) / h  # (N, K, D)
     zq = (query - kde.mean[:, None, :]) / h  # (N, Q, D)

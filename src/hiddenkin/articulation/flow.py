@@ -40,6 +40,10 @@ __all__ = ["belief_flow", "particle_flow", "particle_normalizers", "default_rel_
 
 _R2_FLOOR = 1e-30
 
+MAX_BLOCK_ELEMENTS = 1 << 24
+"""Largest ``(n, K_rev, P)`` distance block formed at once (64 MB in float32); more
+environments are processed in chunks."""
+
 
 def default_rel_tol(dtype: torch.dtype) -> float:
     """Relative threshold below which a revolute normaliser counts as zero."""
@@ -127,6 +131,16 @@ def particle_normalizers(h: Hypotheses, points: Tensor, mask: Tensor | None = No
     return _normalizers(h, y, m, count, q)
 
 
+def _mean_distance(coef: Tensor, mono: Tensor, m: Tensor) -> Tensor:
+    """``(n, Kr)`` sum over the part of the distance to each axis."""
+    r2 = coef @ mono  # (n, Kr, P)
+    # sqrt of exact zeros (every off-part point) takes a slow path on common CPUs, ~40x
+    # slower; a floor of 1e-30 m^2 costs at most 1e-15 m per point, and the masked sum below
+    # (a matmul with the mask) drops off-part points exactly.
+    r = r2.clamp_min_(_R2_FLOOR).sqrt_()
+    return (r @ m[..., None]).squeeze(-1)
+
+
 def _normalizers(h: Hypotheses, y: Tensor, m: Tensor, count: Tensor, q: Tensor) -> Tensor:
     t = h.types
     rev = t == int(JointType.REVOLUTE)
@@ -140,12 +154,18 @@ def _normalizers(h: Hypotheses, y: Tensor, m: Tensor, count: Tensor, q: Tensor) 
     idx = torch.argsort((~rev).to(torch.int8), dim=-1, stable=True)[:, :k_rev]  # (N, Kr)
     u = torch.gather(h.axis, 1, idx[..., None].expand(-1, -1, 3))
     qr = torch.gather(q, 1, idx[..., None].expand(-1, -1, 3))
-    r2 = _quadratic_coeffs(u, qr) @ _monomials(y, m)  # (N, Kr, P)
-    # sqrt of exact zeros (every off-part point) takes a slow path on common CPUs, ~40x
-    # slower; a floor of 1e-30 m^2 costs at most 1e-15 m per point, and the masked sum below
-    # (a matmul with the mask) drops off-part points exactly.
-    r = r2.clamp_min_(_R2_FLOOR).sqrt_()
-    s_rev = (r @ m[..., None]).squeeze(-1) / count.clamp_min(1)[:, None]
+    coef, mono = _quadratic_coeffs(u, qr), _monomials(y, m)
+    n, p = y.shape[0], y.shape[1]
+    step = max(1, MAX_BLOCK_ELEMENTS // max(1, k_rev * p))  # bound the (n, Kr, P) block
+    s_rev = (
+        torch.cat(
+            [
+                _mean_distance(coef[i : i + step], mono[i : i + step], m[i : i + step])
+                for i in range(0, n, step)
+            ]
+        )
+        / count.clamp_min(1)[:, None]
+    )
     keep = torch.where(torch.gather(rev, 1, idx), s_rev, torch.gather(s, 1, idx))
     return s.scatter(1, idx, keep)
 
