@@ -207,3 +207,12 @@ def test_chunked_normalizers_match_one_block(monkeypatch):
     torch.testing.assert_close(belief_flow(h, pts, mask), full)
     monkeypatch.setattr(flow_mod, "MAX_BLOCK_ELEMENTS", 2500)
     torch.testing.assert_close(belief_flow(h, pts, mask), full)
+
+
+def test_non_unit_axes_are_normalised_away():
+    # The raw constructor does not normalise; the normalised fields do not depend on |u|.
+    h, pts, mask = random_case(9, 2, 12, 40)
+    scale = torch.rand(2, 12, 1, generator=torch.Generator().manual_seed(0), dtype=h.axis.dtype)
+    hs = Hypotheses(h.types, h.axis * (0.5 + 2 * scale), h.pivot, h.log_weights, h.reference)
+    torch.testing.assert_close(belief_flow(hs, pts, mask), belief_flow(h, pts, mask))
+    torch.testing.assert_close(particle_flow(hs, pts, mask), particle_flow(h, pts, mask))

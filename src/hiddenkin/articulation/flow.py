@@ -93,13 +93,15 @@ def _monomials(y: Tensor, m: Tensor) -> Tensor:
 def _quadratic_coeffs(u: Tensor, q: Tensor) -> Tensor:
     """``(N, K, 10)`` coefficients of ``|u x (y - q)|^2`` in the monomials of ``_monomials``.
 
-    With ``Q = I - u u^T``: ``y^T Q y - 2 (Q q) . y + q^T Q q``.
+    With ``Q = |u|^2 I - u u^T`` (``I - u u^T`` for a unit axis):
+    ``y^T Q y - 2 (Q q) . y + q^T Q q``.
     """
     u1, u2, u3 = u.unbind(-1)
-    qq = q - u * (u * q).sum(-1, keepdim=True)  # Q q
+    uu = (u * u).sum(-1)
+    qq = uu[..., None] * q - u * (u * q).sum(-1, keepdim=True)  # Q q
     const = (q * qq).sum(-1, keepdim=True)
     quad = torch.stack(
-        [1 - u1 * u1, 1 - u2 * u2, 1 - u3 * u3, -2 * u1 * u2, -2 * u1 * u3, -2 * u2 * u3], -1
+        [uu - u1 * u1, uu - u2 * u2, uu - u3 * u3, -2 * u1 * u2, -2 * u1 * u3, -2 * u2 * u3], -1
     )
     return torch.cat([quad, -2 * qq, const], -1)
 
@@ -124,7 +126,7 @@ def particle_normalizers(h: Hypotheses, points: Tensor, mask: Tensor | None = No
         mask: ``(N, P)`` bool, point on the target part (all points when omitted).
 
     Returns:
-        ``(N, K)`` ``s_k``: mean distance to the axis for revolute particles, 1 for
+        ``(N, K)`` ``s_k``: mean distance to the axis for revolute particles, 1 (``|u|``) for
         prismatic, 0 for fixed particles (and 0 for every particle if the mask is empty).
     """
     y, m, count, q = _prepare(h, points, mask)
@@ -144,8 +146,8 @@ def _mean_distance(coef: Tensor, mono: Tensor, m: Tensor) -> Tensor:
 def _normalizers(h: Hypotheses, y: Tensor, m: Tensor, count: Tensor, q: Tensor) -> Tensor:
     t = h.types
     rev = t == int(JointType.REVOLUTE)
-    one = (count > 0).to(y.dtype)[:, None]
-    s = torch.where(t == int(JointType.PRISMATIC), one, torch.zeros_like(h.log_weights))
+    norm = torch.linalg.vector_norm(h.axis, dim=-1) * (count > 0).to(y.dtype)[:, None]
+    s = torch.where(t == int(JointType.PRISMATIC), norm, torch.zeros_like(h.log_weights))
     # Only revolute particles need the K x P distances: gather them to the front (stable
     # order), up to the largest revolute count over the environments.
     k_rev = int(rev.sum(-1).max())
