@@ -7,9 +7,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import hiddenkin.envs
+from hiddenkin.sim.tracking import TrackerConfig
 
 TINY = dict(robot="gripper", max_objects=2, num_points=128, num_tracks=8, camera_size=32,
-            episode_length=4)
+            episode_length=4, tracker=TrackerConfig.exact(8))
 
 
 def test_ids_are_registered_on_import():

@@ -11,9 +11,10 @@ from hiddenkin.articulation.joints import JointType, apply_joint_motion
 from hiddenkin.envs.config import RandomizationConfig
 from hiddenkin.envs.task import PRIVILEGED_NAMES, OpenPartEnv
 from hiddenkin.sim.scene import build_scene, default_placement
+from hiddenkin.sim.tracking import TrackerConfig
 
 SMALL = dict(robot="gripper", max_objects=2, num_points=512, num_tracks=32, camera_size=40,
-             episode_length=6)
+             episode_length=6, tracker=TrackerConfig.exact(32))
 
 
 @pytest.fixture(scope="module", params=["train_door", "train_drawer"])
@@ -116,6 +117,19 @@ def test_seeding_is_deterministic(env):
     assert not np.array_equal(a["pointcloud"], c["pointcloud"])
 
 
+def test_noisy_tracks_have_nans_and_stay_close_and_deterministic():
+    e = OpenPartEnv(**{**SMALL, "tracker": None, "num_tracks": 64})
+    o, _ = e.reset(seed=1)
+    o2, _ = e.reset(seed=1)
+    np.testing.assert_array_equal(o["tracks"], o2["tracks"])  # NaN-aware equality
+    s = e.scene
+    seen = ~np.isnan(o["tracks"]).any(1)
+    assert 0.5 < seen.mean() < 0.95  # 20% missing per frame, plus occlusion
+    err = np.linalg.norm(o["tracks"][seen] - e.tracker.true_positions(s.data)[seen], axis=1)
+    assert np.median(err) < 0.01
+    assert e.observation_space.contains(o)
+
+
 def test_bad_actions_raise_clear_errors(env):
     with pytest.raises(RuntimeError, match="reset"):
         OpenPartEnv(**SMALL).step(np.zeros(9))
@@ -179,6 +193,11 @@ def test_franka_proprio_and_state_mode():
     assert obs["proprio"].shape == (35,) and e.observation_space.contains(obs)
     o, *_ = e.step(hold_action(obs, 11))
     assert e.observation_space.contains(o)
+
+
+def test_tracker_size_must_match():
+    with pytest.raises(ValueError, match="num_tracks"):
+        OpenPartEnv(**{**SMALL, "num_tracks": 8})
 
 
 def test_unknown_override_is_named():

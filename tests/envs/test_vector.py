@@ -6,9 +6,10 @@ import torch
 
 from hiddenkin.envs.task import OpenPartEnv
 from hiddenkin.envs.vector import HiddenkinVecEnv, RslRlVecEnv, make_vec_env
+from hiddenkin.sim.tracking import TrackerConfig
 
 SMALL = dict(robot="gripper", max_objects=2, num_points=128, num_tracks=16, camera_size=32,
-             episode_length=3)
+             episode_length=3, tracker=TrackerConfig.exact(16))
 
 
 def hold(obs: dict[str, torch.Tensor], j: int = 8) -> torch.Tensor:
@@ -105,3 +106,13 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
         [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
     assert dones.dtype == torch.long and extras["time_outs"].shape == (2,)
     assert "/reward/rot" in extras["log"]
+
+
+def test_rsl_rl_adapter_removes_nan_tracks():
+    pytest.importorskip("rsl_rl")
+    env = RslRlVecEnv(HiddenkinVecEnv(2, obs_mode="state", **{**SMALL, "tracker": None}))
+    td = env.get_observations()
+    assert not any(torch.isnan(v).any() for v in td.values())
+    mask = td["tracks_mask"]
+    assert 0 < mask.mean() < 1
+    assert torch.all(td["tracks"][mask == 0] == 0)

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from hiddenkin.assets.spec import ArticulatedObject
+from hiddenkin.sim.tracking import TrackerConfig
 
 __all__ = ["RandomizationConfig", "RewardConfig", "OpenPartConfig", "ROBOTS", "OBS_MODES"]
 
@@ -123,6 +124,9 @@ class OpenPartConfig:
     """``P``, points in the fused cloud."""
     num_tracks: int = 128
     """``M``, tracked points on the target part."""
+    tracker: TrackerConfig | None = None
+    """Simulated tracker (noise, glitches, misses, visibility); ``None``: the tracker's
+    defaults with ``num_points = num_tracks``. Its ``num_points`` must equal ``num_tracks``."""
     episode_length: int = 200
     """Control steps before truncation."""
     control_substeps: int = 10
@@ -164,6 +168,14 @@ class OpenPartConfig:
             raise ValueError(f"render_size must be (height, width) >= 1, got {self.render_size}")
         if not isinstance(self.camera_size, int) or self.camera_size < 1:
             raise ValueError(f"camera_size must be an integer >= 1, got {self.camera_size!r}")
+        if self.tracker is not None:
+            if not isinstance(self.tracker, TrackerConfig):
+                raise ValueError("tracker must be a hiddenkin.sim.tracking.TrackerConfig")
+            if self.tracker.num_points != self.num_tracks:
+                raise ValueError(
+                    f"tracker.num_points ({self.tracker.num_points}) must equal num_tracks "
+                    f"({self.num_tracks})"
+                )
         if not isinstance(self.randomization, RandomizationConfig):
             raise ValueError("randomization must be a RandomizationConfig")
         if not isinstance(self.reward, RewardConfig):

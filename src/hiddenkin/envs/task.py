@@ -20,7 +20,6 @@ from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardCon
 from hiddenkin.envs.pool import ObjectPool, make_pool
 from hiddenkin.envs.rewards import RewardTerms, task_reward
 from hiddenkin.envs.spaces import NanBox
-from hiddenkin.envs.tracks import make_tracker
 from hiddenkin.sim.cameras import (
     CameraNoise,
     CameraSpec,
@@ -31,6 +30,7 @@ from hiddenkin.sim.cameras import (
 )
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.scene import Placement, Scene, build_scene, default_placement
+from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = ["OpenPartEnv", "default_config", "PRIVILEGED_NAMES", "ACTION_LOW", "ACTION_HIGH"]
 
@@ -104,8 +104,11 @@ class OpenPartEnv(gym.Env):
       state ``q`` and ``dq``, handle position ``(3,)`` and quaternion wxyz ``(4,)``
       (see :data:`PRIVILEGED_NAMES`).
     - ``"tracks"`` ``(M, 3)``: current world positions of ``M`` tracked points on the
-      target part, NaN where unobserved; ``"tracks_initial"`` ``(M, 3)``: their positions
-      in the episode's first observation.
+      target part (``hiddenkin.sim.tracking.PointTracker``: the same material points all
+      episode, with tracker-like noise, glitches and misses), NaN where unobserved;
+      ``"tracks_initial"`` ``(M, 3)``: the episode's first ``tracks`` observation.
+      NaN never equals NaN, so ``gymnasium.utils.env_checker.check_env``'s determinism
+      test needs a tracker that misses nothing (``TrackerConfig.exact``).
     - ``"pointcloud"`` ``(P, 6)`` (obs mode ``"pointcloud"`` only): fused cloud of the
       three depth cameras, xyz (world, m) and rgb in ``[0, 1]``; ``"pointcloud_mask"``
       ``(P,)`` int8: 1 on points of the target part.
@@ -137,6 +140,8 @@ class OpenPartEnv(gym.Env):
             if isinstance(overrides.get("splits"), list | str):
                 s = overrides["splits"]
                 overrides["splits"] = (s,) if isinstance(s, str) else tuple(s)
+            if isinstance(overrides.get("tracker"), dict):
+                overrides["tracker"] = TrackerConfig(**overrides["tracker"])
             if isinstance(overrides.get("objects"), list):
                 overrides["objects"] = tuple(overrides["objects"])
             names = {f.name for f in dataclasses.fields(OpenPartConfig)}
@@ -157,6 +162,7 @@ class OpenPartEnv(gym.Env):
             calib_pos=r.calibration_pos_bias,
             calib_rot=r.calibration_rot_bias,
         )
+        self.tracker_config = cfg.tracker or TrackerConfig(num_points=cfg.num_tracks)
         self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray]] = {}
         self.scene: Scene | None = None
         self._renderer: mujoco.Renderer | None = None
@@ -297,7 +303,7 @@ class OpenPartEnv(gym.Env):
         self._bonus_threshold = rc.bonus_door if revolute else min(rc.bonus_drawer, 0.95 * j.upper)
         self._success_threshold = rc.success_door if revolute else rc.success_drawer
         self._bonus_paid = False
-        self.tracker = make_tracker(cfg.num_tracks, scene, self.cameras)
+        self.tracker = PointTracker(self.tracker_config, scene.target_body_ids, self.cameras)
         self.tracker.reset(m, d, rng)
         self._tracks_initial: np.ndarray | None = None
 
@@ -364,7 +370,9 @@ class OpenPartEnv(gym.Env):
 
     def _observe(self) -> dict[str, np.ndarray]:
         rng = self.np_random
-        tracks = np.asarray(self.tracker.observe(self.scene.data, rng), dtype=np.float32)
+        tracks = np.asarray(
+            self.tracker.observe(self.scene.data, rng, self.scene.model), dtype=np.float32
+        )
         if self._tracks_initial is None:
             self._tracks_initial = tracks.copy()
         obs = {
