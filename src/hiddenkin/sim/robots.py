@@ -391,7 +391,7 @@ class FrankaConfig:
 
     mount_height: float = 0.05
     """Height of the arm's base (link0) above the floor, on a pedestal (m)."""
-    base_home: tuple[float, float] = (-0.45, 0.0)
+    base_home: tuple[float, float] = (-0.75, 0.0)
     """Home position of the sliding base in the world (m)."""
     ready_q: tuple[float, ...] = tuple(_READY)
     """Ready arm posture (7 joint angles, rad), also the null-space rest posture."""

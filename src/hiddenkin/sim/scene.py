@@ -6,7 +6,7 @@ the data only. One control step is :attr:`Scene.control_substeps` physics steps 
 ``timestep`` seconds (default 10 x 2 ms = 50 Hz control).
 
 World layout: z up; the robot's home sits at the origin side (gripper ``ee`` home at
-``(0, 0, 0.6)``, Franka base at ``(-0.45, 0)``) facing +x. :func:`default_placement`
+``(0, 0, 0.6)``, Franka base at ``(-0.75, 0)``) facing +x. :func:`default_placement`
 puts the object's front (object +x) facing the robot.
 """
 
