@@ -320,3 +320,14 @@ def test_chunked_kernel_blocks_match_one_block():
     full = branch_log_density(kde, coords)
     for budget in (1, 900, 2000):
         torch.testing.assert_close(branch_log_density(kde, coords, max_elements=budget), full)
+
+
+def test_gain_and_kl_accept_different_particle_counts():
+    a = random_belief(29, 3, 40)
+    b = random_belief(31, 3, 25)
+    kl = belief_kl(a, b)
+    gain = info_gain(a, b)
+    assert torch.isfinite(kl).all() and torch.isfinite(gain).all()
+    torch.testing.assert_close(gain, belief_entropy(a) - belief_entropy(b))
+    with pytest.raises(ValueError, match="environments"):
+        info_gain(a, random_belief(1, 2, 40))
