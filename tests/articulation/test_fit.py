@@ -193,3 +193,23 @@ def test_bad_shapes_raise():
         motion_stats(x, x, torch.ones(1, 9))
     with pytest.raises(ValueError, match="finite"):
         motion_stats(x, x, torch.full((1, 10), -1.0))
+
+
+def test_reference_scorer_agrees_with_closed_form():
+    from hiddenkin.articulation.belief import BeliefConfig, ClosedFormScorer
+    from hiddenkin.articulation.fit import trimmed_stats
+    from hiddenkin.articulation.reference import ReferenceScorer
+
+    g, x, u, p = _scene(12, 80)
+    y = apply_joint_motion(torch.tensor([0]), u, p, torch.tensor([0.3], dtype=F64), x)
+    y = y + 0.002 * torch.randn(y.shape, dtype=F64, generator=g)
+    k = 9
+    types = torch.arange(k)[None] % 3
+    axis = normalize_axis(u[:, None] + 0.2 * torch.randn(1, k, 3, dtype=F64, generator=g))
+    pivot = p[:, None] + 0.05 * torch.randn(1, k, 3, dtype=F64, generator=g)
+    stats, fit = trimmed_stats(x, y)
+    sigma = torch.tensor([0.002], dtype=F64)
+    for cfg in (BeliefConfig(), BeliefConfig(occam="bic", temperature=0.5)):
+        fast = ClosedFormScorer(x, y, fit.inliers, stats, sigma, cfg)(types, axis, pivot)
+        ref = ReferenceScorer(x, y, fit.inliers, stats, sigma, cfg)(types, axis, pivot)
+        torch.testing.assert_close(fast, ref, rtol=1e-6, atol=1e-3)

@@ -45,10 +45,10 @@ from torch import Tensor
 from hiddenkin.articulation.fit import (
     MotionStats,
     OccamMode,
+    RigidFit,
     log_likelihood,
-    motion_stats,
-    robust_rigid_fit,
     screw_from_rigid,
+    trimmed_stats,
 )
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
@@ -61,6 +61,7 @@ __all__ = [
     "stratified_resample",
     "effective_sample_size",
     "ArticulationBelief",
+    "ClosedFormScorer",
 ]
 
 _F64 = torch.float64
@@ -85,6 +86,7 @@ class BeliefConfig:
             since then is >= 0 (revolute in [0, pi]); makes the axis sign identifiable.
         trim: drop tracks beyond a chi-square cut of a robust rigid fit before scoring.
         trim_chi2: the cut, in units of the robust scale squared (99.9% of chi2_3 = 16.27).
+        trim_iterations: rigid refits on the kept points before the final cut.
         ess_threshold: resample when ESS < ess_threshold * K.
         min_type_fraction: share of K every surviving type keeps through resampling.
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
@@ -104,9 +106,10 @@ class BeliefConfig:
     opening_only: bool = True
     trim: bool = True
     trim_chi2: float = 16.27
+    trim_iterations: int = 1
     ess_threshold: float = 0.5
     min_type_fraction: float = 0.05
-    mh_sweeps: int = 2
+    mh_sweeps: int = 1
     rw_axis_deg: float = 0.5
     rw_pivot: float = 0.002
     proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
@@ -138,6 +141,8 @@ class BeliefConfig:
             raise ValueError("proposal spreads must be positive")
         if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
             raise ValueError("random-walk steps must be positive")
+        if self.trim_iterations < 0:
+            raise ValueError(f"trim_iterations must be >= 0, got {self.trim_iterations}")
         if self.min_points < 3:
             raise ValueError(f"min_points must be >= 3, got {self.min_points}")
 
@@ -316,8 +321,9 @@ def _plane_noise(u: Tensor, scale: Tensor, generator: torch.Generator) -> Tensor
 
 def _log_n2(d: Tensor, s: float | Tensor) -> Tensor:
     """log density of an isotropic 2-D Gaussian in the plane, at in-plane offset ``d``."""
-    s = torch.as_tensor(s, dtype=d.dtype, device=d.device)
-    return -(d * d).sum(-1) / (2 * s * s) - torch.log(2 * math.pi * s * s)
+    if isinstance(s, Tensor):
+        return -(d * d).sum(-1) / (2 * s * s) - torch.log(2 * math.pi * s * s)
+    return -(d * d).sum(-1) / (2 * s * s) - math.log(2 * math.pi * s * s)
 
 
 # --- moves ----------------------------------------------------------------------------
@@ -332,24 +338,30 @@ class _Proposal:
     pri_axis: Tensor  # (N, 3)
 
 
-def _data_proposal(x: Tensor, y: Tensor, inliers: Tensor, ref: Tensor) -> _Proposal:
-    from hiddenkin.articulation.fit import kabsch
-
-    x0 = torch.nan_to_num(x.to(_F64))
-    y0 = torch.nan_to_num(y.to(_F64))
-    w = inliers.to(_F64)
-    r, t = kabsch(x0, y0, w)
-    axis, _, pivot, _ = screw_from_rigid(r, t, ref.to(_F64))
-    sd = (w[..., None] * (y0 - x0)).sum(1)
+def _data_proposal(fit: RigidFit, stats: MotionStats, ref: Tensor) -> _Proposal:
+    """Proposal centres from the robust rigid fit of the observed motion: its screw axis and
+    pivot for revolute particles, the mean displacement (the exact prismatic optimum)."""
+    axis, _, pivot, _ = screw_from_rigid(fit.rotation, fit.translation, ref.to(_F64))
+    sd = stats.sd
     n = sd.norm(dim=-1, keepdim=True)
     pri = torch.where(n > 1e-12, sd / n.clamp_min(1e-300), axis)
     return _Proposal(axis, pivot, pri)
 
 
-class _Scorer:
-    """Evaluates the MH target (tempered log-likelihood) for candidate particles."""
+class ClosedFormScorer:
+    """Evaluates the MH target (tempered log-likelihood) of candidate particles from the
+    sufficient statistics of one update, O(1) per particle.
 
-    def __init__(self, stats: MotionStats, sigma: Tensor, cfg: BeliefConfig) -> None:
+    A scorer is built once per update as ``Scorer(x, y, inliers, stats, sigma, config)``
+    and called as ``scorer(types, axis, pivot) -> (N, K)`` float64; a reference scorer with
+    the same interface (explicit per-point residuals) lives in
+    :mod:`hiddenkin.articulation.reference`.
+    """
+
+    def __init__(
+        self, x: Tensor, y: Tensor, inliers: Tensor, stats: MotionStats, sigma: Tensor,
+        cfg: BeliefConfig,
+    ) -> None:
         self.stats, self.sigma, self.cfg = stats, sigma, cfg
         self.lower, self.upper = cfg.limits
 
@@ -422,36 +434,47 @@ def _data_sample(
 
 
 def _mh_moves(
-    h: Hypotheses, ll: Tensor, score: _Scorer, prop: _Proposal | None, cfg: BeliefConfig,
-    gen: torch.Generator,
+    h: Hypotheses, ll: Tensor, score: ClosedFormScorer, prop: _Proposal | None,
+    cfg: BeliefConfig, gen: torch.Generator,
 ) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
+    """Metropolis-Hastings sweeps: a random-walk step, then a data-driven independence step.
+
+    Both candidates of a sweep are drawn up front and scored in one call (the data-driven
+    candidate does not depend on the current particle), which halves the per-call overhead
+    without changing the chain: the second acceptance test uses the state after the first.
+    """
     types = h.types
+    k = types.shape[1]
     axis, pivot = h.axis.to(_F64), h.pivot.to(_F64)
     ref = h.reference.to(_F64)[:, None]
     moving = types != JointType.FIXED
     acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
     acc_dd = torch.zeros_like(acc_rw)
     for _ in range(cfg.mh_sweeps):
-        u_new, p_new, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
-        ll_new = score(types, u_new, p_new)
-        log_a = ll_new - ll + log_ratio
-        acc = moving & (torch.log(torch.rand(ll.shape, generator=gen, dtype=_F64)) < log_a)
-        axis = torch.where(acc[..., None], u_new, axis)
-        pivot = torch.where(acc[..., None], p_new, pivot)
-        ll = torch.where(acc, ll_new, ll)
+        u_rw, p_rw, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
+        if prop is not None:
+            u_dd, p_dd = _data_sample(types, prop, ref, cfg, gen)
+            ll_c = score(types.repeat(1, 2), torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
+            ll_rw, ll_dd = ll_c[:, :k], ll_c[:, k:]
+            lq = _data_log_q(
+                types.repeat(1, 3), torch.cat([axis, u_rw, u_dd], 1),
+                torch.cat([pivot, p_rw, p_dd], 1), prop, ref, cfg,
+            )
+            lq_cur, lq_rw, lq_dd = lq[:, :k], lq[:, k : 2 * k], lq[:, 2 * k :]
+        else:
+            ll_rw = score(types, u_rw, p_rw)
+        u = torch.rand((2, *ll.shape), generator=gen, dtype=_F64, device=ll.device).log()
+        acc = moving & (u[0] < ll_rw - ll + log_ratio)
+        axis = torch.where(acc[..., None], u_rw, axis)
+        pivot = torch.where(acc[..., None], p_rw, pivot)
+        ll = torch.where(acc, ll_rw, ll)
         acc_rw += acc
         if prop is not None:
-            u_new, p_new = _data_sample(types, prop, ref, cfg, gen)
-            ll_new = score(types, u_new, p_new)
-            log_a = (
-                ll_new - ll
-                + _data_log_q(types, axis, pivot, prop, ref, cfg)
-                - _data_log_q(types, u_new, p_new, prop, ref, cfg)
-            )
-            acc = moving & (torch.log(torch.rand(ll.shape, generator=gen, dtype=_F64)) < log_a)
-            axis = torch.where(acc[..., None], u_new, axis)
-            pivot = torch.where(acc[..., None], p_new, pivot)
-            ll = torch.where(acc, ll_new, ll)
+            lq_cur = torch.where(acc, lq_rw, lq_cur)
+            acc = moving & (u[1] < ll_dd - ll + lq_cur - lq_dd)
+            axis = torch.where(acc[..., None], u_dd, axis)
+            pivot = torch.where(acc[..., None], p_dd, pivot)
+            ll = torch.where(acc, ll_dd, ll)
             acc_dd += acc
     nm = moving.sum(-1).clamp_min(1).to(_F64) * max(cfg.mh_sweeps, 1)
     dt = h.axis.dtype
@@ -485,12 +508,17 @@ def _check_points(points: Tensor, state: BeliefState) -> Tensor:
         )
     if points.is_complex() or not points.is_floating_point():
         raise ValueError(f"points must be a real floating tensor, got {points.dtype}")
-    finite = torch.isfinite(points).all(-1, keepdim=True)
-    return torch.where(finite, points, torch.full_like(points, math.nan))
+    # Non-finite entries mark unobserved points; the fit gives them weight zero.
+    return points
 
 
 def update_belief(
-    state: BeliefState, points: Tensor, config: BeliefConfig, generator: torch.Generator
+    state: BeliefState,
+    points: Tensor,
+    config: BeliefConfig,
+    generator: torch.Generator,
+    *,
+    scorer: type = ClosedFormScorer,
 ) -> tuple[BeliefState, UpdateInfo]:
     """One Bayes-filter step from the current positions of the tracked points.
 
@@ -504,6 +532,8 @@ def update_belief(
             call; NaN (or any non-finite value) where a point is not observed.
         config: filter settings.
         generator: randomness (same seed, same result).
+        scorer: the likelihood implementation (the closed form; a reference exists for
+            testing and benchmarking).
 
     Returns:
         The new state and diagnostics.
@@ -523,29 +553,22 @@ def update_belief(
 
     x = state.anchor if config.mode == "anchored" else state.previous
     y = points
-    valid = torch.isfinite(x).all(-1) & torch.isfinite(y).all(-1)
+    cut = config.trim_chi2 if config.trim else math.inf
+    stats, rf = trimmed_stats(
+        x, y, chi2_cut=cut, min_scale=config.sigma_min / 4, iterations=config.trim_iterations
+    )
+    inliers = rf.inliers
+    valid = torch.isfinite(rf.residual)
     n_valid = valid.sum(-1)
-    xv = torch.where(valid[..., None], x, torch.zeros_like(x)).to(_F64)
-    cen = xv.sum(1) / n_valid.clamp_min(1)[:, None]
-    spread = torch.where(valid, (xv - cen[:, None]).norm(dim=-1), torch.zeros_like(valid, dtype=_F64))
-    usable = (n_valid >= config.min_points) & (spread.amax(-1) > 1e-6)
-
-    if config.trim:
-        rf = robust_rigid_fit(x, y, chi2_cut=config.trim_chi2, min_scale=config.sigma_min / 4)
-        inliers = rf.inliers & valid
-        scale = rf.scale
-    else:
-        rf = robust_rigid_fit(x, y, chi2_cut=math.inf, min_scale=config.sigma_min / 4)
-        inliers = valid
-        scale = rf.scale
-    usable = usable & (inliers.sum(-1) >= config.min_points)
+    # Usable: enough kept correspondences that are not all at one point.
+    spread2 = stats.sxx / stats.m.clamp_min(1e-300) - (stats.sx * stats.sx).sum(-1) / stats.m.clamp_min(1e-300) ** 2
+    usable = (stats.count >= config.min_points) & (spread2 > 1e-12)
     sigma = (
         torch.full((n,), config.sigma, dtype=_F64, device=dev)
         if config.sigma is not None
-        else scale.clamp_min(config.sigma_min)
+        else rf.scale.clamp_min(config.sigma_min)
     )
-    stats = motion_stats(x, y, inliers.to(_F64))
-    score = _Scorer(stats, sigma, config)
+    score = scorer(x, y, inliers, stats, sigma, config)
     ll_new = score(h.types, h.axis, h.pivot)
     incr = ll_new - state.loglik if config.mode == "anchored" else ll_new
     lw = h.log_weights.to(_F64) + incr
@@ -553,12 +576,15 @@ def update_belief(
     h1 = h.replace(log_weights=lw.to(h.log_weights.dtype))
     ess = effective_sample_size(lw)
     do_resample = ess < config.ess_threshold * k
-    resampled_h, parent = stratified_resample(h1, generator, config.min_type_fraction)
     sel = do_resample[:, None]
-    h2 = _where_env(sel, resampled_h, h1)
-    ll2 = torch.where(sel, ll_new.gather(1, parent), ll_new)
+    if bool(do_resample.any()):
+        resampled_h, parent = stratified_resample(h1, generator, config.min_type_fraction)
+        h2 = _where_env(sel, resampled_h, h1)
+        ll2 = torch.where(sel, ll_new.gather(1, parent), ll_new)
+    else:
+        h2, ll2 = h1, ll_new
     if config.mode == "anchored":
-        prop = _data_proposal(x, y, inliers, h.reference)
+        prop = _data_proposal(rf, stats, h.reference)
         h3, ll3, acc_rw, acc_dd = _mh_moves(h2, ll2, score, prop, config, generator)
     else:
         h3 = _where_env(sel, _jitter(h2, config, generator), h2)

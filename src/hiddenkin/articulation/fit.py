@@ -32,6 +32,7 @@ __all__ = [
     "RigidFit",
     "kabsch",
     "robust_rigid_fit",
+    "trimmed_stats",
     "screw_from_rigid",
     "CHI2_3_MEDIAN",
 ]
@@ -83,7 +84,11 @@ class MotionStats:
 
 
 def _valid_weights(x: Tensor, y: Tensor, weights: Tensor | None) -> Tensor:
-    valid = torch.isfinite(x).all(-1) & torch.isfinite(y).all(-1)
+    """``(N, M)`` float64 weights, zero where a point is non-finite in ``x`` or ``y``."""
+    one = torch.ones(3, 1, dtype=x.dtype, device=x.device)
+    # NaN and inf propagate through the sum (inf - inf is NaN): one matvec per array is much
+    # cheaper than a reduction over the size-3 axis.
+    valid = torch.isfinite((x @ one + y.to(x.dtype) @ one).squeeze(-1))
     w = valid.to(_F64)
     if weights is not None:
         if weights.shape != x.shape[:-1]:
@@ -95,6 +100,68 @@ def _valid_weights(x: Tensor, y: Tensor, weights: Tensor | None) -> Tensor:
             raise ValueError("weights must be finite and >= 0")
         w = w * ww
     return w
+
+
+def _check_xy(x: Tensor, y: Tensor) -> None:
+    if x.ndim != 3 or x.shape[-1] != 3 or x.shape != y.shape:
+        raise ValueError(
+            f"x and y must both be (N, M, 3), got {tuple(x.shape)} and {tuple(y.shape)}"
+        )
+
+
+def _centred_points(
+    x: Tensor, y: Tensor, weights: Tensor | None, origin: Tensor | None = None
+) -> tuple[Tensor, Tensor, Tensor]:
+    """``[x, y]`` relative to an origin near the points, zeroed where the weight is 0.
+
+    Returns:
+        ``zc`` ``(N, M, 6)`` in the input dtype (centring a float32 input in float32 moves a
+        point by at most ~1e-8 m), the ``(N, M)`` float64 weights, and the ``(N, 3)``
+        float64 origin (the centroid of the valid ``x`` unless given).
+    """
+    _check_xy(x, y)
+    w = _valid_weights(x, y, weights)
+    valid = (w > 0)[..., None]
+    z = torch.cat([x, y.to(x.dtype)], -1)
+    if origin is None:
+        cnt = valid.sum(1).clamp_min(1).to(x.dtype)
+        origin = (torch.where(valid, x, 0.0).sum(1) / cnt).to(_F64)
+    oo = torch.cat([origin, origin], -1).to(z.dtype)[:, None]
+    zc = torch.where(valid, z - oo, 0.0)
+    return zc, w, origin.to(_F64)
+
+
+def _stats_from_centred(zc: Tensor, w: Tensor, origin: Tensor) -> MotionStats:
+    """Sufficient statistics as one weighted second-moment matrix of ``[x, y]``.
+
+    ``sum w x y^T`` is a block of the 6x6 moment matrix, ``sum w |x|^2`` and ``sum w |y|^2``
+    are traces of its diagonal blocks, and ``sum w x cross y`` is the antisymmetric part of
+    ``sum w x y^T`` -- so one matmul over the points gives everything. The sums are float64.
+
+    Args:
+        zc: ``(N, M, 6)`` points relative to ``origin``, zero where missing.
+        w: ``(N, M)`` float64 weights.
+        origin: ``(N, 3)``.
+    """
+    z64 = zc.to(_F64)
+    first = (w[:, None, :] @ z64).squeeze(1)
+    second = (z64 * w[..., None]).transpose(1, 2) @ z64
+    sxy = second[:, :3, 3:]
+    wxy = torch.stack(
+        [sxy[:, 1, 2] - sxy[:, 2, 1], sxy[:, 2, 0] - sxy[:, 0, 2], sxy[:, 0, 1] - sxy[:, 1, 0]], -1
+    )
+    diag = second.diagonal(dim1=-2, dim2=-1)
+    return MotionStats(
+        m=w.sum(-1),
+        sx=first[:, :3],
+        sy=first[:, 3:],
+        sxy=sxy,
+        wxy=wxy,
+        sxx=diag[:, :3].sum(-1),
+        syy=diag[:, 3:].sum(-1),
+        origin=origin,
+        count=(w > 0).sum(-1),
+    )
 
 
 def motion_stats(
@@ -113,31 +180,10 @@ def motion_stats(
     Returns:
         The statistics, float64.
     """
-    if x.ndim != 3 or x.shape[-1] != 3 or x.shape != y.shape:
-        raise ValueError(
-            f"x and y must both be (N, M, 3), got {tuple(x.shape)} and {tuple(y.shape)}"
-        )
-    w = _valid_weights(x, y, weights)
-    x64 = torch.nan_to_num(x.to(_F64), nan=0.0, posinf=0.0, neginf=0.0)
-    y64 = torch.nan_to_num(y.to(_F64), nan=0.0, posinf=0.0, neginf=0.0)
-    m = w.sum(-1)
-    if origin is None:
-        origin = (w[..., None] * x64).sum(1) / m.clamp_min(1e-300)[:, None]
-    origin = origin.to(_F64)
-    xc = (x64 - origin[:, None]) * (w[..., None] > 0)
-    yc = (y64 - origin[:, None]) * (w[..., None] > 0)
-    wx = w[..., None] * xc
-    return MotionStats(
-        m=m,
-        sx=wx.sum(1),
-        sy=(w[..., None] * yc).sum(1),
-        sxy=wx.transpose(1, 2) @ yc,
-        wxy=torch.linalg.cross(wx, yc, dim=-1).sum(1),
-        sxx=(wx * xc).sum((1, 2)),
-        syy=(w * (yc * yc).sum(-1)).sum(1),
-        origin=origin,
-        count=(w > 0).sum(-1),
-    )
+    if origin is not None:
+        x, y = x.to(_F64), y.to(_F64)
+    zc, w, origin = _centred_points(x, y, weights, origin)
+    return _stats_from_centred(zc, w, origin)
 
 
 def _bounds(
@@ -185,65 +231,76 @@ def fit_displacement(
     u = u / u.norm(dim=-1, keepdim=True)
     c = pivot.to(_F64) - stats.origin[:, None]
     m = stats.m[:, None]
-    sx, sy = stats.sx[:, None], stats.sy[:, None]
-    # Revolute: S = Sxy - Sx c^T - c Sy^T + M c c^T, w = W - Sx x c - c x Sy.
+    # Linear and quadratic forms of (u, c) with the sums; with p = x - c, q = y - c:
+    #   S = Sxy - Sx c^T - c Sy^T + M c c^T,  w = W - Sx x c - c x Sy = W - (u x c)-terms.
+    lin = stats.sx.new_empty(stats.m.shape[0], 3, 3)
+    lin[:, :, 0], lin[:, :, 1], lin[:, :, 2] = stats.sx, stats.sy, stats.wxy
+    u_lin = u @ lin  # u.Sx, u.Sy, u.W
+    c_lin = c @ lin[:, :, :2]  # c.Sx, c.Sy
+    usx, usy, uwx = u_lin.unbind(-1)
+    csx, csy = c_lin.unbind(-1)
     uc = (u * c).sum(-1)
-    usx, usy = (u * sx).sum(-1), (u * sy).sum(-1)
     cc = (c * c).sum(-1)
-    csx, csy = (c * sx).sum(-1), (c * sy).sum(-1)
+    u_sxy_u = ((u @ stats.sxy) * u).sum(-1)
+    v_sd = (torch.linalg.cross(u, c, dim=-1) * stats.sd[:, None]).sum(-1)
     tr_sxy = stats.sxy.diagonal(dim1=-2, dim2=-1).sum(-1)[:, None]
-    u_sxy_u = torch.einsum("nki,nij,nkj->nk", u, stats.sxy, u)
-    tr_s = tr_sxy - csx - csy + m * cc
-    usu = u_sxy_u - usx * uc - uc * usy + m * uc * uc
-    uw = (
-        (u * stats.wxy[:, None]).sum(-1)
-        - (u * torch.linalg.cross(sx.expand_as(c), c, dim=-1)).sum(-1)
-        - (u * torch.linalg.cross(c, sy.expand_as(c), dim=-1)).sum(-1)
-    )
-    spp = stats.sxx[:, None] - 2 * csx + m * cc
-    sqq = stats.syy[:, None] - 2 * csy + m * cc
-    a = tr_s - usu
-    b = uw
-    const_r = spp + sqq - 2 * usu
-    # Prismatic: t* = u.(Sy - Sx) / M, E(t) = Sdd - 2 t u.Sd + M t^2.
+    mcc = m * cc
+    tr_s = tr_sxy - csx - csy + mcc
+    usu = u_sxy_u - uc * (usx + usy) + m * uc * uc
+    a = tr_s - usu  # coefficient of cos(th)
+    b = uwx - v_sd  # coefficient of sin(th): u . w
+    const_r = stats.sxx[:, None] + stats.syy[:, None] - 2 * (csx + csy) + 2 * mcc - 2 * usu
     usd = usy - usx
     sdd = stats.sdd[:, None]
-
-    lo, hi = _bounds(types, lower, upper)
     rev = types == JointType.REVOLUTE
     pri = types == JointType.PRISMATIC
+    th = torch.atan2(b, a)
+    t = usd / m.clamp_min(1e-300)
 
-    def e_rev(th: Tensor) -> Tensor:
-        return const_r - 2 * (a * torch.cos(th) + b * torch.sin(th))
-
-    def e_pri(t: Tensor) -> Tensor:
-        return sdd - 2 * t * usd + m * t * t
-
-    th_star = torch.atan2(b, a)
-    t_star = usd / m.clamp_min(1e-300)
-    q_star = torch.where(rev, th_star, t_star)
-    inside = (q_star >= lo) & (q_star <= hi)
-    # The residual is unimodal in dq (on the circle for revolute), so the constrained optimum
-    # is the free optimum or the better of the two limits.
-    cand = torch.stack([q_star, lo.expand_as(q_star), hi.expand_as(q_star)], -1)
-    finite = torch.isfinite(cand)
-    cand0 = torch.where(finite, cand, torch.zeros_like(cand))
-    e_cand = torch.where(
-        rev[..., None],
-        const_r[..., None] - 2 * (a[..., None] * torch.cos(cand0) + b[..., None] * torch.sin(cand0)),
-        sdd[..., None] - 2 * cand0 * usd[..., None] + m[..., None] * cand0 * cand0,
+    opening = (
+        lower is not None and upper is not None
+        and tuple(lower) == (0.0, 0.0) and upper[0] == math.pi and upper[1] == math.inf
     )
-    allowed = torch.stack([inside, ~inside, ~inside], -1) & finite
-    e_cand = torch.where(allowed, e_cand, torch.full_like(e_cand, math.inf))
-    best = e_cand.argmin(-1, keepdim=True)
-    dq = cand0.gather(-1, best).squeeze(-1)
-    curv_r = 2 * (a * torch.cos(dq) + b * torch.sin(dq))
-    curv_p = 2 * m.expand_as(dq)
-    fixed = ~(rev | pri)
-    dq = torch.where(fixed, torch.zeros_like(dq), dq)
-    sse = torch.where(rev, e_rev(dq), torch.where(pri, e_pri(dq), sdd.expand_as(dq)))
-    curv = torch.where(rev, curv_r, torch.where(pri, curv_p, torch.zeros_like(dq)))
+    if lower is None and upper is None:
+        th_q, t_q = th, t
+    elif opening:
+        # On [0, pi] the optimum is th* when th* >= 0, else the better end: 0 if A > 0.
+        th_q = torch.where(th >= 0, th, torch.where(a > 0, 0.0, math.pi))
+        t_q = t.clamp_min(0.0)
+    else:
+        lo, hi = _bounds(types, lower, upper)
+        th_q = _clamp_revolute(th, a, b, lo, hi)
+        t_q = torch.minimum(torch.maximum(t, lo), hi)
+    cos_q, sin_q = torch.cos(th_q), torch.sin(th_q)
+    ab = a * cos_q + b * sin_q
+    e_rev = const_r - 2 * ab
+    e_pri = sdd - 2 * t_q * usd + m * t_q * t_q
+    zero = torch.zeros((), dtype=_F64, device=u.device)
+    dq = torch.where(rev, th_q, torch.where(pri, t_q, zero))
+    sse = torch.where(rev, e_rev, torch.where(pri, e_pri, sdd))
+    curv = torch.where(rev, 2 * ab, torch.where(pri, 2 * m, zero))
     return dq, sse.clamp_min(0.0), curv
+
+
+def _clamp_revolute(th: Tensor, a: Tensor, b: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """Constrained optimum of ``-(a cos + b sin)`` on ``[lo, hi]``: th* or the better end.
+
+    The objective is unimodal on the circle, so when no copy of th* (mod 2 pi) lies in the
+    interval the optimum is at one of its ends.
+    """
+    two_pi = 2 * math.pi
+    lo_fin = torch.isfinite(lo)
+    # The copy of th* at or above a finite lo; with lo = -inf, the copy at or below hi.
+    th_up = th + two_pi * torch.ceil((lo - th) / two_pi).nan_to_num(0.0, posinf=0.0, neginf=0.0)
+    th_dn = th - two_pi * torch.ceil((th - hi) / two_pi).clamp_min(0).nan_to_num(0.0, posinf=0.0)
+    th_in = torch.where(lo_fin, th_up, th_dn)
+    inside = ~lo_fin | (th_up <= hi)
+    lo0 = torch.where(torch.isfinite(lo), lo, th)
+    hi0 = torch.where(torch.isfinite(hi), hi, th)
+    e_lo = -(a * torch.cos(lo0) + b * torch.sin(lo0))
+    e_hi = -(a * torch.cos(hi0) + b * torch.sin(hi0))
+    end = torch.where(e_lo <= e_hi, lo0, hi0)
+    return torch.where(inside, th_in, end)
 
 
 OccamMode = Literal["laplace", "bic", "none"]
@@ -294,13 +351,11 @@ def log_likelihood(
     moving = types != JointType.FIXED
     if occam == "laplace":
         lam = (temperature * curv / (2 * sig2)).clamp_min(1e-300)
-        width = torch.where(
-            types == JointType.REVOLUTE,
-            torch.tensor(dq_range[0], dtype=_F64),
-            torch.tensor(dq_range[1], dtype=_F64),
-        ).to(dq.device)
-        term = (0.5 * (math.log(2 * math.pi) - torch.log(lam)) - torch.log(width)).clamp_max(0)
-        ll = ll + torch.where(moving, term, torch.zeros_like(term))
+        log_width = torch.where(
+            types == JointType.REVOLUTE, math.log(dq_range[0]), math.log(dq_range[1])
+        )
+        term = (0.5 * (math.log(2 * math.pi) - torch.log(lam)) - log_width).clamp_max(0)
+        ll = ll + torch.where(moving, term, 0.0)
     elif occam == "bic":
         pen = 0.5 * torch.log((3 * stats.m).clamp_min(1.0))[:, None]
         ll = ll - torch.where(moving, pen.expand_as(ll), torch.zeros_like(ll))
@@ -328,48 +383,59 @@ class RigidFit:
     scale: Tensor
 
 
-def kabsch(x: Tensor, y: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
-    """Weighted least-squares rigid motion ``y ~ R x + t`` (Kabsch / Umeyama, no scale).
-
-    Args:
-        x, y: ``(N, M, 3)`` finite points (missing ones with weight 0).
-        weights: ``(N, M)`` non-negative weights.
-
-    Returns:
-        ``R`` ``(N, 3, 3)`` and ``t`` ``(N, 3)``.
-    """
-    w = weights.to(_F64)
-    x64, y64 = x.to(_F64), y.to(_F64)
-    ws = w.sum(-1).clamp_min(1e-300)[:, None]
-    cx = (w[..., None] * x64).sum(1) / ws
-    cy = (w[..., None] * y64).sum(1) / ws
-    h = (w[..., None] * (x64 - cx[:, None])).transpose(1, 2) @ (y64 - cy[:, None])
+def _kabsch_from_stats(st: MotionStats) -> tuple[Tensor, Tensor]:
+    """Rigid motion ``y ~ R x + t`` (about the stats' origin) from the sufficient statistics."""
+    m = st.m.clamp_min(1e-300)[:, None]
+    cx, cy = st.sx / m, st.sy / m
+    h = st.sxy - st.sx[:, :, None] * st.sy[:, None, :] / m[..., None]
     uu, _, vh = torch.linalg.svd(h)
-    d = torch.sign(torch.linalg.det(vh.transpose(1, 2) @ uu.transpose(1, 2)))
+    v = vh.transpose(1, 2)
+    d = torch.sign(torch.linalg.det(v @ uu.transpose(1, 2)))
     d = torch.where(d == 0, torch.ones_like(d), d)
-    diag = torch.ones(x.shape[0], 3, dtype=_F64, device=x.device)
-    diag[:, 2] = d
-    r = vh.transpose(1, 2) @ torch.diag_embed(diag) @ uu.transpose(1, 2)
+    v = torch.cat([v[:, :, :2], v[:, :, 2:] * d[:, None, None]], -1)
+    r = v @ uu.transpose(1, 2)
     t = cy - (r @ cx[..., None]).squeeze(-1)
     return r, t
 
 
-def robust_rigid_fit(
+def _to_world(r: Tensor, t_local: Tensor, origin: Tensor) -> Tensor:
+    """Translation of ``y = R x + t`` in the world from the one about ``origin``."""
+    return t_local + origin - (r @ origin[..., None]).squeeze(-1)
+
+
+def kabsch(x: Tensor, y: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
+    """Weighted least-squares rigid motion ``y ~ R x + t`` (Kabsch / Umeyama, no scale).
+
+    Args:
+        x, y: ``(N, M, 3)`` points (non-finite ones are ignored).
+        weights: ``(N, M)`` non-negative weights.
+
+    Returns:
+        ``R`` ``(N, 3, 3)`` and ``t`` ``(N, 3)``, float64.
+    """
+    zc, w, origin = _centred_points(x, y, weights)
+    st = _stats_from_centred(zc, w, origin)
+    r, t = _kabsch_from_stats(st)
+    return r, _to_world(r, t, st.origin)
+
+
+def trimmed_stats(
     x: Tensor,
     y: Tensor,
     weights: Tensor | None = None,
     *,
     chi2_cut: float = 16.27,
     min_scale: float = 2e-4,
-    iterations: int = 2,
-) -> RigidFit:
-    """Rigid fit with trimming: drop points beyond a chi-square cut of the robust scale.
+    iterations: int = 1,
+) -> tuple[MotionStats, RigidFit]:
+    """Rigid fit with trimming, and the sufficient statistics of the kept points.
 
     Every joint motion is rigid, so residuals from the best rigid fit bound those of every
     hypothesis from below; points far off it are tracker glitches. The scale is
     ``sqrt(median |r|^2 / chi2_3 median)`` (robust to up to half outliers), floored at
     ``min_scale``; points with ``|r|^2 > chi2_cut * scale^2`` are dropped (16.27 is the
     99.9% quantile of chi-square with 3 dof) and the fit is repeated on the rest.
+    ``chi2_cut = inf`` keeps every point (the scale is still estimated).
 
     Args:
         x, y: ``(N, M, 3)``; NaN where missing.
@@ -379,22 +445,50 @@ def robust_rigid_fit(
         iterations: refits after the first.
 
     Returns:
-        The fit on the inliers.
+        The statistics of the inliers (about the centroid of the valid ``x``) and the fit.
     """
-    w = _valid_weights(x, y, weights)
-    x0 = torch.nan_to_num(x.to(_F64), nan=0.0, posinf=0.0, neginf=0.0)
-    y0 = torch.nan_to_num(y.to(_F64), nan=0.0, posinf=0.0, neginf=0.0)
-    keep = w > 0
-    for it in range(iterations + 1):
-        r, t = kabsch(x0, y0, w * keep)
-        res = y0 - (x0 @ r.transpose(1, 2) + t[:, None])
-        r2 = (res * res).sum(-1)
-        r2n = torch.where(w > 0, r2, torch.full_like(r2, math.nan))
-        med = torch.nanmedian(r2n if it == 0 else torch.where(keep, r2n, math.nan), dim=-1)
-        scale = (med.values.nan_to_num(0.0) / CHI2_3_MEDIAN).sqrt().clamp_min(min_scale)
-        keep = (w > 0) & (r2 <= chi2_cut * scale[:, None] ** 2)
-    residual = torch.where(w > 0, r2.sqrt(), torch.full_like(r2, math.nan))
-    return RigidFit(r, t, residual, keep, scale)
+    zc, w, origin = _centred_points(x, y, weights)
+    valid = w > 0
+    zc64 = zc.to(_F64)
+    # Residuals only decide who is trimmed: float32 (relative to the centroid) is plenty,
+    # and the robust scale comes from a strided subsample of at most ~1024 points.
+    zc32 = zc.to(torch.float32)
+    xc, yc = zc32[..., :3], zc32[..., 3:]
+    one = torch.ones(3, 1, dtype=torch.float32, device=zc.device)
+    stride = max(1, -(-zc.shape[1] // 1024))
+    keep = valid
+    nan = torch.full((), math.nan, dtype=torch.float32, device=zc.device)
+    for _ in range(iterations + 1):
+        st = _stats_from_centred(zc64, w * keep, origin)
+        r, t = _kabsch_from_stats(st)
+        r32 = r.transpose(1, 2).to(torch.float32)
+        res = torch.baddbmm(yc - t[:, None].to(torch.float32), xc, r32, alpha=-1)
+        r2 = ((res * res) @ one).squeeze(-1)
+        sub = torch.where(keep[:, ::stride], r2[:, ::stride], nan)
+        med = torch.nanmedian(sub, dim=-1).values.nan_to_num(0.0).to(_F64)
+        scale = (med / CHI2_3_MEDIAN).sqrt().clamp_min(min_scale)
+        if math.isinf(chi2_cut):
+            break
+        keep = valid & (r2 <= (chi2_cut * scale[:, None] ** 2).to(torch.float32))
+    st = _stats_from_centred(zc64, w * keep, origin)
+    residual = torch.where(valid, r2.sqrt(), nan)
+    fit = RigidFit(r, _to_world(r, t, origin), residual, keep, scale)
+    return st, fit
+
+
+def robust_rigid_fit(
+    x: Tensor,
+    y: Tensor,
+    weights: Tensor | None = None,
+    *,
+    chi2_cut: float = 16.27,
+    min_scale: float = 2e-4,
+    iterations: int = 1,
+) -> RigidFit:
+    """The rigid fit of :func:`trimmed_stats` alone."""
+    return trimmed_stats(
+        x, y, weights, chi2_cut=chi2_cut, min_scale=min_scale, iterations=iterations
+    )[1]
 
 
 def screw_from_rigid(
@@ -434,11 +528,11 @@ def screw_from_rigid(
     axis = torch.where((angle > 3.0)[:, None], axis_pi, axis)
     slide = (t * axis).sum(-1)
     t_perp = t - slide[:, None] * axis
-    # Points p on the axis satisfy (I - R) p = t_perp in the plane normal to the axis;
-    # anchor the solution at the reference: p = ref + d with (I - R) d = t_perp - (I - R) ref.
-    eye = torch.eye(3, dtype=_F64, device=r.device).expand_as(r)
-    rhs = t_perp - ((eye - r) @ ref[..., None]).squeeze(-1)
-    d = (torch.linalg.pinv(eye - r, rtol=1e-9) @ rhs[..., None]).squeeze(-1)
-    d = d - (d * axis).sum(-1, keepdim=True) * axis
-    pivot = ref + d
+    # In the plane normal to the axis, (I - R) p = t_perp has the closed-form solution
+    # p = (t_perp + cot(angle / 2) axis x t_perp) / 2; then slide it to the reference.
+    half = angle / 2
+    cot = torch.cos(half) / torch.sin(half).clamp_min(1e-12)
+    p0 = 0.5 * (t_perp + cot[:, None] * torch.linalg.cross(axis, t_perp, dim=-1))
+    p0 = torch.where((angle > 1e-9)[:, None], p0, ref)
+    pivot = p0 + ((ref - p0) * axis).sum(-1, keepdim=True) * axis
     return axis, angle, pivot, slide

@@ -1,0 +1,140 @@
+"""``hiddenkin bench belief``: speed of the articulation belief, as ratios in one run.
+
+Measured on a synthetic hinged panel with tracker-like tracks (noise 1.5 mm, 10% glitches,
+20% missing points), K = 200 particles, M = 4000 tracked points, one environment unless
+noted:
+
+* ``update_ms``: one full update as ``hiddenkin estimate`` runs it by default (trimming,
+  re-weighting, resampling when the ESS is low, Metropolis-Hastings moves);
+* ``naive_ms``: the same update with the reference likelihood (a loop over particles,
+  explicit per-point residuals, golden-section search of the displacement), and
+  ``speedup`` = naive / ours;
+* ``entropy_ms`` (K = 200), ``flow_ms`` (P = 4000);
+* ``batched_per_env_ms``: one update of N = 256 environments, divided by N;
+* ``step_ratio``: time of updates around step 200 over updates around step 1 (the cost
+  per step must not grow with the history).
+
+Times are medians of repeated calls on this machine, single-threaded torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from hiddenkin.articulation.belief import BeliefConfig, BeliefState, init_belief, update_belief
+from hiddenkin.articulation.entropy import belief_entropy
+from hiddenkin.articulation.flow import belief_flow
+from hiddenkin.articulation.joints import JointType
+from hiddenkin.articulation.reference import ReferenceScorer
+from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.priors.base import PartObservation
+from hiddenkin.priors.uniform import UniformPrior
+
+__all__ = ["run", "measure"]
+
+
+def _median_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return 1000.0 * float(np.median(times))
+
+
+def _scene(n_env: int, m: int, k: int, steps: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    frames, parts = [], []
+    for _ in range(n_env):
+        pts, frame = random_panel(rng, m)
+        joint = random_joint(rng, pts, frame, JointType.REVOLUTE)
+        noise = TrackNoise(sigma=0.0015, glitch_prob=0.1, missing_prob=0.2)
+        frames.append(make_tracks(pts, joint, np.linspace(0, 0.6, steps + 1), noise, rng))
+        parts.append(pts)
+    tracks = torch.tensor(np.stack(frames, 1), dtype=torch.float32)  # (T+1, N, M, 3)
+    obs = PartObservation(torch.tensor(np.stack(parts), dtype=torch.float32))
+    gen = torch.Generator().manual_seed(seed)
+    state = init_belief(UniformPrior().sample(obs, k, gen))
+    return tracks, state, gen
+
+
+def _advance(state: BeliefState, frames, cfg, gen) -> BeliefState:
+    for f in frames:
+        state, _ = update_belief(state, f, cfg, gen)
+    return state
+
+
+def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
+    """Run every measurement; returns the result dict (keys as in the module docstring)."""
+    torch.set_num_threads(1)
+    reps = 5 if quick else 30
+    cfg = BeliefConfig()
+    tracks, state, gen = _scene(1, m, k, 12)
+    state = _advance(state, tracks[:6], cfg, gen)
+    frame = tracks[8]
+    update_belief(state, frame, cfg, gen)  # warm-up
+    update_ms = _median_ms(lambda: update_belief(state, frame, cfg, gen), reps)
+    naive_ms = _median_ms(
+        lambda: update_belief(state, frame, cfg, gen, scorer=ReferenceScorer), 1 if quick else 2
+    )
+    h = state.hypotheses
+    entropy_ms = _median_ms(lambda: belief_entropy(h), reps)
+    points = tracks[8].nan_to_num(0.0)
+    mask = torch.ones(points.shape[:2], dtype=torch.bool)
+    flow_ms = _median_ms(lambda: belief_flow(h, points, mask), reps)
+
+    n_env = 16 if quick else 256
+    tr_b, st_b, gen_b = _scene(n_env, m, k, 6, seed=1)
+    st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
+    batched_ms = _median_ms(lambda: update_belief(st_b, tr_b[5], cfg, gen_b), 2 if quick else 5)
+
+    # Per-step cost over a long episode: small motions each step, 200 steps.
+    n_steps = 40 if quick else 200
+    tr_l, st_l, gen_l = _scene(1, m, k, n_steps, seed=2)
+    per_step = []
+    for f in tr_l:
+        t0 = time.process_time()
+        st_l, _ = update_belief(st_l, f, cfg, gen_l)
+        per_step.append(time.process_time() - t0)
+    per_step = np.array(per_step[1:])  # the first call only records the anchor
+    w = max(3, len(per_step) // 20)
+    step_ratio = float(np.median(per_step[-w:]) / np.median(per_step[:w]))
+    return {
+        "update_ms": update_ms,
+        "naive_ms": naive_ms,
+        "speedup": naive_ms / update_ms,
+        "entropy_ms": entropy_ms,
+        "flow_ms": flow_ms,
+        "batched_per_env_ms": batched_ms / n_env,
+        "batched_envs": n_env,
+        "step_ratio": step_ratio,
+        "particles": k,
+        "points": m,
+        "steps": n_steps,
+    }
+
+
+GOALS = {
+    "update_ms": ("<=", 1.0),
+    "speedup": (">=", 100.0),
+    "entropy_ms": ("<=", 1.0),
+    "flow_ms": ("<=", 1.0),
+    "batched_per_env_ms": ("<=", 0.1),
+    "step_ratio": ("<=", 1.2),
+}
+
+
+def run(args: argparse.Namespace) -> dict:
+    result = measure(quick=getattr(args, "quick", False))
+    if not getattr(args, "json", False):
+        print(f"belief benchmark (K={result['particles']}, M={result['points']}, 1 thread)")
+        for key, (op, goal) in GOALS.items():
+            val = result[key]
+            ok = val <= goal if op == "<=" else val >= goal
+            print(f"  {key:<20} {val:10.3f}   goal {op} {goal:<6} {'ok' if ok else 'MISSED'}")
+        print(f"  {'naive_ms':<20} {result['naive_ms']:10.1f}")
+    return result
