@@ -15,7 +15,7 @@ from hiddenkin.cli import main
 @pytest.mark.parametrize("split", ["train_drawer", "riddle"])
 def test_generate(split: str, tmp_path: Path, capsys) -> None:
     assert main(["assets", "generate", "--split", split, "--out", str(tmp_path), "--limit",
-                 "2"]) == 0
+                 "2", "--preview", "2"]) == 0
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["split"] == split and len(index["objects"]) == 2
     for entry in index["objects"]:

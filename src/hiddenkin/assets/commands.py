@@ -2,7 +2,8 @@
 
 - ``hiddenkin assets generate --split NAME --out DIR [--limit N]`` writes one folder per
   object: ``object.xml`` (MJCF), ``urdf/`` (``mobility.urdf`` + ``meta.json``) and
-  ``meta.json``; plus ``DIR/index.json`` listing the objects.
+  ``meta.json``; plus ``DIR/index.json`` listing the objects (and, with ``--preview N``,
+  ``DIR/overview.png`` showing the first N objects closed and opened).
 - ``hiddenkin assets show --split NAME --index I --out PNG [--open F]`` writes a picture
   of one object, closed and opened (for ArticuRiddle also the object it derives from).
 - ``hiddenkin assets list --split NAME`` prints the ``(seed, kind, family)`` entries.
@@ -55,6 +56,15 @@ def generate(args: argparse.Namespace) -> int:
     (out / "index.json").write_text(json.dumps({"split": args.split, "objects": index},
                                                indent=1))
     print(f"wrote {len(objs)} objects of {args.split} to {out}")
+    if args.preview and objs:
+        from hiddenkin.assets.render import contact_sheet
+
+        try:
+            sheet = contact_sheet(objs[: args.preview], out / "overview.png")
+        except Exception as e:  # no OpenGL context: the files are written all the same
+            print(f"no overview picture ({type(e).__name__}: {e})", file=sys.stderr)
+        else:
+            print(f"wrote {sheet}")
     return 0
 
 
@@ -119,6 +129,8 @@ def register(subparsers) -> None:
     g.add_argument("--out", required=True, help="output folder")
     g.add_argument("--limit", type=int, default=None, help="only the first N objects")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    g.add_argument("--preview", type=int, default=0, metavar="N",
+                   help="also render the first N objects into DIR/overview.png")
     g.set_defaults(func=generate)
     s = sub.add_parser("show", help="picture of one object (PNG)")
     s.add_argument("--split", required=True, choices=split_names())

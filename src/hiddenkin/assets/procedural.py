@@ -36,7 +36,6 @@ from hiddenkin.assets.mjcf import (
     GeomDesc,
     JointDesc,
     body_aabb,
-    iter_bodies,
     to_mjcf_string,
 )
 from hiddenkin.assets.spec import ArticulatedObject, HandleSpec, JointSpec, PartKind
@@ -654,16 +653,9 @@ def build_object(params: dict) -> ArticulatedObject:
         part_extent=extent,
         mjcf=to_mjcf_string(name, root),
         params=p,
-        **_extra_fields(pre, t),
+        handle_geom=f"{pre}part{t}/handle",
+        root_body=root.name,
     )
-
-
-def _extra_fields(pre: str, t: int) -> dict:
-    from dataclasses import fields
-
-    names = {f.name for f in fields(ArticulatedObject)}
-    extra = {"handle_geom": f"{pre}part{t}/handle", "root_body": f"{pre}root"}
-    return {k: v for k, v in extra.items() if k in names}
 
 
 def generate_object(seed: int, kind: PartKind, family: int | None = None) -> ArticulatedObject:
@@ -679,20 +671,3 @@ def generate_object(seed: int, kind: PartKind, family: int | None = None) -> Art
         The object with its metadata in the object frame.
     """
     return build_object(sample_params(seed, kind, family))
-
-
-def count_bodies(obj_params: dict) -> int:
-    """Number of bodies an object description builds (root + one per front)."""
-    return 1 + len(obj_params["parts"])
-
-
-def describe(params: dict) -> str:
-    """One line summary of a description (for logs)."""
-    t = params["parts"][params["target"]]
-    m = t["motion"]
-    how = m.get("edge", m.get("dir"))
-    return (f"{params['name']}: {len(params['parts'])} fronts, target {params['target']} "
-            f"looks {t['look']}, {m['type']} {how}, handle {t['handle']['kind']}")
-
-
-_ = iter_bodies  # re-exported helper used by tests

@@ -171,3 +171,36 @@ def render_png(
             matplotlib.image.imsave(path, img)
             return path
     return plot_object(obj, path, open_fraction)
+
+
+def contact_sheet(
+    objs: list[ArticulatedObject], path: str | Path, cols: int = 4, open_fraction: float = 0.5
+) -> Path:
+    """One PNG with each object closed (left) and opened (right), ``cols`` objects a row.
+
+    Needs offscreen rendering (raises when no OpenGL context can be made).
+
+    Args:
+        objs: the objects (keep it to a few dozen).
+        path: output PNG.
+        cols: objects per row.
+        open_fraction: opening of the right-hand view, fraction of the joint range.
+
+    Returns:
+        The path written.
+    """
+    import matplotlib.image
+
+    if not objs:
+        raise ValueError("contact_sheet needs at least one object")
+    if cols < 1:
+        raise ValueError(f"cols must be >= 1, got {cols}")
+    tiles = [np.concatenate([render_object(o, 0.0, 240, 200),
+                             render_object(o, open_fraction, 240, 200)], 1) for o in objs]
+    blank = np.zeros_like(tiles[0])
+    tiles += [blank] * (-len(tiles) % cols)
+    rows = [np.concatenate(tiles[i:i + cols], 1) for i in range(0, len(tiles), cols)]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    matplotlib.image.imsave(path, np.concatenate(rows, 0))
+    return path

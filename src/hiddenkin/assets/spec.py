@@ -46,8 +46,11 @@ class HandleSpec:
     Attributes:
         kind: ``"bar"``, ``"knob"`` or ``"edge"`` (recessed / edge pull).
         pos: ``(3,)`` grasp centre.
-        quat: ``(4,)`` wxyz orientation; its local z is the long direction of a bar.
-        size: ``(3,)`` half extents of the handle's bounding box.
+        quat: ``(4,)`` wxyz orientation; its local z is the long direction of a bar (of an
+            edge pull's flange; vertical for a knob) and, for generated objects, its local
+            x is the outward normal of the front the handle stands on.
+        size: ``(3,)`` half extents of the handle's bounding box, in the handle's frame
+            (the grasped element: a bar's cylinder, a knob's head, an edge pull's flange).
     """
 
     kind: str
