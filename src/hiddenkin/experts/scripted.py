@@ -46,6 +46,9 @@ Action = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 PHASES = ("pregrasp", "approach", "close", "open", "done")
 
+# fingertip reach beyond the ee site and half width of the pads along the hand x (m)
+_FINGER_GEOMETRY = {"gripper": (0.02, 0.011), "franka": (0.02, 0.0185)}
+
 
 def success(scene: Scene, door_angle: float = np.deg2rad(30.0), drawer_dist: float = 0.2) -> bool:
     """The paper's success: a door beyond 30 degrees, a drawer beyond 0.2 m."""
@@ -108,7 +111,9 @@ class ExpertConfig:
             raise ValueError("ExpertConfig: tilt_full_below must be < tilt_none_above")
 
 
-def _limit_step(cur_p, cur_q, goal_p, goal_q, lin: float, ang: float) -> tuple[np.ndarray, np.ndarray]:
+def _limit_step(
+    cur_p, cur_q, goal_p, goal_q, lin: float, ang: float
+) -> tuple[np.ndarray, np.ndarray]:
     d = goal_p - cur_p
     n = np.linalg.norm(d)
     p = goal_p if n <= lin else cur_p + d * (lin / n)
@@ -139,13 +144,45 @@ class ScriptedExpert:
         self.retries = 0
         self.grasp_offset: tuple[np.ndarray, np.ndarray] | None = None
         self.hold: tuple[np.ndarray, np.ndarray] | None = None
+        self._front_depth: float | None = None
+
+    def front_depth(self) -> float:
+        """Distance from the handle centre back to the part's front surface (m).
+
+        Probed once per episode by ray casts towards the front beside the handle
+        (the farthest hit on the target part is the front, nearer hits are the handle).
+        """
+        if self._front_depth is not None:
+            return self._front_depth
+        import mujoco
+
+        sc = self.scene
+        hp, hq = sc.handle_world()
+        n = sc.front_normal_world()
+        long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+        side = np.cross(n, long_dir)
+        if np.linalg.norm(side) < 1e-6:
+            side = np.cross(n, np.array([0.0, 0.0, 1.0]))
+        side /= np.linalg.norm(side)
+        up = np.cross(side, n)
+        best = None
+        gid = np.zeros(1, dtype=np.int32)
+        for off in (0.035, 0.05):
+            for d in (side, -side, up, -up):
+                start = hp + n * 0.2 + d * off
+                dist = mujoco.mj_ray(sc.model, sc.data, start, -n, None, 1, -1, gid)
+                if dist >= 0 and int(sc.model.geom_bodyid[gid[0]]) in sc.target_body_ids:
+                    best = dist - 0.2 if best is None else max(best, dist - 0.2)
+        self._front_depth = 0.05 if best is None else float(best)
+        return self._front_depth
 
     # -- grasp geometry ------------------------------------------------------------------
     def _tilt(self, handle_z: float) -> float:
         sc, c = self.scene, self.config
         if sc.robot.name != "franka":
             return 0.0
-        rel = handle_z - float(sc.data.xpos[sc.robot.base_body_id][2]) - sc.robot.config.mount_height
+        base_z = float(sc.data.xpos[sc.robot.base_body_id][2])
+        rel = handle_z - base_z - sc.robot.config.mount_height
         f = (c.tilt_none_above - rel) / (c.tilt_none_above - c.tilt_full_below)
         return float(np.clip(f, 0.0, 1.0) * c.tilt_max)
 
@@ -171,11 +208,15 @@ class ScriptedExpert:
                 rq = quat_from_axis_angle(k / np.linalg.norm(k), tilt)
                 a, c = rotate(rq, a), rotate(rq, c)
         r = np.stack([np.cross(c, a), c, a], 1)
+        # keep the fingertips (TIP beyond the ee, pads W wide along the hand x) off the front
+        tip, w = _FINGER_GEOMETRY.get(sc.robot.name, (0.02, 0.015))
+        room = self.front_depth() - 0.004 - w * np.sin(tilt)
+        depth = min(self.config.grasp_depth, room / max(np.cos(tilt), 0.3) - tip)
         q1 = mat_to_quat(r)
         q2 = mat_to_quat(r @ np.diag([-1.0, -1.0, 1.0]))  # same grasp, fingers swapped
         _, cur_q = sc.robot.ee_pose(sc.data)
         q = q1 if quat_angle(q1, cur_q) <= quat_angle(q2, cur_q) else q2
-        return hp + a * self.config.grasp_depth, q
+        return hp + a * depth, q
 
     # -- policy --------------------------------------------------------------------------
     def act(self) -> Action:
