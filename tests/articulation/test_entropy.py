@@ -59,7 +59,9 @@ def gaussian_branch(k: int, sig, seed: int, jt: int = R, n: int = 1) -> Hypothes
     )
 
 
-def brute_entropy(h: Hypotheses, env: int, floor=DEFAULT_MIN_BANDWIDTH) -> float:
+def brute_entropy(
+    h: Hypotheses, env: int, floor=DEFAULT_MIN_BANDWIDTH, count: str = "particles"
+) -> float:
     """Per-particle double loop, float64 numpy, straight from the paper's equations."""
     t = h.types[env].numpy()
     w = h.weights[env].double().numpy()
@@ -75,7 +77,7 @@ def brute_entropy(h: Hypotheses, env: int, floor=DEFAULT_MIN_BANDWIDTH) -> float
         wb = np.array([w[i] for i in idx]) / pc[c]
         mean = (wb[:, None] * d).sum(0)
         sig = np.sqrt((wb[:, None] * (d - mean) ** 2).sum(0))
-        n_c = 1.0 / (wb**2).sum()
+        n_c = len(idx) if count == "particles" else 1.0 / (wb**2).sum()
         bw = np.maximum(n_c ** (-1.0 / (m + 4)) * sig, floor)
         dim = d.shape[1]
         hc = 0.0
@@ -93,9 +95,11 @@ def brute_entropy(h: Hypotheses, env: int, floor=DEFAULT_MIN_BANDWIDTH) -> float
 @given(seed=st.integers(0, 10_000), k=st.integers(1, 12), uniform=st.booleans())
 def test_matches_brute_force(seed, k, uniform):
     h = random_belief(seed, 3, k, uniform=uniform)
-    got = belief_entropy(h)
-    for e in range(3):
-        assert got[e].item() == pytest.approx(brute_entropy(h, e), rel=1e-9, abs=1e-9)
+    for count in ("particles", "ess"):
+        got = belief_entropy(h, count=count)
+        for e in range(3):
+            ref = brute_entropy(h, e, count=count)
+            assert got[e].item() == pytest.approx(ref, rel=1e-9, abs=1e-9)
 
 
 def test_type_term_is_exact_and_terms_sum():
@@ -331,3 +335,25 @@ def test_gain_and_kl_accept_different_particle_counts():
     torch.testing.assert_close(gain, belief_entropy(a) - belief_entropy(b))
     with pytest.raises(ValueError, match="environments"):
         info_gain(a, random_belief(1, 2, 40))
+
+
+def test_resampling_moves_the_entropy_little_with_the_particle_count():
+    # Resampling adds no information. With n_c = particle count (the default, the paper's
+    # definition) the entropy moves far less than with n_c = ESS, which jumps to K.
+    n, k = 40, 200
+    g = torch.Generator().manual_seed(0)
+    ax = torch.tensor([0.0, 0.0, 1.0]) + 0.2 * torch.randn(n, k, 3, generator=g)
+    pv = 0.05 * torch.randn(n, k, 3, generator=g)
+    h = Hypotheses.create(
+        torch.full((n, k), R),
+        ax.double(),
+        pv.double(),
+        torch.zeros(n, 3, dtype=torch.float64),
+        2.0 * torch.randn(n, k, generator=g).double(),
+    )
+    idx = torch.multinomial(h.weights, k, True, generator=g)
+    take = lambda x: torch.gather(x, 1, idx[..., None].expand(-1, -1, 3))  # noqa: E731
+    hr = Hypotheses.create(h.types, take(h.axis), take(h.pivot), h.reference)
+    by_count = info_gain(h, hr).mean().item()
+    by_ess = info_gain(h, hr, count="ess").mean().item()
+    assert abs(by_count) < 0.6 and by_ess > 1.0 and by_ess > 2 * abs(by_count)

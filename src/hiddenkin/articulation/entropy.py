@@ -16,11 +16,15 @@ enter the type term.
 
 Choices the paper leaves open, fixed here:
 
-* ``n_c`` is the effective sample size of the branch, ``1 / sum_k wbar_k^2``, by default.
-  It equals the number of particles the branch holds when the in-branch weights are
-  uniform (always the case right after resampling), is continuous in the weights and
-  ignores zero-weight particles. ``count="particles"`` uses the number of particles with
-  positive weight instead.
+* ``n_c`` is, as in the paper, the number of particles the branch holds (those with
+  positive weight, so zero-weight particles change nothing), ``count="particles"``, the
+  default. ``count="ess"`` uses the effective sample size ``1 / sum_k wbar_k^2`` instead;
+  both agree when the in-branch weights are uniform. The count is the better choice for the
+  info reward: resampling a weighted belief (multinomial, K = 200, one revolute branch,
+  log-weights with std 0.5 / 1 / 2 / 4) lowers the entropy by +0.38 / +0.34 / +0.19 /
+  +0.30 nats on average with the count but by +0.51 / +0.90 / +1.76 / +3.19 nats with the
+  ESS, because the ESS jumps to K at resampling and shrinks the bandwidth. The remaining
+  drop comes from the duplicates resampling creates (jittering survivors spreads them).
 * ``sigma_c,i`` is the weighted (biased, ``1/sum w``) standard deviation.
 * The bandwidth is floored at ``min_bandwidth`` (default ``1e-4``, axis units and metres)
   per coordinate. A branch of identical particles, or a single particle, then has the
@@ -196,7 +200,7 @@ def branch_kde(
     log_weights: Tensor,
     intrinsic_dim: int,
     min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
-    count: Count = "ess",
+    count: Count = "particles",
 ) -> BranchKDE:
     """Weighted KDE of a branch with a floored diagonal Scott bandwidth.
 
@@ -206,8 +210,8 @@ def branch_kde(
         log_weights: ``(N, K)`` log-weights over all particles (need not be normalised).
         intrinsic_dim: ``m_c`` in Scott's rule ``n_c ** (-1 / (m_c + 4))``.
         min_bandwidth: floor on each ``sqrt(B_ii)``, > 0.
-        count: ``"ess"`` (``n_c = 1 / sum wbar^2``) or ``"particles"`` (number of
-            branch particles with positive weight).
+        count: ``"particles"`` (number of branch particles with positive weight) or
+            ``"ess"`` (``n_c = 1 / sum wbar^2``).
 
     Returns:
         The branch KDE.
@@ -316,7 +320,7 @@ def _type_probs(h: Hypotheses) -> Tensor:
 
 
 def belief_entropy_terms(
-    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "ess"
+    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "particles"
 ) -> dict[str, Tensor]:
     """The terms of Eq. ``belief_entropy``, each ``(N,)``, in nats.
 
@@ -350,7 +354,7 @@ def belief_entropy_terms(
 
 
 def belief_entropy(
-    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "ess"
+    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "particles"
 ) -> Tensor:
     """Belief entropy ``H[b]`` of Eq. ``belief_entropy`` (nats).
 
@@ -392,7 +396,7 @@ def info_gain(
     h_before: Hypotheses,
     h_after: Hypotheses,
     min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
-    count: Count = "ess",
+    count: Count = "particles",
 ) -> Tensor:
     """Info reward of Eq. ``info_reward``: ``H[b_t] - H[b_{t+1}]`` (nats).
 
@@ -419,7 +423,7 @@ def belief_kl(
     h_before: Hypotheses,
     h_after: Hypotheses,
     min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
-    count: Count = "ess",
+    count: Count = "particles",
     type_floor: float = 1e-6,
 ) -> Tensor:
     """KL divergence ``KL(b_{t+1} || b_t)`` between two particle beliefs (nats).
