@@ -8,6 +8,13 @@ of a revolute joint is the distance between the two axis lines (parallel lines h
 right and the axis error is below ``x`` degrees; a fixed truth when the type is right; a
 wrong type always fails.
 
+Credible sets (calibration of the belief): particles are ranked by the kernel-smoothed
+posterior mass the other particles put at them (the entropy's KDE, in kernel units times
+the branch mass, so branches of different dimension compare); the smallest top-ranked set
+holding ``level`` of the weight is the credible set, and the truth is inside when its own
+smoothed mass reaches that of the last particle admitted. For particles and truth drawn
+from one Gaussian this covers the truth at the nominal rate (tests).
+
 Sizes: ``N`` environments, ``K`` particles.
 """
 
