@@ -108,3 +108,66 @@ def test_bad_target_link(tmp_path: Path) -> None:
         load_urdf_folder(tmp_path, "knob")
     with pytest.raises(FileNotFoundError):
         load_urdf_folder(tmp_path / "missing", "lid")
+
+
+CUBE_OBJ = """v -0.5 -0.5 -0.5
+v 0.5 -0.5 -0.5
+v 0.5 0.5 -0.5
+v -0.5 0.5 -0.5
+v -0.5 -0.5 0.5
+v 0.5 -0.5 0.5
+v 0.5 0.5 0.5
+v -0.5 0.5 0.5
+f 1 3 2
+f 1 4 3
+f 5 6 7
+f 5 7 8
+f 1 2 6
+f 1 6 5
+f 2 3 7
+f 2 7 6
+f 3 4 8
+f 3 8 7
+f 4 1 5
+f 4 5 8
+"""
+
+MESH_URDF = """<?xml version="1.0"?>
+<robot name="mesh_drawer">
+  <link name="base">
+    <inertial><mass value="5"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/>
+    </inertial>
+    <visual><geometry><mesh filename="textured_objs/cube.obj" scale="0.5 0.6 0.5"/></geometry>
+    </visual>
+  </link>
+  <link name="link_0">
+    <visual name="v0"><origin xyz="0 0 0"/>
+      <geometry><mesh filename="textured_objs/cube.obj" scale="0.02 0.5 0.2"/></geometry>
+      <material name="red"><color rgba="0.8 0.1 0.1 1"/></material></visual>
+  </link>
+  <joint name="joint_0" type="prismatic">
+    <parent link="base"/><child link="link_0"/>
+    <origin xyz="0.26 0 0.3"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.4"/>
+  </joint>
+</robot>
+"""
+
+
+def test_load_mesh_urdf(tmp_path: Path) -> None:
+    (tmp_path / "textured_objs").mkdir()
+    (tmp_path / "textured_objs" / "cube.obj").write_text(CUBE_OBJ)
+    (tmp_path / "mobility.urdf").write_text(MESH_URDF)
+    obj = load_urdf_folder(tmp_path, "link_0")
+    assert obj.kind == "drawer" and obj.joint.type == JointType.PRISMATIC
+    np.testing.assert_allclose(obj.joint.axis, [1, 0, 0], atol=1e-9)
+    assert obj.joint.upper == pytest.approx(0.4)
+    np.testing.assert_allclose(obj.part_center, [0.26, 0.0, 0.3], atol=1e-6)
+    np.testing.assert_allclose(obj.part_extent, [0.01, 0.25, 0.1], atol=1e-6)
+    # no handle geom: the guess sits on the part's front face
+    assert obj.handle.pos[0] == pytest.approx(0.27, abs=1e-6)
+    m = mujoco.MjModel.from_xml_string(obj.mjcf)
+    assert m.nmesh == 2
+    g = next(i for i in range(m.ngeom) if m.geom_bodyid[i] == m.body(obj.target_body).id)
+    np.testing.assert_allclose(m.geom_rgba[g], [0.8, 0.1, 0.1, 1])
+    assert m.body(obj.root_body).mass[0] == pytest.approx(5.0)
