@@ -93,6 +93,9 @@ class BranchKDE:
         mean: ``(N, D)`` weighted branch mean.
         bandwidth: ``(N, D)`` per-coordinate bandwidth ``sqrt(B_ii)`` (floored).
         n_eff: ``(N,)`` the ``n_c`` used in Scott's rule.
+        valid: ``(N, K)`` bool, branch particle of positive weight.
+        empty: ``(N,)`` bool, the branch holds no particle of positive weight.
+        wbar: ``(N, K)`` in-branch renormalised weights (0 outside).
     """
 
     coords: Tensor
@@ -102,25 +105,13 @@ class BranchKDE:
     mean: Tensor
     bandwidth: Tensor
     n_eff: Tensor
-
-    @property
-    def empty(self) -> Tensor:
-        """``(N,)`` bool, the branch holds no particle of positive weight."""
-        return ~torch.isfinite(self.log_mass)
+    valid: Tensor
+    empty: Tensor
+    wbar: Tensor
 
     def slice(self, start: int, stop: int) -> BranchKDE:
         """The KDE of environments ``start:stop``."""
         return BranchKDE(*(getattr(self, f.name)[start:stop] for f in fields(self)))
-
-    @property
-    def valid(self) -> Tensor:
-        """``(N, K)`` bool, branch particle of positive weight."""
-        return self.log_wbar > -math.inf
-
-    @property
-    def wbar(self) -> Tensor:
-        """``(N, K)`` in-branch renormalised weights (0 outside)."""
-        return _masked_exp(self.log_wbar, self.valid)
 
 
 _EXP_FLOOR = -80.0
@@ -135,8 +126,8 @@ _SENTINEL = -1e30
 
 def _masked_exp(x: Tensor, valid: Tensor) -> Tensor:
     """``exp(x)`` where ``valid``, exactly 0 elsewhere, never evaluating ``exp(-inf)``."""
-    z = torch.where(valid, x, torch.zeros((), dtype=x.dtype, device=x.device))
-    return torch.where(valid, z.exp(), 0.0)
+    invalid = ~valid
+    return x.masked_fill(invalid, 0.0).exp_().masked_fill_(invalid, 0.0)
 
 
 def _masked_logsumexp(x: Tensor, valid: Tensor) -> Tensor:
@@ -188,7 +179,7 @@ def branch_coordinates(h: Hypotheses, joint_type: JointType) -> tuple[Tensor, Te
     else:
         raise ValueError(f"branch coordinates exist for revolute and prismatic, not {joint_type!r}")
     mask = h.types == int(joint_type)
-    d = torch.where(mask[..., None], d, torch.zeros((), dtype=d.dtype, device=d.device))
+    d = d.masked_fill(~mask[..., None], 0.0)
     if not bool(torch.isfinite(d).all()):
         raise ValueError(f"non-finite axis or pivot in the {JointType(joint_type).name} branch")
     return d, mask
@@ -227,7 +218,7 @@ def branch_kde(
     log_wbar = log_weights - torch.where(empty, torch.zeros_like(log_mass), log_mass)[:, None]
     log_wbar = torch.where(valid, log_wbar, neg_inf)
     wbar = _masked_exp(log_wbar, valid)  # (N, K)
-    x = torch.where(mask[..., None], coords, torch.zeros_like(coords))
+    x = coords.masked_fill(~mask[..., None], 0.0)
     mean = torch.einsum("nk,nkd->nd", wbar, x)
     var = torch.einsum("nk,nkd->nd", wbar, (x - mean[:, None, :]).square())
     sigma = var.clamp_min(0).sqrt()
@@ -238,7 +229,7 @@ def branch_kde(
         n_eff = (wbar > 0).sum(-1).clamp_min(1).to(wbar.dtype)
     factor = n_eff.pow(-1.0 / (intrinsic_dim + 4))
     bandwidth = (factor[:, None] * sigma).clamp_min(min_bandwidth)
-    return BranchKDE(x, mask, log_mass, log_wbar, mean, bandwidth, n_eff)
+    return BranchKDE(x, mask, log_mass, log_wbar, mean, bandwidth, n_eff, valid, empty, wbar)
 
 
 def branch_log_density(
