@@ -107,3 +107,13 @@ def test_handle_edit_keeps_joint_changes_handle(pair) -> None:
     mb, db = compile_obj(b)
     np.testing.assert_allclose(db.geom(b.handle_geom).xpos, b.handle.pos, atol=1e-9)
     assert 0.25 - 1e-9 <= b.handle.pos[2] <= 1.0 + 1e-9
+
+
+def test_riddle_object_matches_split() -> None:
+    from hiddenkin.assets import riddle_object
+
+    objs = articuriddle()
+    for i in (0, 49, 50, 99):
+        assert riddle_object(i).mjcf == objs[i].mjcf
+    with pytest.raises(ValueError, match="riddle index"):
+        riddle_object(100)

@@ -41,6 +41,7 @@ __all__ = [
     "JOINT_EDITS",
     "riddle_entries",
     "articuriddle",
+    "riddle_object",
     "riddle_pairs",
     "apply_edit",
 ]
@@ -404,6 +405,14 @@ def _build(entry: RiddleEntry) -> tuple[ArticulatedObject, ArticulatedObject]:
     edited = apply_edit(orig, entry.edit, _riddle_name(entry.index, entry.edit))
     assert edited is not None
     return build_object(orig), build_object(edited)
+
+
+def riddle_object(index: int) -> ArticulatedObject:
+    """Build one ArticuRiddle object (``articuriddle()[index]`` without the others)."""
+    entries = riddle_entries()
+    if not 0 <= index < len(entries):
+        raise ValueError(f"riddle index must be in 0..{len(entries) - 1}, got {index}")
+    return _build(entries[index])[1]
 
 
 def articuriddle(limit: int | None = None) -> list[ArticulatedObject]:

@@ -54,7 +54,9 @@ def split_entries(name: str) -> list[tuple[int, str, int]]:
     """The ``(seed, kind, family)`` of every object of a split, without building any.
 
     For ``"riddle"`` the triples are those of the benchmark objects each riddle derives
-    from (see ``hiddenkin.assets.riddle.riddle_entries`` for the edits).
+    from: ``load_entry`` on them builds the *unedited* original. Build riddles with
+    ``load_split("riddle")`` or ``hiddenkin.assets.riddle.riddle_object(i)`` (the edits are
+    listed by ``riddle_entries``).
 
     Args:
         name: split name.
