@@ -3,8 +3,9 @@
 A camera is a pinhole looking from ``pos`` at ``lookat`` with vertical field of view
 ``fovy`` and ``width x height`` rays; one ``mj_multiRay`` call per camera casts all its
 pixels. Points keep the colour of the hit geom (its material's rgba where it has one) and
-the id of the hit body, so the target part can be segmented. Only visual geom groups 0-2
-are seen (the Franka's collision meshes are group 3, sites group 4).
+the id of the hit body, so the target part can be segmented. Only geom groups 0-1 are
+seen: objects and the gripper are group 0; the Franka is seen through box proxies of its
+links (group 1), its meshes (visual group 2, collision group 3) are skipped for speed.
 
 Randomisation (:class:`CameraNoise`): per episode, :func:`randomize_cameras` jitters each
 camera's pose and draws a calibration bias (a small rigid transform applied to the
@@ -35,7 +36,7 @@ __all__ = [
     "VISUAL_GROUPS",
 ]
 
-VISUAL_GROUPS = np.array([1, 1, 1, 0, 0, 0], dtype=np.uint8)
+VISUAL_GROUPS = np.array([1, 1, 0, 0, 0, 0], dtype=np.uint8)
 
 
 @dataclass(frozen=True)

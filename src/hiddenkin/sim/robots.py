@@ -28,14 +28,13 @@ Robots are added to a scene's ``MjSpec`` with :meth:`add_to_spec` (every element
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
-from hiddenkin.sim.transforms import mat_to_quat, quat_to_mat, rotation_error
 
 __all__ = [
     "Robot",
@@ -51,6 +50,22 @@ __all__ = [
 
 PREFIX = "robot/"
 FINGER_MAX = 0.04  # metres of travel per finger
+
+
+def _site_quat(xmat: np.ndarray) -> np.ndarray:
+    """``(4,)`` wxyz quaternion (``w >= 0``) of a flat ``(9,)`` rotation matrix."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, xmat)
+    return -q if q[0] < 0 else q
+
+
+def _world_rot_error(q_target: np.ndarray, q_current: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking ``q_current`` to ``q_target``."""
+    local = np.empty(3)
+    mujoco.mju_subQuat(local, q_target, q_current)  # q_current * exp(local) = q_target
+    out = np.empty(3)
+    mujoco.mju_rotVecQuat(out, local, q_current)
+    return out
 
 
 def _sanitize(
@@ -123,8 +138,7 @@ class Robot:
     def ee_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World pose of the ``ee`` site: ``pos (3,)``, ``quat (4,)`` wxyz."""
         pos = data.site_xpos[self.ee_site_id].copy()
-        quat = mat_to_quat(data.site_xmat[self.ee_site_id].reshape(3, 3))
-        return pos, quat
+        return pos, _site_quat(data.site_xmat[self.ee_site_id])
 
     def finger_opening(self, data: mujoco.MjData) -> np.ndarray:
         """``(2,)`` opening of finger 0 (+y side) and finger 1 (-y side) in metres."""
@@ -311,9 +325,9 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 def _zyx_from_mat(r: np.ndarray) -> np.ndarray:
     """Intrinsic z-y-x angles ``(yaw, pitch, roll)`` of ``R = Rz Ry Rx``."""
-    yaw = np.arctan2(r[1, 0], r[0, 0])
-    pitch = np.arctan2(-r[2, 0], np.hypot(r[2, 1], r[2, 2]))
-    roll = np.arctan2(r[2, 1], r[2, 2])
+    yaw = math.atan2(r[1, 0], r[0, 0])
+    pitch = math.atan2(-r[2, 0], math.hypot(r[2, 1], r[2, 2]))
+    roll = math.atan2(r[2, 1], r[2, 2])
     return np.array([yaw, pitch, roll])
 
 
@@ -346,7 +360,9 @@ class FloatingGripper(Robot):
         """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form."""
         w = self.config.workspace
         p = np.clip(pos, [w[0], w[2], w[4]], [w[1], w[3], w[5]])
-        r = quat_to_mat(quat) @ _R0.T
+        rm = np.empty(9)
+        mujoco.mju_quat2Mat(rm, quat)
+        r = rm.reshape(3, 3) @ _R0.T
         ang = _zyx_from_mat(r)
         cur = data.qpos[self.qpos_adr[3:6]]
         # both Euler solutions; keep the one nearer the current angles, unwrapped
@@ -448,6 +464,28 @@ def _inner(path: str) -> str:
     return txt
 
 
+_PROXY_CACHE: dict[str, list] = {}
+
+
+def _ray_proxies(xml: str) -> list[tuple[str, list, list, list]]:
+    """Bounding boxes ``(body, pos, quat, half size)`` of the collision meshes."""
+    if xml in _PROXY_CACHE:
+        return _PROXY_CACHE[xml]
+    m = mujoco.MjSpec.from_string(xml).compile()
+    out = []
+    for g in range(m.ngeom):
+        if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH or m.geom_group[g] != 3:
+            continue
+        c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+        r = np.zeros(9)
+        mujoco.mju_quat2Mat(r, m.geom_quat[g])
+        pos = m.geom_pos[g] + r.reshape(3, 3) @ c
+        out.append((m.body(m.geom_bodyid[g]).name, pos.tolist(), m.geom_quat[g].tolist(),
+                    np.maximum(h * 0.92, 1e-3).tolist()))
+    _PROXY_CACHE[xml] = out
+    return out
+
+
 def _franka_xml(cfg: FrankaConfig) -> str:
     d = franka_asset_dir()
     assets = _inner(os.path.join(d, "assets.xml"))
@@ -522,11 +560,26 @@ class Franka(Robot):
 
     @staticmethod
     def add_to_spec(spec: mujoco.MjSpec, config: FrankaConfig | None = None) -> None:
-        """Attach the Franka (base at the world origin) to ``spec``, names ``robot/*``."""
+        """Attach the Franka (base at the world origin) to ``spec``, names ``robot/*``.
+
+        The visual meshes move to geom group 2 and every collision mesh gets a box proxy
+        (its bounding box) in group 1: depth cameras ray-cast groups 0-1, and a ray test
+        against a detailed mesh costs ~10x a primitive (a 3-camera cloud would take
+        ~30 ms instead of ~3 ms).
+        """
         cfg = config or FrankaConfig()
-        child = mujoco.MjSpec.from_string(_franka_xml(cfg))
+        xml = _franka_xml(cfg)
+        child = mujoco.MjSpec.from_string(xml)
         for b in child.bodies:
             b.gravcomp = 1.0  # the real arm compensates gravity in its controller
+        for body_name, pos, quat, size in _ray_proxies(xml):
+            child.body(body_name).add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, quat=quat, size=size, group=1,
+                contype=0, conaffinity=0, density=0.0, rgba=[0.9, 0.9, 0.88, 1.0],
+            )
+        for g in child.geoms:
+            if g.group == 0 and g.type == mujoco.mjtGeom.mjGEOM_MESH:
+                g.group = 2
         frame = spec.worldbody.add_frame()
         spec.attach(child, prefix=PREFIX, frame=frame)
 
@@ -548,12 +601,12 @@ class Franka(Robot):
             mujoco.mj_kinematics(m, s)
             mujoco.mj_comPos(m, s)
             cur_p = s.site_xpos[self.ee_site_id]
-            cur_q = mat_to_quat(s.site_xmat[self.ee_site_id].reshape(3, 3))
+            cur_q = _site_quat(s.site_xmat[self.ee_site_id])
             ep = pos - cur_p
             n = np.linalg.norm(ep)
             if n > cfg.max_pos_step:
                 ep *= cfg.max_pos_step / n
-            er = rotation_error(quat, cur_q)
+            er = _world_rot_error(quat, cur_q)
             n = np.linalg.norm(er)
             if n > cfg.max_rot_step:
                 er *= cfg.max_rot_step / n
