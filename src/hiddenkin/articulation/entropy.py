@@ -32,10 +32,11 @@ Choices the paper leaves open, fixed here:
   for a revolute branch and -24.9 nats for a prismatic one with the default floor).
 * An empty branch has ``P(c) = 0`` and contributes exactly 0.
 
-Cost: one ``(N, K, K)`` batched matmul per branch over all environments at once; particles
-of other branches are masked, never split out. Coordinates are centred on the branch mean
-and scaled by the bandwidth before the matmul, which keeps the ``|a|^2 + |b|^2 - 2 a.b``
-expansion well conditioned in float32.
+Cost: one ``(N, K_c, K_c)`` batched matmul per branch over all environments at once, with
+``K_c <= K`` the largest branch count over the environments (each branch's particles are
+gathered to the front, the rest of the block masked; nothing is split per environment).
+Coordinates are centred on the branch mean and scaled by the bandwidth before the matmul,
+which keeps the ``|a|^2 + |b|^2 - 2 a.b`` expansion well conditioned in float32.
 
 Sizes: ``N`` environments, ``K`` particles.
 """
@@ -185,6 +186,27 @@ def branch_coordinates(h: Hypotheses, joint_type: JointType) -> tuple[Tensor, Te
     return d, mask
 
 
+def _compact_branch(h: Hypotheses, joint_type: JointType) -> tuple[Tensor, Tensor, Tensor]:
+    """Branch coordinates with the branch's positive-weight particles gathered to the front.
+
+    The KDE and its resubstitution sum are invariant to particle order and ignore other
+    particles, so only the first ``max_N (branch count)`` slots are kept: the ``K x K``
+    kernel block shrinks to ``K_c x K_c`` (exact; padding slots stay masked).
+
+    Returns:
+        ``coords (N, K_c, D)``, ``mask (N, K_c)`` and ``log_weights (N, K_c)``.
+    """
+    coords, mask = branch_coordinates(h, joint_type)
+    lw = h.log_weights
+    valid = mask & (lw > -math.inf)
+    k_c = max(1, int(valid.sum(-1).max()))
+    if k_c == valid.shape[1]:
+        return coords, mask, lw
+    idx = torch.argsort((~valid).to(torch.int8), dim=-1, stable=True)[:, :k_c]
+    take = torch.gather(coords, 1, idx[..., None].expand(-1, -1, coords.shape[-1]))
+    return take, torch.gather(valid, 1, idx), torch.gather(lw, 1, idx)
+
+
 def branch_kde(
     coords: Tensor,
     mask: Tensor,
@@ -330,8 +352,8 @@ def belief_entropy_terms(
     terms: dict[str, Tensor] = {"type": type_entropy(p)}
     total = terms["type"]
     for jt in _MOVING:
-        coords, mask = branch_coordinates(h, jt)
-        kde = branch_kde(coords, mask, h.log_weights, INTRINSIC_DIM[jt], min_bandwidth, count)
+        coords, mask, lw = _compact_branch(h, jt)
+        kde = branch_kde(coords, mask, lw, INTRINSIC_DIM[jt], min_bandwidth, count)
         wbar = kde.wbar
         hc = -_weighted_mean_log(wbar, branch_log_density(kde, coords))
         hc = torch.where(kde.empty, torch.zeros_like(hc), hc)
@@ -462,10 +484,10 @@ def belief_kl(
     kl = (pa * (pa.log() - pb.log())).sum(-1)
     for jt in _MOVING:
         m = INTRINSIC_DIM[jt]
-        ca, ma = branch_coordinates(h_after, jt)
-        cb, mb = branch_coordinates(h_before, jt)
-        ka = branch_kde(ca, ma, h_after.log_weights, m, min_bandwidth, count)
-        kb = branch_kde(cb, mb, h_before.log_weights, m, min_bandwidth, count)
+        ca, ma, lwa = _compact_branch(h_after, jt)
+        cb, mb, lwb = _compact_branch(h_before, jt)
+        ka = branch_kde(ca, ma, lwa, m, min_bandwidth, count)
+        kb = branch_kde(cb, mb, lwb, m, min_bandwidth, count)
         wbar = ka.wbar
         diff = branch_log_density(ka, ca) - branch_log_density(kb, ca)
         term = _weighted_mean_log(wbar, torch.where(kb.empty[:, None], 0.0, diff))
