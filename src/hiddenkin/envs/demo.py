@@ -82,15 +82,19 @@ def joint_edit_pair(seed: int = 0) -> tuple[ArticulatedObject, ArticulatedObject
     Returns:
         ``(original, edited, edit name)``.
     """
-    from hiddenkin.assets.riddle import riddle_entries, riddle_pairs
+    from hiddenkin.assets.procedural import build_object, sample_params
+    from hiddenkin.assets.riddle import apply_edit, riddle_entries
 
-    entries = riddle_entries()
-    joint = [e for e in entries if e.group == "joint"]
+    joint = [e for e in riddle_entries() if e.group == "joint"]
     if not joint:
         raise ValueError("ArticuRiddle has no joint-edit entries")
     entry = joint[seed % len(joint)]
-    original, edited = riddle_pairs(limit=entry.index + 1)[entry.index]
-    return original, edited, entry.edit
+    # build this one pair only (riddle_pairs builds every pair up to the index)
+    params = sample_params(*entry.original)
+    edited = apply_edit(params, entry.edit, f"riddle_{entry.index:03d}")
+    if edited is None:
+        raise ValueError(f"riddle edit {entry.edit!r} does not apply to {entry.original}")
+    return build_object(params), build_object(edited), entry.edit
 
 
 def run_expert_episode(

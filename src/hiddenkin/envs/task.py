@@ -445,7 +445,7 @@ class OpenPartEnv(gym.Env):
         ev = self.evaluate()
         terms = self.compute_dense_reward()
         obs = self._observe()
-        self._last_obs = obs
+        self._last_obs = obs  # returned on a fault (as copies)
         terminated = bool(ev["success"] and self.config.terminate_on_success)
         if terminated or truncated:
             self._needs_reset = True
@@ -459,7 +459,7 @@ class OpenPartEnv(gym.Env):
             "reward_succ": float(terms.succ),
             "bonus_paid": self._bonus_paid,
         }
-        obs = {k: v.copy() for k, v in obs.items()}
+        # every array of obs is fresh this step (tracks_initial is copied in _observe)
         return obs, float(terms.reward), terminated, truncated, info
 
     def render(self):

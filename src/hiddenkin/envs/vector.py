@@ -148,16 +148,17 @@ class HiddenkinVecEnv:
         done = term | trunc
         self.episode_length_buf = torch.as_tensor(lengths, dtype=torch.long, device=self.device)
         dev = self.device
-        info: dict[str, Any] = {k: torch.as_tensor(v, device=dev) for k, v in vals.items()}
+        table = torch.from_numpy(np.stack([vals[k] for k in keys])).to(dev)
+        info: dict[str, Any] = dict(zip(keys, table.unbind(0), strict=True))
         info["success"] = info["success"].bool()
         info["fault"] = info["fault"].bool()
-        info["done"] = torch.as_tensor(done, device=dev)
+        info["done"] = torch.from_numpy(done).to(dev)
         info["final_obs"] = _stack(final, dev) if done.any() else None
         return (
             _stack(rows, dev),
-            torch.as_tensor(rew, dtype=torch.float32, device=dev),
-            torch.as_tensor(term, device=dev),
-            torch.as_tensor(trunc, device=dev),
+            torch.from_numpy(rew.astype(np.float32)).to(dev),
+            torch.from_numpy(term).to(dev),
+            torch.from_numpy(trunc).to(dev),
             info,
         )
 

@@ -1,0 +1,207 @@
+"""Environment speed: env steps per second next to the raw physics they run, in one run.
+
+For each robot (``gripper``, ``franka``) and ``N`` in ``(1, 16)`` (``(1, 2)`` with
+``--quick``) it times ``HiddenkinVecEnv.step`` with state-only observations and with
+point-cloud observations (3 ray-cast depth cameras, ``P = 4000``), per environment, and
+``mujoco.mj_step(model, data, nstep=control_substeps)`` on the same scene: the raw physics
+one control step runs. Times are process CPU time, best of three chunks (see
+``_best_ms``). A breakdown of one environment's step (IK / actuator targets, physics with
+fault checks, point-cloud ray casting, downsampling, tracker) shows where the
+time goes.
+
+``<robot>_env_overhead_ms`` is the state step minus IK, physics and tracker: what the
+environment itself adds (observation assembly, reward, the vector env's stacking).
+
+Headline keys are those of the Franka (the paper's robot) at ``N = 1``:
+``pointcloud_step_ms``, ``state_step_ms``, ``raw_physics_ms``, ``state_over_physics``.
+Goals on a 2-core CPU: ``pointcloud_step_ms <= 5``; ``state_over_physics <= 3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import mujoco
+import numpy as np
+import torch
+
+from hiddenkin.sim.tracking import TrackerConfig
+
+__all__ = ["run", "measure"]
+
+ROBOTS = ("gripper", "franka")
+_REPEATS = 3
+
+
+def _best_ms(fn, calls: int) -> float:
+    """Milliseconds per call: the best of ``_REPEATS`` chunks of ``calls`` calls.
+
+    CPU time of this process (``time.process_time``), and the best chunk, so that other
+    jobs on a shared machine inflate the figures as little as possible.
+    """
+    best = float("inf")
+    for _ in range(_REPEATS):
+        t0 = time.process_time()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.process_time() - t0) / calls * 1e3)
+    return best
+
+
+def _circle_actions(obs: dict[str, torch.Tensor], num_joints: int, steps: int) -> list:
+    """Targets circling 2 cm around the initial ee pose, fingers open (keeps IK busy).
+
+    Computed before timing, so the timed loop is the environment's step alone.
+    """
+    p = obs["proprio"]
+    a0 = torch.cat([p[:, 2 * num_joints + 3: 2 * num_joints + 10],
+                    torch.full((p.shape[0], 2), 0.04)], 1)
+    out = []
+    for t in range(steps):
+        a = a0.clone()
+        a[:, 0] += 0.02 * np.cos(0.3 * t)
+        a[:, 1] += 0.02 * np.sin(0.3 * t)
+        out.append(a)
+    return out
+
+
+def _time_env(
+    robot: str, n: int, obs_mode: str, steps: int, warmup: int, **overrides: Any
+) -> tuple[float, Any]:
+    from hiddenkin.envs.vector import HiddenkinVecEnv
+
+    venv = HiddenkinVecEnv(n, robot=robot, obs_mode=obs_mode, splits=("train_door",),
+                           max_objects=4, episode_length=10_000, seed=0, **overrides)
+    obs, _ = venv.reset()
+    j = len(venv.envs[0].scene.robot.joint_names)
+    actions = _circle_actions(obs, j, warmup + steps * _REPEATS)
+    for t in range(warmup):
+        venv.step(actions[t])
+    it = iter(actions[warmup:])
+    ms = _best_ms(lambda: venv.step(next(it)), steps)
+    return ms / n, venv
+
+
+def _time_raw(scene, substeps: int, steps: int) -> float:
+    m, d = scene.model, scene.data
+    mujoco.mj_step(m, d, nstep=substeps)
+    return _best_ms(lambda: mujoco.mj_step(m, d, nstep=substeps), steps)
+
+
+def _breakdown(env, steps: int) -> dict[str, float]:
+    """Milliseconds per control step of the pieces of one environment's step."""
+    from hiddenkin.sim.cameras import downsample, render_point_cloud
+
+    s, rng = env.scene, np.random.default_rng(0)
+    pos, quat = s.robot.ee_pose(s.data)
+    fingers = np.full(2, 0.04)
+    parts = {
+        "ik_ms": lambda: s.robot.apply_action(s.data, pos, quat, fingers),
+        "physics_ms": lambda: s.step(env.config.control_substeps),
+        "render_ms": lambda: render_point_cloud(s.model, s.data, env.cameras, rng,
+                                                env.camera_noise),
+        "tracker_ms": lambda: env.tracker.observe(s.data, rng, s.model),
+        "proprio_privileged_reward_ms": lambda: (env._proprio(), env._privileged(),
+                                                 env.compute_dense_reward()),
+    }
+    out = {}
+    for k, fn in parts.items():
+        fn()
+        out[k] = _best_ms(fn, steps)
+    pc = render_point_cloud(s.model, s.data, env.cameras, rng, env.camera_noise)
+    out["downsample_ms"] = _best_ms(lambda: downsample(pc.xyz, env.config.num_points, rng), steps)
+    out["cloud_hits"] = float(len(pc))
+    return out
+
+
+def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
+    """Run the measurements.
+
+    Args:
+        quick: fewer steps and ``N`` in ``(1, 2)`` (smoke runs).
+        progress: print one line per measurement.
+
+    Returns:
+        Flat dict of results (see module docstring); per-robot keys are
+        ``<robot>_n<N>_<mode>_step_ms``, ``<robot>_raw_physics_ms``,
+        ``<robot>_state_over_physics`` and ``<robot>_<part>_ms``.
+    """
+    ns = (1, 2) if quick else (1, 16)
+    steps = {1: 4 if quick else 30, ns[1]: 2 if quick else 6}
+    warmup = 1 if quick else 3
+    res: dict[str, Any] = {"num_envs": list(ns), "num_points": 4000, "cameras": 3,
+                           "quick": quick}
+    for robot in ROBOTS:
+        raw = None
+        for n in ns:
+            for mode in ("state", "pointcloud"):
+                ms, venv = _time_env(robot, n, mode, steps[n], warmup)
+                res[f"{robot}_n{n}_{mode}_step_ms"] = ms
+                if n == 1 and mode == "state":
+                    env0 = venv.envs[0]
+                    raw = _time_raw(env0.scene, env0.config.control_substeps,
+                                    20 if quick else 300)
+                    res[f"{robot}_raw_physics_ms"] = raw
+                    res[f"{robot}_substeps"] = env0.config.control_substeps
+                    for k, v in _breakdown(env0, 3 if quick else 30).items():
+                        res[f"{robot}_{k}"] = v
+                if progress:
+                    print(f"  {robot:7s} N={n:<3d} {mode:10s} {ms:8.2f} ms/env-step", flush=True)
+                venv.close()
+        # the same state step with an exact tracker (no per-point visibility rays)
+        ms, venv = _time_env(robot, 1, "state", steps[1], warmup,
+                             tracker=TrackerConfig.exact(128))
+        venv.close()
+        res[f"{robot}_n1_state_exact_tracks_step_ms"] = ms
+        res[f"{robot}_state_over_physics"] = res[f"{robot}_n1_state_step_ms"] / raw
+        parts = sum(res[f"{robot}_{k}"] for k in ("ik_ms", "physics_ms", "tracker_ms"))
+        res[f"{robot}_env_overhead_ms"] = res[f"{robot}_n1_state_step_ms"] - parts
+    res["pointcloud_step_ms"] = res["franka_n1_pointcloud_step_ms"]
+    res["state_step_ms"] = res["franka_n1_state_step_ms"]
+    res["raw_physics_ms"] = res["franka_raw_physics_ms"]
+    res["state_over_physics"] = res["franka_state_over_physics"]
+    return res
+
+
+def format_table(res: dict[str, Any]) -> str:
+    """A human-readable table of :func:`measure`'s result."""
+    ns = res["num_envs"]
+    lines = [
+        f"env step, ms per environment (P = {res['num_points']}, {res['cameras']} cameras)",
+        f"{'robot':8s} {'mode':11s} " + " ".join(f"{'N=' + str(n):>9s}" for n in ns)
+        + f" {'raw mj_step':>12s} {'ratio':>7s}",
+    ]
+    for robot in ROBOTS:
+        raw = res[f"{robot}_raw_physics_ms"]
+        for mode in ("state", "pointcloud"):
+            vals = " ".join(f"{res[f'{robot}_n{n}_{mode}_step_ms']:9.2f}" for n in ns)
+            ratio = res[f"{robot}_n1_{mode}_step_ms"] / raw
+            lines.append(f"{robot:8s} {mode:11s} {vals} {raw:12.3f} {ratio:7.1f}x")
+        ex = res[f"{robot}_n1_state_exact_tracks_step_ms"]
+        lines.append(f"{robot:8s} {'state, exact tracks':20s} {ex:9.2f} {'':>9s} {ex / raw:7.1f}x")
+    lines.append("breakdown of one step at N=1 (ms):")
+    parts = ("ik_ms", "physics_ms", "tracker_ms", "proprio_privileged_reward_ms",
+             "env_overhead_ms", "render_ms", "downsample_ms")
+    lines.append(f"{'robot':8s} " + " ".join(f"{p[:-3]:>14s}" for p in parts)
+                 + f" {'cloud hits':>11s}")
+    for robot in ROBOTS:
+        lines.append(f"{robot:8s} " + " ".join(f"{res[f'{robot}_{p}']:14.3f}" for p in parts)
+                     + f" {res[f'{robot}_cloud_hits']:11.0f}")
+    lines.append(
+        f"goals: point-cloud step <= 5 ms (franka: {res['pointcloud_step_ms']:.1f} ms); "
+        f"state step <= 3x raw physics (franka: {res['state_over_physics']:.1f}x, "
+        f"gripper: {res['gripper_state_over_physics']:.1f}x)"
+    )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Entry point of ``hiddenkin bench env [--json] [--quick]``."""
+    quick = bool(getattr(args, "quick", False))
+    as_json = bool(getattr(args, "json", False))
+    res = measure(quick=quick, progress=not as_json)
+    if not as_json:
+        print(format_table(res))
+    return res

@@ -1,0 +1,38 @@
+"""Smoke run of `hiddenkin bench env --quick --json`: every documented key is there."""
+
+import json
+
+from hiddenkin.cli import main
+
+
+def test_bench_env_quick_json(capsys):
+    assert main(["bench", "env", "--quick", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for k in ("pointcloud_step_ms", "state_step_ms", "raw_physics_ms", "state_over_physics"):
+        assert res[k] > 0, k
+    for robot in ("gripper", "franka"):
+        for n in res["num_envs"]:
+            for mode in ("state", "pointcloud"):
+                assert res[f"{robot}_n{n}_{mode}_step_ms"] > 0
+        assert res[f"{robot}_raw_physics_ms"] > 0 and res[f"{robot}_render_ms"] > 0
+    assert abs(res["state_over_physics"] - res["state_step_ms"] / res["raw_physics_ms"]) < 1e-9
+
+
+def test_bench_env_table(capsys):
+    from hiddenkin.benchmarks.env import format_table
+
+    fake = {"num_envs": [1, 16], "num_points": 4000, "cameras": 3}
+    for robot in ("gripper", "franka"):
+        fake[f"{robot}_raw_physics_ms"] = 0.5
+        fake[f"{robot}_n1_state_exact_tracks_step_ms"] = 1.0
+        fake[f"{robot}_cloud_hits"] = 3000
+        fake[f"{robot}_state_over_physics"] = 4.0
+        for n in (1, 16):
+            for mode in ("state", "pointcloud"):
+                fake[f"{robot}_n{n}_{mode}_step_ms"] = 2.0
+        for p in ("ik_ms", "physics_ms", "tracker_ms", "proprio_privileged_reward_ms",
+                  "env_overhead_ms", "render_ms", "downsample_ms"):
+            fake[f"{robot}_{p}"] = 0.1
+    fake.update(pointcloud_step_ms=2.0, state_over_physics=4.0)
+    table = format_table(fake)
+    assert "N=16" in table and "franka" in table and "4.0x" in table
