@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.assets import generate_object, load_urdf_folder, to_mjcf, to_urdf
@@ -171,3 +174,18 @@ def test_load_mesh_urdf(tmp_path: Path) -> None:
     g = next(i for i in range(m.ngeom) if m.geom_bodyid[i] == m.body(obj.target_body).id)
     np.testing.assert_allclose(m.geom_rgba[g], [0.8, 0.1, 0.1, 1])
     assert m.body(obj.root_body).mass[0] == pytest.approx(5.0)
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 10**6), kind=st.sampled_from(["door", "drawer"]),
+       family=st.integers(0, 999))
+def test_urdf_round_trip_any_seed(seed: int, kind: str, family: int) -> None:
+    obj = generate_object(seed, kind, family)
+    with tempfile.TemporaryDirectory() as td:
+        to_urdf(obj, td)
+        back = load_urdf_folder(td, obj.target_body.split("/", 1)[1])
+    assert back.joint.type == obj.joint.type
+    np.testing.assert_allclose(back.joint.axis, obj.joint.axis, atol=2e-5)
+    np.testing.assert_allclose(back.joint.pivot, obj.joint.pivot, atol=2e-5)
+    assert (back.joint.lower, back.joint.upper) == pytest.approx(
+        (obj.joint.lower, obj.joint.upper), abs=2e-5)

@@ -145,3 +145,17 @@ def test_all_splits_metadata_and_force(name: str) -> None:
     for obj in load_split(name):
         check_metadata(obj)
         assert 0.05 < opening_force(obj) < 6.0, obj.name
+
+
+def test_same_mjcf_in_a_fresh_process() -> None:
+    """No dependence on hash seeds or on what was generated before."""
+    import hashlib
+    import subprocess
+    import sys
+
+    code = ("import hashlib; from hiddenkin.assets import generate_object; "
+            "print(hashlib.sha256(generate_object(5, 'door', 3).mjcf.encode()).hexdigest())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={"PYTHONHASHSEED": "123", "PATH": ""}).stdout.strip()
+    generate_object(9, "drawer")  # unrelated generation first must not matter
+    assert out == hashlib.sha256(generate_object(5, "door", 3).mjcf.encode()).hexdigest()
