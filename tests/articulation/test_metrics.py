@@ -290,3 +290,32 @@ def test_credible_set_invariant_to_particle_order():
         h.types[:, perm], h.axis[:, perm], h.pivot[:, perm], h.log_weights[:, perm], h.reference
     )
     assert torch.equal(credible_set(hp, 0.9), credible_set(h, 0.9)[:, perm])
+
+
+def test_batched_equals_per_env_loop():
+    g = torch.Generator().manual_seed(5)
+    n, k = 5, 40
+    types = torch.randint(0, 3, (n, k), generator=g)
+    h = Hypotheses.create(
+        types,
+        torch.tensor([0.0, 0.0, 1.0], dtype=D64)
+        + 0.3 * torch.randn(n, k, 3, generator=g, dtype=D64),
+        0.1 * torch.randn(n, k, 3, generator=g, dtype=D64),
+        torch.zeros(n, 3, dtype=D64),
+        torch.randn(n, k, generator=g, dtype=D64),
+    )
+    tt = torch.tensor([R, P, F, R, P])
+    ta = t([[0.0, 0.0, 1.0]] * n)
+    tp = t([[0.02, 0.0, 0.0]] * n)
+    est_all = point_estimate(h)
+    cont = credible_set_contains(h, tt, ta, tp)
+    cs = credible_set(h)
+    for e in range(n):
+        sl = slice(e, e + 1)
+        he = Hypotheses(h.types[sl], h.axis[sl], h.pivot[sl], h.log_weights[sl], h.reference[sl])
+        ee = point_estimate(he)
+        assert ee.type.item() == est_all.type[e].item()
+        torch.testing.assert_close(ee.axis[0], est_all.axis[e])
+        torch.testing.assert_close(ee.pivot[0], est_all.pivot[e])
+        assert credible_set_contains(he, tt[sl], ta[sl], tp[sl]).item() == cont[e].item()
+        assert torch.equal(credible_set(he)[0], cs[e])
