@@ -15,7 +15,9 @@ the weighted sum collapses into one twist per environment::
 with ``a_k = w_k / s_k`` and ``r`` the reference point. The normalisers need the ``K x P``
 distances to each axis, ``|u x (y - q)|^2 = y^T Q y - 2 (Q q) . y + q^T Q q`` with
 ``Q = I - u u^T``, ``y = x - r``, ``q = p - r``: a quadratic form in ``(y, 1)``, i.e. one
-``(K, 10) @ (10, P)`` matmul against per-point monomials, then ``sqrt`` and a masked mean.
+``(K, 10) @ (10, P)`` matmul against per-point monomials, then ``sqrt`` and a masked mean;
+only revolute particles and the part's points enter it (both gathered to the front, up to
+the largest count over the environments).
 Nothing of size ``(N, K, P, 3)`` is formed. Working relative to ``r`` (the part centroid)
 keeps the expansion well conditioned in float32.
 
@@ -156,18 +158,33 @@ def _normalizers(h: Hypotheses, y: Tensor, m: Tensor, count: Tensor, q: Tensor) 
     idx = torch.argsort((~rev).to(torch.int8), dim=-1, stable=True)[:, :k_rev]  # (N, Kr)
     u = torch.gather(h.axis, 1, idx[..., None].expand(-1, -1, 3))
     qr = torch.gather(q, 1, idx[..., None].expand(-1, -1, 3))
-    coef, mono = _quadratic_coeffs(u, qr), _monomials(y, m)
+    # Likewise only the part's points enter the mean: gather them to the front (a cumsum
+    # gives each on-part point its slot; off-part points all go to a dropped extra slot).
+    on = m > 0
     n, p = y.shape[0], y.shape[1]
+    cnt = on.sum(-1)
+    p_on = max(1, int(cnt.max()))
+    if p_on < p:
+        pos = torch.where(on, on.cumsum(-1) - 1, p_on)
+        src = torch.arange(p, device=y.device).expand(n, p)
+        pidx = torch.zeros(n, p_on + 1, dtype=torch.int64, device=y.device)
+        pidx = pidx.scatter_(1, pos, src)[:, :p_on]
+        m = (torch.arange(p_on, device=y.device) < cnt[:, None]).to(y.dtype)
+        y = torch.gather(y, 1, pidx[..., None].expand(-1, -1, 3)) * m[..., None]
+        p = p_on
+    coef, mono = _quadratic_coeffs(u, qr), _monomials(y, m)
     step = max(1, MAX_BLOCK_ELEMENTS // max(1, k_rev * p))  # bound the (n, Kr, P) block
-    s_rev = (
-        torch.cat(
+    if step >= n:
+        total = _mean_distance(coef, mono, m)
+    else:
+        chunks = range(0, n, step)
+        total = torch.cat(
             [
                 _mean_distance(coef[i : i + step], mono[i : i + step], m[i : i + step])
-                for i in range(0, n, step)
+                for i in chunks
             ]
         )
-        / count.clamp_min(1)[:, None]
-    )
+    s_rev = total / count.clamp_min(1)[:, None]
     keep = torch.where(torch.gather(rev, 1, idx), s_rev, torch.gather(s, 1, idx))
     return s.scatter(1, idx, keep)
 
