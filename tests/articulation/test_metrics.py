@@ -319,3 +319,26 @@ def test_batched_equals_per_env_loop():
         torch.testing.assert_close(ee.pivot[0], est_all.pivot[e])
         assert credible_set_contains(he, tt[sl], ta[sl], tp[sl]).item() == cont[e].item()
         assert torch.equal(credible_set(he)[0], cs[e])
+
+
+def test_unused_nan_parameters_never_leak():
+    # Fixed particles may carry no axis and non-revolute ones no pivot (raw constructor).
+    from hiddenkin.articulation.entropy import belief_entropy
+    from hiddenkin.articulation.flow import belief_flow
+
+    nan3 = [math.nan] * 3
+    types = torch.tensor([[R, P, F, F]])
+    axis = t([[[0, 0, 1.0], [1.0, 0, 0], nan3, nan3]])
+    pivot = t([[[0.1, 0, 0], nan3, nan3, nan3]])
+    lw = torch.log(t([[0.2, 0.2, 0.3, 0.3]]))
+    h = Hypotheses(types, axis, pivot, lw, torch.zeros(1, 3, dtype=D64))
+    e = point_estimate(h)
+    assert e.type.item() == F and torch.isfinite(e.axis).all() and torch.isfinite(e.pivot).all()
+    assert torch.isfinite(belief_entropy(h)).all()
+    assert torch.isfinite(belief_flow(h, torch.randn(1, 20, 3, dtype=D64))).all()
+    assert torch.isfinite(credible_set(h).double()).all()
+    nan = torch.full((1, 3), math.nan, dtype=D64)
+    assert credible_set_contains(h, torch.tensor([F]), nan, nan).item()
+    hr = h.replace(log_weights=torch.log(t([[0.7, 0.1, 0.1, 0.1]])))
+    er = point_estimate(hr)
+    assert er.type.item() == R and torch.isfinite(er.pivot).all()

@@ -215,7 +215,7 @@ def belief_flow(
     rev = (h.types == int(JointType.REVOLUTE)).to(w.dtype) * a
     pri = (h.types == int(JointType.PRISMATIC)).to(w.dtype) * a
     coef = torch.stack([rev, pri], 1)  # (N, 2, K)
-    u = h.axis
+    u = h.axis.masked_fill((h.types == int(JointType.FIXED))[..., None], 0.0)  # may be NaN
     sums = coef @ torch.cat([u, torch.linalg.cross(u, q)], -1)  # (N, 2, 6)
     omega = sums[:, 0, :3]
     v = sums[:, 1, :3] - sums[:, 0, 3:]
@@ -256,7 +256,7 @@ def particle_flow(
     """
     y, m, count, q = _prepare(h, points, mask)
     tol = default_rel_tol(points.dtype) if rel_tol is None else rel_tol
-    u = h.axis[:, :, None, :]
+    u = h.axis.masked_fill((h.types == int(JointType.FIXED))[..., None], 0.0)[:, :, None, :]
     t = h.types[:, :, None, None]
     rev = torch.linalg.cross(u.expand(-1, -1, y.shape[1], -1), y[:, None] - q[:, :, None])
     field = torch.where(

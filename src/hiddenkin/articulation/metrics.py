@@ -171,10 +171,14 @@ def point_estimate(h: Hypotheses, min_resultant: float = 1e-2) -> JointEstimate:
     w = torch.where(in_branch, h.weights, 0.0)
     wbar = w / w.sum(-1, keepdim=True).clamp_min(torch.finfo(w.dtype).tiny)
     take = lambda x: torch.gather(x, 1, best[:, None, None].expand(-1, 1, 3)).squeeze(1)  # noqa: E731
-    mean_u = torch.einsum("nk,nkd->nd", wbar, h.axis)
+    mean_u = torch.einsum("nk,nkd->nd", wbar, h.axis.masked_fill(~in_branch[..., None], 0.0))
     r = torch.linalg.vector_norm(mean_u, dim=-1, keepdim=True)
     use_mean = (r >= min_resultant) & (map_type != _F)[:, None]
     axis = torch.where(use_mean, mean_u / torch.where(use_mean, r, 1.0), take(h.axis))
+    ez = torch.zeros_like(axis)
+    ez[:, 2] = 1.0
+    fine = torch.isfinite(axis).all(-1, keepdim=True)  # fixed particles may carry no axis
+    axis = torch.where(fine, axis, ez)
     axis = axis / torch.linalg.vector_norm(axis, dim=-1, keepdim=True)
     rev = (map_type == _R)[:, None]
     piv_src = torch.where((h.types == _R)[..., None], h.pivot, 0.0)
