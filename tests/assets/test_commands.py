@@ -29,8 +29,9 @@ def test_generate(split: str, tmp_path: Path, capsys) -> None:
 
 
 @pytest.mark.parametrize("backend", ["matplotlib", "auto"])
-def test_show(backend: str, tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.setenv("MUJOCO_GL", "egl")
+def test_show(backend: str, tmp_path: Path) -> None:
+    # "auto" renders offscreen when MUJOCO_GL=egl was set before mujoco's import (make
+    # test does), and falls back to matplotlib otherwise; both must write a PNG.
     out = tmp_path / "pic.png"
     assert main(["assets", "show", "--split", "riddle", "--index", "55", "--out", str(out),
                  "--backend", backend]) == 0
@@ -47,3 +48,11 @@ def test_list(capsys) -> None:
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 40
     assert json.loads(lines[0])["kind"] == "drawer"
+
+
+def test_stats(tmp_path: Path, capsys) -> None:
+    assert main(["assets", "stats", "--split", "riddle", "--out", str(tmp_path)]) == 0
+    st = json.loads((tmp_path / "stats.json").read_text())
+    assert st["objects"] == 100 and sum(st["edits"].values()) == 100
+    assert sum(st["joint_types"].values()) == 100
+    assert (tmp_path / "stats.png").read_bytes()[:4] == b"\x89PNG"

@@ -7,6 +7,8 @@
 - ``hiddenkin assets show --split NAME --index I --out PNG [--open F]`` writes a picture
   of one object, closed and opened (for ArticuRiddle also the object it derives from).
 - ``hiddenkin assets list --split NAME`` prints the ``(seed, kind, family)`` entries.
+- ``hiddenkin assets stats --split NAME --out DIR`` writes ``stats.json`` and ``stats.png``
+  (counts and distributions of the target parts).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["register", "generate", "show", "list_split"]
+__all__ = ["register", "generate", "show", "list_split", "stats"]
 
 
 def _progress(i: int, n: int, t0: float, label: str) -> None:
@@ -118,6 +120,22 @@ def list_split(args: argparse.Namespace) -> int:
     return 0
 
 
+def stats(args: argparse.Namespace) -> int:
+    """Write a split's statistics as JSON and PNG."""
+    from hiddenkin.assets.splits import load_split
+    from hiddenkin.assets.stats import plot_stats, split_stats
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    st = split_stats(load_split(args.split, args.limit))
+    (out / "stats.json").write_text(json.dumps(st, indent=1))
+    plot_stats(st, out / "stats.png", args.split)
+    print(json.dumps({k: st[k] for k in ("objects", "families", "looks", "joint_types",
+                                         "handle_kinds", "edits")}))
+    print(f"wrote {out / 'stats.json'} and {out / 'stats.png'}")
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``assets`` command group."""
     from hiddenkin.assets.splits import split_names
@@ -143,4 +161,9 @@ def register(subparsers) -> None:
     ls = sub.add_parser("list", help="print a split's (seed, kind, family) entries")
     ls.add_argument("--split", required=True, choices=split_names())
     ls.set_defaults(func=list_split)
+    t = sub.add_parser("stats", help="counts and distributions of a split (JSON + PNG)")
+    t.add_argument("--split", required=True, choices=split_names())
+    t.add_argument("--out", required=True, help="output folder")
+    t.add_argument("--limit", type=int, default=None, help="only the first N objects")
+    t.set_defaults(func=stats)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

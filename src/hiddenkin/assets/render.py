@@ -48,6 +48,29 @@ def set_open(obj: ArticulatedObject, m, d, fraction: float) -> None:
     mujoco.mj_forward(m, d)
 
 
+def _ensure_gl() -> None:
+    """Pick EGL when nothing was chosen; refuse GLFW without a display.
+
+    MuJoCo reads ``MUJOCO_GL`` once, at its first import. GLFW without a display does not
+    fail cleanly (a second attempt aborts the process), so it is refused up front.
+    """
+    import os
+    import sys
+
+    chosen = os.environ.get("MUJOCO_GL", "")
+    if "mujoco" not in sys.modules:
+        if not chosen:
+            os.environ["MUJOCO_GL"] = "egl"
+            return
+    else:  # what mujoco picked at import, whatever the variable says now
+        ctx = getattr(sys.modules["mujoco"], "GLContext", None)
+        chosen = getattr(ctx, "__module__", "mujoco.glfw").rsplit(".", 1)[-1]
+    has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if chosen.lower() in ("", "glfw") and not has_display and sys.platform.startswith("linux"):
+        raise RuntimeError("offscreen rendering needs MUJOCO_GL=egl (or osmesa) set before "
+                           "mujoco is imported, or a display for GLFW")
+
+
 def render_object(
     obj: ArticulatedObject, open_fraction: float = 0.0, width: int = 640, height: int = 480
 ) -> np.ndarray:
@@ -62,9 +85,7 @@ def render_object(
     Returns:
         ``(height, width, 3)`` uint8 image.
     """
-    import os
-
-    os.environ.setdefault("MUJOCO_GL", "egl")  # effective only before mujoco's first import
+    _ensure_gl()
     import mujoco
 
     m, d = compile_object(obj, scene=True)
