@@ -294,3 +294,35 @@ def _has(mod):
     import importlib.util
 
     return importlib.util.find_spec(f"hiddenkin.articulation.{mod}") is not None
+
+
+@pytest.mark.parametrize("glitch", [0.0, 0.1])
+def test_credible_regions_cover_the_truth_at_about_their_level(glitch):
+    from hiddenkin.articulation.metrics import credible_set_contains
+
+    rng = np.random.default_rng(123)
+    n = 80
+    frames, parts, joints = [], [], []
+    for i in range(n):
+        pts, frame = random_panel(rng, 200)
+        jt = JointType(i % 2)
+        j = random_joint(rng, pts, frame, jt)
+        total = rng.uniform(0.05, 0.4) if jt == JointType.REVOLUTE else rng.uniform(0.02, 0.15)
+        noise = TrackNoise(sigma=0.0015, glitch_prob=glitch, missing_prob=2 * glitch)
+        frames.append(make_tracks(pts, j, np.linspace(0, total, 7), noise, rng))
+        parts.append(pts)
+        joints.append(j)
+    obs = PartObservation(torch.tensor(np.stack(parts), dtype=torch.float32))
+    gen = torch.Generator().manual_seed(0)
+    b = ArticulationBelief(UniformPrior().sample(obs, 200, gen), generator=gen)
+    for f in torch.tensor(np.stack(frames, 1), dtype=torch.float32):
+        b.update(f)
+    inside = credible_set_contains(
+        b.hypotheses,
+        torch.tensor([int(j.type) for j in joints]),
+        torch.tensor(np.stack([j.axis for j in joints]), dtype=torch.float32),
+        torch.tensor(np.stack([j.pivot for j in joints]), dtype=torch.float32),
+        0.9,
+    )
+    coverage = float(inside.float().mean())
+    assert 0.8 <= coverage <= 0.99, coverage

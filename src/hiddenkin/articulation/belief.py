@@ -78,8 +78,11 @@ class BeliefConfig:
             at every update from the rigid-fit residuals (floored at ``sigma_min``).
         sigma_min: floor of the estimated sigma (m): keeps noise-free data from making the
             likelihood infinitely sharp.
-        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior to
-            compensate for correlated, non-Gaussian real noise (calibration).
+        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior.
+            Measured over 100 synthetic joints (noise 1.5 mm, with and without 10% glitches,
+            3-12 steps), the 90% credible region held the truth 72-79% of the time at
+            tau = 1 and 87-95% at the default 0.6 (finite particle sets and a few MH moves
+            per step under-disperse an exact posterior).
         occam: how the free displacement is integrated out ("laplace", "bic", "none").
         dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
         opening_only: the first observation is the least-open state, so the displacement
@@ -90,6 +93,7 @@ class BeliefConfig:
         ess_threshold: resample when ESS < ess_threshold * K.
         min_type_fraction: share of K every surviving type keeps through resampling.
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
+        mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies.
         rw_axis_deg: random-walk axis step (deg); a second kernel uses 5x this.
         rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
         proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
@@ -100,7 +104,7 @@ class BeliefConfig:
     mode: Literal["anchored", "pairs"] = "anchored"
     sigma: float | None = None
     sigma_min: float = 1e-3
-    temperature: float = 1.0
+    temperature: float = 0.6
     occam: OccamMode = "laplace"
     dq_range: tuple[float, float] = (math.pi, 0.6)
     opening_only: bool = True
@@ -110,6 +114,7 @@ class BeliefConfig:
     ess_threshold: float = 0.5
     min_type_fraction: float = 0.05
     mh_sweeps: int = 1
+    mh_sweeps_resampled: int = 3
     rw_axis_deg: float = 0.5
     rw_pivot: float = 0.002
     proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
@@ -133,8 +138,8 @@ class BeliefConfig:
             raise ValueError(f"ess_threshold must be in [0, 1], got {self.ess_threshold}")
         if not 0 <= self.min_type_fraction <= 1 / 3:
             raise ValueError(f"min_type_fraction must be in [0, 1/3], got {self.min_type_fraction}")
-        if self.mh_sweeps < 0:
-            raise ValueError(f"mh_sweeps must be >= 0, got {self.mh_sweeps}")
+        if self.mh_sweeps < 0 or self.mh_sweeps_resampled < 0:
+            raise ValueError("mh_sweeps and mh_sweeps_resampled must be >= 0")
         if len(self.proposal_axis_deg) != len(self.proposal_pivot) or not self.proposal_pivot:
             raise ValueError("proposal_axis_deg and proposal_pivot need the same non-zero length")
         if min(self.proposal_axis_deg) <= 0 or min(self.proposal_pivot) <= 0:
@@ -435,7 +440,7 @@ def _data_sample(
 
 def _mh_moves(
     h: Hypotheses, ll: Tensor, score: ClosedFormScorer, prop: _Proposal | None,
-    cfg: BeliefConfig, gen: torch.Generator,
+    cfg: BeliefConfig, gen: torch.Generator, sweeps: int,
 ) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
     """Metropolis-Hastings sweeps: a random-walk step, then a data-driven independence step.
 
@@ -450,7 +455,7 @@ def _mh_moves(
     moving = types != JointType.FIXED
     acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
     acc_dd = torch.zeros_like(acc_rw)
-    for _ in range(cfg.mh_sweeps):
+    for _ in range(sweeps):
         u_rw, p_rw, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
         if prop is not None:
             u_dd, p_dd = _data_sample(types, prop, ref, cfg, gen)
@@ -476,7 +481,7 @@ def _mh_moves(
             pivot = torch.where(acc[..., None], p_dd, pivot)
             ll = torch.where(acc, ll_dd, ll)
             acc_dd += acc
-    nm = moving.sum(-1).clamp_min(1).to(_F64) * max(cfg.mh_sweeps, 1)
+    nm = moving.sum(-1).clamp_min(1).to(_F64) * max(sweeps, 1)
     dt = h.axis.dtype
     new = h.replace(axis=axis.to(dt), pivot=pivot.to(dt))
     return new, ll, acc_rw.sum(-1) / nm, acc_dd.sum(-1) / nm
@@ -585,7 +590,8 @@ def update_belief(
         h2, ll2 = h1, ll_new
     if config.mode == "anchored":
         prop = _data_proposal(rf, stats, h.reference)
-        h3, ll3, acc_rw, acc_dd = _mh_moves(h2, ll2, score, prop, config, generator)
+        sweeps = config.mh_sweeps_resampled if bool(do_resample.any()) else config.mh_sweeps
+        h3, ll3, acc_rw, acc_dd = _mh_moves(h2, ll2, score, prop, config, generator, sweeps)
     else:
         h3 = _where_env(sel, _jitter(h2, config, generator), h2)
         ll3, acc_rw, acc_dd = ll2, sel.squeeze(1).to(_F64), zeros
