@@ -99,8 +99,8 @@ def register(subparsers) -> None:
     demo.add_argument("--points", type=int, default=4000, help="P, points per cloud")
     demo.add_argument("--particles", type=int, default=200, help="K, belief particles")
     demo.add_argument("--no-belief", action="store_true", help="skip the articulation belief")
-    demo.add_argument("--belief-every", type=int, default=2,
-                      help="update the belief on every this many frames (default 2)")
+    demo.add_argument("--belief-every", type=int, default=1,
+                      help="update the belief on every this many frames (default 1)")
     demo.set_defaults(func=_demo)
 
     env = subparsers.add_parser("env", help="environment utilities")

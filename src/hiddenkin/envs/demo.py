@@ -327,7 +327,7 @@ def run_demo(
     num_points: int = 4000,
     num_particles: int = 200,
     use_belief: bool = True,
-    belief_every: int = 2,
+    belief_every: int = 1,
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run the demo and write its report folder.
@@ -340,8 +340,7 @@ def run_demo(
         num_points: ``P``.
         num_particles: ``K`` of the belief.
         use_belief: run the articulation belief on the tracks.
-        belief_every: update the belief on every this many frames (its update dominates
-            the demo's run time).
+        belief_every: update the belief on every this many frames (1: every frame).
         progress: print one line per stage.
 
     Returns:

@@ -153,6 +153,8 @@ class OpenPartEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = cfg
         self.render_mode = render_mode
+        self.metadata = {**self.metadata,
+                         "render_fps": round(1.0 / (cfg.control_substeps * cfg.timestep))}
         self.pool: ObjectPool = make_pool(cfg.splits, cfg.objects, cfg.max_objects)
         r = cfg.randomization
         self.camera_noise = CameraNoise(
