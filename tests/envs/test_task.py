@@ -200,6 +200,20 @@ def test_tracker_size_must_match():
         OpenPartEnv(**{**SMALL, "num_tracks": 8})
 
 
+def test_initial_opening_and_part_frame():
+    e = OpenPartEnv(**{**SMALL, "randomization": RandomizationConfig(initial_q_range=0.5)})
+    qs = []
+    for seed in range(4):
+        obs, info = e.reset(seed=seed)
+        qs.append(info["q"])
+        assert 0 <= info["q"] <= 0.5 * e.scene.obj.joint.upper + 1e-9
+        np.testing.assert_allclose(obs["privileged"][9], info["q"], atol=1e-6)
+        handle, normal = e.part_frame()
+        np.testing.assert_allclose(handle, e.scene.handle_world()[0], atol=1e-9)
+        np.testing.assert_allclose(normal, e.scene.front_normal_world(), atol=1e-9)
+    assert max(qs) > 0.01
+
+
 def test_unknown_override_is_named():
     with pytest.raises(ValueError, match="num_pointz"):
         OpenPartEnv(num_pointz=3)

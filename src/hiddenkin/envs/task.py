@@ -283,7 +283,8 @@ class OpenPartEnv(gym.Env):
         m, d = scene.model, scene.data
         self._target_lut = np.zeros(m.nbody, dtype=np.int8)
         self._target_lut[scene.target_body_ids] = 1
-        # part geometry in the moving body's frame (from the closed configuration)
+        # part geometry in the moving body's frame (the scene carries it with the part, so
+        # this holds for any initial opening)
         bid = scene.target_body_id
         rot = d.xmat[bid].reshape(3, 3)
         hp, hq = scene.handle_world()
@@ -293,8 +294,7 @@ class OpenPartEnv(gym.Env):
         self._handle_quat_local = np.empty(4)
         mujoco.mju_mulQuat(self._handle_quat_local, inv, np.asarray(hq, dtype=np.float64))
         self._center_local = (scene.part_center_world() - d.xpos[bid]) @ rot
-        normal_world = placement.dir_to_world(np.array([1.0, 0.0, 0.0]))
-        self._normal_local = normal_world @ rot
+        self._normal_local = scene.front_normal_world() @ rot
         jw = scene.joint_world()
         onehot = np.zeros(3)
         onehot[int(jw.type)] = 1.0
@@ -316,13 +316,16 @@ class OpenPartEnv(gym.Env):
         dq = float(d.qvel[self.scene.target_dof_adr])
         return {"q": q, "dq": dq, "success": bool(q > self._success_threshold)}
 
+    def part_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current handle centre ``(3,)`` and outward front normal ``(3,)`` (world)."""
+        d, bid = self.scene.data, self.scene.target_body_id
+        rot = d.xmat[bid].reshape(3, 3)
+        return d.xpos[bid] + rot @ self._handle_local, rot @ self._normal_local
+
     def compute_dense_reward(self) -> RewardTerms:
         """The paper's task reward of the current state (pays the bonus at most once)."""
         d, robot = self.scene.data, self.scene.robot
-        bid = self.scene.target_body_id
-        rot = d.xmat[bid].reshape(3, 3)
-        handle = d.xpos[bid] + rot @ self._handle_local
-        normal = rot @ self._normal_local
+        handle, normal = self.part_frame()
         sid = robot.ee_site_id
         approach = d.site_xmat[sid].reshape(3, 3)[:, 2]
         terms = task_reward(
