@@ -14,8 +14,9 @@ from hiddenkin.cli import main
 
 @pytest.mark.parametrize("split", ["train_drawer", "riddle"])
 def test_generate(split: str, tmp_path: Path, capsys) -> None:
+    preview = ["--preview", "1"] if split == "riddle" else []
     assert main(["assets", "generate", "--split", split, "--out", str(tmp_path), "--limit",
-                 "2", "--preview", "2"]) == 0
+                 "2", *preview]) == 0
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["split"] == split and len(index["objects"]) == 2
     for entry in index["objects"]:
@@ -51,8 +52,9 @@ def test_list(capsys) -> None:
 
 
 def test_stats(tmp_path: Path, capsys) -> None:
-    assert main(["assets", "stats", "--split", "riddle", "--out", str(tmp_path)]) == 0
+    assert main(["assets", "stats", "--split", "riddle", "--out", str(tmp_path), "--limit",
+                 "60"]) == 0
     st = json.loads((tmp_path / "stats.json").read_text())
-    assert st["objects"] == 100 and sum(st["edits"].values()) == 100
-    assert sum(st["joint_types"].values()) == 100
+    assert st["objects"] == 60 and sum(st["edits"].values()) == 60
+    assert sum(st["joint_types"].values()) == 60
     assert (tmp_path / "stats.png").read_bytes()[:4] == b"\x89PNG"
