@@ -139,11 +139,11 @@ def test_gaussian_cloud_matches_analytic(k):
 
 
 def test_prismatic_gaussian_cloud_matches_analytic():
-    # D=3, m=2: measured bias about -0.45 nats at K=2000.
+    # D=3, m=2: measured bias -0.16 +- 0.03 nats at K=2000 over 20 seeds (-0.30 at K=200).
     sig = [0.1, 0.2, 0.05]
     analytic = 0.5 * 3 * math.log(2 * math.pi * math.e) + sum(math.log(s) for s in sig)
     err = belief_entropy(gaussian_branch(2000, sig, 1, jt=P, n=2)) - analytic
-    assert (err.abs() < 0.6).all(), err
+    assert (err.abs() < 0.25).all(), err
 
 
 @settings(max_examples=10, deadline=None)
