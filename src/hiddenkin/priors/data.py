@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -33,6 +33,7 @@ __all__ = [
     "observe_objects",
     "stack_samples",
     "load_objects",
+    "edit_group",
     "SPLITS",
 ]
 
@@ -92,6 +93,7 @@ class PriorSample:
         type: true joint type.
         axis: ``(3,)`` true signed axis.
         pivot: ``(3,)`` a point on the true axis (the part centre for prismatic joints).
+        group: ArticuRiddle edit group (``""`` for unedited objects).
     """
 
     name: str
@@ -103,6 +105,7 @@ class PriorSample:
     type: JointType
     axis: np.ndarray
     pivot: np.ndarray
+    group: str = ""
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,7 @@ class PriorBatch:
         types: ``(B,)`` int64 true types.
         axis: ``(B, 3)`` true axes.
         pivot: ``(B, 3)`` true pivots.
+        groups: ArticuRiddle edit group per sample (``""`` for unedited objects).
     """
 
     names: list[str]
@@ -122,6 +126,7 @@ class PriorBatch:
     types: torch.Tensor
     axis: torch.Tensor
     pivot: torch.Tensor
+    groups: list[str] = field(default_factory=list)
 
 
 def _quat_z(q: np.ndarray) -> np.ndarray:
@@ -222,6 +227,7 @@ def observe_object(
         type=JointType(int(j.type)),
         axis=np.asarray(j.axis, float) @ rot.T,
         pivot=place(np.asarray(j.pivot, float)),
+        group=edit_group(obj),
     )
 
 
@@ -235,7 +241,8 @@ def stack_samples(samples: Sequence[PriorSample], dtype: torch.dtype = torch.flo
     obs = PartObservation(t("part_points"), t("object_points"), t("handle_pos"),
                           t("handle_dir"))
     types = torch.tensor([int(s.type) for s in samples], dtype=torch.int64)
-    return PriorBatch([s.name for s in samples], obs, types, t("axis"), t("pivot"))
+    return PriorBatch([s.name for s in samples], obs, types, t("axis"), t("pivot"),
+                      [s.group for s in samples])
 
 
 def observe_objects(
@@ -284,8 +291,7 @@ def load_objects(split: str, limit: int | None = None) -> list[ArticulatedObject
     except ImportError:
         load_split = None
     if load_split is not None:
-        objs = list(load_split(split))
-        return objs[:limit] if limit is not None else objs
+        return list(load_split(split, limit))
     if split == "riddle":
         raise ValueError("the riddle split needs hiddenkin.assets.load_split")
     from hiddenkin.assets import generate_object
@@ -295,3 +301,9 @@ def load_objects(split: str, limit: int | None = None) -> list[ArticulatedObject
     base = 0 if split.startswith("train") else 10000
     n = sizes[split] if limit is None else min(limit, sizes[split])
     return [generate_object(base + i, kind) for i in range(n)]
+
+
+def edit_group(obj: ArticulatedObject) -> str:
+    """The ArticuRiddle edit group of an object (``""`` for unedited objects)."""
+    edit = (obj.params or {}).get("edit")
+    return str(edit.get("group", "")) if isinstance(edit, dict) else ""

@@ -215,7 +215,7 @@ class LearnedPriorConfig:
         scale_inflation: factor on the Gaussian scales of the proposal (>= 1 spreads).
     """
 
-    hidden: int = 128
+    hidden: int = 256
     layers: int = 2
     revolute_components: int = 4
     prismatic_components: int = 2
