@@ -66,10 +66,12 @@ class ExpertConfig:
     """Stand-off of the pre-grasp point in front of the handle (m)."""
     grasp_depth: float = 0.0
     """Extra depth of the grasp point beyond the handle centre along the approach (m)."""
-    max_lin_step: float = 0.03
+    max_lin_step: float = 0.05
     """Largest hand displacement commanded per step while reaching (m)."""
     max_ang_step: float = 0.15
     """Largest hand rotation commanded per step while reaching (rad)."""
+    approach_step: float = 0.015
+    """Depth advanced per step along the approach axis onto the handle (m)."""
     pos_tol: float = 0.012
     """Reach tolerance of the pre-grasp point (m)."""
     grasp_tol: float = 0.008
@@ -78,9 +80,9 @@ class ExpertConfig:
     """Orientation tolerance before grasping (rad)."""
     close_steps: int = 12
     """Steps spent closing the fingers."""
-    dtheta: float = 0.035
+    dtheta: float = 0.05
     """Revolute opening step (rad per control step)."""
-    dstep: float = 0.012
+    dstep: float = 0.015
     """Prismatic opening step (m per control step)."""
     door_goal: float = 0.75
     """Stop opening a door at this angle (rad), or at the joint limit."""
@@ -92,7 +94,7 @@ class ExpertConfig:
     """Regrasp attempts after a lost grasp."""
     reach_timeout: int = 60
     """Steps allowed for each reaching phase before moving on anyway."""
-    tilt_max: float = 0.7
+    tilt_max: float = 0.4
     """Largest downward tilt of the approach axis for low handles (rad)."""
     tilt_full_below: float = 0.25
     """Handle height above the arm base at which the full tilt applies (m)."""
@@ -100,8 +102,9 @@ class ExpertConfig:
     """Handle height above the arm base from which the approach is horizontal (m)."""
 
     def __post_init__(self) -> None:
-        pos = ("pregrasp_dist", "max_lin_step", "max_ang_step", "pos_tol", "grasp_tol",
-               "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal", "lost_dist")
+        pos = ("pregrasp_dist", "approach_step", "max_lin_step", "max_ang_step", "pos_tol",
+               "grasp_tol", "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal",
+               "lost_dist")
         for f in pos:
             if not getattr(self, f) > 0:
                 raise ValueError(f"ExpertConfig.{f} must be > 0")
@@ -232,9 +235,13 @@ class ScriptedExpert:
             if self.phase == "pregrasp":
                 goal = gp - a * c.pregrasp_dist
                 tol = c.pos_tol
+                p, q = _limit_step(cur_p, cur_q, goal, gq, c.max_lin_step, c.max_ang_step)
             else:
+                # stay on the approach line: lateral error corrected at once, depth in steps
                 goal, tol = gp, c.grasp_tol
-            p, q = _limit_step(cur_p, cur_q, goal, gq, c.max_lin_step, c.max_ang_step)
+                depth = float((gp - cur_p) @ a)
+                p = gp - a * max(depth - c.approach_step, 0.0)
+                p, q = _limit_step(cur_p, cur_q, p, gq, c.max_lin_step, c.max_ang_step)
             err = np.linalg.norm(goal - cur_p)
             aerr = quat_angle(gq, cur_q)
             if (err < tol and aerr < c.ang_tol) or self.t_phase > c.reach_timeout:
