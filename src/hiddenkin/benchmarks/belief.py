@@ -8,13 +8,15 @@ noted:
   re-weighting, resampling when the ESS is low, Metropolis-Hastings moves);
 * ``naive_ms``: the same update with the reference likelihood (a loop over particles,
   explicit per-point residuals, golden-section search of the displacement), and
-  ``speedup`` = naive / ours;
+  ``speedup`` = naive / ours (with ``--quick`` the reference runs on 20 particles and is
+  scaled to K, its cost being linear in K);
 * ``entropy_ms`` (K = 200), ``flow_ms`` (P = 4000);
 * ``batched_per_env_ms``: one update of N = 256 environments, divided by N;
 * ``step_ratio``: time of updates around step 200 over updates around step 1 (the cost
   per step must not grow with the history).
 
-Times are medians of repeated calls on this machine, single-threaded torch.
+Times are medians of repeated calls, in CPU time of this process (``time.process_time``)
+so that other load on the machine does not inflate them, single-threaded torch.
 """
 
 from __future__ import annotations
@@ -68,6 +70,15 @@ def _advance(state: BeliefState, frames, cfg, gen) -> BeliefState:
     return state
 
 
+def _subset(state: BeliefState, k: int) -> BeliefState:
+    """The first ``k`` particles of a belief (weights renormalised)."""
+    h = state.hypotheses
+    sub = type(h).create(
+        h.types[:, :k], h.axis[:, :k], h.pivot[:, :k], h.reference, h.log_weights[:, :k]
+    )
+    return BeliefState(sub, state.loglik[:, :k], state.anchor, state.previous, state.steps)
+
+
 def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     """Run every measurement; returns the result dict (keys as in the module docstring)."""
     torch.set_num_threads(1)
@@ -78,9 +89,17 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     frame = tracks[8]
     update_belief(state, frame, cfg, gen)  # warm-up
     update_ms = _median_ms(lambda: update_belief(state, frame, cfg, gen), reps)
-    naive_ms = _median_ms(
-        lambda: update_belief(state, frame, cfg, gen, scorer=ReferenceScorer), 1 if quick else 2
-    )
+    if quick:
+        # The reference loops over particles, so its cost is linear in K: time it on a
+        # 20-particle belief and scale.
+        small = _subset(state, 20)
+        naive_ms = _median_ms(
+            lambda: update_belief(small, frame, cfg, gen, scorer=ReferenceScorer), 1
+        ) * (k / 20)
+    else:
+        naive_ms = _median_ms(
+            lambda: update_belief(state, frame, cfg, gen, scorer=ReferenceScorer), 2
+        )
     h = state.hypotheses
     entropy_ms = _median_ms(lambda: belief_entropy(h), reps)
     points = tracks[8].nan_to_num(0.0)

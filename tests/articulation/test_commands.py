@@ -1,0 +1,66 @@
+"""End-to-end smoke runs of the articulation commands with tiny budgets."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hiddenkin.cli import main
+
+
+def test_synth_then_estimate(tmp_path, capsys):
+    tracks = tmp_path / "t.npz"
+    assert main(["synth-tracks", "--out", str(tracks), "--type", "revolute", "--steps", "8",
+                 "--points", "150", "--seed", "3"]) == 0
+    capsys.readouterr()
+    plot = tmp_path / "est.png"
+    assert main(["estimate", str(tracks), "--particles", "60", "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"type", "type_probs", "axis", "pivot", "entropy", "steps"}
+    assert out["type"] == "revolute" and out["steps"] == 8 and len(out["entropy"]) == 9
+    assert plot.stat().st_size > 1000
+    assert abs(sum(out["type_probs"].values()) - 1) < 1e-5
+
+
+def test_estimate_reports_bad_input(tmp_path, capsys):
+    assert main(["estimate", str(tmp_path / "missing.npz")]) == 2
+    assert "no tracks file" in capsys.readouterr().err
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, points=np.zeros((5, 3)))
+    assert main(["estimate", str(bad)]) == 2
+    assert "(T+1, M, 3)" in capsys.readouterr().err
+    inf = tmp_path / "inf.npz"
+    pts = np.random.default_rng(0).normal(size=(3, 20, 3))
+    pts[1, 0, 0] = np.inf
+    np.savez(inf, points=pts)
+    assert main(["estimate", str(inf)]) == 2
+    assert "NaN" in capsys.readouterr().err
+    wrong = tmp_path / "w.npz"
+    np.savez(wrong, other=np.zeros(3))
+    assert main(["estimate", str(wrong)]) == 2
+    assert "'points'" in capsys.readouterr().err
+
+
+def test_estimate_all_missing_frames_keep_the_prior(tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(4, 30, 3))
+    pts[1:] = np.nan
+    f = tmp_path / "m.npz"
+    np.savez(f, points=pts)
+    assert main(["estimate", str(f), "--particles", "30"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["entropy"][0] == pytest.approx(out["entropy"][-1])
+
+
+def test_bench_belief_quick_json():
+    proc = subprocess.run(
+        [sys.executable, "-m", "hiddenkin.cli", "bench", "belief", "--quick", "--json"],
+        capture_output=True, text=True, timeout=600, check=True,
+    )
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    for key in ("update_ms", "naive_ms", "speedup", "entropy_ms", "flow_ms",
+                "batched_per_env_ms", "step_ratio"):
+        assert res[key] > 0
+    assert res["speedup"] > 10
