@@ -107,6 +107,9 @@ def _family_style(family: int) -> dict[str, Any]:
         "handle_rgba": int(r.integers(len(_PALETTE_HANDLE))),
         "same_colour": bool(r.random() < 0.4),
         "row_alpha": float(r.uniform(1.5, 6.0)),
+        # where side doors carry their handle: near the top edge (base cabinets) or at
+        # the middle of the front, capped at a comfortable height
+        "door_handle_place": str(r.choice(["top", "top", "middle"])),
     }
 
 
@@ -217,7 +220,11 @@ def _sample_handle(r: np.random.Generator, p: dict, part: dict, style: dict) -> 
         free = y1 if edge == "left" else y0
         inset = m + (h["length"] / 2 if orient == "horizontal" else 0.02)
         y = free - inset if edge == "left" else free + inset
-        z = float(np.clip((z0 + z1) / 2, z0, min(z1, 0.95)))
+        if style["door_handle_place"] == "top":
+            z = min(z1 - max(0.15 * fh, 0.06) - (h["length"] / 2 if orient == "vertical"
+                                                 else 0.0), 0.95)
+        else:
+            z = min((z0 + z1) / 2, 0.95)
     else:  # flaps: handle near the free (opposite) edge, centred left-right
         y = (y0 + y1) / 2
         inset = m + 0.02 + (h["length"] / 2 if orient == "vertical" else 0.0)
