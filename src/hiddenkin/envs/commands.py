@@ -53,6 +53,11 @@ def check_all(
     unknown = [i for i in ids if i not in ENV_IDS]
     if unknown:
         raise ValueError(f"unknown env id(s) {unknown}; registered: {sorted(ENV_IDS)}")
+    from hiddenkin.envs.task import rendering_available
+
+    skip_render = not rendering_available()
+    if skip_render and verbose:
+        print("no display and MUJOCO_GL is not egl/osmesa: skipping the render checks")
     results = {}
     for env_id in ids:
         for mode in ("pointcloud", "state"):
@@ -65,7 +70,7 @@ def check_all(
                                tracker=TrackerConfig.exact(16))
                 with warnings.catch_warnings():
                     warnings.filterwarnings("ignore", message=".*symmetric and normalized.*")
-                    check_env(env.unwrapped)
+                    check_env(env.unwrapped, skip_render_check=skip_render)
                 env.close()
                 results[key] = "ok"
             except Exception as e:  # report every failure, keep checking the others

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from typing import Any
 
 import gymnasium as gym
@@ -49,6 +50,12 @@ ACTION_HIGH = np.array([2.0, 1.5, 2.0, 1, 1, 1, 1, FINGER_MAX, FINGER_MAX], dtyp
 _MAX_SCENES = 8  # compiled scenes kept per environment (LRU)
 _POS_BOUND = 10.0  # m; cameras cut rays at 5 m, the workspace is ~2 m wide
 _STATE_BOUND = 1.0e3  # joint states and speeds (the scene faults above 50 rad/s or m/s)
+
+
+def rendering_available() -> bool:
+    """Whether MuJoCo can open a GL context here (a display, or EGL / OSMesa selected)."""
+    gl = os.environ.get("MUJOCO_GL", "").lower()
+    return gl in ("egl", "osmesa") or bool(os.environ.get("DISPLAY"))
 
 
 def default_config() -> OpenPartConfig:
@@ -475,6 +482,11 @@ class OpenPartEnv(gym.Env):
         if self.scene is None:
             raise RuntimeError("render() before reset()")
         h, w = self.config.render_size
+        if not rendering_available():
+            raise RuntimeError(
+                "render() needs a display or headless GL: set MUJOCO_GL=egl (or osmesa) "
+                "before MuJoCo is imported"
+            )
         if self._renderer is None or self._renderer_model is not self.scene.model:
             if self._renderer is not None:
                 self._renderer.close()
