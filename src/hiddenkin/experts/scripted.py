@@ -23,7 +23,7 @@ Phases:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -101,6 +101,11 @@ class ExpertConfig:
     tilt_none_above: float = 0.6
     """Handle height above the arm base from which the approach is horizontal (m)."""
 
+    bar_turn_follow: dict = field(default_factory=lambda: {"franka": 0.5})
+    """Per robot, the share of a door's rotation the hand follows when the door turns about
+    the bar's own axis (the round bar can turn between the pads); the Franka's wrist
+    cannot follow a flap door or a side door fully."""
+
     def __post_init__(self) -> None:
         pos = ("pregrasp_dist", "approach_step", "max_lin_step", "max_ang_step", "pos_tol",
                "grasp_tol", "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal",
@@ -146,6 +151,7 @@ class ScriptedExpert:
         self.t_phase = 0
         self.retries = 0
         self.grasp_offset: tuple[np.ndarray, np.ndarray] | None = None
+        self.grasp_q: tuple[float, np.ndarray] | None = None
         self.hold: tuple[np.ndarray, np.ndarray] | None = None
         self._front_depth: float | None = None
 
@@ -253,6 +259,7 @@ class ScriptedExpert:
                 hp, hq = sc.handle_world()
                 inv = quat_conj(hq)
                 self.grasp_offset = (rotate(inv, cur_p - hp), quat_mul(inv, cur_q))
+                self.grasp_q = (sc.target_q(), cur_q)
                 self._goto("open")
             return gp, gq, closed
         if self.phase == "open":
@@ -264,6 +271,13 @@ class ScriptedExpert:
     def _goto(self, phase: str) -> None:
         self.phase = phase
         self.t_phase = 0
+
+    def _rot_follow(self, axis: np.ndarray, hq: np.ndarray) -> float:
+        """Share of the door's rotation the hand follows (1 = rigidly)."""
+        bar = rotate(hq, np.array([0.0, 0.0, 1.0]))
+        if self.scene.obj.handle.kind == "bar" and abs(float(bar @ axis)) > 0.9:
+            return self.config.bar_turn_follow.get(self.scene.robot.name, 1.0)
+        return 1.0
 
     def _goal(self) -> float:
         j = self.scene.obj.joint
@@ -293,6 +307,11 @@ class ScriptedExpert:
             rq = quat_from_axis_angle(j.axis, step)
             hp2 = j.pivot + rotate(rq, hp - j.pivot)
             hq2 = quat_mul(rq, hq)
+            f = self._rot_follow(j.axis, hq)
+            if f < 1.0:  # the round bar turns between the pads; the hand turns less
+                q0, eq0 = self.grasp_q
+                turn = quat_from_axis_angle(j.axis, f * (q_now + step - q0))
+                return hp2 + rotate(hq2, op), quat_mul(turn, eq0), closed
         else:
             step = min(c.dstep, self._goal() + 0.02 - q_now)
             hp2, hq2 = hp + j.axis * step, hq
