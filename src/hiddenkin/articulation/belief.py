@@ -243,10 +243,9 @@ def stratified_resample(
     dev = h.types.device
     lw = h.log_weights.to(_F64)
     onehot = torch.nn.functional.one_hot(h.types, 3).to(torch.bool)  # (N, K, 3)
-    neg = torch.full_like(lw, -math.inf)
-    log_mass = torch.stack(
-        [torch.logsumexp(torch.where(onehot[..., c], lw, neg), -1) for c in range(3)], -1
-    )  # (N, 3)
+    top_lw = lw.amax(-1, keepdim=True)
+    mass_rel = (lw - top_lw).exp()[:, None, :] @ onehot.to(_F64)  # (N, 1, 3)
+    log_mass = torch.log(mass_rel.squeeze(1)) + top_lw  # (N, 3), -inf for empty types
     alive = torch.isfinite(log_mass)
     mass = log_mass.exp()
     n_min = max(1, int(math.floor(min_type_fraction * k))) if min_type_fraction > 0 else 0
@@ -455,14 +454,15 @@ def _mh_moves(
     moving = types != JointType.FIXED
     acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
     acc_dd = torch.zeros_like(acc_rw)
+    types2, types3 = torch.cat([types, types], 1), torch.cat([types, types, types], 1)
     for _ in range(sweeps):
         u_rw, p_rw, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
         if prop is not None:
             u_dd, p_dd = _data_sample(types, prop, ref, cfg, gen)
-            ll_c = score(types.repeat(1, 2), torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
+            ll_c = score(types2, torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
             ll_rw, ll_dd = ll_c[:, :k], ll_c[:, k:]
             lq = _data_log_q(
-                types.repeat(1, 3), torch.cat([axis, u_rw, u_dd], 1),
+                types3, torch.cat([axis, u_rw, u_dd], 1),
                 torch.cat([pivot, p_rw, p_dd], 1), prop, ref, cfg,
             )
             lq_cur, lq_rw, lq_dd = lq[:, :k], lq[:, k : 2 * k], lq[:, 2 * k :]
@@ -620,6 +620,10 @@ def update_belief(
 
 def _where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
     """Per-environment choice between two particle sets; ``sel`` is ``(N, 1)``."""
+    if bool(sel.all()):
+        return a
+    if not bool(sel.any()):
+        return b
     return Hypotheses(
         types=torch.where(sel, a.types, b.types),
         axis=torch.where(sel[..., None], a.axis, b.axis),

@@ -127,7 +127,10 @@ def _centred_points(
         cnt = valid.sum(1).clamp_min(1).to(x.dtype)
         origin = (torch.where(valid, x, 0.0).sum(1) / cnt).to(_F64)
     oo = torch.cat([origin, origin], -1).to(z.dtype)[:, None]
-    zc = torch.where(valid, z - oo, 0.0)
+    # Missing points are NaN/inf: zero them (their weight is 0, but 0 * NaN would be NaN).
+    zc = torch.nan_to_num(z - oo, nan=0.0, posinf=0.0, neginf=0.0)
+    if weights is not None:
+        zc = zc * valid
     return zc, w, origin.to(_F64)
 
 
