@@ -251,6 +251,7 @@ def _plot_clouds(rec: EpisodeRecord, path: Path) -> Path:
         ax.scatter(*cloud[m, :3].T, c="red", s=2.0, depthshade=False, label="target part")
         ax.set_title(f"{rec.role} ({rec.kind}, {JointType(rec.joint_type).name.lower()})"
                      f"  t={t}  q={rec.q[min(t, len(rec.q) - 1)]:.2f}")
+        ax.set_box_aspect(np.maximum(np.ptp(cloud[:, :3], axis=0), 1e-3))  # true proportions
         ax.view_init(elev=25, azim=200)
         ax.set_xlabel("x")
         ax.set_ylabel("y")
