@@ -118,6 +118,16 @@ class Hypotheses:
             reference: ``(N, 3)`` reference point (part centroid at the first observation).
             log_weights: ``(N, K)`` unnormalised log-weights; uniform when omitted.
         """
+        if types.ndim != 2:
+            raise ValueError(f"types must be (N, K), got {tuple(types.shape)}")
+        n, k = types.shape
+        for name, t in (("axis", axis), ("pivot", pivot)):
+            if tuple(t.shape) != (n, k, 3):
+                raise ValueError(f"{name} must be (N, K, 3) = ({n}, {k}, 3), got {tuple(t.shape)}")
+        if tuple(reference.shape) != (n, 3):
+            raise ValueError(f"reference must be (N, 3) = ({n}, 3), got {tuple(reference.shape)}")
+        if bool(((types < 0) | (types > 2)).any()):
+            raise ValueError("types must hold JointType values 0, 1, 2")
         types = types.to(torch.int64)
         axis = normalize_axis(axis)
         ref = reference.to(axis.dtype)
