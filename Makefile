@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q --upgrade pip
 	# The CPU wheel of torch; an unpinned torch would pull a multi-GB CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[sim,dev]'
+	$(BIN)/pip install -q -e '.[sim,rl,dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)
