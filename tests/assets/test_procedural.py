@@ -37,6 +37,14 @@ def check_metadata(obj) -> None:
     else:
         np.testing.assert_allclose(obj.joint.pivot, obj.part_center)
     np.testing.assert_allclose(m.jnt_range[j.id], [obj.joint.lower, obj.joint.upper])
+    # segmentation is by body: the target's front and handle geoms are on the target body
+    tpre = obj.target_body + "/"
+    for g in range(m.ngeom):
+        name = m.geom(g).name
+        if name.startswith(tpre) and "/box_" not in name:
+            assert int(m.geom_bodyid[g]) == tb, name
+        if int(m.geom_bodyid[g]) == tb:
+            assert name.startswith(tpre), name
     hg = m.geom(obj.handle_geom)
     assert int(m.geom_bodyid[hg.id]) == tb
     np.testing.assert_allclose(d.geom(obj.handle_geom).xpos, obj.handle.pos, atol=1e-9)
