@@ -20,14 +20,15 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/hiddenkin demo --out runs/demo
 
+# Slow tests are reported as skipped (with the reason) unless --run-slow is given.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow and not gpu" tests
+	$(BIN)/python -m pytest -q tests
 
 slow: $(STAMP)
-	$(BIN)/python -m pytest -q -m "slow" tests
+	$(BIN)/python -m pytest -q --run-slow -m slow tests
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q --run-slow tests
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

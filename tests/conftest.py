@@ -1,10 +1,29 @@
-"""Test-wide settings."""
+"""Test-wide settings: single-threaded torch, headless MuJoCo, and visible skips.
+
+Tests marked ``slow`` run only with ``--run-slow`` (``make slow``); without it they are
+reported as skipped with the reason, never deselected silently. Tests marked ``gpu`` skip
+themselves, with a reason, where no CUDA device is present.
+"""
 
 import os
 
+import pytest
 import torch
 
 # One intra-op thread: the suite's tensors are small, and on a busy 2-core machine
 # OpenMP workers spinning against other processes cost far more than they gain.
 torch.set_num_threads(1)
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def pytest_addoption(parser):
+    parser.addoption("--run-slow", action="store_true", help="also run tests marked slow")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--run-slow"):
+        return
+    skip = pytest.mark.skip(reason="slow: run with --run-slow (make slow)")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
