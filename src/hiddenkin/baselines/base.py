@@ -1,0 +1,92 @@
+"""The one interface every estimation method implements, and a factory by name.
+
+A method acts in one :class:`~hiddenkin.envs.task.OpenPartEnv` episode: ``reset`` sees
+the environment and the first observation, ``act`` turns each observation into the
+9-dimensional action (EE position, quaternion wxyz, two finger openings), ``estimate``
+returns its current joint estimate. The evaluation harness (``hiddenkin.eval``) drives
+every method through this interface with the same objects, robot, masks, budget and
+metrics.
+
+Privileged access: a method may read the environment only through the grasp primitive
+(:class:`hiddenkin.experts.flow_following.GraspPrimitive`: the handle pose and the front
+normal, the same grasp every method gets). It never reads the true joint.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from hiddenkin.articulation.metrics import JointEstimate
+
+__all__ = ["EstimationMethod", "METHODS", "make_method"]
+
+
+@runtime_checkable
+class EstimationMethod(Protocol):
+    """A closed-loop articulation estimator that acts.
+
+    Attributes:
+        name: registry name (``METHODS``).
+    """
+
+    name: str
+
+    def reset(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        """Start an episode from the first observation of ``env``."""
+        ...
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The action ``(9,)`` for the current observation (also folds it in)."""
+        ...
+
+    def estimate(self) -> JointEstimate:
+        """The current joint estimate (``N = 1``)."""
+        ...
+
+    def readout(self) -> dict[str, Any]:
+        """Per-step diagnostics: ``entropy`` (float or ``None``), ``phase`` (str)."""
+        ...
+
+    @property
+    def done(self) -> bool:
+        """Whether the method has finished (holds from now on; the harness may stop)."""
+        ...
+
+
+METHODS = ("ours", "prior-only", "wang", "hsaur", "akm")
+"""Registered method names (the rows of the estimation table)."""
+
+
+def make_method(name: str, **kw: Any) -> EstimationMethod:
+    """The method registered as ``name``.
+
+    Args:
+        name: one of ``METHODS``.
+        **kw: fields of that method's config dataclass.
+
+    Raises:
+        ValueError: for an unknown name (the message lists the choices).
+    """
+    if name == "ours":
+        from hiddenkin.experts.flow_following import FlowFollowingConfig, FlowFollowingController
+
+        return FlowFollowingController(FlowFollowingConfig(**kw))
+    if name == "prior-only":
+        from hiddenkin.baselines.prior_only import PriorOnly
+
+        return PriorOnly(**kw)
+    if name == "wang":
+        from hiddenkin.baselines.wang import WangConfig, WangOnline
+
+        return WangOnline(WangConfig(**kw))
+    if name == "hsaur":
+        from hiddenkin.baselines.hsaur import HSaur, HSaurConfig
+
+        return HSaur(HSaurConfig(**kw))
+    if name == "akm":
+        from hiddenkin.baselines.akm import AKM, AKMConfig
+
+        return AKM(AKMConfig(**kw))
+    raise ValueError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")

@@ -1,0 +1,402 @@
+"""A belief-driven controller without learning (FlowBot3D-style): follow the posterior flow.
+
+Episode, per step:
+
+1. ``grasp``: the grasp primitive (:class:`GraspPrimitive`, the scripted expert's
+   pre-grasp / approach / close phases) takes the handle. It reads the handle pose and
+   the front normal (the same privileged grasp every method gets), never the joint.
+2. ``probe``: until the tracks show motion, the grasp point is pulled straight out along
+   the outward front normal (a small, safe motion that opens both doors and drawers
+   from closed).
+3. ``follow``: the grasp point moves by ``step`` along the normalised belief flow
+   evaluated at the grasp point (re-evaluated every step); the hand turns with the part
+   (the rotation of a robust rigid fit of the tracks since the first frame).
+4. ``done``: the part is open (rigid-fit angle or slide past the goal), or it stalled.
+
+The belief folds in the env's ``tracks`` at every step (the first call is the anchor).
+The prior is ``get_prior(config.prior)`` sampled from the first observation: the target
+part's points of the first cloud (world frame) and the handle cue of the grasp.
+
+If the hand loses the handle (it is farther than ``lost_dist`` from where the tracks say
+the grasp point is), the grasp primitive takes the handle again (``max_retries`` times).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.fit import robust_rigid_fit
+from hiddenkin.articulation.metrics import JointEstimate
+from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
+from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.transforms import mat_to_quat, quat_mul, rotate
+
+__all__ = [
+    "FAST_GRASP",
+    "GraspPrimitive",
+    "PartMotion",
+    "part_motion",
+    "initial_part_observation",
+    "follow_action",
+    "FlowFollowingConfig",
+    "FlowFollowingController",
+]
+
+_DT = torch.float64
+
+FAST_GRASP = ExpertConfig(
+    pregrasp_dist=0.08, max_lin_step=0.08, approach_step=0.03, pos_tol=0.015,
+    close_steps=6, reach_timeout=25,
+)
+"""Grasp primitive settings shared by every method (a quicker reach than the expert's)."""
+
+
+class GraspPrimitive:
+    """Take the handle with the scripted expert's reach phases; report when it holds it.
+
+    Only the expert's ``pregrasp``, ``approach`` and ``close`` phases run; they read the
+    handle pose and the front normal from the scene. The joint is never read.
+
+    Args:
+        scene: the episode's scene (``env.scene``).
+        config: reach settings.
+    """
+
+    def __init__(self, scene: Any, config: ExpertConfig = FAST_GRASP):
+        self.expert = ScriptedExpert(scene, config)
+        self.scene = scene
+        self.normal0 = np.asarray(scene.front_normal_world(), float)
+        hp, hq = scene.handle_world()
+        self.handle_pos0 = np.asarray(hp, float)
+        self.handle_dir0 = np.asarray(rotate(hq, np.array([0.0, 0.0, 1.0])), float)
+
+    @property
+    def holding(self) -> bool:
+        """Whether the fingers have closed on the handle (the expert reached ``open``)."""
+        return self.expert.phase not in ("pregrasp", "approach", "close")
+
+    def act(self) -> np.ndarray:
+        """The reach action ``(9,)``."""
+        p, q, f = self.expert.act()
+        return np.concatenate([p, q, f])
+
+    def regrasp(self) -> None:
+        """Let go and take the handle again from its current pose."""
+        self.expert._goto("pregrasp")
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current ``ee`` position ``(3,)`` and quaternion ``(4,)``."""
+        return self.scene.robot.ee_pose(self.scene.data)
+
+
+@dataclass(frozen=True)
+class PartMotion:
+    """Rigid motion of the target part since the first frame, from the tracks.
+
+    Attributes:
+        rotation: ``(3, 3)``; translation: ``(3,)`` (``y = R x + t``, world).
+        angle: rotation angle (rad); valid: enough tracks were seen.
+    """
+
+    rotation: np.ndarray
+    translation: np.ndarray
+    angle: float
+    valid: bool
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """Move points ``(..., 3)`` of the first frame to now."""
+        return x @ self.rotation.T + self.translation
+
+
+def part_motion(initial: np.ndarray, current: np.ndarray, min_points: int = 6) -> PartMotion:
+    """Robust (trimmed) rigid fit of ``(M, 3)`` tracks, first frame to now (NaN: unseen)."""
+    ok = np.isfinite(initial).all(1) & np.isfinite(current).all(1)
+    if ok.sum() < min_points:
+        return PartMotion(np.eye(3), np.zeros(3), 0.0, False)
+    x = torch.as_tensor(initial[None], dtype=_DT)
+    y = torch.as_tensor(current[None], dtype=_DT)
+    fit = robust_rigid_fit(x, y)
+    r = fit.rotation[0].numpy()
+    ang = float(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)))
+    return PartMotion(r, fit.translation[0].numpy(), ang, True)
+
+
+def initial_part_observation(obs: dict[str, np.ndarray], grasp: GraspPrimitive):
+    """The prior's input: target-part points of the first cloud and the handle cue.
+
+    Falls back to the first tracks when the observation has no cloud (``obs_mode="state"``).
+
+    Returns:
+        ``hiddenkin.priors.PartObservation`` with ``N = 1``.
+    """
+    from hiddenkin.priors import PartObservation
+
+    if "pointcloud" in obs:
+        part = obs["pointcloud"][:, :3][obs["pointcloud_mask"].astype(bool)]
+    else:
+        part = obs["tracks"][np.isfinite(obs["tracks"]).all(1)]
+    if len(part) < 3:
+        part = obs["tracks"][np.isfinite(obs["tracks"]).all(1)]
+    if len(part) < 3:
+        raise ValueError("fewer than 3 target-part points in the first observation")
+    return PartObservation(
+        part_points=torch.as_tensor(part, dtype=_DT)[None],
+        handle_pos=torch.as_tensor(grasp.handle_pos0, dtype=_DT)[None],
+        handle_dir=torch.as_tensor(grasp.handle_dir0, dtype=_DT)[None],
+    )
+
+
+def follow_action(
+    base: np.ndarray, direction: np.ndarray, step: float, motion: PartMotion,
+    grasp_quat: np.ndarray,
+) -> np.ndarray:
+    """Move the grasp point by ``step`` along ``direction``; the hand turns with the part.
+
+    Args:
+        base: ``(3,)`` current grasp point.
+        direction: ``(3,)`` unit direction.
+        step: length (m).
+        motion: the part's motion since the first frame.
+        grasp_quat: ``(4,)`` hand orientation when the grasp closed, expressed at the
+            first frame (the part's rotation at grasp time removed).
+
+    Returns:
+        The closed-finger action ``(9,)``.
+    """
+    q = quat_mul(mat_to_quat(motion.rotation), grasp_quat)
+    return np.concatenate([base + step * direction, q, np.zeros(2)])
+
+
+@dataclass(frozen=True)
+class FlowFollowingConfig:
+    """Settings of the flow-following controller."""
+
+    prior: str = "geometric"
+    """Prior name (``hiddenkin.priors.get_prior``)."""
+    num_particles: int = 200
+    """``K``, belief particles."""
+    update_belief: bool = True
+    """Fold in the tracks every step; ``False`` freezes the belief at the prior."""
+    grasp_update_every: int = 5
+    """While the grasp primitive reaches (the part is not pulled yet), fold in only every
+    this many frames: they show no motion, and each update costs the particle filter."""
+    belief: BeliefConfig = field(default_factory=BeliefConfig)
+    """Particle-filter settings."""
+    step: float = 0.02
+    """Grasp-point displacement commanded per step along the flow (m)."""
+    probe_dist: float = 0.015
+    """Grasp-point displacement (from the tracks) that ends the probe pull (m)."""
+    probe_steps: int = 12
+    """Most probe steps before following the flow anyway."""
+    door_goal: float = 0.8
+    """Stop when the part has turned this far (rad)."""
+    drawer_goal: float = 0.3
+    """Stop when the part has slid this far (m, with less than ``slide_max_angle`` turn)."""
+    slide_max_angle: float = 0.15
+    """A motion turning less than this (rad) is measured as a slide for the goal test."""
+    stall_steps: int = 8
+    """Stop when the grasp point advanced less than ``stall_dist`` over this many steps."""
+    stall_dist: float = 0.005
+    """See ``stall_steps`` (m)."""
+    lost_dist: float = 0.06
+    """The grasp is lost when the hand is this far from the tracked grasp point (m)."""
+    max_retries: int = 1
+    """Regrasps after a lost grasp."""
+    grasp: ExpertConfig = FAST_GRASP
+    """Grasp primitive settings."""
+
+    def __post_init__(self) -> None:
+        for f in ("step", "probe_dist", "door_goal", "drawer_goal", "slide_max_angle",
+                  "stall_dist", "lost_dist"):
+            v = getattr(self, f)
+            if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
+                raise ValueError(f"FlowFollowingConfig.{f} must be finite and > 0, got {v!r}")
+        for f in ("num_particles", "probe_steps", "stall_steps", "grasp_update_every"):
+            if int(getattr(self, f)) < 1:
+                raise ValueError(f"FlowFollowingConfig.{f} must be >= 1")
+        if self.max_retries < 0:
+            raise ValueError("FlowFollowingConfig.max_retries must be >= 0")
+        if not isinstance(self.belief, BeliefConfig):
+            raise ValueError("FlowFollowingConfig.belief must be a BeliefConfig")
+
+
+class MotionFollower:
+    """Shared closed loop of the acting methods: grasp, probe, follow a direction, stop.
+
+    Subclasses give :meth:`direction` (unit ``(3,)`` at the grasp point, or ``None`` for
+    the probe pull), :meth:`observe` (fold in a frame) and :meth:`estimate`.
+
+    Args:
+        config: any config with the fields of :class:`FlowFollowingConfig` that concern
+            motion (``step``, ``probe_*``, goals, stall, lost, retries, ``grasp``).
+    """
+
+    name = "follower"
+
+    def __init__(self, config: Any):
+        self.config = config
+        self.phase = "grasp"
+
+    # -- hooks -------------------------------------------------------------------------
+    def start(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        """Build the estimator from the first observation."""
+
+    def observe(self, obs: dict[str, np.ndarray]) -> None:
+        """Fold in the current observation (called every step)."""
+
+    def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray | None:
+        """Unit direction ``(3,)`` for the grasp point, or ``None`` to pull along the normal."""
+        return None
+
+    def estimate(self) -> JointEstimate:
+        raise NotImplementedError
+
+    def readout(self) -> dict[str, Any]:
+        return {"entropy": None, "phase": self.phase}
+
+    # -- loop --------------------------------------------------------------------------
+    @property
+    def done(self) -> bool:
+        return self.phase == "done"
+
+    def reset(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        """Start an episode (``env`` is an ``OpenPartEnv`` just reset, ``obs`` its first)."""
+        self.env = env
+        self.rng = rng
+        self.grasp = GraspPrimitive(env.scene, self.config.grasp)
+        self.initial_tracks = np.asarray(obs["tracks"], float).copy()
+        self.phase = "grasp"
+        self.retries = 0
+        self.grasp_local: np.ndarray | None = None  # grasp point at the first frame
+        self.grasp_quat0: np.ndarray | None = None
+        self.motion = PartMotion(np.eye(3), np.zeros(3), 0.0, False)
+        self.probe_t = 0
+        self.history: list[np.ndarray] = []
+        self.hold: np.ndarray | None = None
+        self.start(obs, rng)
+        self.observe(obs)
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Fold in ``obs`` and return the action ``(9,)``."""
+        c = self.config
+        self.observe(obs)
+        m = part_motion(self.initial_tracks, np.asarray(obs["tracks"], float))
+        if m.valid:
+            self.motion = m
+        if self.phase == "grasp":
+            a = self.grasp.act()
+            if self.grasp.holding:
+                self._on_grasp()
+            return a
+        ee_p, ee_q = self.grasp.ee_pose()
+        if self.phase == "done":
+            return self.hold
+        g = self.motion.apply(self.grasp_local)
+        if np.linalg.norm(g - ee_p) > c.lost_dist:
+            if self.retries < c.max_retries:
+                self.retries += 1
+                self.grasp.regrasp()
+                self.phase = "grasp"
+                return np.concatenate([ee_p, ee_q, np.full(2, FINGER_MAX)])
+            return self._finish(ee_p, ee_q)
+        moved = float(np.linalg.norm(g - self.grasp_local))
+        self.history.append(g)
+        if self._opened() or self._stalled():
+            return self._finish(ee_p, ee_q)
+        if self.phase == "probe":
+            self.probe_t += 1
+            if moved >= c.probe_dist or self.probe_t > c.probe_steps:
+                self.phase = "follow"
+        d = None if self.phase == "probe" else self.direction(g, obs)
+        if d is None or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
+            d = self.motion.rotation @ self.grasp.normal0
+        d = d / np.linalg.norm(d)
+        return follow_action(g, d, c.step, self.motion, self.grasp_quat0)
+
+    def _on_grasp(self) -> None:
+        ee_p, ee_q = self.grasp.ee_pose()
+        inv = self.motion.rotation.T
+        self.grasp_local = inv @ (ee_p - self.motion.translation)
+        self.grasp_quat0 = quat_mul(mat_to_quat(inv), ee_q)
+        self.phase = "probe" if self.motion.angle < 0.05 and np.linalg.norm(
+            self.motion.translation) < self.config.probe_dist else "follow"
+        self.history = []
+
+    def _opened(self) -> bool:
+        c, m = self.config, self.motion
+        if m.angle >= c.door_goal:
+            return True
+        centre = np.nanmean(self.initial_tracks, 0)
+        slide = float(np.linalg.norm(m.apply(centre) - centre))
+        return m.angle < c.slide_max_angle and slide >= c.drawer_goal
+
+    def _stalled(self) -> bool:
+        c, h = self.config, self.history
+        if self.phase != "follow" or len(h) <= c.stall_steps:
+            return False
+        return float(np.linalg.norm(h[-1] - h[-1 - c.stall_steps])) < c.stall_dist
+
+    def _finish(self, ee_p: np.ndarray, ee_q: np.ndarray) -> np.ndarray:
+        self.phase = "done"
+        self.hold = np.concatenate([ee_p, ee_q, np.zeros(2)])
+        return self.hold
+
+
+class FlowFollowingController(MotionFollower):
+    """Follow the articulation belief's flow at the grasp point (module docstring).
+
+    Args:
+        config: settings.
+    """
+
+    name = "ours"
+
+    def __init__(self, config: FlowFollowingConfig | None = None):
+        super().__init__(config or FlowFollowingConfig())
+
+    def start(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        from hiddenkin.priors import get_prior
+
+        c = self.config
+        seed = int(rng.integers(2**62))
+        gen = torch.Generator().manual_seed(seed)
+        hyp = get_prior(c.prior).sample(initial_part_observation(obs, self.grasp),
+                                        c.num_particles, gen)
+        self.belief = ArticulationBelief(hyp.to(dtype=_DT), c.belief, generator=gen)
+        self._anchored = False
+
+    def observe(self, obs: dict[str, np.ndarray]) -> None:
+        if self._anchored and not self.config.update_belief:
+            return
+        tr = torch.as_tensor(np.asarray(obs["tracks"]), dtype=_DT)[None]
+        if int(torch.isfinite(tr).all(-1).sum()) < self.belief.config.min_points:
+            return
+        if not self._anchored:
+            self.belief.update(tr)  # the anchor frame
+            self._anchored = True
+            self._grasp_frames = 0
+            return
+        if self.phase == "grasp":
+            self._grasp_frames += 1
+            if self._grasp_frames % self.config.grasp_update_every:
+                return
+        self.belief.update(tr)
+
+    def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
+        tr = np.asarray(obs["tracks"], float)
+        pts = np.concatenate([tr[np.isfinite(tr).all(1)], grasp_point[None]], 0)
+        f = self.belief.flow(torch.as_tensor(pts, dtype=_DT)[None],
+                             torch.ones(1, len(pts), dtype=torch.bool))
+        return f[0, -1].numpy()
+
+    def estimate(self) -> JointEstimate:
+        return self.belief.estimate()
+
+    def readout(self) -> dict[str, Any]:
+        return {"entropy": float(self.belief.entropy()[0]), "phase": self.phase}
