@@ -104,7 +104,8 @@ def register(subparsers) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--views", type=int, default=4, help="views per training object")
     t.add_argument("--limit", type=int, default=None, help="objects per split (smoke runs)")
-    t.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for this small net on a busy machine)")
+    t.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (1 is fastest for this small net)")
     t.set_defaults(func=_train)
 
     e = sub.add_parser("eval", help="prior-only type accuracy and ASR_10/20 per split")
@@ -118,6 +119,7 @@ def register(subparsers) -> None:
     e.add_argument("--estimate", default="mean", choices=["mean", "mode"],
                    help="point estimate: project weighted mean, or weighted-KDE mode")
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest for this small net on a busy machine)")
+    e.add_argument("--threads", type=int, default=1,
+                   help="torch CPU threads (1 is fastest for this small net)")
     e.add_argument("--out", default=None, help="write the JSON here and a PNG beside it")
     e.set_defaults(func=_eval)

@@ -209,6 +209,8 @@ class LearnedPriorConfig:
         layers: number of hidden layers.
         revolute_components: Gaussians in the revolute mixture (axis + pivot).
         prismatic_components: Gaussians in the prismatic mixture (axis).
+        type_floor: least prior mass of each joint type (the network's type probabilities
+            are mixed with this much of a uniform), so no type is ever ruled out.
         min_type_fraction: least fraction of the K particles given to each joint type.
         type_temperature: temperature of the type proposal (> 1 flattens it).
         component_temperature: temperature of the component proposal.
@@ -219,6 +221,7 @@ class LearnedPriorConfig:
     layers: int = 2
     revolute_components: int = 4
     prismatic_components: int = 2
+    type_floor: float = 0.01
     min_type_fraction: float = 0.1
     type_temperature: float = 2.0
     component_temperature: float = 1.5
@@ -230,6 +233,7 @@ class LearnedPriorConfig:
             "layers": self.layers >= 1,
             "revolute_components": self.revolute_components >= 1,
             "prismatic_components": self.prismatic_components >= 1,
+            "type_floor": 0 < self.type_floor < 1 / 3,
             "min_type_fraction": 0 <= self.min_type_fraction <= 1 / 3,
             "type_temperature": self.type_temperature > 0,
             "component_temperature": self.component_temperature > 0,
@@ -437,7 +441,8 @@ class LearnedPrior:
         pan = _cast_panel(panel, torch.float32)
         n = pan.centre.shape[0]
         # Types: stratified counts from the tempered, floored type proposal.
-        log_p_type = torch.log_softmax(p.type_logits, -1)
+        log_p_type = torch.log((1 - 3 * cfg.type_floor) * torch.softmax(p.type_logits, -1)
+                               + cfg.type_floor)
         q_type = _temper(p.type_logits, cfg.type_temperature).exp()
         f = cfg.min_type_fraction
         q_type = (1 - 3 * f) * q_type + f

@@ -1,7 +1,8 @@
 """Small synthetic part observations with known joints (tests, smoke runs, no simulator).
 
 A cabinet front faces +x in its own frame; the target part is a thin panel whose front face
-lies at ``x = 0``; the rest of the object is the carcass behind it. The scene is then
+lies at ``x = 0`` (a door's hinge on that face's outer edge); the rest of the object is the
+carcass behind it. The scene is then
 placed in the world by a yaw and a translation.
 """
 
@@ -28,12 +29,14 @@ class SyntheticPart:
         type: true joint type.
         axis: ``(3,)`` true signed axis.
         pivot: ``(3,)`` a point on the true axis (revolute), else the part centre.
+        normal: ``(3,)`` the panel's true outward normal.
     """
 
     obs: PartObservation
     type: JointType
     axis: np.ndarray
     pivot: np.ndarray
+    normal: np.ndarray
 
 
 def _yaw(theta: float) -> np.ndarray:
@@ -96,11 +99,12 @@ def synthetic_part(
         jt, axis, pivot = JointType.PRISMATIC, np.array([1.0, 0.0, 0.0]), np.array(
             [-t / 2, 0.0, 0.0])
     else:
+        # Hinges on the front face's outer edge, as on the procedural cabinets.
         edge = {
-            "left": (np.array([-t / 2, -w, 0.0]), np.array([0.0, 1.0, 0.0])),
-            "right": (np.array([-t / 2, w, 0.0]), np.array([0.0, -1.0, 0.0])),
-            "bottom": (np.array([-t / 2, 0.0, -h]), np.array([0.0, 0.0, 1.0])),
-            "top": (np.array([-t / 2, 0.0, h]), np.array([0.0, 0.0, -1.0])),
+            "left": (np.array([0.0, -w, 0.0]), np.array([0.0, 1.0, 0.0])),
+            "right": (np.array([0.0, w, 0.0]), np.array([0.0, -1.0, 0.0])),
+            "bottom": (np.array([0.0, 0.0, -h]), np.array([0.0, 0.0, 1.0])),
+            "top": (np.array([0.0, 0.0, h]), np.array([0.0, 0.0, -1.0])),
         }
         if hinge not in edge:
             raise ValueError(f"hinge must be left/right/bottom/top, got {hinge!r}")
@@ -128,4 +132,4 @@ def synthetic_part(
         handle_pos=f32(place(hpos)) if with_handle else None,
         handle_dir=f32(hdir @ rot.T) if with_handle else None,
     )
-    return SyntheticPart(obs, jt, axis @ rot.T, place(pivot))
+    return SyntheticPart(obs, jt, axis @ rot.T, place(pivot), np.array([1.0, 0.0, 0.0]) @ rot.T)

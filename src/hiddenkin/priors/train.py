@@ -5,9 +5,10 @@ features and panel-frame targets once, then fit the mixture density network by A
 negative log-likelihood, tracking the validation NLL, and save the checkpoint with a
 training-curve PNG beside it.
 
-Cue dropout: a share of the training views is repeated without the rest-of-object points
-and a share without the handle direction, so the prior degrades gracefully when a cue is
-missing.
+Cue dropout: shares of the training views are repeated without the rest-of-object points,
+without the handle direction, without any handle cue, and without either, so the prior
+degrades gracefully when a cue is missing. (With neither cue the panel's outward side is a
+guess; the targets follow that guess, and sampling hedges over both sides.)
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ class TrainConfig:
         limit: at most this many objects per split (None: all).
         drop_object: share of views repeated without rest-of-object points.
         drop_handle_dir: share of views repeated without the handle direction.
+        drop_handle: share of views repeated without any handle cue.
+        drop_all: share of views repeated with neither handle cue nor object points.
         model: network and sampling settings.
         view: how objects are looked at.
     """
@@ -65,6 +68,8 @@ class TrainConfig:
     limit: int | None = None
     drop_object: float = 0.25
     drop_handle_dir: float = 0.25
+    drop_handle: float = 0.1
+    drop_all: float = 0.05
     model: LearnedPriorConfig = field(default_factory=LearnedPriorConfig)
     view: ViewConfig = field(default_factory=ViewConfig)
 
@@ -73,7 +78,8 @@ class TrainConfig:
             raise ValueError("TrainConfig: epochs, batch_size and views must be >= 1")
         if not self.lr > 0 or self.weight_decay < 0:
             raise ValueError("TrainConfig: lr must be > 0 and weight_decay >= 0")
-        if not (0 <= self.drop_object <= 1 and 0 <= self.drop_handle_dir <= 1):
+        if not all(0 <= x <= 1 for x in (self.drop_object, self.drop_handle_dir,
+                                          self.drop_handle, self.drop_all)):
             raise ValueError("TrainConfig: drop shares must lie in [0, 1]")
         if not self.train_splits:
             raise ValueError("TrainConfig.train_splits must not be empty")
@@ -118,12 +124,15 @@ def featurise(obs: PartObservation, types: torch.Tensor, axis: torch.Tensor,
 
 
 def _dropped(obs: PartObservation, idx: torch.Tensor, what: str) -> PartObservation:
+    """The views ``idx`` without one cue (``object``, ``handle_dir``, ``handle``, ``all``)."""
     sub = lambda t: None if t is None else t[idx]  # noqa: E731
+    no_obj = what in ("object", "all")
+    no_handle = what in ("handle", "all")
     return PartObservation(
         obs.part_points[idx],
-        None if what == "object" else sub(obs.object_points),
-        sub(obs.handle_pos),
-        None if what == "handle_dir" else sub(obs.handle_dir),
+        None if no_obj else sub(obs.object_points),
+        None if no_handle else sub(obs.handle_pos),
+        None if (no_handle or what == "handle_dir") else sub(obs.handle_dir),
     )
 
 
@@ -140,7 +149,8 @@ def _rows(split_names: Sequence[str], cfg: TrainConfig, views: int, seed: int,
     if dropout:
         g = torch.Generator().manual_seed(seed + 1)
         b = batch.types.shape[0]
-        for what, share in (("object", cfg.drop_object), ("handle_dir", cfg.drop_handle_dir)):
+        for what, share in (("object", cfg.drop_object), ("handle_dir", cfg.drop_handle_dir),
+                            ("handle", cfg.drop_handle), ("all", cfg.drop_all)):
             m = int(round(share * b))
             if m:
                 idx = torch.randperm(b, generator=g)[:m]
