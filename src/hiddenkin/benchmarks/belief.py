@@ -11,7 +11,8 @@ noted:
   ``speedup`` = naive / ours (with ``--quick`` the reference runs on 20 particles and is
   scaled to K, its cost being linear in K);
 * ``entropy_ms`` (K = 200), ``flow_ms`` (P = 4000);
-* ``batched_per_env_ms``: one update of N = 256 environments, divided by N;
+* ``batched_per_env_ms``: one update of N = 256 environments, divided by N (M = 4000;
+  ``batched_per_env_ms_m256`` with the environments' default of M = 256 tracked points);
 * ``step_ratio``: time of updates around step 200 over updates around step 1 (the cost
   per step must not grow with the history).
 
@@ -107,9 +108,14 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     flow_ms = _median_ms(lambda: belief_flow(h, points, mask), reps)
 
     n_env = 16 if quick else 256
-    tr_b, st_b, gen_b = _scene(n_env, m, k, 6, seed=1)
-    st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
-    batched_ms = _median_ms(lambda: update_belief(st_b, tr_b[5], cfg, gen_b), 2 if quick else 5)
+    batched = {}
+    for m_b in (m, 256):
+        tr_b, st_b, gen_b = _scene(n_env, m_b, k, 6, seed=1)
+        st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
+        batched[m_b] = _median_ms(
+            lambda st_b=st_b, tr_b=tr_b, gen_b=gen_b: update_belief(st_b, tr_b[5], cfg, gen_b),
+            2 if quick else 5,
+        ) / n_env
 
     # Per-step cost over a long episode: small motions each step, 200 steps.
     n_steps = 40 if quick else 200
@@ -128,7 +134,8 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
         "speedup": naive_ms / update_ms,
         "entropy_ms": entropy_ms,
         "flow_ms": flow_ms,
-        "batched_per_env_ms": batched_ms / n_env,
+        "batched_per_env_ms": batched[m],
+        "batched_per_env_ms_m256": batched[256],
         "batched_envs": n_env,
         "step_ratio": step_ratio,
         "particles": k,
@@ -156,4 +163,5 @@ def run(args: argparse.Namespace) -> dict:
             ok = val <= goal if op == "<=" else val >= goal
             print(f"  {key:<20} {val:10.3f}   goal {op} {goal:<6} {'ok' if ok else 'MISSED'}")
         print(f"  {'naive_ms':<20} {result['naive_ms']:10.1f}")
+        print(f"  {'batched_per_env_ms_m256':<20} {result['batched_per_env_ms_m256']:10.3f}")
     return result
