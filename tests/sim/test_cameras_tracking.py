@@ -149,3 +149,25 @@ def test_occluded_points_are_missing(door_gripper):
     tr.local = tr.local + np.array([-0.3, 0.0, 0.0]) @ np.eye(3)
     hidden = tr.visible(sc.model, sc.data, tr.true_positions(sc.data))
     assert hidden.mean() < 0.5
+
+
+def test_franka_is_seen_through_proxies(door_franka):
+    sc = door_franka
+    sc.reset()
+    pc = render_point_cloud(sc.model, sc.data, sc.cameras)
+    on_robot = np.isin(pc.body_id, sc.robot.body_ids)
+    assert on_robot.sum() > 50
+    # proxies are invisible to physics: no contact type/affinity
+    m = sc.model
+    proxies = np.flatnonzero((m.geom_group == 1) & np.isin(m.geom_bodyid, sc.robot.body_ids))
+    assert proxies.size >= 8
+    assert (m.geom_contype[proxies] == 0).all() and (m.geom_conaffinity[proxies] == 0).all()
+
+
+def test_bench_smoke():
+    from hiddenkin.sim.bench import main, run
+
+    res = run(repeats=3, robots=("gripper",))
+    r = res["gripper"]
+    assert r["raw_physics_ms"] > 0 and r["state_step_ratio"] > 0 and r["cloud_ms"] > 0
+    assert main(["--repeats", "0"]) == 2

@@ -117,11 +117,14 @@ class CameraNoise:
         return cls(0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-def default_cameras(placement=None, size: int = 64, fovy: float = 62.0) -> list[CameraSpec]:
+def default_cameras(placement=None, size: int = 48, fovy: float = 45.0) -> list[CameraSpec]:
     """Three depth cameras around the workspace in front of the object.
 
     Left, right and overhead-front views of the object front and the space in front of
-    it where the part opens and the robot works.
+    it where the part opens and the robot works. The default 3 x 48 x 48 rays at 45 deg
+    give ~2000-2500 hits (about 1000 on the target part) for ~3-4 ms per cloud on one
+    core; wider views waste rays on empty space and cost more (hits cost more than
+    misses).
 
     Args:
         placement: the object's ``Placement`` (``default_placement()`` when omitted).
