@@ -40,67 +40,68 @@ def _median_ms(fn, repeats: int) -> float:
 
 def run(repeats: int = 200, robots: tuple[str, ...] = ("gripper", "franka")) -> dict:
     """Measure the figures above; returns ``{robot: {name: value}}``."""
+    return {robot: _bench_robot(robot, repeats) for robot in robots}
+
+
+def _bench_robot(robot: str, repeats: int) -> dict:
     from hiddenkin.assets import generate_object
     from hiddenkin.experts.scripted import ScriptedExpert
     from hiddenkin.sim.cameras import CameraNoise, downsample, render_point_cloud
     from hiddenkin.sim.scene import build_scene
     from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
-    out: dict = {}
-    for robot in robots:
-        sc = build_scene(generate_object(0, "door", 0), robot)  # type: ignore[arg-type]
-        m, d = sc.model, sc.data
-        ex = ScriptedExpert(sc)
-        for _ in range(400):  # until the hand holds the handle and pulls
-            a = ex.act()
-            sc.apply_action(*a)
-            sc.step()
-            if ex.phase == "open" and ex.t_phase > 5:
-                break
-        size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION)
-        state = np.empty(size)
-        mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
-        action = ex.act()
-        n = sc.config.control_substeps
+    sc = build_scene(generate_object(0, "door", 0), robot)  # type: ignore[arg-type]
+    m, d = sc.model, sc.data
+    ex = ScriptedExpert(sc)
+    for _ in range(400):  # until the hand holds the handle and pulls
+        a = ex.act()
+        sc.apply_action(*a)
+        sc.step()
+        if ex.phase == "open" and ex.t_phase > 5:
+            break
+    size = mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_INTEGRATION)
+    state = np.empty(size)
+    mujoco.mj_getState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    action = ex.act()
+    n = sc.config.control_substeps
 
-        def restore() -> None:
-            mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    def restore() -> None:
+        mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
 
-        def raw() -> None:
-            restore()
-            for _ in range(n):
-                mujoco.mj_step(m, d)
-
-        def full() -> None:
-            restore()
-            sc.apply_action(*action)
-            sc.step()
-
-        restore_ms = _median_ms(restore, repeats)
-        raw_ms = _median_ms(raw, repeats) - restore_ms
-        step_ms = _median_ms(full, repeats) - restore_ms
+    def raw() -> None:
         restore()
-        mujoco.mj_forward(m, d)
-        rng = np.random.default_rng(0)
-        noise = CameraNoise()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
 
-        def cloud() -> None:
-            pc = render_point_cloud(m, d, sc.cameras, rng, noise)
-            pc.take(downsample(pc.xyz, 4000, rng))
+    def full() -> None:
+        restore()
+        sc.apply_action(*action)
+        sc.step()
 
-        tr = PointTracker.for_scene(sc, TrackerConfig()).reset(m, d, rng)
-        pc = render_point_cloud(m, d, sc.cameras)
-        out[robot] = dict(
-            raw_physics_ms=raw_ms,
-            state_step_ms=step_ms,
-            state_step_ratio=step_ms / raw_ms,
-            cloud_ms=_median_ms(cloud, max(repeats // 4, 5)),
-            cloud_raw_points=len(pc),
-            cloud_rays=int(sum(c.width * c.height for c in sc.cameras)),
-            tracks_ms=_median_ms(lambda: tr.observe(d, rng), max(repeats // 4, 5)),
-            ncon=int(d.ncon),
-        )
-    return out
+    restore_ms = _median_ms(restore, repeats)
+    raw_ms = _median_ms(raw, repeats) - restore_ms
+    step_ms = _median_ms(full, repeats) - restore_ms
+    restore()
+    mujoco.mj_forward(m, d)
+    rng = np.random.default_rng(0)
+    noise = CameraNoise()
+
+    def cloud() -> None:
+        pc = render_point_cloud(m, d, sc.cameras, rng, noise)
+        pc.take(downsample(pc.xyz, 4000, rng))
+
+    tr = PointTracker.for_scene(sc, TrackerConfig()).reset(m, d, rng)
+    pc = render_point_cloud(m, d, sc.cameras)
+    return dict(
+        raw_physics_ms=raw_ms,
+        state_step_ms=step_ms,
+        state_step_ratio=step_ms / raw_ms,
+        cloud_ms=_median_ms(cloud, max(repeats // 4, 5)),
+        cloud_raw_points=len(pc),
+        cloud_rays=int(sum(c.width * c.height for c in sc.cameras)),
+        tracks_ms=_median_ms(lambda: tr.observe(d, rng), max(repeats // 4, 5)),
+        ncon=int(d.ncon),
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
