@@ -382,19 +382,30 @@ def _random_walk(
     types: Tensor, axis: Tensor, pivot: Tensor, ref: Tensor, cfg: BeliefConfig,
     gen: torch.Generator,
 ) -> tuple[Tensor, Tensor, Tensor]:
-    """Symmetric-axis random walk; returns new axis, pivot and log q(old|new)/q(new|old)."""
-    big = torch.rand(types.shape, generator=gen, device=types.device) < 0.5
-    step_deg = torch.where(big, cfg.rw_axis_deg * 5, cfg.rw_axis_deg).to(_F64)
-    kappa = 1.0 / torch.deg2rad(step_deg) ** 2
-    step_p = torch.where(big, cfg.rw_pivot * 5, cfg.rw_pivot).to(_F64)
-    u_new = _vmf_sample(axis, kappa, gen)
+    """Random walk; returns the new axis, pivot and ``log q(old|new) - log q(new|old)``.
+
+    The axis step ``normalize(u + s g)``, ``g ~ N(0, I)``, is isotropic about ``u``, so its
+    density depends only on the angle between old and new axis and cancels in the ratio;
+    the pivot step lives in the plane normal to the new axis, whose asymmetry the returned
+    ratio corrects. Half the particles take steps five times larger (state-independent
+    kernel choice keeps each kernel's detailed balance).
+    """
+    scale = torch.where(
+        torch.rand(types.shape, generator=gen, dtype=_F64, device=types.device) < 0.5, 5.0, 1.0
+    )
+    s_axis = math.radians(cfg.rw_axis_deg) * scale
+    step_p = cfg.rw_pivot * scale
+    g = torch.randn(axis.shape, generator=gen, dtype=_F64, device=axis.device)
+    u_new = axis + s_axis[..., None] * g
+    u_new = u_new / u_new.norm(dim=-1, keepdim=True)
     c_fwd = _plane_project(pivot, u_new, ref)
     p_new = c_fwd + _plane_noise(u_new, step_p, gen)
     c_bwd = _plane_project(p_new, axis, ref)
-    log_ratio = _log_n2(pivot - c_bwd, step_p) - _log_n2(p_new - c_fwd, step_p)
+    d_b, d_f = pivot - c_bwd, p_new - c_fwd
+    log_ratio = ((d_f * d_f).sum(-1) - (d_b * d_b).sum(-1)) / (2 * step_p * step_p)
     rev = types == JointType.REVOLUTE
     p_new = torch.where(rev[..., None], p_new, pivot)
-    log_ratio = torch.where(rev, log_ratio, torch.zeros_like(log_ratio))
+    log_ratio = torch.where(rev, log_ratio, 0.0)
     return u_new, p_new, log_ratio
 
 
