@@ -188,8 +188,9 @@ class FlowFollowingConfig:
     this many frames: they show no motion, and each update costs the particle filter."""
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     """Particle-filter settings."""
-    step: float = 0.02
-    """Grasp-point displacement commanded per step along the flow (m)."""
+    step: float = 0.05
+    """Grasp-point displacement commanded per step along the flow (m); the hand lags its
+    target, so the part moves about a third of this per step."""
     probe_dist: float = 0.015
     """Grasp-point displacement (from the tracks) that ends the probe pull (m)."""
     probe_steps: int = 12

@@ -13,10 +13,11 @@ Phases:
    with the approach tilted down (the Franka's wrist cannot hold a horizontal hand low).
 2. ``approach``: slide along the approach axis onto the handle.
 3. ``close``: close the fingers for a few steps.
-4. ``open``: closed loop on the current handle pose: the desired handle pose is the
-   current one moved by a small joint step (a rotation by ``dtheta`` about the true axis
-   for revolute joints, a translation by ``dstep`` along it for prismatic ones); the
-   hand target keeps the grasp offset measured at grasp time. If the hand loses the
+4. ``open``: closed loop on the current handle pose: a commanded opening advances by
+   ``dtheta`` (revolute) or ``dstep`` (prismatic) per step, never more than a lead ahead
+   of the measured one; the desired handle pose is the current one moved along the true
+   joint (rotated about the true axis, or translated along it) by the difference, and
+   the hand target keeps the grasp offset measured at grasp time. If the hand loses the
    handle it lets go and starts again (a limited number of times).
 5. ``done``: hold once the joint reaches the goal opening.
 """
@@ -84,6 +85,10 @@ class ExpertConfig:
     """Revolute opening step (rad per control step)."""
     dstep: float = 0.015
     """Prismatic opening step (m per control step)."""
+    max_lead_angle: float = 0.15
+    """Largest lead of the commanded door angle over the measured one (rad)."""
+    max_lead_dist: float = 0.045
+    """Largest lead of the commanded drawer opening over the measured one (m)."""
     door_goal: float = 0.75
     """Stop opening a door at this angle (rad), or at the joint limit."""
     drawer_goal: float = 0.28
@@ -109,7 +114,7 @@ class ExpertConfig:
     def __post_init__(self) -> None:
         pos = ("pregrasp_dist", "approach_step", "max_lin_step", "max_ang_step", "pos_tol",
                "grasp_tol", "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal",
-               "lost_dist")
+               "lost_dist", "max_lead_angle", "max_lead_dist")
         for f in pos:
             if not getattr(self, f) > 0:
                 raise ValueError(f"ExpertConfig.{f} must be > 0")
@@ -152,6 +157,7 @@ class ScriptedExpert:
         self.retries = 0
         self.grasp_offset: tuple[np.ndarray, np.ndarray] | None = None
         self.grasp_q: tuple[float, np.ndarray] | None = None
+        self.q_cmd: float | None = None
         self.hold: tuple[np.ndarray, np.ndarray] | None = None
         self._front_depth: float | None = None
 
@@ -260,6 +266,7 @@ class ScriptedExpert:
                 inv = quat_conj(hq)
                 self.grasp_offset = (rotate(inv, cur_p - hp), quat_mul(inv, cur_q))
                 self.grasp_q = (sc.target_q(), cur_q)
+                self.q_cmd = None
                 self._goto("open")
             return gp, gq, closed
         if self.phase == "open":
@@ -302,8 +309,15 @@ class ScriptedExpert:
             self._goto("done")
             return cur_p, cur_q, closed
         j = sc.joint_world()
-        if j.type == JointType.REVOLUTE:
-            step = min(c.dtheta, self._goal() + 0.05 - q_now)
+        rev = j.type == JointType.REVOLUTE
+        # the commanded opening advances at a fixed rate, at most `lead` ahead of the part
+        lead = c.max_lead_angle if rev else c.max_lead_dist
+        rate = c.dtheta if rev else c.dstep
+        q_cmd = q_now if self.q_cmd is None else self.q_cmd
+        q_cmd = min(max(q_cmd, q_now) + rate, q_now + lead, self._goal() + (0.05 if rev else 0.02))
+        self.q_cmd = q_cmd
+        if rev:
+            step = q_cmd - q_now
             rq = quat_from_axis_angle(j.axis, step)
             hp2 = j.pivot + rotate(rq, hp - j.pivot)
             hq2 = quat_mul(rq, hq)
@@ -313,8 +327,7 @@ class ScriptedExpert:
                 turn = quat_from_axis_angle(j.axis, f * (q_now + step - q0))
                 return hp2 + rotate(hq2, op), quat_mul(turn, eq0), closed
         else:
-            step = min(c.dstep, self._goal() + 0.02 - q_now)
-            hp2, hq2 = hp + j.axis * step, hq
+            hp2, hq2 = hp + j.axis * (q_cmd - q_now), hq
         return hp2 + rotate(hq2, op), quat_mul(hq2, oq), closed
 
 
