@@ -152,7 +152,7 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                 venv.close()
         # the same state step with an exact tracker (no per-point visibility rays)
         ms, venv = _time_env(robot, 1, "state", steps[1], warmup,
-                             tracker=TrackerConfig.exact(128))
+                             tracker=TrackerConfig.exact(256))
         venv.close()
         res[f"{robot}_n1_state_exact_tracks_step_ms"] = ms
         res[f"{robot}_state_over_physics"] = res[f"{robot}_n1_state_step_ms"] / raw

@@ -122,8 +122,8 @@ class OpenPartConfig:
     coloured cloud and its target-part mask."""
     num_points: int = 4000
     """``P``, points in the fused cloud."""
-    num_tracks: int = 128
-    """``M``, tracked points on the target part."""
+    num_tracks: int = 256
+    """``M``, tracked points on the target part (the tracker's default)."""
     tracker: TrackerConfig | None = None
     """Simulated tracker (noise, glitches, misses, visibility); ``None``: the tracker's
     defaults with ``num_points = num_tracks``. Its ``num_points`` must equal ``num_tracks``."""
@@ -141,8 +141,11 @@ class OpenPartConfig:
     """End the episode as soon as the success condition holds."""
     render_size: tuple[int, int] = (240, 320)
     """``(height, width)`` of ``render()`` images (``render_mode="rgb_array"``)."""
-    camera_size: int = 64
-    """Rays per side of each of the three depth cameras."""
+    camera_size: int | None = None
+    """Rays per side of each of the three depth cameras (``None``: the simulation layer's
+    default, ``hiddenkin.sim.cameras.default_cameras``)."""
+    camera_fovy: float | None = None
+    """Vertical field of view (deg) of the cameras (``None``: the simulation layer's)."""
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
@@ -166,8 +169,12 @@ class OpenPartConfig:
         _check_pos("timestep", self.timestep)
         if len(self.render_size) != 2 or min(self.render_size) < 1:
             raise ValueError(f"render_size must be (height, width) >= 1, got {self.render_size}")
-        if not isinstance(self.camera_size, int) or self.camera_size < 1:
+        if self.camera_size is not None and (
+            not isinstance(self.camera_size, int) or self.camera_size < 1
+        ):
             raise ValueError(f"camera_size must be an integer >= 1, got {self.camera_size!r}")
+        if self.camera_fovy is not None and not 1.0 <= self.camera_fovy <= 170.0:
+            raise ValueError(f"camera_fovy must be in [1, 170] degrees, got {self.camera_fovy}")
         if self.tracker is not None:
             if not isinstance(self.tracker, TrackerConfig):
                 raise ValueError("tracker must be a hiddenkin.sim.tracking.TrackerConfig")

@@ -229,7 +229,7 @@ class OpenPartEnv(gym.Env):
                 obj,
                 self.config.robot,
                 default_placement(),
-                cameras=default_cameras(default_placement(), self.config.camera_size),
+                cameras=self._cameras_at(default_placement()),
                 timestep=self.config.timestep,
             )
             if int(scene.model.body_jntnum[scene.object_root_id]) != 0:
@@ -249,6 +249,14 @@ class OpenPartEnv(gym.Env):
                 self._scenes.pop(next(iter(self._scenes)))
         self._scenes[index] = hit
         return hit[0]
+
+    def _cameras_at(self, placement: Placement) -> list[CameraSpec]:
+        kw = {}
+        if self.config.camera_size is not None:
+            kw["size"] = self.config.camera_size
+        if self.config.camera_fovy is not None:
+            kw["fovy"] = self.config.camera_fovy
+        return default_cameras(placement, **kw)
 
     def _place(self, index: int, placement: Placement) -> Scene:
         scene = self._load_scene(index)
@@ -285,7 +293,7 @@ class OpenPartEnv(gym.Env):
         q0 = float(rng.uniform(0.0, r.initial_q_range * j.upper)) if r.initial_q_range else 0.0
         scene.reset(rng, q0)
         self.cameras: list[CameraSpec] = randomize_cameras(
-            default_cameras(placement, cfg.camera_size), rng, self.camera_noise
+            self._cameras_at(placement), rng, self.camera_noise
         )
         m, d = scene.model, scene.data
         self._target_lut = np.zeros(m.nbody, dtype=np.int8)
