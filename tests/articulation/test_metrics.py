@@ -62,21 +62,26 @@ def test_angle_error_known_values_and_opening_direction():
 
 
 def brute_line_distance(u1, p1, u2, p2) -> float:
-    a = np.stack([np.asarray(u1), -np.asarray(u2)], 1)
-    b = np.asarray(p2) - np.asarray(p1)
-    st_, *_ = np.linalg.lstsq(a, b, rcond=None)
-    best = np.linalg.norm(a @ st_ - b)
-    # Independent check: a fine grid around the least-squares optimum.
-    grid = np.linspace(-0.05, 0.05, 41)
-    s, tt = np.meshgrid(grid + st_[0], grid + st_[1], indexing="ij")
-    r = (
-        np.asarray(p1)[None, None]
-        + s[..., None] * np.asarray(u1)
-        - np.asarray(p2)[None, None]
-        - tt[..., None] * np.asarray(u2)
-    )
-    assert np.linalg.norm(r, axis=-1).min() >= best - 1e-9
-    return float(best)
+    """min over s of the distance from p1 + s u1 to line 2, by refined grid search.
+
+    Bounded in s (the points are near the origin, so for non-parallel lines the closest
+    points are too; for (nearly) parallel lines the distance is flat in s).
+    """
+    u1, p1, u2, p2 = (np.asarray(v, dtype=float) for v in (u1, p1, u2, p2))
+    u2 = u2 / np.linalg.norm(u2)
+
+    def dist(s):
+        q = p1[None] + s[:, None] * u1[None] - p2[None]
+        return np.linalg.norm(q - (q @ u2)[:, None] * u2[None], axis=-1)
+
+    lo, hi = -50.0, 50.0
+    for _ in range(6):
+        grid = np.linspace(lo, hi, 2001)
+        d = dist(grid)
+        i = int(np.argmin(d))
+        step = grid[1] - grid[0]
+        lo, hi = grid[i] - 2 * step, grid[i] + 2 * step
+    return float(d.min())
 
 
 @settings(max_examples=50, deadline=None)
