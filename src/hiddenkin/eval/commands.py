@@ -1,0 +1,118 @@
+"""``hiddenkin eval estimation``: the articulation-estimation table with its baselines.
+
+Runs every requested method on every requested split, kind and seed (one JSONL per run,
+resumed when rerun), then writes ``table.md`` and ``table.tex`` from all JSONL in the
+output folder and one PNG per run (entropy and axis error against the step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+__all__ = ["register", "run_table"]
+
+
+def _fmt_s(s: float) -> str:
+    s = int(max(s, 0))
+    return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def run_table(
+    splits: list[str],
+    kinds: list[str],
+    seeds: int,
+    methods: list[str],
+    limit: int | None,
+    out: str,
+    steps: int = 80,
+    robot: str = "gripper",
+    stream=sys.stdout,
+) -> dict:
+    """Run the grid, then build the tables and plots; returns paths and timing."""
+    from pathlib import Path
+
+    from hiddenkin.baselines.base import METHODS
+    from hiddenkin.eval.harness import SPLITS, jsonl_path, read_jsonl, run_estimation, \
+        split_objects
+    from hiddenkin.eval.plots import plot_run
+    from hiddenkin.eval.table import write_tables
+
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; choose from {', '.join(METHODS)}")
+    for s in splits:
+        if s not in SPLITS:
+            raise ValueError(f"unknown split {s!r}; choose from {', '.join(SPLITS)}")
+    if seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    runs = [(m, s, k, seed) for seed in range(seeds) for s in splits for k in kinds
+            for m in methods]
+    sizes = {(s, k): len(split_objects(s, k, limit)) for s in splits for k in kinds}
+    total = sum(sizes[(s, k)] for _, s, k, _ in runs)
+    state = {"done": 0, "ran": 0, "ran_s": 0.0}
+    t0 = time.perf_counter()
+
+    def progress(base: int):
+        def cb(done: int, n: int, rec: dict | None) -> None:
+            state["done"] = base + done
+            if rec is not None:
+                state["ran"] += 1
+                state["ran_s"] += rec["wall_s"]
+            left = total - state["done"]
+            rate = (time.perf_counter() - t0) / max(state["ran"], 1)
+            eta = _fmt_s(left * rate) if state["ran"] else "?"
+            tag = "" if rec is None else (
+                f" {rec['object']}: {rec['estimate']['type']} "
+                f"({'ok' if rec['type_correct'] else 'wrong'}), "
+                f"asr10={int(rec['asr10'])}, open={rec['opening']:.2f}" if rec["opening"]
+                is not None else f" {rec['object']}: fault")
+            print(f"[eval {_fmt_s(time.perf_counter() - t0)}] {state['done']}/{total} "
+                  f"episodes, ETA {eta}{tag}", file=stream, flush=True)
+        return cb
+
+    base = 0
+    for m, s, k, seed in runs:
+        print(f"[eval] {m} {s} {k} seed {seed}: {sizes[(s, k)]} objects", file=stream,
+              flush=True)
+        path = run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
+                              steps=steps, progress=progress(base))
+        base += sizes[(s, k)]
+        plot_run(read_jsonl(path), Path(path).with_suffix(".png"),
+                 title=f"{m}  {s} {k}  seed {seed}")
+    md, tex = write_tables(out)
+    wall = time.perf_counter() - t0
+    print(Path(md).read_text(), file=stream)
+    print(f"[eval] tables: {md}, {tex}; wall {wall:.1f} s "
+          f"({state['ran']} episodes run, {total - state['ran']} found written)", file=stream)
+    return {"table_md": str(md), "table_tex": str(tex), "wall_s": wall,
+            "episodes_run": state["ran"], "jsonl": [str(jsonl_path(out, *r)) for r in runs]}
+
+
+def _estimation(args: argparse.Namespace) -> int:
+    kinds = ["door", "drawer"] if args.objects == "both" else [args.objects]
+    splits = [s.strip() for s in args.split.split(",") if s.strip()]
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    run_table(splits, kinds, args.seeds, methods, args.limit, args.out, steps=args.steps,
+              robot=args.robot)
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``eval`` command group."""
+    p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
+    sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
+    e = sub.add_parser("estimation", help="articulation estimation (paper Table: Acc., ASR)")
+    e.add_argument("--split", default="train,val,riddle",
+                   help="train, val, riddle, or a comma list (default: all three)")
+    e.add_argument("--objects", choices=("door", "drawer", "both"), default="both")
+    e.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
+    e.add_argument("--methods", default="ours,prior-only,wang,hsaur,akm",
+                   help="comma list of ours, prior-only, wang, hsaur, akm")
+    e.add_argument("--limit", type=int, default=None, help="first N objects per split/kind")
+    e.add_argument("--out", default="runs/estimation", help="output folder")
+    e.add_argument("--steps", type=int, default=80, help="control steps per episode")
+    e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
+    e.set_defaults(func=_estimation)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

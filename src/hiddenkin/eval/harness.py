@@ -1,0 +1,326 @@
+"""Estimation harness: method x split x kind x seed -> one JSONL line per episode.
+
+Every method (``hiddenkin.baselines.base.METHODS``) runs through the same loop: the same
+objects, robot, target-part masks, tracker, step budget and metrics. Each episode writes
+one JSON line (flushed and fsynced), and a rerun skips the episodes already written, so an
+interrupted run loses at most the episode in progress.
+
+Splits: ``"train"`` and ``"val"`` are the procedural splits of the kind (``train_door``,
+``val_drawer``, ...); ``"riddle"`` is ArticuRiddle, whose objects are sorted by what they
+look like (``obj.kind``), whatever their joint does.
+
+Observation: the environment runs in ``obs_mode="state"`` (proprio, privileged, tracks)
+and the target-part cloud of the *first* observation is rendered once per episode (what
+every method's prior / contact map sees); the methods never read ``privileged``.
+
+Episode record (JSON keys): ``object``, ``index``, ``split``, ``kind``, ``seed``,
+``method``, ``true`` (``type`` name, ``axis``, ``pivot``), ``estimate`` (``type``,
+``type_probs``, ``axis``, ``pivot``), ``type_correct``, ``asr10``, ``asr20``,
+``axis_err_deg``, ``pivot_err_cm`` (revolute truths; else ``null``), ``opening`` (final
+joint coordinate), ``success`` (paper: > 30 deg or > 0.2 m), ``fault``, ``phase``,
+``steps``, ``wall_s`` and per-step arrays ``per_step`` = ``{"type_probs" (T, 3),
+"entropy" (T,) or null, "axis_err_deg" (T,), "pivot_err_cm" (T,) or null, "q" (T,)}``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiddenkin.articulation.joints import JointType
+from hiddenkin.articulation.metrics import (
+    JointEstimate,
+    asr,
+    axis_angle_error,
+    pivot_line_distance,
+)
+
+__all__ = [
+    "SPLITS",
+    "KINDS",
+    "HarnessConfig",
+    "split_objects",
+    "jsonl_path",
+    "read_jsonl",
+    "episode_metrics",
+    "run_estimation",
+]
+
+SPLITS = ("train", "val", "riddle")
+KINDS = ("door", "drawer")
+
+
+@dataclass(frozen=True)
+class HarnessConfig:
+    """The budget and sensors every method gets."""
+
+    steps: int = 80
+    """Control steps per episode (the episode also ends when the method is done)."""
+    robot: str = "gripper"
+    """``"gripper"`` or ``"franka"``."""
+    num_tracks: int = 128
+    """``M``, tracked target-part points."""
+    num_points: int = 1024
+    """``P``, points of the first cloud."""
+    visibility_tol: float = 0.06
+    """Tracker visibility tolerance (m). The tracker's 0.01 m default rejects most points
+    on several objects (their visibility rays stop 1-6 cm before the tracked surface
+    point), so episodes would see 5-10 of 128 tracks; 0.06 m keeps occlusion by other
+    bodies and leaves the tracker's noise, glitches and misses as they are."""
+
+    def __post_init__(self) -> None:
+        if self.steps < 1 or self.num_tracks < 3 or self.num_points < 3:
+            raise ValueError("HarnessConfig: steps >= 1, num_tracks >= 3, num_points >= 3")
+        if self.robot not in ("gripper", "franka"):
+            raise ValueError(f"robot must be 'gripper' or 'franka', got {self.robot!r}")
+        if not self.visibility_tol > 0:
+            raise ValueError("visibility_tol must be > 0")
+
+
+def split_objects(split: str, kind: str, limit: int | None = None) -> list:
+    """The objects of a table column.
+
+    Args:
+        split: ``"train"``, ``"val"`` or ``"riddle"``.
+        kind: ``"door"`` or ``"drawer"`` (for ArticuRiddle: what the part looks like).
+        limit: first ``limit`` objects only.
+
+    Returns:
+        ``ArticulatedObject`` list in split order.
+    """
+    from hiddenkin.assets import load_split
+
+    if split not in SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
+    if kind not in KINDS:
+        raise ValueError(f"unknown kind {kind!r}; choose from {', '.join(KINDS)}")
+    if limit is not None and limit < 1:
+        raise ValueError(f"limit must be >= 1, got {limit}")
+    if split != "riddle":
+        return load_split(f"{split}_{kind}", limit)
+    objs = [o for o in _riddle() if o.kind == kind]
+    return objs if limit is None else objs[:limit]
+
+
+_RIDDLE: list = []
+
+
+def _riddle() -> list:
+    """ArticuRiddle, built once per process (~7 s)."""
+    from hiddenkin.assets import load_split
+
+    if not _RIDDLE:
+        _RIDDLE.extend(load_split("riddle"))
+    return _RIDDLE
+
+
+def jsonl_path(out_dir: str | Path, method: str, split: str, kind: str, seed: int) -> Path:
+    """Where the episodes of one run go."""
+    return Path(out_dir) / f"{method}_{split}_{kind}_s{seed}.jsonl"
+
+
+def read_jsonl(path: str | Path) -> list[dict]:
+    """The complete records of a JSONL file (a torn last line is ignored)."""
+    p = Path(path)
+    if not p.exists():
+        return []
+    out = []
+    for line in p.read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def _repair(path: Path) -> None:
+    """Drop a torn last line (a write interrupted mid-line) before appending."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        cut = data.rfind(b"\n")
+        with open(path, "r+b") as f:
+            f.truncate(cut + 1 if cut >= 0 else 0)
+
+
+def _append(path: Path, record: dict) -> None:
+    with open(path, "a") as f:
+        f.write(json.dumps(record) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def episode_metrics(est: JointEstimate, jtype: int, axis: np.ndarray, pivot: np.ndarray) -> dict:
+    """Type correctness, ASR_10/20, axis (deg) and pivot (cm, revolute) errors."""
+    dt = est.axis.dtype
+    tt = torch.tensor([int(jtype)])
+    ta = torch.as_tensor(np.asarray(axis, float)[None], dtype=dt)
+    tp = torch.as_tensor(np.asarray(pivot, float)[None], dtype=dt)
+    ae = float(axis_angle_error(est.axis, ta)[0])
+    pe = float(pivot_line_distance(est.axis, est.pivot, ta, tp)[0]) * 100.0
+    return {
+        "type_correct": bool(int(est.type[0]) == int(jtype)),
+        "asr10": bool(asr(est, tt, ta, tp, 10.0)[0]),
+        "asr20": bool(asr(est, tt, ta, tp, 20.0)[0]),
+        "axis_err_deg": ae,
+        "pivot_err_cm": pe if int(jtype) == int(JointType.REVOLUTE) else None,
+    }
+
+
+def _est_json(est: JointEstimate) -> dict:
+    return {
+        "type": JointType(int(est.type[0])).name.lower(),
+        "type_probs": [float(v) for v in est.type_probs[0]],
+        "axis": [float(v) for v in est.axis[0]],
+        "pivot": [float(v) for v in est.pivot[0]],
+    }
+
+
+def _make_env(objs: list, cfg: HarnessConfig):
+    from hiddenkin.envs.config import OpenPartConfig
+    from hiddenkin.envs.task import OpenPartEnv
+    from hiddenkin.sim.tracking import TrackerConfig
+
+    return OpenPartEnv(
+        OpenPartConfig(
+            robot=cfg.robot, objects=tuple(objs), obs_mode="state",
+            num_points=cfg.num_points, num_tracks=cfg.num_tracks,
+            tracker=TrackerConfig(num_points=cfg.num_tracks, visibility_tol=cfg.visibility_tol),
+            episode_length=cfg.steps, terminate_on_success=False,
+        )
+    )
+
+
+def _first_cloud(env, obs: dict) -> dict:
+    """Add the first observation's cloud and target mask (rendered once per episode)."""
+    cloud, mask = env._pointcloud(env.np_random)
+    return {**obs, "pointcloud": cloud, "pointcloud_mask": mask}
+
+
+def run_episode(env, method, index: int, seed: int) -> dict:
+    """One episode of ``method`` on pool object ``index``; returns its record (no I/O)."""
+    t0 = time.perf_counter()
+    obs, info = env.reset(seed=int(seed) * 1_000_003 + index, options={"object_index": index})
+    obs = _first_cloud(env, obs)
+    jw = env.scene.joint_world()
+    jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
+    method.reset(env, obs, np.random.default_rng([int(seed), index]))
+    per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
+    fault = False
+    t = 0
+    for t in range(1, env.config.episode_length + 1):
+        action = method.act(obs)
+        obs, _, term, trunc, info = env.step(action)
+        fault = bool(info["fault"])
+        est = method.estimate()
+        m = episode_metrics(est, jt, ja, jp)
+        ro = method.readout()
+        per["type_probs"].append([round(float(v), 4) for v in est.type_probs[0]])
+        per["entropy"].append(None if ro.get("entropy") is None else round(ro["entropy"], 4))
+        per["axis_err_deg"].append(round(m["axis_err_deg"], 3))
+        per["pivot_err_cm"].append(None if m["pivot_err_cm"] is None
+                                   else round(m["pivot_err_cm"], 3))
+        per["q"].append(None if fault else round(float(info["q"]), 5))
+        if term or trunc or fault or method.done:
+            break
+    if not fault and hasattr(method, "observe"):
+        method.observe(obs)  # the last frame
+    est = method.estimate()
+    m = episode_metrics(est, jt, ja, jp)
+    if all(v is None for v in per["entropy"]):
+        per["entropy"] = None
+    if jt != int(JointType.REVOLUTE):
+        per["pivot_err_cm"] = None
+    q = env.evaluate()["q"] if not fault else float("nan")
+    return {
+        "object": env.scene.obj.name,
+        "index": index,
+        "seed": int(seed),
+        "method": method.name,
+        "true": {"type": JointType(jt).name.lower(), "axis": ja.tolist(), "pivot": jp.tolist()},
+        "estimate": _est_json(est),
+        **m,
+        "opening": None if math.isnan(q) else float(q),
+        "success": bool(env.evaluate()["success"]) and not fault,
+        "fault": fault,
+        "phase": method.readout().get("phase", ""),
+        "retries": int(getattr(method, "retries", 0)),
+        "steps": t,
+        "wall_s": round(time.perf_counter() - t0, 3),
+        "per_step": per,
+    }
+
+
+def run_estimation(
+    method_name: str,
+    split: str,
+    kind: str,
+    seed: int,
+    limit: int | None = None,
+    out_dir: str | Path = "runs/estimation",
+    robot: str = "gripper",
+    steps: int = 80,
+    method_kw: dict[str, Any] | None = None,
+    progress: Callable[[int, int, dict | None], None] | None = None,
+    objects: list | None = None,
+) -> Path:
+    """Run every object of a split through the env with one method; resume if possible.
+
+    Args:
+        method_name: one of ``hiddenkin.baselines.base.METHODS``.
+        split: ``"train"``, ``"val"`` or ``"riddle"``.
+        kind: ``"door"`` or ``"drawer"``.
+        seed: evaluation seed (episode randomisation and the method's randomness).
+        limit: first ``limit`` objects of the split only.
+        out_dir: folder of the JSONL files (created).
+        robot: ``"gripper"`` or ``"franka"``.
+        steps: control-step budget per episode.
+        method_kw: config fields of the method.
+        progress: called after each episode with ``(done, total, record or None)``
+            (``None`` for the episodes found already written).
+        objects: explicit objects instead of the split's (tests).
+
+    Returns:
+        The JSONL path (``<method>_<split>_<kind>_s<seed>.jsonl``).
+    """
+    from hiddenkin.baselines.base import make_method
+
+    cfg = HarnessConfig(steps=steps, robot=robot)
+    method = make_method(method_name, **(method_kw or {}))
+    objs = objects if objects is not None else split_objects(split, kind, limit)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = jsonl_path(out, method_name, split, kind, seed)
+    _repair(path)
+    done = {r["object"] for r in read_jsonl(path)}
+    todo = [i for i, o in enumerate(objs) if o.name not in done]
+    total = len(objs)
+    finished = total - len(todo)
+    if progress is not None and finished:
+        progress(finished, total, None)
+    if not todo:
+        return path
+    env = _make_env(objs, cfg)
+    try:
+        for i in todo:
+            rec = run_episode(env, method, i, seed)
+            rec.update(split=split, kind=kind, method=method_name, robot=robot)
+            _append(path, rec)
+            finished += 1
+            if progress is not None:
+                progress(finished, total, rec)
+    finally:
+        env.close()
+    return path
