@@ -1,5 +1,7 @@
 """Vector env: stacking, auto-reset, agreement with single envs, and the rsl-rl adapter."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -100,7 +102,8 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
         "logger": "tensorboard",
         "multi_gpu": None,
     }
-    runner = OnPolicyRunner(env, cfg, log_dir=None, device="cpu")
+    json.dumps(env.cfg)  # the runner's loggers store it
+    runner = OnPolicyRunner(env, cfg, log_dir=str(tmp_path), device="cpu")
     runner.learn(1, init_at_random_ep_len=True)
     obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
         [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))

@@ -25,7 +25,7 @@ import torch
 from hiddenkin.envs.config import OpenPartConfig
 from hiddenkin.envs.task import OpenPartEnv
 
-__all__ = ["HiddenkinVecEnv", "RslRlVecEnv", "make_vec_env"]
+__all__ = ["HiddenkinVecEnv", "RslRlVecEnv", "make_vec_env", "config_dict"]
 
 
 def _stack(rows: Sequence[dict[str, np.ndarray]], device: torch.device) -> dict[str, torch.Tensor]:
@@ -167,6 +167,23 @@ class HiddenkinVecEnv:
             e.close()
 
 
+def config_dict(config: OpenPartConfig) -> dict[str, Any]:
+    """A JSON-friendly dict of a configuration (explicit objects listed by name)."""
+    import dataclasses
+
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        v = getattr(config, f.name)
+        if f.name == "objects" and v is not None:
+            v = [o.name for o in v]
+        elif dataclasses.is_dataclass(v):
+            v = dataclasses.asdict(v)
+        elif isinstance(v, tuple):
+            v = list(v)
+        out[f.name] = v
+    return out
+
+
 def make_vec_env(
     num_envs: int, env_id: str = "hiddenkin/OpenPart-v0", *, seed: int = 0,
     device: str | torch.device = "cpu", **overrides: Any,
@@ -212,7 +229,7 @@ class RslRlVecEnv(_RslVecEnv):
         self.num_actions = env.num_actions
         self.max_episode_length = env.max_episode_length
         self.device = env.device
-        self.cfg = env.config
+        self.cfg = config_dict(env.config)
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
