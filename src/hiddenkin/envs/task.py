@@ -85,7 +85,8 @@ class OpenPartEnv(gym.Env):
     offset uniformly by ``+-object_pos_range`` in x and y and rotated by
     ``+-object_yaw_range`` about z; the initial joint state (``initial_q_range``, default
     closed); each camera's position and look-at jittered and a calibration bias drawn (a
-    small rigid error of that camera's points). Per frame: depth noise along each ray.
+    small rigid error of that camera's points); the tracked points. Per frame: depth noise
+    along each ray; the tracker's noise, glitches and misses.
 
     **Success Conditions.** The joint coordinate exceeds ``success_door`` (30 deg) for a
     revolute target or ``success_drawer`` (0.2 m) for a prismatic one; thresholds follow
@@ -118,7 +119,8 @@ class OpenPartEnv(gym.Env):
       test needs a tracker that misses nothing (``TrackerConfig.exact``).
     - ``"pointcloud"`` ``(P, 6)`` (obs mode ``"pointcloud"`` only): fused cloud of the
       three depth cameras, xyz (world, m) and rgb in ``[0, 1]``; ``"pointcloud_mask"``
-      ``(P,)`` int8: 1 on points of the target part.
+      ``(P,)`` int8: 1 on points of the target part. When the cameras hit fewer than
+      ``P`` points, hits are repeated to fill ``P`` (``hiddenkin.sim.cameras.downsample``).
 
     **Reward** (``hiddenkin.envs.rewards``): ``lambda_r R_rot + lambda_d R_dist +
     lambda_s R_succ`` with each term in ``info`` (``reward_rot``, ``reward_dist``,
