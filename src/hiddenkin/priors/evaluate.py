@@ -188,7 +188,7 @@ def format_table(rows: dict[str, dict]) -> str:
            f"{'P(true)':>9}{'axis deg':>10}{'pivot cm':>10}"
     lines = [head, "-" * len(head)]
     for split, s in rows.items():
-        fmt = lambda v, spec: "-" if v is None else format(v, spec)  # noqa: E731
+        fmt = lambda v, spec: format("-", ">10") if v is None else format(v, spec)  # noqa: E731
         lines.append(
             f"{split:<22}{s['n']:>5}{100 * s['type_acc']:>9.1f}%{100 * s['asr10']:>7.1f}%"
             f"{100 * s['asr20']:>7.1f}%{s['mean_confidence']:>7.2f}"

@@ -17,8 +17,8 @@ When no cue fixes the outward side, both sides share the mass equally.
 Cue rules (handle position in panel coordinates, normalised by the half extents):
 
 - a vertical bar or a knob near a vertical edge: hinge on the opposite vertical edge;
-- a horizontal bar near the top: a drawer or a bottom-hinged flap; near the bottom: a
-  top-hinged flap or a drawer; centred on a wide panel: a drawer;
+- a horizontal bar near the top: a drawer or a bottom-hinged flap; below the centre: a
+  top-hinged flap; centred on a wide panel: a drawer;
 - no handle: the moving components share the mass evenly.
 
 Sizes: ``N`` environments, ``K`` particles.
@@ -109,7 +109,9 @@ class GeometricPrior:
         at_pos_h, at_neg_h = step(hh), step(-hh)
         mid_h = (1.0 - at_pos_h - at_neg_h).clamp_min(0.0)
         near = lambda a: torch.sigmoid((a - self.edge_offset) / self.cue_softness)  # noqa: E731
-        near_top, near_bottom = near(hv), near(-hv)
+        # Drawers carry their handle centred or high, so a handle already below the centre
+        # (``side_offset``) marks a top-hinged flap; above it must hug the top edge.
+        near_top, near_bottom = near(hv), step(-hv)
         w, h = panel.half_extent.unbind(-1)
         wide = torch.sigmoid(torch.log(w / h) / 0.3)
         # The hinge sits on the edge opposite the handle; a handle centred left-right is a
@@ -118,7 +120,7 @@ class GeometricPrior:
         s_right = at_neg_h * (0.5 + vert)
         s_bottom = mid_h * near_top * (0.5 + horiz) * 0.8
         s_top = mid_h * near_bottom * (0.5 + horiz) * 0.8
-        s_prism = (mid_h * (1.0 - 0.6 * (near_top + near_bottom)).clamp_min(0.0)
+        s_prism = (mid_h * (1.0 - 0.6 * near_top - 0.9 * near_bottom).clamp_min(0.0)
                    * (0.5 + wide) * (0.5 + horiz))
         cue = torch.stack([s_left, s_right, s_bottom, s_top, s_prism], -1) + 0.02
         cue = cue / cue.sum(-1, keepdim=True)
