@@ -239,6 +239,8 @@ class MotionFollower:
     """
 
     name = "follower"
+    probe = True
+    """Pull along the front normal until motion is seen (``False``: decide at once)."""
 
     def __init__(self, config: Any):
         self.config = config
@@ -325,7 +327,7 @@ class MotionFollower:
         inv = self.motion.rotation.T
         self.grasp_local = inv @ (ee_p - self.motion.translation)
         self.grasp_quat0 = quat_mul(mat_to_quat(inv), ee_q)
-        self.phase = "probe" if self.motion.angle < 0.05 and np.linalg.norm(
+        self.phase = "probe" if self.probe and self.motion.angle < 0.05 and np.linalg.norm(
             self.motion.translation) < self.config.probe_dist else "follow"
         self.history = []
 
