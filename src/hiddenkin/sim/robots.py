@@ -425,7 +425,7 @@ class FrankaConfig:
     """Gain of the null-space pull towards ``ready_q`` per control step."""
     ik_iters: int = 2
     """DLS iterations per control step (on a kinematics-only scratch copy)."""
-    kp_finger: float = 2000.0
+    kp_finger: float = 6000.0
     """Finger actuator stiffness (N/m); the grip force is ``kp`` times the squeeze."""
     arm_damping: tuple[float, float] = (15.0, 2.0)
     """Joint damping of joints 1-4 and 5-7 (the asset has 100 / 10: sluggish at 50 Hz)."""
