@@ -51,3 +51,13 @@ def test_local_world_round_trip():
     x = torch.randn(1, 5, 3)
     assert torch.allclose(p.to_world(p.to_local(x)), x, atol=1e-5)
     assert torch.allclose(p.to_world(p.to_local(x, True), True), x, atol=1e-5)
+
+
+def test_stray_points_do_not_move_the_edges():
+    sp = synthetic_part("door", "left", seed=6, num_points=800, noise=0.0)
+    clean = fit_panel(sp.obs)
+    pp = sp.obs.part_points.clone()
+    pp[0, :2] = pp[0, :2] + torch.tensor([0.0, 0.0, 0.5])  # two points leak 50 cm up
+    leaky = fit_panel(PartObservation(pp, sp.obs.object_points, sp.obs.handle_pos,
+                                      sp.obs.handle_dir))
+    assert torch.allclose(leaky.half_extent, clean.half_extent, atol=5e-3)

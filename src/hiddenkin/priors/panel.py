@@ -33,6 +33,8 @@ _REFITS = 3
 # A PCA normal within asin(0.35) ~ 20 deg of horizontal is snapped to horizontal.
 _SNAP_SIN = 0.35
 _BAND_MIN = 3e-3
+# Quantile of the points taken as the rectangle's edges (robust min / max).
+_EDGE_Q = 0.005
 
 
 @dataclass(frozen=True)
@@ -211,11 +213,15 @@ def fit_panel(obs: PartObservation) -> Panel:
     ah = (x * horiz[:, None]).sum(-1)
     av = (x * vert[:, None]).sum(-1)
     an = (x * normal[:, None]).sum(-1)
-    big = torch.finfo(dt).max
-    hmin = torch.where(valid, ah, big).amin(-1)
-    hmax = torch.where(valid, ah, -big).amax(-1)
-    vmin = torch.where(valid, av, big).amin(-1)
-    vmax = torch.where(valid, av, -big).amax(-1)
+    # Edges from near-extreme quantiles: a few stray points (mask leakage) do not move them.
+    hmin = _masked_quantile(ah, valid, _EDGE_Q)
+    hmax = _masked_quantile(ah, valid, 1 - _EDGE_Q)
+    vmin = _masked_quantile(av, valid, _EDGE_Q)
+    vmax = _masked_quantile(av, valid, 1 - _EDGE_Q)
+    # Undo the quantiles' inward shift for points spread evenly over the face.
+    grow = _EDGE_Q / (1 - 2 * _EDGE_Q)
+    dh, dv = grow * (hmax - hmin), grow * (vmax - vmin)
+    hmin, hmax, vmin, vmax = hmin - dh, hmax + dh, vmin - dv, vmax + dv
     # The front face holds most visible points; the handle lies in front, sides behind.
     front = _masked_quantile(an, valid, 0.5)
     thick = _masked_quantile(an, valid, 0.95) - _masked_quantile(an, valid, 0.05)
