@@ -241,6 +241,9 @@ class ScriptedExpert:
         opened = np.full(2, FINGER_MAX)
         closed = np.zeros(2)
         self.t_phase += 1
+        if self.phase != "done" and sc.target_q() >= self._goal():
+            self.hold = (cur_p, cur_q)  # open enough (whatever the phase): stop here
+            self._goto("done")
         if self.phase in ("pregrasp", "approach"):
             gp, gq = self.grasp_pose()
             a = rotate(gq, np.array([0.0, 0.0, 1.0]))
