@@ -91,6 +91,10 @@ def run_table(
 
 
 def _estimation(args: argparse.Namespace) -> int:
+    import torch
+
+    # the tensors are small: extra OpenMP threads only spin against other processes
+    torch.set_num_threads(args.threads)
     kinds = ["door", "drawer"] if args.objects == "both" else [args.objects]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -114,5 +118,6 @@ def register(subparsers) -> None:
     e.add_argument("--out", default="runs/estimation", help="output folder")
     e.add_argument("--steps", type=int, default=80, help="control steps per episode")
     e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
+    e.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     e.set_defaults(func=_estimation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

@@ -1,0 +1,24 @@
+"""CLI smoke test: hiddenkin eval estimation with one object, one seed, short episodes."""
+
+from __future__ import annotations
+
+from hiddenkin.cli import main
+
+
+def test_eval_estimation_smoke(tmp_path, capsys):
+    rc = main(["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1",
+               "--methods", "wang", "--limit", "1", "--steps", "6", "--out", str(tmp_path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "1/1 episodes" in out and "ETA" in out
+    assert (tmp_path / "wang_train_drawer_s0.jsonl").exists()
+    assert (tmp_path / "wang_train_drawer_s0.png").exists()
+    md = (tmp_path / "table.md").read_text()
+    assert "| Drawer | Wang et al." in md
+    assert (tmp_path / "table.tex").read_text().startswith(r"\begin{table*}")
+
+
+def test_eval_estimation_bad_method(tmp_path, capsys):
+    rc = main(["eval", "estimation", "--methods", "nope", "--limit", "1", "--out", str(tmp_path)])
+    assert rc == 2
+    assert "unknown method" in capsys.readouterr().err
