@@ -101,6 +101,8 @@ class AKMConfig:
     """Grasp-point displacement commanded per control step (m)."""
     probe_dist: float = 0.015
     """Kept for the shared loop (no separate probe)."""
+    probe_angle: float = 0.05
+    """Part rotation (rad) that also ends the probe pull."""
     probe_steps: int = 1
     """Kept for the shared loop."""
     door_goal: float = 0.8

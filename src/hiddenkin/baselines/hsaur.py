@@ -76,6 +76,8 @@ class HSaurConfig:
     """Grasp-point displacement commanded per control step (m)."""
     probe_dist: float = 0.015
     """Kept for the shared loop; H-SAUR decides from the first step."""
+    probe_angle: float = 0.05
+    """Part rotation (rad) that also ends the probe pull."""
     probe_steps: int = 1
     """Kept for the shared loop (no separate probe)."""
     door_goal: float = 0.8

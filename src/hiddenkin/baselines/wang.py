@@ -48,8 +48,10 @@ class WangConfig:
     """Grasp-point displacement commanded per step (m)."""
     probe_dist: float = 0.015
     """Displacement that ends the normal pull (m)."""
-    probe_steps: int = 12
-    """Most probe steps."""
+    probe_angle: float = 0.05
+    """Part rotation (rad) that also ends the probe pull."""
+    probe_steps: int = 5
+    """Probe steps per probe direction (normal, sideways, up, down)."""
     door_goal: float = 0.8
     """Stop when the part has turned this far (rad)."""
     drawer_goal: float = 0.3

@@ -92,7 +92,9 @@ def split_objects(split: str, kind: str, limit: int | None = None) -> list:
     Args:
         split: ``"train"``, ``"val"`` or ``"riddle"``.
         kind: ``"door"`` or ``"drawer"`` (for ArticuRiddle: what the part looks like).
-        limit: first ``limit`` objects only.
+        limit: ``limit`` objects only: the first ones of a procedural split (its shape
+            families cycle), evenly spaced ones of ArticuRiddle (its entries are grouped
+            by edit, so the first ones would all be handle edits).
 
     Returns:
         ``ArticulatedObject`` list in split order.
@@ -108,7 +110,10 @@ def split_objects(split: str, kind: str, limit: int | None = None) -> list:
     if split != "riddle":
         return load_split(f"{split}_{kind}", limit)
     objs = [o for o in _riddle() if o.kind == kind]
-    return objs if limit is None else objs[:limit]
+    if limit is None or limit >= len(objs):
+        return objs
+    idx = np.unique(np.linspace(0, len(objs) - 1, limit).round().astype(int))
+    return [objs[i] for i in idx]
 
 
 _RIDDLE: list = []

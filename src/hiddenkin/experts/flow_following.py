@@ -7,7 +7,8 @@ Episode, per step:
    the front normal (the same privileged grasp every method gets), never the joint.
 2. ``probe``: until the tracks show motion, the grasp point is pulled straight out along
    the outward front normal (a small, safe motion that opens both doors and drawers
-   from closed).
+   from closed); if that moves nothing within ``probe_steps``, the pull tries the front's
+   in-plane directions in turn (sideways both ways, up, down: a sliding door).
 3. ``follow``: the grasp point moves by ``step`` along the normalised belief flow
    evaluated at the grasp point (re-evaluated every step); the hand turns with the part
    (the rotation of a robust rigid fit of the tracks since the first frame).
@@ -44,6 +45,8 @@ __all__ = [
     "part_motion",
     "initial_part_observation",
     "follow_action",
+    "probe_directions",
+    "MotionFollower",
     "FlowFollowingConfig",
     "FlowFollowingController",
 ]
@@ -192,9 +195,12 @@ class FlowFollowingConfig:
     """Grasp-point displacement commanded per step along the flow (m); the hand lags its
     target, so the part moves about a third of this per step."""
     probe_dist: float = 0.015
-    """Grasp-point displacement (from the tracks) that ends the probe pull (m)."""
-    probe_steps: int = 12
-    """Most probe steps before following the flow anyway."""
+    """Median displacement of the tracked part points that ends the probe pull (m)."""
+    probe_angle: float = 0.05
+    """Rotation of the part (rad) that also ends the probe pull."""
+    probe_steps: int = 5
+    """Probe steps per probe direction (normal, then sideways, up, down) before the next
+    one; after all five the flow is followed anyway."""
     door_goal: float = 0.8
     """Stop when the part has turned this far (rad)."""
     drawer_goal: float = 0.3
@@ -213,7 +219,7 @@ class FlowFollowingConfig:
     """Grasp primitive settings."""
 
     def __post_init__(self) -> None:
-        for f in ("step", "probe_dist", "door_goal", "drawer_goal", "slide_max_angle",
+        for f in ("step", "probe_dist", "probe_angle", "door_goal", "drawer_goal", "slide_max_angle",
                   "stall_dist", "lost_dist"):
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
@@ -225,6 +231,17 @@ class FlowFollowingConfig:
             raise ValueError("FlowFollowingConfig.max_retries must be >= 0")
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError("FlowFollowingConfig.belief must be a BeliefConfig")
+
+
+def probe_directions(normal: np.ndarray) -> np.ndarray:
+    """``(5, 3)`` probe pulls: the outward ``normal``, then sideways both ways, up, down."""
+    n = normal / np.linalg.norm(normal)
+    side = np.cross(np.array([0.0, 0.0, 1.0]), n)
+    if np.linalg.norm(side) < 1e-6:
+        side = np.array([1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side)
+    up = np.cross(n, side)
+    return np.stack([n, side, -side, up, -up])
 
 
 class MotionFollower:
@@ -280,6 +297,7 @@ class MotionFollower:
         self.grasp_quat0: np.ndarray | None = None
         self.motion = PartMotion(np.eye(3), np.zeros(3), 0.0, False)
         self.probe_t = 0
+        self.probe_dirs = probe_directions(self.grasp.normal0)
         self.history: list[np.ndarray] = []
         self.hold: np.ndarray | None = None
         self.start(obs, rng)
@@ -308,15 +326,24 @@ class MotionFollower:
                 self.phase = "grasp"
                 return np.concatenate([ee_p, ee_q, np.full(2, FINGER_MAX)])
             return self._finish(ee_p, ee_q)
-        moved = float(np.linalg.norm(g - self.grasp_local))
+        # motion of the part, not of the grasp point: a handle near the hinge barely moves
+        x0 = self.initial_tracks[np.isfinite(self.initial_tracks).all(1)]
+        moved = float(np.median(np.linalg.norm(self.motion.apply(x0) - x0, axis=1))) \
+            if len(x0) else 0.0
         self.history.append(g)
         if self._opened() or self._stalled():
             return self._finish(ee_p, ee_q)
+        d = None
         if self.phase == "probe":
             self.probe_t += 1
-            if moved >= c.probe_dist or self.probe_t > c.probe_steps:
+            k = (self.probe_t - 1) // c.probe_steps
+            if moved >= c.probe_dist or self.motion.angle >= c.probe_angle \
+                    or k >= len(self.probe_dirs):
                 self.phase = "follow"
-        d = None if self.phase == "probe" else self.direction(g, obs)
+            else:
+                d = self.motion.rotation @ self.probe_dirs[k]
+        if self.phase != "probe":
+            d = self.direction(g, obs)
         if d is None or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
             d = self.motion.rotation @ self.grasp.normal0
         d = d / np.linalg.norm(d)
