@@ -102,7 +102,7 @@ def register(subparsers) -> None:
                    help="checkpoint .npz (default: the package's shipped checkpoint)")
     t.add_argument("--epochs", type=int, default=200)
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--views", type=int, default=4, help="views per training object")
+    t.add_argument("--views", type=int, default=8, help="views per training object")
     t.add_argument("--limit", type=int, default=None, help="objects per split (smoke runs)")
     t.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1 is fastest for this small net)")

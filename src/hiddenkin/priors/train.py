@@ -61,7 +61,7 @@ class TrainConfig:
     batch_size: int = 256
     lr: float = 3e-3
     weight_decay: float = 1e-4
-    views: int = 4
+    views: int = 8
     seed: int = 0
     train_splits: tuple[str, ...] = ("train_door", "train_drawer")
     val_splits: tuple[str, ...] = ("val_door", "val_drawer")
