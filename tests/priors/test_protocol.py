@@ -93,3 +93,17 @@ def test_too_few_particles_raise(name):
 def test_unknown_prior_lists_choices():
     with pytest.raises(ValueError, match="uniform, geometric, learned"):
         get_prior("nap")
+
+
+def test_inference_does_not_import_mujoco():
+    import subprocess
+    import sys
+
+    code = ("import sys, torch; from hiddenkin.priors import get_prior; "
+            "from hiddenkin.priors.synthetic import synthetic_part; "
+            "o = synthetic_part('door').obs; "
+            "[get_prior(n).sample(o, 30, torch.Generator().manual_seed(0)) "
+            "for n in ('uniform', 'geometric', 'learned')]; "
+            "assert 'mujoco' not in sys.modules, 'mujoco was imported'")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr

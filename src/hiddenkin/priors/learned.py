@@ -364,7 +364,7 @@ def _sample_mixture(
 
 
 # --------------------------------------------------------------------------- prior
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LearnedPrior:
     """The learned generative prior (see the module docstring).
 
