@@ -13,7 +13,8 @@ active), it times (median over repeats, ``time.perf_counter``):
   checks), reported with its ratio to the raw physics;
 * ``cloud_ms``: one point-cloud observation (3 cameras ray-cast, depth noise, fused,
   downsampled to P = 4000);
-* ``tracks_ms``: one tracker observation (M = 256 points, noise, visibility rays).
+* ``tracks_ms``: one tracker observation (M = 256 points, noise, visibility rays);
+* ``pc_step_ms``: their sum, a whole point-cloud control step of one environment.
 """
 
 from __future__ import annotations
@@ -92,14 +93,17 @@ def _bench_robot(robot: str, repeats: int) -> dict:
 
     tr = PointTracker.for_scene(sc, TrackerConfig()).reset(m, d, rng)
     pc = render_point_cloud(m, d, sc.cameras)
+    cloud_ms = _median_ms(cloud, max(repeats // 4, 5))
+    tracks_ms = _median_ms(lambda: tr.observe(d, rng), max(repeats // 4, 5))
     return dict(
         raw_physics_ms=raw_ms,
         state_step_ms=step_ms,
         state_step_ratio=step_ms / raw_ms,
-        cloud_ms=_median_ms(cloud, max(repeats // 4, 5)),
+        cloud_ms=cloud_ms,
+        pc_step_ms=step_ms + cloud_ms + tracks_ms,
         cloud_raw_points=len(pc),
         cloud_rays=int(sum(c.width * c.height for c in sc.cameras)),
-        tracks_ms=_median_ms(lambda: tr.observe(d, rng), max(repeats // 4, 5)),
+        tracks_ms=tracks_ms,
         ncon=int(d.ncon),
     )
 
@@ -122,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{robot:8s} raw physics {r['raw_physics_ms']:.3f} ms | state step "
             f"{r['state_step_ms']:.3f} ms ({r['state_step_ratio']:.2f}x raw) | cloud "
             f"{r['cloud_ms']:.2f} ms ({r['cloud_rays']} rays, {r['cloud_raw_points']} hits "
-            f"-> 4000) | tracks {r['tracks_ms']:.2f} ms | contacts {r['ncon']}"
+            f"-> 4000) | tracks {r['tracks_ms']:.2f} ms | point-cloud env step "
+            f"{r['pc_step_ms']:.2f} ms | contacts {r['ncon']}"
         )
     return 0
 
