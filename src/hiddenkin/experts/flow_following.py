@@ -14,7 +14,9 @@ Episode, per step:
    (the rotation of a robust rigid fit of the tracks since the first frame).
 4. ``done``: the part is open (rigid-fit angle or slide past the goal), or it stalled.
 
-The belief folds in the env's ``tracks`` at every step (the first call is the anchor).
+The belief folds in the env's ``tracks`` at every step once the hand holds the handle
+(the first observation is the anchor; while the hand reaches, no force acts on the part and
+its frames are skipped, see ``FlowFollowingConfig.update_while_reaching``).
 The prior is ``get_prior(config.prior)`` sampled from the first observation: the target
 part's points of the first cloud (world frame) and the handle cue of the grasp.
 
@@ -186,9 +188,11 @@ class FlowFollowingConfig:
     """``K``, belief particles."""
     update_belief: bool = True
     """Fold in the tracks every step; ``False`` freezes the belief at the prior."""
-    grasp_update_every: int = 5
-    """While the grasp primitive reaches (the part is not pulled yet), fold in only every
-    this many frames: they show no motion, and each update costs the particle filter."""
+    update_while_reaching: bool = False
+    """Also fold in the frames while the grasp primitive reaches for the handle. Off by
+    default: no force acts on the part then, so its standing still says nothing about the
+    joint, yet the likelihood's Occam term reads it as evidence for ``fixed`` (the type
+    mass collapses onto fixed within a few frames and must be won back after the grasp)."""
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     """Particle-filter settings."""
     step: float = 0.05
@@ -224,7 +228,7 @@ class FlowFollowingConfig:
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
                 raise ValueError(f"FlowFollowingConfig.{f} must be finite and > 0, got {v!r}")
-        for f in ("num_particles", "probe_steps", "stall_steps", "grasp_update_every"):
+        for f in ("num_particles", "probe_steps", "stall_steps"):
             if int(getattr(self, f)) < 1:
                 raise ValueError(f"FlowFollowingConfig.{f} must be >= 1")
         if self.max_retries < 0:
@@ -410,12 +414,9 @@ class FlowFollowingController(MotionFollower):
         if not self._anchored:
             self.belief.update(tr)  # the anchor frame
             self._anchored = True
-            self._grasp_frames = 0
             return
-        if self.phase == "grasp":
-            self._grasp_frames += 1
-            if self._grasp_frames % self.config.grasp_update_every:
-                return
+        if self.phase == "grasp" and not self.config.update_while_reaching:
+            return
         self.belief.update(tr)
 
     def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
