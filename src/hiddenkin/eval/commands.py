@@ -2,7 +2,9 @@
 
 Runs every requested method on every requested split, kind and seed (one JSONL per run,
 resumed when rerun), then writes ``table.md`` and ``table.tex`` from all JSONL in the
-output folder and one PNG per run (entropy and axis error against the step).
+output folder, ``convergence.md`` (steps from the onset of motion to a lasting ASR_10
+estimate, :mod:`hiddenkin.eval.convergence`) and one PNG per run (entropy and axis error
+against the step).
 """
 
 from __future__ import annotations
@@ -82,11 +84,15 @@ def run_table(
         plot_run(read_jsonl(path), Path(path).with_suffix(".png"),
                  title=f"{m}  {s} {k}  seed {seed}")
     md, tex = write_tables(out)
+    from hiddenkin.eval.convergence import write_convergence
+
+    conv = write_convergence(out)
     wall = time.perf_counter() - t0
     print(Path(md).read_text(), file=stream)
-    print(f"[eval] tables: {md}, {tex}; wall {wall:.1f} s "
+    print(f"[eval] tables: {md}, {tex}, {conv}; wall {wall:.1f} s "
           f"({state['ran']} episodes run, {total - state['ran']} found written)", file=stream)
-    return {"table_md": str(md), "table_tex": str(tex), "wall_s": wall,
+    return {"table_md": str(md), "table_tex": str(tex), "convergence": str(conv),
+            "wall_s": wall,
             "episodes_run": state["ran"], "jsonl": [str(jsonl_path(out, *r)) for r in runs]}
 
 
