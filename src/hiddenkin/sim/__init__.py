@@ -1,1 +1,54 @@
+"""Simulation layer: MuJoCo scenes, robots (floating gripper, Franka), depth cameras, tracks.
 
+Public API::
+
+    from hiddenkin.sim import build_scene, Placement, default_placement, Scene
+    from hiddenkin.sim import CameraSpec, CameraNoise, default_cameras, randomize_cameras
+    from hiddenkin.sim import render_point_cloud, downsample, PointTracker, TrackerConfig
+
+See ``scene`` (composition, ground-truth accessors, stepping with fault flags), ``robots``
+(shared end-effector frame convention and action), ``cameras`` and ``tracking``.
+"""
+
+from hiddenkin.sim.cameras import (
+    CameraNoise,
+    CameraSpec,
+    PointCloud,
+    default_cameras,
+    downsample,
+    randomize_cameras,
+    render_point_cloud,
+)
+from hiddenkin.sim.robots import (
+    FINGER_MAX,
+    FloatingGripper,
+    Franka,
+    FrankaConfig,
+    GripperConfig,
+    Robot,
+)
+from hiddenkin.sim.scene import Placement, Scene, SceneConfig, build_scene, default_placement
+from hiddenkin.sim.tracking import PointTracker, TrackerConfig
+
+__all__ = [
+    "FINGER_MAX",
+    "CameraNoise",
+    "CameraSpec",
+    "FloatingGripper",
+    "Franka",
+    "FrankaConfig",
+    "GripperConfig",
+    "Placement",
+    "PointCloud",
+    "PointTracker",
+    "Robot",
+    "Scene",
+    "SceneConfig",
+    "TrackerConfig",
+    "build_scene",
+    "default_cameras",
+    "default_placement",
+    "downsample",
+    "randomize_cameras",
+    "render_point_cloud",
+]
