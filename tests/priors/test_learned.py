@@ -42,11 +42,11 @@ def test_true_type_at_map_and_a_particle_near_the_axis(shipped, train_batch):
     h = shipped.sample(b.obs, 200, torch.Generator().manual_seed(0))
     tp = h.type_probs()
     right = tp.argmax(-1) == b.types
-    # A handful of training objects: (nearly) all typed right.
-    assert int(right.sum()) >= len(b.names) - 1
+    # A handful of training objects: all typed right.
+    assert bool(right.all())
     cos = (h.axis * b.axis[:, None]).sum(-1)
     near = (h.types == b.types[:, None]) & (cos > math.cos(math.radians(10.0)))
-    assert bool(near[right].any(-1).all())
+    assert bool(near.any(-1).all())
 
 
 def test_keeps_particles_on_every_type(shipped, train_batch):

@@ -50,7 +50,7 @@ __all__ = [
     "part_features",
     "joint_targets",
     "NUM_FEATURES",
-    "DEFAULT_CHECKPOINT",
+    "default_checkpoint",
     "CheckpointError",
 ]
 
@@ -67,9 +67,6 @@ _LOG_2PI = math.log(2 * math.pi)
 def default_checkpoint() -> Path:
     """Path of the checkpoint shipped with the package."""
     return Path(str(resources.files("hiddenkin.priors").joinpath("checkpoints/learned.npz")))
-
-
-DEFAULT_CHECKPOINT = "checkpoints/learned.npz"
 
 
 class CheckpointError(ValueError):
@@ -439,7 +436,6 @@ class LearnedPrior:
         out_dtype = obs.part_points.dtype
         p = self.params(obs, panel)
         pan = _cast_panel(panel, torch.float32)
-        n = pan.centre.shape[0]
         # Types: stratified counts from the tempered, floored type proposal.
         log_p_type = torch.log((1 - 3 * cfg.type_floor) * torch.softmax(p.type_logits, -1)
                                + cfg.type_floor)
@@ -468,7 +464,6 @@ class LearnedPrior:
         pivot = pan.to_world(piv_loc)
         if not bool(torch.isfinite(log_w).all()):
             raise ValueError("learned prior produced non-finite weights (corrupted weights?)")
-        assert pivot.shape == (n, k, 3)
         return Hypotheses.create(types, axis.to(out_dtype), pivot.to(out_dtype),
                                  panel.reference, log_w.to(out_dtype))
 

@@ -5,12 +5,10 @@ Sizes: ``N`` environments, ``K`` particles, ``C`` mixture components.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import Tensor
 
-__all__ = ["allocate", "jitter_axis", "jitter_pivot"]
+__all__ = ["allocate", "first_of_component", "jitter_axis", "jitter_pivot"]
 
 
 def allocate(mass: Tensor, num_particles: int) -> tuple[Tensor, Tensor]:
@@ -112,5 +110,3 @@ def jitter_pivot(
         e = torch.where(keep[..., None], 0.0, e)
     return pivot + std * e
 
-
-LOG_HALF = math.log(0.5)
