@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hiddenkin.articulation.joints import Hypotheses, JointType
@@ -62,26 +62,29 @@ def test_angle_error_known_values_and_opening_direction():
 
 
 def brute_line_distance(u1, p1, u2, p2) -> float:
-    """min over s of the distance from p1 + s u1 to line 2, by refined grid search.
+    """Distance between two lines in 50-digit arithmetic (mpmath), as the reference.
 
-    Bounded in s (the points are near the origin, so for non-parallel lines the closest
-    points are too; for (nearly) parallel lines the distance is flat in s).
+    Skew or intersecting lines: ``|(p2 - p1) . n| / |n|`` with ``n = u1 x u2``, exact at
+    this precision however far away the lines meet; lines within ``sqrt(eps)`` of parallel
+    (the documented convention of ``pivot_line_distance``, which would otherwise report
+    "intersecting" for lines meeting kilometres away): the distance from ``p2`` to line 1.
+    Examples within a factor 2 of that switch are not drawn.
     """
-    u1, p1, u2, p2 = (np.asarray(v, dtype=float) for v in (u1, p1, u2, p2))
-    u2 = u2 / np.linalg.norm(u2)
+    import mpmath
 
-    def dist(s):
-        q = p1[None] + s[:, None] * u1[None] - p2[None]
-        return np.linalg.norm(q - (q @ u2)[:, None] * u2[None], axis=-1)
-
-    lo, hi = -50.0, 50.0
-    for _ in range(6):
-        grid = np.linspace(lo, hi, 2001)
-        d = dist(grid)
-        i = int(np.argmin(d))
-        step = grid[1] - grid[0]
-        lo, hi = grid[i] - 2 * step, grid[i] + 2 * step
-    return float(d.min())
+    mpmath.mp.dps = 50
+    a = [mpmath.mpf(float(v)) for v in u1]
+    b = [mpmath.mpf(float(v)) for v in u2]
+    d = [mpmath.mpf(float(q)) - mpmath.mpf(float(p)) for p, q in zip(p1, p2, strict=True)]
+    n = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    nn = mpmath.sqrt(sum(x * x for x in n))
+    tol = float(np.finfo(np.float64).eps) ** 0.5
+    assume(not (tol / 2 <= float(nn) <= 2 * tol))
+    if nn > 2 * tol:
+        return float(abs(sum(x * y for x, y in zip(d, n, strict=True))) / nn)
+    an = mpmath.sqrt(sum(x * x for x in a))
+    along = sum(x * y for x, y in zip(d, a, strict=True)) / an
+    return float(mpmath.sqrt(max(sum(x * x for x in d) - along * along, 0)))
 
 
 @settings(max_examples=50, deadline=None)

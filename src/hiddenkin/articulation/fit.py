@@ -472,8 +472,12 @@ def trimmed_stats(
         scale = (med / CHI2_3_MEDIAN).sqrt().clamp_min(min_scale)
         if math.isinf(chi2_cut):
             break
-        keep = valid & (r2 <= (chi2_cut * scale[:, None] ** 2).to(torch.float32))
-    st = _stats_from_centred(zc64, w * keep, origin)
+        new_keep = valid & (r2 <= (chi2_cut * scale[:, None] ** 2).to(torch.float32))
+        if torch.equal(new_keep, keep):
+            break  # converged: ``st`` already holds the kept points' statistics
+        keep = new_keep
+    else:
+        st = _stats_from_centred(zc64, w * keep, origin)
     residual = torch.where(valid, r2.sqrt(), nan)
     fit = RigidFit(r, _to_world(r, t, origin), residual, keep, scale)
     return st, fit
