@@ -57,3 +57,24 @@ def test_proprio_names_match_layout(door_franka):
     names = r.proprio_names()
     assert names[0] == "qpos/base_x" and names[-1] == "ee_quat/z"
     assert len(set(names)) == len(names) == r.proprio_dim == 32
+
+
+@pytest.mark.parametrize("robot", ["gripper", "franka"])
+def test_home_jitter_is_seeded(robot):
+    from hiddenkin.sim.demo_objects import simple_cabinet
+    from hiddenkin.sim.robots import FrankaConfig, GripperConfig
+    from hiddenkin.sim.scene import build_scene
+
+    cfg = GripperConfig(home_jitter=0.03) if robot == "gripper" else FrankaConfig(home_jitter=0.03)
+    sc = build_scene(simple_cabinet("door"), robot, robot_config=cfg)
+    poses = []
+    for seed in (0, 0, 1):
+        sc.reset(np.random.default_rng(seed))
+        poses.append(sc.robot.ee_pose(sc.data)[0])
+    assert np.allclose(poses[0], poses[1]) and not np.allclose(poses[0], poses[2])
+    sc.reset()
+    p_a = sc.robot.ee_pose(sc.data)[0]
+    sc.reset()
+    assert np.allclose(p_a, sc.robot.ee_pose(sc.data)[0])
+    with pytest.raises(ValueError, match="home_jitter"):
+        GripperConfig(home_jitter=-1.0)

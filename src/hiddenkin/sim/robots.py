@@ -195,7 +195,12 @@ class Robot:
         raise NotImplementedError
 
     def reset(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> None:
-        """Put the robot in its ready configuration (qpos, qvel = 0, ctrl holding it)."""
+        """Put the robot in its ready configuration (qpos, qvel = 0, ctrl holding it).
+
+        With an ``rng`` and a config's ``home_jitter`` > 0 the start is randomised
+        (Gaussian position offsets of the hand / the base, in metres); without an rng
+        the reset is deterministic.
+        """
         raise NotImplementedError
 
 
@@ -227,6 +232,8 @@ class GripperConfig:
     """Sliding friction of the finger pads (condim 4 adds torsional friction)."""
     workspace: tuple[float, float, float, float, float, float] = (-3, 3, -3, 3, 0.02, 2.5)
     """Target position box ``(xmin, xmax, ymin, ymax, zmin, zmax)``; targets are clipped."""
+    home_jitter: float = 0.0
+    """Std of the random offset of the home position at reset (m, per axis; needs rng)."""
 
     def __post_init__(self) -> None:
         for f in ("kp_lin", "kp_ang", "force_lin", "torque_ang", "kp_finger", "force_finger"):
@@ -234,6 +241,8 @@ class GripperConfig:
                 raise ValueError(f"GripperConfig.{f} must be > 0")
         if not self.finger_friction > 0:
             raise ValueError("GripperConfig.finger_friction must be > 0")
+        if not self.home_jitter >= 0:
+            raise ValueError("GripperConfig.home_jitter must be >= 0")
         w = self.workspace
         if not (w[0] < w[1] and w[2] < w[3] and w[4] < w[5]):
             raise ValueError("GripperConfig.workspace must be (min < max) per axis")
@@ -385,6 +394,8 @@ class FloatingGripper(Robot):
     def reset(self, data, rng=None) -> None:
         q = np.zeros(8)
         q[:3] = self.config.home_pos
+        if rng is not None and self.config.home_jitter > 0:
+            q[:3] += rng.normal(0.0, self.config.home_jitter, 3)
         q[6:] = FINGER_MAX
         data.qpos[self.qpos_adr] = q
         data.qvel[self.dof_adr] = 0.0
@@ -413,6 +424,8 @@ class FrankaConfig:
     """Ready arm posture (7 joint angles, rad), also the null-space rest posture."""
     base_range: float = 1.5
     """The base slides within ``home +- base_range`` on each axis (m)."""
+    home_jitter: float = 0.0
+    """Std of the random x/y offset of the base at reset (m; needs an rng)."""
     damping: float = 0.05
     """DLS damping lambda (in the units of the stacked m / rad error)."""
     base_weight: float = 0.3
@@ -437,6 +450,8 @@ class FrankaConfig:
             raise ValueError("FrankaConfig: damping > 0, base_weight >= 0, ik_iters >= 1")
         if not (self.max_pos_step > 0 and self.max_rot_step > 0 and self.base_range > 0):
             raise ValueError("FrankaConfig: step clips and base_range must be > 0")
+        if not self.home_jitter >= 0:
+            raise ValueError("FrankaConfig.home_jitter must be >= 0")
         if not (self.kp_finger > 0 and min(self.arm_damping) > 0 and self.mount_height >= 0):
             raise ValueError("FrankaConfig: kp_finger, arm_damping > 0; mount_height >= 0")
 
@@ -641,10 +656,14 @@ class Franka(Robot):
         return ok
 
     def reset(self, data, rng=None) -> None:
-        q = np.concatenate([self.rest, [FINGER_MAX, FINGER_MAX]])
+        rest = self.rest.copy()
+        if rng is not None and self.config.home_jitter > 0:
+            rest[:2] += rng.normal(0.0, self.config.home_jitter, 2)
+            rest[:2] = np.clip(rest[:2], self.lo[:2], self.hi[:2])
+        q = np.concatenate([rest, [FINGER_MAX, FINGER_MAX]])
         data.qpos[self.qpos_adr] = q
         data.qvel[self.dof_adr] = 0.0
-        data.ctrl[self.arm_act] = self.rest
+        data.ctrl[self.arm_act] = rest
         data.ctrl[self.finger_act] = FINGER_MAX
 
 
