@@ -32,3 +32,8 @@ def test_eval_geometric_json_line(capsys):
 def test_eval_unknown_split_is_a_clear_error(capsys):
     assert main(["prior", "eval", "--split", "test_door", "--prior", "geometric"]) == 2
     assert "unknown split" in capsys.readouterr().err
+
+
+def test_prior_without_action_prints_help(capsys):
+    assert main(["prior"]) == 2
+    assert "train" in capsys.readouterr().out

@@ -107,3 +107,22 @@ def test_inference_does_not_import_mujoco():
             "assert 'mujoco' not in sys.modules, 'mujoco was imported'")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("name", ["geometric", "learned"])
+def test_missing_handle_direction_rows(name):
+    obs = _batch()
+    hd = obs.handle_dir.clone()
+    hd[0] = float("nan")  # a knob: no long direction
+    hd[1] = 0.0
+    h = get_prior(name).sample(PartObservation(obs.part_points, obs.object_points,
+                                               obs.handle_pos, hd),
+                               40, torch.Generator().manual_seed(0))
+    assert bool(torch.isfinite(h.log_weights).all() & torch.isfinite(h.axis).all())
+
+
+def test_get_prior_learned_with_a_path():
+    from hiddenkin.priors.learned import default_checkpoint
+
+    p = get_prior("learned", path=default_checkpoint(), min_type_fraction=0.2)
+    assert p.config.min_type_fraction == 0.2
