@@ -94,7 +94,8 @@ def test_line_distance_matches_brute_force(u1, p1, u2, p2):
     u2n = np.asarray(u2) / np.linalg.norm(u2)
     got = pivot_line_distance(t(u1), t(p1), t(u2), t(p2)).item()
     assert got == pytest.approx(brute_line_distance(u1n, p1, u2n, p2), abs=1e-6)
-    assert got == pytest.approx(pivot_line_distance(t(u2), t(p2), t(u1), t(p1)).item(), abs=1e-9)
+    # Symmetric up to the parallel switch (the two parallel formulas differ by ~ sin * |d|).
+    assert got == pytest.approx(pivot_line_distance(t(u2), t(p2), t(u1), t(p1)).item(), abs=1e-7)
 
 
 @settings(max_examples=30, deadline=None)
