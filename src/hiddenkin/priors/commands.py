@@ -48,11 +48,12 @@ def _eval(args: argparse.Namespace) -> int:
         scores = score_prior(prior, batch, args.particles, seed=args.seed,
                              estimate=args.estimate)
         rows[s] = scores.summary()
-        for g in sorted(set(batch.groups) - {""}):
-            mask = torch.tensor([x == g for x in batch.groups])
+        labels = batch.edits if args.by_edit else batch.groups
+        for g in sorted(set(labels) - {""}):
+            mask = torch.tensor([x == g for x in labels])
             rows[f"{s}/{g}"] = scores.subset(mask).summary()
     print(f"prior {args.prior}, {args.estimate} estimate, K={args.particles}")
-    print(format_table(rows))
+    print(format_table(rows, width=max(22, 2 + max(len(r) for r in rows))))
     doc = {"prior": args.prior, "estimate": args.estimate, "particles": args.particles,
            "seed": args.seed, "limit": args.limit, "splits": rows}
     print(json.dumps(doc))
@@ -119,6 +120,8 @@ def register(subparsers) -> None:
     e.add_argument("--estimate", default="mean", choices=["mean", "mode"],
                    help="point estimate: project weighted mean, or weighted-KDE mode")
     e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--by-edit", action="store_true",
+                   help="riddle rows per edit kind instead of per edit group")
     e.add_argument("--threads", type=int, default=1,
                    help="torch CPU threads (1 is fastest for this small net)")
     e.add_argument("--out", default=None, help="write the JSON here and a PNG beside it")

@@ -34,6 +34,7 @@ __all__ = [
     "stack_samples",
     "load_objects",
     "edit_group",
+    "edit_kind",
     "SPLITS",
 ]
 
@@ -94,6 +95,7 @@ class PriorSample:
         axis: ``(3,)`` true signed axis.
         pivot: ``(3,)`` a point on the true axis (the part centre for prismatic joints).
         group: ArticuRiddle edit group (``""`` for unedited objects).
+        edit: ArticuRiddle edit as ``"group/kind"`` (``""`` for unedited objects).
     """
 
     name: str
@@ -106,6 +108,7 @@ class PriorSample:
     axis: np.ndarray
     pivot: np.ndarray
     group: str = ""
+    edit: str = ""
 
 
 @dataclass(frozen=True)
@@ -119,6 +122,7 @@ class PriorBatch:
         axis: ``(B, 3)`` true axes.
         pivot: ``(B, 3)`` true pivots.
         groups: ArticuRiddle edit group per sample (``""`` for unedited objects).
+        edits: ArticuRiddle ``"group/kind"`` per sample (``""`` for unedited objects).
     """
 
     names: list[str]
@@ -127,6 +131,7 @@ class PriorBatch:
     axis: torch.Tensor
     pivot: torch.Tensor
     groups: list[str] = field(default_factory=list)
+    edits: list[str] = field(default_factory=list)
 
 
 def _quat_z(q: np.ndarray) -> np.ndarray:
@@ -228,6 +233,7 @@ def observe_object(
         axis=np.asarray(j.axis, float) @ rot.T,
         pivot=place(np.asarray(j.pivot, float)),
         group=edit_group(obj),
+        edit=edit_kind(obj),
     )
 
 
@@ -242,7 +248,7 @@ def stack_samples(samples: Sequence[PriorSample], dtype: torch.dtype = torch.flo
                           t("handle_dir"))
     types = torch.tensor([int(s.type) for s in samples], dtype=torch.int64)
     return PriorBatch([s.name for s in samples], obs, types, t("axis"), t("pivot"),
-                      [s.group for s in samples])
+                      [s.group for s in samples], [s.edit for s in samples])
 
 
 def observe_objects(
@@ -307,3 +313,11 @@ def edit_group(obj: ArticulatedObject) -> str:
     """The ArticuRiddle edit group of an object (``""`` for unedited objects)."""
     edit = (obj.params or {}).get("edit")
     return str(edit.get("group", "")) if isinstance(edit, dict) else ""
+
+
+def edit_kind(obj: ArticulatedObject) -> str:
+    """The ArticuRiddle edit of an object, ``"group/kind"`` (``""`` for unedited ones)."""
+    edit = (obj.params or {}).get("edit")
+    if not isinstance(edit, dict):
+        return ""
+    return f"{edit.get('group', '')}/{edit.get('kind', '')}"

@@ -182,15 +182,15 @@ def score_prior(
     )
 
 
-def format_table(rows: dict[str, dict]) -> str:
-    """A fixed-width table of ``{split: summary}``."""
-    head = f"{'split':<22}{'n':>5}{'type acc':>10}{'ASR10':>8}{'ASR20':>8}{'conf':>7}" \
+def format_table(rows: dict[str, dict], width: int = 22) -> str:
+    """A fixed-width table of ``{split: summary}`` (``width``: first column's width)."""
+    head = f"{'split':<{width}}{'n':>5}{'type acc':>10}{'ASR10':>8}{'ASR20':>8}{'conf':>7}" \
            f"{'P(true)':>9}{'axis deg':>10}{'pivot cm':>10}"
     lines = [head, "-" * len(head)]
     for split, s in rows.items():
         fmt = lambda v, spec: format("-", ">10") if v is None else format(v, spec)  # noqa: E731
         lines.append(
-            f"{split:<22}{s['n']:>5}{100 * s['type_acc']:>9.1f}%{100 * s['asr10']:>7.1f}%"
+            f"{split:<{width}}{s['n']:>5}{100 * s['type_acc']:>9.1f}%{100 * s['asr10']:>7.1f}%"
             f"{100 * s['asr20']:>7.1f}%{s['mean_confidence']:>7.2f}"
             f"{s['mean_true_type_mass']:>9.2f}{fmt(s['median_axis_err_deg'], '>10.2f')}"
             f"{fmt(s['median_pivot_err_cm'], '>10.2f')}"
