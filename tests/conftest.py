@@ -9,6 +9,13 @@ import os
 
 import pytest
 import torch
+from hypothesis import settings
+
+# Property tests draw the same examples on every run (CI must not depend on the draw);
+# HYPOTHESIS_PROFILE=explore draws fresh ones.
+settings.register_profile("repeatable", derandomize=True, deadline=None)
+settings.register_profile("explore", deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 # One intra-op thread: the suite's tensors are small, and on a busy 2-core machine
 # OpenMP workers spinning against other processes cost far more than they gain.
