@@ -137,18 +137,21 @@ class PointTracker:
     def visible(self, model: mujoco.MjModel, data: mujoco.MjData, points: np.ndarray):
         """``(M,)`` bool: some camera's ray towards the point reaches it."""
         vis = np.zeros(points.shape[0], dtype=bool)
-        n = points.shape[0]
-        geomid = np.empty(n, dtype=np.int32)
-        dist = np.empty(n, dtype=np.float64)
         for cam in self.cameras:
-            d = points - cam.pos
+            todo = np.flatnonzero(~vis)  # a later camera only tests what is still unseen
+            n = todo.size
+            if n == 0:
+                break
+            d = points[todo] - cam.pos
             r = np.linalg.norm(d, axis=1)
             u = np.ascontiguousarray(d / np.maximum(r, 1e-9)[:, None])
+            geomid = np.empty(n, dtype=np.int32)
+            dist = np.empty(n, dtype=np.float64)
             mujoco.mj_multiRay(
                 model, data, cam.pos, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
                 n, float(r.max() + 1.0),
             )
-            vis |= (geomid < 0) | (dist >= r - self.config.visibility_tol)
+            vis[todo] = (geomid < 0) | (dist >= r - self.config.visibility_tol)
         return vis
 
     def observe(
@@ -174,7 +177,8 @@ class PointTracker:
             keep &= rng.random(m) >= c.missing_prob
         if c.check_visibility:
             model = model if model is not None else self._model
-            keep &= self.visible(model, data, self.true_positions(data))
+            idx = np.flatnonzero(keep)  # only points the tracker reports at all
+            keep[idx] = self.visible(model, data, self.true_positions(data)[idx])
         out = p.astype(np.float32)
         out[~keep] = np.nan
         return out
