@@ -24,6 +24,16 @@ frame; :meth:`Robot.apply_action` turns it into actuator targets (``data.ctrl``)
 
 Robots are added to a scene's ``MjSpec`` with :meth:`add_to_spec` (every element named
 ``robot/...``) and bound to the compiled model by name afterwards.
+
+Grasp physics: the gripper's pads are boxes with ``condim=4`` (torsional friction),
+sliding friction 1.5 and stiff contacts, squeezing with up to 40 N per finger; the
+Franka keeps its asset's finger capsules (``condim=6``, friction 1) with stiffer finger
+actuators (``kp=6000``, 70 N limit). Limits worth knowing: the Franka's wrist (joint 6,
+upper limit 2.11 rad in this asset) cannot hold the hand horizontal much below ~0.6 m
+above its base; the expert tilts the approach down for low handles. Non-finite action
+parts are replaced by the current state (``apply_action`` returns ``False``); finite
+targets are clipped (workspace box, joint and finger ranges) and actuator forces are
+bounded, so no action can blow the simulation up.
 """
 
 from __future__ import annotations
@@ -343,9 +353,10 @@ def _zyx_from_mat(r: np.ndarray) -> np.ndarray:
 class FloatingGripper(Robot):
     """Floating parallel-jaw gripper on six actuated joints (see module docstring).
 
-    Joints (proprio order): ``x, y, z`` slides (m, world axes, relative to the mount at
-    ``home_pos`` minus nothing: the mount is the world origin), ``yaw, pitch, roll``
-    hinges (rad), ``finger0, finger1`` slides (m). ``base_pos`` is the carriage position.
+    Joints (proprio order): ``x, y, z`` slides (m, world axes; the mount is the world
+    origin, so they are the ``ee`` position), ``yaw, pitch, roll`` hinges (rad, intrinsic
+    z-y-x; all zero = approach along world +x, closing axis world +y), ``finger0,
+    finger1`` slides (m). ``base_pos`` in the proprio is the carriage position.
     """
 
     name = "gripper"
