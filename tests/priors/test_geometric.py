@@ -69,6 +69,11 @@ def test_every_component_keeps_mass():
     tp = h.type_probs()[0]
     assert float(tp.min()) > 0
     assert abs(float(tp[JointType.FIXED]) - prior.fixed_mass) < 1e-5
+    from hiddenkin.priors.panel import fit_panel
+
+    m = prior.component_mass(sp.obs, fit_panel(sp.obs))
+    assert float(m.min()) >= prior.floor - 1e-6
+    assert abs(float(m.sum()) - (1 - prior.fixed_mass)) < 1e-5
 
 
 def test_no_handle_spreads_evenly():

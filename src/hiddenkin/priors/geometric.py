@@ -115,19 +115,19 @@ class GeometricPrior:
         w, h = panel.half_extent.unbind(-1)
         wide = torch.sigmoid(torch.log(w / h) / 0.3)
         # The hinge sits on the edge opposite the handle; a handle centred left-right is a
-        # drawer's, unless it hugs the top (bottom-hinged flap) or bottom (top-hinged flap).
+        # drawer's, unless it hugs the top (bottom-hinged flap) or sits low (top-hinged).
         s_left = at_pos_h * (0.5 + vert)
         s_right = at_neg_h * (0.5 + vert)
         s_bottom = mid_h * near_top * (0.5 + horiz) * 0.8
         s_top = mid_h * near_bottom * (0.5 + horiz) * 0.8
         s_prism = (mid_h * (1.0 - 0.6 * near_top - 0.9 * near_bottom).clamp_min(0.0)
                    * (0.5 + wide) * (0.5 + horiz))
-        cue = torch.stack([s_left, s_right, s_bottom, s_top, s_prism], -1) + 0.02
+        cue = torch.stack([s_left, s_right, s_bottom, s_top, s_prism], -1) + 0.005
         cue = cue / cue.sum(-1, keepdim=True)
         even = torch.full_like(cue, 1.0 / _NUM_MOVING)
         m = torch.where(has_pos[:, None], cue, even)
-        m = m.clamp_min(self.floor / (1.0 - self.fixed_mass))
-        m = m / m.sum(-1, keepdim=True)
+        base = self.floor / (1.0 - self.fixed_mass)
+        m = base + (1.0 - _NUM_MOVING * base) * m  # every component keeps >= floor
         return m * (1.0 - self.fixed_mass)
 
     # ------------------------------------------------------------------ sampling
