@@ -93,3 +93,16 @@ def test_expert_success_rate(robot, split, threshold):
 
     res = evaluate(split, robot, limit=40, max_steps=300, verbose=False)
     assert res["success_rate"] >= threshold, (res["successes"], res["n"])
+
+
+def test_cli_command_registration(tmp_path):
+    import argparse
+
+    from hiddenkin.experts import commands
+
+    parser = argparse.ArgumentParser()
+    commands.register(parser.add_subparsers(dest="command"))
+    out = tmp_path / "c.json"
+    args = parser.parse_args(["expert-eval", "--split", "train_door", "--limit", "1",
+                              "--max-steps", "150", "--out", str(out), "--quiet"])
+    assert args.func(args) == 0 and out.exists()

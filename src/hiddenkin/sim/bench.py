@@ -27,7 +27,7 @@ import time
 import mujoco
 import numpy as np
 
-__all__ = ["run", "main"]
+__all__ = ["run", "main", "bench_target"]
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -106,6 +106,11 @@ def _bench_robot(robot: str, repeats: int) -> dict:
         tracks_ms=tracks_ms,
         ncon=int(d.ncon),
     )
+
+
+def bench_target(args) -> dict:
+    """Adapter for ``hiddenkin bench`` (``module:function(args) -> dict``)."""
+    return run(20 if getattr(args, "quick", False) else 200)
 
 
 def main(argv: list[str] | None = None) -> int:
