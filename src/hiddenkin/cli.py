@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "hiddenkin.articulation.commands",
     "hiddenkin.assets.commands",
     "hiddenkin.envs.commands",
+    "hiddenkin.experts.commands",
     "hiddenkin.priors.commands",
     "hiddenkin.eval.commands",
     "hiddenkin.learning.commands",
@@ -24,6 +25,7 @@ COMMAND_MODULES = (
 BENCH_TARGETS = {
     "belief": "hiddenkin.benchmarks.belief:run",
     "env": "hiddenkin.benchmarks.env:run",
+    "sim": "hiddenkin.sim.bench:bench_target",
 }
 
 

@@ -1,0 +1,36 @@
+"""The command line: every sub-command is registered; the ones wired here run."""
+
+import json
+import subprocess
+import sys
+
+from hiddenkin.cli import build_parser, main
+
+COMMANDS = {"estimate", "synth-tracks", "assets", "demo", "env", "expert-eval", "prior", "eval",
+            "bench"}
+
+
+def test_every_command_is_registered():
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert COMMANDS <= set(sub.choices)
+
+
+def test_no_command_prints_help(capsys):
+    assert main([]) == 2
+    assert "COMMAND" in capsys.readouterr().out
+
+
+def test_expert_eval_smoke(tmp_path):
+    out = tmp_path / "expert.json"
+    assert main(["expert-eval", "--split", "train_drawer", "--limit", "1", "--max-steps", "200",
+                 "--out", str(out), "--quiet"]) == 0
+    assert out.exists()
+
+
+def test_bench_sim_quick():
+    proc = subprocess.run(
+        [sys.executable, "-m", "hiddenkin.cli", "bench", "sim", "--quick", "--json"],
+        capture_output=True, text=True, timeout=600, check=True,
+    )
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert {"gripper", "franka"} <= set(res)
