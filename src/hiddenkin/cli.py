@@ -24,6 +24,7 @@ COMMAND_MODULES = (
 # `hiddenkin bench TARGET` dispatches to `module:function(args) -> dict`.
 BENCH_TARGETS = {
     "belief": "hiddenkin.benchmarks.belief:run",
+    "accuracy": "hiddenkin.benchmarks.accuracy:run",
     "env": "hiddenkin.benchmarks.env:run",
     "sim": "hiddenkin.sim.bench:bench_target",
 }
@@ -57,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("target", choices=sorted(BENCH_TARGETS))
     bench.add_argument("--json", action="store_true", help="print one JSON line of results")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (smoke runs)")
+    bench.add_argument("--out", default=None, help="folder for JSON and PNG (where supported)")
     bench.set_defaults(func=_bench)
     return parser
 

@@ -326,3 +326,24 @@ def test_credible_regions_cover_the_truth_at_about_their_level(glitch):
     )
     coverage = float(inside.float().mean())
     assert 0.8 <= coverage <= 0.99, coverage
+
+
+def test_small_hinge_motion_is_not_mistaken_for_a_slide():
+    # A 6-degree swing seen over 6 frames from the uniform prior: the first informative
+    # update is violent (no revolute particle is near the truth), which without adaptive
+    # tempering left the revolute branch with too little mass ever to recover.
+    from hiddenkin.benchmarks.accuracy import evaluate_setting
+
+    r = evaluate_setting(30, 6, glitchy=False, temperature=BeliefConfig().temperature)
+    assert r["type_accuracy"] == 1.0
+    assert r["axis_err_max_deg"] < 2.0
+    one = evaluate_setting(30, 6, glitchy=False, temperature=1.0)
+    assert one["type_accuracy"] >= 0.95
+
+
+def test_single_level_updates_are_still_valid():
+    cfg = BeliefConfig(max_tempering_levels=1)
+    belief, joint, _ = run_filter(JointType.REVOLUTE, 5, TrackNoise(sigma=0.0015), config=cfg)
+    t, u, _ = map_estimate(belief.hypotheses)
+    assert t == JointType.REVOLUTE
+    assert line_angle_deg(u, joint.axis) < 2.0

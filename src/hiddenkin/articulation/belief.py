@@ -80,9 +80,9 @@ class BeliefConfig:
             likelihood infinitely sharp.
         temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior.
             Measured over 100 synthetic joints (noise 1.5 mm, with and without 10% glitches,
-            3-12 steps), the 90% credible region held the truth 72-79% of the time at
-            tau = 1 and 87-95% at the default 0.6 (finite particle sets and a few MH moves
-            per step under-disperse an exact posterior).
+            3 and 12 steps; ``hiddenkin bench accuracy``), the 90% credible region held the
+            truth 82-92% of the time at tau = 1 and 90-95% at the default 0.8 (finite
+            particle sets and a few MH moves per step under-disperse an exact posterior).
         occam: how the free displacement is integrated out ("laplace", "bic", "none").
         dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
         opening_only: the first observation is the least-open state, so the displacement
@@ -94,6 +94,10 @@ class BeliefConfig:
         min_type_fraction: share of K every surviving type keeps through resampling.
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
         mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies.
+        max_tempering_levels: anchored mode: an update whose likelihood would collapse the
+            weights (ESS below ``ess_threshold``) is split into up to this many tempered
+            steps ``pi_t^(1-b) pi_{t+1}^b``, with resampling and moves in between (adaptive
+            tempering); 1 applies every update in one step.
         rw_axis_deg: random-walk axis step (deg); a second kernel uses 5x this.
         rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
         proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
@@ -104,7 +108,7 @@ class BeliefConfig:
     mode: Literal["anchored", "pairs"] = "anchored"
     sigma: float | None = None
     sigma_min: float = 1e-3
-    temperature: float = 0.6
+    temperature: float = 0.8
     occam: OccamMode = "laplace"
     dq_range: tuple[float, float] = (math.pi, 0.6)
     opening_only: bool = True
@@ -115,6 +119,7 @@ class BeliefConfig:
     min_type_fraction: float = 0.05
     mh_sweeps: int = 1
     mh_sweeps_resampled: int = 3
+    max_tempering_levels: int = 8
     rw_axis_deg: float = 0.5
     rw_pivot: float = 0.002
     proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
@@ -146,6 +151,8 @@ class BeliefConfig:
             raise ValueError("proposal spreads must be positive")
         if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
             raise ValueError("random-walk steps must be positive")
+        if self.max_tempering_levels < 1:
+            raise ValueError(f"max_tempering_levels must be >= 1, got {self.max_tempering_levels}")
         if self.trim_iterations < 0:
             raise ValueError(f"trim_iterations must be >= 0, got {self.trim_iterations}")
         if self.min_points < 3:
@@ -170,6 +177,9 @@ class BeliefState:
         anchor: ``(N, M, 3)`` the first observation (None before it).
         previous: ``(N, M, 3)`` the last observation (None before it).
         steps: ``(N,)`` number of updates that changed the belief.
+        scored: ``(stats, sigma, inliers)`` of the frame ``loglik`` refers to (anchored
+            mode), so that particles moved later can be scored against it; None before
+            the first motion (``loglik`` is then 0 everywhere).
     """
 
     hypotheses: Hypotheses
@@ -177,6 +187,7 @@ class BeliefState:
     anchor: Tensor | None = None
     previous: Tensor | None = None
     steps: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.int64))
+    scored: tuple[MotionStats, Tensor, Tensor] | None = None
 
 
 @dataclass(frozen=True)
@@ -449,14 +460,17 @@ def _data_sample(
 
 
 def _mh_moves(
-    h: Hypotheses, ll: Tensor, score: ClosedFormScorer, prop: _Proposal | None,
+    h: Hypotheses, comps: Tensor, score: _TwoFrameScorer, beta: Tensor, prop: _Proposal | None,
     cfg: BeliefConfig, gen: torch.Generator, sweeps: int,
 ) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
     """Metropolis-Hastings sweeps: a random-walk step, then a data-driven independence step.
 
-    Both candidates of a sweep are drawn up front and scored in one call (the data-driven
-    candidate does not depend on the current particle), which halves the per-call overhead
-    without changing the chain: the second acceptance test uses the state after the first.
+    The target is ``(1 - beta) ll_prev + beta ll_new`` per environment (``beta = 1``: the
+    posterior of the current frame); ``comps`` ``(N, K, 2)`` holds both log-likelihoods of
+    the particles and is kept up to date. Both candidates of a sweep are drawn up front and
+    scored in one call (the data-driven candidate does not depend on the current particle),
+    which halves the per-call overhead without changing the chain: the second acceptance
+    test uses the state after the first.
     """
     types = h.types
     k = types.shape[1]
@@ -466,36 +480,86 @@ def _mh_moves(
     acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
     acc_dd = torch.zeros_like(acc_rw)
     types2, types3 = torch.cat([types, types], 1), torch.cat([types, types, types], 1)
+    b = beta[:, None]
+
+    def target(c: Tensor) -> Tensor:
+        return (1 - b) * c[..., 0] + b * c[..., 1]
+
+    ll = target(comps)
     for _ in range(sweeps):
         u_rw, p_rw, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
         if prop is not None:
             u_dd, p_dd = _data_sample(types, prop, ref, cfg, gen)
-            ll_c = score(types2, torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
-            ll_rw, ll_dd = ll_c[:, :k], ll_c[:, k:]
+            c2 = score(types2, torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
+            c_rw, c_dd = c2[:, :k], c2[:, k:]
             lq = _data_log_q(
                 types3, torch.cat([axis, u_rw, u_dd], 1),
                 torch.cat([pivot, p_rw, p_dd], 1), prop, ref, cfg,
             )
             lq_cur, lq_rw, lq_dd = lq[:, :k], lq[:, k : 2 * k], lq[:, 2 * k :]
         else:
-            ll_rw = score(types, u_rw, p_rw)
+            c_rw = score(types, u_rw, p_rw)
         u = torch.rand((2, *ll.shape), generator=gen, dtype=_F64, device=ll.device).log()
+        ll_rw = target(c_rw)
         acc = moving & (u[0] < ll_rw - ll + log_ratio)
         axis = torch.where(acc[..., None], u_rw, axis)
         pivot = torch.where(acc[..., None], p_rw, pivot)
+        comps = torch.where(acc[..., None], c_rw, comps)
         ll = torch.where(acc, ll_rw, ll)
         acc_rw += acc
         if prop is not None:
             lq_cur = torch.where(acc, lq_rw, lq_cur)
+            ll_dd = target(c_dd)
             acc = moving & (u[1] < ll_dd - ll + lq_cur - lq_dd)
             axis = torch.where(acc[..., None], u_dd, axis)
             pivot = torch.where(acc[..., None], p_dd, pivot)
+            comps = torch.where(acc[..., None], c_dd, comps)
             ll = torch.where(acc, ll_dd, ll)
             acc_dd += acc
     nm = moving.sum(-1).clamp_min(1).to(_F64) * max(sweeps, 1)
     dt = h.axis.dtype
     new = h.replace(axis=axis.to(dt), pivot=pivot.to(dt))
-    return new, ll, acc_rw.sum(-1) / nm, acc_dd.sum(-1) / nm
+    return new, comps, acc_rw.sum(-1) / nm, acc_dd.sum(-1) / nm
+
+
+class _TwoFrameScorer:
+    """Scores particles against the previous scored frame and the new one: ``(N, K, 2)``.
+
+    The previous frame's likelihood is only needed while an update is tempered
+    (``beta < 1`` somewhere); otherwise its column is left at 0.
+    """
+
+    def __init__(self, prev, new) -> None:
+        self.prev, self.new = prev, new
+        self.need_prev = True
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ln = self.new(types, axis, pivot)
+        lp = self.prev(types, axis, pivot) if self.need_prev else torch.zeros_like(ln)
+        return torch.stack([lp, ln], -1)
+
+
+def _tempering_step(lw: Tensor, incr: Tensor, room: Tensor, target_ess: float) -> Tensor:
+    """Largest ``delta`` in ``(0, room]`` per environment with ESS(lw + delta incr) >= target.
+
+    ``room`` is ``1 - beta``; when the whole step keeps the ESS, ``delta = room``. Bisection
+    (the ESS falls monotonically with the step for all practical purposes), 20 rounds.
+    """
+
+    def ess(delta: Tensor) -> Tensor:
+        return effective_sample_size(lw + delta[:, None] * incr)
+
+    full_ok = ess(room) >= target_ess
+    lo = torch.zeros_like(room)
+    hi = room.clone()
+    for _ in range(20):
+        mid = (lo + hi) / 2
+        ok = ess(mid) >= target_ess
+        lo = torch.where(ok, mid, lo)
+        hi = torch.where(ok, hi, mid)
+    # Always make progress, even when one particle dominates from the start.
+    step = torch.maximum(lo, room * 1e-3)
+    return torch.where(full_ok, room, step)
 
 
 def _jitter(h: Hypotheses, cfg: BeliefConfig, gen: torch.Generator) -> Hypotheses:
@@ -585,35 +649,39 @@ def update_belief(
         else rf.scale.clamp_min(config.sigma_min)
     )
     score = scorer(x, y, inliers, stats, sigma, config)
-    ll_new = score(h.types, h.axis, h.pivot)
-    incr = ll_new - state.loglik if config.mode == "anchored" else ll_new
-    lw = h.log_weights.to(_F64) + incr
-    lw = lw - torch.logsumexp(lw, -1, keepdim=True)
-    h1 = h.replace(log_weights=lw.to(h.log_weights.dtype))
-    ess = effective_sample_size(lw)
-    do_resample = ess < config.ess_threshold * k
-    sel = do_resample[:, None]
-    if bool(do_resample.any()):
-        resampled_h, parent = stratified_resample(h1, generator, config.min_type_fraction)
-        h2 = _where_env(sel, resampled_h, h1)
-        ll2 = torch.where(sel, ll_new.gather(1, parent), ll_new)
-    else:
-        h2, ll2 = h1, ll_new
     if config.mode == "anchored":
-        prop = _data_proposal(rf, stats, h.reference)
-        sweeps = config.mh_sweeps_resampled if bool(do_resample.any()) else config.mh_sweeps
-        h3, ll3, acc_rw, acc_dd = _mh_moves(h2, ll2, score, prop, config, generator, sweeps)
+        h3, ll3, ess, do_resample, acc_rw, acc_dd = _anchored_update(
+            state, score, scorer, x, stats, rf, config, generator
+        )
     else:
-        h3 = _where_env(sel, _jitter(h2, config, generator), h2)
-        ll3, acc_rw, acc_dd = ll2, sel.squeeze(1).to(_F64), zeros
+        ll_new = score(h.types, h.axis, h.pivot)
+        lw = h.log_weights.to(_F64) + ll_new
+        lw = lw - torch.logsumexp(lw, -1, keepdim=True)
+        h1 = h.replace(log_weights=lw.to(h.log_weights.dtype))
+        ess = effective_sample_size(lw)
+        do_resample = ess < config.ess_threshold * k
+        sel = do_resample[:, None]
+        if bool(do_resample.any()):
+            resampled_h, _ = stratified_resample(h1, generator, config.min_type_fraction)
+            h1 = _where_env(sel, resampled_h, h1)
+        h3 = _where_env(sel, _jitter(h1, config, generator), h1)
+        ll3, acc_rw, acc_dd = state.loglik, sel.squeeze(1).to(_F64), zeros
 
     keep = usable[:, None]
     h_out = _where_env(keep, h3, h)
-    ll_out = torch.where(keep, ll3, state.loglik) if config.mode == "anchored" else state.loglik
+    ll_out = torch.where(keep, ll3, state.loglik)
     prev = torch.where(usable[:, None, None], points, state.previous)
+    scored = state.scored
+    if config.mode == "anchored":
+        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
+        scored = (
+            _where_stats(usable, stats, old_stats),
+            torch.where(usable, sigma, old_sigma),
+            torch.where(keep, inliers, old_in),
+        )
     new_state = BeliefState(
         hypotheses=h_out, loglik=ll_out, anchor=state.anchor, previous=prev,
-        steps=state.steps + usable.to(torch.int64),
+        steps=state.steps + usable.to(torch.int64), scored=scored,
     )
     skipped = ~usable
     reason = ""
@@ -627,6 +695,78 @@ def update_belief(
         torch.where(usable, acc_rw, zeros), torch.where(usable, acc_dd, zeros),
     )
     return new_state, info
+
+
+def _no_motion(anchor: Tensor) -> tuple[MotionStats, Tensor, Tensor]:
+    """Scoring context under which every particle's log-likelihood is 0 (no points)."""
+    n, m = anchor.shape[:2]
+    dev = anchor.device
+    z = torch.zeros(n, dtype=_F64, device=dev)
+    z3 = torch.zeros(n, 3, dtype=_F64, device=dev)
+    stats = MotionStats(z, z3, z3, torch.zeros(n, 3, 3, dtype=_F64, device=dev), z3, z, z, z3,
+                        torch.zeros(n, dtype=torch.int64, device=dev))
+    return stats, torch.ones(n, dtype=_F64, device=dev), torch.zeros(n, m, dtype=torch.bool,
+                                                                      device=dev)
+
+
+def _where_stats(sel: Tensor, a: MotionStats, b: MotionStats) -> MotionStats:
+    """Per-environment choice between two sets of statistics; ``sel`` is ``(N,)``."""
+    if bool(sel.all()):
+        return a
+    out = {}
+    for f in a.__dataclass_fields__:
+        ta, tb = getattr(a, f), getattr(b, f)
+        out[f] = torch.where(sel.reshape(-1, *([1] * (ta.ndim - 1))), ta, tb)
+    return MotionStats(**out)
+
+
+def _anchored_update(
+    state: BeliefState, score_new, scorer_cls, x: Tensor, stats: MotionStats, rf: RigidFit,
+    cfg: BeliefConfig, gen: torch.Generator,
+):
+    """Re-weight from the last scored frame to the new one, tempering adaptively when the
+    step would collapse the weights, with resampling and MH moves at every level."""
+    h = state.hypotheses
+    n, k = h.types.shape
+    p_stats, p_sigma, p_in = state.scored or _no_motion(state.anchor)
+    score_prev = scorer_cls(x, state.previous, p_in, p_stats, p_sigma, cfg)
+    score = _TwoFrameScorer(score_prev, score_new)
+    comps = torch.stack([state.loglik, score_new(h.types, h.axis, h.pivot)], -1)
+    prop = _data_proposal(rf, stats, h.reference)
+    beta = torch.zeros(n, dtype=_F64, device=h.types.device)
+    lw = h.log_weights.to(_F64)
+    target_ess = cfg.ess_threshold * k
+    first_ess = None
+    resampled = torch.zeros(n, dtype=torch.bool, device=beta.device)
+    acc_rw = torch.zeros_like(beta)
+    acc_dd = torch.zeros_like(beta)
+    for level in range(cfg.max_tempering_levels):
+        room = 1 - beta
+        incr = comps[..., 1] - comps[..., 0]
+        last = level == cfg.max_tempering_levels - 1
+        delta = room if last else _tempering_step(lw, incr, room, target_ess)
+        lw = lw + delta[:, None] * incr
+        lw = lw - torch.logsumexp(lw, -1, keepdim=True)
+        beta = torch.where(room - delta <= 1e-12, torch.ones_like(beta), beta + delta)
+        ess = effective_sample_size(lw)
+        if first_ess is None:
+            first_ess = effective_sample_size(h.log_weights.to(_F64) + incr)
+        do_res = ess < target_ess
+        h = h.replace(log_weights=lw.to(h.log_weights.dtype))
+        if bool(do_res.any()):
+            res_h, parent = stratified_resample(h, gen, cfg.min_type_fraction)
+            sel = do_res[:, None]
+            h = _where_env(sel, res_h, h)
+            comps = torch.where(sel[..., None], comps.gather(1, parent[..., None].expand(-1, -1, 2)), comps)
+            lw = h.log_weights.to(_F64)
+            resampled |= do_res
+        score.need_prev = bool((beta < 1).any())
+        sweeps = cfg.mh_sweeps_resampled if bool(do_res.any()) else cfg.mh_sweeps
+        h, comps, a_rw, a_dd = _mh_moves(h, comps, score, beta, prop, cfg, gen, sweeps)
+        acc_rw, acc_dd = a_rw, a_dd
+        if bool((beta >= 1).all()):
+            break
+    return h, comps[..., 1], first_ess, resampled, acc_rw, acc_dd
 
 
 def _where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
