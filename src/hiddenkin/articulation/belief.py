@@ -95,9 +95,11 @@ class BeliefConfig:
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
         mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies.
         max_tempering_levels: anchored mode: an update whose likelihood would collapse the
-            weights (ESS below ``ess_threshold``) is split into up to this many tempered
-            steps ``pi_t^(1-b) pi_{t+1}^b``, with resampling and moves in between (adaptive
-            tempering); 1 applies every update in one step.
+            weights (ESS below ``tempering_ess * K``) is split into up to this many tempered
+            steps ``pi_t^(1-b) pi_{t+1}^b``, each taken as far as that ESS allows, with
+            resampling and moves in between (adaptive tempering); 1 applies every update in
+            one step.
+        tempering_ess: the ESS fraction that triggers (and bounds) a tempering level.
         rw_axis_deg: random-walk axis step (deg); a second kernel uses 5x this.
         rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
         proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
@@ -120,6 +122,7 @@ class BeliefConfig:
     mh_sweeps: int = 1
     mh_sweeps_resampled: int = 3
     max_tempering_levels: int = 8
+    tempering_ess: float = 0.2
     rw_axis_deg: float = 0.5
     rw_pivot: float = 0.002
     proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
@@ -151,6 +154,8 @@ class BeliefConfig:
             raise ValueError("proposal spreads must be positive")
         if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
             raise ValueError("random-walk steps must be positive")
+        if not 0 < self.tempering_ess <= 1:
+            raise ValueError(f"tempering_ess must be in (0, 1], got {self.tempering_ess}")
         if self.max_tempering_levels < 1:
             raise ValueError(f"max_tempering_levels must be >= 1, got {self.max_tempering_levels}")
         if self.trim_iterations < 0:
@@ -543,16 +548,18 @@ def _tempering_step(lw: Tensor, incr: Tensor, room: Tensor, target_ess: float) -
     """Largest ``delta`` in ``(0, room]`` per environment with ESS(lw + delta incr) >= target.
 
     ``room`` is ``1 - beta``; when the whole step keeps the ESS, ``delta = room``. Bisection
-    (the ESS falls monotonically with the step for all practical purposes), 20 rounds.
+    (the ESS falls monotonically with the step for all practical purposes), 12 rounds.
     """
 
     def ess(delta: Tensor) -> Tensor:
         return effective_sample_size(lw + delta[:, None] * incr)
 
     full_ok = ess(room) >= target_ess
+    if bool(full_ok.all()):
+        return room
     lo = torch.zeros_like(room)
     hi = room.clone()
-    for _ in range(20):
+    for _ in range(12):
         mid = (lo + hi) / 2
         ok = ess(mid) >= target_ess
         lo = torch.where(ok, mid, lo)
@@ -736,6 +743,7 @@ def _anchored_update(
     beta = torch.zeros(n, dtype=_F64, device=h.types.device)
     lw = h.log_weights.to(_F64)
     target_ess = cfg.ess_threshold * k
+    temper_ess = cfg.tempering_ess * k
     first_ess = None
     resampled = torch.zeros(n, dtype=torch.bool, device=beta.device)
     acc_rw = torch.zeros_like(beta)
@@ -744,14 +752,16 @@ def _anchored_update(
         room = 1 - beta
         incr = comps[..., 1] - comps[..., 0]
         last = level == cfg.max_tempering_levels - 1
-        delta = room if last else _tempering_step(lw, incr, room, target_ess)
+        delta = room if last else _tempering_step(lw, incr, room, temper_ess)
         lw = lw + delta[:, None] * incr
         lw = lw - torch.logsumexp(lw, -1, keepdim=True)
         beta = torch.where(room - delta <= 1e-12, torch.ones_like(beta), beta + delta)
         ess = effective_sample_size(lw)
         if first_ess is None:
             first_ess = effective_sample_size(h.log_weights.to(_F64) + incr)
-        do_res = ess < target_ess
+        # An intermediate level stopped the step where the ESS reached the threshold:
+        # resample there (as adaptive tempering does), otherwise only when the ESS is low.
+        do_res = (ess < target_ess) | (beta < 1)
         h = h.replace(log_weights=lw.to(h.log_weights.dtype))
         if bool(do_res.any()):
             res_h, parent = stratified_resample(h, gen, cfg.min_type_fraction)
