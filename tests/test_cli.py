@@ -6,8 +6,17 @@ import sys
 
 from hiddenkin.cli import build_parser, main
 
-COMMANDS = {"estimate", "synth-tracks", "assets", "demo", "env", "expert-eval", "prior", "eval",
-            "bench"}
+COMMANDS = {
+    "estimate",
+    "synth-tracks",
+    "assets",
+    "demo",
+    "env",
+    "expert-eval",
+    "prior",
+    "eval",
+    "bench",
+}
 
 
 def test_every_command_is_registered():
@@ -22,15 +31,33 @@ def test_no_command_prints_help(capsys):
 
 def test_expert_eval_smoke(tmp_path):
     out = tmp_path / "expert.json"
-    assert main(["expert-eval", "--split", "train_drawer", "--limit", "1", "--max-steps", "200",
-                 "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "expert-eval",
+                "--split",
+                "train_drawer",
+                "--limit",
+                "1",
+                "--max-steps",
+                "200",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert out.exists()
 
 
 def test_bench_sim_quick():
     proc = subprocess.run(
         [sys.executable, "-m", "hiddenkin.cli", "bench", "sim", "--quick", "--json"],
-        capture_output=True, text=True, timeout=600, check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
     )
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert {"gripper", "franka"} <= set(res)

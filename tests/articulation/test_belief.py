@@ -46,8 +46,9 @@ def map_estimate(h: Hypotheses, env: int = 0):
     return JointType(mt), u, p
 
 
-def run_filter(joint_type, seed, noise, steps=8, total=None, k=200, m=200, config=None,
-               transform=None):
+def run_filter(
+    joint_type, seed, noise, steps=8, total=None, k=200, m=200, config=None, transform=None
+):
     rng = np.random.default_rng(seed)
     pts, frame = random_panel(rng, m)
     joint = random_joint(rng, pts, frame, joint_type)
@@ -95,8 +96,9 @@ def test_converges_under_tracker_glitches_and_missing_points(jt):
 def test_trimming_keeps_a_glitchy_fixed_part_fixed():
     noise = TrackNoise(sigma=0.0015, glitch_prob=0.1, glitch_scale=0.05)
     for seed in (3, 4, 5):
-        trimmed, _, infos = run_filter(JointType.FIXED, seed, noise, steps=6,
-                                       config=BeliefConfig(sigma=0.0015))
+        trimmed, _, infos = run_filter(
+            JointType.FIXED, seed, noise, steps=6, config=BeliefConfig(sigma=0.0015)
+        )
         assert map_estimate(trimmed.hypotheses)[0] == JointType.FIXED
         assert float(trimmed.type_probs()[0, JointType.FIXED]) > 0.9
         assert float(infos[-1].inlier_fraction) < 0.95
@@ -104,8 +106,9 @@ def test_trimming_keeps_a_glitchy_fixed_part_fixed():
 
 def test_pairs_mode_finds_the_type():
     for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
-        belief, joint, _ = run_filter(jt, 5, TrackNoise(sigma=0.001), steps=8,
-                                      config=BeliefConfig(mode="pairs"))
+        belief, joint, _ = run_filter(
+            jt, 5, TrackNoise(sigma=0.001), steps=8, config=BeliefConfig(mode="pairs")
+        )
         t, u, _ = map_estimate(belief.hypotheses)
         assert t == jt
         assert line_angle_deg(u, joint.axis) < 20.0
@@ -267,8 +270,14 @@ def test_shape_errors_name_the_problem():
 
 
 def test_config_validation():
-    for kw in [dict(mode="x"), dict(temperature=0), dict(temperature=1.5), dict(sigma=-1.0),
-               dict(min_type_fraction=0.5), dict(min_points=2)]:
+    for kw in [
+        dict(mode="x"),
+        dict(temperature=0),
+        dict(temperature=1.5),
+        dict(sigma=-1.0),
+        dict(min_type_fraction=0.5),
+        dict(min_points=2),
+    ]:
         with pytest.raises(ValueError):
             BeliefConfig(**kw)
 

@@ -12,8 +12,24 @@ from hiddenkin.cli import main
 
 def test_synth_then_estimate(tmp_path, capsys):
     tracks = tmp_path / "t.npz"
-    assert main(["synth-tracks", "--out", str(tracks), "--type", "revolute", "--steps", "8",
-                 "--points", "150", "--seed", "3"]) == 0
+    assert (
+        main(
+            [
+                "synth-tracks",
+                "--out",
+                str(tracks),
+                "--type",
+                "revolute",
+                "--steps",
+                "8",
+                "--points",
+                "150",
+                "--seed",
+                "3",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     plot = tmp_path / "est.png"
     assert main(["estimate", str(tracks), "--particles", "60", "--plot", str(plot)]) == 0
@@ -57,10 +73,20 @@ def test_estimate_all_missing_frames_keep_the_prior(tmp_path, capsys):
 def test_bench_belief_quick_json():
     proc = subprocess.run(
         [sys.executable, "-m", "hiddenkin.cli", "bench", "belief", "--quick", "--json"],
-        capture_output=True, text=True, timeout=600, check=True,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
     )
     res = json.loads(proc.stdout.strip().splitlines()[-1])
-    for key in ("update_ms", "naive_ms", "speedup", "entropy_ms", "flow_ms",
-                "batched_per_env_ms", "step_ratio"):
+    for key in (
+        "update_ms",
+        "naive_ms",
+        "speedup",
+        "entropy_ms",
+        "flow_ms",
+        "batched_per_env_ms",
+        "step_ratio",
+    ):
         assert res[key] > 0
     assert res["speedup"] > 10

@@ -21,9 +21,7 @@ F64 = torch.float64
 
 
 def _explicit_sse(jt, u, p, dq, x, y):
-    moved = apply_joint_motion(
-        torch.tensor(jt), u, p, torch.tensor(dq, dtype=F64), x
-    )
+    moved = apply_joint_motion(torch.tensor(jt), u, p, torch.tensor(dq, dtype=F64), x)
     return float(((moved - y) ** 2).sum())
 
 
@@ -42,15 +40,22 @@ def _brute_force(jt, u, p, x, y, lo, hi):
 
 def _scene(seed, m):
     g = torch.Generator().manual_seed(seed)
-    x = torch.randn(1, m, 3, dtype=F64, generator=g) * 0.2 + torch.tensor([0.5, 0.0, 0.8], dtype=F64)
+    x = torch.randn(1, m, 3, dtype=F64, generator=g) * 0.2 + torch.tensor(
+        [0.5, 0.0, 0.8], dtype=F64
+    )
     u = normalize_axis(torch.randn(1, 3, dtype=F64, generator=g))
     p = torch.randn(1, 3, dtype=F64, generator=g) * 0.3
     return g, x, u, p
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 10_000), jt=st.sampled_from([0, 1]), m=st.integers(3, 60),
-       dq=st.floats(-1.2, 1.2), noise=st.floats(0.0, 0.02))
+@given(
+    seed=st.integers(0, 10_000),
+    jt=st.sampled_from([0, 1]),
+    m=st.integers(3, 60),
+    dq=st.floats(-1.2, 1.2),
+    noise=st.floats(0.0, 0.02),
+)
 def test_closed_form_equals_brute_force(seed, jt, m, dq, noise):
     g, x, u, p = _scene(seed, m)
     # Data from a *different* random joint, so the hypothesis is generally wrong.
@@ -62,7 +67,9 @@ def test_closed_form_equals_brute_force(seed, jt, m, dq, noise):
     lo, hi = (-math.pi, math.pi) if jt == 0 else (-3.0, 3.0)
     q_bf, sse_bf = _brute_force(jt, u[0], p[0], x[0], y[0], lo, hi)
     # The closed-form residual equals the explicit one at its own optimum ...
-    assert float(sse[0, 0]) == pytest.approx(_explicit_sse(jt, u[0], p[0], float(q[0, 0]), x[0], y[0]), abs=1e-9)
+    assert float(sse[0, 0]) == pytest.approx(
+        _explicit_sse(jt, u[0], p[0], float(q[0, 0]), x[0], y[0]), abs=1e-9
+    )
     # ... and is never beaten by the brute force; the optima agree where the minimum is sharp.
     assert float(sse[0, 0]) <= sse_bf + 1e-9
     curv = _explicit_sse(jt, u[0], p[0], float(q[0, 0]) + 1e-3, x[0], y[0]) - float(sse[0, 0])
@@ -74,15 +81,20 @@ def test_closed_form_equals_brute_force(seed, jt, m, dq, noise):
 
 
 @settings(max_examples=10, deadline=None)
-@given(seed=st.integers(0, 10_000), jt=st.sampled_from([0, 1]), lo=st.floats(-0.5, 0.3),
-       width=st.floats(0.05, 1.0))
+@given(
+    seed=st.integers(0, 10_000),
+    jt=st.sampled_from([0, 1]),
+    lo=st.floats(-0.5, 0.3),
+    width=st.floats(0.05, 1.0),
+)
 def test_limits_equal_brute_force(seed, jt, lo, width):
     g, x, u, p = _scene(seed, 30)
     y = x + 0.1 * torch.randn(x.shape, dtype=F64, generator=g)
     hi = lo + width
     stats = motion_stats(x, y)
-    q, sse, _ = fit_displacement(stats, torch.tensor([[jt]]), u[:, None], p[:, None],
-                                 lower=(lo, lo), upper=(hi, hi))
+    q, sse, _ = fit_displacement(
+        stats, torch.tensor([[jt]]), u[:, None], p[:, None], lower=(lo, lo), upper=(hi, hi)
+    )
     q_bf, sse_bf = _brute_force(jt, u[0], p[0], x[0], y[0], lo, hi)
     assert lo - 1e-12 <= float(q[0, 0]) <= hi + 1e-12
     assert float(sse[0, 0]) <= sse_bf + 1e-9
@@ -107,8 +119,12 @@ def test_float32_inputs_keep_precision():
     y = apply_joint_motion(torch.tensor([0]), u, p, torch.tensor([0.3], dtype=F64), x)
     y = y + 0.002 * torch.randn(y.shape, dtype=F64, generator=g)
     s64 = fit_displacement(motion_stats(x, y), torch.tensor([[0]]), u[:, None], p[:, None])[1]
-    s32 = fit_displacement(motion_stats(x.float(), y.float()), torch.tensor([[0]]),
-                           u[:, None].float(), p[:, None].float())[1]
+    s32 = fit_displacement(
+        motion_stats(x.float(), y.float()),
+        torch.tensor([[0]]),
+        u[:, None].float(),
+        p[:, None].float(),
+    )[1]
     assert float(s32) == pytest.approx(float(s64), rel=1e-3)
 
 

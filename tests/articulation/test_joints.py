@@ -43,8 +43,9 @@ def test_joint_motion_is_rigid_and_keeps_the_axis_line(seed, dq):
         torch.testing.assert_close(torch.cdist(y, y), torch.cdist(x, x), atol=1e-10, rtol=0)
         if jt == JointType.REVOLUTE:
             on_axis = p + 0.7 * u
-            moved = apply_joint_motion(torch.tensor(0), u, p, torch.tensor(dq, dtype=F64),
-                                       on_axis[None])
+            moved = apply_joint_motion(
+                torch.tensor(0), u, p, torch.tensor(dq, dtype=F64), on_axis[None]
+            )
             torch.testing.assert_close(moved[0], on_axis, atol=1e-12, rtol=0)
         if jt == JointType.PRISMATIC:
             torch.testing.assert_close(y - x, (dq * u).expand_as(x), atol=1e-12, rtol=0)
@@ -88,8 +89,11 @@ def test_create_canonicalises_and_normalises():
 )
 def test_create_rejects_bad_input(kw, match):
     args = dict(
-        types=torch.tensor([[0, 1, 2]]), axis=torch.ones(1, 3, 3), pivot=torch.zeros(1, 3, 3),
-        reference=torch.zeros(1, 3), log_weights=None,
+        types=torch.tensor([[0, 1, 2]]),
+        axis=torch.ones(1, 3, 3),
+        pivot=torch.zeros(1, 3, 3),
+        reference=torch.zeros(1, 3),
+        log_weights=None,
     )
     args.update(kw)
     with pytest.raises(ValueError, match=match):

@@ -291,7 +291,7 @@ def stratified_resample(
     last = torch.searchsorted(t_sorted.contiguous(), branch.contiguous(), right=True) - 1
     idx_sorted = torch.minimum(torch.maximum(idx_sorted, first), last)
     parent = order.gather(1, idx_sorted)
-    new_lw = (log_mass.gather(1, branch) - torch.log(counts.gather(1, branch).to(_F64)))
+    new_lw = log_mass.gather(1, branch) - torch.log(counts.gather(1, branch).to(_F64))
     new = h.replace(
         types=h.types.gather(1, parent),
         axis=h.axis.gather(1, parent[..., None].expand(-1, -1, 3)),
@@ -379,7 +379,12 @@ class ClosedFormScorer:
     """
 
     def __init__(
-        self, x: Tensor, y: Tensor, inliers: Tensor, stats: MotionStats, sigma: Tensor,
+        self,
+        x: Tensor,
+        y: Tensor,
+        inliers: Tensor,
+        stats: MotionStats,
+        sigma: Tensor,
         cfg: BeliefConfig,
     ) -> None:
         self.stats, self.sigma, self.cfg = stats, sigma, cfg
@@ -387,15 +392,26 @@ class ClosedFormScorer:
 
     def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
         ll, _ = log_likelihood(
-            self.stats, types, axis, pivot, self.sigma,
-            temperature=self.cfg.temperature, occam=self.cfg.occam,
-            dq_range=self.cfg.dq_range, lower=self.lower, upper=self.upper,
+            self.stats,
+            types,
+            axis,
+            pivot,
+            self.sigma,
+            temperature=self.cfg.temperature,
+            occam=self.cfg.occam,
+            dq_range=self.cfg.dq_range,
+            lower=self.lower,
+            upper=self.upper,
         )
         return ll
 
 
 def _random_walk(
-    types: Tensor, axis: Tensor, pivot: Tensor, ref: Tensor, cfg: BeliefConfig,
+    types: Tensor,
+    axis: Tensor,
+    pivot: Tensor,
+    ref: Tensor,
+    cfg: BeliefConfig,
     gen: torch.Generator,
 ) -> tuple[Tensor, Tensor, Tensor]:
     """Random walk; returns the new axis, pivot and ``log q(old|new) - log q(new|old)``.
@@ -465,8 +481,14 @@ def _data_sample(
 
 
 def _mh_moves(
-    h: Hypotheses, comps: Tensor, score: _TwoFrameScorer, beta: Tensor, prop: _Proposal | None,
-    cfg: BeliefConfig, gen: torch.Generator, sweeps: int,
+    h: Hypotheses,
+    comps: Tensor,
+    score: _TwoFrameScorer,
+    beta: Tensor,
+    prop: _Proposal | None,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
+    sweeps: int,
 ) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
     """Metropolis-Hastings sweeps: a random-walk step, then a data-driven independence step.
 
@@ -498,8 +520,12 @@ def _mh_moves(
             c2 = score(types2, torch.cat([u_rw, u_dd], 1), torch.cat([p_rw, p_dd], 1))
             c_rw, c_dd = c2[:, :k], c2[:, k:]
             lq = _data_log_q(
-                types3, torch.cat([axis, u_rw, u_dd], 1),
-                torch.cat([pivot, p_rw, p_dd], 1), prop, ref, cfg,
+                types3,
+                torch.cat([axis, u_rw, u_dd], 1),
+                torch.cat([pivot, p_rw, p_dd], 1),
+                prop,
+                ref,
+                cfg,
             )
             lq_cur, lq_rw, lq_dd = lq[:, :k], lq[:, k : 2 * k], lq[:, 2 * k :]
         else:
@@ -632,9 +658,14 @@ def update_belief(
     zeros = torch.zeros(n, dtype=_F64, device=dev)
     if state.anchor is None:
         info = UpdateInfo(
-            torch.ones(n, dtype=torch.bool, device=dev), "first observation (anchor recorded)",
-            effective_sample_size(h.log_weights).to(_F64), torch.zeros_like(zeros, dtype=torch.bool),
-            zeros, zeros, zeros, zeros,
+            torch.ones(n, dtype=torch.bool, device=dev),
+            "first observation (anchor recorded)",
+            effective_sample_size(h.log_weights).to(_F64),
+            torch.zeros_like(zeros, dtype=torch.bool),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
         )
         return replace(state, anchor=points, previous=points), info
 
@@ -648,7 +679,10 @@ def update_belief(
     valid = torch.isfinite(rf.residual)
     n_valid = valid.sum(-1)
     # Usable: enough kept correspondences that are not all at one point.
-    spread2 = stats.sxx / stats.m.clamp_min(1e-300) - (stats.sx * stats.sx).sum(-1) / stats.m.clamp_min(1e-300) ** 2
+    spread2 = (
+        stats.sxx / stats.m.clamp_min(1e-300)
+        - (stats.sx * stats.sx).sum(-1) / stats.m.clamp_min(1e-300) ** 2
+    )
     usable = (stats.count >= config.min_points) & (spread2 > 1e-12)
     sigma = (
         torch.full((n,), config.sigma, dtype=_F64, device=dev)
@@ -687,19 +721,27 @@ def update_belief(
             torch.where(keep, inliers, old_in),
         )
     new_state = BeliefState(
-        hypotheses=h_out, loglik=ll_out, anchor=state.anchor, previous=prev,
-        steps=state.steps + usable.to(torch.int64), scored=scored,
+        hypotheses=h_out,
+        loglik=ll_out,
+        anchor=state.anchor,
+        previous=prev,
+        steps=state.steps + usable.to(torch.int64),
+        scored=scored,
     )
     skipped = ~usable
     reason = ""
     if bool(skipped.all()):
-        reason = (
-            f"fewer than {config.min_points} usable correspondences or coincident points"
-        )
+        reason = f"fewer than {config.min_points} usable correspondences or coincident points"
     frac = inliers.sum(-1).to(_F64) / n_valid.clamp_min(1).to(_F64)
     info = UpdateInfo(
-        skipped, reason, ess, do_resample & usable, sigma, frac,
-        torch.where(usable, acc_rw, zeros), torch.where(usable, acc_dd, zeros),
+        skipped,
+        reason,
+        ess,
+        do_resample & usable,
+        sigma,
+        frac,
+        torch.where(usable, acc_rw, zeros),
+        torch.where(usable, acc_dd, zeros),
     )
     return new_state, info
 
@@ -710,10 +752,22 @@ def _no_motion(anchor: Tensor) -> tuple[MotionStats, Tensor, Tensor]:
     dev = anchor.device
     z = torch.zeros(n, dtype=_F64, device=dev)
     z3 = torch.zeros(n, 3, dtype=_F64, device=dev)
-    stats = MotionStats(z, z3, z3, torch.zeros(n, 3, 3, dtype=_F64, device=dev), z3, z, z, z3,
-                        torch.zeros(n, dtype=torch.int64, device=dev))
-    return stats, torch.ones(n, dtype=_F64, device=dev), torch.zeros(n, m, dtype=torch.bool,
-                                                                      device=dev)
+    stats = MotionStats(
+        z,
+        z3,
+        z3,
+        torch.zeros(n, 3, 3, dtype=_F64, device=dev),
+        z3,
+        z,
+        z,
+        z3,
+        torch.zeros(n, dtype=torch.int64, device=dev),
+    )
+    return (
+        stats,
+        torch.ones(n, dtype=_F64, device=dev),
+        torch.zeros(n, m, dtype=torch.bool, device=dev),
+    )
 
 
 def _where_stats(sel: Tensor, a: MotionStats, b: MotionStats) -> MotionStats:
@@ -728,8 +782,14 @@ def _where_stats(sel: Tensor, a: MotionStats, b: MotionStats) -> MotionStats:
 
 
 def _anchored_update(
-    state: BeliefState, score_new, scorer_cls, x: Tensor, stats: MotionStats, rf: RigidFit,
-    cfg: BeliefConfig, gen: torch.Generator,
+    state: BeliefState,
+    score_new,
+    scorer_cls,
+    x: Tensor,
+    stats: MotionStats,
+    rf: RigidFit,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
 ):
     """Re-weight from the last scored frame to the new one, tempering adaptively when the
     step would collapse the weights, with resampling and MH moves at every level."""
@@ -767,7 +827,9 @@ def _anchored_update(
             res_h, parent = stratified_resample(h, gen, cfg.min_type_fraction)
             sel = do_res[:, None]
             h = _where_env(sel, res_h, h)
-            comps = torch.where(sel[..., None], comps.gather(1, parent[..., None].expand(-1, -1, 2)), comps)
+            comps = torch.where(
+                sel[..., None], comps.gather(1, parent[..., None].expand(-1, -1, 2)), comps
+            )
             lw = h.log_weights.to(_F64)
             resampled |= do_res
         score.need_prev = bool((beta < 1).any())

@@ -17,8 +17,12 @@ def _estimate(args: argparse.Namespace) -> int:
         mode=args.mode, temperature=args.temperature, opening_only=not args.both_directions
     )
     result = estimate_from_tracks(
-        load_tracks(args.tracks), particles=args.particles, sigma=args.sigma,
-        prior=args.prior, seed=args.seed, config=cfg,
+        load_tracks(args.tracks),
+        particles=args.particles,
+        sigma=args.sigma,
+        prior=args.prior,
+        seed=args.seed,
+        config=cfg,
     )
     if args.plot:
         Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
@@ -64,16 +68,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("tracks", help="path to TRACKS.npz")
     p.add_argument("--particles", type=int, default=200, help="number of particles K")
-    p.add_argument("--sigma", type=float, default=None,
-                   help="track noise std per coordinate in metres (default: estimated)")
+    p.add_argument(
+        "--sigma",
+        type=float,
+        default=None,
+        help="track noise std per coordinate in metres (default: estimated)",
+    )
     p.add_argument("--prior", default="uniform", help="prior: uniform | geometric | learned")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--mode", choices=("anchored", "pairs"), default="anchored",
-                   help="score motion from the first frame (default) or frame to frame")
-    p.add_argument("--temperature", type=float, default=BeliefConfig().temperature,
-                   help="likelihood exponent in (0, 1] (calibration)")
-    p.add_argument("--both-directions", action="store_true",
-                   help="do not assume the first frame is the least-open state")
+    p.add_argument(
+        "--mode",
+        choices=("anchored", "pairs"),
+        default="anchored",
+        help="score motion from the first frame (default) or frame to frame",
+    )
+    p.add_argument(
+        "--temperature",
+        type=float,
+        default=BeliefConfig().temperature,
+        help="likelihood exponent in (0, 1] (calibration)",
+    )
+    p.add_argument(
+        "--both-directions",
+        action="store_true",
+        help="do not assume the first frame is the least-open state",
+    )
     p.add_argument("--plot", default=None, help="write entropy / type probabilities PNG here")
     p.set_defaults(func=_estimate)
 
@@ -88,4 +107,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--missing", type=float, default=0.2)
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=_synth)
-

@@ -261,8 +261,11 @@ def fit_displacement(
     t = usd / m.clamp_min(1e-300)
 
     opening = (
-        lower is not None and upper is not None
-        and tuple(lower) == (0.0, 0.0) and upper[0] == math.pi and upper[1] == math.inf
+        lower is not None
+        and upper is not None
+        and tuple(lower) == (0.0, 0.0)
+        and upper[0] == math.pi
+        and upper[1] == math.inf
     )
     if lower is None and upper is None:
         th_q, t_q = th, t

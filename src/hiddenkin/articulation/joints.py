@@ -176,7 +176,10 @@ class Hypotheses:
     def to(self, device: torch.device | str | None = None, dtype: torch.dtype | None = None):
         f = lambda t: t.to(device=device, dtype=dtype)  # noqa: E731
         return Hypotheses(
-            self.types.to(device), f(self.axis), f(self.pivot), f(self.log_weights),
+            self.types.to(device),
+            f(self.axis),
+            f(self.pivot),
+            f(self.log_weights),
             f(self.reference),
         )
 

@@ -50,8 +50,16 @@ def _move(jt: int, u: np.ndarray, p: np.ndarray, q: float, x: np.ndarray) -> np.
 
 
 def naive_log_likelihood(
-    x: np.ndarray, y: np.ndarray, w: np.ndarray, jt: int, u: np.ndarray, p: np.ndarray,
-    sigma: float, *, temperature: float = 1.0, occam: str = "laplace",
+    x: np.ndarray,
+    y: np.ndarray,
+    w: np.ndarray,
+    jt: int,
+    u: np.ndarray,
+    p: np.ndarray,
+    sigma: float,
+    *,
+    temperature: float = 1.0,
+    occam: str = "laplace",
     dq_range: tuple[float, float] = (math.pi, 0.6),
     bounds: tuple[tuple[float, float], tuple[float, float]] = ((0.0, math.pi), (0.0, 1.0)),
 ) -> tuple[float, float]:
@@ -102,8 +110,16 @@ class ReferenceScorer:
         for i in range(n):
             for j in range(k):
                 out[i, j], _ = naive_log_likelihood(
-                    self.x[i], self.y[i], self.w[i], int(t_np[i, j]), a_np[i, j], p_np[i, j],
-                    float(self.sigma[i]), temperature=self.cfg.temperature,
-                    occam=self.cfg.occam, dq_range=self.cfg.dq_range, bounds=self.bounds,
+                    self.x[i],
+                    self.y[i],
+                    self.w[i],
+                    int(t_np[i, j]),
+                    a_np[i, j],
+                    p_np[i, j],
+                    float(self.sigma[i]),
+                    temperature=self.cfg.temperature,
+                    occam=self.cfg.occam,
+                    dq_range=self.cfg.dq_range,
+                    bounds=self.bounds,
                 )
         return torch.from_numpy(out)

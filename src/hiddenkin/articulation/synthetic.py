@@ -14,7 +14,14 @@ import numpy as np
 
 from hiddenkin.articulation.joints import JointType
 
-__all__ = ["SyntheticJoint", "TrackNoise", "random_panel", "random_joint", "move_points", "make_tracks"]
+__all__ = [
+    "SyntheticJoint",
+    "TrackNoise",
+    "random_panel",
+    "random_joint",
+    "move_points",
+    "make_tracks",
+]
 
 
 @dataclass(frozen=True)
@@ -77,8 +84,12 @@ def random_panel(
     return pts, np.column_stack([frame[:, 0] * w, frame[:, 1] * hgt, frame[:, 2]])
 
 
-def random_joint(rng: np.random.Generator, points: np.ndarray, frame: np.ndarray,
-                 joint_type: JointType | None = None) -> SyntheticJoint:
+def random_joint(
+    rng: np.random.Generator,
+    points: np.ndarray,
+    frame: np.ndarray,
+    joint_type: JointType | None = None,
+) -> SyntheticJoint:
     """A plausible joint for a panel: a hinge on one of its edges, a slide, or fixed."""
     jt = JointType(int(rng.integers(3))) if joint_type is None else JointType(joint_type)
     centre = points.mean(0)

@@ -87,8 +87,9 @@ def evaluate_setting(
         "pivot_err_median_cm": float(pv.median()) if pv.numel() else float("nan"),
         "pivot_err_max_cm": float(pv.max()) if pv.numel() else float("nan"),
         "asr10": float(asr(est, tt, ta, tp, 10.0).float().mean()),
-        "coverage90": float(credible_set_contains(belief.hypotheses, tt, ta, tp, 0.9)
-                            .float().mean()),
+        "coverage90": float(
+            credible_set_contains(belief.hypotheses, tt, ta, tp, 0.9).float().mean()
+        ),
     }
 
 
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> dict:
     default_tau = BeliefConfig().temperature
     rows = []
     for glitchy in (False, True):
-        for steps in ((6,) if quick else (3, 6, 12)):
+        for steps in (6,) if quick else (3, 6, 12):
             for tau in (default_tau, 1.0):
                 rows.append(evaluate_setting(n, steps, glitchy, tau))
                 if not getattr(args, "json", False):
@@ -130,8 +131,12 @@ def _write(rows: list[dict], out: Path) -> None:
     for glitchy in (False, True):
         for tau in sorted({r["temperature"] for r in rows}):
             sel = [r for r in rows if r["glitchy"] == glitchy and r["temperature"] == tau]
-            ax.plot([r["steps"] for r in sel], [r["coverage90"] for r in sel], marker="o",
-                    label=f"tau={tau:.1f}{', glitches' if glitchy else ''}")
+            ax.plot(
+                [r["steps"] for r in sel],
+                [r["coverage90"] for r in sel],
+                marker="o",
+                label=f"tau={tau:.1f}{', glitches' if glitchy else ''}",
+            )
     ax.axhline(0.9, color="k", ls="--", lw=0.8)
     ax.set_xlabel("steps observed")
     ax.set_ylabel("truth in 90% credible region")

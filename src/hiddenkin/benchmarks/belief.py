@@ -11,8 +11,8 @@ noted:
   resampling and rejuvenation sweeps every time);
 * ``naive_ms``: that violent update with the reference likelihood (a loop over particles,
   explicit per-point residuals, golden-section search of the displacement), and
-  ``speedup`` = naive / ours on the same update (with ``--quick`` the reference runs on 20 particles and is
-  scaled to K, its cost being linear in K);
+  ``speedup`` = naive / ours on the same update (with ``--quick`` the reference runs on
+  20 particles and is scaled to K, its cost being linear in K);
 * ``entropy_ms`` (K = 200), ``flow_ms`` (P = 4000);
 * ``batched_per_env_ms``: one update of N = 256 environments, divided by N (M = 4000;
   ``batched_per_env_ms_m256`` with the environments' default of M = 256 tracked points);
@@ -116,10 +116,13 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     for m_b in (m, 256):
         tr_b, st_b, gen_b = _scene(n_env, m_b, k, 6, seed=1)
         st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
-        batched[m_b] = _median_ms(
-            lambda st_b=st_b, tr_b=tr_b, gen_b=gen_b: update_belief(st_b, tr_b[5], cfg, gen_b),
-            2 if quick else 5,
-        ) / n_env
+        batched[m_b] = (
+            _median_ms(
+                lambda st_b=st_b, tr_b=tr_b, gen_b=gen_b: update_belief(st_b, tr_b[5], cfg, gen_b),
+                2 if quick else 5,
+            )
+            / n_env
+        )
 
     # Per-step cost over a long episode: small motions each step, 200 steps.
     n_steps = 40 if quick else 200
