@@ -61,3 +61,14 @@ def test_bench_sim_quick():
     )
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert {"gripper", "franka"} <= set(res)
+
+
+def test_bench_accuracy_quick(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "hiddenkin.cli", "bench", "accuracy", "--quick", "--json",
+         "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=600, check=True,
+    )
+    rows = json.loads(proc.stdout.strip().splitlines()[-1])["rows"]
+    assert len(rows) == 4 and all(r["type_accuracy"] >= 0.9 for r in rows)
+    assert (tmp_path / "coverage.png").stat().st_size > 1000
