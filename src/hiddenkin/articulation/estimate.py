@@ -15,7 +15,6 @@ This module imports neither MuJoCo nor a learning library.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,7 +81,7 @@ class EstimateResult:
 
     type: str
     type_probs: dict[str, float]
-    axis: list[float]
+    axis: list[float] | None
     pivot: list[float] | None
     entropy: list[float]
     steps: int
@@ -156,7 +155,7 @@ def estimate_from_tracks(
     return EstimateResult(
         type=t.name.lower(),
         type_probs=probs,
-        axis=[float(v) for v in est.axis[0]] if t != JointType.FIXED else [math.nan] * 3,
+        axis=[float(v) for v in est.axis[0]] if t != JointType.FIXED else None,
         pivot=[float(v) for v in est.pivot[0]] if t == JointType.REVOLUTE else None,
         entropy=entropy,
         steps=len(tracks.points) - 1,
