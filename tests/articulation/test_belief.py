@@ -356,3 +356,16 @@ def test_single_level_updates_are_still_valid():
     t, u, _ = map_estimate(belief.hypotheses)
     assert t == JointType.REVOLUTE
     assert line_angle_deg(u, joint.axis) < 2.0
+
+
+def test_resampling_keeps_a_type_whose_mass_underflows_exp():
+    gen = torch.Generator().manual_seed(0)
+    k = 60
+    types = (torch.arange(k) % 3)[None]
+    lw = torch.where(types == JointType.REVOLUTE, -2000.0, 0.0).to(torch.float64)
+    h = Hypotheses.create(types, torch.randn(1, k, 3, generator=gen), torch.randn(1, k, 3),
+                          torch.zeros(1, 3), lw)
+    new, _ = stratified_resample(h, gen, 0.05)
+    assert int((new.types == JointType.REVOLUTE).sum()) >= 3
+    log_rev = torch.logsumexp(new.log_weights[new.types == JointType.REVOLUTE], 0)
+    assert float(log_rev) == pytest.approx(-2000 - math.log(2), abs=1e-6)

@@ -259,9 +259,10 @@ def stratified_resample(
     dev = h.types.device
     lw = h.log_weights.to(_F64)
     onehot = torch.nn.functional.one_hot(h.types, 3).to(torch.bool)  # (N, K, 3)
-    top_lw = lw.amax(-1, keepdim=True)
-    mass_rel = (lw - top_lw).exp()[:, None, :] @ onehot.to(_F64)  # (N, 1, 3)
-    log_mass = torch.log(mass_rel.squeeze(1)) + top_lw  # (N, 3), -inf for empty types
+    # In log space: a type whose mass is 1e-400 of the leader's must survive (exp would
+    # underflow to 0 and drop it for good).
+    log_onehot = torch.where(onehot, 0.0, -math.inf).to(_F64)
+    log_mass = torch.logsumexp(lw[..., None] + log_onehot, dim=1)  # (N, 3), -inf if empty
     alive = torch.isfinite(log_mass)
     mass = log_mass.exp()
     n_min = max(1, int(math.floor(min_type_fraction * k))) if min_type_fraction > 0 else 0
