@@ -368,4 +368,4 @@ def test_resampling_keeps_a_type_whose_mass_underflows_exp():
     new, _ = stratified_resample(h, gen, 0.05)
     assert int((new.types == JointType.REVOLUTE).sum()) >= 3
     log_rev = torch.logsumexp(new.log_weights[new.types == JointType.REVOLUTE], 0)
-    assert float(log_rev) == pytest.approx(-2000 - math.log(2), abs=1e-6)
+    assert float(log_rev) == pytest.approx(-2000 - math.log(2), abs=1e-3)  # float32 weights
