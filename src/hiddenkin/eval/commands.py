@@ -30,9 +30,11 @@ def run_table(
     out: str,
     steps: int = 80,
     robot: str = "gripper",
-    stream=sys.stdout,
+    stream=None,
 ) -> dict:
     """Run the grid, then build the tables and plots; returns paths and timing."""
+    # Looked up at call time: a default bound at import would outlive a replaced stdout.
+    stream = stream if stream is not None else sys.stdout
     from pathlib import Path
 
     from hiddenkin.baselines.base import METHODS
