@@ -50,7 +50,7 @@ from hiddenkin.articulation.fit import (
     screw_from_rigid,
     trimmed_stats,
 )
-from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
 
 __all__ = [
     "BeliefConfig",
@@ -233,8 +233,8 @@ def init_belief(hypotheses: Hypotheses) -> BeliefState:
 
 def effective_sample_size(log_weights: Tensor) -> Tensor:
     """``(N,)`` ESS = 1 / sum w^2 of normalised weights given as ``(N, K)`` log-weights."""
-    lw = log_weights - torch.logsumexp(log_weights, -1, keepdim=True)
-    return torch.exp(-torch.logsumexp(2 * lw, -1))
+    w = torch.softmax(log_weights, -1)
+    return 1.0 / (w * w).sum(-1)
 
 
 def stratified_resample(
@@ -313,7 +313,7 @@ def _kappa(deg: float) -> float:
 def _vmf_log_density(u: Tensor, mu: Tensor, kappa: float) -> Tensor:
     """log density of the von Mises-Fisher distribution on S^2 (w.r.t. area)."""
     lc = math.log(kappa) - math.log(2 * math.pi) - math.log1p(-math.exp(-2 * kappa)) - kappa
-    return lc + kappa * (u * mu).sum(-1)
+    return lc + kappa * dot3(u, mu)
 
 
 def _vmf_sample(mu: Tensor, kappa: Tensor, generator: torch.Generator) -> Tensor:
@@ -322,29 +322,29 @@ def _vmf_sample(mu: Tensor, kappa: Tensor, generator: torch.Generator) -> Tensor
     w = 1 + torch.log(xi + (1 - xi) * torch.exp(-2 * kappa)) / kappa
     w = w.clamp(-1.0, 1.0)
     g = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
-    v = g - (g * mu).sum(-1, keepdim=True) * mu
-    v = v / v.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    v = g - dot3(g, mu)[..., None] * mu
+    v = v / dot3(v, v).sqrt().clamp_min(1e-12)[..., None]
     out = w[..., None] * mu + torch.sqrt((1 - w * w).clamp_min(0))[..., None] * v
-    return out / out.norm(dim=-1, keepdim=True)
+    return out / dot3(out, out).sqrt()[..., None]
 
 
 def _plane_project(p: Tensor, u: Tensor, ref: Tensor) -> Tensor:
     """Point of the plane through ``ref`` normal to ``u`` below ``p`` (canonical pivot)."""
     d = p - ref
-    return ref + d - (d * u).sum(-1, keepdim=True) * u
+    return ref + d - dot3(d, u)[..., None] * u
 
 
 def _plane_noise(u: Tensor, scale: Tensor, generator: torch.Generator) -> Tensor:
     g = torch.randn(u.shape, generator=generator, dtype=u.dtype, device=u.device)
-    g = g - (g * u).sum(-1, keepdim=True) * u
+    g = g - dot3(g, u)[..., None] * u
     return g * scale[..., None]
 
 
 def _log_n2(d: Tensor, s: float | Tensor) -> Tensor:
     """log density of an isotropic 2-D Gaussian in the plane, at in-plane offset ``d``."""
     if isinstance(s, Tensor):
-        return -(d * d).sum(-1) / (2 * s * s) - torch.log(2 * math.pi * s * s)
-    return -(d * d).sum(-1) / (2 * s * s) - math.log(2 * math.pi * s * s)
+        return -dot3(d, d) / (2 * s * s) - torch.log(2 * math.pi * s * s)
+    return -dot3(d, d) / (2 * s * s) - math.log(2 * math.pi * s * s)
 
 
 # --- moves ----------------------------------------------------------------------------
@@ -430,12 +430,12 @@ def _random_walk(
     step_p = cfg.rw_pivot * scale
     g = torch.randn(axis.shape, generator=gen, dtype=_F64, device=axis.device)
     u_new = axis + s_axis[..., None] * g
-    u_new = u_new / u_new.norm(dim=-1, keepdim=True)
+    u_new = u_new / dot3(u_new, u_new).sqrt()[..., None]
     c_fwd = _plane_project(pivot, u_new, ref)
     p_new = c_fwd + _plane_noise(u_new, step_p, gen)
     c_bwd = _plane_project(p_new, axis, ref)
     d_b, d_f = pivot - c_bwd, p_new - c_fwd
-    log_ratio = ((d_f * d_f).sum(-1) - (d_b * d_b).sum(-1)) / (2 * step_p * step_p)
+    log_ratio = (dot3(d_f, d_f) - dot3(d_b, d_b)) / (2 * step_p * step_p)
     rev = types == JointType.REVOLUTE
     p_new = torch.where(rev[..., None], p_new, pivot)
     log_ratio = torch.where(rev, log_ratio, 0.0)

@@ -22,7 +22,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.joints import JointType
+from hiddenkin.articulation.joints import JointType, dot3
 
 __all__ = [
     "MotionStats",
@@ -231,7 +231,7 @@ def fit_displacement(
     u = axis.to(_F64)
     # Re-normalise in float64: the sums are large, so a float32 axis's 1e-7 deviation from
     # unit length would otherwise show up in the residual.
-    u = u / u.norm(dim=-1, keepdim=True)
+    u = u / dot3(u, u).sqrt()[..., None]
     c = pivot.to(_F64) - stats.origin[:, None]
     m = stats.m[:, None]
     # Linear and quadratic forms of (u, c) with the sums; with p = x - c, q = y - c:
@@ -242,10 +242,10 @@ def fit_displacement(
     c_lin = c @ lin[:, :, :2]  # c.Sx, c.Sy
     usx, usy, uwx = u_lin.unbind(-1)
     csx, csy = c_lin.unbind(-1)
-    uc = (u * c).sum(-1)
-    cc = (c * c).sum(-1)
-    u_sxy_u = ((u @ stats.sxy) * u).sum(-1)
-    v_sd = (torch.linalg.cross(u, c, dim=-1) * stats.sd[:, None]).sum(-1)
+    uc = dot3(u, c)
+    cc = dot3(c, c)
+    u_sxy_u = dot3(u @ stats.sxy, u)
+    v_sd = dot3(torch.linalg.cross(u, c, dim=-1), stats.sd[:, None])
     tr_sxy = stats.sxy.diagonal(dim1=-2, dim2=-1).sum(-1)[:, None]
     mcc = m * cc
     tr_s = tr_sxy - csx - csy + mcc

@@ -24,6 +24,7 @@ __all__ = [
     "normalize_axis",
     "apply_joint_motion",
     "rodrigues",
+    "dot3",
 ]
 
 _EPS = 1e-12
@@ -38,6 +39,16 @@ class JointType(IntEnum):
 
 
 NUM_TYPES = 3
+
+
+def dot3(a: Tensor, b: Tensor) -> Tensor:
+    """Dot product over a last axis of size 3, ``(..., 3) x (..., 3) -> (...)``.
+
+    A matrix-vector product: several times faster than ``(a * b).sum(-1)``, whose reduction
+    over a size-3 axis is slow on CPU for batched shapes.
+    """
+    p = a * b
+    return p @ torch.ones(3, dtype=p.dtype, device=p.device)
 
 
 def normalize_axis(u: Tensor) -> Tensor:
