@@ -32,7 +32,7 @@ produced little motion.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -40,8 +40,7 @@ import numpy as np
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.baselines.hsaur import _box, candidate_directions
 from hiddenkin.baselines.wang import fit_joint
-from hiddenkin.experts.flow_following import FAST_GRASP, MotionFollower
-from hiddenkin.experts.scripted import ExpertConfig
+from hiddenkin.experts.flow_following import MotionFollower, MotionLoopConfig
 
 __all__ = ["AKMConfig", "AKM", "FeatureExtractor", "GeometricFeatures", "affordance_scores"]
 
@@ -80,7 +79,7 @@ def affordance_scores(feats: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class AKMConfig:
+class AKMConfig(MotionLoopConfig):
     """Settings of AKM (motion fields as the flow follower's)."""
 
     num_contacts: int = 256
@@ -97,32 +96,13 @@ class AKMConfig:
     """Joint fit: rotation needed for a revolute call (rad)."""
     min_motion: float = 0.005
     """Joint fit: motion below this counts as fixed (m)."""
-    step: float = 0.05
-    """Grasp-point displacement commanded per control step (m)."""
-    probe_dist: float = 0.015
-    """Kept for the shared loop (no separate probe)."""
-    probe_angle: float = 0.05
-    """Part rotation (rad) that also ends the probe pull."""
     probe_steps: int = 1
-    """Kept for the shared loop."""
-    door_goal: float = 0.8
-    """Stop when the part has turned this far (rad)."""
-    drawer_goal: float = 0.3
-    """Stop when the part has slid this far (m)."""
-    slide_max_angle: float = 0.15
-    """Turn (rad) below which the goal test measures a slide."""
+    """One probe step per direction: AKM picks its contacts itself."""
     stall_steps: int = 12
-    """Stall window (steps)."""
-    stall_dist: float = 0.005
-    """Stall distance (m)."""
-    lost_dist: float = 0.06
-    """Grasp lost beyond this distance (m)."""
-    max_retries: int = 1
-    """Regrasps."""
-    grasp: ExpertConfig = field(default=FAST_GRASP)
-    """Grasp primitive settings."""
+    """A longer stall window than the loop's: each decision lasts several control steps."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.num_contacts < 3 or self.act_steps < 1:
             raise ValueError("AKMConfig: num_contacts >= 3, act_steps >= 1")
         for f in ("grasp_radius", "kernel_deg", "contact_kernel", "step", "lost_dist"):

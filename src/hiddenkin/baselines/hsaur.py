@@ -29,7 +29,7 @@ particle set.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -39,11 +39,10 @@ import torch
 from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.articulation.metrics import JointEstimate, point_estimate
 from hiddenkin.experts.flow_following import (
-    FAST_GRASP,
     MotionFollower,
+    MotionLoopConfig,
     initial_part_observation,
 )
-from hiddenkin.experts.scripted import ExpertConfig
 
 __all__ = ["HSaurConfig", "HSaur", "candidate_directions", "simulate_pushes"]
 
@@ -51,7 +50,7 @@ _DT = torch.float64
 
 
 @dataclass(frozen=True)
-class HSaurConfig:
+class HSaurConfig(MotionLoopConfig):
     """Settings of H-SAUR (motion fields as the flow follower's)."""
 
     prior: str = "geometric"
@@ -72,32 +71,13 @@ class HSaurConfig:
     """Control steps an action is executed before the next decision."""
     sigma: float = 0.01
     """Std of the displacement likelihood (m)."""
-    step: float = 0.05
-    """Grasp-point displacement commanded per control step (m)."""
-    probe_dist: float = 0.015
-    """Kept for the shared loop; H-SAUR decides from the first step."""
-    probe_angle: float = 0.05
-    """Part rotation (rad) that also ends the probe pull."""
     probe_steps: int = 1
-    """Kept for the shared loop (no separate probe)."""
-    door_goal: float = 0.8
-    """Stop when the part has turned this far (rad)."""
-    drawer_goal: float = 0.3
-    """Stop when the part has slid this far (m)."""
-    slide_max_angle: float = 0.15
-    """Turn (rad) below which the goal test measures a slide."""
+    """One probe step per direction: H-SAUR chooses its pushes from the first step."""
     stall_steps: int = 12
-    """Stall window (steps)."""
-    stall_dist: float = 0.005
-    """Stall distance (m)."""
-    lost_dist: float = 0.06
-    """Grasp lost beyond this distance (m)."""
-    max_retries: int = 1
-    """Regrasps."""
-    grasp: ExpertConfig = field(default=FAST_GRASP)
-    """Grasp primitive settings."""
+    """A longer stall window than the loop's: each decision lasts several control steps."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.num_hypotheses < 1 or self.sim_steps < 1 or self.act_steps < 1:
             raise ValueError("HSaurConfig: num_hypotheses, sim_steps, act_steps >= 1")
         for f in ("sim_timestep", "push_force", "part_mass", "sigma", "step", "door_goal",
@@ -148,7 +128,10 @@ def _model_xml(h: Hypotheses, centre: np.ndarray, rot: np.ndarray, half: np.ndar
     for k in range(h.num_particles):  # model building, once per decision
         jt = int(types[k])
         if jt == int(JointType.REVOLUTE):
-            joint = f'<joint type="hinge" pos="{f(piv[k])}" axis="{f(axes[k])}" damping="{cfg.joint_damping}"/>'
+            joint = (
+                f'<joint type="hinge" pos="{f(piv[k])}" axis="{f(axes[k])}" '
+                f'damping="{cfg.joint_damping}"/>'
+            )
         elif jt == int(JointType.PRISMATIC):
             joint = f'<joint type="slide" axis="{f(axes[k])}" damping="{cfg.joint_damping}"/>'
         else:

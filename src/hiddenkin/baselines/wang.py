@@ -15,7 +15,7 @@ accumulates. A single estimate, no distribution: ``type_probs`` is one-hot.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,8 +24,7 @@ import torch
 from hiddenkin.articulation.fit import robust_rigid_fit, screw_from_rigid
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import JointEstimate
-from hiddenkin.experts.flow_following import FAST_GRASP, MotionFollower
-from hiddenkin.experts.scripted import ExpertConfig
+from hiddenkin.experts.flow_following import MotionFollower, MotionLoopConfig
 
 __all__ = ["WangConfig", "fit_joint", "WangOnline"]
 
@@ -33,7 +32,7 @@ _DT = torch.float64
 
 
 @dataclass(frozen=True)
-class WangConfig:
+class WangConfig(MotionLoopConfig):
     """Settings of the online-fit baseline (motion fields as the flow follower's)."""
 
     window: int = 40
@@ -44,36 +43,12 @@ class WangConfig:
     """Revolute when angle x part radius > rot_ratio x |slide along the screw axis|."""
     min_motion: float = 0.005
     """Grasp-point displacement (m) before the fit is trusted."""
-    step: float = 0.05
-    """Grasp-point displacement commanded per step (m)."""
-    probe_dist: float = 0.015
-    """Displacement that ends the normal pull (m)."""
-    probe_angle: float = 0.05
-    """Part rotation (rad) that also ends the probe pull."""
-    probe_steps: int = 5
-    """Probe steps per probe direction (normal, sideways, up, down)."""
-    door_goal: float = 0.8
-    """Stop when the part has turned this far (rad)."""
-    drawer_goal: float = 0.3
-    """Stop when the part has slid this far (m)."""
-    slide_max_angle: float = 0.15
-    """Turn (rad) below which the goal test measures a slide."""
-    stall_steps: int = 8
-    """Stall window (steps)."""
-    stall_dist: float = 0.005
-    """Stall distance (m)."""
-    lost_dist: float = 0.06
-    """Grasp lost beyond this distance (m)."""
-    max_retries: int = 1
-    """Regrasps."""
-    grasp: ExpertConfig = field(default=FAST_GRASP)
-    """Grasp primitive settings."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.window < 2:
             raise ValueError("WangConfig.window must be >= 2")
-        for f in ("min_angle", "rot_ratio", "min_motion", "step", "probe_dist", "door_goal",
-                  "drawer_goal", "slide_max_angle", "stall_dist", "lost_dist"):
+        for f in ("min_angle", "rot_ratio", "min_motion"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"WangConfig.{f} must be > 0")
 

@@ -38,8 +38,7 @@ def run_table(
     from pathlib import Path
 
     from hiddenkin.baselines.base import METHODS
-    from hiddenkin.eval.harness import SPLITS, jsonl_path, read_jsonl, run_estimation, \
-        split_objects
+    from hiddenkin.eval.harness import SPLITS, jsonl_path, read_jsonl, run_estimation, split_objects
     from hiddenkin.eval.plots import plot_run
     from hiddenkin.eval.table import write_tables
 

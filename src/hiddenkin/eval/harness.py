@@ -225,7 +225,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
     fault = False
     t = 0
-    for t in range(1, env.config.episode_length + 1):
+    for t in range(1, env.config.episode_length + 1):  # noqa: B007 (t is the step count after)
         action = method.act(obs)
         obs, _, term, trunc, info = env.step(action)
         fault = bool(info["fault"])

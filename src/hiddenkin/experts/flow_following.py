@@ -49,6 +49,7 @@ __all__ = [
     "follow_action",
     "probe_directions",
     "MotionFollower",
+    "MotionLoopConfig",
     "FlowFollowingConfig",
     "FlowFollowingController",
 ]
@@ -179,32 +180,20 @@ def follow_action(
 
 
 @dataclass(frozen=True)
-class FlowFollowingConfig:
-    """Settings of the flow-following controller."""
+class MotionLoopConfig:
+    """Settings of the grasp-probe-follow loop that every acting method shares
+    (:class:`MotionFollower`); each method's config extends it."""
 
-    prior: str = "geometric"
-    """Prior name (``hiddenkin.priors.get_prior``)."""
-    num_particles: int = 200
-    """``K``, belief particles."""
-    update_belief: bool = True
-    """Fold in the tracks every step; ``False`` freezes the belief at the prior."""
-    update_while_reaching: bool = False
-    """Also fold in the frames while the grasp primitive reaches for the handle. Off by
-    default: no force acts on the part then, so its standing still says nothing about the
-    joint, yet the likelihood's Occam term reads it as evidence for ``fixed`` (the type
-    mass collapses onto fixed within a few frames and must be won back after the grasp)."""
-    belief: BeliefConfig = field(default_factory=BeliefConfig)
-    """Particle-filter settings."""
     step: float = 0.05
-    """Grasp-point displacement commanded per step along the flow (m); the hand lags its
-    target, so the part moves about a third of this per step."""
+    """Grasp-point displacement commanded per step (m); the hand lags its target, so the
+    part moves about a third of this per step."""
     probe_dist: float = 0.015
     """Median displacement of the tracked part points that ends the probe pull (m)."""
     probe_angle: float = 0.05
     """Rotation of the part (rad) that also ends the probe pull."""
     probe_steps: int = 5
     """Probe steps per probe direction (normal, then sideways, up, down) before the next
-    one; after all five the flow is followed anyway."""
+    one; after all five the method's direction is followed anyway."""
     door_goal: float = 0.8
     """Stop when the part has turned this far (rad)."""
     drawer_goal: float = 0.3
@@ -223,16 +212,42 @@ class FlowFollowingConfig:
     """Grasp primitive settings."""
 
     def __post_init__(self) -> None:
-        for f in ("step", "probe_dist", "probe_angle", "door_goal", "drawer_goal", "slide_max_angle",
-                  "stall_dist", "lost_dist"):
+        name = type(self).__name__
+        for f in ("step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
+                  "slide_max_angle", "stall_dist", "lost_dist"):
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
-                raise ValueError(f"FlowFollowingConfig.{f} must be finite and > 0, got {v!r}")
-        for f in ("num_particles", "probe_steps", "stall_steps"):
+                raise ValueError(f"{name}.{f} must be finite and > 0, got {v!r}")
+        for f in ("probe_steps", "stall_steps"):
             if int(getattr(self, f)) < 1:
-                raise ValueError(f"FlowFollowingConfig.{f} must be >= 1")
+                raise ValueError(f"{name}.{f} must be >= 1")
         if self.max_retries < 0:
-            raise ValueError("FlowFollowingConfig.max_retries must be >= 0")
+            raise ValueError(f"{name}.max_retries must be >= 0")
+
+
+@dataclass(frozen=True)
+class FlowFollowingConfig(MotionLoopConfig):
+    """Settings of the flow-following controller (the loop's fields in
+    :class:`MotionLoopConfig`)."""
+
+    prior: str = "geometric"
+    """Prior name (``hiddenkin.priors.get_prior``)."""
+    num_particles: int = 200
+    """``K``, belief particles."""
+    update_belief: bool = True
+    """Fold in the tracks every step; ``False`` freezes the belief at the prior."""
+    update_while_reaching: bool = False
+    """Also fold in the frames while the grasp primitive reaches for the handle. Off by
+    default: no force acts on the part then, so its standing still says nothing about the
+    joint, yet the likelihood's Occam term reads it as evidence for ``fixed`` (the type
+    mass collapses onto fixed within a few frames and must be won back after the grasp)."""
+    belief: BeliefConfig = field(default_factory=BeliefConfig)
+    """Particle-filter settings."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if int(self.num_particles) < 1:
+            raise ValueError("FlowFollowingConfig.num_particles must be >= 1")
         if not isinstance(self.belief, BeliefConfig):
             raise ValueError("FlowFollowingConfig.belief must be a BeliefConfig")
 
