@@ -17,7 +17,12 @@ Two observation modes:
   (axis on the sphere, pivot in the plane normal to the axis) and a data-driven
   independence proposal around the screw axis of a robust rigid fit of the observed
   motion. Independent per-frame noise is paid once, not per pair, and small motions
-  accumulate instead of drowning in noise.
+  accumulate instead of drowning in noise. An update that would collapse the weights (the
+  first real motion seen from a broad prior) is tempered adaptively: taken in steps
+  ``pi_t^(1-b) pi_{t+1}^b`` with resampling and moves between them, so that a joint type
+  whose particles start far from the truth is not written off before its particles have
+  been moved to where the data are (without this, a 6-degree hinge swing from the uniform
+  prior was sometimes called a slide for good).
 * ``"pairs"``: the paper's recursion over consecutive frames, ``w_k <- w_k L(D_t | theta_k)``,
   with regularising jitter after resampling (the posterior then has no closed form to
   anchor an acceptance test to).
@@ -30,7 +35,9 @@ probabilities pass through resampling unchanged.
 Bad input: non-finite points count as not observed; an update with fewer than
 ``min_points`` correspondences, or with all points coincident, leaves that environment's
 belief unchanged and says so in :class:`UpdateInfo`. Zero motion is evidence (for "fixed")
-and is scored like any other motion.
+and is scored like any other motion: a caller that knows no force acted on the part (the
+hand is still reaching for the handle) should not feed those frames, since the likelihood
+does not see the action.
 """
 
 from __future__ import annotations
