@@ -90,3 +90,29 @@ def test_bench_belief_quick_json():
     ):
         assert res[key] > 0
     assert res["speedup"] > 10
+
+
+def test_estimate_uses_object_points_and_handle_cue_for_the_prior(tmp_path, capsys):
+    from hiddenkin.articulation.synthetic import SyntheticJoint, TrackNoise, make_tracks
+    from hiddenkin.priors.synthetic import synthetic_part
+
+    part = synthetic_part("drawer", seed=4)
+    pts = part.obs.part_points[0].double().numpy()
+    joint = SyntheticJoint(part.type, part.axis, part.pivot)
+    rng = np.random.default_rng(0)
+    tracks = make_tracks(pts, joint, np.linspace(0, 0.05, 6), TrackNoise(sigma=0.001), rng)
+    f = tmp_path / "drawer.npz"
+    np.savez(
+        f, points=tracks, part_points=pts,
+        object_points=part.obs.object_points[0].numpy(),
+        handle_pos=part.obs.handle_pos[0].numpy(), handle_dir=part.obs.handle_dir[0].numpy(),
+    )
+    assert main(["estimate", str(f), "--prior", "geometric", "--particles", "100"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["type"] == "prismatic"
+    axis = np.asarray(out["axis"])
+    assert float(axis @ part.axis) > np.cos(np.radians(2))
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, points=tracks, handle_pos=np.zeros(2))
+    assert main(["estimate", str(bad)]) == 2
+    assert "handle_pos" in capsys.readouterr().err

@@ -8,6 +8,10 @@
   observed in a frame. The first frame should be the least-open state (``opening_only``).
 * ``part_points`` (optional): float ``(P, 3)`` points of the target part at the first frame,
   for the prior's reference and extent; defaults to the finite points of the first frame.
+* ``object_points`` (optional): float ``(Q, 3)`` the rest of the object at the first frame;
+  tells the geometric and learned priors which side of the part faces outward.
+* ``handle_pos`` / ``handle_dir`` (optional): float ``(3,)`` the grasp point and the long
+  direction of the handle, an appearance cue for the priors.
 
 This module imports neither MuJoCo nor a learning library.
 """
@@ -33,6 +37,9 @@ class Tracks:
 
     points: np.ndarray
     part_points: np.ndarray
+    object_points: np.ndarray | None = None
+    handle_pos: np.ndarray | None = None
+    handle_dir: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         p = self.points
@@ -47,6 +54,13 @@ class Tracks:
             raise ValueError(f"part_points must have shape (P, 3), got {pp.shape}")
         if np.isfinite(pp).all(-1).sum() < 3:
             raise ValueError("part_points needs at least 3 finite points")
+        op = self.object_points
+        if op is not None and (op.ndim != 2 or op.shape[-1] != 3):
+            raise ValueError(f"object_points must have shape (Q, 3), got {op.shape}")
+        for name in ("handle_pos", "handle_dir"):
+            v = getattr(self, name)
+            if v is not None and (v.shape != (3,) or not np.isfinite(v).all()):
+                raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
 
 
 def load_tracks(path: str | Path) -> Tracks:
@@ -64,7 +78,12 @@ def load_tracks(path: str | Path) -> Tracks:
             if points.ndim != 3:
                 raise ValueError(f"points must have shape (T+1, M, 3), got {points.shape}")
             part = points[0][np.isfinite(points[0]).all(-1)]
-    return Tracks(points, part)
+        extra = {
+            key: np.asarray(z[key], dtype=np.float64)
+            for key in ("object_points", "handle_pos", "handle_dir")
+            if key in z
+        }
+    return Tracks(points, part, **extra)
 
 
 def save_tracks(path: str | Path, points: np.ndarray, part_points: np.ndarray | None = None):
@@ -137,8 +156,14 @@ def estimate_from_tracks(
     if sigma is not None:
         cfg = BeliefConfig(**{**cfg.__dict__, "sigma": sigma})
     gen = torch.Generator().manual_seed(seed)
-    part = torch.tensor(tracks.part_points[None], dtype=torch.float32)
-    hyps = make_prior(prior).sample(PartObservation(part), particles, gen)
+    def batch(a: np.ndarray | None) -> torch.Tensor | None:
+        return None if a is None else torch.tensor(a[None], dtype=torch.float32)
+
+    obs = PartObservation(
+        batch(tracks.part_points), batch(tracks.object_points), batch(tracks.handle_pos),
+        batch(tracks.handle_dir),
+    )
+    hyps = make_prior(prior).sample(obs, particles, gen)
     belief = ArticulationBelief(hyps, cfg, generator=gen)
     entropy = [float(belief.entropy()[0])]
     history = [belief.type_probs()[0].tolist()]
