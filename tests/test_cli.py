@@ -51,24 +51,31 @@ def test_expert_eval_smoke(tmp_path):
     assert out.exists()
 
 
-def test_bench_sim_quick():
+def bench_json(target: str, *extra: str) -> dict:
+    """``hiddenkin bench TARGET --quick --json`` in a fresh process; its JSON line."""
     proc = subprocess.run(
-        [sys.executable, "-m", "hiddenkin.cli", "bench", "sim", "--quick", "--json"],
+        [sys.executable, "-m", "hiddenkin.cli", "bench", target, "--quick", "--json", *extra],
         capture_output=True,
         text=True,
         timeout=600,
         check=True,
     )
-    res = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert {"gripper", "franka"} <= set(res)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_bench_sim_quick():
+    assert {"gripper", "franka"} <= set(bench_json("sim"))
+
+
+def test_bench_belief_quick():
+    res = bench_json("belief")
+    for key in ("update_ms", "naive_ms", "speedup", "entropy_ms", "flow_ms",
+                "batched_per_env_ms", "step_ratio"):
+        assert res[key] > 0
+    assert res["speedup"] > 10
 
 
 def test_bench_accuracy_quick(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "hiddenkin.cli", "bench", "accuracy", "--quick", "--json",
-         "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=600, check=True,
-    )
-    rows = json.loads(proc.stdout.strip().splitlines()[-1])["rows"]
+    rows = bench_json("accuracy", "--out", str(tmp_path))["rows"]
     assert len(rows) == 4 and all(r["type_accuracy"] >= 0.9 for r in rows)
     assert (tmp_path / "coverage.png").stat().st_size > 1000

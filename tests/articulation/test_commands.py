@@ -1,8 +1,6 @@
 """End-to-end smoke runs of the articulation commands with tiny budgets."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -68,28 +66,6 @@ def test_estimate_all_missing_frames_keep_the_prior(tmp_path, capsys):
     assert main(["estimate", str(f), "--particles", "30"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["entropy"][0] == pytest.approx(out["entropy"][-1])
-
-
-def test_bench_belief_quick_json():
-    proc = subprocess.run(
-        [sys.executable, "-m", "hiddenkin.cli", "bench", "belief", "--quick", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=True,
-    )
-    res = json.loads(proc.stdout.strip().splitlines()[-1])
-    for key in (
-        "update_ms",
-        "naive_ms",
-        "speedup",
-        "entropy_ms",
-        "flow_ms",
-        "batched_per_env_ms",
-        "step_ratio",
-    ):
-        assert res[key] > 0
-    assert res["speedup"] > 10
 
 
 def test_estimate_uses_object_points_and_handle_cue_for_the_prior(tmp_path, capsys):

@@ -803,8 +803,13 @@ def _anchored_update(
     step would collapse the weights, with resampling and MH moves at every level."""
     h = state.hypotheses
     n, k = h.types.shape
-    p_stats, p_sigma, p_in = state.scored or _no_motion(state.anchor)
-    score_prev = scorer_cls(x, state.previous, p_in, p_stats, p_sigma, cfg)
+    if state.scored is None:
+        # No frame scored yet: every particle's previous log-likelihood is exactly 0.
+        def score_prev(types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+            return torch.zeros(types.shape, dtype=_F64, device=types.device)
+    else:
+        p_stats, p_sigma, p_in = state.scored
+        score_prev = scorer_cls(x, state.previous, p_in, p_stats, p_sigma, cfg)
     score = _TwoFrameScorer(score_prev, score_new)
     comps = torch.stack([state.loglik, score_new(h.types, h.axis, h.pivot)], -1)
     prop = _data_proposal(rf, stats, h.reference)
