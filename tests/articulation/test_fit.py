@@ -12,6 +12,7 @@ from hiddenkin.articulation.fit import (
     fit_displacement,
     log_likelihood,
     motion_stats,
+    rigid_fit_numpy,
     robust_rigid_fit,
     screw_from_rigid,
 )
@@ -184,6 +185,32 @@ def test_robust_fit_trims_glitches():
     assert fit.inliers[~glitch].float().mean() > 0.98
     assert float(fit.scale) == pytest.approx(0.0015, rel=0.3)
     torch.testing.assert_close(fit.rotation, r, atol=2e-3, rtol=0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.sampled_from([8, 128, 3000]))
+def test_numpy_rigid_fit_equals_tensor_fit(seed, m):
+    g, x, u, p = _scene(seed, m)
+    r = rodrigues(u, torch.tensor([0.3], dtype=F64))
+    y = (x - p[:, None]) @ r.transpose(1, 2) + p[:, None] + 0.01 * u[:, None]
+    y = y + 0.0015 * torch.randn(y.shape, dtype=F64, generator=g)
+    glitch = torch.rand(1, m, generator=g) < 0.1
+    y = torch.where(glitch[..., None], y + 0.05 * torch.randn(y.shape, dtype=F64, generator=g), y)
+    y[0, : m // 8] = float("nan")  # unseen points
+    fit = robust_rigid_fit(x, y)
+    rn, tn, keep, scale = rigid_fit_numpy(x[0].numpy(), y[0].numpy())
+    np.testing.assert_allclose(rn, fit.rotation[0].numpy(), atol=1e-6)
+    np.testing.assert_allclose(tn, fit.translation[0].numpy(), atol=1e-6)
+    assert (keep != fit.inliers[0].numpy()).sum() <= 1  # float32 residuals at the cut
+    assert scale == pytest.approx(float(fit.scale[0]), rel=1e-4)
+
+
+def test_numpy_rigid_fit_degenerate_and_bad_input():
+    x = np.full((5, 3), np.nan)
+    r, t, keep, scale = rigid_fit_numpy(x, x)
+    assert np.array_equal(r, np.eye(3)) and not keep.any() and scale == 2e-4
+    with pytest.raises(ValueError, match=r"\(M, 3\)"):
+        rigid_fit_numpy(np.zeros((4, 3)), np.zeros((5, 3)))
 
 
 @settings(max_examples=25, deadline=None)

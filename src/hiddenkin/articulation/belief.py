@@ -215,6 +215,8 @@ class UpdateInfo:
         inlier_fraction: ``(N,)`` share of valid tracks kept by trimming.
         accept_rw: ``(N,)`` acceptance rate of random-walk moves.
         accept_data: ``(N,)`` acceptance rate of data-driven moves.
+        rigid: the trimmed rigid fit of the scored motion (anchor to now in ``"anchored"``
+            mode, previous frame to now in ``"pairs"`` mode); ``None`` for the anchor frame.
     """
 
     skipped: Tensor
@@ -225,6 +227,7 @@ class UpdateInfo:
     inlier_fraction: Tensor
     accept_rw: Tensor
     accept_data: Tensor
+    rigid: RigidFit | None = None
 
 
 def init_belief(hypotheses: Hypotheses) -> BeliefState:
@@ -750,6 +753,7 @@ def update_belief(
         frac,
         torch.where(usable, acc_rw, zeros),
         torch.where(usable, acc_dd, zeros),
+        rf,
     )
     return new_state, info
 
@@ -892,22 +896,38 @@ class ArticulationBelief:
             generator = torch.Generator(device=hypotheses.types.device)
             generator.manual_seed(0 if seed is None else seed)
         self.generator = generator
-        self.state = init_belief(hypotheses)
+        self._state = init_belief(hypotheses)
+        self._cache: dict[str, object] = {}
+
+    @property
+    def state(self) -> BeliefState:
+        return self._state
+
+    @state.setter
+    def state(self, value: BeliefState) -> None:
+        self._state = value
+        self._cache = {}  # the readouts below are recomputed for the new state
 
     @property
     def hypotheses(self) -> Hypotheses:
-        return self.state.hypotheses
+        return self._state.hypotheses
 
     def update(self, points: Tensor) -> UpdateInfo:
         """Fold in the current tracked-point positions ``(N, M, 3)``."""
-        self.state, info = update_belief(self.state, points, self.config, self.generator)
+        new_state, info = update_belief(self._state, points, self.config, self.generator)
+        if new_state.hypotheses is not self._state.hypotheses:
+            self.state = new_state
+        else:  # nothing usable: the particles are unchanged, the readouts stay valid
+            self._state = new_state
         return info
 
     def entropy(self) -> Tensor:
-        """``(N,)`` belief entropy (paper Eq. belief_entropy)."""
+        """``(N,)`` belief entropy (paper Eq. belief_entropy); computed once per state."""
         from hiddenkin.articulation.entropy import belief_entropy
 
-        return belief_entropy(self.state.hypotheses)
+        if "entropy" not in self._cache:
+            self._cache["entropy"] = belief_entropy(self._state.hypotheses)
+        return self._cache["entropy"].clone()
 
     def flow(self, points: Tensor, mask: Tensor | None = None) -> Tensor:
         """``(N, P, 3)`` articulation flow of the belief at ``points`` (zero off ``mask``)."""
@@ -920,7 +940,12 @@ class ArticulationBelief:
         return self.state.hypotheses.type_probs()
 
     def estimate(self):
-        """The point estimate (:class:`hiddenkin.articulation.metrics.JointEstimate`)."""
+        """The point estimate (:class:`hiddenkin.articulation.metrics.JointEstimate`);
+        computed once per state."""
         from hiddenkin.articulation.metrics import point_estimate
 
-        return point_estimate(self.state.hypotheses)
+        if "estimate" not in self._cache:
+            self._cache["estimate"] = point_estimate(self._state.hypotheses)
+        e = self._cache["estimate"]
+        return replace(e, type=e.type.clone(), type_probs=e.type_probs.clone(),
+                       axis=e.axis.clone(), pivot=e.pivot.clone())

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -32,6 +33,7 @@ __all__ = [
     "RigidFit",
     "kabsch",
     "robust_rigid_fit",
+    "rigid_fit_numpy",
     "trimmed_stats",
     "screw_from_rigid",
     "CHI2_3_MEDIAN",
@@ -41,6 +43,8 @@ __all__ = [
 # residuals of std s per coordinate, median(|r|^2) = 2.366 s^2.
 CHI2_3_MEDIAN = 2.365974
 _F64 = torch.float64
+# Plain ints (not the enum) so that torch.compile traces the type comparisons.
+_REV, _PRI, _FIX = int(JointType.REVOLUTE), int(JointType.PRISMATIC), int(JointType.FIXED)
 
 
 @dataclass(frozen=True)
@@ -196,7 +200,7 @@ def _bounds(
     inf = math.inf
     lo_r, lo_p = lower if lower is not None else (-inf, -inf)
     hi_r, hi_p = upper if upper is not None else (inf, inf)
-    rev = types == JointType.REVOLUTE
+    rev = types == _REV
     lo = torch.where(rev, torch.tensor(lo_r, dtype=_F64), torch.tensor(lo_p, dtype=_F64))
     hi = torch.where(rev, torch.tensor(hi_r, dtype=_F64), torch.tensor(hi_p, dtype=_F64))
     return lo.to(types.device), hi.to(types.device)
@@ -255,8 +259,8 @@ def fit_displacement(
     const_r = stats.sxx[:, None] + stats.syy[:, None] - 2 * (csx + csy) + 2 * mcc - 2 * usu
     usd = usy - usx
     sdd = stats.sdd[:, None]
-    rev = types == JointType.REVOLUTE
-    pri = types == JointType.PRISMATIC
+    rev = types == _REV
+    pri = types == _PRI
     th = torch.atan2(b, a)
     t = usd / m.clamp_min(1e-300)
 
@@ -354,11 +358,11 @@ def log_likelihood(
     sig = torch.as_tensor(sigma, dtype=_F64, device=dq.device)
     sig2 = (sig * sig).reshape(-1, 1) if sig.ndim else sig * sig
     ll = -temperature * sse / (2 * sig2)
-    moving = types != JointType.FIXED
+    moving = types != _FIX
     if occam == "laplace":
         lam = (temperature * curv / (2 * sig2)).clamp_min(1e-300)
         log_width = torch.where(
-            types == JointType.REVOLUTE, math.log(dq_range[0]), math.log(dq_range[1])
+            types == _REV, math.log(dq_range[0]), math.log(dq_range[1])
         )
         term = (0.5 * (math.log(2 * math.pi) - torch.log(lam)) - log_width).clamp_max(0)
         ll = ll + torch.where(moving, term, 0.0)
@@ -499,6 +503,62 @@ def robust_rigid_fit(
     return trimmed_stats(
         x, y, weights, chi2_cut=chi2_cut, min_scale=min_scale, iterations=iterations
     )[1]
+
+
+def rigid_fit_numpy(
+    x: np.ndarray,
+    y: np.ndarray,
+    *,
+    chi2_cut: float = 16.27,
+    min_scale: float = 2e-4,
+    iterations: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """:func:`robust_rigid_fit` for one set of correspondences, in NumPy.
+
+    The same trimming rule (robust scale from the median squared residual of the valid
+    points, strided to at most ~1024, floored at ``min_scale``; cut at
+    ``chi2_cut * scale^2``; refit), for callers that fit one small track set per control
+    step, where the tensor version's per-operation overhead dominates.
+
+    Args:
+        x, y: ``(M, 3)`` points before and after; NaN where missing.
+
+    Returns:
+        ``R`` ``(3, 3)``, ``t`` ``(3,)`` (``y = R x + t``), the ``(M,)`` inlier mask and the
+        scale (m). With fewer than 3 valid points: the identity, no inliers, ``min_scale``.
+    """
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
+    if x.ndim != 2 or x.shape[1] != 3 or x.shape != y.shape:
+        raise ValueError(f"x and y must both be (M, 3), got {x.shape} and {y.shape}")
+    valid = np.isfinite(x).all(1) & np.isfinite(y).all(1)
+    if valid.sum() < 3:
+        return np.eye(3), np.zeros(3), np.zeros(len(x), bool), float(min_scale)
+    origin = x[valid].mean(0)
+    xc = np.where(valid[:, None], x - origin, 0.0)
+    yc = np.where(valid[:, None], y - origin, 0.0)
+    stride = max(1, -(-len(x) // 1024))
+    keep = valid
+    for _ in range(iterations + 1):
+        xk, yk = xc[keep], yc[keep]
+        cx, cy = xk.mean(0), yk.mean(0)
+        u, _, vh = np.linalg.svd((xk - cx).T @ (yk - cy))
+        d = np.sign(np.linalg.det(vh.T @ u.T)) or 1.0
+        r = vh.T @ np.diag([1.0, 1.0, d]) @ u.T
+        t = cy - r @ cx
+        res = yc - xc @ r.T - t
+        r2 = (res * res).sum(1)
+        sub = r2[::stride][keep[::stride]]
+        lower_median = np.partition(sub, (len(sub) - 1) // 2)[(len(sub) - 1) // 2] \
+            if len(sub) else 0.0  # torch.nanmedian's convention
+        scale = max(math.sqrt(float(lower_median) / CHI2_3_MEDIAN), min_scale)
+        if math.isinf(chi2_cut):
+            break
+        new_keep = valid & (r2 <= chi2_cut * scale * scale)
+        if np.array_equal(new_keep, keep) or new_keep.sum() < 3:
+            break
+        keep = new_keep
+    return r, t + origin - r @ origin, keep, scale
 
 
 def screw_from_rigid(

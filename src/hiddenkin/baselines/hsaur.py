@@ -146,6 +146,13 @@ def _model_xml(h: Hypotheses, centre: np.ndarray, rot: np.ndarray, half: np.ndar
     )
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for ``(K, 3)`` rows and one ``(3,)`` vector (``np.cross`` costs ~10x more
+    at this size)."""
+    return np.stack([a[:, 1] * b[2] - a[:, 2] * b[1], a[:, 2] * b[0] - a[:, 0] * b[2],
+                     a[:, 0] * b[1] - a[:, 1] * b[0]], -1)
+
+
 def simulate_pushes(
     h: Hypotheses, part_points: np.ndarray, grasp_point: np.ndarray, dirs: np.ndarray,
     cfg: HSaurConfig,
@@ -177,7 +184,7 @@ def simulate_pushes(
             g = data.xpos[ids] + np.einsum("kij,j->ki", data.xmat[ids].reshape(-1, 3, 3),
                                            grasp_point)
             data.xfrc_applied[ids, :3] = force
-            data.xfrc_applied[ids, 3:] = np.cross(g - data.xipos[ids], force)
+            data.xfrc_applied[ids, 3:] = _cross(g - data.xipos[ids], force)
             mujoco.mj_step(model, data)
         g = data.xpos[ids] + np.einsum("kij,j->ki", data.xmat[ids].reshape(-1, 3, 3),
                                        grasp_point)
@@ -210,6 +217,7 @@ class HSaur(MotionFollower):
         self.current: tuple[np.ndarray, np.ndarray] | None = None  # (dir, predictions)
         self.t_action = 0
         self.g_start: np.ndarray | None = None
+        self._readouts: dict[str, Any] = {}  # estimate and entropy of the current weights
 
     def _update(self, g: np.ndarray) -> None:
         if self.current is None or self.g_start is None:
@@ -222,6 +230,7 @@ class HSaur(MotionFollower):
         lw = self.h.log_weights + torch.as_tensor(-r2 / (2 * self.config.sigma ** 2),
                                                   dtype=_DT)[None]
         self.h = self.h.replace(log_weights=lw - torch.logsumexp(lw, -1, keepdim=True))
+        self._readouts = {}
 
     def _decide(self, g: np.ndarray) -> None:
         pts = self.motion.apply(self.part0)
@@ -242,9 +251,13 @@ class HSaur(MotionFollower):
         return self.current[0]
 
     def estimate(self) -> JointEstimate:
-        return point_estimate(self.h)
+        if "estimate" not in self._readouts:
+            self._readouts["estimate"] = point_estimate(self.h)
+        return self._readouts["estimate"]
 
     def readout(self) -> dict[str, Any]:
         from hiddenkin.articulation.entropy import belief_entropy
 
-        return {"entropy": float(belief_entropy(self.h)[0]), "phase": self.phase}
+        if "entropy" not in self._readouts:
+            self._readouts["entropy"] = float(belief_entropy(self.h)[0])
+        return {"entropy": self._readouts["entropy"], "phase": self.phase}

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from hiddenkin.articulation.fit import robust_rigid_fit, screw_from_rigid
+from hiddenkin.articulation.fit import rigid_fit_numpy, screw_from_rigid
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.experts.flow_following import MotionFollower, MotionLoopConfig
@@ -81,12 +81,11 @@ def fit_joint(
     )
     if ok.sum() < 4:
         return fixed
-    xt = torch.as_tensor(x[None], dtype=_DT)
-    yt = torch.as_tensor(y[None], dtype=_DT)
-    fit = robust_rigid_fit(xt, yt)
-    r, t = fit.rotation, fit.translation
+    rn, tn, _, _ = rigid_fit_numpy(x, y)
+    r = torch.as_tensor(rn[None], dtype=_DT)
+    t = torch.as_tensor(tn[None], dtype=_DT)
     xo = x[ok]
-    moved = xo @ r[0].numpy().T + t[0].numpy() - xo
+    moved = xo @ rn.T + tn - xo
     if np.median(np.linalg.norm(moved, axis=1)) < min_motion:
         return fixed
     c = xo.mean(0)

@@ -10,10 +10,42 @@ against the step).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
-__all__ = ["register", "run_table"]
+__all__ = ["register", "run_table", "default_workers"]
+
+# Rough relative cost of one episode per method (measured on the gripper, 80 steps), used
+# only to start the longest runs first so that parallel workers finish together.
+_COST = {"ours": 2.3, "hsaur": 1.6, "akm": 1.1, "wang": 1.0, "prior-only": 0.8}
+
+
+def default_workers() -> int:
+    """Worker processes for the grid: one per CPU core."""
+    return max(1, os.cpu_count() or 1)
+
+
+def _run_one(job: tuple, queue) -> str:
+    """Worker process: one (method, split, kind, seed) run; progress goes to ``queue``."""
+    import torch
+
+    torch.set_num_threads(1)
+    from hiddenkin.eval.harness import run_estimation
+
+    m, s, k, seed, limit, out, robot, steps = job
+
+    def cb(done: int, n: int, rec: dict | None) -> None:
+        queue.put((job[:4], done, None if rec is None else _brief(rec)))
+
+    return str(run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
+                              steps=steps, progress=cb))
+
+
+def _brief(rec: dict) -> dict:
+    """The fields of an episode record that the progress line shows."""
+    return {k: rec[k] for k in ("object", "estimate", "type_correct", "asr10", "opening",
+                                "wall_s")}
 
 
 def _fmt_s(s: float) -> str:
@@ -31,8 +63,14 @@ def run_table(
     steps: int = 80,
     robot: str = "gripper",
     stream=None,
+    workers: int = 1,
 ) -> dict:
-    """Run the grid, then build the tables and plots; returns paths and timing."""
+    """Run the grid, then build the tables and plots; returns paths and timing.
+
+    With ``workers > 1`` the runs (one per method, split, kind and seed: each its own JSONL)
+    go to that many worker processes, longest first; the episodes and their results are the
+    same as in one process, since every episode is seeded by its object and seed alone.
+    """
     # Looked up at call time: a default bound at import would outlive a replaced stdout.
     stream = stream if stream is not None else sys.stdout
     from pathlib import Path
@@ -50,6 +88,8 @@ def run_table(
             raise ValueError(f"unknown split {s!r}; choose from {', '.join(SPLITS)}")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
     runs = [(m, s, k, seed) for seed in range(seeds) for s in splits for k in kinds
             for m in methods]
     sizes = {(s, k): len(split_objects(s, k, limit)) for s in splits for k in kinds}
@@ -75,15 +115,22 @@ def run_table(
                   f"episodes, ETA {eta}{tag}", file=stream, flush=True)
         return cb
 
-    base = 0
-    for m, s, k, seed in runs:
-        print(f"[eval] {m} {s} {k} seed {seed}: {sizes[(s, k)]} objects", file=stream,
-              flush=True)
-        path = run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
-                              steps=steps, progress=progress(base))
-        base += sizes[(s, k)]
+    def plot(path, m, s, k, seed) -> None:
         plot_run(read_jsonl(path), Path(path).with_suffix(".png"),
                  title=f"{m}  {s} {k}  seed {seed}")
+
+    workers = min(workers, len(runs))
+    if workers == 1:
+        base = 0
+        for m, s, k, seed in runs:
+            print(f"[eval] {m} {s} {k} seed {seed}: {sizes[(s, k)]} objects", file=stream,
+                  flush=True)
+            path = run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
+                                  steps=steps, progress=progress(base))
+            base += sizes[(s, k)]
+            plot(path, m, s, k, seed)
+    else:
+        _run_parallel(runs, sizes, workers, (limit, out, robot, steps), progress, plot, stream)
     md, tex = write_tables(out)
     from hiddenkin.eval.convergence import write_convergence
 
@@ -97,6 +144,42 @@ def run_table(
             "episodes_run": state["ran"], "jsonl": [str(jsonl_path(out, *r)) for r in runs]}
 
 
+def _run_parallel(runs, sizes, workers, rest, progress, plot, stream) -> None:
+    """The runs in ``workers`` processes, longest first; progress lines as in one process."""
+    import multiprocessing as mp
+    import queue as queue_mod
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    order = sorted(runs, key=lambda r: -sizes[(r[1], r[2])] * _COST.get(r[0], 1.0))
+    done_per_run = {r: 0 for r in runs}
+    cb = progress(0)
+    print(f"[eval] {len(runs)} runs on {workers} worker processes", file=stream, flush=True)
+    ctx = mp.get_context("spawn")  # fresh interpreters: no forked torch or MuJoCo state
+    with ctx.Manager() as manager, ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        q = manager.Queue()
+        futs = {pool.submit(_run_one, (*r, *rest), q): r for r in order}
+        pending = set(futs)
+
+        def drain(block: bool) -> None:
+            while True:
+                try:
+                    run, n_done, rec = q.get(timeout=0.5) if block else q.get_nowait()
+                except queue_mod.Empty:
+                    return
+                block = False
+                done_per_run[tuple(run)] = n_done
+                cb(sum(done_per_run.values()), 0, rec)
+
+        while pending:
+            drain(block=True)
+            finished, pending = wait(pending, timeout=0, return_when=FIRST_COMPLETED)
+            for f in finished:
+                path = f.result()  # re-raises a worker's error here
+                m, s, k, seed = futs[f]
+                plot(path, m, s, k, seed)
+        drain(block=False)
+
+
 def _estimation(args: argparse.Namespace) -> int:
     import torch
 
@@ -106,7 +189,7 @@ def _estimation(args: argparse.Namespace) -> int:
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     run_table(splits, kinds, args.seeds, methods, args.limit, args.out, steps=args.steps,
-              robot=args.robot)
+              robot=args.robot, workers=args.workers or default_workers())
     return 0
 
 
@@ -126,5 +209,8 @@ def register(subparsers) -> None:
     e.add_argument("--steps", type=int, default=80, help="control steps per episode")
     e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
     e.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    e.add_argument("--workers", type=int, default=None,
+                   help="worker processes running the runs in parallel (default: one per "
+                        "CPU core)")
     e.set_defaults(func=_estimation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

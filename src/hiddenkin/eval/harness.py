@@ -184,6 +184,13 @@ def episode_metrics(est: JointEstimate, jtype: int, axis: np.ndarray, pivot: np.
     }
 
 
+def _step_errors(est: JointEstimate, ta: torch.Tensor, tp: torch.Tensor) -> tuple[float, float]:
+    """Axis line error (deg) and pivot line distance (cm) of the estimate: the per-step
+    trace (``ta``, ``tp``: ``(1, 3)`` truth in the estimate's dtype)."""
+    ae = float(axis_angle_error(est.axis, ta)[0])
+    return ae, float(pivot_line_distance(est.axis, est.pivot, ta, tp)[0]) * 100.0
+
+
 def _est_json(est: JointEstimate) -> dict:
     return {
         "type": JointType(int(est.type[0])).name.lower(),
@@ -225,18 +232,21 @@ def run_episode(env, method, index: int, seed: int) -> dict:
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
     fault = False
     t = 0
+    ta = tp = None
     for t in range(1, env.config.episode_length + 1):  # noqa: B007 (t is the step count after)
         action = method.act(obs)
         obs, _, term, trunc, info = env.step(action)
         fault = bool(info["fault"])
         est = method.estimate()
-        m = episode_metrics(est, jt, ja, jp)
+        if ta is None:
+            ta = torch.as_tensor(ja[None], dtype=est.axis.dtype)
+            tp = torch.as_tensor(jp[None], dtype=est.axis.dtype)
+        ae, pe = _step_errors(est, ta, tp)
         ro = method.readout()
-        per["type_probs"].append([round(float(v), 4) for v in est.type_probs[0]])
+        per["type_probs"].append([round(float(v), 4) for v in est.type_probs[0].tolist()])
         per["entropy"].append(None if ro.get("entropy") is None else round(ro["entropy"], 4))
-        per["axis_err_deg"].append(round(m["axis_err_deg"], 3))
-        per["pivot_err_cm"].append(None if m["pivot_err_cm"] is None
-                                   else round(m["pivot_err_cm"], 3))
+        per["axis_err_deg"].append(round(ae, 3))
+        per["pivot_err_cm"].append(round(pe, 3))
         per["q"].append(None if fault else round(float(info["q"]), 5))
         if term or trunc or fault or method.done:
             break

@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
-from hiddenkin.articulation.fit import robust_rigid_fit
+from hiddenkin.articulation.fit import rigid_fit_numpy
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
 from hiddenkin.sim.robots import FINGER_MAX
@@ -125,12 +125,13 @@ def part_motion(initial: np.ndarray, current: np.ndarray, min_points: int = 6) -
     ok = np.isfinite(initial).all(1) & np.isfinite(current).all(1)
     if ok.sum() < min_points:
         return PartMotion(np.eye(3), np.zeros(3), 0.0, False)
-    x = torch.as_tensor(initial[None], dtype=_DT)
-    y = torch.as_tensor(current[None], dtype=_DT)
-    fit = robust_rigid_fit(x, y)
-    r = fit.rotation[0].numpy()
+    r, t, _, _ = rigid_fit_numpy(initial, current)
+    return _motion(r, t)
+
+
+def _motion(r: np.ndarray, t: np.ndarray) -> PartMotion:
     ang = float(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)))
-    return PartMotion(r, fit.translation[0].numpy(), ang, True)
+    return PartMotion(r, t, ang, True)
 
 
 def initial_part_observation(obs: dict[str, np.ndarray], grasp: GraspPrimitive):
@@ -299,6 +300,10 @@ class MotionFollower:
     def readout(self) -> dict[str, Any]:
         return {"entropy": None, "phase": self.phase}
 
+    def part_motion(self, obs: dict[str, np.ndarray]) -> PartMotion:
+        """The part's rigid motion from the first frame to ``obs`` (after :meth:`observe`)."""
+        return part_motion(self.initial_tracks, np.asarray(obs["tracks"], float))
+
     # -- loop --------------------------------------------------------------------------
     @property
     def done(self) -> bool:
@@ -326,7 +331,7 @@ class MotionFollower:
         """Fold in ``obs`` and return the action ``(9,)``."""
         c = self.config
         self.observe(obs)
-        m = part_motion(self.initial_tracks, np.asarray(obs["tracks"], float))
+        m = self.part_motion(obs)
         if m.valid:
             self.motion = m
         if self.phase == "grasp":
@@ -419,8 +424,11 @@ class FlowFollowingController(MotionFollower):
                                         c.num_particles, gen)
         self.belief = ArticulationBelief(hyp.to(dtype=_DT), c.belief, generator=gen)
         self._anchored = False
+        self._anchor_is_first = False
+        self._fit = None
 
     def observe(self, obs: dict[str, np.ndarray]) -> None:
+        self._fit = None
         if self._anchored and not self.config.update_belief:
             return
         tr = torch.as_tensor(np.asarray(obs["tracks"]), dtype=_DT)[None]
@@ -429,10 +437,22 @@ class FlowFollowingController(MotionFollower):
         if not self._anchored:
             self.belief.update(tr)  # the anchor frame
             self._anchored = True
+            self._anchor_is_first = np.array_equal(
+                np.asarray(obs["tracks"]), self.initial_tracks, equal_nan=True)
             return
         if self.phase == "grasp" and not self.config.update_while_reaching:
             return
-        self.belief.update(tr)
+        info = self.belief.update(tr)
+        if (self._anchor_is_first and self.belief.config.mode == "anchored"
+                and not bool(info.skipped[0])):
+            self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
+
+    def part_motion(self, obs: dict[str, np.ndarray]) -> PartMotion:
+        """Reuses the belief's trimmed rigid fit of this frame when it made one."""
+        f = self._fit
+        if f is None or int(f.inliers[0].sum()) < 6:
+            return super().part_motion(obs)
+        return _motion(f.rotation[0].numpy(), f.translation[0].numpy())
 
     def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         tr = np.asarray(obs["tracks"], float)
