@@ -310,7 +310,7 @@ def test_credible_regions_cover_the_truth_at_about_their_level(glitch):
     from hiddenkin.articulation.metrics import credible_set_contains
 
     rng = np.random.default_rng(123)
-    n = 80
+    n = 160  # binomial std of the coverage at 0.9: 2.4 points
     frames, parts, joints = [], [], []
     for i in range(n):
         pts, frame = random_panel(rng, 200)

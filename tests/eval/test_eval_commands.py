@@ -22,3 +22,16 @@ def test_eval_estimation_bad_method(tmp_path, capsys):
     rc = main(["eval", "estimation", "--methods", "nope", "--limit", "1", "--out", str(tmp_path)])
     assert rc == 2
     assert "unknown method" in capsys.readouterr().err
+
+
+def test_eval_estimation_parallel_workers(tmp_path, capsys):
+    rc = main(["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1",
+               "--methods", "wang,prior-only", "--limit", "1", "--steps", "4", "--workers", "2",
+               "--out", str(tmp_path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "2 runs on 2 worker processes" in out and "2/2 episodes" in out
+    for m in ("wang", "prior-only"):
+        assert (tmp_path / f"{m}_train_drawer_s0.jsonl").exists()
+        assert (tmp_path / f"{m}_train_drawer_s0.png").exists()
+    assert "| Drawer | Wang et al." in (tmp_path / "table.md").read_text()

@@ -111,6 +111,13 @@ class BeliefConfig:
         rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
         proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
         proposal_pivot: spreads (m) of the data-driven pivot proposal mixture.
+        proposal_wide: share of the data-driven proposal mixture given to a wide component
+            (axis uniform on the sphere, pivot spread ``proposal_wide_pivot``). An
+            independence sampler accepts a jump in proportion to the proposal density of
+            the particle it leaves; without this component a particle where the narrow
+            components have no density (an axis of the wrong sign, a hinge on the other
+            edge) could never be moved to the fitted screw axis.
+        proposal_wide_pivot: pivot spread of the wide component (m).
         min_points: fewest valid correspondences an update needs.
     """
 
@@ -134,6 +141,8 @@ class BeliefConfig:
     rw_pivot: float = 0.002
     proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
     proposal_pivot: tuple[float, ...] = (0.005, 0.02)
+    proposal_wide: float = 0.1
+    proposal_wide_pivot: float = 0.2
     min_points: int = 3
 
     def __post_init__(self) -> None:
@@ -159,6 +168,8 @@ class BeliefConfig:
             raise ValueError("proposal_axis_deg and proposal_pivot need the same non-zero length")
         if min(self.proposal_axis_deg) <= 0 or min(self.proposal_pivot) <= 0:
             raise ValueError("proposal spreads must be positive")
+        if not 0 <= self.proposal_wide < 1 or not self.proposal_wide_pivot > 0:
+            raise ValueError("proposal_wide must be in [0, 1) and proposal_wide_pivot > 0")
         if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
             raise ValueError("random-walk steps must be positive")
         if not 0 < self.tempering_ess <= 1:
@@ -458,16 +469,21 @@ def _data_log_q(
     """log density of the independence proposal at the given particles."""
     comps = []
     n_comp = len(cfg.proposal_axis_deg)
+    wide = cfg.proposal_wide
     rev = types == JointType.REVOLUTE
     mu = torch.where(rev[..., None], prop.rev_axis[:, None], prop.pri_axis[:, None])
     centre = _plane_project(prop.rev_pivot[:, None].expand_as(pivot), axis, ref)
+    log_narrow = math.log((1 - wide) / n_comp)
     for deg, sp in zip(cfg.proposal_axis_deg, cfg.proposal_pivot, strict=True):
         kap = _kappa(deg)
         lq = _vmf_log_density(axis, mu, kap)
         if not cfg.opening_only:
             lq = torch.logaddexp(lq, _vmf_log_density(axis, -mu, kap)) - math.log(2)
         lq = lq + torch.where(rev, _log_n2(pivot - centre, sp), torch.zeros_like(lq))
-        comps.append(lq - math.log(n_comp))
+        comps.append(lq + log_narrow)
+    if wide > 0:
+        lq = torch.where(rev, _log_n2(pivot - centre, cfg.proposal_wide_pivot), 0.0)
+        comps.append(lq + (math.log(wide) - math.log(4 * math.pi)))
     return torch.logsumexp(torch.stack(comps, -1), -1)
 
 
@@ -476,15 +492,22 @@ def _data_sample(
 ) -> tuple[Tensor, Tensor]:
     n, k = types.shape
     dev = types.device
-    comp = torch.randint(len(cfg.proposal_axis_deg), (n, k), generator=gen, device=dev)
+    n_comp = len(cfg.proposal_axis_deg)
+    comp = torch.randint(n_comp, (n, k), generator=gen, device=dev)
     kap = torch.tensor([_kappa(d) for d in cfg.proposal_axis_deg], dtype=_F64, device=dev)
-    sp = torch.tensor(cfg.proposal_pivot, dtype=_F64, device=dev)
+    sp = torch.tensor([*cfg.proposal_pivot, cfg.proposal_wide_pivot], dtype=_F64, device=dev)
     rev = types == JointType.REVOLUTE
     mu = torch.where(rev[..., None], prop.rev_axis[:, None], prop.pri_axis[:, None])
     if not cfg.opening_only:
         flip = torch.rand(n, k, generator=gen, device=dev) < 0.5
         mu = torch.where(flip[..., None], -mu, mu)
     u = _vmf_sample(mu.expand(n, k, 3).contiguous(), kap[comp], gen)
+    if cfg.proposal_wide > 0:  # the wide component: axis uniform on the sphere
+        is_wide = torch.rand(n, k, generator=gen, dtype=_F64, device=dev) < cfg.proposal_wide
+        g = torch.randn(n, k, 3, generator=gen, dtype=_F64, device=dev)
+        g = g / dot3(g, g).sqrt().clamp_min(1e-12)[..., None]
+        u = torch.where(is_wide[..., None], g, u)
+        comp = torch.where(is_wide, n_comp, comp)
     centre = _plane_project(prop.rev_pivot[:, None].expand(n, k, 3), u, ref)
     p = centre + _plane_noise(u, sp[comp], gen)
     p = torch.where(rev[..., None], p, ref.expand(n, k, 3))

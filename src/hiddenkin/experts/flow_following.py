@@ -35,6 +35,7 @@ import torch
 
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.fit import rigid_fit_numpy
+from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
 from hiddenkin.sim.robots import FINGER_MAX
@@ -193,8 +194,12 @@ class MotionLoopConfig:
     probe_angle: float = 0.05
     """Rotation of the part (rad) that also ends the probe pull."""
     probe_steps: int = 5
-    """Probe steps per probe direction (normal, then sideways, up, down) before the next
-    one; after all five the method's direction is followed anyway."""
+    """Probe steps without progress (1 mm of new median track motion) per probe direction
+    (normal, then sideways, up, down) before the next one; after all five the method's
+    direction is followed anyway."""
+    probe_confidence: float = 0.95
+    """The probe also ends once the part has moved ``probe_dist / 3`` and the method's own
+    estimate gives a moving joint type this much mass."""
     door_goal: float = 0.8
     """Stop when the part has turned this far (rad)."""
     drawer_goal: float = 0.3
@@ -202,7 +207,8 @@ class MotionLoopConfig:
     slide_max_angle: float = 0.15
     """A motion turning less than this (rad) is measured as a slide for the goal test."""
     stall_steps: int = 8
-    """Stop when the grasp point advanced less than ``stall_dist`` over this many steps."""
+    """Stop when the median displacement of the tracked part points grew less than
+    ``stall_dist`` over this many steps of following."""
     stall_dist: float = 0.005
     """See ``stall_steps`` (m)."""
     lost_dist: float = 0.06
@@ -215,7 +221,8 @@ class MotionLoopConfig:
     def __post_init__(self) -> None:
         name = type(self).__name__
         for f in ("step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
-                  "slide_max_angle", "stall_dist", "lost_dist"):
+                  "slide_max_angle", "stall_dist", "lost_dist",
+                  "probe_confidence"):
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}.{f} must be finite and > 0, got {v!r}")
@@ -320,9 +327,11 @@ class MotionFollower:
         self.grasp_local: np.ndarray | None = None  # grasp point at the first frame
         self.grasp_quat0: np.ndarray | None = None
         self.motion = PartMotion(np.eye(3), np.zeros(3), 0.0, False)
-        self.probe_t = 0
+        self.probe_k = 0  # current probe direction
+        self.probe_idle = 0  # its steps without progress
+        self.probe_best = 0.0  # largest median track displacement so far (m)
         self.probe_dirs = probe_directions(self.grasp.normal0)
-        self.history: list[np.ndarray] = []
+        self.history: list[float] = []  # median track displacement per step (m)
         self.hold: np.ndarray | None = None
         self.start(obs, rng)
         self.observe(obs)
@@ -354,24 +363,43 @@ class MotionFollower:
         x0 = self.initial_tracks[np.isfinite(self.initial_tracks).all(1)]
         moved = float(np.median(np.linalg.norm(self.motion.apply(x0) - x0, axis=1))) \
             if len(x0) else 0.0
-        self.history.append(g)
+        self.history.append(moved)
         if self._opened() or self._stalled():
             return self._finish(ee_p, ee_q)
         d = None
         if self.phase == "probe":
-            self.probe_t += 1
-            k = (self.probe_t - 1) // c.probe_steps
+            self._probe_progress(moved)
             if moved >= c.probe_dist or self.motion.angle >= c.probe_angle \
-                    or k >= len(self.probe_dirs):
+                    or self.probe_k >= len(self.probe_dirs) or self._confident(moved):
                 self.phase = "follow"
             else:
-                d = self.motion.rotation @ self.probe_dirs[k]
+                d = self.motion.rotation @ self.probe_dirs[self.probe_k]
         if self.phase != "probe":
             d = self.direction(g, obs)
         if d is None or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
             d = self.motion.rotation @ self.grasp.normal0
         d = d / np.linalg.norm(d)
         return follow_action(g, d, c.step, self.motion, self.grasp_quat0)
+
+    def _probe_progress(self, moved: float) -> None:
+        """Keep a probe direction while it moves the part; the next after ``probe_steps``
+        steps without 1 mm of new motion."""
+        if moved > self.probe_best + 1e-3:
+            self.probe_best, self.probe_idle = moved, 0
+            return
+        self.probe_idle += 1
+        if self.probe_idle >= self.config.probe_steps:
+            self.probe_k, self.probe_idle = self.probe_k + 1, 0
+
+    def _confident(self, moved: float) -> bool:
+        """The method's estimate names a moving joint with ``probe_confidence`` of the mass
+        and the part has moved a third of ``probe_dist``: no need to probe further."""
+        c = self.config
+        if moved < c.probe_dist / 3:
+            return False
+        est = self.estimate()
+        jt = int(est.type[0])
+        return jt != int(JointType.FIXED) and float(est.type_probs[0, jt]) >= c.probe_confidence
 
     def _on_grasp(self) -> None:
         ee_p, ee_q = self.grasp.ee_pose()
@@ -394,7 +422,8 @@ class MotionFollower:
         c, h = self.config, self.history
         if self.phase != "follow" or len(h) <= c.stall_steps:
             return False
-        return float(np.linalg.norm(h[-1] - h[-1 - c.stall_steps])) < c.stall_dist
+        # the part's motion, not the grasp point's: a handle by the hinge barely moves
+        return h[-1] - h[-1 - c.stall_steps] < c.stall_dist
 
     def _finish(self, ee_p: np.ndarray, ee_q: np.ndarray) -> np.ndarray:
         self.phase = "done"
