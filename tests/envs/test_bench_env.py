@@ -15,6 +15,9 @@ def test_bench_env_quick_json(capsys):
             for mode in ("state", "pointcloud"):
                 assert res[f"{robot}_n{n}_{mode}_step_ms"] > 0
         assert res[f"{robot}_raw_physics_ms"] > 0 and res[f"{robot}_render_ms"] > 0
+        assert res[f"{robot}_n1_pointcloud_full_cast_step_ms"] > 0
+        assert res[f"{robot}_render_incremental_ms"] > 0 and res[f"{robot}_render_full_ms"] > 0
+        assert res[f"{robot}_recast_rays_per_step"] >= 0
     assert abs(res["state_over_physics"] - res["state_step_ms"] / res["raw_physics_ms"]) < 1e-9
 
 
@@ -27,6 +30,9 @@ def test_bench_env_table(capsys):
         fake[f"{robot}_n1_state_exact_tracks_step_ms"] = 1.0
         fake[f"{robot}_cloud_hits"] = 3000
         fake[f"{robot}_state_over_physics"] = 4.0
+        fake[f"{robot}_n1_pointcloud_full_cast_step_ms"] = 6.0
+        fake.update({f"{robot}_render_incremental_ms": 1.0, f"{robot}_render_full_ms": 4.0,
+                     f"{robot}_render_speedup": 4.0, f"{robot}_recast_rays_per_step": 60.0})
         for n in (1, 16):
             for mode in ("state", "pointcloud"):
                 fake[f"{robot}_n{n}_{mode}_step_ms"] = 2.0
@@ -36,3 +42,4 @@ def test_bench_env_table(capsys):
     fake.update(pointcloud_step_ms=2.0, state_over_physics=4.0)
     table = format_table(fake)
     assert "N=16" in table and "franka" in table and "4.0x" in table
+    assert "full cast   6.00" in table and "60 rays re-cast" in table

@@ -117,6 +117,24 @@ def test_seeding_is_deterministic(env):
     assert not np.array_equal(a["pointcloud"], c["pointcloud"])
 
 
+def test_incremental_cast_gives_the_full_cast_cloud():
+    kw = dict(SMALL, splits=("train_door",), episode_length=20)
+    envs = [OpenPartEnv(incremental_cast=flag, **kw) for flag in (True, False)]
+    try:
+        obs = [e.reset(seed=3)[0] for e in envs]
+        rng = np.random.default_rng(0)
+        for _ in range(5):  # the hand moves between frames
+            act = hold_action(obs[0], 8)
+            act[:3] += rng.normal(0, 0.02, 3).astype(np.float32)
+            obs = [e.step(act)[0] for e in envs]
+            np.testing.assert_array_equal(obs[0]["pointcloud"], obs[1]["pointcloud"])
+            np.testing.assert_array_equal(obs[0]["pointcloud_mask"], obs[1]["pointcloud_mask"])
+        assert envs[0]._caster.last_recast < sum(c.width * c.height for c in envs[0].cameras)
+    finally:
+        for e in envs:
+            e.close()
+
+
 def test_noisy_tracks_have_nans_and_stay_close_and_deterministic():
     e = OpenPartEnv(**{**SMALL, "tracker": None, "num_tracks": 64})
     o, _ = e.reset(seed=1)

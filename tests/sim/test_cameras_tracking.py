@@ -171,3 +171,60 @@ def test_bench_smoke():
     r = res["gripper"]
     assert r["raw_physics_ms"] > 0 and r["state_step_ratio"] > 0 and r["cloud_ms"] > 0
     assert main(["--repeats", "0"]) == 2
+
+
+@pytest.mark.parametrize("scene_name", ["door_franka", "drawer_gripper"])
+def test_incremental_caster_equals_the_full_cast(scene_name, request):
+    from hiddenkin.sim.cameras import IncrementalCaster, _cast
+
+    sc = request.getfixturevalue(scene_name)
+    sc.reset()
+    m, d = sc.model, sc.data
+    rng = np.random.default_rng(3)
+    caster = IncrementalCaster(sc.cameras, tol=0.0)
+    robot_adr = np.asarray(sc.robot.qpos_adr)
+    root = m.body("obj/cab_root").id
+    root_pos = m.body_pos[root].copy()
+    recast = []
+    try:
+        for t in range(12):
+            if t % 3 != 2:  # every third frame nothing moves
+                d.qpos[robot_adr] += rng.normal(0, 0.02, robot_adr.size)
+                if t >= 4:
+                    d.qpos[sc.target_qpos_adr] += 0.04
+            if t == 9:  # an edit of the model moves the scenery: a full cast
+                m.body_pos[root] = root_pos + np.array([0.0, 0.02, 0.0])
+            mujoco.mj_forward(m, d)
+            got = caster.cast(m, d)
+            recast.append(caster.last_recast)
+            for cam, (g1, d1) in zip(sc.cameras, got, strict=True):
+                g2, d2 = _cast(m, d, cam, 5.0)
+                np.testing.assert_array_equal(g1, g2)
+                np.testing.assert_array_equal(d1[g2 >= 0], d2[g2 >= 0])
+    finally:
+        m.body_pos[root] = root_pos
+        sc.reset()
+    n_rays = sum(c.width * c.height for c in sc.cameras)
+    assert recast[0] == n_rays and recast[9] == n_rays
+    assert recast[2] == 0 and recast[5] == 0  # frames where nothing moved
+    assert 0 < max(recast[1], recast[3]) < n_rays / 2  # the robot alone: a fraction
+
+
+def test_incremental_caster_render_matches_and_validates(drawer_gripper):
+    from hiddenkin.sim.cameras import IncrementalCaster
+
+    sc = drawer_gripper
+    sc.reset()
+    noise = CameraNoise(depth_sigma=0.003)
+    caster = IncrementalCaster(sc.cameras)
+    for _ in range(2):  # the first frame (full cast) and a cached one
+        a = caster.render(sc.model, sc.data, np.random.default_rng(5), noise)
+        b = render_point_cloud(sc.model, sc.data, sc.cameras, np.random.default_rng(5), noise)
+        np.testing.assert_array_equal(a.xyz, b.xyz)
+        np.testing.assert_array_equal(a.body_id, b.body_id)
+    with pytest.raises(ValueError, match="rng"):
+        caster.render(sc.model, sc.data, None, noise)
+    with pytest.raises(ValueError, match="tol"):
+        IncrementalCaster(sc.cameras, tol=-1.0)
+    with pytest.raises(ValueError, match="cutoff"):
+        IncrementalCaster(sc.cameras, cutoff=float("nan"))

@@ -9,6 +9,12 @@ one control step runs. Times are process CPU time, best of three chunks (see
 fault checks, point-cloud ray casting, downsampling, tracker) shows where the
 time goes.
 
+The point-cloud step uses ``IncrementalCaster`` (rays re-cast only where moving geoms
+can have changed the hit); ``<robot>_n1_pointcloud_full_cast_step_ms`` is the same step
+casting every ray (the reference path), and ``<robot>_render_incremental_ms`` /
+``<robot>_render_full_ms`` time both casts at the same states along a trajectory of the
+circling hand.
+
 ``<robot>_env_overhead_ms`` is the state step minus IK, physics and tracker: what the
 environment itself adds (observation assembly, reward, the vector env's stacking).
 
@@ -116,6 +122,32 @@ def _breakdown(env, steps: int) -> dict[str, float]:
     return out
 
 
+def _render_along(venv, steps: int) -> tuple[float, float, float]:
+    """Cloud rendering along a trajectory of the circling hand: ms per frame of the
+    incremental caster and of the full cast at the same states, and the rays the
+    incremental caster cast per frame (CPU time, both timed at every state)."""
+    from hiddenkin.sim.cameras import IncrementalCaster, render_point_cloud
+
+    env = venv.envs[0]
+    s, rng = env.scene, np.random.default_rng(0)
+    pos, quat = s.robot.ee_pose(s.data)
+    caster = IncrementalCaster(env.cameras)
+    caster.render(s.model, s.data, rng, env.camera_noise)  # the episode's first frame
+    t_inc = t_full = 0.0
+    rays = 0
+    for t in range(steps):
+        target = pos + 0.02 * np.array([np.cos(0.3 * t), np.sin(0.3 * t), 0.0])
+        s.robot.apply_action(s.data, target, quat, np.full(2, 0.04))
+        s.step(env.config.control_substeps)
+        t0 = time.process_time()
+        caster.render(s.model, s.data, rng, env.camera_noise)
+        t1 = time.process_time()
+        render_point_cloud(s.model, s.data, env.cameras, rng, env.camera_noise)
+        t2 = time.process_time()
+        t_inc, t_full, rays = t_inc + t1 - t0, t_full + t2 - t1, rays + caster.last_recast
+    return t_inc / steps * 1e3, t_full / steps * 1e3, rays / steps
+
+
 def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     """Run the measurements.
 
@@ -147,9 +179,21 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                     res[f"{robot}_substeps"] = env0.config.control_substeps
                     for k, v in _breakdown(env0, 3 if quick else 30).items():
                         res[f"{robot}_{k}"] = v
+                if n == 1 and mode == "pointcloud":
+                    inc, full, rays = _render_along(venv, 4 if quick else 40)
+                    res[f"{robot}_render_incremental_ms"] = inc
+                    res[f"{robot}_render_full_ms"] = full
+                    res[f"{robot}_render_speedup"] = full / inc
+                    res[f"{robot}_recast_rays_per_step"] = rays
                 if progress:
                     print(f"  {robot:7s} N={n:<3d} {mode:10s} {ms:8.2f} ms/env-step", flush=True)
                 venv.close()
+        # the reference path: the point-cloud step casting every ray every step
+        ms, venv = _time_env(robot, 1, "pointcloud", steps[1], warmup, incremental_cast=False)
+        venv.close()
+        res[f"{robot}_n1_pointcloud_full_cast_step_ms"] = ms
+        if progress:
+            print(f"  {robot:7s} N=1   pointcloud, full cast {ms:8.2f} ms/env-step", flush=True)
         # the same state step with an exact tracker (no per-point visibility rays)
         ms, venv = _time_env(robot, 1, "state", steps[1], warmup,
                              tracker=TrackerConfig.exact(256))
@@ -181,7 +225,17 @@ def format_table(res: dict[str, Any]) -> str:
             lines.append(f"{robot:8s} {mode:11s} {vals} {raw:12.3f} {ratio:7.1f}x")
         ex = res[f"{robot}_n1_state_exact_tracks_step_ms"]
         lines.append(f"{robot:8s} {'state, exact tracks':20s} {ex:9.2f} {'':>9s} {ex / raw:7.1f}x")
-    lines.append("breakdown of one step at N=1 (ms):")
+    for robot in ROBOTS:
+        full_step = res[f"{robot}_n1_pointcloud_full_cast_step_ms"]
+        lines.append(
+            f"{robot:8s} pointcloud, full cast {full_step:6.2f}"
+            f"   cloud rendering along a trajectory: incremental "
+            f"{res[f'{robot}_render_incremental_ms']:.2f} ms, full cast "
+            f"{res[f'{robot}_render_full_ms']:.2f} ms "
+            f"({res[f'{robot}_render_speedup']:.1f}x; "
+            f"{res[f'{robot}_recast_rays_per_step']:.0f} rays re-cast per step)"
+        )
+    lines.append("breakdown of one step at N=1 (ms; render: the full cast):")
     parts = ("ik_ms", "physics_ms", "tracker_ms", "proprio_privileged_reward_ms",
              "env_overhead_ms", "render_ms", "downsample_ms")
     lines.append(f"{'robot':8s} " + " ".join(f"{p[:-3]:>14s}" for p in parts)

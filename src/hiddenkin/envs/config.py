@@ -146,6 +146,10 @@ class OpenPartConfig:
     default, ``hiddenkin.sim.cameras.default_cameras``)."""
     camera_fovy: float | None = None
     """Vertical field of view (deg) of the cameras (``None``: the simulation layer's)."""
+    incremental_cast: bool = True
+    """Point clouds re-cast per step only the rays that moving geoms can have changed
+    (``hiddenkin.sim.cameras.IncrementalCaster``; the same cloud as a full cast, a few
+    times cheaper). ``False``: every ray every step."""
 
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:

@@ -24,6 +24,7 @@ from hiddenkin.envs.spaces import NanBox
 from hiddenkin.sim.cameras import (
     CameraNoise,
     CameraSpec,
+    IncrementalCaster,
     default_cameras,
     downsample,
     randomize_cameras,
@@ -177,6 +178,7 @@ class OpenPartEnv(gym.Env):
         self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray]] = {}
         self.scene: Scene | None = None
         self._renderer: mujoco.Renderer | None = None
+        self._caster: IncrementalCaster | None = None
         self._renderer_model: mujoco.MjModel | None = None
         # the spaces depend only on the robot, P and M: probe them on the first object
         probe = self._load_scene(0)
@@ -324,6 +326,7 @@ class OpenPartEnv(gym.Env):
         self._bonus_paid = False
         self.tracker = PointTracker(self.tracker_config, scene.target_body_ids, self.cameras)
         self.tracker.reset(m, d, rng)
+        self._caster = IncrementalCaster(self.cameras) if cfg.incremental_cast else None
         self._tracks_initial: np.ndarray | None = None
 
     def evaluate(self) -> dict[str, Any]:
@@ -383,7 +386,10 @@ class OpenPartEnv(gym.Env):
 
     def _pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         s, cfg = self.scene, self.config
-        pc = render_point_cloud(s.model, s.data, self.cameras, rng, self.camera_noise)
+        if self._caster is not None:
+            pc = self._caster.render(s.model, s.data, rng, self.camera_noise)
+        else:
+            pc = render_point_cloud(s.model, s.data, self.cameras, rng, self.camera_noise)
         if len(pc) == 0:  # nothing in view: an all-zero cloud with an empty mask
             return (np.zeros((cfg.num_points, 6), np.float32), np.zeros(cfg.num_points, np.int8))
         idx = downsample(pc.xyz, cfg.num_points, rng)

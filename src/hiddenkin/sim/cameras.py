@@ -15,6 +15,7 @@ camera's points: the camera believes it is slightly elsewhere); per frame,
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -25,6 +26,7 @@ from hiddenkin.sim.transforms import mat_to_quat, quat_from_axis_angle, quat_to_
 
 __all__ = [
     "CameraSpec",
+    "IncrementalCaster",
     "CameraNoise",
     "PointCloud",
     "default_cameras",
@@ -222,6 +224,7 @@ class _RayCache:
     def __init__(self) -> None:
         self._colors: dict[int, np.ndarray] = {}
         self._rays: dict[tuple, np.ndarray] = {}
+        self._bias: dict[bytes, np.ndarray] = {}
 
     def colors(self, model: mujoco.MjModel) -> np.ndarray:
         key = id(model)
@@ -234,6 +237,17 @@ class _RayCache:
             c = np.clip(c, 0, 1).astype(np.float32)
             self._colors = {key: c}
         return c
+
+    def bias_rotation(self, rotvec: np.ndarray) -> np.ndarray:
+        key = rotvec.tobytes()
+        r = self._bias.get(key)
+        if r is None:
+            if len(self._bias) > 64:
+                self._bias.clear()
+            ang = float(np.linalg.norm(rotvec))
+            r = quat_to_mat(quat_from_axis_angle(rotvec / ang, ang))
+            self._bias[key] = r
+        return r
 
     def rays(self, cam: CameraSpec) -> np.ndarray:
         key = (*cam.pos.tolist(), *cam.lookat.tolist(), cam.fovy, cam.width, cam.height)
@@ -272,6 +286,9 @@ def render_point_cloud(
 ) -> PointCloud:
     """Fuse the hits of all cameras into one cloud (variable size ``Q``).
 
+    Casts every ray against every visible geom; :class:`IncrementalCaster` gives the same
+    cloud for a sequence of frames of one scene at a fraction of the cost.
+
     Args:
         model, data: the scene at the current state (kinematics computed).
         cameras: the depth cameras (their calibration biases are applied).
@@ -284,13 +301,24 @@ def render_point_cloud(
         ``PointCloud`` of ``Q`` points: ``xyz (Q, 3)``, ``rgb (Q, 3)`` in [0, 1],
         ``body_id (Q,)``. Unpacks as ``xyz, rgb, body_id = render_point_cloud(...)``.
     """
+    hits = [_cast(model, data, cam, cutoff) for cam in cameras]
+    return _assemble(model, cameras, hits, rng, noise)
+
+
+def _assemble(
+    model: mujoco.MjModel,
+    cameras: Sequence[CameraSpec],
+    hits: Sequence[tuple[np.ndarray, np.ndarray]],
+    rng: np.random.Generator | None,
+    noise: CameraNoise | None,
+) -> PointCloud:
+    """Points of the per-camera ``(geomid, dist)`` ray hits, with depth noise and biases."""
     sigma = 0.0 if noise is None else noise.depth_sigma
     if sigma > 0 and rng is None:
         raise ValueError("render_point_cloud: depth noise needs an rng")
     colors = _CACHE.colors(model)
     xyz_all, gid_all = [], []
-    for cam in cameras:
-        geomid, dist = _cast(model, data, cam, cutoff)
+    for cam, (geomid, dist) in zip(cameras, hits, strict=True):
         hit = geomid >= 0
         d = dist[hit]
         rays = _CACHE.rays(cam)[hit]
@@ -298,14 +326,148 @@ def render_point_cloud(
             d = d + rng.normal(0.0, 1.0, d.shape) * sigma * d * d
         p = rays * d[:, None]  # relative to the camera centre
         if np.any(cam.bias_rotvec):
-            ang = np.linalg.norm(cam.bias_rotvec)
-            rb = quat_to_mat(quat_from_axis_angle(cam.bias_rotvec / ang, ang))
-            p = p @ rb.T
+            p = p @ _CACHE.bias_rotation(cam.bias_rotvec).T
         xyz_all.append(p + (cam.pos + cam.bias_pos))
         gid_all.append(geomid[hit])
     xyz = np.concatenate(xyz_all).astype(np.float32)
     gid = np.concatenate(gid_all)
     return PointCloud(xyz, colors[gid], model.geom_bodyid[gid].astype(np.int32))
+
+
+_HIDDEN_GROUP = 5  # a geom group no camera sees (VISUAL_GROUPS[5] == 0)
+
+
+class IncrementalCaster:
+    """The clouds of :func:`render_point_cloud` for successive frames of one scene, casting
+    again only the rays that moving geoms can have changed.
+
+    A frame's nearest hit along a ray changes only where a geom that moved since the last
+    frame was hit before (its old surface is gone: the ray is cast again against every
+    geom) or can be hit now (the ray passes through the bounding sphere of such a geom at
+    its new pose: it is cast against the moved geoms alone and the nearer hit kept). All
+    other rays keep their hit. Both casts are ``mj_multiRay``'s, so the cloud equals the
+    full cast's up to ties between equidistant surfaces; a geom counts as moved when a
+    point of its bounding sphere moved more than ``tol`` (m; ``0`` for bit-exact frames).
+    In a typical step only the hand and the part it holds move, and they fill a small
+    part of each image. Scenery (geoms welded to the world) that moved, which only an
+    edit of the model does, makes the frame a full cast.
+
+    Call :meth:`reset` whenever the model, the cameras or the scene changed other than by
+    simulation (a new episode); a caster serves one ``(model, cameras)`` at a time. The
+    cast against the moved geoms alone hides the others by moving them to geom group 5
+    for the duration of one ``mj_multiRay`` call (restored after it): do not cast on the
+    same model from another thread meanwhile.
+    """
+
+    def __init__(self, cameras: Sequence[CameraSpec], cutoff: float = 5.0, tol: float = 1e-7):
+        if not (math.isfinite(cutoff) and cutoff > 0):
+            raise ValueError(f"IncrementalCaster: cutoff must be finite and > 0, got {cutoff!r}")
+        if not (math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"IncrementalCaster: tol must be finite and >= 0, got {tol!r}")
+        self.cameras = list(cameras)
+        self.cutoff = float(cutoff)
+        self.tol = float(tol)
+        self.reset()
+
+    def reset(self, cameras: Sequence[CameraSpec] | None = None) -> None:
+        """Forget the cached frame (optionally switching to new ``cameras``)."""
+        if cameras is not None:
+            self.cameras = list(cameras)
+        self._model: mujoco.MjModel | None = None
+        self._hits: list[tuple[np.ndarray, np.ndarray]] = []
+        self._pose: np.ndarray | None = None
+        self.last_recast = 0  # rays cast in the last frame (all cameras)
+
+    def render(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        rng: np.random.Generator | None = None,
+        noise: CameraNoise | None = None,
+    ) -> PointCloud:
+        """The cloud at the current state; arguments as :func:`render_point_cloud`."""
+        return _assemble(model, self.cameras, self.cast(model, data), rng, noise)
+
+    def cast(
+        self, model: mujoco.MjModel, data: mujoco.MjData
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per camera ``(geomid, dist)`` of every ray, as ``mj_multiRay`` gives them."""
+        pose = np.concatenate([data.geom_xpos, data.geom_xmat], axis=1)
+        if self._model is not model or self._pose is None or self._pose.shape != pose.shape:
+            self._model = model
+            self._vis = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
+            self._moving = self._vis & (model.body_weldid[model.geom_bodyid] != 0)
+            self._hits = [_cast(model, data, cam, self.cutoff) for cam in self.cameras]
+            self._pose = pose.copy()
+            self.last_recast = sum(len(g) for g, _ in self._hits)
+            return [(g.copy(), d.copy()) for g, d in self._hits]
+        r, moving = model.geom_rbound, self._moving
+        diff = np.abs(pose - self._pose)
+        moved = self._vis & (diff[:, :3].max(1) + 3.0 * diff[:, 3:].max(1) * r > self.tol)
+        if np.any(moved & ~moving):  # scenery moved (the model was edited): cast it all
+            self._model = None
+            return self.cast(model, data)
+        self._pose[moved] = pose[moved]  # sub-tol drift accumulates until it counts
+        self.last_recast = 0
+        if not moved.any():
+            return [(g.copy(), d.copy()) for g, d in self._hits]
+        ids = np.flatnonzero(moved)
+        centres, radii = data.geom_xpos[ids], r[ids]
+        for i, cam in enumerate(self.cameras):
+            geomid, dist = self._hits[i]
+            rays = _CACHE.rays(cam)
+            lost = moved[np.maximum(geomid, 0)] & (geomid >= 0)
+            near = _rays_through_spheres(rays, cam.pos, centres, radii) & ~lost
+            if lost.any():
+                sel = np.flatnonzero(lost)
+                geomid[sel], dist[sel] = _cast_rays(model, data, cam.pos, rays[sel], self.cutoff)
+            if near.any():
+                sel = np.flatnonzero(near)
+                g2, d2 = _cast_rays(model, data, cam.pos, rays[sel], self.cutoff, only=moved)
+                closer = (g2 >= 0) & ((geomid[sel] < 0) | (d2 < dist[sel]))
+                geomid[sel[closer]], dist[sel[closer]] = g2[closer], d2[closer]
+            self.last_recast += int(lost.sum() + near.sum())
+        return [(g.copy(), d.copy()) for g, d in self._hits]
+
+
+def _rays_through_spheres(
+    rays: np.ndarray, origin: np.ndarray, centres: np.ndarray, radii: np.ndarray
+) -> np.ndarray:
+    """``(n,)`` bool: unit rays from ``origin`` that pass through any of the spheres."""
+    v = centres - origin
+    dist = np.sqrt(np.einsum("ij,ij->i", v, v))
+    if np.any(radii <= 0) or np.any(dist <= radii):  # unbounded geom or camera inside
+        return np.ones(rays.shape[0], dtype=bool)
+    cos_cone = np.sqrt(1.0 - (radii / dist) ** 2) - 1e-9
+    return ((rays @ (v / dist[:, None]).T) >= cos_cone).any(1)
+
+
+def _cast_rays(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    origin: np.ndarray,
+    rays: np.ndarray,
+    cutoff: float,
+    only: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``mj_multiRay`` of ``rays``; against the geoms flagged in ``only`` alone if given
+    (the others are moved to a hidden group for the call)."""
+    n = rays.shape[0]
+    geomid = np.empty(n, dtype=np.int32)
+    dist = np.empty(n, dtype=np.float64)
+    vec = np.ascontiguousarray(rays).reshape(-1)
+    if only is None:
+        mujoco.mj_multiRay(model, data, origin, vec, VISUAL_GROUPS, 1, 0, geomid, dist, None,
+                           n, cutoff)
+        return geomid, dist
+    saved = model.geom_group.copy()
+    try:
+        model.geom_group[~only] = _HIDDEN_GROUP
+        mujoco.mj_multiRay(model, data, origin, vec, VISUAL_GROUPS, 0, 0, geomid, dist, None,
+                           n, cutoff)
+    finally:
+        model.geom_group[:] = saved
+    return geomid, dist
 
 
 def downsample(
