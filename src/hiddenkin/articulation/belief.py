@@ -337,12 +337,21 @@ def _vmf_log_density(u: Tensor, mu: Tensor, kappa: float) -> Tensor:
     return lc + kappa * dot3(u, mu)
 
 
+def _randn(shape, generator: torch.Generator, dtype: torch.dtype, device) -> Tensor:
+    """Standard normal samples of ``dtype``; on the CPU drawn in float32 (torch's vectorised
+    sampler covers float32 only: ~5x faster than float64) and widened. The MH ratios are
+    evaluated at the widened values, so the chains stay exact."""
+    if torch.device(device).type == "cpu" and dtype == _F64:
+        return torch.randn(shape, generator=generator, dtype=torch.float32).to(_F64)
+    return torch.randn(shape, generator=generator, dtype=dtype, device=device)
+
+
 def _vmf_sample(mu: Tensor, kappa: Tensor, generator: torch.Generator) -> Tensor:
     """Samples around unit ``mu`` ``(..., 3)`` with concentrations ``kappa`` ``(...)``."""
     xi = torch.rand(mu.shape[:-1], generator=generator, dtype=mu.dtype, device=mu.device)
     w = 1 + torch.log(xi + (1 - xi) * torch.exp(-2 * kappa)) / kappa
     w = w.clamp(-1.0, 1.0)
-    g = torch.randn(mu.shape, generator=generator, dtype=mu.dtype, device=mu.device)
+    g = _randn(mu.shape, generator, mu.dtype, mu.device)
     v = g - dot3(g, mu)[..., None] * mu
     v = v / dot3(v, v).sqrt().clamp_min(1e-12)[..., None]
     out = w[..., None] * mu + torch.sqrt((1 - w * w).clamp_min(0))[..., None] * v
@@ -356,7 +365,7 @@ def _plane_project(p: Tensor, u: Tensor, ref: Tensor) -> Tensor:
 
 
 def _plane_noise(u: Tensor, scale: Tensor, generator: torch.Generator) -> Tensor:
-    g = torch.randn(u.shape, generator=generator, dtype=u.dtype, device=u.device)
+    g = _randn(u.shape, generator, u.dtype, u.device)
     g = g - dot3(g, u)[..., None] * u
     return g * scale[..., None]
 
@@ -449,7 +458,7 @@ def _random_walk(
     )
     s_axis = math.radians(cfg.rw_axis_deg) * scale
     step_p = cfg.rw_pivot * scale
-    g = torch.randn(axis.shape, generator=gen, dtype=_F64, device=axis.device)
+    g = _randn(axis.shape, gen, _F64, axis.device)
     u_new = axis + s_axis[..., None] * g
     u_new = u_new / dot3(u_new, u_new).sqrt()[..., None]
     c_fwd = _plane_project(pivot, u_new, ref)
@@ -504,7 +513,7 @@ def _data_sample(
     u = _vmf_sample(mu.expand(n, k, 3).contiguous(), kap[comp], gen)
     if cfg.proposal_wide > 0:  # the wide component: axis uniform on the sphere
         is_wide = torch.rand(n, k, generator=gen, dtype=_F64, device=dev) < cfg.proposal_wide
-        g = torch.randn(n, k, 3, generator=gen, dtype=_F64, device=dev)
+        g = _randn((n, k, 3), gen, _F64, dev)
         g = g / dot3(g, g).sqrt().clamp_min(1e-12)[..., None]
         u = torch.where(is_wide[..., None], g, u)
         comp = torch.where(is_wide, n_comp, comp)
