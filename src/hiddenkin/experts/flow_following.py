@@ -189,6 +189,10 @@ class MotionLoopConfig:
     step: float = 0.05
     """Grasp-point displacement commanded per step (m); the hand lags its target, so the
     part moves about a third of this per step."""
+    probe_step: float = 0.02
+    """``step`` while probing: a gentle pull. A hard one locks a handle that sits next to
+    the hinge (the hand cannot turn with a part it does not yet know) and the fingers slip
+    off it."""
     probe_dist: float = 0.015
     """Median displacement of the tracked part points that ends the probe pull (m)."""
     probe_angle: float = 0.05
@@ -220,7 +224,7 @@ class MotionLoopConfig:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        for f in ("step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
+        for f in ("step", "probe_step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
                   "slide_max_angle", "stall_dist", "lost_dist",
                   "probe_confidence"):
             v = getattr(self, f)
@@ -379,7 +383,8 @@ class MotionFollower:
         if d is None or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
             d = self.motion.rotation @ self.grasp.normal0
         d = d / np.linalg.norm(d)
-        return follow_action(g, d, c.step, self.motion, self.grasp_quat0)
+        step = c.probe_step if self.phase == "probe" else c.step
+        return follow_action(g, d, step, self.motion, self.grasp_quat0)
 
     def _probe_progress(self, moved: float) -> None:
         """Keep a probe direction while it moves the part; the next after ``probe_steps``
