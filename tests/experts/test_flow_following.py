@@ -49,3 +49,7 @@ def test_config_validation():
         FlowFollowingConfig(step=0.0)
     with pytest.raises(ValueError, match="num_particles"):
         FlowFollowingConfig(num_particles=0)
+    with pytest.raises(ValueError, match="probe_step"):
+        FlowFollowingConfig(probe_step=float("nan"))
+    with pytest.raises(ValueError, match="probe_confidence"):
+        FlowFollowingConfig(probe_confidence=1.5)

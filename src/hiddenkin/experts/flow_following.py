@@ -225,8 +225,7 @@ class MotionLoopConfig:
     def __post_init__(self) -> None:
         name = type(self).__name__
         for f in ("step", "probe_step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
-                  "slide_max_angle", "stall_dist", "lost_dist",
-                  "probe_confidence"):
+                  "slide_max_angle", "stall_dist", "lost_dist", "probe_confidence"):
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}.{f} must be finite and > 0, got {v!r}")
@@ -235,6 +234,8 @@ class MotionLoopConfig:
                 raise ValueError(f"{name}.{f} must be >= 1")
         if self.max_retries < 0:
             raise ValueError(f"{name}.max_retries must be >= 0")
+        if self.probe_confidence > 1:
+            raise ValueError(f"{name}.probe_confidence must be <= 1, got {self.probe_confidence}")
 
 
 @dataclass(frozen=True)
