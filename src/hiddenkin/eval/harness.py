@@ -173,8 +173,7 @@ def episode_metrics(est: JointEstimate, jtype: int, axis: np.ndarray, pivot: np.
     tt = torch.tensor([int(jtype)])
     ta = torch.as_tensor(np.asarray(axis, float)[None], dtype=dt)
     tp = torch.as_tensor(np.asarray(pivot, float)[None], dtype=dt)
-    ae = float(axis_angle_error(est.axis, ta)[0])
-    pe = float(pivot_line_distance(est.axis, est.pivot, ta, tp)[0]) * 100.0
+    ae, pe = _step_errors(est, ta, tp)
     return {
         "type_correct": bool(int(est.type[0]) == int(jtype)),
         "asr10": bool(asr(est, tt, ta, tp, 10.0)[0]),
@@ -228,6 +227,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
     obs = _first_cloud(env, obs)
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
+    revolute = jt == int(JointType.REVOLUTE)  # a pivot error means something only then
     method.reset(env, obs, np.random.default_rng([int(seed), index]))
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
     fault = False
@@ -246,7 +246,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
         per["type_probs"].append([round(float(v), 4) for v in est.type_probs[0].tolist()])
         per["entropy"].append(None if ro.get("entropy") is None else round(ro["entropy"], 4))
         per["axis_err_deg"].append(round(ae, 3))
-        per["pivot_err_cm"].append(round(pe, 3))
+        per["pivot_err_cm"].append(round(pe, 3) if revolute else None)
         per["q"].append(None if fault else round(float(info["q"]), 5))
         if term or trunc or fault or method.done:
             break

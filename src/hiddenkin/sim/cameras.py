@@ -264,16 +264,7 @@ _CACHE = _RayCache()
 
 
 def _cast(model, data, cam: CameraSpec, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
-    rays = _CACHE.rays(cam)
-    n = rays.shape[0]
-    geomid = np.empty(n, dtype=np.int32)
-    dist = np.empty(n, dtype=np.float64)
-    # bodyexclude=0 drops the world body's own geoms (the floor)
-    mujoco.mj_multiRay(
-        model, data, cam.pos, rays.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None, n,
-        cutoff,
-    )
-    return geomid, dist
+    return _cast_rays(model, data, cam.pos, _CACHE.rays(cam), cutoff)
 
 
 def render_point_cloud(
@@ -386,31 +377,40 @@ class IncrementalCaster:
         noise: CameraNoise | None = None,
     ) -> PointCloud:
         """The cloud at the current state; arguments as :func:`render_point_cloud`."""
-        return _assemble(model, self.cameras, self.cast(model, data), rng, noise)
+        return _assemble(model, self.cameras, self._update(model, data), rng, noise)
 
     def cast(
         self, model: mujoco.MjModel, data: mujoco.MjData
     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per camera ``(geomid, dist)`` of every ray, as ``mj_multiRay`` gives them."""
+        return [(g.copy(), d.copy()) for g, d in self._update(model, data)]
+
+    def _full_cast(self, model: mujoco.MjModel, data: mujoco.MjData, pose: np.ndarray) -> None:
+        self._model = model
+        self._vis = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
+        self._moving = self._vis & (model.body_weldid[model.geom_bodyid] != 0)
+        self._hits = [_cast(model, data, cam, self.cutoff) for cam in self.cameras]
+        self._pose = pose.copy()
+        self.last_recast = sum(len(g) for g, _ in self._hits)
+
+    def _update(
+        self, model: mujoco.MjModel, data: mujoco.MjData
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Bring the cached hits to the current state; returns them (not copies)."""
         pose = np.concatenate([data.geom_xpos, data.geom_xmat], axis=1)
         if self._model is not model or self._pose is None or self._pose.shape != pose.shape:
-            self._model = model
-            self._vis = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
-            self._moving = self._vis & (model.body_weldid[model.geom_bodyid] != 0)
-            self._hits = [_cast(model, data, cam, self.cutoff) for cam in self.cameras]
-            self._pose = pose.copy()
-            self.last_recast = sum(len(g) for g, _ in self._hits)
-            return [(g.copy(), d.copy()) for g, d in self._hits]
-        r, moving = model.geom_rbound, self._moving
+            self._full_cast(model, data, pose)
+            return self._hits
+        r = model.geom_rbound
         diff = np.abs(pose - self._pose)
         moved = self._vis & (diff[:, :3].max(1) + 3.0 * diff[:, 3:].max(1) * r > self.tol)
-        if np.any(moved & ~moving):  # scenery moved (the model was edited): cast it all
-            self._model = None
-            return self.cast(model, data)
+        if np.any(moved & ~self._moving):  # scenery moved (the model was edited)
+            self._full_cast(model, data, pose)
+            return self._hits
         self._pose[moved] = pose[moved]  # sub-tol drift accumulates until it counts
         self.last_recast = 0
         if not moved.any():
-            return [(g.copy(), d.copy()) for g, d in self._hits]
+            return self._hits
         ids = np.flatnonzero(moved)
         centres, radii = data.geom_xpos[ids], r[ids]
         for i, cam in enumerate(self.cameras):
@@ -427,7 +427,7 @@ class IncrementalCaster:
                 closer = (g2 >= 0) & ((geomid[sel] < 0) | (d2 < dist[sel]))
                 geomid[sel[closer]], dist[sel[closer]] = g2[closer], d2[closer]
             self.last_recast += int(lost.sum() + near.sum())
-        return [(g.copy(), d.copy()) for g, d in self._hits]
+        return self._hits
 
 
 def _rays_through_spheres(
@@ -456,17 +456,16 @@ def _cast_rays(
     geomid = np.empty(n, dtype=np.int32)
     dist = np.empty(n, dtype=np.float64)
     vec = np.ascontiguousarray(rays).reshape(-1)
-    if only is None:
+    saved = None if only is None else model.geom_group.copy()
+    try:
+        if saved is not None:
+            model.geom_group[~only] = _HIDDEN_GROUP
+        # bodyexclude=0 drops the world body's own geoms (the floor)
         mujoco.mj_multiRay(model, data, origin, vec, VISUAL_GROUPS, 1, 0, geomid, dist, None,
                            n, cutoff)
-        return geomid, dist
-    saved = model.geom_group.copy()
-    try:
-        model.geom_group[~only] = _HIDDEN_GROUP
-        mujoco.mj_multiRay(model, data, origin, vec, VISUAL_GROUPS, 0, 0, geomid, dist, None,
-                           n, cutoff)
     finally:
-        model.geom_group[:] = saved
+        if saved is not None:
+            model.geom_group[:] = saved
     return geomid, dist
 
 
