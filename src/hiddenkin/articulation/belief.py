@@ -42,20 +42,26 @@ does not see the action.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
+import numpy as np
 import torch
 from torch import Tensor
 
 from hiddenkin.articulation.fit import (
+    Backend,
     MotionStats,
     OccamMode,
     RigidFit,
     log_likelihood,
+    pack_stats,
     screw_from_rigid,
     trimmed_stats,
+    unpack_stats,
+    use_fused,
 )
 from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
 
@@ -119,6 +125,11 @@ class BeliefConfig:
             edge) could never be moved to the fitted screw axis.
         proposal_wide_pivot: pivot spread of the wide component (m).
         min_points: fewest valid correspondences an update needs.
+        backend: ``"auto"`` runs the trimming and the anchored update in compiled CPU
+            kernels (:mod:`hiddenkin.articulation.fused`) for CPU tensors when Numba is
+            installed, and in batched torch operations otherwise (CUDA); ``"torch"`` and
+            ``"fused"`` force one. Both compute the same posterior; their random streams
+            differ.
     """
 
     mode: Literal["anchored", "pairs"] = "anchored"
@@ -144,8 +155,11 @@ class BeliefConfig:
     proposal_wide: float = 0.1
     proposal_wide_pivot: float = 0.2
     min_points: int = 3
+    backend: Backend = "auto"
 
     def __post_init__(self) -> None:
+        if self.backend not in ("auto", "torch", "fused"):
+            raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {self.backend!r}")
         if self.mode not in ("anchored", "pairs"):
             raise ValueError(f"mode must be 'anchored' or 'pairs', got {self.mode!r}")
         if self.sigma is not None and not self.sigma > 0:
@@ -711,12 +725,23 @@ def update_belief(
             zeros,
         )
         return replace(state, anchor=points, previous=points), info
+    if (
+        config.mode == "anchored"
+        and scorer is ClosedFormScorer
+        and use_fused(config.backend, points, h.axis)
+    ):
+        return _update_fused(state, points, config, generator)
 
     x = state.anchor if config.mode == "anchored" else state.previous
     y = points
     cut = config.trim_chi2 if config.trim else math.inf
     stats, rf = trimmed_stats(
-        x, y, chi2_cut=cut, min_scale=config.sigma_min / 4, iterations=config.trim_iterations
+        x,
+        y,
+        chi2_cut=cut,
+        min_scale=config.sigma_min / 4,
+        iterations=config.trim_iterations,
+        backend="torch" if config.backend == "torch" else "auto",
     )
     inliers = rf.inliers
     valid = torch.isfinite(rf.residual)
@@ -820,6 +845,8 @@ def _where_stats(sel: Tensor, a: MotionStats, b: MotionStats) -> MotionStats:
         return a
     out = {}
     for f in a.__dataclass_fields__:
+        if f == "packed":
+            continue
         ta, tb = getattr(a, f), getattr(b, f)
         out[f] = torch.where(sel.reshape(-1, *([1] * (ta.ndim - 1))), ta, tb)
     return MotionStats(**out)
@@ -888,6 +915,138 @@ def _anchored_update(
         if bool((beta >= 1).all()):
             break
     return h, comps[..., 1], first_ess, resampled, acc_rw, acc_dd
+
+
+@functools.lru_cache(maxsize=64)
+def _fused_params(cfg: BeliefConfig):
+    """The kernel's numeric parameters of a configuration (cached: configs are frozen)."""
+    from hiddenkin.articulation.fused import OCCAM_CODES
+
+    fparams = np.array(
+        [
+            cfg.temperature,
+            OCCAM_CODES[cfg.occam],
+            math.log(cfg.dq_range[0]),
+            math.log(cfg.dq_range[1]),
+            float(cfg.opening_only),
+            cfg.ess_threshold,
+            cfg.tempering_ess,
+            cfg.min_type_fraction,
+            math.radians(cfg.rw_axis_deg),
+            cfg.rw_pivot,
+            cfg.proposal_wide,
+            cfg.proposal_wide_pivot,
+        ]
+    )
+    kap = np.array([_kappa(d) for d in cfg.proposal_axis_deg])
+    spread = np.array(cfg.proposal_pivot, dtype=np.float64)
+    for a in (fparams, kap, spread):
+        a.setflags(write=False)
+    return fparams, kap, spread
+
+
+def _np(t: Tensor, dtype=None) -> np.ndarray:
+    """A contiguous NumPy view (or a converted copy when ``dtype`` differs)."""
+    a = t.detach().numpy()
+    if dtype is not None and a.dtype != dtype:
+        return np.ascontiguousarray(a, dtype=dtype)
+    return np.ascontiguousarray(a)
+
+
+def _update_fused(
+    state: BeliefState, points: Tensor, cfg: BeliefConfig, gen: torch.Generator
+) -> tuple[BeliefState, UpdateInfo]:
+    """The anchored update in one compiled kernel call (CPU): trimming and statistics, then
+    re-weighting, tempering, resampling and moves. Same state and diagnostics as the tensor
+    path; environments without usable data pass through unchanged."""
+    from hiddenkin.articulation.fused import update_kernel
+
+    h = state.hypotheses
+    n = h.num_envs
+    f64 = np.float64
+    xn = _np(state.anchor)
+    if xn.dtype not in (np.float32, f64):
+        xn = xn.astype(f64)
+    if state.scored is not None:
+        p_stats, p_sigma, _ = state.scored
+        st_prev, sig_prev, has_prev = _np(pack_stats(p_stats)), _np(p_sigma, f64), True
+    else:
+        st_prev, sig_prev, has_prev = np.zeros((n, 24)), np.ones(n), False
+    fparams, kap, spread = _fused_params(cfg)
+    seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
+    out = update_kernel(
+        xn,
+        _np(points, xn.dtype),
+        cfg.trim_chi2 if cfg.trim else math.inf,
+        cfg.sigma_min / 4,
+        cfg.trim_iterations,
+        cfg.min_points,
+        cfg.sigma if cfg.sigma is not None else -1.0,
+        cfg.sigma_min,
+        _np(h.types),
+        _np(h.axis, f64),
+        _np(h.pivot, f64),
+        _np(h.reference, f64),
+        _np(h.log_weights, f64),
+        _np(state.loglik, f64),
+        st_prev,
+        sig_prev,
+        has_prev,
+        fparams,
+        kap,
+        spread,
+        cfg.max_tempering_levels,
+        cfg.mh_sweeps,
+        cfg.mh_sweeps_resampled,
+        seed,
+    )
+    packed, rot, trans, res, keep, scale, count, usable_np, sigma_np, frac = out[:10]
+    types, axis, pivot, lw, ll, ess, resampled, acc_rw, acc_dd = out[10:]
+    dt = h.axis.numpy().dtype
+    t = torch.from_numpy
+    h_out = Hypotheses(
+        t(types),
+        t(axis.astype(dt, copy=False)),
+        t(pivot.astype(dt, copy=False)),
+        t(lw.astype(h.log_weights.numpy().dtype, copy=False)),
+        h.reference,
+    )
+    stats = unpack_stats(t(packed), t(count))
+    inliers, sigma, usable = t(keep), t(sigma_np), t(usable_np)
+    rf = RigidFit(t(rot), t(trans), t(res), inliers, t(scale))
+    if usable_np.all():
+        prev, scored = points, (stats, sigma, inliers)
+    else:
+        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
+        prev = torch.where(usable[:, None, None], points, state.previous)
+        scored = (
+            _where_stats(usable, stats, old_stats),
+            torch.where(usable, sigma, old_sigma),
+            torch.where(usable[:, None], inliers, old_in),
+        )
+    new_state = BeliefState(
+        hypotheses=h_out,
+        loglik=t(ll),
+        anchor=state.anchor,
+        previous=prev,
+        steps=state.steps + usable,
+        scored=scored,
+    )
+    reason = ""
+    if not usable_np.any():
+        reason = f"fewer than {cfg.min_points} usable correspondences or coincident points"
+    info = UpdateInfo(
+        t(~usable_np),
+        reason,
+        t(ess),
+        t(resampled & usable_np),
+        sigma,
+        t(frac),
+        t(acc_rw),
+        t(acc_dd),
+        rf,
+    )
+    return new_state, info
 
 
 def _where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:

@@ -50,6 +50,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
+from hiddenkin.articulation.fit import Backend, use_fused
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = [
@@ -332,8 +333,31 @@ def _type_probs(h: Hypotheses) -> Tensor:
     return p / p.sum(-1, keepdim=True)
 
 
+_TERMS = ("type", "revolute", "prismatic", "revolute_branch", "prismatic_branch", "total")
+
+
+def _entropy_terms_fused(h: Hypotheses, min_bandwidth: float, count: Count) -> dict[str, Tensor]:
+    from hiddenkin.articulation.fused import entropy_kernel
+
+    def arr(t: Tensor):
+        return t.detach().contiguous().numpy()
+
+    out, err = entropy_kernel(
+        arr(h.types), arr(h.log_weights), arr(h.axis), arr(h.pivot), float(min_bandwidth),
+        count == "ess",
+    )
+    if err.any():
+        jt = JointType(int(err[err > 0][0]) - 1)
+        raise ValueError(f"non-finite axis or pivot in the {jt.name} branch")
+    res = torch.from_numpy(out).to(h.log_weights.dtype)
+    return {name: res[:, i] for i, name in enumerate(_TERMS)}
+
+
 def belief_entropy_terms(
-    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "particles"
+    h: Hypotheses,
+    min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
+    count: Count = "particles",
+    backend: Backend = "auto",
 ) -> dict[str, Tensor]:
     """The terms of Eq. ``belief_entropy``, each ``(N,)``, in nats.
 
@@ -341,6 +365,9 @@ def belief_entropy_terms(
         h: particle set.
         min_bandwidth: bandwidth floor (axis units and metres).
         count: how ``n_c`` is counted (see the module docstring).
+        backend: ``"auto"`` (a compiled kernel for CPU tensors when Numba is installed:
+            per environment and branch, each pair's kernel is evaluated once, in float64),
+            ``"torch"`` (the batched matmul path) or ``"fused"``.
 
     Returns:
         ``type``: ``H[P(c)]``; ``revolute`` / ``prismatic``: the contributions
@@ -348,6 +375,12 @@ def belief_entropy_terms(
         ``H_c`` themselves (0 for an empty branch); ``total = type + revolute + prismatic``.
     """
     _check(h)
+    if count not in ("ess", "particles"):
+        raise ValueError(f"count must be 'ess' or 'particles', got {count!r}")
+    if not min_bandwidth > 0:
+        raise ValueError(f"min_bandwidth must be > 0, got {min_bandwidth}")
+    if use_fused(backend, h.axis, h.pivot, h.log_weights):
+        return _entropy_terms_fused(h, min_bandwidth, count)
     p = _type_probs(h)
     terms: dict[str, Tensor] = {"type": type_entropy(p)}
     total = terms["type"]
@@ -367,7 +400,10 @@ def belief_entropy_terms(
 
 
 def belief_entropy(
-    h: Hypotheses, min_bandwidth: float = DEFAULT_MIN_BANDWIDTH, count: Count = "particles"
+    h: Hypotheses,
+    min_bandwidth: float = DEFAULT_MIN_BANDWIDTH,
+    count: Count = "particles",
+    backend: Backend = "auto",
 ) -> Tensor:
     """Belief entropy ``H[b]`` of Eq. ``belief_entropy`` (nats).
 
@@ -375,11 +411,12 @@ def belief_entropy(
         h: particle set (``N`` environments, ``K`` particles).
         min_bandwidth: bandwidth floor (axis units and metres).
         count: how ``n_c`` is counted (see the module docstring).
+        backend: as :func:`belief_entropy_terms`.
 
     Returns:
         ``(N,)`` entropies.
     """
-    return belief_entropy_terms(h, min_bandwidth, count)["total"]
+    return belief_entropy_terms(h, min_bandwidth, count, backend)["total"]
 
 
 def _same_belief(a: Hypotheses, b: Hypotheses) -> Tensor:

@@ -16,7 +16,7 @@ Sizes: ``N`` environments, ``K`` particles, ``M`` points.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -36,6 +36,9 @@ __all__ = [
     "rigid_fit_numpy",
     "trimmed_stats",
     "screw_from_rigid",
+    "pack_stats",
+    "unpack_stats",
+    "fused_available",
     "CHI2_3_MEDIAN",
 ]
 
@@ -63,6 +66,8 @@ class MotionStats:
         syy: ``(N,)`` sum of w |y|^2.
         origin: ``(N, 3)`` the origin of the coordinates above (world frame).
         count: ``(N,)`` number of points with non-zero weight.
+        packed: the same sums as one ``(N, 24)`` tensor when they were computed that way
+            (:func:`pack_stats`), else None.
     """
 
     m: Tensor
@@ -74,6 +79,7 @@ class MotionStats:
     syy: Tensor
     origin: Tensor
     count: Tensor
+    packed: Tensor | None = field(default=None, repr=False, compare=False)
 
     @property
     def sd(self) -> Tensor:
@@ -275,7 +281,10 @@ def fit_displacement(
         th_q, t_q = th, t
     elif opening:
         # On [0, pi] the optimum is th* when th* >= 0, else the better end: 0 if A > 0.
-        th_q = torch.where(th >= 0, th, torch.where(a > 0, 0.0, math.pi))
+        # (Tensors, not Python scalars: torch.where of two scalars is float32, and a
+        # float32 pi is 9e-8 off, which a large residual sum amplifies.)
+        end = torch.where(a > 0, torch.zeros_like(a), torch.full_like(a, math.pi))
+        th_q = torch.where(th >= 0, th, end)
         t_q = t.clamp_min(0.0)
     else:
         lo, hi = _bounds(types, lower, upper)
@@ -429,6 +438,118 @@ def kabsch(x: Tensor, y: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
     return r, _to_world(r, t, st.origin)
 
 
+def fused_available() -> bool:
+    """Whether the compiled CPU kernels (:mod:`hiddenkin.articulation.fused`) can be used."""
+    global _FUSED_OK
+    if _FUSED_OK is None:
+        try:
+            import hiddenkin.articulation.fused  # noqa: F401
+        except ImportError:
+            _FUSED_OK = False
+        else:
+            _FUSED_OK = True
+    return _FUSED_OK
+
+
+_FUSED_OK: bool | None = None
+Backend = Literal["auto", "torch", "fused"]
+
+
+def use_fused(backend: str, *tensors: Tensor) -> bool:
+    """Resolve a backend choice: ``"auto"`` takes the compiled kernels for CPU tensors that
+    need no gradient when Numba is installed; ``"fused"`` insists on them."""
+    if backend not in ("auto", "torch", "fused"):
+        raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {backend!r}")
+    if backend == "torch":
+        return False
+    cpu = all(t.device.type == "cpu" and not t.requires_grad for t in tensors)
+    if backend == "fused":
+        if not cpu:
+            raise ValueError("the fused backend runs on CPU tensors without gradients only")
+        if not fused_available():
+            raise ValueError("the fused backend needs numba (pip install numba)")
+        return True
+    return cpu and fused_available()
+
+
+def pack_stats(st: MotionStats) -> Tensor:
+    """``(N, 24)`` float64 row per environment: m, sx, sy, sxy (row-major), wxy, sxx, syy,
+    origin (the layout of :mod:`hiddenkin.articulation.fused`)."""
+    if st.packed is not None:
+        return st.packed
+    return torch.cat(
+        [
+            st.m[:, None],
+            st.sx,
+            st.sy,
+            st.sxy.reshape(-1, 9),
+            st.wxy,
+            st.sxx[:, None],
+            st.syy[:, None],
+            st.origin,
+        ],
+        1,
+    ).to(_F64).contiguous()
+
+
+def unpack_stats(packed: Tensor, count: Tensor) -> MotionStats:
+    """Inverse of :func:`pack_stats` (views into ``packed``, a CPU tensor)."""
+    a = packed.numpy()
+    f = torch.from_numpy
+    return MotionStats(
+        m=f(a[:, 0]),
+        sx=f(a[:, 1:4]),
+        sy=f(a[:, 4:7]),
+        sxy=f(a[:, 7:16].reshape(-1, 3, 3)),
+        wxy=f(a[:, 16:19]),
+        sxx=f(a[:, 19]),
+        syy=f(a[:, 20]),
+        origin=f(a[:, 21:24]),
+        count=count,
+        packed=packed,
+    )
+
+
+def _trimmed_stats_fused(
+    x: Tensor,
+    y: Tensor,
+    weights: Tensor | None,
+    chi2_cut: float,
+    min_scale: float,
+    iterations: int,
+) -> tuple[MotionStats, RigidFit]:
+    from hiddenkin.articulation.fused import trimmed_stats_kernel
+
+    _check_xy(x, y)
+    if weights is not None:
+        if weights.shape != x.shape[:-1]:
+            raise ValueError(
+                f"weights must be (N, M) = {tuple(x.shape[:-1])}, got {tuple(weights.shape)}"
+            )
+        w = weights.detach().to(_F64)
+        if bool(((w < 0) | ~torch.isfinite(w)).any()):
+            raise ValueError("weights must be finite and >= 0")
+        w_np, use_w = w.contiguous().numpy(), True
+    else:
+        w_np, use_w = np.zeros((1, 1)), False
+    if x.dtype not in (torch.float32, _F64):
+        x = x.to(_F64)
+    xn = x.detach().contiguous().numpy()
+    yn = y.detach().to(x.dtype).contiguous().numpy()
+    packed, rot, trans, res, keep, scale, count = trimmed_stats_kernel(
+        xn, yn, w_np, use_w, float(chi2_cut), float(min_scale), int(iterations)
+    )
+    stats = unpack_stats(torch.from_numpy(packed), torch.from_numpy(count))
+    fit = RigidFit(
+        torch.from_numpy(rot),
+        torch.from_numpy(trans),
+        torch.from_numpy(res),
+        torch.from_numpy(keep),
+        torch.from_numpy(scale),
+    )
+    return stats, fit
+
+
 def trimmed_stats(
     x: Tensor,
     y: Tensor,
@@ -437,6 +558,7 @@ def trimmed_stats(
     chi2_cut: float = 16.27,
     min_scale: float = 2e-4,
     iterations: int = 1,
+    backend: Backend = "auto",
 ) -> tuple[MotionStats, RigidFit]:
     """Rigid fit with trimming, and the sufficient statistics of the kept points.
 
@@ -453,10 +575,15 @@ def trimmed_stats(
         chi2_cut: the cut in units of the scale squared.
         min_scale: floor of the scale (m), so noise-free data keep their points.
         iterations: refits after the first.
+        backend: ``"auto"`` (the compiled kernel for CPU tensors when Numba is installed),
+            ``"torch"`` or ``"fused"``. The kernel takes the residuals in float64 and the
+            rotation by Horn's method; the results agree to round-off.
 
     Returns:
         The statistics of the inliers (about the centroid of the valid ``x``) and the fit.
     """
+    if use_fused(backend, x, y):
+        return _trimmed_stats_fused(x, y, weights, chi2_cut, min_scale, iterations)
     zc, w, origin = _centred_points(x, y, weights)
     valid = w > 0
     zc64 = zc.to(_F64)

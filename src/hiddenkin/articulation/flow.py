@@ -36,6 +36,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from hiddenkin.articulation.fit import Backend, use_fused
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = ["belief_flow", "particle_flow", "particle_normalizers", "default_rel_tol"]
@@ -189,11 +190,48 @@ def _normalizers(h: Hypotheses, y: Tensor, m: Tensor, count: Tensor, q: Tensor) 
     return s.scatter(1, idx, keep)
 
 
+_FLOW_ERRORS = {
+    1: "points on the part must be finite",
+    2: "axes of moving particles must be finite",
+    3: "pivots of revolute particles must be finite",
+}
+
+
+def _belief_flow_fused(
+    h: Hypotheses, points: Tensor, mask: Tensor | None, rel_tol: float | None
+) -> Tensor:
+    from hiddenkin.articulation.fused import flow_kernel
+
+    n = h.num_envs
+    if points.dim() != 3 or points.shape[0] != n or points.shape[-1] != 3:
+        raise ValueError(f"points must be (N, P, 3) with N = {n}, got {tuple(points.shape)}")
+    if points.dtype != h.axis.dtype:
+        raise ValueError(f"points dtype {points.dtype} differs from the belief's {h.axis.dtype}")
+    if mask is None:
+        mask = torch.ones(points.shape[:2], dtype=torch.bool)
+    if mask.shape != points.shape[:2] or mask.dtype != torch.bool:
+        raise ValueError(f"mask must be bool (N, P) = {tuple(points.shape[:2])}")
+    tol = default_rel_tol(points.dtype) if rel_tol is None else rel_tol
+
+    def arr(t: Tensor):
+        return t.detach().contiguous().numpy()
+
+    out = torch.empty(points.shape, dtype=points.dtype)
+    err = flow_kernel(
+        arr(h.types), arr(h.log_weights), arr(h.axis), arr(h.pivot),
+        arr(h.reference.to(torch.float64)), arr(points), arr(mask), float(tol), out.numpy(),
+    )
+    if err.any():
+        raise ValueError(_FLOW_ERRORS[int(err[err > 0][0])])
+    return out
+
+
 def belief_flow(
     h: Hypotheses,
     points: Tensor,
     mask: Tensor | None = None,
     rel_tol: float | None = None,
+    backend: Backend = "auto",
 ) -> Tensor:
     """The belief's articulation flow at every point.
 
@@ -202,10 +240,15 @@ def belief_flow(
         points: ``(N, P, 3)`` cloud points.
         mask: ``(N, P)`` bool, point on the target part (all points when omitted).
         rel_tol: degenerate-normaliser threshold (``default_rel_tol(dtype)`` if None).
+        backend: ``"auto"`` (a compiled kernel for CPU tensors when Numba is installed: the
+            axis distances by direct cross products in float64, one pass over the part's
+            points), ``"torch"`` (the moment path above) or ``"fused"``.
 
     Returns:
         ``(N, P, 3)`` ``sum_k w_k f_k(x) / s_k`` on the part, 0 off it.
     """
+    if use_fused(backend, h.axis, points):
+        return _belief_flow_fused(h, points, mask, rel_tol)
     y, m, count, q = _prepare(h, points, mask)
     tol = default_rel_tol(points.dtype) if rel_tol is None else rel_tol
     s = _normalizers(h, y, m, count, q)
