@@ -15,6 +15,8 @@ $(STAMP): pyproject.toml
 	# The CPU wheel of torch; an unpinned torch would pull a multi-GB CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e '.[sim,rl,dev]'
+	# Compile the belief's CPU kernels once (cached on disk; about a minute).
+	$(BIN)/python -m hiddenkin.articulation.warmup
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -70,9 +70,12 @@ def test_bench_sim_quick():
 def test_bench_belief_quick():
     res = bench_json("belief")
     for key in ("update_ms", "naive_ms", "speedup", "entropy_ms", "flow_ms",
-                "batched_per_env_ms", "step_ratio"):
+                "batched_per_env_ms", "step_ratio", "update_torch_ms", "batched_torch_per_env_ms"):
         assert res[key] > 0
     assert res["speedup"] > 10
+    assert res["backend"] == "fused"
+    # The compiled kernels must beat the batched torch path they replace on a CPU.
+    assert res["fused_over_torch_update"] > 2
 
 
 def test_bench_accuracy_quick(tmp_path):

@@ -303,3 +303,34 @@ def test_backend_choice_is_validated():
     assert not use_fused("auto", torch.zeros(1, requires_grad=True))
     with pytest.raises(ValueError, match="CPU"):
         use_fused("fused", torch.zeros(1, requires_grad=True))
+
+
+def test_warm_up_compiles_every_path():
+    from hiddenkin.articulation.warmup import compile_kernels
+
+    assert compile_kernels(verbose=False) > 0.0
+
+
+def test_threads_do_not_change_the_result():
+    rng = np.random.default_rng(14)
+    frames, parts = [], []
+    for jt in (JointType.REVOLUTE, JointType.PRISMATIC, JointType.FIXED, JointType.REVOLUTE):
+        pts, frame = random_panel(rng, 150)
+        j = random_joint(rng, pts, frame, jt)
+        frames.append(make_tracks(pts, j, np.linspace(0, 0.3, 5), TrackNoise(sigma=0.0015), rng))
+        parts.append(pts)
+    tracks = torch.tensor(np.stack(frames, 1), dtype=torch.float32)
+    obs = PartObservation(torch.tensor(np.stack(parts), dtype=torch.float32))
+    results = []
+    for threads in (1, 2):
+        gen = torch.Generator().manual_seed(3)
+        state = init_belief(UniformPrior().sample(obs, 80, gen))
+        cfg = BeliefConfig(threads=threads)
+        for f in tracks:
+            state, info = update_belief(state, f, cfg, gen)
+        results.append((state.hypotheses, info))
+    (h1, i1), (h2, i2) = results
+    assert torch.equal(h1.axis, h2.axis) and torch.equal(h1.log_weights, h2.log_weights)
+    assert torch.equal(i1.accept_rw, i2.accept_rw)
+    with pytest.raises(ValueError, match="threads"):
+        BeliefConfig(threads=0)

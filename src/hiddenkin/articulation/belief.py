@@ -130,6 +130,9 @@ class BeliefConfig:
             installed, and in batched torch operations otherwise (CUDA); ``"torch"`` and
             ``"fused"`` force one. Both compute the same posterior; their random streams
             differ.
+        threads: with the fused backend, update the environments of a batch on this many
+            threads (Numba's, capped at its ``NUMBA_NUM_THREADS``); the result does not
+            depend on it. 1 keeps the update on the calling thread.
     """
 
     mode: Literal["anchored", "pairs"] = "anchored"
@@ -156,8 +159,11 @@ class BeliefConfig:
     proposal_wide_pivot: float = 0.2
     min_points: int = 3
     backend: Backend = "auto"
+    threads: int = 1
 
     def __post_init__(self) -> None:
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
         if self.backend not in ("auto", "torch", "fused"):
             raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {self.backend!r}")
         if self.mode not in ("anchored", "pairs"):
@@ -974,30 +980,34 @@ def _update_fused(
         st_prev, sig_prev, has_prev = np.zeros((n, 24)), np.ones(n), False
     fparams, kap, spread = _fused_params(cfg)
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
-    out = update_kernel(
+    kernel = update_kernel
+    if cfg.threads > 1 and n > 1:
+        import numba
+
+        from hiddenkin.articulation.fused import update_kernel_parallel as kernel
+
+        numba.set_num_threads(min(cfg.threads, numba.config.NUMBA_NUM_THREADS))
+    out = kernel(
         xn,
         _np(points, xn.dtype),
-        cfg.trim_chi2 if cfg.trim else math.inf,
-        cfg.sigma_min / 4,
-        cfg.trim_iterations,
+        (cfg.trim_chi2 if cfg.trim else math.inf, cfg.sigma_min / 4, cfg.trim_iterations),
         cfg.min_points,
         cfg.sigma if cfg.sigma is not None else -1.0,
         cfg.sigma_min,
-        _np(h.types),
-        _np(h.axis, f64),
-        _np(h.pivot, f64),
-        _np(h.reference, f64),
-        _np(h.log_weights, f64),
-        _np(state.loglik, f64),
-        st_prev,
-        sig_prev,
+        (
+            _np(h.types),
+            _np(h.axis, f64),
+            _np(h.pivot, f64),
+            _np(h.reference, f64),
+            _np(h.log_weights, f64),
+            _np(state.loglik, f64),
+        ),
+        (st_prev, sig_prev),
         has_prev,
         fparams,
         kap,
         spread,
-        cfg.max_tempering_levels,
-        cfg.mh_sweeps,
-        cfg.mh_sweeps_resampled,
+        (cfg.max_tempering_levels, cfg.mh_sweeps, cfg.mh_sweeps_resampled),
         seed,
     )
     packed, rot, trans, res, keep, scale, count, usable_np, sigma_np, frac = out[:10]

@@ -12,7 +12,7 @@ loops:
   Horn's quaternion method (the top eigenvector of a symmetric 4x4 matrix, by Jacobi
   sweeps), which gives the same optimal proper rotation as the SVD with the reflection
   fix, without needing LAPACK.
-* :func:`anchored_update_kernel`: the re-weighting with adaptive tempering, stratified
+* :func:`update_kernel`: the trimming, then the re-weighting with adaptive tempering, stratified
   resampling, and the Metropolis-Hastings sweeps of the anchored mode
   (``_anchored_update`` in :mod:`hiddenkin.articulation.belief`).
 
@@ -36,13 +36,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 __all__ = [
     "STATS_WIDTH",
     "OCCAM_CODES",
     "trimmed_stats_kernel",
-    "anchored_update_kernel",
+    "update_kernel_parallel",
     "log_likelihood_kernel",
     "stratified_resample_kernel",
     "kabsch_kernel",
@@ -233,6 +233,109 @@ def kabsch_kernel(stats):
 
 
 @njit(cache=True, error_model="numpy")
+def _trim_env(x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r, trans,
+              residual, inliers):
+    """:func:`trimmed_stats_kernel` for one environment: ``x``, ``y`` ``(M, 3)``; writes the
+    packed stats ``st``, rotation ``r``, world translation ``trans``, the residuals and the
+    inlier mask; returns ``(scale, count)``."""
+    m = x.shape[0]
+    stride = max(1, -(-m // 1024))
+    xc = np.empty((3, m))
+    yc = np.empty((3, m))
+    w = np.empty(m)
+    wk = np.empty(m)
+    r2 = np.empty(m)
+    valid = np.empty(m, dtype=np.bool_)
+    keep = np.empty(m, dtype=np.bool_)
+    buf = np.empty(m // stride + 1)
+    origin = np.zeros(3)
+    t = np.zeros(3)
+    cnt = 0
+    for j in range(m):
+        ok = True
+        for d in range(3):
+            if not (math.isfinite(x[j, d]) and math.isfinite(y[j, d])):
+                ok = False
+        wj = 1.0 if ok else 0.0
+        if use_weights:
+            wj *= weights[j]
+        w[j] = wj
+        valid[j] = wj > 0
+        if valid[j]:
+            cnt += 1
+            for d in range(3):
+                origin[d] += x[j, d]
+    for d in range(3):
+        origin[d] /= max(cnt, 1)
+    for j in range(m):
+        for d in range(3):
+            if valid[j]:
+                xc[d, j] = x[j, d] - origin[d]
+                yc[d, j] = y[j, d] - origin[d]
+            else:
+                xc[d, j] = 0.0
+                yc[d, j] = 0.0
+        keep[j] = valid[j]
+        wk[j] = w[j]
+    scale = min_scale
+    converged = False
+    for _ in range(iterations + 1):
+        _accumulate(xc, yc, wk, origin, st)
+        _kabsch_row(st, r, t)
+        _residuals(xc, yc, r, t, r2)
+        nb = 0
+        for j in range(0, m, stride):
+            if keep[j]:
+                buf[nb] = r2[j]
+                nb += 1
+        med = 0.0
+        if nb > 0:
+            kth = (nb - 1) // 2  # the lower median, as torch.nanmedian
+            med = np.partition(buf[:nb], kth)[kth]
+        scale = max(math.sqrt(med / _CHI2_3_MEDIAN), min_scale)
+        if math.isinf(chi2_cut):
+            converged = True
+            break
+        lim = chi2_cut * scale * scale
+        same = True
+        for j in range(m):
+            nk = valid[j] and r2[j] <= lim
+            if nk != keep[j]:
+                same = False
+            keep[j] = nk
+            wk[j] = w[j] if nk else 0.0
+        if same:
+            converged = True
+            break
+    if not converged:
+        _accumulate(xc, yc, wk, origin, st)
+    c = 0
+    for j in range(m):
+        residual[j] = math.sqrt(r2[j]) if valid[j] else np.nan
+        inliers[j] = keep[j]
+        if keep[j] and w[j] > 0:
+            c += 1
+    for a in range(3):
+        trans[a] = t[a] + origin[a] - (
+            r[a, 0] * origin[0] + r[a, 1] * origin[1] + r[a, 2] * origin[2]
+        )
+    return scale, c
+
+
+@njit(cache=True, error_model="numpy")
+def _trim_outputs(n, m):
+    return (
+        np.zeros((n, STATS_WIDTH)),
+        np.empty((n, 3, 3)),
+        np.empty((n, 3)),
+        np.empty((n, m), dtype=np.float32),
+        np.zeros((n, m), dtype=np.bool_),
+        np.empty(n),
+        np.zeros(n, dtype=np.int64),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterations):
     """Trimmed rigid fit and inlier statistics, per environment.
 
@@ -247,102 +350,14 @@ def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterat
         ``(N,)``, count ``(N,)`` int64.
     """
     n, m = x.shape[0], x.shape[1]
-    stats = np.zeros((n, STATS_WIDTH))
-    rot = np.empty((n, 3, 3))
-    trans = np.empty((n, 3))
-    residual = np.empty((n, m), dtype=np.float32)
-    inliers = np.zeros((n, m), dtype=np.bool_)
-    scale_out = np.empty(n)
-    count = np.zeros(n, dtype=np.int64)
-    stride = max(1, -(-m // 1024))
-    xc = np.empty((3, m))
-    yc = np.empty((3, m))
-    w = np.empty(m)
-    wk = np.empty(m)
-    r2 = np.empty(m)
-    valid = np.empty(m, dtype=np.bool_)
-    keep = np.empty(m, dtype=np.bool_)
-    buf = np.empty(m // stride + 1)
-    origin = np.zeros(3)
-    t = np.empty(3)
+    stats, rot, trans, residual, inliers, scale, count = _trim_outputs(n, m)
     for i in range(n):
-        cnt = 0
-        origin[:] = 0.0
-        for j in range(m):
-            ok = True
-            for d in range(3):
-                if not (math.isfinite(x[i, j, d]) and math.isfinite(y[i, j, d])):
-                    ok = False
-            wj = 1.0 if ok else 0.0
-            if use_weights:
-                wj *= weights[i, j]
-            w[j] = wj
-            valid[j] = wj > 0
-            if valid[j]:
-                cnt += 1
-                for d in range(3):
-                    origin[d] += x[i, j, d]
-        for d in range(3):
-            origin[d] /= max(cnt, 1)
-        for j in range(m):
-            for d in range(3):
-                if valid[j]:
-                    xc[d, j] = x[i, j, d] - origin[d]
-                    yc[d, j] = y[i, j, d] - origin[d]
-                else:
-                    xc[d, j] = 0.0
-                    yc[d, j] = 0.0
-            keep[j] = valid[j]
-        st = stats[i]
-        r = rot[i]
-        scale = min_scale
-        converged = False
-        for _ in range(iterations + 1):
-            for j in range(m):
-                wk[j] = w[j] if keep[j] else 0.0
-            _accumulate(xc, yc, wk, origin, st)
-            _kabsch_row(st, r, t)
-            _residuals(xc, yc, r, t, r2)
-            nb = 0
-            for j in range(0, m, stride):
-                if keep[j]:
-                    buf[nb] = r2[j]
-                    nb += 1
-            med = 0.0
-            if nb > 0:
-                kth = (nb - 1) // 2  # the lower median, as torch.nanmedian
-                med = np.partition(buf[:nb], kth)[kth]
-            scale = max(math.sqrt(med / _CHI2_3_MEDIAN), min_scale)
-            if math.isinf(chi2_cut):
-                converged = True
-                break
-            lim = chi2_cut * scale * scale
-            same = True
-            for j in range(m):
-                nk = valid[j] and r2[j] <= lim
-                if nk != keep[j]:
-                    same = False
-                keep[j] = nk
-            if same:
-                converged = True
-                break
-        if not converged:
-            for j in range(m):
-                wk[j] = w[j] if keep[j] else 0.0
-            _accumulate(xc, yc, wk, origin, st)
-        c = 0
-        for j in range(m):
-            residual[i, j] = math.sqrt(r2[j]) if valid[j] else np.nan
-            inliers[i, j] = keep[j]
-            if keep[j] and w[j] > 0:
-                c += 1
-        count[i] = c
-        scale_out[i] = scale
-        for a in range(3):
-            trans[i, a] = t[a] + origin[a] - (
-                r[a, 0] * origin[0] + r[a, 1] * origin[1] + r[a, 2] * origin[2]
-            )
-    return stats, rot, trans, residual, inliers, scale_out, count
+        wi = weights[i] if use_weights else weights[0]
+        scale[i], count[i] = _trim_env(
+            x[i], y[i], wi, use_weights, chi2_cut, min_scale, iterations, stats[i], rot[i],
+            trans[i], residual[i], inliers[i],
+        )
+    return stats, rot, trans, residual, inliers, scale, count
 
 
 # --- the likelihood -------------------------------------------------------------------------
@@ -758,7 +773,8 @@ def _proposal_constants(kap, sp, wide, wide_pivot):
 
 
 @njit(cache=True, error_model="numpy")
-def anchored_update_kernel(
+def _anchored_env(
+    i,
     active,
     types_in,
     axis_in,
@@ -774,44 +790,46 @@ def anchored_update_kernel(
     rot,
     trans,
     fparams,
+    qa_rev,
+    qa_pri,
+    qb,
+    qc,
     kap,
     sp,
     max_levels,
     sweeps_plain,
     sweeps_resampled,
     seed,
+    types_out,
+    axis_out,
+    pivot_out,
+    lw_out,
+    ll_out,
+    first_ess,
+    resampled,
+    acc_rw_out,
+    acc_dd_out,
 ):
-    """Re-weight, temper, resample and move the particles of every active environment.
+    """Re-weight, temper, resample and move the particles of environment ``i`` (if active),
+    writing row ``i`` of the outputs; its random numbers come from stream ``i`` of ``seed``.
 
     ``fparams`` holds, in order: temperature, occam code, log dq_range (revolute),
     log dq_range (prismatic), opening_only, ess_threshold, tempering_ess, min_type_fraction,
     random-walk axis step (rad), random-walk pivot step (m), proposal_wide,
-    proposal_wide_pivot.
+    proposal_wide_pivot. ``qa_rev`` .. ``qc``: :func:`_proposal_constants`.
 
-    Returns:
-        types, axis, pivot (float64), log-weights, log-likelihood of the new frame (all per
-        particle), the ESS of the untempered re-weighting, whether the environment
-        resampled, and the random-walk and data-driven acceptance rates of the last level.
+    Outputs: types, axis, pivot, log-weights, log-likelihood of the new frame (per
+    particle), the ESS of the untempered re-weighting, whether the environment resampled,
+    and the random-walk and data-driven acceptance rates of its last level.
     """
-    n, k = types_in.shape
+    k = types_in.shape[1]
     temp, occam = fparams[0], int(fparams[1])
     lw_rev, lw_pri = fparams[2], fparams[3]
     opening = fparams[4] != 0.0
     ess_threshold, tempering_ess, min_frac = fparams[5], fparams[6], fparams[7]
     rw_axis, rw_pivot = fparams[8], fparams[9]
     wide, wide_pivot = fparams[10], fparams[11]
-    n_comp = kap.shape[0]
-    qa_rev, qa_pri, qb, qc = _proposal_constants(kap, sp, wide, wide_pivot)
-
-    types_out = types_in.copy()
-    axis_out = np.empty((n, k, 3))
-    pivot_out = np.empty((n, k, 3))
-    lw_out = np.empty((n, k))
-    ll_out = np.empty((n, k))
-    first_ess = np.empty(n)
-    resampled = np.zeros(n, dtype=np.bool_)
-    acc_rw_out = np.zeros(n)
-    acc_dd_out = np.zeros(n)
+    n_comp = qb.shape[0] - (1 if wide > 0 else 0)
 
     tp = np.empty(k, dtype=np.int64)
     ax = np.empty((k, 3))
@@ -833,221 +851,219 @@ def anchored_update_kernel(
     rs = np.empty(5, dtype=np.uint64)
     spare = np.zeros(1)
 
-    for i in range(n):
+    for j in range(k):
+        tp[j] = types_in[i, j]
+        lw[j] = lw_in[i, j]
+        for d in range(3):
+            ax[j, d] = axis_in[i, j, d]
+            pv[j, d] = pivot_in[i, j, d]
+    if not active[i]:
         for j in range(k):
-            tp[j] = types_in[i, j]
-            lw[j] = lw_in[i, j]
-            for d in range(3):
-                ax[j, d] = axis_in[i, j, d]
-                pv[j, d] = pivot_in[i, j, d]
-        if not active[i]:
-            for j in range(k):
-                incr[j] = 0.0
-            first_ess[i] = _ess_shifted(lw, incr, 0.0)
-            for j in range(k):
-                lw_out[i, j] = lw[j]
-                ll_out[i, j] = loglik_in[i, j]
-                for d in range(3):
-                    axis_out[i, j, d] = ax[j, d]
-                    pivot_out[i, j, d] = pv[j, d]
-            continue
-        _rng_seed(rs, seed, i)
-        sn = st_new[i]
-        sgn2 = sig_new[i] * sig_new[i]
-        sp_row = st_prev[i]
-        sgp2 = sig_prev[i] * sig_prev[i]
-        r_i = ref[i]
-        for j in range(k):
-            c0[j] = loglik_in[i, j]
-            c1[j] = _loglik(sn, tp[j], ax[j, 0], ax[j, 1], ax[j, 2], pv[j, 0], pv[j, 1],
-                            pv[j, 2], sgn2, temp, occam, lw_rev, lw_pri, opening)
-            incr[j] = c1[j] - c0[j]
-        first_ess[i] = _ess_shifted(lw, incr, 1.0)
-        # Proposal centres: the screw axis of the rigid fit, the mean displacement.
-        _screw(rot[i], trans[i], r_i, rev_axis, rev_pivot)
-        sd0 = sn[_SY] - sn[_SX]
-        sd1 = sn[_SY + 1] - sn[_SX + 1]
-        sd2 = sn[_SY + 2] - sn[_SX + 2]
-        sdn = math.sqrt(sd0 * sd0 + sd1 * sd1 + sd2 * sd2)
-        if sdn > 1e-12:
-            pri_axis[0], pri_axis[1], pri_axis[2] = sd0 / sdn, sd1 / sdn, sd2 / sdn
-        else:
-            pri_axis[0], pri_axis[1], pri_axis[2] = rev_axis[0], rev_axis[1], rev_axis[2]
-        beta = 0.0
-        target_ess = ess_threshold * k
-        temper_ess = tempering_ess * k
-        n_rw = 0.0
-        n_dd = 0.0
-        for level in range(max_levels):
-            room = 1.0 - beta
-            for j in range(k):
-                incr[j] = c1[j] - c0[j]
-            if level == max_levels - 1:
-                delta = room
-            else:
-                delta = _tempering_step(lw, incr, room, temper_ess)
-            for j in range(k):
-                lw[j] += delta * incr[j]
-            _normalise(lw)
-            beta = 1.0 if room - delta <= 1e-12 else beta + delta
-            for j in range(k):
-                incr[j] = 0.0
-            ess = _ess_shifted(lw, incr, 0.0)
-            do_res = ess < target_ess or beta < 1.0
-            if do_res:
-                u0 = _uniform(rs)
-                parent, new_lw = _resample_env(tp, lw, u0, min_frac)
-                for j in range(k):
-                    p = parent[j]
-                    tmp_tp[j] = tp[p]
-                    tmp_c0[j] = c0[p]
-                    tmp_c1[j] = c1[p]
-                    for d in range(3):
-                        tmp_ax[j, d] = ax[p, d]
-                        tmp_pv[j, d] = pv[p, d]
-                for j in range(k):
-                    tp[j] = tmp_tp[j]
-                    c0[j] = tmp_c0[j]
-                    c1[j] = tmp_c1[j]
-                    lw[j] = new_lw[j]
-                    for d in range(3):
-                        ax[j, d] = tmp_ax[j, d]
-                        pv[j, d] = tmp_pv[j, d]
-                resampled[i] = True
-            need_prev = beta < 1.0
-            sweeps = sweeps_resampled if do_res else sweeps_plain
-            b = beta
-            n_moving = 0
-            n_rw = 0.0
-            n_dd = 0.0
-            for j in range(k):
-                t_j = tp[j]
-                if t_j == _FIX:
-                    continue
-                n_moving += 1
-                a0, a1, a2 = ax[j, 0], ax[j, 1], ax[j, 2]
-                q0, q1, q2 = pv[j, 0], pv[j, 1], pv[j, 2]
-                cur_c0, cur_c1 = c0[j], c1[j]
-                ll = (1 - b) * cur_c0 + b * cur_c1
-                lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot, pri_axis, r_i,
-                              qa_rev, qa_pri, qb, qc, opening)
-                is_rev = t_j == _REV
-                for _ in range(sweeps):
-                    # Random walk: axis on the sphere, pivot in the plane normal to it.
-                    sc = 5.0 if _uniform(rs) < 0.5 else 1.0
-                    s_ax = rw_axis * sc
-                    s_pv = rw_pivot * sc
-                    b0 = a0 + s_ax * _normal(rs, spare)
-                    b1 = a1 + s_ax * _normal(rs, spare)
-                    b2 = a2 + s_ax * _normal(rs, spare)
-                    bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-                    b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
-                    if is_rev:
-                        e0, e1, e2 = q0 - r_i[0], q1 - r_i[1], q2 - r_i[2]
-                        de = e0 * b0 + e1 * b1 + e2 * b2
-                        f0 = r_i[0] + e0 - de * b0
-                        f1 = r_i[1] + e1 - de * b1
-                        f2 = r_i[2] + e2 - de * b2
-                        _plane_noise(rs, spare, b0, b1, b2, s_pv, noise)
-                        r0, r1, r2_ = f0 + noise[0], f1 + noise[1], f2 + noise[2]
-                        e0, e1, e2 = r0 - r_i[0], r1 - r_i[1], r2_ - r_i[2]
-                        de = e0 * a0 + e1 * a1 + e2 * a2
-                        g0 = q0 - (r_i[0] + e0 - de * a0)
-                        g1 = q1 - (r_i[1] + e1 - de * a1)
-                        g2 = q2 - (r_i[2] + e2 - de * a2)
-                        log_ratio = (
-                            noise[0] * noise[0] + noise[1] * noise[1] + noise[2] * noise[2]
-                            - (g0 * g0 + g1 * g1 + g2 * g2)
-                        ) / (2 * s_pv * s_pv)
-                    else:
-                        r0, r1, r2_ = q0, q1, q2
-                        log_ratio = 0.0
-                    n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
-                                 lw_pri, opening)
-                    p0_ = 0.0
-                    if need_prev and has_prev:
-                        p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
-                                      lw_rev, lw_pri, opening)
-                    ll_new = (1 - b) * p0_ + b * n0
-                    if math.log(_uniform(rs)) < ll_new - ll + log_ratio:
-                        a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
-                        cur_c0, cur_c1, ll = p0_, n0, ll_new
-                        lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot,
-                                      pri_axis, r_i, qa_rev, qa_pri, qb, qc, opening)
-                        n_rw += 1.0
-                    # Data-driven independence proposal around the fitted screw axis.
-                    comp = min(int(_uniform(rs) * n_comp), n_comp - 1)
-                    if is_rev:
-                        m0, m1, m2 = rev_axis[0], rev_axis[1], rev_axis[2]
-                    else:
-                        m0, m1, m2 = pri_axis[0], pri_axis[1], pri_axis[2]
-                    if not opening and _uniform(rs) < 0.5:
-                        m0, m1, m2 = -m0, -m1, -m2
-                    if wide > 0 and _uniform(rs) < wide:
-                        _unit_normal3(rs, spare, cand)
-                        s_p = wide_pivot
-                    else:
-                        kc = kap[comp]
-                        xi = _uniform(rs)
-                        wv = 1 + math.log(xi + (1 - xi) * math.exp(-2 * kc)) / kc
-                        wv = min(max(wv, -1.0), 1.0)
-                        h0 = _normal(rs, spare)
-                        h1 = _normal(rs, spare)
-                        h2 = _normal(rs, spare)
-                        dh = h0 * m0 + h1 * m1 + h2 * m2
-                        h0, h1, h2 = h0 - dh * m0, h1 - dh * m1, h2 - dh * m2
-                        hn = max(math.sqrt(h0 * h0 + h1 * h1 + h2 * h2), 1e-12)
-                        sw = math.sqrt(max(1 - wv * wv, 0.0))
-                        o0 = wv * m0 + sw * h0 / hn
-                        o1 = wv * m1 + sw * h1 / hn
-                        o2 = wv * m2 + sw * h2 / hn
-                        on = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
-                        cand[0], cand[1], cand[2] = o0 / on, o1 / on, o2 / on
-                        s_p = sp[comp]
-                    b0, b1, b2 = cand[0], cand[1], cand[2]
-                    if is_rev:
-                        e0 = rev_pivot[0] - r_i[0]
-                        e1 = rev_pivot[1] - r_i[1]
-                        e2 = rev_pivot[2] - r_i[2]
-                        de = e0 * b0 + e1 * b1 + e2 * b2
-                        _plane_noise(rs, spare, b0, b1, b2, s_p, noise)
-                        r0 = r_i[0] + e0 - de * b0 + noise[0]
-                        r1 = r_i[1] + e1 - de * b1 + noise[1]
-                        r2_ = r_i[2] + e2 - de * b2 + noise[2]
-                    else:
-                        r0, r1, r2_ = r_i[0], r_i[1], r_i[2]
-                    n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
-                                 lw_pri, opening)
-                    p0_ = 0.0
-                    if need_prev and has_prev:
-                        p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
-                                      lw_rev, lw_pri, opening)
-                    ll_new = (1 - b) * p0_ + b * n0
-                    lq_new = _log_q(t_j, b0, b1, b2, r0, r1, r2_, rev_axis, rev_pivot, pri_axis,
-                                    r_i, qa_rev, qa_pri, qb, qc, opening)
-                    if math.log(_uniform(rs)) < ll_new - ll + lq_c - lq_new:
-                        a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
-                        cur_c0, cur_c1, ll, lq_c = p0_, n0, ll_new, lq_new
-                        n_dd += 1.0
-                ax[j, 0], ax[j, 1], ax[j, 2] = a0, a1, a2
-                pv[j, 0], pv[j, 1], pv[j, 2] = q0, q1, q2
-                c0[j], c1[j] = cur_c0, cur_c1
-            nm = max(n_moving, 1) * max(sweeps, 1)
-            n_rw /= nm
-            n_dd /= nm
-            if beta >= 1.0:
-                break
-        acc_rw_out[i] = n_rw
-        acc_dd_out[i] = n_dd
+            incr[j] = 0.0
+        first_ess[i] = _ess_shifted(lw, incr, 0.0)
         for j in range(k):
             types_out[i, j] = tp[j]
             lw_out[i, j] = lw[j]
-            ll_out[i, j] = c1[j]
+            ll_out[i, j] = loglik_in[i, j]
             for d in range(3):
                 axis_out[i, j, d] = ax[j, d]
                 pivot_out[i, j, d] = pv[j, d]
-    return types_out, axis_out, pivot_out, lw_out, ll_out, first_ess, resampled, acc_rw_out, \
-        acc_dd_out
+        return
+    _rng_seed(rs, seed, i)
+    sn = st_new[i]
+    sgn2 = sig_new[i] * sig_new[i]
+    sp_row = st_prev[i]
+    sgp2 = sig_prev[i] * sig_prev[i]
+    r_i = ref[i]
+    for j in range(k):
+        c0[j] = loglik_in[i, j]
+        c1[j] = _loglik(sn, tp[j], ax[j, 0], ax[j, 1], ax[j, 2], pv[j, 0], pv[j, 1],
+                        pv[j, 2], sgn2, temp, occam, lw_rev, lw_pri, opening)
+        incr[j] = c1[j] - c0[j]
+    first_ess[i] = _ess_shifted(lw, incr, 1.0)
+    # Proposal centres: the screw axis of the rigid fit, the mean displacement.
+    _screw(rot[i], trans[i], r_i, rev_axis, rev_pivot)
+    sd0 = sn[_SY] - sn[_SX]
+    sd1 = sn[_SY + 1] - sn[_SX + 1]
+    sd2 = sn[_SY + 2] - sn[_SX + 2]
+    sdn = math.sqrt(sd0 * sd0 + sd1 * sd1 + sd2 * sd2)
+    if sdn > 1e-12:
+        pri_axis[0], pri_axis[1], pri_axis[2] = sd0 / sdn, sd1 / sdn, sd2 / sdn
+    else:
+        pri_axis[0], pri_axis[1], pri_axis[2] = rev_axis[0], rev_axis[1], rev_axis[2]
+    beta = 0.0
+    target_ess = ess_threshold * k
+    temper_ess = tempering_ess * k
+    n_rw = 0.0
+    n_dd = 0.0
+    for level in range(max_levels):
+        room = 1.0 - beta
+        for j in range(k):
+            incr[j] = c1[j] - c0[j]
+        if level == max_levels - 1:
+            delta = room
+        else:
+            delta = _tempering_step(lw, incr, room, temper_ess)
+        for j in range(k):
+            lw[j] += delta * incr[j]
+        _normalise(lw)
+        beta = 1.0 if room - delta <= 1e-12 else beta + delta
+        for j in range(k):
+            incr[j] = 0.0
+        ess = _ess_shifted(lw, incr, 0.0)
+        do_res = ess < target_ess or beta < 1.0
+        if do_res:
+            u0 = _uniform(rs)
+            parent, new_lw = _resample_env(tp, lw, u0, min_frac)
+            for j in range(k):
+                p = parent[j]
+                tmp_tp[j] = tp[p]
+                tmp_c0[j] = c0[p]
+                tmp_c1[j] = c1[p]
+                for d in range(3):
+                    tmp_ax[j, d] = ax[p, d]
+                    tmp_pv[j, d] = pv[p, d]
+            for j in range(k):
+                tp[j] = tmp_tp[j]
+                c0[j] = tmp_c0[j]
+                c1[j] = tmp_c1[j]
+                lw[j] = new_lw[j]
+                for d in range(3):
+                    ax[j, d] = tmp_ax[j, d]
+                    pv[j, d] = tmp_pv[j, d]
+            resampled[i] = True
+        need_prev = beta < 1.0
+        sweeps = sweeps_resampled if do_res else sweeps_plain
+        b = beta
+        n_moving = 0
+        n_rw = 0.0
+        n_dd = 0.0
+        for j in range(k):
+            t_j = tp[j]
+            if t_j == _FIX:
+                continue
+            n_moving += 1
+            a0, a1, a2 = ax[j, 0], ax[j, 1], ax[j, 2]
+            q0, q1, q2 = pv[j, 0], pv[j, 1], pv[j, 2]
+            cur_c0, cur_c1 = c0[j], c1[j]
+            ll = (1 - b) * cur_c0 + b * cur_c1
+            lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot, pri_axis, r_i,
+                          qa_rev, qa_pri, qb, qc, opening)
+            is_rev = t_j == _REV
+            for _ in range(sweeps):
+                # Random walk: axis on the sphere, pivot in the plane normal to it.
+                sc = 5.0 if _uniform(rs) < 0.5 else 1.0
+                s_ax = rw_axis * sc
+                s_pv = rw_pivot * sc
+                b0 = a0 + s_ax * _normal(rs, spare)
+                b1 = a1 + s_ax * _normal(rs, spare)
+                b2 = a2 + s_ax * _normal(rs, spare)
+                bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+                b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
+                if is_rev:
+                    e0, e1, e2 = q0 - r_i[0], q1 - r_i[1], q2 - r_i[2]
+                    de = e0 * b0 + e1 * b1 + e2 * b2
+                    f0 = r_i[0] + e0 - de * b0
+                    f1 = r_i[1] + e1 - de * b1
+                    f2 = r_i[2] + e2 - de * b2
+                    _plane_noise(rs, spare, b0, b1, b2, s_pv, noise)
+                    r0, r1, r2_ = f0 + noise[0], f1 + noise[1], f2 + noise[2]
+                    e0, e1, e2 = r0 - r_i[0], r1 - r_i[1], r2_ - r_i[2]
+                    de = e0 * a0 + e1 * a1 + e2 * a2
+                    g0 = q0 - (r_i[0] + e0 - de * a0)
+                    g1 = q1 - (r_i[1] + e1 - de * a1)
+                    g2 = q2 - (r_i[2] + e2 - de * a2)
+                    log_ratio = (
+                        noise[0] * noise[0] + noise[1] * noise[1] + noise[2] * noise[2]
+                        - (g0 * g0 + g1 * g1 + g2 * g2)
+                    ) / (2 * s_pv * s_pv)
+                else:
+                    r0, r1, r2_ = q0, q1, q2
+                    log_ratio = 0.0
+                n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
+                             lw_pri, opening)
+                p0_ = 0.0
+                if need_prev and has_prev:
+                    p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
+                                  lw_rev, lw_pri, opening)
+                ll_new = (1 - b) * p0_ + b * n0
+                if math.log(_uniform(rs)) < ll_new - ll + log_ratio:
+                    a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
+                    cur_c0, cur_c1, ll = p0_, n0, ll_new
+                    lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot,
+                                  pri_axis, r_i, qa_rev, qa_pri, qb, qc, opening)
+                    n_rw += 1.0
+                # Data-driven independence proposal around the fitted screw axis.
+                comp = min(int(_uniform(rs) * n_comp), n_comp - 1)
+                if is_rev:
+                    m0, m1, m2 = rev_axis[0], rev_axis[1], rev_axis[2]
+                else:
+                    m0, m1, m2 = pri_axis[0], pri_axis[1], pri_axis[2]
+                if not opening and _uniform(rs) < 0.5:
+                    m0, m1, m2 = -m0, -m1, -m2
+                if wide > 0 and _uniform(rs) < wide:
+                    _unit_normal3(rs, spare, cand)
+                    s_p = wide_pivot
+                else:
+                    kc = kap[comp]
+                    xi = _uniform(rs)
+                    wv = 1 + math.log(xi + (1 - xi) * math.exp(-2 * kc)) / kc
+                    wv = min(max(wv, -1.0), 1.0)
+                    h0 = _normal(rs, spare)
+                    h1 = _normal(rs, spare)
+                    h2 = _normal(rs, spare)
+                    dh = h0 * m0 + h1 * m1 + h2 * m2
+                    h0, h1, h2 = h0 - dh * m0, h1 - dh * m1, h2 - dh * m2
+                    hn = max(math.sqrt(h0 * h0 + h1 * h1 + h2 * h2), 1e-12)
+                    sw = math.sqrt(max(1 - wv * wv, 0.0))
+                    o0 = wv * m0 + sw * h0 / hn
+                    o1 = wv * m1 + sw * h1 / hn
+                    o2 = wv * m2 + sw * h2 / hn
+                    on = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+                    cand[0], cand[1], cand[2] = o0 / on, o1 / on, o2 / on
+                    s_p = sp[comp]
+                b0, b1, b2 = cand[0], cand[1], cand[2]
+                if is_rev:
+                    e0 = rev_pivot[0] - r_i[0]
+                    e1 = rev_pivot[1] - r_i[1]
+                    e2 = rev_pivot[2] - r_i[2]
+                    de = e0 * b0 + e1 * b1 + e2 * b2
+                    _plane_noise(rs, spare, b0, b1, b2, s_p, noise)
+                    r0 = r_i[0] + e0 - de * b0 + noise[0]
+                    r1 = r_i[1] + e1 - de * b1 + noise[1]
+                    r2_ = r_i[2] + e2 - de * b2 + noise[2]
+                else:
+                    r0, r1, r2_ = r_i[0], r_i[1], r_i[2]
+                n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
+                             lw_pri, opening)
+                p0_ = 0.0
+                if need_prev and has_prev:
+                    p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
+                                  lw_rev, lw_pri, opening)
+                ll_new = (1 - b) * p0_ + b * n0
+                lq_new = _log_q(t_j, b0, b1, b2, r0, r1, r2_, rev_axis, rev_pivot, pri_axis,
+                                r_i, qa_rev, qa_pri, qb, qc, opening)
+                if math.log(_uniform(rs)) < ll_new - ll + lq_c - lq_new:
+                    a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
+                    cur_c0, cur_c1, ll, lq_c = p0_, n0, ll_new, lq_new
+                    n_dd += 1.0
+            ax[j, 0], ax[j, 1], ax[j, 2] = a0, a1, a2
+            pv[j, 0], pv[j, 1], pv[j, 2] = q0, q1, q2
+            c0[j], c1[j] = cur_c0, cur_c1
+        nm = max(n_moving, 1) * max(sweeps, 1)
+        n_rw /= nm
+        n_dd /= nm
+        if beta >= 1.0:
+            break
+    acc_rw_out[i] = n_rw
+    acc_dd_out[i] = n_dd
+    for j in range(k):
+        types_out[i, j] = tp[j]
+        lw_out[i, j] = lw[j]
+        ll_out[i, j] = c1[j]
+        for d in range(3):
+            axis_out[i, j, d] = ax[j, d]
+            pivot_out[i, j, d] = pv[j, d]
 
 
 # --- entropy ----------------------------------------------------------------------------------
@@ -1298,70 +1314,108 @@ def flow_kernel(types, lw, axis, pivot, ref, points, mask, rel_tol, out):
 
 
 @njit(cache=True, error_model="numpy")
-def update_kernel(
-    x,
-    y,
-    chi2_cut,
-    min_scale,
-    iterations,
-    min_points,
-    sigma_fixed,
-    sigma_min,
-    types,
-    axis,
-    pivot,
-    ref,
-    lw,
-    loglik,
-    st_prev,
-    sig_prev,
-    has_prev,
-    fparams,
-    kap,
-    sp,
-    max_levels,
-    sweeps_plain,
-    sweeps_resampled,
-    seed,
-):
-    """:func:`trimmed_stats_kernel` then :func:`anchored_update_kernel` in one call.
+def _update_outputs(n, m, k):
+    return _trim_outputs(n, m) + (
+        np.empty(n, dtype=np.bool_),  # usable
+        np.empty(n),  # sigma
+        np.empty(n),  # inlier fraction
+        np.empty((n, k), dtype=np.int64),  # types
+        np.empty((n, k, 3)),  # axis
+        np.empty((n, k, 3)),  # pivot
+        np.empty((n, k)),  # log-weights
+        np.empty((n, k)),  # log-likelihood
+        np.empty(n),  # first ESS
+        np.zeros(n, dtype=np.bool_),  # resampled
+        np.zeros(n),  # random-walk acceptance
+        np.zeros(n),  # data-driven acceptance
+    )
 
-    ``sigma_fixed <= 0`` estimates sigma from the fit (floored at ``sigma_min``). An
-    environment is usable with at least ``min_points`` kept correspondences that are not all
-    at one point.
+
+@njit(cache=True, error_model="numpy")
+def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
+                fparams, consts, kap, sp, levels, seed, out):
+    """Environment ``i`` of :func:`update_kernel`: trimming and statistics, the usability
+    test and sigma, then the anchored update."""
+    chi2_cut, min_scale, iterations = trim
+    types, axis, pivot, ref, lw, loglik = belief
+    st_prev, sig_prev = prev
+    qa_rev, qa_pri, qb, qc = consts
+    max_levels, sweeps_plain, sweeps_resampled = levels
+    stats, rot, trans, residual, inliers, scale, count = out[:7]
+    usable, sigma, frac = out[7], out[8], out[9]
+    m = x.shape[1]
+    scale[i], count[i] = _trim_env(
+        x[i], y[i], np.empty(0), False, chi2_cut, min_scale, iterations, stats[i], rot[i],
+        trans[i], residual[i], inliers[i],
+    )
+    w = max(stats[i, _M], 1e-300)
+    spread2 = stats[i, _SXX] / w - (
+        stats[i, _SX] ** 2 + stats[i, _SX + 1] ** 2 + stats[i, _SX + 2] ** 2
+    ) / (w * w)
+    usable[i] = count[i] >= min_points and spread2 > 1e-12
+    sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], sigma_min)
+    nv = 0
+    nk = 0
+    for j in range(m):
+        if not math.isnan(residual[i, j]):
+            nv += 1
+        if inliers[i, j]:
+            nk += 1
+    frac[i] = nk / max(nv, 1)
+    _anchored_env(
+        i, usable, types, axis, pivot, ref, lw, loglik, stats, sigma, st_prev, sig_prev,
+        has_prev, rot, trans, fparams, qa_rev, qa_pri, qb, qc, kap, sp, max_levels,
+        sweeps_plain, sweeps_resampled, seed, out[10], out[11], out[12], out[13], out[14],
+        out[15], out[16], out[17], out[18],
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def update_kernel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
+                  fparams, kap, sp, levels, seed):
+    """One anchored update of every environment: :func:`trimmed_stats_kernel`, then the
+    re-weighting, tempering, resampling and moves of :func:`_anchored_env`.
+
+    Args:
+        x, y: ``(N, M, 3)`` anchor and current positions (NaN where missing).
+        trim: ``(chi2_cut, min_scale, iterations)``.
+        min_points: an environment is usable with at least this many kept correspondences
+            that are not all at one point; the others pass through unchanged.
+        sigma_fixed: the noise std, or ``<= 0`` to estimate it (floored at ``sigma_min``).
+        belief: ``(types, axis, pivot, reference, log_weights, loglik)`` float64 arrays.
+        prev: packed statistics ``(N, 24)`` and sigma ``(N,)`` of the frame ``loglik``
+            refers to; ``has_prev`` False when no frame was scored yet.
+        fparams, kap, sp: see :func:`_anchored_env` and :func:`_proposal_constants`.
+        levels: ``(max_levels, sweeps, sweeps_resampled)``.
+        seed: environment ``i`` draws from stream ``i`` of this seed.
 
     Returns:
         The outputs of :func:`trimmed_stats_kernel`, then ``usable``, ``sigma`` and the
-        inlier fraction of the valid tracks (each ``(N,)``), then the outputs of
-        :func:`anchored_update_kernel`.
+        inlier fraction of the valid tracks, then types, axis, pivot, log-weights and the
+        new frame's log-likelihood per particle, the ESS of the untempered re-weighting,
+        ``resampled`` and the two acceptance rates.
     """
-    n, m = x.shape[0], x.shape[1]
-    stats, rot, trans, residual, inliers, scale, count = trimmed_stats_kernel(
-        x, y, np.zeros((1, 1)), False, chi2_cut, min_scale, iterations
-    )
-    usable = np.empty(n, dtype=np.bool_)
-    sigma = np.empty(n)
-    frac = np.empty(n)
+    n, m, k = x.shape[0], x.shape[1], belief[0].shape[1]
+    out = _update_outputs(n, m, k)
+    consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
     for i in range(n):
-        w = max(stats[i, _M], 1e-300)
-        spread2 = stats[i, _SXX] / w - (
-            stats[i, _SX] ** 2 + stats[i, _SX + 1] ** 2 + stats[i, _SX + 2] ** 2
-        ) / (w * w)
-        usable[i] = count[i] >= min_points and spread2 > 1e-12
-        sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], sigma_min)
-        nv = 0
-        nk = 0
-        for j in range(m):
-            if not math.isnan(residual[i, j]):
-                nv += 1
-            if inliers[i, j]:
-                nk += 1
-        frac[i] = nk / max(nv, 1)
-    out = anchored_update_kernel(
-        usable, types, axis, pivot, ref, lw, loglik, stats, sigma, st_prev, sig_prev, has_prev,
-        rot, trans, fparams, kap, sp, max_levels, sweeps_plain, sweeps_resampled, seed,
-    )
-    return (stats, rot, trans, residual, inliers, scale, count, usable, sigma, frac) + out
+        _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
+                    fparams, consts, kap, sp, levels, seed, out)
+    return out
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def update_kernel_parallel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
+                           has_prev, fparams, kap, sp, levels, seed):
+    """:func:`update_kernel` with the environments spread over Numba's threads (the same
+    result: every environment has its own scratch space and random stream)."""
+    n, m, k = x.shape[0], x.shape[1], belief[0].shape[1]
+    out = _update_outputs(n, m, k)
+    consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
+    for i in prange(n):
+        _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
+                    fparams, consts, kap, sp, levels, seed, out)
+    return out
 
 
 @njit(cache=True, error_model="numpy")

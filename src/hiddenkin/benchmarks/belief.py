@@ -19,6 +19,16 @@ noted:
 * ``step_ratio``: time of updates around step 200 over updates around step 1 (the cost
   per step must not grow with the history).
 
+* ``batched_wall_per_env_ms`` and ``batched_threads_per_env_ms``: the M = 4000 batched
+  update in wall-clock time, on the calling thread and with ``BeliefConfig(threads=T)``,
+  ``T`` = the CPU count (``batched_threads``), and their ratio ``threads_speedup``.
+
+Everything above runs on the default backend: on the CPU, the compiled kernels of
+:mod:`hiddenkin.articulation.fused`. The same measurements on the batched torch path
+(``backend="torch"``, what CUDA runs) are reported as ``update_torch_ms``,
+``entropy_torch_ms``, ``flow_torch_ms`` and ``batched_torch_per_env_ms``, with the ratios
+``fused_over_torch_*`` (torch time / fused time).
+
 Times are medians of repeated calls, in CPU time of this process (``time.process_time``)
 so that other load on the machine does not inflate them, single-threaded torch.
 """
@@ -26,6 +36,7 @@ so that other load on the machine does not inflate them, single-threaded torch.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -33,6 +44,7 @@ import torch
 
 from hiddenkin.articulation.belief import BeliefConfig, BeliefState, init_belief, update_belief
 from hiddenkin.articulation.entropy import belief_entropy
+from hiddenkin.articulation.fit import use_fused
 from hiddenkin.articulation.flow import belief_flow
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.reference import ReferenceScorer
@@ -49,6 +61,15 @@ def _median_ms(fn, repeats: int) -> float:
         t0 = time.process_time()
         fn()
         times.append(time.process_time() - t0)
+    return 1000.0 * float(np.median(times))
+
+
+def _median_wall_ms(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
     return 1000.0 * float(np.median(times))
 
 
@@ -88,6 +109,7 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     torch.set_num_threads(1)
     reps = 5 if quick else 30
     cfg = BeliefConfig()
+    torch_cfg = BeliefConfig(backend="torch")
     tracks, state, gen = _scene(1, m, k, 12)
     state = _advance(state, tracks[:6], cfg, gen)
     frame = tracks[8]
@@ -107,35 +129,54 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
         )
     h = state.hypotheses
     entropy_ms = _median_ms(lambda: belief_entropy(h), reps)
+    entropy_torch_ms = _median_ms(lambda: belief_entropy(h, backend="torch"), reps)
     points = tracks[8].nan_to_num(0.0)
     mask = torch.ones(points.shape[:2], dtype=torch.bool)
     flow_ms = _median_ms(lambda: belief_flow(h, points, mask), reps)
+    flow_torch_ms = _median_ms(lambda: belief_flow(h, points, mask, backend="torch"), reps)
 
     n_env = 16 if quick else 256
     batched = {}
-    for m_b in (m, 256):
-        tr_b, st_b, gen_b = _scene(n_env, m_b, k, 6, seed=1)
-        st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
+    for m_b, c in ((m, cfg), (256, cfg), ("torch", torch_cfg)):
+        tr_b, st_b, gen_b = _scene(n_env, m if m_b == "torch" else m_b, k, 6, seed=1)
+        st_b = _advance(st_b, tr_b[:4], c, gen_b)
         batched[m_b] = (
             _median_ms(
-                lambda st_b=st_b, tr_b=tr_b, gen_b=gen_b: update_belief(st_b, tr_b[5], cfg, gen_b),
+                lambda st_b=st_b, tr_b=tr_b, gen_b=gen_b, c=c: update_belief(
+                    st_b, tr_b[5], c, gen_b
+                ),
                 2 if quick else 5,
             )
             / n_env
         )
 
+    # Environments spread over threads: wall-clock time (CPU time would sum the threads).
+    n_threads = max(1, os.cpu_count() or 1)
+    tr_b, st_b, gen_b = _scene(n_env, m, k, 6, seed=1)
+    st_b = _advance(st_b, tr_b[:4], cfg, gen_b)
+    wall = {}
+    for t in (1, n_threads):
+        c = BeliefConfig(threads=t)
+        update_belief(st_b, tr_b[5], c, gen_b)  # warm-up (and compile)
+        wall[t] = _median_wall_ms(lambda c=c: update_belief(st_b, tr_b[5], c, gen_b),
+                                  2 if quick else 5) / n_env
+
     # Per-step cost over a long episode: small motions each step, 200 steps.
     n_steps = 40 if quick else 200
-    tr_l, st_l, gen_l = _scene(1, m, k, n_steps, seed=2)
-    per_step = []
-    for f in tr_l:
-        t0 = time.process_time()
-        st_l, _ = update_belief(st_l, f, cfg, gen_l)
-        per_step.append(time.process_time() - t0)
-    per_step = np.array(per_step[1:])  # the first call only records the anchor
-    w = max(3, len(per_step) // 20)
-    step_ratio = float(np.median(per_step[-w:]) / np.median(per_step[:w]))
-    update_ms = 1000.0 * float(np.median(per_step))
+    per_step = {}
+    for name, c in (("fused", cfg), ("torch", torch_cfg)):
+        tr_l, st_l, gen_l = _scene(1, m, k, n_steps, seed=2)
+        times = []
+        for f in tr_l:
+            t0 = time.process_time()
+            st_l, _ = update_belief(st_l, f, c, gen_l)
+            times.append(time.process_time() - t0)
+        per_step[name] = np.array(times[1:])  # the first call only records the anchor
+    w = max(3, n_steps // 20)
+    steps_f = per_step["fused"]
+    step_ratio = float(np.median(steps_f[-w:]) / np.median(steps_f[:w]))
+    update_ms = 1000.0 * float(np.median(steps_f))
+    update_torch_ms = 1000.0 * float(np.median(per_step["torch"]))
     return {
         "update_ms": update_ms,
         "update_violent_ms": violent_ms,
@@ -146,7 +187,20 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
         "batched_per_env_ms": batched[m],
         "batched_per_env_ms_m256": batched[256],
         "batched_envs": n_env,
+        "batched_wall_per_env_ms": wall[1],
+        "batched_threads_per_env_ms": wall[n_threads],
+        "batched_threads": n_threads,
+        "threads_speedup": wall[1] / wall[n_threads],
         "step_ratio": step_ratio,
+        "update_torch_ms": update_torch_ms,
+        "entropy_torch_ms": entropy_torch_ms,
+        "flow_torch_ms": flow_torch_ms,
+        "batched_torch_per_env_ms": batched["torch"],
+        "fused_over_torch_update": update_torch_ms / update_ms,
+        "fused_over_torch_entropy": entropy_torch_ms / entropy_ms,
+        "fused_over_torch_flow": flow_torch_ms / flow_ms,
+        "fused_over_torch_batched": batched["torch"] / batched[m],
+        "backend": "fused" if use_fused("auto", tracks) else "torch",
         "particles": k,
         "points": m,
         "steps": n_steps,
@@ -174,4 +228,14 @@ def run(args: argparse.Namespace) -> dict:
         print(f"  {'naive_ms':<20} {result['naive_ms']:10.1f}")
         print(f"  {'update_violent_ms':<20} {result['update_violent_ms']:10.3f}")
         print(f"  {'batched_per_env_ms_m256':<20} {result['batched_per_env_ms_m256']:10.3f}")
+        print(f"  backend {result['backend']}; the batched torch path (what CUDA runs), "
+              "ms and torch / fused:")
+        for key in ("update", "entropy", "flow"):
+            t, r = result[f"{key}_torch_ms"], result[f"fused_over_torch_{key}"]
+            print(f"  {key + '_torch_ms':<20} {t:10.3f}   {r:5.1f}x")
+        t, r = result["batched_torch_per_env_ms"], result["fused_over_torch_batched"]
+        print(f"  {'batched_torch_per_env_ms':<24} {t:6.3f}   {r:5.1f}x")
+        print(f"  batched, wall clock: {result['batched_wall_per_env_ms']:.3f} ms per env on one "
+              f"thread, {result['batched_threads_per_env_ms']:.3f} on "
+              f"{result['batched_threads']} ({result['threads_speedup']:.2f}x)")
     return result

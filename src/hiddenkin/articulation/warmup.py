@@ -1,0 +1,68 @@
+"""Compile the belief's CPU kernels ahead of use: ``python -m hiddenkin.articulation.warmup``.
+
+The kernels of :mod:`hiddenkin.articulation.fused` are compiled by Numba on first use (about
+a minute on a laptop core for all of them) and cached on disk next to their source, so only
+the first process pays. ``make`` runs this once when it builds the virtualenv, so that
+``make demo``, the tests and a user's first ``hiddenkin estimate`` start at full speed.
+It runs the public entry points on a tiny synthetic motion in float32 and float64, which
+compiles exactly the signatures those paths use.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+__all__ = ["compile_kernels"]
+
+
+def compile_kernels(verbose: bool = True) -> float:
+    """Run every fused path once per dtype; returns the seconds it took (0 without Numba)."""
+    from hiddenkin.articulation.belief import BeliefConfig, init_belief, update_belief
+    from hiddenkin.articulation.entropy import belief_entropy
+    from hiddenkin.articulation.fit import fused_available, trimmed_stats
+    from hiddenkin.articulation.flow import belief_flow
+    from hiddenkin.articulation.joints import JointType
+    from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+    from hiddenkin.priors.base import PartObservation
+    from hiddenkin.priors.uniform import UniformPrior
+
+    if not fused_available():
+        if verbose:
+            print("numba is not installed: the belief runs on its torch path")
+        return 0.0
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(0)
+    pts, frame = random_panel(rng, 40)
+    joint = random_joint(rng, pts, frame, JointType.REVOLUTE)
+    tracks = make_tracks(pts, joint, np.linspace(0, 0.3, 4), TrackNoise(sigma=0.002), rng)
+    for dtype in (torch.float32, torch.float64):
+        obs = PartObservation(torch.tensor(pts[None], dtype=dtype))
+        gen = torch.Generator().manual_seed(0)
+        state = init_belief(UniformPrior().sample(obs, 16, gen).to(dtype=dtype))
+        for f in tracks:
+            state, _ = update_belief(state, torch.tensor(f[None], dtype=dtype), BeliefConfig(), gen)
+        h = state.hypotheses
+        belief_entropy(h)
+        belief_flow(h, obs.part_points, None)
+        x = torch.tensor(tracks[0][None], dtype=dtype)
+        y = torch.tensor(tracks[-1][None], dtype=dtype)
+        trimmed_stats(x, y)
+        trimmed_stats(x, y, torch.ones(x.shape[:2], dtype=torch.float64))
+    # The threaded update (BeliefConfig.threads > 1), float32 as the environments run it.
+    obs = PartObservation(torch.tensor(np.stack([pts, pts]), dtype=torch.float32))
+    gen = torch.Generator().manual_seed(0)
+    state = init_belief(UniformPrior().sample(obs, 16, gen))
+    for f in tracks:
+        f2 = torch.tensor(np.stack([f, f]), dtype=torch.float32)
+        state, _ = update_belief(state, f2, BeliefConfig(threads=2), gen)
+    seconds = time.perf_counter() - t0
+    if verbose:
+        print(f"belief kernels ready ({seconds:.1f} s)")
+    return seconds
+
+
+if __name__ == "__main__":
+    compile_kernels()
