@@ -91,11 +91,13 @@ class BeliefConfig:
             at every update from the rigid-fit residuals (floored at ``sigma_min``).
         sigma_min: floor of the estimated sigma (m): keeps noise-free data from making the
             likelihood infinitely sharp.
-        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior.
-            Measured over 100 synthetic joints (noise 1.5 mm, with and without 10% glitches,
-            3 and 12 steps; ``hiddenkin bench accuracy``), the 90% credible region held the
-            truth 82-92% of the time at tau = 1 and 90-95% at the default 0.8 (finite
-            particle sets and a few MH moves per step under-disperse an exact posterior).
+        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior
+            (finite particle sets and a few MH moves per step under-disperse an exact
+            posterior). Measured with ``hiddenkin bench accuracy`` (150 synthetic joints per
+            setting, noise 1.5 mm, with and without 10% glitches, 3 / 6 / 12 steps), each
+            environment filtered on its own as a robot runs it, the 90% credible region
+            holds the truth 83-95% of the time (mean 0.89 over two problem seeds) at the
+            default 0.8 with ``mh_sweeps_resampled = 5``.
         occam: how the free displacement is integrated out ("laplace", "bic", "none").
         dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
         opening_only: the first observation is the least-open state, so the displacement
@@ -107,6 +109,8 @@ class BeliefConfig:
         min_type_fraction: share of K every surviving type keeps through resampling.
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
         mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies.
+            With 3 the coverage above was 73-91% (mean 0.83): the duplicates resampling
+            makes did not spread out again.
         max_tempering_levels: anchored mode: an update whose likelihood would collapse the
             weights (ESS below ``tempering_ess * K``) is split into up to this many tempered
             steps ``pi_t^(1-b) pi_{t+1}^b``, each taken as far as that ESS allows, with
@@ -148,7 +152,7 @@ class BeliefConfig:
     ess_threshold: float = 0.5
     min_type_fraction: float = 0.05
     mh_sweeps: int = 1
-    mh_sweeps_resampled: int = 3
+    mh_sweeps_resampled: int = 5
     max_tempering_levels: int = 8
     tempering_ess: float = 0.2
     rw_axis_deg: float = 0.5
