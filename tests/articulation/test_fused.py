@@ -334,3 +334,31 @@ def test_threads_do_not_change_the_result():
     assert torch.equal(i1.accept_rw, i2.accept_rw)
     with pytest.raises(ValueError, match="threads"):
         BeliefConfig(threads=0)
+
+
+def test_kernel_random_numbers_have_their_distributions():
+    from numba import njit
+
+    @njit
+    def draw(n, seed):
+        rs = np.empty(5, dtype=np.uint64)
+        spare = np.zeros(1)
+        F._rng_seed(rs, seed, 0)
+        z = np.empty(n)
+        u = np.empty(n)
+        for i in range(n):
+            z[i] = F._normal(rs, spare)
+            u[i] = F._uniform(rs)
+        return z, u
+
+    z, u = draw(400_000, 7)
+    assert abs(z.mean()) < 0.01 and abs(z.var() - 1) < 0.01
+    assert abs(((z - z.mean()) ** 4).mean() / z.var() ** 2 - 3) < 0.05
+    # Kolmogorov-Smirnov against the normal CDF (1% critical value 1.63 / sqrt(n)).
+    zs = np.sort(z)
+    cdf = 0.5 * (1 + np.vectorize(math.erf)(zs / math.sqrt(2)))
+    assert np.max(np.abs(cdf - np.arange(1, len(zs) + 1) / len(zs))) < 1.63 / math.sqrt(len(zs))
+    tail = float((np.abs(z) > 3.5).mean())  # beyond the ziggurat's base strip
+    assert tail == pytest.approx(4.65e-4, rel=0.15)
+    assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.005
+    assert not np.array_equal(draw(10, 8)[0], draw(10, 7)[0][:10])

@@ -621,8 +621,8 @@ def screw_kernel(rot, trans, ref):
 
 
 # --- random numbers -------------------------------------------------------------------------
-# xoshiro256+ (Blackman & Vigna) for uniforms, Marsaglia's polar method for normals: about
-# four times faster than Numba's np.random here, and the state is per environment.
+# xoshiro256+ (Blackman & Vigna) for uniforms, Marsaglia and Tsang's ziggurat for normals:
+# several times faster than Numba's np.random here, and the state is per environment.
 
 _U64 = np.uint64
 
@@ -646,8 +646,8 @@ def _rng_seed(state, seed, stream):
 
 
 @njit(cache=True, error_model="numpy")
-def _uniform(s):
-    """Uniform on [0, 1) from the xoshiro256+ state ``s[:4]``."""
+def _next64(s):
+    """Next 64 bits of the xoshiro256+ state ``s[:4]``."""
     result = s[0] + s[3]
     t = s[1] << _U64(17)
     s[2] ^= s[0]
@@ -656,25 +656,60 @@ def _uniform(s):
     s[0] ^= s[3]
     s[2] ^= t
     s[3] = (s[3] << _U64(45)) | (s[3] >> _U64(19))
-    return float(result >> _U64(11)) * (1.0 / 9007199254740992.0)
+    return result
+
+
+@njit(cache=True, error_model="numpy")
+def _uniform(s):
+    """Uniform on [0, 1) (53 bits)."""
+    return float(_next64(s) >> _U64(11)) * (1.0 / 9007199254740992.0)
+
+
+def _ziggurat_tables():
+    """Marsaglia & Tsang's 128-layer ziggurat for the standard normal (2000)."""
+    dn, vn, m1 = 3.442619855899, 9.91256303526217e-3, 2147483648.0
+    kn, wn, fn = np.zeros(128), np.zeros(128), np.zeros(128)
+    q = vn / math.exp(-0.5 * dn * dn)
+    kn[0] = (dn / q) * m1
+    wn[0], wn[127] = q / m1, dn / m1
+    fn[0], fn[127] = 1.0, math.exp(-0.5 * dn * dn)
+    tn = dn
+    for i in range(126, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(vn / dn + math.exp(-0.5 * dn * dn)))
+        kn[i + 1] = (dn / tn) * m1
+        tn = dn
+        fn[i] = math.exp(-0.5 * dn * dn)
+        wn[i] = dn / m1
+    return kn, wn, fn
+
+
+_ZIG_K, _ZIG_W, _ZIG_F = _ziggurat_tables()
+_ZIG_R = 3.442619855899
 
 
 @njit(cache=True, error_model="numpy")
 def _normal(s, spare):
-    """Standard normal; ``s[4]`` flags the spare value held in ``spare[0]``."""
-    if s[4] != _U64(0):
-        s[4] = _U64(0)
-        return spare[0]
+    """Standard normal by the ziggurat: one 64-bit draw gives the layer (low 7 bits) and a
+    signed 32-bit abscissa (high bits), so the two are independent; the rare draws outside
+    a layer's rectangle take the exact wedge or tail test. ``spare`` is unused (kept for
+    the call signature)."""
+    kn, wn, fn = _ZIG_K, _ZIG_W, _ZIG_F
     while True:
-        u = 2.0 * _uniform(s) - 1.0
-        v = 2.0 * _uniform(s) - 1.0
-        q = u * u + v * v
-        if 0.0 < q < 1.0:
-            break
-    f = math.sqrt(-2.0 * math.log(q) / q)
-    s[4] = _U64(1)
-    spare[0] = v * f
-    return u * f
+        bits = _next64(s)
+        iz = int(bits & _U64(127))
+        hz = float(np.int64(bits >> _U64(32))) - 2147483648.0
+        if abs(hz) < kn[iz]:
+            return hz * wn[iz]
+        x = hz * wn[iz]
+        if iz == 0:  # the tail beyond r
+            while True:
+                xt = -math.log(1.0 - _uniform(s)) / _ZIG_R
+                yt = -math.log(1.0 - _uniform(s))
+                if yt + yt >= xt * xt:
+                    break
+            return _ZIG_R + xt if hz > 0 else -_ZIG_R - xt
+        if fn[iz] + _uniform(s) * (fn[iz - 1] - fn[iz]) < math.exp(-0.5 * x * x):
+            return x
 
 
 # --- proposals ------------------------------------------------------------------------------
