@@ -12,15 +12,19 @@ loops:
   Horn's quaternion method (the top eigenvector of a symmetric 4x4 matrix, by Jacobi
   sweeps), which gives the same optimal proper rotation as the SVD with the reflection
   fix, without needing LAPACK.
-* :func:`update_kernel`: the trimming, then the re-weighting with adaptive tempering, stratified
-  resampling, and the Metropolis-Hastings sweeps of the anchored mode
-  (``_anchored_update`` in :mod:`hiddenkin.articulation.belief`).
+* :func:`update_kernel` (and :func:`update_kernel_parallel`, the environments spread over
+  threads): the trimming, then the re-weighting with adaptive tempering, stratified
+  resampling, and the Metropolis-Hastings sweeps of the anchored mode (``_anchored_update``
+  in :mod:`hiddenkin.articulation.belief`).
+* :func:`entropy_kernel` and :func:`flow_kernel`: the belief entropy (each pair's kernel
+  evaluated once) and the flow (axis distances by direct cross products).
 
 What differs from the tensor path, by design:
 
-* Random numbers come from Numba's generator, seeded per environment from one integer the
-  caller draws from its ``torch.Generator``: the same seed gives the same result, and an
-  environment's update does not depend on which other environments share the batch.
+* Random numbers come from a xoshiro256+ generator per environment (normals by the
+  ziggurat), seeded from one integer the caller draws from its ``torch.Generator``: the
+  same seed gives the same result, on any number of threads, and an environment's update
+  does not depend on which other environments share the batch.
 * Each environment runs its own number of tempering levels and sweeps (the tensor path
   takes the batch's largest); for ``N = 1`` the two are the same algorithm.
 * Trimming residuals are float64 (the tensor path uses float32), which can only move points
