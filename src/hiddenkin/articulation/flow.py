@@ -53,12 +53,8 @@ def default_rel_tol(dtype: torch.dtype) -> float:
     return 10.0 * float(torch.finfo(dtype).eps) ** 0.5
 
 
-def _prepare(
-    h: Hypotheses, points: Tensor, mask: Tensor | None
-) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-    """Validate; return centred points ``y (N,P,3)`` (0 off the part), mask as dtype
-    ``(N,P)``, the point count ``(N,)`` and centred pivots ``q (N,K,3)`` (0 unless
-    revolute)."""
+def _check_inputs(h: Hypotheses, points: Tensor, mask: Tensor | None) -> Tensor:
+    """Validate the points and the mask; returns the mask (all points when omitted)."""
     n = h.num_envs
     if points.dim() != 3 or points.shape[0] != n or points.shape[-1] != 3:
         raise ValueError(f"points must be (N, P, 3) with N = {n}, got {tuple(points.shape)}")
@@ -68,6 +64,16 @@ def _prepare(
         mask = torch.ones(points.shape[:2], dtype=torch.bool, device=points.device)
     if mask.shape != points.shape[:2] or mask.dtype != torch.bool:
         raise ValueError(f"mask must be bool (N, P) = {tuple(points.shape[:2])}")
+    return mask
+
+
+def _prepare(
+    h: Hypotheses, points: Tensor, mask: Tensor | None
+) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Validate; return centred points ``y (N,P,3)`` (0 off the part), mask as dtype
+    ``(N,P)``, the point count ``(N,)`` and centred pivots ``q (N,K,3)`` (0 unless
+    revolute)."""
+    mask = _check_inputs(h, points, mask)
     y = points - h.reference[:, None, :]
     if not bool(torch.isfinite(y).all()):
         y = torch.where(mask[..., None], y, torch.zeros((), dtype=y.dtype, device=y.device))
@@ -202,15 +208,7 @@ def _belief_flow_fused(
 ) -> Tensor:
     from hiddenkin.articulation.fused import flow_kernel
 
-    n = h.num_envs
-    if points.dim() != 3 or points.shape[0] != n or points.shape[-1] != 3:
-        raise ValueError(f"points must be (N, P, 3) with N = {n}, got {tuple(points.shape)}")
-    if points.dtype != h.axis.dtype:
-        raise ValueError(f"points dtype {points.dtype} differs from the belief's {h.axis.dtype}")
-    if mask is None:
-        mask = torch.ones(points.shape[:2], dtype=torch.bool)
-    if mask.shape != points.shape[:2] or mask.dtype != torch.bool:
-        raise ValueError(f"mask must be bool (N, P) = {tuple(points.shape[:2])}")
+    mask = _check_inputs(h, points, mask)
     tol = default_rel_tol(points.dtype) if rel_tol is None else rel_tol
 
     def arr(t: Tensor):

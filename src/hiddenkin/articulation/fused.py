@@ -432,6 +432,20 @@ def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_
 
 
 @njit(cache=True, error_model="numpy")
+def _score(st_new, st_prev, with_prev, beta, tp, u0, u1, u2, p0, p1, p2, sig2_new, sig2_prev,
+           temp, occam, log_w_rev, log_w_pri, opening):
+    """A candidate's log-likelihoods of the previous and the new frame, and the tempered
+    target ``(1 - beta) ll_prev + beta ll_new`` (``ll_prev = 0`` without ``with_prev``)."""
+    ln = _loglik(st_new, tp, u0, u1, u2, p0, p1, p2, sig2_new, temp, occam, log_w_rev,
+                 log_w_pri, opening)
+    lp = 0.0
+    if with_prev:
+        lp = _loglik(st_prev, tp, u0, u1, u2, p0, p1, p2, sig2_prev, temp, occam, log_w_rev,
+                     log_w_pri, opening)
+    return lp, ln, (1 - beta) * lp + beta * ln
+
+
+@njit(cache=True, error_model="numpy")
 def log_likelihood_kernel(stats, types, axis, pivot, sigma, temp, occam, log_w_rev, log_w_pri,
                           opening):
     """``(N, K)`` log-likelihoods of every particle (for tests against the tensor path)."""
@@ -1019,13 +1033,9 @@ def _anchored_env(
                 else:
                     r0, r1, r2_ = q0, q1, q2
                     log_ratio = 0.0
-                n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
-                             lw_pri, opening)
-                p0_ = 0.0
-                if need_prev and has_prev:
-                    p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
-                                  lw_rev, lw_pri, opening)
-                ll_new = (1 - b) * p0_ + b * n0
+                p0_, n0, ll_new = _score(sn, sp_row, need_prev and has_prev, b, t_j, b0, b1,
+                                         b2, r0, r1, r2_, sgn2, sgp2, temp, occam, lw_rev,
+                                         lw_pri, opening)
                 if math.log(_uniform(rs)) < ll_new - ll + log_ratio:
                     a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
                     cur_c0, cur_c1, ll = p0_, n0, ll_new
@@ -1073,13 +1083,9 @@ def _anchored_env(
                     r2_ = r_i[2] + e2 - de * b2 + noise[2]
                 else:
                     r0, r1, r2_ = r_i[0], r_i[1], r_i[2]
-                n0 = _loglik(sn, t_j, b0, b1, b2, r0, r1, r2_, sgn2, temp, occam, lw_rev,
-                             lw_pri, opening)
-                p0_ = 0.0
-                if need_prev and has_prev:
-                    p0_ = _loglik(sp_row, t_j, b0, b1, b2, r0, r1, r2_, sgp2, temp, occam,
-                                  lw_rev, lw_pri, opening)
-                ll_new = (1 - b) * p0_ + b * n0
+                p0_, n0, ll_new = _score(sn, sp_row, need_prev and has_prev, b, t_j, b0, b1,
+                                         b2, r0, r1, r2_, sgn2, sgp2, temp, occam, lw_rev,
+                                         lw_pri, opening)
                 lq_new = _log_q(t_j, b0, b1, b2, r0, r1, r2_, rev_axis, rev_pivot, pri_axis,
                                 r_i, qa_rev, qa_pri, qb, qc, opening)
                 if math.log(_uniform(rs)) < ll_new - ll + lq_c - lq_new:

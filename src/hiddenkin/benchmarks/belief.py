@@ -55,21 +55,12 @@ from hiddenkin.priors.uniform import UniformPrior
 __all__ = ["run", "measure"]
 
 
-def _median_ms(fn, repeats: int) -> float:
+def _median_ms(fn, repeats: int, clock=time.process_time) -> float:
     times = []
     for _ in range(repeats):
-        t0 = time.process_time()
+        t0 = clock()
         fn()
-        times.append(time.process_time() - t0)
-    return 1000.0 * float(np.median(times))
-
-
-def _median_wall_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return 1000.0 * float(np.median(times))
 
 
@@ -158,8 +149,8 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     for t in (1, n_threads):
         c = BeliefConfig(threads=t)
         update_belief(st_b, tr_b[5], c, gen_b)  # warm-up (and compile)
-        wall[t] = _median_wall_ms(lambda c=c: update_belief(st_b, tr_b[5], c, gen_b),
-                                  2 if quick else 5) / n_env
+        wall[t] = _median_ms(lambda c=c: update_belief(st_b, tr_b[5], c, gen_b),
+                             2 if quick else 5, time.perf_counter) / n_env
 
     # Per-step cost over a long episode: small motions each step, 200 steps.
     n_steps = 40 if quick else 200
