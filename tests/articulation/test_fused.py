@@ -341,13 +341,12 @@ def test_kernel_random_numbers_have_their_distributions():
 
     @njit
     def draw(n, seed):
-        rs = np.empty(5, dtype=np.uint64)
-        spare = np.zeros(1)
+        rs = np.empty(4, dtype=np.uint64)
         F._rng_seed(rs, seed, 0)
         z = np.empty(n)
         u = np.empty(n)
         for i in range(n):
-            z[i] = F._normal(rs, spare)
+            z[i] = F._normal(rs)
             u[i] = F._uniform(rs)
         return z, u
 

@@ -660,7 +660,6 @@ def _rng_seed(state, seed, stream):
     for i in range(4):
         x, z = _splitmix(x)
         state[i] = z
-    state[4] = _U64(0)  # no spare normal
 
 
 @njit(cache=True, error_model="numpy")
@@ -706,11 +705,10 @@ _ZIG_R = 3.442619855899
 
 
 @njit(cache=True, error_model="numpy")
-def _normal(s, spare):
+def _normal(s):
     """Standard normal by the ziggurat: one 64-bit draw gives the layer (low 7 bits) and a
     signed 32-bit abscissa (high bits), so the two are independent; the rare draws outside
-    a layer's rectangle take the exact wedge or tail test. ``spare`` is unused (kept for
-    the call signature)."""
+    a layer's rectangle take the exact wedge or tail test."""
     kn, wn, fn = _ZIG_K, _ZIG_W, _ZIG_F
     while True:
         bits = _next64(s)
@@ -734,11 +732,11 @@ def _normal(s, spare):
 
 
 @njit(cache=True, error_model="numpy")
-def _unit_normal3(rs, spare, out):
+def _unit_normal3(rs, out):
     while True:
-        g0 = _normal(rs, spare)
-        g1 = _normal(rs, spare)
-        g2 = _normal(rs, spare)
+        g0 = _normal(rs)
+        g1 = _normal(rs)
+        g2 = _normal(rs)
         n = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
         if n > 1e-12:
             out[0], out[1], out[2] = g0 / n, g1 / n, g2 / n
@@ -746,10 +744,10 @@ def _unit_normal3(rs, spare, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _plane_noise(rs, spare, u0, u1, u2, s, out):
-    g0 = _normal(rs, spare)
-    g1 = _normal(rs, spare)
-    g2 = _normal(rs, spare)
+def _plane_noise(rs, u0, u1, u2, s, out):
+    g0 = _normal(rs)
+    g1 = _normal(rs)
+    g2 = _normal(rs)
     d = g0 * u0 + g1 * u1 + g2 * u2
     out[0], out[1], out[2] = (g0 - d * u0) * s, (g1 - d * u1) * s, (g2 - d * u2) * s
 
@@ -901,8 +899,7 @@ def _anchored_env(
     tmp_pv = np.empty((k, 3))
     tmp_c0 = np.empty(k)
     tmp_c1 = np.empty(k)
-    rs = np.empty(5, dtype=np.uint64)
-    spare = np.zeros(1)
+    rs = np.empty(4, dtype=np.uint64)
 
     for j in range(k):
         tp[j] = types_in[i, j]
@@ -1008,9 +1005,9 @@ def _anchored_env(
                 sc = 5.0 if _uniform(rs) < 0.5 else 1.0
                 s_ax = rw_axis * sc
                 s_pv = rw_pivot * sc
-                b0 = a0 + s_ax * _normal(rs, spare)
-                b1 = a1 + s_ax * _normal(rs, spare)
-                b2 = a2 + s_ax * _normal(rs, spare)
+                b0 = a0 + s_ax * _normal(rs)
+                b1 = a1 + s_ax * _normal(rs)
+                b2 = a2 + s_ax * _normal(rs)
                 bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
                 b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
                 if is_rev:
@@ -1019,7 +1016,7 @@ def _anchored_env(
                     f0 = r_i[0] + e0 - de * b0
                     f1 = r_i[1] + e1 - de * b1
                     f2 = r_i[2] + e2 - de * b2
-                    _plane_noise(rs, spare, b0, b1, b2, s_pv, noise)
+                    _plane_noise(rs, b0, b1, b2, s_pv, noise)
                     r0, r1, r2_ = f0 + noise[0], f1 + noise[1], f2 + noise[2]
                     e0, e1, e2 = r0 - r_i[0], r1 - r_i[1], r2_ - r_i[2]
                     de = e0 * a0 + e1 * a1 + e2 * a2
@@ -1051,16 +1048,16 @@ def _anchored_env(
                 if not opening and _uniform(rs) < 0.5:
                     m0, m1, m2 = -m0, -m1, -m2
                 if wide > 0 and _uniform(rs) < wide:
-                    _unit_normal3(rs, spare, cand)
+                    _unit_normal3(rs, cand)
                     s_p = wide_pivot
                 else:
                     kc = kap[comp]
                     xi = _uniform(rs)
                     wv = 1 + math.log(xi + (1 - xi) * math.exp(-2 * kc)) / kc
                     wv = min(max(wv, -1.0), 1.0)
-                    h0 = _normal(rs, spare)
-                    h1 = _normal(rs, spare)
-                    h2 = _normal(rs, spare)
+                    h0 = _normal(rs)
+                    h1 = _normal(rs)
+                    h2 = _normal(rs)
                     dh = h0 * m0 + h1 * m1 + h2 * m2
                     h0, h1, h2 = h0 - dh * m0, h1 - dh * m1, h2 - dh * m2
                     hn = max(math.sqrt(h0 * h0 + h1 * h1 + h2 * h2), 1e-12)
@@ -1077,7 +1074,7 @@ def _anchored_env(
                     e1 = rev_pivot[1] - r_i[1]
                     e2 = rev_pivot[2] - r_i[2]
                     de = e0 * b0 + e1 * b1 + e2 * b2
-                    _plane_noise(rs, spare, b0, b1, b2, s_p, noise)
+                    _plane_noise(rs, b0, b1, b2, s_p, noise)
                     r0 = r_i[0] + e0 - de * b0 + noise[0]
                     r1 = r_i[1] + e1 - de * b1 + noise[1]
                     r2_ = r_i[2] + e2 - de * b2 + noise[2]
