@@ -59,6 +59,7 @@ from hiddenkin.articulation.fit import (
     log_likelihood,
     pack_stats,
     screw_from_rigid,
+    to_numpy,
     trimmed_stats,
     unpack_stats,
     use_fused,
@@ -789,30 +790,12 @@ def update_belief(
     keep = usable[:, None]
     h_out = _where_env(keep, h3, h)
     ll_out = torch.where(keep, ll3, state.loglik)
-    prev = torch.where(usable[:, None, None], points, state.previous)
-    scored = state.scored
-    if config.mode == "anchored":
-        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
-        scored = (
-            _where_stats(usable, stats, old_stats),
-            torch.where(usable, sigma, old_sigma),
-            torch.where(keep, inliers, old_in),
-        )
-    new_state = BeliefState(
-        hypotheses=h_out,
-        loglik=ll_out,
-        anchor=state.anchor,
-        previous=prev,
-        steps=state.steps + usable.to(torch.int64),
-        scored=scored,
+    new_state, reason = _next_state(
+        state, points, usable, h_out, ll_out, (stats, sigma, inliers), config
     )
-    skipped = ~usable
-    reason = ""
-    if bool(skipped.all()):
-        reason = f"fewer than {config.min_points} usable correspondences or coincident points"
     frac = inliers.sum(-1).to(_F64) / n_valid.clamp_min(1).to(_F64)
     info = UpdateInfo(
-        skipped,
+        ~usable,
         reason,
         ess,
         do_resample & usable,
@@ -823,6 +806,48 @@ def update_belief(
         rf,
     )
     return new_state, info
+
+
+def _next_state(
+    state: BeliefState,
+    points: Tensor,
+    usable: Tensor,
+    hypotheses: Hypotheses,
+    loglik: Tensor,
+    scored: tuple[MotionStats, Tensor, Tensor],
+    cfg: BeliefConfig,
+) -> tuple[BeliefState, str]:
+    """The state after an update and the reason when no environment could use it.
+
+    ``hypotheses`` and ``loglik`` already hold the old values where ``usable`` is False;
+    here the previous frame, the step count and (anchored mode) the scored frame's
+    statistics, sigma and inliers are kept for those environments too."""
+    if bool(usable.all()):
+        prev = points
+    else:
+        prev = torch.where(usable[:, None, None], points, state.previous)
+    if cfg.mode != "anchored":
+        scored = state.scored
+    elif not bool(usable.all()):
+        stats, sigma, inliers = scored
+        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
+        scored = (
+            _where_stats(usable, stats, old_stats),
+            torch.where(usable, sigma, old_sigma),
+            torch.where(usable[:, None], inliers, old_in),
+        )
+    new_state = BeliefState(
+        hypotheses=hypotheses,
+        loglik=loglik,
+        anchor=state.anchor,
+        previous=prev,
+        steps=state.steps + usable.to(torch.int64),
+        scored=scored,
+    )
+    reason = ""
+    if not bool(usable.any()):
+        reason = f"fewer than {cfg.min_points} usable correspondences or coincident points"
+    return new_state, reason
 
 
 def _no_motion(anchor: Tensor) -> tuple[MotionStats, Tensor, Tensor]:
@@ -955,14 +980,6 @@ def _fused_params(cfg: BeliefConfig):
     return fparams, kap, spread
 
 
-def _np(t: Tensor, dtype=None) -> np.ndarray:
-    """A contiguous NumPy view (or a converted copy when ``dtype`` differs)."""
-    a = t.detach().numpy()
-    if dtype is not None and a.dtype != dtype:
-        return np.ascontiguousarray(a, dtype=dtype)
-    return np.ascontiguousarray(a)
-
-
 def _update_fused(
     state: BeliefState, points: Tensor, cfg: BeliefConfig, gen: torch.Generator
 ) -> tuple[BeliefState, UpdateInfo]:
@@ -974,12 +991,12 @@ def _update_fused(
     h = state.hypotheses
     n = h.num_envs
     f64 = np.float64
-    xn = _np(state.anchor)
+    xn = to_numpy(state.anchor)
     if xn.dtype not in (np.float32, f64):
         xn = xn.astype(f64)
     if state.scored is not None:
         p_stats, p_sigma, _ = state.scored
-        st_prev, sig_prev, has_prev = _np(pack_stats(p_stats)), _np(p_sigma, f64), True
+        st_prev, sig_prev, has_prev = to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True
     else:
         st_prev, sig_prev, has_prev = np.zeros((n, 24)), np.ones(n), False
     fparams, kap, spread = _fused_params(cfg)
@@ -993,18 +1010,18 @@ def _update_fused(
         numba.set_num_threads(min(cfg.threads, numba.config.NUMBA_NUM_THREADS))
     out = kernel(
         xn,
-        _np(points, xn.dtype),
+        to_numpy(points, xn.dtype),
         (cfg.trim_chi2 if cfg.trim else math.inf, cfg.sigma_min / 4, cfg.trim_iterations),
         cfg.min_points,
         cfg.sigma if cfg.sigma is not None else -1.0,
         cfg.sigma_min,
         (
-            _np(h.types),
-            _np(h.axis, f64),
-            _np(h.pivot, f64),
-            _np(h.reference, f64),
-            _np(h.log_weights, f64),
-            _np(state.loglik, f64),
+            to_numpy(h.types),
+            to_numpy(h.axis, f64),
+            to_numpy(h.pivot, f64),
+            to_numpy(h.reference, f64),
+            to_numpy(h.log_weights, f64),
+            to_numpy(state.loglik, f64),
         ),
         (st_prev, sig_prev),
         has_prev,
@@ -1028,27 +1045,9 @@ def _update_fused(
     stats = unpack_stats(t(packed), t(count))
     inliers, sigma, usable = t(keep), t(sigma_np), t(usable_np)
     rf = RigidFit(t(rot), t(trans), t(res), inliers, t(scale))
-    if usable_np.all():
-        prev, scored = points, (stats, sigma, inliers)
-    else:
-        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
-        prev = torch.where(usable[:, None, None], points, state.previous)
-        scored = (
-            _where_stats(usable, stats, old_stats),
-            torch.where(usable, sigma, old_sigma),
-            torch.where(usable[:, None], inliers, old_in),
-        )
-    new_state = BeliefState(
-        hypotheses=h_out,
-        loglik=t(ll),
-        anchor=state.anchor,
-        previous=prev,
-        steps=state.steps + usable,
-        scored=scored,
+    new_state, reason = _next_state(
+        state, points, usable, h_out, t(ll), (stats, sigma, inliers), cfg
     )
-    reason = ""
-    if not usable_np.any():
-        reason = f"fewer than {cfg.min_points} usable correspondences or coincident points"
     info = UpdateInfo(
         t(~usable_np),
         reason,

@@ -50,7 +50,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.fit import Backend, use_fused
+from hiddenkin.articulation.fit import Backend, to_numpy, use_fused
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = [
@@ -339,12 +339,9 @@ _TERMS = ("type", "revolute", "prismatic", "revolute_branch", "prismatic_branch"
 def _entropy_terms_fused(h: Hypotheses, min_bandwidth: float, count: Count) -> dict[str, Tensor]:
     from hiddenkin.articulation.fused import entropy_kernel
 
-    def arr(t: Tensor):
-        return t.detach().contiguous().numpy()
-
     out, err = entropy_kernel(
-        arr(h.types), arr(h.log_weights), arr(h.axis), arr(h.pivot), float(min_bandwidth),
-        count == "ess",
+        to_numpy(h.types), to_numpy(h.log_weights), to_numpy(h.axis), to_numpy(h.pivot),
+        float(min_bandwidth), count == "ess",
     )
     if err.any():
         jt = JointType(int(err[err > 0][0]) - 1)

@@ -38,6 +38,7 @@ __all__ = [
     "screw_from_rigid",
     "pack_stats",
     "unpack_stats",
+    "to_numpy",
     "fused_available",
     "CHI2_3_MEDIAN",
 ]
@@ -101,15 +102,20 @@ def _valid_weights(x: Tensor, y: Tensor, weights: Tensor | None) -> Tensor:
     valid = torch.isfinite((x @ one + y.to(x.dtype) @ one).squeeze(-1))
     w = valid.to(_F64)
     if weights is not None:
-        if weights.shape != x.shape[:-1]:
-            raise ValueError(
-                f"weights must be (N, M) = {tuple(x.shape[:-1])}, got {tuple(weights.shape)}"
-            )
-        ww = weights.to(_F64)
-        if bool(((ww < 0) | ~torch.isfinite(ww)).any()):
-            raise ValueError("weights must be finite and >= 0")
-        w = w * ww
+        w = w * _checked_weights(x, weights)
     return w
+
+
+def _checked_weights(x: Tensor, weights: Tensor) -> Tensor:
+    """``weights`` as float64 after checking they are ``(N, M)``, finite and >= 0."""
+    if weights.shape != x.shape[:-1]:
+        raise ValueError(
+            f"weights must be (N, M) = {tuple(x.shape[:-1])}, got {tuple(weights.shape)}"
+        )
+    ww = weights.detach().to(_F64)
+    if bool(((ww < 0) | ~torch.isfinite(ww)).any()):
+        raise ValueError("weights must be finite and >= 0")
+    return ww
 
 
 def _check_xy(x: Tensor, y: Tensor) -> None:
@@ -472,6 +478,15 @@ def use_fused(backend: str, *tensors: Tensor) -> bool:
     return cpu and fused_available()
 
 
+def to_numpy(t: Tensor, dtype=None) -> np.ndarray:
+    """A contiguous NumPy view of a CPU tensor for the kernels (a converted copy when
+    ``dtype`` differs from its own)."""
+    a = t.detach().numpy()
+    if dtype is not None and a.dtype != dtype:
+        return np.ascontiguousarray(a, dtype=dtype)
+    return np.ascontiguousarray(a)
+
+
 def pack_stats(st: MotionStats) -> Tensor:
     """``(N, 24)`` float64 row per environment: m, sx, sy, sxy (row-major), wxy, sxx, syy,
     origin (the layout of :mod:`hiddenkin.articulation.fused`)."""
@@ -522,20 +537,13 @@ def _trimmed_stats_fused(
 
     _check_xy(x, y)
     if weights is not None:
-        if weights.shape != x.shape[:-1]:
-            raise ValueError(
-                f"weights must be (N, M) = {tuple(x.shape[:-1])}, got {tuple(weights.shape)}"
-            )
-        w = weights.detach().to(_F64)
-        if bool(((w < 0) | ~torch.isfinite(w)).any()):
-            raise ValueError("weights must be finite and >= 0")
-        w_np, use_w = w.contiguous().numpy(), True
+        w_np, use_w = to_numpy(_checked_weights(x, weights)), True
     else:
         w_np, use_w = np.zeros((1, 1)), False
     if x.dtype not in (torch.float32, _F64):
         x = x.to(_F64)
-    xn = x.detach().contiguous().numpy()
-    yn = y.detach().to(x.dtype).contiguous().numpy()
+    xn = to_numpy(x)
+    yn = to_numpy(y, xn.dtype)
     packed, rot, trans, res, keep, scale, count = trimmed_stats_kernel(
         xn, yn, w_np, use_w, float(chi2_cut), float(min_scale), int(iterations)
     )

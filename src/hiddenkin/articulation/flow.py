@@ -33,10 +33,11 @@ Sizes: ``N`` environments, ``K`` particles, ``P`` points.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.fit import Backend, use_fused
+from hiddenkin.articulation.fit import Backend, to_numpy, use_fused
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = ["belief_flow", "particle_flow", "particle_normalizers", "default_rel_tol"]
@@ -211,13 +212,11 @@ def _belief_flow_fused(
     mask = _check_inputs(h, points, mask)
     tol = default_rel_tol(points.dtype) if rel_tol is None else rel_tol
 
-    def arr(t: Tensor):
-        return t.detach().contiguous().numpy()
-
     out = torch.empty(points.shape, dtype=points.dtype)
     err = flow_kernel(
-        arr(h.types), arr(h.log_weights), arr(h.axis), arr(h.pivot),
-        arr(h.reference.to(torch.float64)), arr(points), arr(mask), float(tol), out.numpy(),
+        to_numpy(h.types), to_numpy(h.log_weights), to_numpy(h.axis), to_numpy(h.pivot),
+        to_numpy(h.reference, np.float64), to_numpy(points), to_numpy(mask), float(tol),
+        out.numpy(),
     )
     if err.any():
         raise ValueError(_FLOW_ERRORS[int(err[err > 0][0])])

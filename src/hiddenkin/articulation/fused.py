@@ -241,7 +241,7 @@ def _trim_env(x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r
               residual, inliers):
     """:func:`trimmed_stats_kernel` for one environment: ``x``, ``y`` ``(M, 3)``; writes the
     packed stats ``st``, rotation ``r``, world translation ``trans``, the residuals and the
-    inlier mask; returns ``(scale, count)``."""
+    inlier mask; returns ``(scale, count, valid)``: the kept and the valid points."""
     m = x.shape[0]
     stride = max(1, -(-m // 1024))
     xc = np.empty((3, m))
@@ -323,7 +323,7 @@ def _trim_env(x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r
         trans[a] = t[a] + origin[a] - (
             r[a, 0] * origin[0] + r[a, 1] * origin[1] + r[a, 2] * origin[2]
         )
-    return scale, c
+    return scale, c, cnt
 
 
 @njit(cache=True, error_model="numpy")
@@ -357,7 +357,7 @@ def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterat
     stats, rot, trans, residual, inliers, scale, count = _trim_outputs(n, m)
     for i in range(n):
         wi = weights[i] if use_weights else weights[0]
-        scale[i], count[i] = _trim_env(
+        scale[i], count[i], _ = _trim_env(
             x[i], y[i], wi, use_weights, chi2_cut, min_scale, iterations, stats[i], rot[i],
             trans[i], residual[i], inliers[i],
         )
@@ -1385,8 +1385,7 @@ def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
     max_levels, sweeps_plain, sweeps_resampled = levels
     stats, rot, trans, residual, inliers, scale, count = out[:7]
     usable, sigma, frac = out[7], out[8], out[9]
-    m = x.shape[1]
-    scale[i], count[i] = _trim_env(
+    scale[i], count[i], n_valid = _trim_env(
         x[i], y[i], np.empty(0), False, chi2_cut, min_scale, iterations, stats[i], rot[i],
         trans[i], residual[i], inliers[i],
     )
@@ -1396,14 +1395,7 @@ def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
     ) / (w * w)
     usable[i] = count[i] >= min_points and spread2 > 1e-12
     sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], sigma_min)
-    nv = 0
-    nk = 0
-    for j in range(m):
-        if not math.isnan(residual[i, j]):
-            nv += 1
-        if inliers[i, j]:
-            nk += 1
-    frac[i] = nk / max(nv, 1)
+    frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
         i, usable, types, axis, pivot, ref, lw, loglik, stats, sigma, st_prev, sig_prev,
         has_prev, rot, trans, fparams, qa_rev, qa_pri, qb, qc, kap, sp, max_levels,
