@@ -228,3 +228,67 @@ def test_incremental_caster_render_matches_and_validates(drawer_gripper):
         IncrementalCaster(sc.cameras, tol=-1.0)
     with pytest.raises(ValueError, match="cutoff"):
         IncrementalCaster(sc.cameras, cutoff=float("nan"))
+
+
+@pytest.mark.parametrize("scene_name", ["door_franka", "drawer_gripper"])
+def test_visibility_cache_equals_casting_every_ray(scene_name, request):
+    """The cached visibility answers as a full cast, frame after frame, while the robot
+    moves, the part opens, nothing moves, and the scenery is edited; it casts few rays
+    when only the robot moves and none when nothing does."""
+    from hiddenkin.sim.tracking import VisibilityCache
+
+    sc = request.getfixturevalue(scene_name)
+    sc.reset()
+    m, d = sc.model, sc.data
+    rng = np.random.default_rng(5)
+    tracker = PointTracker.for_scene(sc, TrackerConfig.exact(200)).reset(m, d, rng)
+    tol = tracker.config.visibility_tol
+    cache = VisibilityCache(200, len(sc.cameras), tol=0.0)
+    robot_adr = np.asarray(sc.robot.qpos_adr)
+    root = m.body("obj/cab_root").id
+    root_pos = m.body_pos[root].copy()
+    cast = []
+    try:
+        for t in range(14):
+            if t % 3 != 2:  # every third frame nothing moves
+                d.qpos[robot_adr] += rng.normal(0, 0.03, robot_adr.size)
+                if t >= 6:
+                    d.qpos[sc.target_qpos_adr] += 0.05
+            if t == 11:  # an edit of the model moves the scenery: everything is cast
+                m.body_pos[root] = root_pos + np.array([0.0, 0.02, 0.0])
+            mujoco.mj_forward(m, d)
+            pts = tracker.true_positions(d)
+            if t % 3 != 2:  # a fifth missing, as the tracker asks (the same set when
+                want = rng.random(200) < 0.8  # nothing moved: then nothing is cast)
+            got = cache.query(m, d, sc.cameras, pts, want, tol)
+            cast.append(cache.last_cast)
+            ref = np.zeros(200, dtype=bool)
+            ref[want] = tracker.visible(m, d, pts[want])
+            np.testing.assert_array_equal(got, ref)
+    finally:
+        m.body_pos[root] = root_pos
+        sc.reset()
+    assert cast[0] >= 160  # the first frame casts every point asked about
+    assert cast[2] == 0 and cast[5] == 0  # nothing moved
+    assert max(cast[1], cast[3], cast[4]) < cast[0] / 2  # only the robot moved
+    assert cast[11] >= 160
+
+
+def test_incremental_tracker_observes_as_the_full_one(door_franka):
+    """Same noise, misses and visibility with and without the cache (same seed)."""
+    sc = door_franka
+    outs = []
+    for inc in (True, False):
+        sc.reset()
+        cfg = TrackerConfig(num_points=128, incremental_visibility=inc)
+        tr = PointTracker.for_scene(sc, cfg).reset(sc.model, sc.data, np.random.default_rng(0))
+        rng = np.random.default_rng(1)
+        frames = []
+        for t in range(8):
+            sc.data.qpos[sc.target_qpos_adr] = 0.05 * max(t - 3, 0)
+            mujoco.mj_forward(sc.model, sc.data)
+            frames.append(tr.observe(sc.data, rng))
+        outs.append(np.stack(frames))
+    sc.reset()
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert np.isnan(outs[0]).any() and np.isfinite(outs[0]).any()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -34,7 +35,9 @@ from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.scene import Placement, Scene, build_scene, default_placement
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
-__all__ = ["OpenPartEnv", "default_config", "PRIVILEGED_NAMES", "ACTION_LOW", "ACTION_HIGH"]
+__all__ = [
+    "OpenPartEnv", "step_envs", "default_config", "PRIVILEGED_NAMES", "ACTION_LOW", "ACTION_HIGH",
+]
 
 PRIVILEGED_NAMES = (
     ["type/revolute", "type/prismatic", "type/fixed"]
@@ -189,7 +192,9 @@ class OpenPartEnv(gym.Env):
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._needs_reset = True
-        self._last_obs: dict[str, np.ndarray] | None = None
+        # the current observation, written in place every step (a vector env points these
+        # at rows of its stacked buffers); the API returns copies
+        self._obs_buf = self._alloc_obs()
 
     # -- spaces ----------------------------------------------------------------------
     def _make_observation_space(self) -> spaces.Dict:
@@ -212,6 +217,10 @@ class OpenPartEnv(gym.Env):
             )
             groups["pointcloud_mask"] = spaces.MultiBinary(cfg.num_points)
         return spaces.Dict(groups)
+
+    def _alloc_obs(self) -> dict[str, np.ndarray]:
+        """Zeroed arrays of every observation group (shapes and dtypes of the space)."""
+        return {k: np.zeros(sp.shape, sp.dtype) for k, sp in self.observation_space.spaces.items()}
 
     @property
     def proprio_names(self) -> list[str]:
@@ -342,76 +351,92 @@ class OpenPartEnv(gym.Env):
         rot = d.xmat[bid].reshape(3, 3)
         return d.xpos[bid] + rot @ self._handle_local, rot @ self._normal_local
 
-    def compute_dense_reward(self) -> RewardTerms:
-        """The paper's task reward of the current state (pays the bonus at most once)."""
-        d, robot = self.scene.data, self.scene.robot
+    def _reward_inputs(self) -> tuple:
+        """``(approach, front normal, grasp centre, handle centre, q, bonus threshold,
+        bonus paid)`` of the current state: the arguments of ``task_reward``."""
+        d, s = self.scene.data, self.scene
+        sid = s.robot.ee_site_id
         handle, normal = self.part_frame()
-        sid = robot.ee_site_id
-        approach = d.site_xmat[sid].reshape(3, 3)[:, 2]
-        terms = task_reward(
-            approach, normal, d.site_xpos[sid], handle,
-            np.float64(d.qpos[self.scene.target_qpos_adr]), np.float64(self._bonus_threshold),
-            np.bool_(self._bonus_paid), self.config.reward,
-        )
+        return (d.site_xmat[sid][2::3], normal, d.site_xpos[sid], handle,
+                float(d.qpos[s.target_qpos_adr]), self._bonus_threshold, self._bonus_paid)
+
+    def compute_dense_reward(self) -> RewardTerms:
+        """The paper's task reward of the current state (pays the bonus at most once).
+
+        ``step`` computes the same terms for a batch of environments (``step_envs``)."""
+        a, n, g, h, q, thr, paid = self._reward_inputs()
+        terms = task_reward(a, n, g, h, np.float64(q), np.float64(thr), np.bool_(paid),
+                            self.config.reward)
         self._bonus_paid = bool(terms.bonus_paid)
         return terms
 
     # -- observations ----------------------------------------------------------------
-    def _proprio(self) -> np.ndarray:
-        s = self.scene
+    def _proprio_into(self, out: np.ndarray) -> None:
+        s, j = self.scene, self._J
         d, robot = s.data, s.robot
         sid, bid = robot.ee_site_id, s.target_body_id
-        center = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
-        return np.concatenate(
-            [
-                d.qpos[robot.qpos_adr],
-                d.qvel[robot.dof_adr],
-                d.xpos[robot.base_body_id],
-                d.site_xpos[sid],
-                _quat_from_mat(d.site_xmat[sid]),
-                center,
-            ]
-        ).astype(np.float32)
+        out[:j] = d.qpos[robot.qpos_adr]
+        out[j: 2 * j] = d.qvel[robot.dof_adr]
+        out[2 * j: 2 * j + 3] = d.xpos[robot.base_body_id]
+        out[2 * j + 3: 2 * j + 6] = d.site_xpos[sid]
+        out[2 * j + 6: 2 * j + 10] = _quat_from_mat(d.site_xmat[sid])
+        out[2 * j + 10:] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
 
-    def _privileged(self) -> np.ndarray:
+    def _privileged_into(self, out: np.ndarray) -> None:
         s = self.scene
         d, bid = s.data, s.target_body_id
-        handle = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
         hq = np.empty(4)
-        mujoco.mju_mulQuat(hq, d.xquat[bid].copy(), self._handle_quat_local)
-        if hq[0] < 0:
-            hq = -hq
-        qd = [d.qpos[s.target_qpos_adr], d.qvel[s.target_dof_adr]]
-        return np.concatenate([self._joint_static, qd, handle, hq]).astype(np.float32)
+        mujoco.mju_mulQuat(hq, d.xquat[bid], self._handle_quat_local)
+        out[:9] = self._joint_static
+        out[9] = d.qpos[s.target_qpos_adr]
+        out[10] = d.qvel[s.target_dof_adr]
+        out[11:14] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
+        out[14:18] = -hq if hq[0] < 0 else hq
 
-    def _pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def _proprio(self) -> np.ndarray:
+        out = np.empty(len(self._proprio_names), np.float32)
+        self._proprio_into(out)
+        return out
+
+    def _privileged(self) -> np.ndarray:
+        out = np.empty(len(PRIVILEGED_NAMES), np.float32)
+        self._privileged_into(out)
+        return out
+
+    def _pointcloud_into(self, cloud: np.ndarray, mask: np.ndarray,
+                         rng: np.random.Generator) -> None:
         s, cfg = self.scene, self.config
         if self._caster is not None:
             pc = self._caster.render(s.model, s.data, rng, self.camera_noise)
         else:
             pc = render_point_cloud(s.model, s.data, self.cameras, rng, self.camera_noise)
         if len(pc) == 0:  # nothing in view: an all-zero cloud with an empty mask
-            return (np.zeros((cfg.num_points, 6), np.float32), np.zeros(cfg.num_points, np.int8))
+            cloud[:] = 0.0
+            mask[:] = 0
+            return
         idx = downsample(pc.xyz, cfg.num_points, rng)
-        cloud = np.concatenate([pc.xyz[idx], pc.rgb[idx]], axis=1).astype(np.float32)
-        return cloud, self._target_lut[pc.body_id[idx]]
+        cloud[:, :3] = pc.xyz[idx]
+        cloud[:, 3:] = pc.rgb[idx]
+        mask[:] = self._target_lut[pc.body_id[idx]]
+
+    def _observe_into(self, out: dict[str, np.ndarray]) -> None:
+        """Write the current observation into ``out``'s arrays (one per group)."""
+        rng = self.np_random
+        tracks = self.tracker.observe(self.scene.data, rng, self.scene.model)
+        if self._tracks_initial is None:
+            self._tracks_initial = tracks.astype(np.float32)
+        out["tracks"][:] = tracks
+        out["tracks_initial"][:] = self._tracks_initial
+        self._proprio_into(out["proprio"])
+        self._privileged_into(out["privileged"])
+        if self.config.obs_mode == "pointcloud":
+            self._pointcloud_into(out["pointcloud"], out["pointcloud_mask"], rng)
 
     def _observe(self) -> dict[str, np.ndarray]:
-        rng = self.np_random
-        tracks = np.asarray(
-            self.tracker.observe(self.scene.data, rng, self.scene.model), dtype=np.float32
-        )
-        if self._tracks_initial is None:
-            self._tracks_initial = tracks.copy()
-        obs = {
-            "proprio": self._proprio(),
-            "privileged": self._privileged(),
-            "tracks": tracks,
-            "tracks_initial": self._tracks_initial.copy(),
-        }
-        if self.config.obs_mode == "pointcloud":
-            obs["pointcloud"], obs["pointcloud_mask"] = self._pointcloud(rng)
-        return obs
+        """A fresh observation of the current state."""
+        out = self._alloc_obs()
+        self._observe_into(out)
+        return out
 
     # -- gymnasium API ---------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -428,8 +453,7 @@ class OpenPartEnv(gym.Env):
         self._initialize_episode(self.np_random, dict(options or {}))
         self._t = 0
         self._needs_reset = False
-        obs = self._observe()
-        self._last_obs = obs
+        self._observe_into(self._obs_buf)
         ev = self.evaluate()
         info = {
             "object_name": self.scene.obj.name,
@@ -439,7 +463,7 @@ class OpenPartEnv(gym.Env):
             "q": ev["q"],
             "success": ev["success"],
         }
-        return {k: v.copy() for k, v in obs.items()}, info
+        return {k: v.copy() for k, v in self._obs_buf.items()}, info
 
     def _check_action(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
@@ -454,41 +478,20 @@ class OpenPartEnv(gym.Env):
         return a[:3], a[3:7] / n, a[7:9]
 
     def step(self, action):
-        if self._needs_reset:
-            raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
-        pos, quat, fingers = self._check_action(action)
-        s = self.scene
-        s.robot.apply_action(s.data, pos, quat, fingers)
-        fault = s.step(self.config.control_substeps)
-        self._t += 1
-        truncated = self._t >= self.config.episode_length
-        if fault:
-            self._needs_reset = True
+        r = step_envs([self], [action])
+        obs = {k: v.copy() for k, v in self._obs_buf.items()}
+        if r["fault"][0]:  # obs: the last observation before the fault
             info = {
-                "fault": True, "fault_reason": s.last_fault, "success": False, "q": math.nan,
-                "reward_rot": 0.0, "reward_dist": 0.0, "reward_succ": 0.0,
+                "fault": True, "fault_reason": self.scene.last_fault, "success": False,
+                "q": math.nan, "reward_rot": 0.0, "reward_dist": 0.0, "reward_succ": 0.0,
             }
-            obs = {k: v.copy() for k, v in self._last_obs.items()}
             return obs, 0.0, True, False, info
-        ev = self.evaluate()
-        terms = self.compute_dense_reward()
-        obs = self._observe()
-        self._last_obs = obs  # returned on a fault (as copies)
-        terminated = bool(ev["success"] and self.config.terminate_on_success)
-        if terminated or truncated:
-            self._needs_reset = True
-        info = {
-            "fault": False,
-            "success": ev["success"],
-            "q": ev["q"],
-            "dq": ev["dq"],
-            "reward_rot": float(terms.rot),
-            "reward_dist": float(terms.dist),
-            "reward_succ": float(terms.succ),
-            "bonus_paid": self._bonus_paid,
-        }
-        # every array of obs is fresh this step (tracks_initial is copied in _observe)
-        return obs, float(terms.reward), terminated, truncated, info
+        info = {"fault": False, "success": bool(r["success"][0])}
+        info.update({k: float(r[k][0]) for k in ("q", "dq", "reward_rot", "reward_dist",
+                                                 "reward_succ")})
+        info["bonus_paid"] = bool(r["bonus_paid"][0])
+        return (obs, float(r["reward"][0]), bool(r["terminated"][0]), bool(r["truncated"][0]),
+                info)
 
     def render(self):
         """An RGB image ``(H, W, 3)`` uint8 of the scene (``render_mode="rgb_array"``)."""
@@ -518,3 +521,60 @@ class OpenPartEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+_STEP_FLOATS = ("reward", "q", "dq", "reward_rot", "reward_dist", "reward_succ")
+_STEP_FLAGS = ("fault", "success", "terminated", "truncated", "bonus_paid")
+
+
+def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.ndarray]:
+    """Step environments in lock step: every action is checked first, then each robot
+    acts and its physics runs, then one batched reward call covers them all, and each
+    environment writes its observation into its ``_obs_buf`` in place.
+
+    The environments must share one reward configuration (a vector env's do). A physics
+    fault leaves that environment's ``_obs_buf`` at its last observation.
+
+    Returns:
+        ``(N,)`` arrays: ``reward``, ``q``, ``dq`` (NaN on a fault), ``reward_rot``,
+        ``reward_dist``, ``reward_succ`` and the flags ``fault``, ``success``,
+        ``terminated``, ``truncated``, ``bonus_paid``.
+    """
+    n = len(envs)
+    checked = []
+    for i, e in enumerate(envs):
+        if e._needs_reset:
+            raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
+        checked.append(e._check_action(actions[i]))
+    out = {k: np.zeros(n) for k in _STEP_FLOATS}
+    out.update({k: np.zeros(n, dtype=bool) for k in _STEP_FLAGS})
+    inputs = [np.zeros((n, 3)) for _ in range(4)] + [out["q"], np.zeros(n), np.zeros(n, bool)]
+    for i, e in enumerate(envs):
+        s = e.scene
+        d = s.data
+        s.robot.set_targets(d, *checked[i])  # checked above: finite, unit, in bounds
+        e._t += 1
+        if s.step(e.config.control_substeps):
+            e._needs_reset = True
+            out["fault"][i] = out["terminated"][i] = True
+            out["q"][i] = out["dq"][i] = math.nan
+            continue
+        out["truncated"][i] = e._t >= e.config.episode_length
+        for arr, v in zip(inputs, e._reward_inputs(), strict=True):
+            arr[i] = v
+        out["dq"][i] = d.qvel[s.target_dof_adr]
+        out["success"][i] = out["q"][i] > e._success_threshold
+        e._observe_into(e._obs_buf)
+    live = ~out["fault"]
+    terms = task_reward(*inputs, envs[0].config.reward)
+    for k, v in (("reward", terms.reward), ("reward_rot", terms.rot),
+                 ("reward_dist", terms.dist), ("reward_succ", terms.succ)):
+        out[k] = np.where(live, v, 0.0)
+    out["bonus_paid"] = live & terms.bonus_paid
+    for i in np.flatnonzero(live):
+        e = envs[i]
+        e._bonus_paid = bool(terms.bonus_paid[i])
+        out["terminated"][i] = out["success"][i] and e.config.terminate_on_success
+        if out["terminated"][i] or out["truncated"][i]:
+            e._needs_reset = True
+    return out

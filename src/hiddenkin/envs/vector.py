@@ -2,8 +2,11 @@
 
 ``HiddenkinVecEnv`` owns ``N`` ``OpenPartEnv`` instances (each its own MuJoCo model: the
 objects differ) and returns every observation group stacked to ``(N, ...)`` torch
-tensors. The per-environment work is MuJoCo C calls (physics, ray casts); the only Python
-loop is the one over the ``N`` models, which cannot share one ``mj_step`` call.
+tensors. It steps them in lock step (``hiddenkin.envs.task.step_envs``): each environment
+writes its observation straight into its row of the stacked buffers, and one batched call
+computes every reward. The per-environment work is MuJoCo C calls (physics, ray casts)
+and compiled IK; the Python loop is the one over the ``N`` models, which cannot share one
+``mj_step`` call.
 
 Auto-reset (same step): when environment ``i`` terminates or is truncated, its row of the
 returned observation is already the first observation of its next episode; the last
@@ -16,20 +19,25 @@ that did not end hold their current observation) and ``info["done"]`` marks the 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch
 
 from hiddenkin.envs.config import OpenPartConfig
-from hiddenkin.envs.task import OpenPartEnv
+from hiddenkin.envs.task import OpenPartEnv, step_envs
 
 __all__ = ["HiddenkinVecEnv", "RslRlVecEnv", "make_vec_env", "config_dict"]
 
 
-def _stack(rows: Sequence[dict[str, np.ndarray]], device: torch.device) -> dict[str, torch.Tensor]:
-    return {k: torch.from_numpy(np.stack([r[k] for r in rows])).to(device) for k in rows[0]}
+def _tensor(a: np.ndarray, device: torch.device) -> torch.Tensor:
+    t = torch.from_numpy(a)
+    return t if device.type == "cpu" else t.to(device)
+
+
+def _tensors(buf: dict[str, np.ndarray], device: torch.device) -> dict[str, torch.Tensor]:
+    """Fresh tensors of the stacked buffers (copies: the buffers are rewritten each step)."""
+    return {k: _tensor(v.copy(), device) for k, v in buf.items()}
 
 
 class HiddenkinVecEnv:
@@ -77,7 +85,12 @@ class HiddenkinVecEnv:
         self.single_action_space = self.envs[0].action_space
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._seed = int(seed)
-        self._obs: list[dict[str, np.ndarray]] | None = None
+        # stacked observation buffers; environment i writes its row in place
+        self._buf = {k: np.zeros((num_envs, *sp.shape), sp.dtype)
+                     for k, sp in self.single_observation_space.spaces.items()}
+        for i, e in enumerate(self.envs):
+            e._obs_buf = {k: v[i] for k, v in self._buf.items()}
+        self._started = False
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:
         """Reset every environment (environment ``i`` gets ``seed + i``).
@@ -87,20 +100,16 @@ class HiddenkinVecEnv:
             objects drawn.
         """
         base = self._seed if seed is None else int(seed)
-        rows, names = [], []
-        for i, e in enumerate(self.envs):
-            o, inf = e.reset(seed=base + i)
-            rows.append(o)
-            names.append(inf["object_name"])
-        self._obs = rows
+        names = [e.reset(seed=base + i)[1]["object_name"] for i, e in enumerate(self.envs)]
+        self._started = True
         self.episode_length_buf.zero_()
-        return _stack(rows, self.device), {"object_name": names}
+        return _tensors(self._buf, self.device), {"object_name": names}
 
     def get_observations(self) -> dict[str, torch.Tensor]:
         """The current observation groups ``(N, ...)`` (resets first if never reset)."""
-        if self._obs is None:
+        if not self._started:
             self.reset()
-        return _stack(self._obs, self.device)
+        return _tensors(self._buf, self.device)
 
     def step(
         self, actions: torch.Tensor | np.ndarray
@@ -116,7 +125,7 @@ class HiddenkinVecEnv:
             ``reward_rot``, ``reward_dist``, ``reward_succ``, and ``final_obs`` (the
             stacked last observations when any environment ended this step, else None).
         """
-        if self._obs is None:
+        if not self._started:
             raise RuntimeError("step() before reset()")
         a = actions.detach().cpu().numpy() if isinstance(actions, torch.Tensor) else actions
         a = np.asarray(a, dtype=np.float64)
@@ -124,41 +133,28 @@ class HiddenkinVecEnv:
             raise ValueError(
                 f"actions must be (N, 9) = ({self.num_envs}, {self.num_actions}), got {a.shape}"
             )
-        n = self.num_envs
-        rew = np.zeros(n)
-        term = np.zeros(n, dtype=bool)
-        trunc = np.zeros(n, dtype=bool)
-        keys = ("success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")
-        vals = {k: np.zeros(n) for k in keys}
-        lengths = self.episode_length_buf.cpu().numpy() + 1
-        final: list[dict[str, np.ndarray]] = []
-        rows = []
-        for i, e in enumerate(self.envs):
-            o, r, te, tr, inf = e.step(a[i])
-            rew[i], term[i] = r, te
-            trunc[i] = (tr or lengths[i] >= self.max_episode_length) and not te
-            for k in keys:
-                vals[k][i] = float(inf.get(k, 0.0))
-            final.append(o)
-            if te or trunc[i]:
-                o, _ = e.reset()
-                lengths[i] = 0
-            rows.append(o)
-        self._obs = rows
+        r = step_envs(self.envs, a)
+        lengths = self.episode_length_buf.cpu().numpy().astype(np.int64) + 1
+        term = r["terminated"]
+        trunc = (r["truncated"] | (lengths >= self.max_episode_length)) & ~term
         done = term | trunc
-        self.episode_length_buf = torch.as_tensor(lengths, dtype=torch.long, device=self.device)
         dev = self.device
-        table = torch.from_numpy(np.stack([vals[k] for k in keys])).to(dev)
-        info: dict[str, Any] = dict(zip(keys, table.unbind(0), strict=True))
-        info["success"] = info["success"].bool()
-        info["fault"] = info["fault"].bool()
-        info["done"] = torch.from_numpy(done).to(dev)
-        info["final_obs"] = _stack(final, dev) if done.any() else None
+        final = None
+        if done.any():  # the ended rows' last observations, then their next episodes
+            final = _tensors(self._buf, dev)
+            for i in np.flatnonzero(done):
+                self.envs[i].reset()
+            lengths[done] = 0
+        self.episode_length_buf = _tensor(lengths, dev)
+        info: dict[str, Any] = {k: _tensor(r[k], dev) for k in (
+            "success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")}
+        info["done"] = _tensor(done, dev)
+        info["final_obs"] = final
         return (
-            _stack(rows, dev),
-            torch.from_numpy(rew.astype(np.float32)).to(dev),
-            torch.from_numpy(term).to(dev),
-            torch.from_numpy(trunc).to(dev),
+            _tensors(self._buf, dev),
+            _tensor(r["reward"].astype(np.float32), dev),
+            _tensor(term.copy(), dev),
+            _tensor(trunc, dev),
             info,
         )
 

@@ -46,6 +46,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from hiddenkin.sim.kinematics import dls_ik, site_chain
+
 __all__ = [
     "Robot",
     "FloatingGripper",
@@ -202,6 +204,20 @@ class Robot:
             ``True`` when the action was finite; otherwise non-finite parts were replaced
             by the current state and ``False`` is returned (never raises on values).
         """
+        cur_p, cur_q = self.ee_pose(data)
+        pos, quat, fingers, ok = _sanitize(
+            pos, quat, fingers, cur_p, cur_q, self.finger_opening(data)
+        )
+        self.last_action_valid = ok
+        self.set_targets(data, pos, quat, fingers)
+        return ok
+
+    def set_targets(
+        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray, fingers: np.ndarray
+    ) -> None:
+        """:meth:`apply_action` for an action already checked: ``pos`` finite, ``quat``
+        a unit quaternion, ``fingers`` within ``[0, FINGER_MAX]`` (as the environment's
+        own action check leaves them)."""
         raise NotImplementedError
 
     def reset(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> None:
@@ -392,15 +408,9 @@ class FloatingGripper(Robot):
         ang = c1 if np.abs(c1 - cur).sum() <= np.abs(c2 - cur).sum() else c2
         return np.concatenate([p, ang])
 
-    def apply_action(self, data, pos, quat, fingers) -> bool:
-        cur_p, cur_q = self.ee_pose(data)
-        pos, quat, fingers, ok = _sanitize(
-            pos, quat, fingers, cur_p, cur_q, self.finger_opening(data)
-        )
-        self.last_action_valid = ok
+    def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.act_ids[:6]] = self.joint_targets(data, pos, quat)
         data.ctrl[self.act_ids[6:]] = fingers
-        return ok
 
     def reset(self, data, rng=None) -> None:
         q = np.zeros(8)
@@ -583,6 +593,11 @@ class Franka(Robot):
         self._scratch = mujoco.MjData(model)
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+        self.chain = site_chain(model, self.ee_site_id)
+        self._ik_index = self.chain.index_of(self.ik_qpos)
+        c = self.config
+        self._ik_params = np.array([c.damping, c.max_pos_step, c.max_rot_step,
+                                    c.nullspace_gain, c.ik_iters, 2], dtype=np.float64)
 
     @staticmethod
     def add_to_spec(spec: mujoco.MjSpec, config: FrankaConfig | None = None) -> None:
@@ -613,9 +628,17 @@ class Franka(Robot):
         """``(9,)`` base and arm joint targets moving the ``ee`` site towards the target.
 
         Weighted damped least squares from the current configuration, ``ik_iters``
-        iterations on a kinematics-only scratch copy, errors clipped per control step,
-        a null-space pull to the ready posture, and joint limits enforced.
+        iterations, errors clipped per control step, a null-space pull to the ready
+        posture (not on the base), and joint limits enforced. One compiled call on the
+        chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`); :meth:`ik_reference`
+        is the same computation on MuJoCo's kinematics.
         """
+        return dls_ik(self.chain, data.qpos, self._ik_index, pos, quat, self.w, self.rest,
+                      self.lo, self.hi, self._ik_params)
+
+    def ik_reference(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """:meth:`ik` on MuJoCo's ``mj_kinematics`` / ``mj_jacSite`` of a scratch copy of
+        the whole scene, in NumPy (the reference path of tests and ``bench env``)."""
         cfg = self.config
         m, s = self.model, self._scratch
         s.qpos[:] = data.qpos
@@ -656,15 +679,9 @@ class Franka(Robot):
             q = np.clip(q + dq, self.lo, self.hi)
         return q
 
-    def apply_action(self, data, pos, quat, fingers) -> bool:
-        cur_p, cur_q = self.ee_pose(data)
-        pos, quat, fingers, ok = _sanitize(
-            pos, quat, fingers, cur_p, cur_q, self.finger_opening(data)
-        )
-        self.last_action_valid = ok
+    def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.arm_act] = self.ik(data, pos, quat)
         data.ctrl[self.finger_act] = fingers
-        return ok
 
     def reset(self, data, rng=None) -> None:
         rest = self.rest.copy()

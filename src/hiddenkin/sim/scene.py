@@ -12,6 +12,7 @@ puts the object's front (object +x) facing the robot.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -96,11 +97,11 @@ class SceneConfig:
             raise ValueError("SceneConfig: max_speed > 0 and impratio >= 1")
 
 
-_FAULT_WARNINGS = (
+_FAULT_WARNINGS = np.array([
     int(mujoco.mjtWarning.mjWARN_BADQACC),
     int(mujoco.mjtWarning.mjWARN_BADQVEL),
     int(mujoco.mjtWarning.mjWARN_BADQPOS),
-)
+])
 
 
 @dataclass
@@ -204,20 +205,23 @@ class Scene:
         """
         n = self.config.control_substeps if n_substeps is None else int(n_substeps)
         m, d = self.model, self.data
-        before = [int(d.warning[w].number) for w in _FAULT_WARNINGS]
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        warn = d.warning.number
+        before = warn[_FAULT_WARNINGS].sum()
+        # a sum is finite exactly when every term is (magnitudes here are far below 1e300)
+        if not math.isfinite(d.qpos.sum() + d.qvel.sum()):
             self.last_fault = "non-finite state before the step"
             return True
-        for _ in range(n):
-            mujoco.mj_step(m, d)
-        after = [int(d.warning[w].number) for w in _FAULT_WARNINGS]
-        if after != before:
+        # one call for all substeps: MuJoCo counts (and recovers from) an instability in
+        # any of them, so the counters compared after the call see it
+        mujoco.mj_step(m, d, nstep=n)
+        if warn[_FAULT_WARNINGS].sum() != before:
             self.last_fault = "mujoco instability warning (state was reset by MuJoCo)"
             return True
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        qvel = d.qvel
+        if not math.isfinite(d.qpos.sum() + qvel.sum()):
             self.last_fault = "non-finite state"
             return True
-        v = np.abs(d.qvel).max(initial=0.0)
+        v = max(qvel.max(initial=0.0), -qvel.min(initial=0.0))
         if v > self.config.max_speed:
             self.last_fault = f"speed blow-up ({v:.3g} > {self.config.max_speed})"
             return True

@@ -16,10 +16,15 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
-from hiddenkin.sim.cameras import VISUAL_GROUPS, CameraSpec, render_point_cloud
+from hiddenkin.sim.cameras import (
+    VISUAL_GROUPS,
+    CameraSpec,
+    render_point_cloud,
+)
 
-__all__ = ["TrackerConfig", "PointTracker"]
+__all__ = ["TrackerConfig", "PointTracker", "VisibilityCache"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +45,9 @@ class TrackerConfig:
     """Report ``NaN`` for points no camera sees (one ray per point per camera)."""
     visibility_tol: float = 0.01
     """A point is visible when the ray towards it stops within this of it (m)."""
+    incremental_visibility: bool = True
+    """Re-cast a visibility ray only where the scene changed since it was cast
+    (:class:`VisibilityCache`; the same answers as casting every ray every frame)."""
 
     def __post_init__(self) -> None:
         if self.num_points < 1:
@@ -55,6 +63,258 @@ class TrackerConfig:
     def exact(cls, num_points: int = 256) -> TrackerConfig:
         """No noise, no glitches, nothing missing, no visibility test."""
         return cls(num_points, 0.0, 0.0, 0.0, 0.0, False)
+
+
+def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: float):
+    """Rays from ``origin`` towards ``points`` ``(n, 3)``: unit directions ``(n, 3)``,
+    whether each reaches its point ``(n,)``, and the geom that stopped it short (``-1``
+    where it reached the point)."""
+    d = points - origin
+    r = np.linalg.norm(d, axis=1)
+    u = np.ascontiguousarray(d / np.maximum(r, 1e-9)[:, None])
+    n = points.shape[0]
+    geomid = np.empty(n, dtype=np.int32)
+    dist = np.empty(n, dtype=np.float64)
+    mujoco.mj_multiRay(
+        model, data, origin, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
+        n, float(r.max() + 1.0),
+    )
+    seen = (geomid < 0) | (dist >= r - tol)
+    return u, seen, np.where(seen, -1, geomid).astype(np.int32)
+
+
+_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+
+
+@njit(cache=True, inline="always")
+def _box_blocks(origin, u, reach, centre, mat, half) -> bool:
+    """Whether the ray ``origin + t u`` enters the box (centre, row-major rotation ``mat``,
+    half sizes) at some ``0 <= t < reach`` (slab test in the box frame)."""
+    t_in, t_out = 0.0, reach
+    for k in range(3):
+        # the box's k-th axis is column k of its rotation
+        o = ((origin[0] - centre[0]) * mat[k] + (origin[1] - centre[1]) * mat[3 + k]
+             + (origin[2] - centre[2]) * mat[6 + k])
+        d = u[0] * mat[k] + u[1] * mat[3 + k] + u[2] * mat[6 + k]
+        if abs(d) < 1e-15:
+            if abs(o) > half[k]:
+                return False
+            continue
+        t0, t1 = (-half[k] - o) / d, (half[k] - o) / d
+        if t0 > t1:
+            t0, t1 = t1, t0
+        t_in, t_out = max(t_in, t0), min(t_out, t1)
+        if t_in > t_out:
+            return False
+    return t_in < reach
+
+
+@njit(cache=True)
+def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, box, size, cam_pos, points,
+                       valid, seen, blocker, ray, at, tol, vis_tol) -> bool:
+    """Bring the cached answers to the current state (see :class:`VisibilityCache`):
+    drop those the scene's changes can have altered, settle exactly the ones a moved box
+    now hides, update ``pose`` of the moved geoms; all in place. Returns ``True`` when
+    scenery moved (the caller forgets everything)."""
+    ng = xpos.shape[0]
+    moved = np.zeros(ng, dtype=np.bool_)
+    for g in range(ng):
+        if not vis_geom[g]:
+            continue
+        dp = 0.0
+        for k in range(3):
+            dp = max(dp, abs(xpos[g, k] - pose[g, k]))
+        dr = 0.0
+        for k in range(9):
+            dr = max(dr, abs(xmat[g, k] - pose[g, 3 + k]))
+        if dp + 3.0 * dr * rbound[g] > tol:
+            if not moving[g]:
+                return True
+            moved[g] = True
+    ids = np.flatnonzero(moved)
+    for g in ids:  # sub-tol drift accumulates until it counts
+        for k in range(3):
+            pose[g, k] = xpos[g, k]
+        for k in range(9):
+            pose[g, 3 + k] = xmat[g, k]
+    nc, m = valid.shape
+    for c in range(nc):
+        # cones of the moved geoms' bounding spheres seen from this camera
+        cone_v = np.empty((ids.size, 3))
+        cone_cos = np.empty(ids.size)
+        every = False
+        for i in range(ids.size):
+            g = ids[i]
+            v0 = xpos[g, 0] - cam_pos[c, 0]
+            v1 = xpos[g, 1] - cam_pos[c, 1]
+            v2 = xpos[g, 2] - cam_pos[c, 2]
+            dist = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            if rbound[g] <= 0 or dist <= rbound[g]:  # unbounded geom, or camera inside
+                every = True
+                break
+            cone_v[i, 0], cone_v[i, 1], cone_v[i, 2] = v0 / dist, v1 / dist, v2 / dist
+            cone_cos[i] = np.sqrt(1.0 - (rbound[g] / dist) ** 2) - 1e-9
+        for j in range(m):
+            if not valid[c, j]:
+                continue
+            dp = 0.0
+            for k in range(3):
+                dp = max(dp, abs(points[j, k] - at[c, j, k]))
+            if dp > tol:  # the point moved: its ray is a new one
+                valid[c, j] = False
+                continue
+            u = ray[c, j]
+            reach = 0.0
+            for k in range(3):
+                reach += (at[c, j, k] - cam_pos[c, k]) ** 2
+            reach = np.sqrt(reach) - vis_tol
+            b = blocker[c, j]
+            if b >= 0:  # hidden: only its occluder moving can change that
+                if moved[b] and not (
+                    box[b] and _box_blocks(cam_pos[c], u, reach, xpos[b], xmat[b], size[b])
+                ):
+                    valid[c, j] = False  # (a moved box that still hides it settles it)
+                continue
+            if not seen[c, j] or ids.size == 0:
+                continue
+            if every:
+                valid[c, j] = False
+                continue
+            for i in range(ids.size):
+                if u[0] * cone_v[i, 0] + u[1] * cone_v[i, 1] + u[2] * cone_v[i, 2] < cone_cos[i]:
+                    continue
+                g = ids[i]
+                if not box[g]:  # not a box: cast the ray again
+                    valid[c, j] = False
+                    break
+                if _box_blocks(cam_pos[c], u, reach, xpos[g], xmat[g], size[g]):
+                    seen[c, j] = False  # a moved box now hides it: that is exact
+                    blocker[c, j] = g
+                    break
+    return False
+
+
+@njit(cache=True)
+def _resolve(c0, todo, out, valid, seen) -> int:
+    """Answer from the cache, camera after camera from ``c0``: a point some camera is known
+    to see is marked in ``out`` and leaves ``todo``. Returns the first camera that lacks a
+    cached answer for a point still in ``todo`` (the caller casts, then resumes there), or
+    the number of cameras when every point asked about is settled."""
+    nc, m = valid.shape
+    for c in range(c0, nc):
+        for j in range(m):
+            if todo[j] and not valid[c, j]:
+                return c
+        left = False
+        for j in range(m):
+            if todo[j]:
+                if seen[c, j]:
+                    out[j] = True
+                    todo[j] = False
+                else:
+                    left = True
+        if not left:
+            return nc
+    return nc
+
+
+@njit(cache=True)
+def _true_positions(xpos, xmat, body, local, out):
+    for j in range(body.shape[0]):
+        b = body[j]
+        for k in range(3):
+            out[j, k] = (xpos[b, k] + xmat[b, 3 * k] * local[j, 0]
+                         + xmat[b, 3 * k + 1] * local[j, 1] + xmat[b, 3 * k + 2] * local[j, 2])
+
+
+class VisibilityCache:
+    """Which of ``M`` points each camera sees, re-tested only where the scene changed.
+
+    A camera's answer for point ``j`` (cast at some earlier frame) still holds unless the
+    point moved, the geom that hid it moved, or, for a point it saw, a geom that moved
+    since then can now lie across the ray (the ray passes through that geom's bounding
+    sphere at its new pose). A moved box that does cross the ray before the point hides
+    it, which settles the answer without a cast (the box is its occluder from then on);
+    every other such ray is cast again, against every geom. So the answers equal a full
+    cast's (up to ties between equidistant surfaces and rays grazing a box's edge). A geom counts
+    as moved when a point of its bounding sphere moved more than ``tol``; scenery that
+    moved (an edit of the model) drops every answer. In a typical step only the hand
+    moves, and it crosses few of the rays; while the part itself moves every ray to it
+    is cast again.
+
+    Answers are computed lazily: :meth:`query` casts only for the points asked about that
+    no earlier camera sees.
+    """
+
+    def __init__(self, num_points: int, num_cameras: int, tol: float = 1e-7):
+        self.num_points = int(num_points)
+        self.num_cameras = int(num_cameras)
+        self.tol = float(tol)
+        self.last_cast = 0  # rays cast by the last query (all cameras)
+        self._model: mujoco.MjModel | None = None
+
+    def _forget(self, model: mujoco.MjModel, pose: np.ndarray) -> None:
+        m, c = self.num_points, self.num_cameras
+        self._model = model
+        self._pose = pose.copy()
+        self._vis_geom = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
+        self._moving = self._vis_geom & (model.body_weldid[model.geom_bodyid] != 0)
+        # boxes the rays test (mj_multiRay skips transparent geoms): a moved one that
+        # crosses a ray hides its point, no cast needed
+        alpha = model.geom_rgba[:, 3].copy()
+        mat = model.geom_matid >= 0
+        alpha[mat] = model.mat_rgba[model.geom_matid[mat], 3]
+        self._box = self._moving & (model.geom_type == _BOX) & (alpha > 0)
+        self.valid = np.zeros((c, m), dtype=bool)
+        self.seen = np.zeros((c, m), dtype=bool)
+        self.blocker = np.full((c, m), -1, dtype=np.int32)
+        self.ray = np.zeros((c, m, 3))
+        self.at = np.zeros((c, m, 3))
+
+    def _invalidate(self, model, data, cameras, points: np.ndarray, vis_tol: float) -> None:
+        if self._model is not model or self._pose.shape[0] != model.ngeom:
+            self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
+            return
+        cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
+        if _invalidate_kernel(data.geom_xpos, data.geom_xmat, self._pose, model.geom_rbound,
+                              self._vis_geom, self._moving, self._box, model.geom_size,
+                              cam_pos, points, self.valid, self.seen, self.blocker, self.ray,
+                              self.at, self.tol, vis_tol):
+            self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
+
+    def query(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        cameras: Sequence[CameraSpec],
+        points: np.ndarray,
+        want: np.ndarray,
+        vis_tol: float,
+    ) -> np.ndarray:
+        """``(M,)`` bool: some camera sees the point (``False`` where ``want`` is).
+
+        Args:
+            model, data: the scene now (kinematics computed).
+            cameras: the ``num_cameras`` cameras, the same ones every call.
+            points: ``(M, 3)`` the points' true positions now.
+            want: ``(M,)`` bool, the points to answer for.
+            vis_tol: a ray that stops within this of its point reaches it (m).
+        """
+        self._invalidate(model, data, cameras, points, vis_tol)
+        out = np.zeros(self.num_points, dtype=bool)
+        todo = want.copy()
+        self.last_cast = 0
+        nc = len(cameras)
+        c = _resolve(0, todo, out, self.valid, self.seen)
+        while c < nc:
+            cast = np.flatnonzero(todo & ~self.valid[c])
+            u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast], vis_tol)
+            self.ray[c, cast], self.seen[c, cast], self.blocker[c, cast] = u, seen, blocker
+            self.at[c, cast] = points[cast]
+            self.valid[c, cast] = True
+            self.last_cast += cast.size
+            c = _resolve(c, todo, out, self.valid, self.seen)
+        return out
 
 
 def _box_surface_samples(
@@ -99,6 +359,7 @@ class PointTracker:
         self.point_body: np.ndarray | None = None
         self.local: np.ndarray | None = None
         self._model: mujoco.MjModel | None = None
+        self._cache: VisibilityCache | None = None
 
     @classmethod
     def for_scene(cls, scene, config: TrackerConfig | None = None) -> PointTracker:
@@ -123,35 +384,31 @@ class PointTracker:
                 raise ValueError("PointTracker: the target bodies have no geoms")
             local, bodies = _box_surface_samples(model, geoms, m, rng)
         self.point_body = bodies.astype(np.int32)
-        self.local = local
+        self.local = np.ascontiguousarray(local, dtype=np.float64)
         self._model = model
+        self._cache = (
+            VisibilityCache(m, len(self.cameras)) if self.config.incremental_visibility else None
+        )
         return self
 
     def true_positions(self, data: mujoco.MjData) -> np.ndarray:
         """``(M, 3)`` exact current world positions of the tracked points."""
         if self.local is None:
             raise RuntimeError("PointTracker.reset must be called before observing")
-        b = self.point_body
-        return data.xpos[b] + np.einsum("nij,nj->ni", data.xmat[b].reshape(-1, 3, 3), self.local)
+        out = np.empty((self.point_body.shape[0], 3))
+        _true_positions(data.xpos, data.xmat, self.point_body, self.local, out)
+        return out
 
     def visible(self, model: mujoco.MjModel, data: mujoco.MjData, points: np.ndarray):
-        """``(M,)`` bool: some camera's ray towards the point reaches it."""
+        """``(n,)`` bool: some camera's ray towards the point reaches it (every ray cast:
+        the reference of :class:`VisibilityCache`)."""
         vis = np.zeros(points.shape[0], dtype=bool)
         for cam in self.cameras:
             todo = np.flatnonzero(~vis)  # a later camera only tests what is still unseen
-            n = todo.size
-            if n == 0:
+            if todo.size == 0:
                 break
-            d = points[todo] - cam.pos
-            r = np.linalg.norm(d, axis=1)
-            u = np.ascontiguousarray(d / np.maximum(r, 1e-9)[:, None])
-            geomid = np.empty(n, dtype=np.int32)
-            dist = np.empty(n, dtype=np.float64)
-            mujoco.mj_multiRay(
-                model, data, cam.pos, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
-                n, float(r.max() + 1.0),
-            )
-            vis[todo] = (geomid < 0) | (dist >= r - self.config.visibility_tol)
+            vis[todo] = _cast_towards(model, data, cam.pos, points[todo],
+                                      self.config.visibility_tol)[1]
         return vis
 
     def observe(
@@ -165,20 +422,25 @@ class PointTracker:
             model: the model (defaults to the one given to :meth:`reset`).
         """
         c = self.config
-        p = self.true_positions(data)
+        true = self.true_positions(data)
+        p = true.copy()
         m = p.shape[0]
         if c.noise_sigma > 0:
-            p = p + rng.normal(0.0, c.noise_sigma, p.shape)
+            p += rng.normal(0.0, c.noise_sigma, p.shape)
         if c.glitch_prob > 0:
             g = rng.random(m) < c.glitch_prob
             p[g] += rng.normal(0.0, c.glitch_scale, (int(g.sum()), 3))
         keep = np.ones(m, dtype=bool)
         if c.missing_prob > 0:
             keep &= rng.random(m) >= c.missing_prob
-        if c.check_visibility:
+        if c.check_visibility:  # only for points the tracker reports at all
             model = model if model is not None else self._model
-            idx = np.flatnonzero(keep)  # only points the tracker reports at all
-            keep[idx] = self.visible(model, data, self.true_positions(data)[idx])
+            if self._cache is not None:
+                keep &= self._cache.query(model, data, self.cameras, true, keep,
+                                          c.visibility_tol)
+            else:
+                idx = np.flatnonzero(keep)
+                keep[idx] = self.visible(model, data, true[idx])
         out = p.astype(np.float32)
         out[~keep] = np.nan
         return out
