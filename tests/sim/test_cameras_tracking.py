@@ -292,3 +292,33 @@ def test_incremental_tracker_observes_as_the_full_one(door_franka):
     sc.reset()
     np.testing.assert_array_equal(outs[0], outs[1])
     assert np.isnan(outs[0]).any() and np.isfinite(outs[0]).any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_exact_occluder_tests_agree_with_mj_ray(seed):
+    """The cache's box and cylinder tests say 'hit before reach' exactly when mj_ray does."""
+    from hiddenkin.sim.tracking import _blocks
+
+    rng = np.random.default_rng(seed)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    size = rng.uniform(0.05, 0.3, 3)
+    kind, name = (1, "box") if seed % 2 else (2, "cylinder")
+    xml = f"""<mujoco><worldbody><body pos="0.1 -0.2 0.3" quat="{' '.join(map(str, quat))}">
+      <geom type="{name}" size="{' '.join(map(str, size))}"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    gid = np.zeros(1, dtype=np.int32)
+    for _ in range(50):
+        origin = rng.normal(0, 1.0, 3) * 1.5
+        target = np.array([0.1, -0.2, 0.3]) + rng.normal(0, 0.3, 3)
+        u = (target - origin) / np.linalg.norm(target - origin)
+        reach = rng.uniform(0.2, 3.0)
+        dist = mujoco.mj_ray(m, d, origin, u, None, 1, -1, gid)
+        expect = dist >= 0 and dist < reach
+        if dist >= 0 and abs(dist - reach) < 1e-9:
+            continue  # a tie
+        got = _blocks(kind, origin, u, reach, d.geom_xpos[0], d.geom_xmat[0], m.geom_size[0])
+        assert got == expect, (name, origin, u, reach, dist)

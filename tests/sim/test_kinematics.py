@@ -61,3 +61,19 @@ def test_chain_rejects_addresses_off_the_chain(door_franka):
     assert len(chain.jnt_qposadr) == 9
     with pytest.raises(ValueError, match="not on the chain"):
         chain.index_of(np.array([door_franka.target_qpos_adr]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_gripper_targets_match_reference(door_gripper, seed):
+    """The compiled closed-form gripper targets equal the NumPy ones, including the
+    choice between the two Euler solutions and the unwrapping next to the current angles."""
+    rng = np.random.default_rng(seed)
+    robot = door_gripper.robot
+    d = mujoco.MjData(door_gripper.model)
+    d.qpos[robot.qpos_adr[3:6]] = rng.uniform(-7, 7, 3)
+    pos = rng.normal(0, 1.0, 3)
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    np.testing.assert_allclose(robot.joint_targets(d, pos, quat),
+                               robot.joint_targets_reference(d, pos, quat), atol=1e-9)

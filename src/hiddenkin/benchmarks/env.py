@@ -38,7 +38,7 @@ from hiddenkin.sim.tracking import TrackerConfig
 __all__ = ["run", "measure"]
 
 ROBOTS = ("gripper", "franka")
-_REPEATS = 3
+_REPEATS = 5
 
 
 def _best_ms(fn, calls: int) -> float:
@@ -75,7 +75,16 @@ def _circle_actions(obs: dict[str, torch.Tensor], num_joints: int, steps: int) -
 
 def _time_env(
     robot: str, n: int, obs_mode: str, steps: int, warmup: int, **overrides: Any
-) -> tuple[float, Any]:
+) -> tuple[float, float, Any]:
+    """Per-environment milliseconds of ``HiddenkinVecEnv.step`` and of the raw physics
+    those very steps ran.
+
+    Each chunk of ``steps`` env steps records every environment's ``ctrl`` after each
+    step (the targets its physics ran with) and the states before the chunk; the same
+    ``mj_step(nstep=control_substeps)`` calls are then replayed from those states with
+    those controls and timed. Best chunk of each (see ``_best_ms``)."""
+    import mujoco
+
     from hiddenkin.envs.vector import HiddenkinVecEnv
 
     venv = HiddenkinVecEnv(n, robot=robot, obs_mode=obs_mode, splits=("train_door",),
@@ -85,12 +94,80 @@ def _time_env(
     actions = _circle_actions(obs, j, warmup + steps * _REPEATS)
     for t in range(warmup):
         venv.step(actions[t])
+    scenes = [e.scene for e in venv.envs]
+    kind = mujoco.mjtState.mjSTATE_INTEGRATION
+    scratch = [mujoco.MjData(sc.model) for sc in scenes]
+    nstep = venv.config.control_substeps
+    best_env = best_raw = float("inf")
     it = iter(actions[warmup:])
-    ms = _best_ms(lambda: venv.step(next(it)), steps)
-    return ms / n, venv
+    for _ in range(_REPEATS):
+        states = []
+        for sc in scenes:
+            st = np.empty(mujoco.mj_stateSize(sc.model, kind))
+            mujoco.mj_getState(sc.model, sc.data, st, kind)
+            states.append(st)
+        ctrls = []
+        t0 = time.process_time()
+        for _ in range(steps):
+            venv.step(next(it))
+            ctrls.append([sc.data.ctrl.copy() for sc in scenes])
+        best_env = min(best_env, (time.process_time() - t0) / steps)
+        for sc, d, st in zip(scenes, scratch, states, strict=True):
+            mujoco.mj_setState(sc.model, d, st, kind)
+        t0 = time.process_time()
+        for row in ctrls:
+            for sc, d, c in zip(scenes, scratch, row, strict=True):
+                d.ctrl[:] = c
+                mujoco.mj_step(sc.model, d, nstep=nstep)
+        best_raw = min(best_raw, (time.process_time() - t0) / steps)
+    return best_env / n * 1e3, best_raw / n * 1e3, venv
 
 
-def _time_raw(scene, substeps: int, steps: int) -> float:
+def _time_expert(robot: str, steps: int) -> tuple[float, float, float]:
+    """A state-only episode of the scripted expert (approach, grasp, opening: the part
+    moves, so every tracked point's ray is cast again): per-step milliseconds of
+    ``HiddenkinVecEnv.step`` (each call timed on its own, the expert's thinking left out)
+    and of the raw physics replayed with the same controls, best of two runs of the same
+    episode, and the final opening."""
+    import mujoco
+
+    from hiddenkin.envs.vector import HiddenkinVecEnv
+    from hiddenkin.experts.scripted import ScriptedExpert
+
+    best_env = best_raw = float("inf")
+    q = 0.0
+    for _ in range(2):
+        venv = HiddenkinVecEnv(1, robot=robot, obs_mode="state", splits=("train_door",),
+                               max_objects=1, episode_length=10_000, seed=0,
+                               terminate_on_success=False)
+        venv.reset()
+        sc = venv.envs[0].scene
+        expert = ScriptedExpert(sc)
+        kind = mujoco.mjtState.mjSTATE_INTEGRATION
+        st = np.empty(mujoco.mj_stateSize(sc.model, kind))
+        mujoco.mj_getState(sc.model, sc.data, st, kind)
+        t_env, ctrls = 0.0, []
+        for _ in range(steps):
+            a = torch.as_tensor(np.concatenate(expert.act()), dtype=torch.float32)[None]
+            t0 = time.process_time()
+            venv.step(a)
+            t_env += time.process_time() - t0
+            ctrls.append(sc.data.ctrl.copy())
+        q = sc.target_q()
+        d = mujoco.MjData(sc.model)
+        mujoco.mj_setState(sc.model, d, st, kind)
+        nstep = venv.config.control_substeps
+        t0 = time.process_time()
+        for c in ctrls:
+            d.ctrl[:] = c
+            mujoco.mj_step(sc.model, d, nstep=nstep)
+        best_raw = min(best_raw, (time.process_time() - t0) / steps)
+        best_env = min(best_env, t_env / steps)
+        venv.close()
+    return best_env * 1e3, best_raw * 1e3, q
+
+
+def _time_raw_repeated(scene, substeps: int, steps: int) -> float:
     m, d = scene.model, scene.data
     mujoco.mj_step(m, d, nstep=substeps)
     return _best_ms(lambda: mujoco.mj_step(m, d, nstep=substeps), steps)
@@ -109,9 +186,14 @@ def _breakdown(env, steps: int) -> dict[str, float]:
         "render_ms": lambda: render_point_cloud(s.model, s.data, env.cameras, rng,
                                                 env.camera_noise),
         "tracker_ms": lambda: env.tracker.observe(s.data, rng, s.model),
+        # the reference path: every visibility ray cast (what a moving part costs)
+        "tracker_full_cast_ms": lambda: env.tracker.visible(
+            s.model, s.data, env.tracker.true_positions(s.data)),
         "proprio_privileged_reward_ms": lambda: (env._proprio(), env._privileged(),
                                                  env.compute_dense_reward()),
     }
+    if hasattr(s.robot, "ik_reference"):  # the Franka: the MuJoCo / NumPy IK beside it
+        parts["ik_reference_ms"] = lambda: s.robot.ik_reference(s.data, pos, quat)
     out = {}
     for k, fn in parts.items():
         fn()
@@ -169,13 +251,15 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         raw = None
         for n in ns:
             for mode in ("state", "pointcloud"):
-                ms, venv = _time_env(robot, n, mode, steps[n], warmup)
+                ms, raw_ms, venv = _time_env(robot, n, mode, steps[n], warmup)
                 res[f"{robot}_n{n}_{mode}_step_ms"] = ms
+                res[f"{robot}_n{n}_{mode}_raw_physics_ms"] = raw_ms
                 if n == 1 and mode == "state":
                     env0 = venv.envs[0]
-                    raw = _time_raw(env0.scene, env0.config.control_substeps,
-                                    20 if quick else 300)
+                    raw = raw_ms
                     res[f"{robot}_raw_physics_ms"] = raw
+                    res[f"{robot}_raw_repeated_ms"] = _time_raw_repeated(
+                        env0.scene, env0.config.control_substeps, 20 if quick else 300)
                     res[f"{robot}_substeps"] = env0.config.control_substeps
                     for k, v in _breakdown(env0, 3 if quick else 30).items():
                         res[f"{robot}_{k}"] = v
@@ -189,17 +273,26 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                     print(f"  {robot:7s} N={n:<3d} {mode:10s} {ms:8.2f} ms/env-step", flush=True)
                 venv.close()
         # the reference path: the point-cloud step casting every ray every step
-        ms, venv = _time_env(robot, 1, "pointcloud", steps[1], warmup, incremental_cast=False)
+        ms, _, venv = _time_env(robot, 1, "pointcloud", steps[1], warmup,
+                                incremental_cast=False)
         venv.close()
         res[f"{robot}_n1_pointcloud_full_cast_step_ms"] = ms
         if progress:
             print(f"  {robot:7s} N=1   pointcloud, full cast {ms:8.2f} ms/env-step", flush=True)
         # the same state step with an exact tracker (no per-point visibility rays)
-        ms, venv = _time_env(robot, 1, "state", steps[1], warmup,
-                             tracker=TrackerConfig.exact(256))
+        ms, _, venv = _time_env(robot, 1, "state", steps[1], warmup,
+                                tracker=TrackerConfig.exact(256))
         venv.close()
         res[f"{robot}_n1_state_exact_tracks_step_ms"] = ms
         res[f"{robot}_state_over_physics"] = res[f"{robot}_n1_state_step_ms"] / raw
+        ms, raw_ms, q = _time_expert(robot, 30 if quick else 150)
+        res[f"{robot}_n1_state_expert_step_ms"] = ms
+        res[f"{robot}_n1_state_expert_raw_physics_ms"] = raw_ms
+        res[f"{robot}_expert_state_over_physics"] = ms / raw_ms
+        res[f"{robot}_expert_final_q"] = q
+        big = ns[1]
+        res[f"{robot}_n{big}_state_over_physics"] = (
+            res[f"{robot}_n{big}_state_step_ms"] / res[f"{robot}_n{big}_state_raw_physics_ms"])
         parts = sum(res[f"{robot}_{k}"] for k in ("ik_ms", "physics_ms", "tracker_ms"))
         res[f"{robot}_env_overhead_ms"] = res[f"{robot}_n1_state_step_ms"] - parts
     res["pointcloud_step_ms"] = res["franka_n1_pointcloud_step_ms"]
@@ -213,18 +306,28 @@ def format_table(res: dict[str, Any]) -> str:
     """A human-readable table of :func:`measure`'s result."""
     ns = res["num_envs"]
     lines = [
-        f"env step, ms per environment (P = {res['num_points']}, {res['cameras']} cameras)",
-        f"{'robot':8s} {'mode':11s} " + " ".join(f"{'N=' + str(n):>9s}" for n in ns)
-        + f" {'raw mj_step':>12s} {'ratio':>7s}",
+        f"env step, ms per environment (P = {res['num_points']}, {res['cameras']} cameras); "
+        "raw: the same steps' mj_step calls replayed",
+        f"{'robot':8s} {'mode':11s} "
+        + " ".join(f"{'N=' + str(n):>8s} {'raw':>6s} {'ratio':>6s}" for n in ns),
     ]
     for robot in ROBOTS:
-        raw = res[f"{robot}_raw_physics_ms"]
         for mode in ("state", "pointcloud"):
-            vals = " ".join(f"{res[f'{robot}_n{n}_{mode}_step_ms']:9.2f}" for n in ns)
-            ratio = res[f"{robot}_n1_{mode}_step_ms"] / raw
-            lines.append(f"{robot:8s} {mode:11s} {vals} {raw:12.3f} {ratio:7.1f}x")
+            cells = []
+            for n in ns:
+                key = f"{robot}_n{n}_{mode}"
+                ms, raw = res[f"{key}_step_ms"], res[f"{key}_raw_physics_ms"]
+                cells.append(f"{ms:8.3f} {raw:6.3f} {ms / raw:5.1f}x")
+            lines.append(f"{robot:8s} {mode:11s} " + " ".join(cells))
+        raw = res[f"{robot}_raw_physics_ms"]
         ex = res[f"{robot}_n1_state_exact_tracks_step_ms"]
-        lines.append(f"{robot:8s} {'state, exact tracks':20s} {ex:9.2f} {'':>9s} {ex / raw:7.1f}x")
+        lines.append(f"{robot:8s} {'state, exact tracks':20s} {ex:8.3f} (vs {raw:.3f}: "
+                     f"{ex / raw:.1f}x)")
+        key = f"{robot}_n1_state_expert"
+        ms, raw = res[f"{key}_step_ms"], res[f"{key}_raw_physics_ms"]
+        q = res[f"{robot}_expert_final_q"]
+        lines.append(f"{robot:8s} {'state, expert opening':20s} {ms:8.3f} {raw:6.3f} "
+                     f"{ms / raw:5.1f}x   (door opened to q = {q:.2f})")
     for robot in ROBOTS:
         full_step = res[f"{robot}_n1_pointcloud_full_cast_step_ms"]
         lines.append(
@@ -235,18 +338,25 @@ def format_table(res: dict[str, Any]) -> str:
             f"({res[f'{robot}_render_speedup']:.1f}x; "
             f"{res[f'{robot}_recast_rays_per_step']:.0f} rays re-cast per step)"
         )
-    lines.append("breakdown of one step at N=1 (ms; render: the full cast):")
-    parts = ("ik_ms", "physics_ms", "tracker_ms", "proprio_privileged_reward_ms",
-             "env_overhead_ms", "render_ms", "downsample_ms")
-    lines.append(f"{'robot':8s} " + " ".join(f"{p[:-3]:>14s}" for p in parts)
+    lines.append("breakdown of one step at N=1, at rest (ms; render: the full cast; tracker: "
+                 "cached visibility, full: every ray cast):")
+    parts = ("ik_ms", "physics_ms", "tracker_ms", "tracker_full_cast_ms",
+             "proprio_privileged_reward_ms", "env_overhead_ms", "render_ms", "downsample_ms")
+    lines.append(f"{'robot':8s} " + " ".join(f"{p[:-3][:12]:>12s}" for p in parts)
                  + f" {'cloud hits':>11s}")
     for robot in ROBOTS:
-        lines.append(f"{robot:8s} " + " ".join(f"{res[f'{robot}_{p}']:14.3f}" for p in parts)
+        lines.append(f"{robot:8s} " + " ".join(f"{res[f'{robot}_{p}']:12.3f}" for p in parts)
                      + f" {res[f'{robot}_cloud_hits']:11.0f}")
+    if "franka_ik_reference_ms" in res:
+        lines.append(f"franka IK: compiled {res['franka_ik_ms']:.3f} ms (with the action check), "
+                     f"MuJoCo/NumPy reference {res['franka_ik_reference_ms']:.3f} ms")
+    big = ns[1]
     lines.append(
         f"goals: point-cloud step <= 5 ms (franka: {res['pointcloud_step_ms']:.1f} ms); "
-        f"state step <= 3x raw physics (franka: {res['state_over_physics']:.1f}x, "
-        f"gripper: {res['gripper_state_over_physics']:.1f}x)"
+        f"state step <= 3x raw physics (franka: {res['state_over_physics']:.1f}x at N=1, "
+        f"{res[f'franka_n{big}_state_over_physics']:.1f}x at N={big}; gripper: "
+        f"{res['gripper_state_over_physics']:.1f}x, "
+        f"{res[f'gripper_n{big}_state_over_physics']:.1f}x)"
     )
     return "\n".join(lines)
 

@@ -22,7 +22,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
-__all__ = ["SiteChain", "site_chain", "chain_site_pose", "chain_site_jacobian", "dls_ik"]
+__all__ = [
+    "SiteChain", "site_chain", "chain_site_pose", "chain_site_jacobian", "dls_ik",
+    "zyx_targets",
+]
 
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -389,3 +392,45 @@ def dls_ik(
     return _dls_ik(q, ik_index, np.asarray(target_pos, np.float64),
                    np.asarray(target_quat, np.float64), *_chain_args(chain), weights, rest,
                    lower, upper, params)
+
+
+@njit(cache=True, inline="always")
+def _wrap(a):
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@njit(cache=True)
+def zyx_targets(pos, quat, lower, upper, r0, cur, out):
+    """Closed-form targets of a floating hand on ``x, y, z`` slides and intrinsic z-y-x
+    hinges: ``out[:3]`` the position clipped to ``[lower, upper]``, ``out[3:]`` the angles
+    of ``R(quat) r0^T``, of its two Euler solutions the one nearer the current angles
+    ``cur``, unwrapped next to them (``mju_quat2Mat``'s formula for ``R``)."""
+    for k in range(3):
+        out[k] = min(max(pos[k], lower[k]), upper[k])
+    q0, q1, q2, q3 = quat[0], quat[1], quat[2], quat[3]
+    rm = np.empty((3, 3))
+    rm[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    rm[1, 1] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    rm[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    rm[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
+    rm[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
+    rm[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
+    rm[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
+    rm[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
+    rm[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
+    r = np.zeros((3, 3))  # rm @ r0.T (no BLAS inside Numba without SciPy)
+    for i in range(3):
+        for j in range(3):
+            for k in range(3):
+                r[i, j] += rm[i, k] * r0[j, k]
+    yaw = np.arctan2(r[1, 0], r[0, 0])
+    pitch = np.arctan2(-r[2, 0], np.hypot(r[2, 1], r[2, 2]))
+    roll = np.arctan2(r[2, 1], r[2, 2])
+    a = (yaw, pitch, roll)
+    b = (yaw + np.pi, np.pi - pitch, roll + np.pi)
+    d1 = d2 = 0.0
+    for k in range(3):
+        d1 += abs(_wrap(a[k] - cur[k]))
+        d2 += abs(_wrap(b[k] - cur[k]))
+    for k in range(3):
+        out[3 + k] = cur[k] + (_wrap(a[k] - cur[k]) if d1 <= d2 else _wrap(b[k] - cur[k]))

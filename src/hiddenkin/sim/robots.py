@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hiddenkin.sim.kinematics import dls_ik, site_chain
+from hiddenkin.sim.kinematics import dls_ik, site_chain, zyx_targets
 
 __all__ = [
     "Robot",
@@ -382,6 +382,9 @@ class FloatingGripper(Robot):
         super().__init__(model, self.JOINTS, "carriage")
         self.config = config or GripperConfig()
         self.act_ids = np.array([self._act(j) for j in self.JOINTS])
+        w = self.config.workspace
+        self._ws_lo = np.array([w[0], w[2], w[4]], dtype=np.float64)
+        self._ws_hi = np.array([w[1], w[3], w[5]], dtype=np.float64)
 
     @staticmethod
     def add_to_spec(spec: mujoco.MjSpec, config: GripperConfig | None = None) -> None:
@@ -393,7 +396,17 @@ class FloatingGripper(Robot):
     def joint_targets(
         self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray
     ) -> np.ndarray:
-        """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form."""
+        """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form (one
+        compiled call; :meth:`joint_targets_reference` is the same in NumPy)."""
+        out = np.empty(6)
+        zyx_targets(np.asarray(pos, np.float64), np.asarray(quat, np.float64), self._ws_lo,
+                    self._ws_hi, _R0, data.qpos[self.qpos_adr[3:6]], out)
+        return out
+
+    def joint_targets_reference(
+        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`joint_targets` with MuJoCo's ``mju_quat2Mat`` and NumPy."""
         w = self.config.workspace
         p = np.clip(pos, [w[0], w[2], w[4]], [w[1], w[3], w[5]])
         rm = np.empty(9)

@@ -65,25 +65,40 @@ class TrackerConfig:
         return cls(num_points, 0.0, 0.0, 0.0, 0.0, False)
 
 
-def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: float):
+_FEW_RAYS = 24
+"""Below this many rays, one ``mj_ray`` per ray: ``mj_multiRay`` first bounds every geom
+as seen from the origin (about 25 us with this scene's geoms), ``mj_ray`` costs about
+1.5 us a ray from Python and ``mj_multiRay`` about 0.55 us a ray after that."""
+
+
+def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: float,
+                  batched: bool = False):
     """Rays from ``origin`` towards ``points`` ``(n, 3)``: unit directions ``(n, 3)``,
     whether each reaches its point ``(n,)``, and the geom that stopped it short (``-1``
-    where it reached the point)."""
+    where it reached the point). ``mj_multiRay`` casts them, or ``mj_ray`` one at a
+    time when there are few (unless ``batched``); both test the same geoms."""
     d = points - origin
     r = np.linalg.norm(d, axis=1)
     u = np.ascontiguousarray(d / np.maximum(r, 1e-9)[:, None])
     n = points.shape[0]
     geomid = np.empty(n, dtype=np.int32)
     dist = np.empty(n, dtype=np.float64)
-    mujoco.mj_multiRay(
-        model, data, origin, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
-        n, float(r.max() + 1.0),
-    )
+    if batched or n >= _FEW_RAYS:
+        mujoco.mj_multiRay(
+            model, data, origin, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
+            n, float(r.max() + 1.0),
+        )
+    else:
+        one = np.empty(1, dtype=np.int32)
+        for i in range(n):
+            dist[i] = mujoco.mj_ray(model, data, origin, u[i], VISUAL_GROUPS, 1, 0, one)
+            geomid[i] = one[0]
     seen = (geomid < 0) | (dist >= r - tol)
     return u, seen, np.where(seen, -1, geomid).astype(np.int32)
 
 
 _BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
 
 
 @njit(cache=True, inline="always")
@@ -109,13 +124,52 @@ def _box_blocks(origin, u, reach, centre, mat, half) -> bool:
     return t_in < reach
 
 
+@njit(cache=True, inline="always")
+def _cylinder_blocks(origin, u, reach, centre, mat, size) -> bool:
+    """Whether the ray ``origin + t u`` meets the cylinder (axis: local z, ``size`` =
+    radius, half height) at some ``0 <= t < reach``: its side or one of its caps."""
+    o = np.empty(3)
+    d = np.empty(3)
+    for k in range(3):
+        o[k] = ((origin[0] - centre[0]) * mat[k] + (origin[1] - centre[1]) * mat[3 + k]
+                + (origin[2] - centre[2]) * mat[6 + k])
+        d[k] = u[0] * mat[k] + u[1] * mat[3 + k] + u[2] * mat[6 + k]
+    rad, half = size[0], size[1]
+    a = d[0] * d[0] + d[1] * d[1]
+    if a > 1e-15:
+        b = o[0] * d[0] + o[1] * d[1]
+        c = o[0] * o[0] + o[1] * o[1] - rad * rad
+        disc = b * b - a * c
+        if disc >= 0:
+            sq = np.sqrt(disc)
+            for t in ((-b - sq) / a, (-b + sq) / a):
+                if 0.0 <= t < reach and abs(o[2] + t * d[2]) <= half:
+                    return True
+    if abs(d[2]) > 1e-15:
+        for zc in (-half, half):
+            t = (zc - o[2]) / d[2]
+            if 0.0 <= t < reach:
+                x, y = o[0] + t * d[0], o[1] + t * d[1]
+                if x * x + y * y <= rad * rad:
+                    return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _blocks(kind, origin, u, reach, centre, mat, size) -> bool:
+    if kind == 1:
+        return _box_blocks(origin, u, reach, centre, mat, size)
+    return _cylinder_blocks(origin, u, reach, centre, mat, size)
+
+
 @njit(cache=True)
-def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, box, size, cam_pos, points,
+def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, exact, size, cam_pos, points,
                        valid, seen, blocker, ray, at, tol, vis_tol) -> bool:
     """Bring the cached answers to the current state (see :class:`VisibilityCache`):
     drop those the scene's changes can have altered, settle exactly the ones a moved box
-    now hides, update ``pose`` of the moved geoms; all in place. Returns ``True`` when
-    scenery moved (the caller forgets everything)."""
+    or cylinder now hides (``exact``: 1 box, 2 cylinder, 0 no exact test), update ``pose``
+    of the moved geoms; all in place. Returns ``True`` when scenery moved (the caller
+    forgets everything)."""
     ng = xpos.shape[0]
     moved = np.zeros(ng, dtype=np.bool_)
     for g in range(ng):
@@ -171,9 +225,10 @@ def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, box, size, ca
             b = blocker[c, j]
             if b >= 0:  # hidden: only its occluder moving can change that
                 if moved[b] and not (
-                    box[b] and _box_blocks(cam_pos[c], u, reach, xpos[b], xmat[b], size[b])
+                    exact[b] and _blocks(exact[b], cam_pos[c], u, reach, xpos[b], xmat[b],
+                                         size[b])
                 ):
-                    valid[c, j] = False  # (a moved box that still hides it settles it)
+                    valid[c, j] = False  # (a moved one that still hides it settles it)
                 continue
             if not seen[c, j] or ids.size == 0:
                 continue
@@ -184,11 +239,11 @@ def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, box, size, ca
                 if u[0] * cone_v[i, 0] + u[1] * cone_v[i, 1] + u[2] * cone_v[i, 2] < cone_cos[i]:
                     continue
                 g = ids[i]
-                if not box[g]:  # not a box: cast the ray again
+                if not exact[g]:  # no exact test for this shape: cast the ray again
                     valid[c, j] = False
                     break
-                if _box_blocks(cam_pos[c], u, reach, xpos[g], xmat[g], size[g]):
-                    seen[c, j] = False  # a moved box now hides it: that is exact
+                if _blocks(exact[g], cam_pos[c], u, reach, xpos[g], xmat[g], size[g]):
+                    seen[c, j] = False  # a moved geom now hides it: that is exact
                     blocker[c, j] = g
                     break
     return False
@@ -233,10 +288,11 @@ class VisibilityCache:
     A camera's answer for point ``j`` (cast at some earlier frame) still holds unless the
     point moved, the geom that hid it moved, or, for a point it saw, a geom that moved
     since then can now lie across the ray (the ray passes through that geom's bounding
-    sphere at its new pose). A moved box that does cross the ray before the point hides
-    it, which settles the answer without a cast (the box is its occluder from then on);
+    sphere at its new pose). A moved box or cylinder that does cross the ray before the
+    point hides it, which settles the answer without a cast (it is the point's occluder
+    from then on, re-tested the same way when it moves again);
     every other such ray is cast again, against every geom. So the answers equal a full
-    cast's (up to ties between equidistant surfaces and rays grazing a box's edge). A geom counts
+    cast's (up to ties between equidistant surfaces and rays grazing an edge). A geom counts
     as moved when a point of its bounding sphere moved more than ``tol``; scenery that
     moved (an edit of the model) drops every answer. In a typical step only the hand
     moves, and it crosses few of the rays; while the part itself moves every ray to it
@@ -259,12 +315,15 @@ class VisibilityCache:
         self._pose = pose.copy()
         self._vis_geom = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
         self._moving = self._vis_geom & (model.body_weldid[model.geom_bodyid] != 0)
-        # boxes the rays test (mj_multiRay skips transparent geoms): a moved one that
-        # crosses a ray hides its point, no cast needed
+        # boxes and cylinders the rays test (mj_multiRay skips transparent geoms): a moved
+        # one that crosses a ray hides its point, no cast needed
         alpha = model.geom_rgba[:, 3].copy()
         mat = model.geom_matid >= 0
         alpha[mat] = model.mat_rgba[model.geom_matid[mat], 3]
-        self._box = self._moving & (model.geom_type == _BOX) & (alpha > 0)
+        kind = np.zeros(model.ngeom, dtype=np.int8)
+        kind[model.geom_type == _BOX] = 1
+        kind[model.geom_type == _CYLINDER] = 2
+        self._exact = np.where(self._moving & (alpha > 0), kind, 0).astype(np.int8)
         self.valid = np.zeros((c, m), dtype=bool)
         self.seen = np.zeros((c, m), dtype=bool)
         self.blocker = np.full((c, m), -1, dtype=np.int32)
@@ -277,7 +336,7 @@ class VisibilityCache:
             return
         cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
         if _invalidate_kernel(data.geom_xpos, data.geom_xmat, self._pose, model.geom_rbound,
-                              self._vis_geom, self._moving, self._box, model.geom_size,
+                              self._vis_geom, self._moving, self._exact, model.geom_size,
                               cam_pos, points, self.valid, self.seen, self.blocker, self.ray,
                               self.at, self.tol, vis_tol):
             self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
@@ -408,7 +467,7 @@ class PointTracker:
             if todo.size == 0:
                 break
             vis[todo] = _cast_towards(model, data, cam.pos, points[todo],
-                                      self.config.visibility_tol)[1]
+                                      self.config.visibility_tol, batched=True)[1]
         return vis
 
     def observe(
