@@ -235,3 +235,26 @@ def test_initial_opening_and_part_frame():
 def test_unknown_override_is_named():
     with pytest.raises(ValueError, match="num_pointz"):
         OpenPartEnv(num_pointz=3)
+
+
+@pytest.mark.parametrize("robot,split", [("gripper", "train_door"), ("franka", "riddle")])
+def test_cached_visibility_gives_the_same_tracks_while_the_part_opens(robot, split):
+    """Whole expert episodes (approach, grasp, opening) on several objects: the tracker
+    with cached, compiled visibility reports exactly what casting every ray reports."""
+    from hiddenkin.experts.scripted import ScriptedExpert
+
+    kw = dict(robot=robot, splits=(split,), max_objects=3, obs_mode="state", num_tracks=64,
+              episode_length=150, terminate_on_success=False)
+    envs = [OpenPartEnv(**kw, tracker=TrackerConfig(num_points=64, incremental_visibility=v))
+            for v in (True, False)]
+    moved = 0.0
+    for seed in range(2):
+        obs = [e.reset(seed=seed, options={"object_index": seed})[0] for e in envs]
+        assert envs[0].tracker._cache._compiled_cast
+        expert = ScriptedExpert(envs[0].scene)
+        for _ in range(150):
+            a = np.concatenate(expert.act())
+            obs = [e.step(a)[0] for e in envs]
+            np.testing.assert_array_equal(obs[0]["tracks"], obs[1]["tracks"])
+        moved = max(moved, abs(envs[0].scene.target_q()))
+    assert moved > 0.1  # the part did open in at least one episode

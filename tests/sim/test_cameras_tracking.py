@@ -294,17 +294,18 @@ def test_incremental_tracker_observes_as_the_full_one(door_franka):
     assert np.isnan(outs[0]).any() and np.isfinite(outs[0]).any()
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_exact_occluder_tests_agree_with_mj_ray(seed):
-    """The cache's box and cylinder tests say 'hit before reach' exactly when mj_ray does."""
+    """The cache's box, cylinder and sphere tests say 'hit before reach' exactly when
+    mj_ray does."""
     from hiddenkin.sim.tracking import _blocks
 
     rng = np.random.default_rng(seed)
     quat = rng.normal(size=4)
     quat /= np.linalg.norm(quat)
     size = rng.uniform(0.05, 0.3, 3)
-    kind, name = (1, "box") if seed % 2 else (2, "cylinder")
+    kind, name = [(1, "box"), (2, "cylinder"), (3, "sphere")][seed % 3]
     xml = f"""<mujoco><worldbody><body pos="0.1 -0.2 0.3" quat="{' '.join(map(str, quat))}">
       <geom type="{name}" size="{' '.join(map(str, size))}"/></body></worldbody></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)

@@ -99,6 +99,7 @@ def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: floa
 
 _BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
 _CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
+_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 
 
 @njit(cache=True, inline="always")
@@ -156,10 +157,62 @@ def _cylinder_blocks(origin, u, reach, centre, mat, size) -> bool:
 
 
 @njit(cache=True, inline="always")
+def _sphere_blocks(origin, u, reach, centre, size) -> bool:
+    """Whether the ray ``origin + t u`` crosses the sphere at some ``0 <= t < reach``."""
+    o0, o1, o2 = origin[0] - centre[0], origin[1] - centre[1], origin[2] - centre[2]
+    b = o0 * u[0] + o1 * u[1] + o2 * u[2]
+    disc = b * b - (o0 * o0 + o1 * o1 + o2 * o2 - size[0] * size[0])
+    if disc < 0:
+        return False
+    sq = np.sqrt(disc)
+    t1, t2 = -b - sq, -b + sq
+    return (0.0 <= t1 < reach) or (0.0 <= t2 < reach)
+
+
+@njit(cache=True, inline="always")
 def _blocks(kind, origin, u, reach, centre, mat, size) -> bool:
+    """Whether geom ``kind`` (1 box, 2 cylinder, 3 sphere) meets the ray before ``reach``."""
     if kind == 1:
         return _box_blocks(origin, u, reach, centre, mat, size)
-    return _cylinder_blocks(origin, u, reach, centre, mat, size)
+    if kind == 2:
+        return _cylinder_blocks(origin, u, reach, centre, mat, size)
+    return _sphere_blocks(origin, u, reach, centre, size)
+
+
+@njit(cache=True)
+def _cast_kernel(origin, points, idx, xpos, xmat, size, rbound, kind, geoms, vis_tol, u_out,
+                 seen_out, blocker_out):
+    """:func:`_cast_towards` for scenes whose ray-tested geoms are all boxes, cylinders and
+    spheres:
+    the rays towards ``points[idx]``, each tested against ``geoms`` (bounding sphere of
+    the segment first, then the exact shape); a ray is stopped short when some geom meets
+    it before ``distance - vis_tol``. ``blocker_out`` holds such a geom (not always the
+    nearest one: any occluder settles the answer)."""
+    for ii in range(idx.shape[0]):
+        j = idx[ii]
+        d0 = points[j, 0] - origin[0]
+        d1 = points[j, 1] - origin[1]
+        d2 = points[j, 2] - origin[2]
+        r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        inv = 1.0 / max(r, 1e-9)
+        u = np.array([d0 * inv, d1 * inv, d2 * inv])
+        reach = r - vis_tol
+        blk = -1
+        if reach > 0:
+            for g in geoms:
+                v0 = xpos[g, 0] - origin[0]
+                v1 = xpos[g, 1] - origin[1]
+                v2 = xpos[g, 2] - origin[2]
+                t = min(max(v0 * u[0] + v1 * u[1] + v2 * u[2], 0.0), reach)
+                e0, e1, e2 = v0 - t * u[0], v1 - t * u[1], v2 - t * u[2]
+                if e0 * e0 + e1 * e1 + e2 * e2 > rbound[g] * rbound[g]:
+                    continue
+                if _blocks(kind[g], origin, u, reach, xpos[g], xmat[g], size[g]):
+                    blk = g
+                    break
+        u_out[ii] = u
+        seen_out[ii] = blk < 0
+        blocker_out[ii] = blk
 
 
 @njit(cache=True)
@@ -167,7 +220,7 @@ def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, exact, size, 
                        valid, seen, blocker, ray, at, tol, vis_tol) -> bool:
     """Bring the cached answers to the current state (see :class:`VisibilityCache`):
     drop those the scene's changes can have altered, settle exactly the ones a moved box
-    or cylinder now hides (``exact``: 1 box, 2 cylinder, 0 no exact test), update ``pose``
+    cylinder or sphere now hides (``exact``: 1, 2, 3; 0 no exact test), update ``pose``
     of the moved geoms; all in place. Returns ``True`` when scenery moved (the caller
     forgets everything)."""
     ng = xpos.shape[0]
@@ -288,18 +341,21 @@ class VisibilityCache:
     A camera's answer for point ``j`` (cast at some earlier frame) still holds unless the
     point moved, the geom that hid it moved, or, for a point it saw, a geom that moved
     since then can now lie across the ray (the ray passes through that geom's bounding
-    sphere at its new pose). A moved box or cylinder that does cross the ray before the
-    point hides it, which settles the answer without a cast (it is the point's occluder
-    from then on, re-tested the same way when it moves again);
+    sphere at its new pose). A moved box, cylinder or sphere that does cross the ray
+    before the point hides it, which settles the answer without a cast (it is the
+    point's occluder from then on, re-tested the same way when it moves again);
     every other such ray is cast again, against every geom. So the answers equal a full
-    cast's (up to ties between equidistant surfaces and rays grazing an edge). A geom counts
-    as moved when a point of its bounding sphere moved more than ``tol``; scenery that
-    moved (an edit of the model) drops every answer. In a typical step only the hand
+    cast's (up to ties between equidistant surfaces and rays grazing an edge). A geom
+    counts as moved when a point of its bounding sphere moved more than ``tol``; scenery
+    that moved (an edit of the model) drops every answer. In a typical step only the hand
     moves, and it crosses few of the rays; while the part itself moves every ray to it
     is cast again.
 
-    Answers are computed lazily: :meth:`query` casts only for the points asked about that
-    no earlier camera sees.
+    Rays are cast by a compiled kernel with the same exact shape tests when every geom
+    the rays test is a box, cylinder or sphere (all generated objects and both robots'
+    ray geoms are), else by ``mj_multiRay`` (``mj_ray`` for a handful). Answers are
+    computed lazily: :meth:`query` casts only for the points asked about that no earlier
+    camera sees.
     """
 
     def __init__(self, num_points: int, num_cameras: int, tol: float = 1e-7):
@@ -315,15 +371,22 @@ class VisibilityCache:
         self._pose = pose.copy()
         self._vis_geom = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
         self._moving = self._vis_geom & (model.body_weldid[model.geom_bodyid] != 0)
-        # boxes and cylinders the rays test (mj_multiRay skips transparent geoms): a moved
-        # one that crosses a ray hides its point, no cast needed
+        # boxes, cylinders and spheres the rays test (mj_multiRay skips transparent geoms):
+        # a moved one that crosses a ray hides its point, no cast needed
         alpha = model.geom_rgba[:, 3].copy()
         mat = model.geom_matid >= 0
         alpha[mat] = model.mat_rgba[model.geom_matid[mat], 3]
         kind = np.zeros(model.ngeom, dtype=np.int8)
         kind[model.geom_type == _BOX] = 1
         kind[model.geom_type == _CYLINDER] = 2
+        kind[model.geom_type == _SPHERE] = 3
         self._exact = np.where(self._moving & (alpha > 0), kind, 0).astype(np.int8)
+        # the geoms mj_multiRay tests (bodyexclude = the world body's own, the floor); when
+        # all are boxes, cylinders and spheres a compiled kernel casts the rays instead
+        tested = self._vis_geom & (model.geom_bodyid != 0) & (alpha > 0)
+        self._cast_geoms = np.flatnonzero(tested).astype(np.int64)
+        self._kind = kind
+        self._compiled_cast = bool(np.all(kind[self._cast_geoms] > 0))
         self.valid = np.zeros((c, m), dtype=bool)
         self.seen = np.zeros((c, m), dtype=bool)
         self.blocker = np.full((c, m), -1, dtype=np.int32)
@@ -367,7 +430,15 @@ class VisibilityCache:
         c = _resolve(0, todo, out, self.valid, self.seen)
         while c < nc:
             cast = np.flatnonzero(todo & ~self.valid[c])
-            u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast], vis_tol)
+            if self._compiled_cast:
+                u, seen = np.empty((cast.size, 3)), np.empty(cast.size, dtype=bool)
+                blocker = np.empty(cast.size, dtype=np.int32)
+                _cast_kernel(cameras[c].pos, points, cast, data.geom_xpos, data.geom_xmat,
+                             model.geom_size, model.geom_rbound, self._kind,
+                             self._cast_geoms, vis_tol, u, seen, blocker)
+            else:
+                u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast],
+                                                 vis_tol)
             self.ray[c, cast], self.seen[c, cast], self.blocker[c, cast] = u, seen, blocker
             self.at[c, cast] = points[cast]
             self.valid[c, cast] = True
