@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 	# The CPU wheel of torch; an unpinned torch would pull a multi-GB CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e '.[sim,rl,dev]'
-	# Compile the belief's CPU kernels once (cached on disk; about a minute).
+	# Compile the belief's and the simulation's CPU kernels once (cached on disk; about
+	# a minute and a quarter).
 	$(BIN)/python -m hiddenkin.articulation.warmup
+	$(BIN)/python -m hiddenkin.sim.warmup
 	touch $(STAMP)
 
 demo: $(STAMP)

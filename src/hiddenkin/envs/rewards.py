@@ -53,9 +53,9 @@ def rotation_reward(approach: np.ndarray, part_normal: np.ndarray) -> np.ndarray
     Returns:
         ``(...)`` cosine between ``approach`` and ``-part_normal``.
     """
-    a = approach / np.maximum(np.linalg.norm(approach, axis=-1, keepdims=True), 1e-12)
-    n = part_normal / np.maximum(np.linalg.norm(part_normal, axis=-1, keepdims=True), 1e-12)
-    return -(a * n).sum(-1)
+    na = np.sqrt((approach * approach).sum(-1))
+    nn = np.sqrt((part_normal * part_normal).sum(-1))
+    return -(approach * part_normal).sum(-1) / (np.maximum(na, 1e-12) * np.maximum(nn, 1e-12))
 
 
 def distance_reward(grasp_pos: np.ndarray, handle_pos: np.ndarray) -> np.ndarray:
@@ -68,7 +68,8 @@ def distance_reward(grasp_pos: np.ndarray, handle_pos: np.ndarray) -> np.ndarray
     Returns:
         ``(...)`` ``-|grasp_pos - handle_pos|``.
     """
-    return -np.linalg.norm(grasp_pos - handle_pos, axis=-1)
+    d = grasp_pos - handle_pos
+    return -np.sqrt((d * d).sum(-1))
 
 
 def task_reward(

@@ -419,6 +419,13 @@ class OpenPartEnv(gym.Env):
         cloud[:, 3:] = pc.rgb[idx]
         mask[:] = self._target_lut[pc.body_id[idx]]
 
+    def _pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A fresh ``(P, 6)`` cloud and ``(P,)`` target mask of the current state."""
+        p = self.config.num_points
+        cloud, mask = np.empty((p, 6), np.float32), np.empty(p, np.int8)
+        self._pointcloud_into(cloud, mask, rng)
+        return cloud, mask
+
     def _observe_into(self, out: dict[str, np.ndarray]) -> None:
         """Write the current observation into ``out``'s arrays (one per group)."""
         rng = self.np_random

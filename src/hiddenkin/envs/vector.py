@@ -145,7 +145,7 @@ class HiddenkinVecEnv:
             for i in np.flatnonzero(done):
                 self.envs[i].reset()
             lengths[done] = 0
-        self.episode_length_buf = _tensor(lengths, dev)
+        self.episode_length_buf = _tensor(lengths, dev)  # r's arrays are fresh: no copies
         info: dict[str, Any] = {k: _tensor(r[k], dev) for k in (
             "success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")}
         info["done"] = _tensor(done, dev)
@@ -153,7 +153,7 @@ class HiddenkinVecEnv:
         return (
             _tensors(self._buf, dev),
             _tensor(r["reward"].astype(np.float32), dev),
-            _tensor(term.copy(), dev),
+            _tensor(term, dev),
             _tensor(trunc, dev),
             info,
         )
