@@ -11,6 +11,7 @@ from hiddenkin.sim.cameras import (
     randomize_cameras,
     render_point_cloud,
 )
+from hiddenkin.sim.scene import build_scene
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 
@@ -173,37 +174,46 @@ def test_bench_smoke():
     assert main(["--repeats", "0"]) == 2
 
 
+def _frames(sc, rng, n: int, opens_from: int, edit_at: int, step: float):
+    """Frames of a scene: every third one nothing moves, otherwise the robot jitters and,
+    from ``opens_from`` on, the part opens; at ``edit_at`` the model is edited so that
+    the scenery moves. Yields ``(t, still)`` with kinematics computed; restores the scene."""
+    m, d = sc.model, sc.data
+    sc.reset()
+    robot_adr = np.asarray(sc.robot.qpos_adr)
+    root = sc.object_root_id
+    root_pos = m.body_pos[root].copy()
+    try:
+        for t in range(n):
+            still = t % 3 == 2
+            if not still:
+                d.qpos[robot_adr] += rng.normal(0, step, robot_adr.size)
+                if t >= opens_from:
+                    d.qpos[sc.target_qpos_adr] += step + 0.02
+            if t == edit_at:
+                m.body_pos[root] = root_pos + np.array([0.0, 0.02, 0.0])
+            mujoco.mj_forward(m, d)
+            yield t, still
+    finally:
+        m.body_pos[root] = root_pos
+        sc.reset()
+
+
 @pytest.mark.parametrize("scene_name", ["door_franka", "drawer_gripper"])
 def test_incremental_caster_equals_the_full_cast(scene_name, request):
     from hiddenkin.sim.cameras import IncrementalCaster, _cast
 
     sc = request.getfixturevalue(scene_name)
-    sc.reset()
     m, d = sc.model, sc.data
-    rng = np.random.default_rng(3)
     caster = IncrementalCaster(sc.cameras, tol=0.0)
-    robot_adr = np.asarray(sc.robot.qpos_adr)
-    root = m.body("obj/cab_root").id
-    root_pos = m.body_pos[root].copy()
     recast = []
-    try:
-        for t in range(12):
-            if t % 3 != 2:  # every third frame nothing moves
-                d.qpos[robot_adr] += rng.normal(0, 0.02, robot_adr.size)
-                if t >= 4:
-                    d.qpos[sc.target_qpos_adr] += 0.04
-            if t == 9:  # an edit of the model moves the scenery: a full cast
-                m.body_pos[root] = root_pos + np.array([0.0, 0.02, 0.0])
-            mujoco.mj_forward(m, d)
-            got = caster.cast(m, d)
-            recast.append(caster.last_recast)
-            for cam, (g1, d1) in zip(sc.cameras, got, strict=True):
-                g2, d2 = _cast(m, d, cam, 5.0)
-                np.testing.assert_array_equal(g1, g2)
-                np.testing.assert_array_equal(d1[g2 >= 0], d2[g2 >= 0])
-    finally:
-        m.body_pos[root] = root_pos
-        sc.reset()
+    for _ in _frames(sc, np.random.default_rng(3), 12, opens_from=4, edit_at=9, step=0.02):
+        got = caster.cast(m, d)
+        recast.append(caster.last_recast)
+        for cam, (g1, d1) in zip(sc.cameras, got, strict=True):
+            g2, d2 = _cast(m, d, cam, 5.0)
+            np.testing.assert_array_equal(g1, g2)
+            np.testing.assert_array_equal(d1[g2 >= 0], d2[g2 >= 0])
     n_rays = sum(c.width * c.height for c in sc.cameras)
     assert recast[0] == n_rays and recast[9] == n_rays
     assert recast[2] == 0 and recast[5] == 0  # frames where nothing moved
@@ -230,7 +240,14 @@ def test_incremental_caster_render_matches_and_validates(drawer_gripper):
         IncrementalCaster(sc.cameras, cutoff=float("nan"))
 
 
-@pytest.mark.parametrize("scene_name", ["door_franka", "drawer_gripper"])
+@pytest.fixture(scope="module")
+def generated_door_franka():
+    from hiddenkin.assets.splits import load_split
+
+    return build_scene(load_split("train_door", 1)[0], "franka")
+
+
+@pytest.mark.parametrize("scene_name", ["door_franka", "drawer_gripper", "generated_door_franka"])
 def test_visibility_cache_equals_casting_every_ray(scene_name, request):
     """The cached visibility answers as a full cast, frame after frame, while the robot
     moves, the part opens, nothing moves, and the scenery is edited; it casts few rays
@@ -238,36 +255,24 @@ def test_visibility_cache_equals_casting_every_ray(scene_name, request):
     from hiddenkin.sim.tracking import VisibilityCache
 
     sc = request.getfixturevalue(scene_name)
-    sc.reset()
     m, d = sc.model, sc.data
     rng = np.random.default_rng(5)
+    sc.reset()
     tracker = PointTracker.for_scene(sc, TrackerConfig.exact(200)).reset(m, d, rng)
     tol = tracker.config.visibility_tol
     cache = VisibilityCache(200, len(sc.cameras), tol=0.0)
-    robot_adr = np.asarray(sc.robot.qpos_adr)
-    root = m.body("obj/cab_root").id
-    root_pos = m.body_pos[root].copy()
     cast = []
-    try:
-        for t in range(14):
-            if t % 3 != 2:  # every third frame nothing moves
-                d.qpos[robot_adr] += rng.normal(0, 0.03, robot_adr.size)
-                if t >= 6:
-                    d.qpos[sc.target_qpos_adr] += 0.05
-            if t == 11:  # an edit of the model moves the scenery: everything is cast
-                m.body_pos[root] = root_pos + np.array([0.0, 0.02, 0.0])
-            mujoco.mj_forward(m, d)
-            pts = tracker.true_positions(d)
-            if t % 3 != 2:  # a fifth missing, as the tracker asks (the same set when
-                want = rng.random(200) < 0.8  # nothing moved: then nothing is cast)
-            got = cache.query(m, d, sc.cameras, pts, want, tol)
-            cast.append(cache.last_cast)
-            ref = np.zeros(200, dtype=bool)
-            ref[want] = tracker.visible(m, d, pts[want])
-            np.testing.assert_array_equal(got, ref)
-    finally:
-        m.body_pos[root] = root_pos
-        sc.reset()
+    for _, still in _frames(sc, rng, 14, opens_from=6, edit_at=11, step=0.03):
+        pts = tracker.true_positions(d)
+        if not still:  # a fifth missing, as the tracker asks (the same set when nothing
+            want = rng.random(200) < 0.8  # moved: then nothing is cast)
+        got = cache.query(m, d, sc.cameras, pts, want, tol)
+        cast.append(cache.last_cast)
+        ref = np.zeros(200, dtype=bool)
+        ref[want] = tracker.visible(m, d, pts[want])
+        np.testing.assert_array_equal(got, ref)
+    # the demo cabinet has capsules (mj_multiRay / mj_ray); generated objects do not
+    assert cache._compiled_cast == scene_name.startswith("generated")
     assert cast[0] >= 160  # the first frame casts every point asked about
     assert cast[2] == 0 and cast[5] == 0  # nothing moved
     assert max(cast[1], cast[3], cast[4]) < cast[0] / 2  # only the robot moved
