@@ -70,6 +70,33 @@ def test_bad_actions_and_sizes():
         make_vec_env(2, "hiddenkin/Nope-v0")
 
 
+def test_a_fault_in_one_row_leaves_the_others_alone():
+    """Lock step: a bad action anywhere raises before any environment moves; a physics
+    fault in row 1 ends that row only (its last observation in final_obs, a fresh episode
+    in its place), row 0 steps on."""
+    venv = HiddenkinVecEnv(2, seed=3, **{**SMALL, "episode_length": 50})
+    obs, _ = venv.reset()
+    act = hold(obs)
+    bad = act.clone()
+    bad[1, 0] = float("nan")
+    qpos0 = [e.scene.data.qpos.copy() for e in venv.envs]
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(bad)
+    for e, q in zip(venv.envs, qpos0, strict=True):  # nothing stepped
+        np.testing.assert_array_equal(e.scene.data.qpos, q)
+    before = venv.step(act)[0]
+    sc = venv.envs[1].scene
+    sc.data.qvel[sc.target_dof_adr] = np.nan
+    obs, rew, term, trunc, info = venv.step(act)
+    assert info["fault"].tolist() == [False, True] and term.tolist() == [False, True]
+    assert rew[1] == 0.0 and info["done"].tolist() == [False, True]
+    for k in obs:
+        assert torch.equal(info["final_obs"][k][1], before[k][1]), k
+    assert venv.episode_length_buf.tolist() == [2, 0]
+    assert torch.equal(obs["tracks"][1], obs["tracks_initial"][1])  # a fresh episode
+    assert np.isfinite(venv.envs[1].scene.data.qvel).all()
+
+
 def test_external_episode_length_buf_truncates():
     venv = HiddenkinVecEnv(2, **SMALL)
     obs, _ = venv.reset()

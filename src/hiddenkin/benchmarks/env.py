@@ -2,12 +2,22 @@
 
 For each robot (``gripper``, ``franka``) and ``N`` in ``(1, 16)`` (``(1, 2)`` with
 ``--quick``) it times ``HiddenkinVecEnv.step`` with state-only observations and with
-point-cloud observations (3 ray-cast depth cameras, ``P = 4000``), per environment, and
-``mujoco.mj_step(model, data, nstep=control_substeps)`` on the same scene: the raw physics
-one control step runs. Times are process CPU time, best of three chunks (see
-``_best_ms``). A breakdown of one environment's step (IK / actuator targets, physics with
-fault checks, point-cloud ray casting, downsampling, tracker) shows where the
-time goes.
+point-cloud observations (3 ray-cast depth cameras, ``P = 4000``), per environment, along
+a trajectory of the hand circling 2 cm around its start. The raw physics of each figure
+(``<robot>_n<N>_<mode>_raw_physics_ms``) is the very ``mj_step(nstep=control_substeps)``
+calls those steps ran, replayed from the same states with the controls the environments
+sent; ``<robot>_raw_repeated_ms`` is the older figure, one state stepped over and over
+(a little cheaper: the arm settles). Times are process CPU time, best of five chunks
+(see ``_best_ms``).
+
+``<robot>_n1_state_expert_step_ms`` (and its ``_raw_physics_ms``) is a state-only episode
+of the scripted expert that grasps the handle and opens a door: while the part moves every
+tracked point's visibility ray is cast again, the costliest case for the tracker.
+
+A breakdown of one environment's step at rest (IK / actuator targets, physics with fault
+checks, the tracker with cached visibility and with every ray cast, point-cloud ray
+casting, downsampling) shows where the time goes; ``franka_ik_reference_ms`` is the IK on
+MuJoCo's kinematics in NumPy, beside the compiled one (``franka_ik_ms``).
 
 The point-cloud step uses ``IncrementalCaster`` (rays re-cast only where moving geoms
 can have changed the hit); ``<robot>_n1_pointcloud_full_cast_step_ms`` is the same step
@@ -15,11 +25,12 @@ casting every ray (the reference path), and ``<robot>_render_incremental_ms`` /
 ``<robot>_render_full_ms`` time both casts at the same states along a trajectory of the
 circling hand.
 
-``<robot>_env_overhead_ms`` is the state step minus IK, physics and tracker: what the
-environment itself adds (observation assembly, reward, the vector env's stacking).
+``<robot>_env_overhead_ms`` is the state step minus IK, physics and tracker at rest: what
+the environment itself adds (observation assembly, reward, the vector env's tensors).
 
 Headline keys are those of the Franka (the paper's robot) at ``N = 1``:
-``pointcloud_step_ms``, ``state_step_ms``, ``raw_physics_ms``, ``state_over_physics``.
+``pointcloud_step_ms``, ``state_step_ms``, ``raw_physics_ms``, ``state_over_physics``;
+``<robot>_n16_state_over_physics`` is the same ratio at ``N = 16``.
 Goals on a 2-core CPU: ``pointcloud_step_ms <= 5``; ``state_over_physics <= 3``.
 """
 
