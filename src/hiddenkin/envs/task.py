@@ -553,9 +553,10 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
         if e._needs_reset:
             raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
         checked.append(e._check_action(actions[i]))
-    out = {k: np.zeros(n) for k in _STEP_FLOATS}
-    out.update({k: np.zeros(n, dtype=bool) for k in _STEP_FLAGS})
-    inputs = [np.zeros((n, 3)) for _ in range(4)] + [out["q"], np.zeros(n), np.zeros(n, bool)]
+    floats, flags = np.zeros((len(_STEP_FLOATS), n)), np.zeros((len(_STEP_FLAGS), n), bool)
+    out = dict(zip(_STEP_FLOATS, floats, strict=True)) | dict(zip(_STEP_FLAGS, flags, strict=True))
+    vecs, extra = np.zeros((4, n, 3)), np.zeros((2, n))
+    inputs = [*vecs, out["q"], extra[0], extra[1].astype(bool)]
     for i, e in enumerate(envs):
         s = e.scene
         d = s.data

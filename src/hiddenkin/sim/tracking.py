@@ -364,6 +364,7 @@ class VisibilityCache:
         self.tol = float(tol)
         self.last_cast = 0  # rays cast by the last query (all cameras)
         self._model: mujoco.MjModel | None = None
+        self._cameras = None
 
     def _forget(self, model: mujoco.MjModel, pose: np.ndarray) -> None:
         m, c = self.num_points, self.num_cameras
@@ -397,7 +398,10 @@ class VisibilityCache:
         if self._model is not model or self._pose.shape[0] != model.ngeom:
             self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
             return
-        cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
+        if self._cameras is not cameras:  # the same list every call, as the tracker's
+            self._cameras = cameras
+            self._cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
+        cam_pos = self._cam_pos
         if _invalidate_kernel(data.geom_xpos, data.geom_xmat, self._pose, model.geom_rbound,
                               self._vis_geom, self._moving, self._exact, model.geom_size,
                               cam_pos, points, self.valid, self.seen, self.blocker, self.ray,
