@@ -7,8 +7,8 @@ a trajectory of the hand circling 2 cm around its start. The raw physics of each
 (``<robot>_n<N>_<mode>_raw_physics_ms``) is the very ``mj_step(nstep=control_substeps)``
 calls those steps ran, replayed from the same states with the controls the environments
 sent; ``<robot>_raw_repeated_ms`` is the older figure, one state stepped over and over
-(a little cheaper: the arm settles). Times are process CPU time, best of five chunks
-(see ``_best_ms``).
+(a little cheaper: the arm settles). Times are process CPU time, best of ten chunks of
+env steps (each replayed right after it) and of five chunks elsewhere (see ``_best_ms``).
 
 ``<robot>_n1_state_expert_step_ms`` (and its ``_raw_physics_ms``) is a state-only episode
 of the scripted expert that grasps the handle and opens a door: while the part moves every
@@ -50,6 +50,7 @@ __all__ = ["run", "measure"]
 
 ROBOTS = ("gripper", "franka")
 _REPEATS = 5
+_CHUNKS = 10  # env-step chunks, each followed at once by its raw replay (see _time_env)
 
 
 def _best_ms(fn, calls: int) -> float:
@@ -93,7 +94,8 @@ def _time_env(
     Each chunk of ``steps`` env steps records every environment's ``ctrl`` after each
     step (the targets its physics ran with) and the states before the chunk; the same
     ``mj_step(nstep=control_substeps)`` calls are then replayed from those states with
-    those controls and timed. Best chunk of each (see ``_best_ms``)."""
+    those controls and timed, right after the chunk (so a slow spell of a shared machine
+    tends to hit both). Best of ``_CHUNKS`` chunks of each (CPU time, as ``_best_ms``)."""
     import mujoco
 
     from hiddenkin.envs.vector import HiddenkinVecEnv
@@ -102,7 +104,7 @@ def _time_env(
                            max_objects=4, episode_length=10_000, seed=0, **overrides)
     obs, _ = venv.reset()
     j = len(venv.envs[0].scene.robot.joint_names)
-    actions = _circle_actions(obs, j, warmup + steps * _REPEATS)
+    actions = _circle_actions(obs, j, warmup + steps * _CHUNKS)
     for t in range(warmup):
         venv.step(actions[t])
     scenes = [e.scene for e in venv.envs]
@@ -111,7 +113,7 @@ def _time_env(
     nstep = venv.config.control_substeps
     best_env = best_raw = float("inf")
     it = iter(actions[warmup:])
-    for _ in range(_REPEATS):
+    for _ in range(_CHUNKS):
         states = []
         for sc in scenes:
             st = np.empty(mujoco.mj_stateSize(sc.model, kind))
@@ -254,7 +256,7 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         ``<robot>_state_over_physics`` and ``<robot>_<part>_ms``.
     """
     ns = (1, 2) if quick else (1, 16)
-    steps = {1: 4 if quick else 30, ns[1]: 2 if quick else 6}
+    steps = {1: 4 if quick else 20, ns[1]: 2 if quick else 4}
     warmup = 1 if quick else 3
     res: dict[str, Any] = {"num_envs": list(ns), "num_points": 4000, "cameras": 3,
                            "quick": quick}
