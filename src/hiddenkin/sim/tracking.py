@@ -18,11 +18,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from hiddenkin.sim.cameras import (
-    VISUAL_GROUPS,
-    CameraSpec,
-    render_point_cloud,
-)
+from hiddenkin.sim.cameras import VISUAL_GROUPS, CameraSpec, render_point_cloud
 
 __all__ = ["TrackerConfig", "PointTracker", "VisibilityCache"]
 
