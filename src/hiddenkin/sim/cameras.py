@@ -21,6 +21,7 @@ from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from hiddenkin.sim.transforms import mat_to_quat, quat_from_axis_angle, quat_to_mat
 
@@ -328,6 +329,42 @@ def _assemble(
 _HIDDEN_GROUP = 5  # a geom group no camera sees (VISUAL_GROUPS[5] == 0)
 
 
+def ray_geom_masks(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """``(ngeom,)`` bool masks: the geoms the depth rays test (groups of
+    :data:`VISUAL_GROUPS`), and those of them that can move (not welded to the world)."""
+    vis = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
+    return vis, vis & (model.body_weldid[model.geom_bodyid] != 0)
+
+
+@njit(cache=True)
+def moved_geoms(xpos, xmat, pose, rbound, vis, moving, tol, moved) -> bool:
+    """Mark in ``moved`` the ray-tested geoms whose bounding sphere moved more than ``tol``
+    since ``pose`` (``(ngeom, 12)``: position, then flat rotation) and bring their rows of
+    ``pose`` up to date (sub-``tol`` drift accumulates until it counts). Returns ``True``
+    when a geom that cannot move did (the model was edited; ``pose`` is left as it was)."""
+    moved[:] = False
+    for g in range(xpos.shape[0]):
+        if not vis[g]:
+            continue
+        dp = 0.0
+        for k in range(3):
+            dp = max(dp, abs(xpos[g, k] - pose[g, k]))
+        dr = 0.0
+        for k in range(9):
+            dr = max(dr, abs(xmat[g, k] - pose[g, 3 + k]))
+        if dp + 3.0 * dr * rbound[g] > tol:
+            if not moving[g]:
+                return True
+            moved[g] = True
+    for g in range(xpos.shape[0]):
+        if moved[g]:
+            for k in range(3):
+                pose[g, k] = xpos[g, k]
+            for k in range(9):
+                pose[g, 3 + k] = xmat[g, k]
+    return False
+
+
 class IncrementalCaster:
     """The clouds of :func:`render_point_cloud` for successive frames of one scene, casting
     again only the rays that moving geoms can have changed.
@@ -387,8 +424,8 @@ class IncrementalCaster:
 
     def _full_cast(self, model: mujoco.MjModel, data: mujoco.MjData, pose: np.ndarray) -> None:
         self._model = model
-        self._vis = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
-        self._moving = self._vis & (model.body_weldid[model.geom_bodyid] != 0)
+        self._vis, self._moving = ray_geom_masks(model)
+        self._moved = np.zeros(model.ngeom, dtype=bool)
         self._hits = [_cast(model, data, cam, self.cutoff) for cam in self.cameras]
         self._pose = pose.copy()
         self.last_recast = sum(len(g) for g, _ in self._hits)
@@ -397,17 +434,15 @@ class IncrementalCaster:
         self, model: mujoco.MjModel, data: mujoco.MjData
     ) -> list[tuple[np.ndarray, np.ndarray]]:
         """Bring the cached hits to the current state; returns them (not copies)."""
-        pose = np.concatenate([data.geom_xpos, data.geom_xmat], axis=1)
-        if self._model is not model or self._pose is None or self._pose.shape != pose.shape:
-            self._full_cast(model, data, pose)
+        if self._model is not model or self._pose is None or self._pose.shape[0] != model.ngeom:
+            self._full_cast(model, data, np.concatenate([data.geom_xpos, data.geom_xmat], 1))
             return self._hits
         r = model.geom_rbound
-        diff = np.abs(pose - self._pose)
-        moved = self._vis & (diff[:, :3].max(1) + 3.0 * diff[:, 3:].max(1) * r > self.tol)
-        if np.any(moved & ~self._moving):  # scenery moved (the model was edited)
-            self._full_cast(model, data, pose)
+        moved = self._moved
+        if moved_geoms(data.geom_xpos, data.geom_xmat, self._pose, r, self._vis,
+                       self._moving, self.tol, moved):  # scenery moved (the model was edited)
+            self._full_cast(model, data, np.concatenate([data.geom_xpos, data.geom_xmat], 1))
             return self._hits
-        self._pose[moved] = pose[moved]  # sub-tol drift accumulates until it counts
         self.last_recast = 0
         if not moved.any():
             return self._hits

@@ -18,7 +18,13 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from hiddenkin.sim.cameras import VISUAL_GROUPS, CameraSpec, render_point_cloud
+from hiddenkin.sim.cameras import (
+    VISUAL_GROUPS,
+    CameraSpec,
+    moved_geoms,
+    ray_geom_masks,
+    render_point_cloud,
+)
 
 __all__ = ["TrackerConfig", "PointTracker", "VisibilityCache"]
 
@@ -215,31 +221,14 @@ def _cast_kernel(origin, points, idx, xpos, xmat, size, rbound, kind, geoms, vis
 def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, exact, size, cam_pos, points,
                        valid, seen, blocker, ray, at, tol, vis_tol) -> bool:
     """Bring the cached answers to the current state (see :class:`VisibilityCache`):
-    drop those the scene's changes can have altered, settle exactly the ones a moved box
+    drop those the scene's changes can have altered, settle exactly the ones a moved box,
     cylinder or sphere now hides (``exact``: 1, 2, 3; 0 no exact test), update ``pose``
-    of the moved geoms; all in place. Returns ``True`` when scenery moved (the caller
-    forgets everything)."""
-    ng = xpos.shape[0]
-    moved = np.zeros(ng, dtype=np.bool_)
-    for g in range(ng):
-        if not vis_geom[g]:
-            continue
-        dp = 0.0
-        for k in range(3):
-            dp = max(dp, abs(xpos[g, k] - pose[g, k]))
-        dr = 0.0
-        for k in range(9):
-            dr = max(dr, abs(xmat[g, k] - pose[g, 3 + k]))
-        if dp + 3.0 * dr * rbound[g] > tol:
-            if not moving[g]:
-                return True
-            moved[g] = True
+    of the moved geoms (:func:`~hiddenkin.sim.cameras.moved_geoms`); all in place.
+    Returns ``True`` when scenery moved (the caller forgets everything)."""
+    moved = np.zeros(xpos.shape[0], dtype=np.bool_)
+    if moved_geoms(xpos, xmat, pose, rbound, vis_geom, moving, tol, moved):
+        return True
     ids = np.flatnonzero(moved)
-    for g in ids:  # sub-tol drift accumulates until it counts
-        for k in range(3):
-            pose[g, k] = xpos[g, k]
-        for k in range(9):
-            pose[g, 3 + k] = xmat[g, k]
     nc, m = valid.shape
     for c in range(nc):
         # cones of the moved geoms' bounding spheres seen from this camera
@@ -366,8 +355,7 @@ class VisibilityCache:
         m, c = self.num_points, self.num_cameras
         self._model = model
         self._pose = pose.copy()
-        self._vis_geom = VISUAL_GROUPS[np.clip(model.geom_group, 0, 5)] > 0
-        self._moving = self._vis_geom & (model.body_weldid[model.geom_bodyid] != 0)
+        self._vis_geom, self._moving = ray_geom_masks(model)
         # boxes, cylinders and spheres the rays test (mj_multiRay skips transparent geoms):
         # a moved one that crosses a ray hides its point, no cast needed
         alpha = model.geom_rgba[:, 3].copy()

@@ -1,8 +1,9 @@
 """Compile the simulation's CPU kernels ahead of use: ``python -m hiddenkin.sim.warmup``.
 
-The Franka's IK, the gripper's closed-form targets and the tracker's visibility kernels
-(:mod:`hiddenkin.sim.kinematics`, :mod:`hiddenkin.sim.tracking`) are compiled by Numba on
-first use (about 15 s on a laptop core) and cached on disk next to their source. ``make``
+The Franka's IK, the gripper's closed-form targets, the tracker's visibility kernels and
+the cameras' moved-geom test (:mod:`hiddenkin.sim.kinematics`, :mod:`hiddenkin.sim.tracking`,
+:mod:`hiddenkin.sim.cameras`) are compiled by Numba on first use (about 15 s on a laptop
+core) and cached on disk next to their source. ``make``
 runs this once when it builds the virtualenv, beside ``hiddenkin.articulation.warmup``.
 It steps both robots in a small scene with a moving hand and an opening part, which
 compiles exactly the signatures the environments use.
@@ -21,6 +22,7 @@ __all__ = ["compile_kernels"]
 def compile_kernels(verbose: bool = True) -> float:
     """Step each robot's scene a few times with the tracker on; returns the seconds taken."""
     from hiddenkin.assets.splits import load_split
+    from hiddenkin.sim.cameras import IncrementalCaster
     from hiddenkin.sim.demo_objects import simple_cabinet
     from hiddenkin.sim.scene import build_scene
     from hiddenkin.sim.tracking import PointTracker, TrackerConfig
@@ -35,6 +37,7 @@ def compile_kernels(verbose: bool = True) -> float:
         sc.reset()
         tracker = PointTracker.for_scene(sc, TrackerConfig(num_points=16)).reset(
             sc.model, sc.data, rng)
+        caster = IncrementalCaster(sc.cameras)
         pos, quat = sc.robot.ee_pose(sc.data)
         for t in range(3):
             sc.robot.set_targets(sc.data, pos + 0.01 * t, quat, np.full(2, 0.04))
@@ -42,6 +45,7 @@ def compile_kernels(verbose: bool = True) -> float:
             sc.data.qpos[sc.target_qpos_adr] = 0.05 * t  # the part moves: rays are cast
             mujoco.mj_forward(sc.model, sc.data)
             tracker.observe(sc.data, rng)
+            caster.cast(sc.model, sc.data)
     seconds = time.perf_counter() - t0
     if verbose:
         print(f"simulation kernels ready ({seconds:.1f} s)")
