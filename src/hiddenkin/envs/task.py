@@ -67,12 +67,6 @@ def default_config() -> OpenPartConfig:
     return OpenPartConfig()
 
 
-def _quat_from_mat(mat9: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(mat9, dtype=np.float64))
-    return -q if q[0] < 0 else q
-
-
 class OpenPartEnv(gym.Env):
     """Open the target part of an articulated object without seeing its joint.
 
@@ -372,15 +366,10 @@ class OpenPartEnv(gym.Env):
 
     # -- observations ----------------------------------------------------------------
     def _proprio_into(self, out: np.ndarray) -> None:
-        s, j = self.scene, self._J
-        d, robot = s.data, s.robot
-        sid, bid = robot.ee_site_id, s.target_body_id
-        out[:j] = d.qpos[robot.qpos_adr]
-        out[j: 2 * j] = d.qvel[robot.dof_adr]
-        out[2 * j: 2 * j + 3] = d.xpos[robot.base_body_id]
-        out[2 * j + 3: 2 * j + 6] = d.site_xpos[sid]
-        out[2 * j + 6: 2 * j + 10] = _quat_from_mat(d.site_xmat[sid])
-        out[2 * j + 10:] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
+        s = self.scene
+        d, bid = s.data, s.target_body_id
+        s.robot.proprio_into(d, out)  # the robot's 2 J + 10, then the part centre
+        out[2 * self._J + 10:] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
 
     def _privileged_into(self, out: np.ndarray) -> None:
         s = self.scene

@@ -172,16 +172,18 @@ class Robot:
         joint velocities ``(J,)``, base position ``(3,)``, end-effector position ``(3,)``
         and quaternion ``(4,)`` wxyz (sign fixed to ``w >= 0``). See :meth:`proprio_names`.
         """
-        pos, quat = self.ee_pose(data)
-        return np.concatenate(
-            [
-                data.qpos[self.qpos_adr],
-                data.qvel[self.dof_adr],
-                data.xpos[self.base_body_id],
-                pos,
-                quat,
-            ]
-        ).astype(np.float32)
+        out = np.empty(self.proprio_dim, np.float32)
+        self.proprio_into(data, out)
+        return out
+
+    def proprio_into(self, data: mujoco.MjData, out: np.ndarray) -> None:
+        """Write :meth:`proprio` into ``out[:2 J + 10]`` (the environment's observation row)."""
+        j, sid = len(self.joint_names), self.ee_site_id
+        out[:j] = data.qpos[self.qpos_adr]
+        out[j: 2 * j] = data.qvel[self.dof_adr]
+        out[2 * j: 2 * j + 3] = data.xpos[self.base_body_id]
+        out[2 * j + 3: 2 * j + 6] = data.site_xpos[sid]
+        out[2 * j + 6: 2 * j + 10] = _site_quat(data.site_xmat[sid])
 
     @property
     def proprio_dim(self) -> int:
