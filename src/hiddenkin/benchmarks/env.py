@@ -85,6 +85,35 @@ def _circle_actions(obs: dict[str, torch.Tensor], num_joints: int, steps: int) -
     return out
 
 
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def _snapshot(scenes) -> list[np.ndarray]:
+    """Each scene's integration state (what ``mj_step`` starts from)."""
+    out = []
+    for sc in scenes:
+        st = np.empty(mujoco.mj_stateSize(sc.model, _STATE))
+        mujoco.mj_getState(sc.model, sc.data, st, _STATE)
+        out.append(st)
+    return out
+
+
+def _replay_seconds(scenes, states, ctrls, nstep: int) -> float:
+    """CPU seconds of the raw physics of recorded steps: from ``states``, for each row of
+    ``ctrls`` (one control vector per scene), ``mj_step(nstep=nstep)`` on scratch data."""
+    scratch = []
+    for sc, st in zip(scenes, states, strict=True):
+        d = mujoco.MjData(sc.model)
+        mujoco.mj_setState(sc.model, d, st, _STATE)
+        scratch.append(d)
+    t0 = time.process_time()
+    for row in ctrls:
+        for sc, d, c in zip(scenes, scratch, row, strict=True):
+            d.ctrl[:] = c
+            mujoco.mj_step(sc.model, d, nstep=nstep)
+    return time.process_time() - t0
+
+
 def _time_env(
     robot: str, n: int, obs_mode: str, steps: int, warmup: int, **overrides: Any
 ) -> tuple[float, float, Any]:
@@ -96,8 +125,6 @@ def _time_env(
     ``mj_step(nstep=control_substeps)`` calls are then replayed from those states with
     those controls and timed, right after the chunk (so a slow spell of a shared machine
     tends to hit both). Best of ``_CHUNKS`` chunks of each (CPU time, as ``_best_ms``)."""
-    import mujoco
-
     from hiddenkin.envs.vector import HiddenkinVecEnv
 
     venv = HiddenkinVecEnv(n, robot=robot, obs_mode=obs_mode, splits=("train_door",),
@@ -108,31 +135,17 @@ def _time_env(
     for t in range(warmup):
         venv.step(actions[t])
     scenes = [e.scene for e in venv.envs]
-    kind = mujoco.mjtState.mjSTATE_INTEGRATION
-    scratch = [mujoco.MjData(sc.model) for sc in scenes]
-    nstep = venv.config.control_substeps
     best_env = best_raw = float("inf")
     it = iter(actions[warmup:])
     for _ in range(_CHUNKS):
-        states = []
-        for sc in scenes:
-            st = np.empty(mujoco.mj_stateSize(sc.model, kind))
-            mujoco.mj_getState(sc.model, sc.data, st, kind)
-            states.append(st)
-        ctrls = []
+        states, ctrls = _snapshot(scenes), []
         t0 = time.process_time()
         for _ in range(steps):
             venv.step(next(it))
             ctrls.append([sc.data.ctrl.copy() for sc in scenes])
         best_env = min(best_env, (time.process_time() - t0) / steps)
-        for sc, d, st in zip(scenes, scratch, states, strict=True):
-            mujoco.mj_setState(sc.model, d, st, kind)
-        t0 = time.process_time()
-        for row in ctrls:
-            for sc, d, c in zip(scenes, scratch, row, strict=True):
-                d.ctrl[:] = c
-                mujoco.mj_step(sc.model, d, nstep=nstep)
-        best_raw = min(best_raw, (time.process_time() - t0) / steps)
+        raw = _replay_seconds(scenes, states, ctrls, venv.config.control_substeps)
+        best_raw = min(best_raw, raw / steps)
     return best_env / n * 1e3, best_raw / n * 1e3, venv
 
 
@@ -142,8 +155,6 @@ def _time_expert(robot: str, steps: int) -> tuple[float, float, float]:
     ``HiddenkinVecEnv.step`` (each call timed on its own, the expert's thinking left out)
     and of the raw physics replayed with the same controls, best of two runs of the same
     episode, and the final opening."""
-    import mujoco
-
     from hiddenkin.envs.vector import HiddenkinVecEnv
     from hiddenkin.experts.scripted import ScriptedExpert
 
@@ -156,25 +167,17 @@ def _time_expert(robot: str, steps: int) -> tuple[float, float, float]:
         venv.reset()
         sc = venv.envs[0].scene
         expert = ScriptedExpert(sc)
-        kind = mujoco.mjtState.mjSTATE_INTEGRATION
-        st = np.empty(mujoco.mj_stateSize(sc.model, kind))
-        mujoco.mj_getState(sc.model, sc.data, st, kind)
+        states = _snapshot([sc])
         t_env, ctrls = 0.0, []
         for _ in range(steps):
             a = torch.as_tensor(np.concatenate(expert.act()), dtype=torch.float32)[None]
             t0 = time.process_time()
             venv.step(a)
             t_env += time.process_time() - t0
-            ctrls.append(sc.data.ctrl.copy())
+            ctrls.append([sc.data.ctrl.copy()])
         q = sc.target_q()
-        d = mujoco.MjData(sc.model)
-        mujoco.mj_setState(sc.model, d, st, kind)
-        nstep = venv.config.control_substeps
-        t0 = time.process_time()
-        for c in ctrls:
-            d.ctrl[:] = c
-            mujoco.mj_step(sc.model, d, nstep=nstep)
-        best_raw = min(best_raw, (time.process_time() - t0) / steps)
+        raw = _replay_seconds([sc], states, ctrls, venv.config.control_substeps)
+        best_raw = min(best_raw, raw / steps)
         best_env = min(best_env, t_env / steps)
         venv.close()
     return best_env * 1e3, best_raw * 1e3, q
