@@ -369,3 +369,66 @@ def test_resampling_keeps_a_type_whose_mass_underflows_exp():
     assert int((new.types == JointType.REVOLUTE).sum()) >= 3
     log_rev = torch.logsumexp(new.log_weights[new.types == JointType.REVOLUTE], 0)
     assert float(log_rev) == pytest.approx(-2000 - math.log(2), abs=1e-3)  # float32 weights
+
+
+@pytest.mark.parametrize("backend", ["auto", "torch"])
+def test_reset_rows_starts_one_environment_over(backend):
+    """A row reset mid-episode takes the new prior and anchor and then finds the new joint;
+    the other rows keep their particles, anchors and step counts."""
+    rng = np.random.default_rng(5)
+    parts, tracks = [], []
+    for jt in (JointType.REVOLUTE, JointType.PRISMATIC):
+        pts, frame = random_panel(rng, 120)
+        j = random_joint(rng, pts, frame, jt)
+        total = 0.5 if jt == JointType.REVOLUTE else 0.15
+        tracks.append(make_tracks(pts, j, np.linspace(0, total, 9), TrackNoise(sigma=0.0015), rng))
+        parts.append(pts)
+    cfg = BeliefConfig(backend=backend)
+    obs = PartObservation(torch.tensor(np.stack(parts), dtype=torch.float32))
+    gen = torch.Generator().manual_seed(3)
+    b = ArticulationBelief(UniformPrior().sample(obs, 150, gen), cfg, generator=gen)
+    frames = np.stack(tracks, 1)  # (T+1, N, M, 3)
+    for f in frames[:5]:
+        b.update(torch.tensor(f, dtype=torch.float32))
+    before = b.state
+    # env 1 starts a new episode on a hinged panel
+    pts, frame = random_panel(rng, 120)
+    j = random_joint(rng, pts, frame, JointType.REVOLUTE)
+    new = make_tracks(pts, j, np.linspace(0, 0.5, 9), TrackNoise(sigma=0.0015), rng)
+    fresh = UniformPrior().sample(
+        PartObservation(torch.tensor(np.stack([parts[0], pts]), dtype=torch.float32)), 150, gen
+    )
+    rows = torch.tensor([False, True])
+    anchor = torch.tensor(np.stack([frames[5, 0], new[0]]), dtype=torch.float32)
+    b.reset_rows(rows, fresh, anchor)
+    s = b.state
+    assert torch.equal(s.hypotheses.types[0], before.hypotheses.types[0])
+    assert torch.equal(s.hypotheses.axis[0], before.hypotheses.axis[0])
+    assert torch.equal(s.anchor[0], before.anchor[0])
+    assert torch.equal(s.loglik[0], before.loglik[0])
+    assert int(s.steps[0]) == int(before.steps[0]) and int(s.steps[1]) == 0
+    assert torch.equal(s.hypotheses.types[1], fresh.types[1])
+    assert torch.equal(s.anchor[1], anchor[1]) and torch.equal(s.previous[1], anchor[1])
+    assert torch.all(s.loglik[1] == 0)
+    assert torch.equal(s.hypotheses.reference[1], fresh.reference[1])
+    for t in range(1, 9):
+        f = np.stack([frames[min(5 + t, 8), 0], new[t]])
+        b.update(torch.tensor(f, dtype=torch.float32))
+    assert map_estimate(b.hypotheses, 0)[0] == JointType.REVOLUTE
+    jt1, u1, _ = map_estimate(b.hypotheses, 1)
+    assert jt1 == JointType.REVOLUTE
+    assert line_angle_deg(u1, j.axis) < 5.0
+
+
+def test_reset_rows_checks_its_input():
+    gen = torch.Generator().manual_seed(0)
+    obs = PartObservation(torch.rand(2, 50, 3))
+    h = UniformPrior().sample(obs, 20, gen)
+    b = ArticulationBelief(h, generator=gen)
+    b.update(torch.rand(2, 30, 3))
+    with pytest.raises(ValueError, match="rows must be"):
+        b.reset_rows(torch.tensor([True]), h, torch.rand(2, 30, 3))
+    with pytest.raises(ValueError, match="anchor is needed"):
+        b.reset_rows(torch.tensor([True, False]), h)
+    with pytest.raises(ValueError, match="anchor must be"):
+        b.reset_rows(torch.tensor([True, False]), h, torch.rand(2, 31, 3))

@@ -135,7 +135,15 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
     obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
         [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
     assert dones.dtype == torch.long and extras["time_outs"].shape == (2,)
+    assert extras["time_outs"].dtype == torch.bool
     assert "/reward/rot" in extras["log"]
+    # run to the time limit: the ended episodes' last observations come back as groups
+    while not bool(dones.any()):
+        obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
+            [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
+    assert bool(extras["time_outs"].all())
+    fo = extras["final_obs"]
+    assert set(fo.keys()) == set(obs.keys()) and fo["proprio"].shape == obs["proprio"].shape
 
 
 def test_rsl_rl_adapter_removes_nan_tracks():

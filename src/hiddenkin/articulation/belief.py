@@ -72,6 +72,7 @@ __all__ = [
     "UpdateInfo",
     "init_belief",
     "update_belief",
+    "reset_rows",
     "stratified_resample",
     "effective_sample_size",
     "ArticulationBelief",
@@ -1062,6 +1063,77 @@ def _update_fused(
     return new_state, info
 
 
+def reset_rows(
+    state: BeliefState, rows: Tensor, hypotheses: Hypotheses, anchor: Tensor | None = None
+) -> BeliefState:
+    """Start new episodes in some environments of a batched belief.
+
+    The rows in ``rows`` take their particles from ``hypotheses`` (a fresh prior sample),
+    forget their likelihood and step count, and, when ``anchor`` is given, record it as
+    their first observation (the next update scores the motion from it). The other rows
+    are left exactly as they are. A vector env that resets ended episodes in the same
+    step calls this with the new episodes' first tracks.
+
+    Args:
+        state: the batched belief, ``N`` environments.
+        rows: ``(N,)`` bool, the environments that start over.
+        hypotheses: ``(N, K)`` particles; only the rows in ``rows`` are read.
+        anchor: ``(N, M, 3)`` first observation of the new episodes (only those rows are
+            read); ``None`` leaves the rows without an anchor, which is allowed only
+            while no environment has one (the next update then records every row's).
+
+    Returns:
+        The new state.
+    """
+    h = state.hypotheses
+    n, k = h.types.shape
+    rows = torch.as_tensor(rows, dtype=torch.bool, device=h.types.device).reshape(-1)
+    if rows.shape != (n,):
+        raise ValueError(f"rows must be (N,) = ({n},) bool, got {tuple(rows.shape)}")
+    if hypotheses.types.shape != (n, k):
+        raise ValueError(
+            f"hypotheses must be (N, K) = ({n}, {k}), got {tuple(hypotheses.types.shape)}"
+        )
+    if not bool(rows.any()):
+        return state
+    if anchor is None and state.anchor is not None:
+        raise ValueError("an anchor is needed: the other environments already have theirs")
+    sel = rows[:, None]
+    new_h = Hypotheses(
+        types=torch.where(sel, hypotheses.types, h.types),
+        axis=torch.where(sel[..., None], hypotheses.axis.to(h.axis.dtype), h.axis),
+        pivot=torch.where(sel[..., None], hypotheses.pivot.to(h.pivot.dtype), h.pivot),
+        log_weights=torch.where(sel, hypotheses.log_weights.to(h.log_weights.dtype),
+                                h.log_weights),
+        reference=torch.where(sel, hypotheses.reference.to(h.reference.dtype), h.reference),
+    )
+    loglik = torch.where(sel, torch.zeros_like(state.loglik), state.loglik)
+    steps = state.steps
+    if steps.numel() == n:
+        steps = torch.where(rows, torch.zeros_like(steps), steps)
+    if state.anchor is None:
+        return replace(state, hypotheses=new_h, loglik=loglik, steps=steps)
+    if anchor.shape != state.anchor.shape:
+        raise ValueError(
+            f"anchor must be {tuple(state.anchor.shape)} like the first observation, "
+            f"got {tuple(anchor.shape)}"
+        )
+    anchor = anchor.to(state.anchor.dtype)
+    sel3 = rows[:, None, None]
+    new_anchor = torch.where(sel3, anchor, state.anchor)
+    new_prev = torch.where(sel3, anchor, state.previous)
+    scored = state.scored
+    if scored is not None:
+        stats, sigma, inliers = scored
+        z_stats, z_sigma, z_in = _no_motion(new_anchor)
+        scored = (
+            _where_stats(rows, z_stats, stats),
+            torch.where(rows, z_sigma, sigma),
+            torch.where(sel, z_in, inliers),
+        )
+    return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored)
+
+
 def _where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
     """Per-environment choice between two particle sets; ``sel`` is ``(N, 1)``."""
     if bool(sel.all()):
@@ -1124,6 +1196,12 @@ class ArticulationBelief:
         else:  # nothing usable: the particles are unchanged, the readouts stay valid
             self._state = new_state
         return info
+
+    def reset_rows(
+        self, rows: Tensor, hypotheses: Hypotheses, anchor: Tensor | None = None
+    ) -> None:
+        """Start new episodes in the environments ``rows`` (see :func:`reset_rows`)."""
+        self.state = reset_rows(self._state, rows, hypotheses, anchor)
 
     def entropy(self) -> Tensor:
         """``(N,)`` belief entropy (paper Eq. belief_entropy); computed once per state."""

@@ -21,7 +21,31 @@ import numpy as np
 
 from hiddenkin.envs.config import RewardConfig
 
-__all__ = ["RewardTerms", "rotation_reward", "distance_reward", "task_reward"]
+__all__ = [
+    "RewardTerms", "TASK_TERMS", "term_weights", "weighted_sum", "rotation_reward",
+    "distance_reward", "task_reward",
+]
+
+TASK_TERMS = ("rot", "dist", "succ")
+"""Names of the task reward's terms, in the order of :class:`RewardTerms`."""
+
+
+def term_weights(cfg: RewardConfig) -> dict[str, float]:
+    """``{term name: weight}`` of the task reward (``lambda_r, lambda_d, lambda_s``)."""
+    return {"rot": cfg.lambda_rot, "dist": cfg.lambda_dist, "succ": cfg.lambda_succ}
+
+
+def weighted_sum(terms: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+    """``sum_k weights[k] * terms[k]`` over batched named terms (every weighted name must
+    be present; a term without a weight is reported but not paid)."""
+    missing = sorted(set(weights) - set(terms))
+    if missing:
+        raise KeyError(f"reward weights name terms that were not computed: {missing}")
+    total = None
+    for k, w in weights.items():
+        v = w * np.asarray(terms[k], dtype=np.float64)
+        total = v if total is None else total + v
+    return total
 
 
 @dataclass(frozen=True)
@@ -41,6 +65,10 @@ class RewardTerms:
     dist: np.ndarray
     succ: np.ndarray
     bonus_paid: np.ndarray
+
+    def named(self) -> dict[str, np.ndarray]:
+        """The unweighted terms by name (:data:`TASK_TERMS`)."""
+        return {"rot": self.rot, "dist": self.dist, "succ": self.succ}
 
 
 def rotation_reward(approach: np.ndarray, part_normal: np.ndarray) -> np.ndarray:
@@ -101,7 +129,7 @@ def task_reward(
     dist = distance_reward(grasp_pos, handle_pos)
     crossed = np.asarray(q) > np.asarray(bonus_threshold)
     succ = (crossed & ~np.asarray(bonus_paid, dtype=bool)).astype(np.float64)
-    reward = cfg.lambda_rot * rot + cfg.lambda_dist * dist + cfg.lambda_succ * succ
+    reward = weighted_sum({"rot": rot, "dist": dist, "succ": succ}, term_weights(cfg))
     return RewardTerms(
         reward=reward, rot=rot, dist=dist, succ=succ, bonus_paid=np.asarray(bonus_paid) | crossed
     )

@@ -534,7 +534,10 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
     Returns:
         ``(N,)`` arrays: ``reward``, ``q``, ``dq`` (NaN on a fault), ``reward_rot``,
         ``reward_dist``, ``reward_succ`` and the flags ``fault``, ``success``,
-        ``terminated``, ``truncated``, ``bonus_paid``.
+        ``terminated``, ``truncated``, ``bonus_paid``; and ``"terms"``, the unweighted
+        reward terms by name (``hiddenkin.envs.rewards.TASK_TERMS``, 0 on a fault), which
+        a wrapper extends with its own terms and re-weights
+        (``hiddenkin.envs.rewards.weighted_sum``).
     """
     n = len(envs)
     checked = []
@@ -568,6 +571,7 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
                  ("reward_dist", terms.dist), ("reward_succ", terms.succ)):
         out[k] = np.where(live, v, 0.0)
     out["bonus_paid"] = live & terms.bonus_paid
+    out["terms"] = {k: np.where(live, v, 0.0) for k, v in terms.named().items()}
     for i in np.flatnonzero(live):
         e = envs[i]
         e._bonus_paid = bool(terms.bonus_paid[i])

@@ -122,8 +122,10 @@ class HiddenkinVecEnv:
         Returns:
             ``(obs, reward (N,), terminated (N,) bool, truncated (N,) bool, info)``;
             ``info`` holds ``(N,)`` tensors ``success``, ``q``, ``fault``, ``done``,
-            ``reward_rot``, ``reward_dist``, ``reward_succ``, and ``final_obs`` (the
-            stacked last observations when any environment ended this step, else None).
+            ``reward_rot``, ``reward_dist``, ``reward_succ``, ``reward_terms`` (the
+            unweighted task terms by name, ``(N,)`` each; ``reward`` is their weighted
+            sum), and ``final_obs`` (the stacked last observations when any environment
+            ended this step, else None).
         """
         if not self._started:
             raise RuntimeError("step() before reset()")
@@ -148,6 +150,7 @@ class HiddenkinVecEnv:
         self.episode_length_buf = _tensor(lengths, dev)  # r's arrays are fresh: no copies
         info: dict[str, Any] = {k: _tensor(r[k], dev) for k in (
             "success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")}
+        info["reward_terms"] = {k: _tensor(v, dev) for k, v in r["terms"].items()}
         info["done"] = _tensor(done, dev)
         info["final_obs"] = final
         return (
@@ -211,7 +214,9 @@ class RslRlVecEnv(_RslVecEnv):
     "privileged"]}``.
 
     ``step`` returns ``dones`` as int64 (terminated or truncated) and ``extras`` with
-    ``"time_outs"`` (truncations) and ``"log"`` (means of the reward terms and success).
+    ``"time_outs"`` (bool, truncations), ``"final_obs"`` (the groups of the ended
+    episodes' last observations, present when any environment ended) and ``"log"``
+    (means of the reward terms and success).
 
     Args:
         env: the vector env.
@@ -255,9 +260,10 @@ class RslRlVecEnv(_RslVecEnv):
     def step(self, actions: torch.Tensor):
         obs, rew, term, trunc, info = self.env.step(actions)
         dones = (term | trunc).long()
-        log = {f"/reward/{k[7:]}": info[k].float().mean() for k in
-               ("reward_rot", "reward_dist", "reward_succ")}
+        log = {f"/reward/{k}": v.float().mean() for k, v in info["reward_terms"].items()}
         log["/task/success"] = info["success"].float().mean()
         log["/task/fault"] = info["fault"].float().mean()
-        extras = {"time_outs": trunc.long(), "log": log}
+        extras = {"time_outs": trunc.bool(), "log": log}
+        if info["final_obs"] is not None:
+            extras["final_obs"] = self._groups(info["final_obs"])
         return self._groups(obs), rew, dones, extras
