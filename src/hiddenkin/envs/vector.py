@@ -102,8 +102,33 @@ class HiddenkinVecEnv:
         base = self._seed if seed is None else int(seed)
         names = [e.reset(seed=base + i)[1]["object_name"] for i, e in enumerate(self.envs)]
         self._started = True
-        self.episode_length_buf.zero_()
+        # a fresh tensor: the last one may have been made under torch.inference_mode
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         return _tensors(self._buf, self.device), {"object_name": names}
+
+    def reset_rows(
+        self, rows: list[int], seeds: list[int], options: list[dict] | None = None
+    ) -> dict[str, torch.Tensor]:
+        """Start new episodes in some environments only (the others are left as they are).
+
+        Args:
+            rows: environment indices.
+            seeds: one seed per row.
+            options: one ``OpenPartEnv.reset`` options dict per row (e.g.
+                ``{"object_index": i}``), or ``None``.
+
+        Returns:
+            The current observation groups ``(N, ...)``.
+        """
+        if len(seeds) != len(rows) or (options is not None and len(options) != len(rows)):
+            raise ValueError("reset_rows needs one seed (and one options dict) per row")
+        lengths = self.episode_length_buf.clone()  # may have been made in inference mode
+        for j, i in enumerate(rows):
+            self.envs[i].reset(seed=int(seeds[j]), options=None if options is None else options[j])
+            lengths[i] = 0
+        self.episode_length_buf = lengths
+        self._started = self._started or len(rows) == self.num_envs
+        return _tensors(self._buf, self.device)
 
     def get_observations(self) -> dict[str, torch.Tensor]:
         """The current observation groups ``(N, ...)`` (resets first if never reset)."""

@@ -1,1 +1,12 @@
+"""The learned policy: belief in the loop, the point-cloud student, DAgger, runs.
 
+- :mod:`~hiddenkin.learning.actions`: the bounded end-effector delta the policy outputs.
+- :mod:`~hiddenkin.learning.config`: typed run configuration and the ``cpu`` / ``paper``
+  presets.
+- :mod:`~hiddenkin.learning.wrapper`: the vector env with a belief per environment and the
+  policy's observation O'_t (cloud + flow), as an ``rsl_rl`` ``VecEnv``.
+- :mod:`~hiddenkin.learning.networks`: the PointNet student (Gaussian actor) and critic.
+- :mod:`~hiddenkin.learning.dagger`: DAgger on ``rsl_rl``'s distillation algorithm.
+- :mod:`~hiddenkin.learning.runner`: the training loop, atomic resumable checkpoints.
+- :mod:`~hiddenkin.learning.policy`: a trained student as a controller.
+"""

@@ -1,0 +1,140 @@
+"""The policy's action: a bounded change of the end-effector pose and a gripper command.
+
+A policy outputs ``a`` in ``[-1, 1]^7`` per environment: ``a[0:3]`` the translation of the
+``ee`` site (world axes) in units of ``max_translation``, ``a[3:6]`` its rotation as an
+axis-angle vector (world axes, applied on the left: ``q' = exp(a[3:6] max_rotation) q``) in
+units of ``max_rotation``, and ``a[6]`` the gripper (``+1`` fully open, ``-1`` closed, both
+fingers alike). :func:`delta_to_absolute` turns it into the environment's absolute target
+(``pos (3), quat wxyz (4), fingers (2)``) relative to the *measured* current pose, and
+:func:`absolute_to_delta` does the inverse for a teacher's absolute label, clipping it to
+the same box, so the student regresses exactly what it could have sent.
+
+Each component is clipped on its own (a box, not a ball): the box is what a ``tanh`` or a
+clipped Gaussian policy can reach, and a component at its bound means "as fast as allowed
+along this axis".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hiddenkin.sim.robots import FINGER_MAX
+
+__all__ = ["ACTION_DIM", "DeltaActionConfig", "delta_to_absolute", "absolute_to_delta"]
+
+ACTION_DIM = 7
+"""Translation (3), rotation (3), gripper (1)."""
+
+
+@dataclass(frozen=True)
+class DeltaActionConfig:
+    """Scale of the policy's action box."""
+
+    max_translation: float = 0.06
+    """Largest commanded ``ee`` displacement per step along each world axis (m); the
+    scripted expert moves at most 0.05 m per step while reaching."""
+    max_rotation: float = 0.2
+    """Largest commanded rotation per step about each world axis (rad); the expert turns
+    at most 0.15 rad per step while reaching."""
+
+    def __post_init__(self) -> None:
+        for f in ("max_translation", "max_rotation"):
+            v = getattr(self, f)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"DeltaActionConfig.{f} must be finite and > 0, got {v!r}")
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched Hamilton product of ``(..., 4)`` wxyz quaternions."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], -1)
+
+
+def _exp(v: np.ndarray) -> np.ndarray:
+    """``(..., 3)`` axis-angle vectors to unit quaternions ``(..., 4)``."""
+    ang = np.linalg.norm(v, axis=-1, keepdims=True)
+    half = 0.5 * ang
+    # sin(x/2)/x without the 0/0 at x = 0 (its limit 1/2)
+    s = np.where(ang > 1e-9, np.sin(half) / np.maximum(ang, 1e-12), 0.5 - ang**2 / 48.0)
+    return np.concatenate([np.cos(half), v * s], -1)
+
+
+def _log(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` to axis-angle ``(..., 3)`` (the shorter rotation)."""
+    q = np.where(q[..., :1] < 0, -q, q)
+    w = np.clip(q[..., :1], -1.0, 1.0)
+    xyz = q[..., 1:]
+    s = np.linalg.norm(xyz, axis=-1, keepdims=True)
+    ang = 2.0 * np.arctan2(s, w)
+    return np.where(s > 1e-9, xyz * (ang / np.maximum(s, 1e-12)), 2.0 * xyz)
+
+
+def _check(name: str, a: np.ndarray, width: int) -> np.ndarray:
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} must be (N, {width}), got {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
+def delta_to_absolute(
+    delta: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray, cfg: DeltaActionConfig
+) -> np.ndarray:
+    """The environment's absolute targets for policy actions.
+
+    Args:
+        delta: ``(N, 7)`` policy actions (clipped to ``[-1, 1]`` here).
+        ee_pos: ``(N, 3)`` measured ``ee`` positions (world, m).
+        ee_quat: ``(N, 4)`` measured ``ee`` orientations (wxyz).
+        cfg: the action box.
+
+    Returns:
+        ``(N, 9)`` targets: position, unit quaternion wxyz, two finger openings (m).
+    """
+    d = np.clip(_check("delta", delta, ACTION_DIM), -1.0, 1.0)
+    p = _check("ee_pos", ee_pos, 3)
+    q = _check("ee_quat", ee_quat, 4)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    pos = p + d[:, 0:3] * cfg.max_translation
+    quat = _quat_mul(_exp(d[:, 3:6] * cfg.max_rotation), q)
+    quat = np.where(quat[:, :1] < 0, -quat, quat)
+    fingers = np.repeat(0.5 * (d[:, 6:7] + 1.0) * FINGER_MAX, 2, axis=1)
+    return np.concatenate([pos, quat, fingers], 1)
+
+
+def absolute_to_delta(
+    action: np.ndarray, ee_pos: np.ndarray, ee_quat: np.ndarray, cfg: DeltaActionConfig
+) -> np.ndarray:
+    """Policy actions that come closest to absolute targets (each component clipped).
+
+    Args:
+        action: ``(N, 9)`` absolute targets (position, quaternion wxyz, fingers).
+        ee_pos: ``(N, 3)`` measured ``ee`` positions.
+        ee_quat: ``(N, 4)`` measured ``ee`` orientations (wxyz).
+        cfg: the action box.
+
+    Returns:
+        ``(N, 7)`` actions in ``[-1, 1]``; a target within the box maps back to itself
+        through :func:`delta_to_absolute`.
+    """
+    a = _check("action", action, 9)
+    p = _check("ee_pos", ee_pos, 3)
+    q = _check("ee_quat", ee_quat, 4)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    tq = a[:, 3:7] / np.maximum(np.linalg.norm(a[:, 3:7], axis=-1, keepdims=True), 1e-12)
+    conj = q * np.array([1.0, -1.0, -1.0, -1.0])
+    rot = _log(_quat_mul(tq, conj))
+    out = np.empty((len(a), ACTION_DIM))
+    out[:, 0:3] = (a[:, 0:3] - p) / cfg.max_translation
+    out[:, 3:6] = rot / cfg.max_rotation
+    out[:, 6] = 2.0 * a[:, 7:9].mean(1) / FINGER_MAX - 1.0
+    return np.clip(out, -1.0, 1.0)

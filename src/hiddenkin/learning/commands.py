@@ -1,0 +1,69 @@
+"""``hiddenkin train``: distil the privileged teacher into the point-cloud student."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["register", "train"]
+
+
+def train(args: argparse.Namespace) -> int:
+    import torch
+
+    from hiddenkin.learning.config import preset
+    from hiddenkin.learning.runner import DaggerRunner
+
+    torch.set_num_threads(max(1, int(args.threads)))
+    over: dict = {"method": args.method, "seed": args.seed, "stage": args.stage}
+    env: dict = {"robot": args.robot}
+    for flag, key in (("envs", "num_envs"), ("points", "num_points"),
+                      ("max_objects", "max_objects"), ("episode_length", "episode_length")):
+        v = getattr(args, flag)
+        if v is not None:
+            env[key] = v
+    over["env"] = env
+    dag: dict = {}
+    for flag, key in (("iterations", "iterations"), ("steps_per_env", "num_steps_per_env"),
+                      ("save_interval", "save_interval"), ("updates", "updates_per_iteration")):
+        v = getattr(args, flag)
+        if v is not None:
+            dag[key] = v
+    if dag:
+        over["dagger"] = dag
+    if args.particles is not None:
+        over["belief"] = {"num_particles": args.particles}
+    if args.device is not None:
+        over["device"] = args.device
+    cfg = preset(args.preset, **over)
+    runner = DaggerRunner(cfg, args.out, resume=args.resume)
+    try:
+        last = runner.learn()
+    finally:
+        runner.close()
+    print(f"trained {runner.iteration} iterations: {args.out}/policy.pt "
+          f"(loss {last.get('behavior', float('nan')):.4f})")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train the point-cloud student (DAgger from the teacher)")
+    p.add_argument("--method", default="ours",
+                   choices=["ours", "partmanip", "obs-flow", "nap-wo-post"])
+    p.add_argument("--stage", default="dagger", choices=["dagger"])
+    p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
+    p.add_argument("--robot", default="franka", choices=["franka", "gripper"])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run folder")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--iterations", type=int, default=None, help="total iterations")
+    p.add_argument("--envs", type=int, default=None, help="environments (preset's otherwise)")
+    p.add_argument("--points", type=int, default=None, help="cloud points P")
+    p.add_argument("--particles", type=int, default=None, help="belief particles K")
+    p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
+    p.add_argument("--episode-length", dest="episode_length", type=int, default=None)
+    p.add_argument("--steps-per-env", dest="steps_per_env", type=int, default=None)
+    p.add_argument("--updates", type=int, default=None, help="minibatch steps per iteration")
+    p.add_argument("--save-interval", dest="save_interval", type=int, default=None)
+    p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.set_defaults(func=train)

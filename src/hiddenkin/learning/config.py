@@ -1,0 +1,288 @@
+"""Typed configuration of the learned policy: environments, belief, network, DAgger, presets.
+
+A run is fully described by one :class:`TrainConfig`; the run folder stores it resolved
+(``config.json``), and a checkpoint carries it, so a policy is rebuilt from its checkpoint
+alone. Two presets:
+
+- ``cpu``: sized so that the whole pipeline trains on a 2-core laptop CPU. Measured on
+  one (Franka, point-cloud observation, one thread): an environment step costs 2.8 ms with
+  3 x 32 x 32 rays and P = 256 points (3.8 ms at 40 x 40 rays and P = 512), a belief
+  update about 1 ms at K = 100, the PointNet (9-64-128, max-pool) forward 0.4 ms and a
+  training step about 1.2 ms per sample at P = 256 (1.5 / 4.6 ms for 9-64-128-256 at
+  P = 512). With 8 environments, 32 steps per iteration and 8 minibatches of 256 samples
+  from the aggregated data per iteration, an iteration spends about as long stepping as
+  training.
+- ``paper``: the paper's sizes (P = 4000 points, K = 200 particles, 9-64-128-256 encoder),
+  for a GPU.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hiddenkin.learning.actions import DeltaActionConfig
+
+__all__ = [
+    "METHODS",
+    "FLOW_SOURCES",
+    "EnvSettings",
+    "BeliefSettings",
+    "NetworkConfig",
+    "DaggerConfig",
+    "TrainConfig",
+    "PRESETS",
+    "preset",
+    "config_to_dict",
+    "config_from_dict",
+]
+
+METHODS = ("ours", "nap-wo-post", "obs-flow", "partmanip")
+"""The learned variants: one network, four flow channels."""
+
+FLOW_SOURCES = {
+    "ours": "posterior",
+    "nap-wo-post": "prior",
+    "obs-flow": "observed",
+    "partmanip": "none",
+}
+"""What each variant appends to the cloud: the belief's flow (``posterior``), the frozen
+prior's flow (``prior``), the raw displacement of the tracked points between consecutive
+observations (``observed``), or nothing (``none``: 6 channels)."""
+
+
+def _positive(name: str, v: float) -> None:
+    if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+
+
+def _count(name: str, v: int, low: int = 1) -> None:
+    if not isinstance(v, int) or isinstance(v, bool) or v < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """The environments the policy acts in."""
+
+    robot: str = "franka"
+    """``"franka"`` (the paper's robot) or ``"gripper"``."""
+    splits: tuple[str, ...] = ("train_door", "train_drawer")
+    """Training splits; the paper trains on doors and drawers jointly."""
+    num_envs: int = 8
+    """``N``, environments stepped together."""
+    num_points: int = 256
+    """``P``, points of the fused cloud the policy sees."""
+    camera_size: int | None = 32
+    """Rays per side of each depth camera (``None``: the simulation's default, 48)."""
+    num_tracks: int = 128
+    """``M``, tracked points on the target part (the belief's evidence)."""
+    episode_length: int = 200
+    """Control steps per episode (the environments' default)."""
+    max_objects: int | None = None
+    """First this many objects of each split only (``None``: all)."""
+    visibility_tol: float = 0.06
+    """Tracker visibility tolerance (m), as in the estimation harness."""
+
+    def __post_init__(self) -> None:
+        if self.robot not in ("franka", "gripper"):
+            raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
+        for f in ("num_envs", "num_points", "num_tracks", "episode_length"):
+            _count(f"EnvSettings.{f}", getattr(self, f))
+        if self.camera_size is not None:
+            _count("EnvSettings.camera_size", self.camera_size)
+        if self.max_objects is not None:
+            _count("EnvSettings.max_objects", self.max_objects)
+        _positive("EnvSettings.visibility_tol", self.visibility_tol)
+
+
+@dataclass(frozen=True)
+class BeliefSettings:
+    """The belief carried along each episode."""
+
+    prior: str = "learned"
+    """Prior sampled at every reset (``hiddenkin.priors.get_prior``): the learned
+    generative prior stands in for NAP."""
+    num_particles: int = 100
+    """``K``."""
+    contact_radius: float = 0.1
+    """Frames are folded into the belief only while the hand is within this distance (m)
+    of the nearest tracked part point: a part the robot does not touch stands still
+    whatever its joint, and the likelihood's Occam term would read those frames as
+    evidence for ``fixed``. The test uses the proprioception and the tracks alone."""
+    threads: int = 1
+    """Threads of the compiled belief kernels (the result does not depend on it)."""
+    report_kl: bool = False
+    """Also compute the KL between consecutive beliefs every step (the ``kl`` term of the
+    reward ablation). Off by default: on particle sets it costs about 2.4 ms per
+    environment and step (K = 100), as much as the environment step, and DAgger does not
+    use it."""
+
+    def __post_init__(self) -> None:
+        _count("BeliefSettings.num_particles", self.num_particles, 2)
+        _count("BeliefSettings.threads", self.threads)
+        _positive("BeliefSettings.contact_radius", self.contact_radius)
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Sizes of the student (PointNet encoder, proprioception MLP, fused head)."""
+
+    point_widths: tuple[int, ...] = (64, 128)
+    """Widths of the shared per-point MLP; the last is the pooled feature size."""
+    proprio_widths: tuple[int, ...] = (64,)
+    """Widths of the proprioception MLP."""
+    head_widths: tuple[int, ...] = (128, 64)
+    """Widths of the actor's (and the critic's) MLP over the fused features."""
+    init_std: float = 0.3
+    """Initial standard deviation of the Gaussian actor (in action units of [-1, 1])."""
+
+    def __post_init__(self) -> None:
+        for f in ("point_widths", "proprio_widths", "head_widths"):
+            v = getattr(self, f)
+            if not v or any(not isinstance(w, int) or w < 1 for w in v):
+                raise ValueError(f"NetworkConfig.{f} must be non-empty positive integers")
+        _positive("NetworkConfig.init_std", self.init_std)
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """DAgger: the student acts, the teacher labels the states it reaches, the student
+    regresses the labels of everything gathered so far (bounded)."""
+
+    learning_rate: float = 3e-4
+    """Adam learning rate (paper: 3e-4)."""
+    iterations: int = 600
+    """Iterations (each: ``num_steps_per_env`` steps of every environment, then
+    ``updates_per_iteration`` minibatch steps)."""
+    num_steps_per_env: int = 32
+    """Steps each environment takes per iteration."""
+    buffer_size: int = 16384
+    """Samples kept in the aggregated data set (oldest dropped first)."""
+    batch_size: int = 256
+    """Samples per minibatch."""
+    updates_per_iteration: int = 8
+    """Minibatch steps per iteration (with the defaults: each sample is trained on about
+    ``8 * 256 / 256 = 8`` times while it is among the newest rollout, and about as often
+    again while it stays in the buffer)."""
+    beta0: float = 1.0
+    """Probability that the teacher's action is executed instead of the student's at
+    iteration 0 (per environment and step)."""
+    beta_decay: float = 0.95
+    """``beta`` at iteration ``i`` is ``beta0 * beta_decay ** i``."""
+    max_grad_norm: float = 1.0
+    """Gradient clipping."""
+    save_interval: int = 20
+    """Iterations between checkpoints (the environments are reseeded at each, so that a
+    resumed run continues exactly as an uninterrupted one)."""
+
+    def __post_init__(self) -> None:
+        _positive("DaggerConfig.learning_rate", self.learning_rate)
+        for f in ("iterations", "num_steps_per_env", "buffer_size", "batch_size",
+                  "updates_per_iteration", "save_interval"):
+            _count(f"DaggerConfig.{f}", getattr(self, f))
+        if not 0 <= self.beta0 <= 1 or not 0 <= self.beta_decay <= 1:
+            raise ValueError("DaggerConfig.beta0 and beta_decay must be in [0, 1]")
+        _positive("DaggerConfig.max_grad_norm", self.max_grad_norm)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run."""
+
+    method: str = "ours"
+    """One of :data:`METHODS`."""
+    stage: str = "dagger"
+    """Training stage (``"dagger"``)."""
+    preset: str = "cpu"
+    """The preset this configuration came from (for the record)."""
+    seed: int = 0
+    """Seed of everything random in the run."""
+    env: EnvSettings = field(default_factory=EnvSettings)
+    belief: BeliefSettings = field(default_factory=BeliefSettings)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    actions: DeltaActionConfig = field(default_factory=DeltaActionConfig)
+    device: str = "cpu"
+    """Device of the networks (and of the belief on CUDA)."""
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.stage != "dagger":
+            raise ValueError(f"stage must be 'dagger', got {self.stage!r}")
+        _count("TrainConfig.seed", self.seed, 0)
+
+    @property
+    def flow_source(self) -> str:
+        """What the cloud's extra channels hold (:data:`FLOW_SOURCES`)."""
+        return FLOW_SOURCES[self.method]
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "cpu": {},
+    "paper": {
+        "env": {"num_envs": 64, "num_points": 4000, "camera_size": None},
+        "belief": {"num_particles": 200},
+        "network": {"point_widths": (64, 128, 256), "head_widths": (256, 128)},
+        "dagger": {"buffer_size": 65536, "batch_size": 1024, "updates_per_iteration": 16},
+        "device": "cuda",
+    },
+}
+"""Overrides of the defaults per preset (the defaults are the ``cpu`` preset)."""
+
+
+def preset(name: str, **overrides: Any) -> TrainConfig:
+    """The configuration of a preset, with top-level fields replaced.
+
+    Args:
+        name: ``"cpu"`` or ``"paper"``.
+        **overrides: ``TrainConfig`` fields (``method``, ``seed``, ...); nested settings
+            as dicts of their fields (``env={"robot": "gripper"}``).
+    """
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+    base = {k: dict(v) if isinstance(v, dict) else v for k, v in PRESETS[name].items()}
+    for k, v in overrides.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            base[k] = {**base[k], **v}
+        else:
+            base[k] = v
+    return config_from_dict({**base, "preset": name})
+
+
+_NESTED = {
+    "env": EnvSettings,
+    "belief": BeliefSettings,
+    "network": NetworkConfig,
+    "dagger": DaggerConfig,
+    "actions": DeltaActionConfig,
+}
+
+
+def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
+    """A JSON-friendly dict of a configuration (tuples as lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def config_from_dict(d: dict[str, Any]) -> TrainConfig:
+    """Rebuild a configuration from :func:`config_to_dict` output (unknown keys are an
+    error naming them)."""
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    bad = sorted(set(d) - names)
+    if bad:
+        raise ValueError(f"unknown TrainConfig field(s) {bad}")
+    kw: dict[str, Any] = {}
+    for k, v in d.items():
+        cls = _NESTED.get(k)
+        if cls is not None and isinstance(v, dict):
+            fields = {f.name: f for f in dataclasses.fields(cls)}
+            unknown = sorted(set(v) - set(fields))
+            if unknown:
+                raise ValueError(f"unknown {cls.__name__} field(s) {unknown}")
+            v = cls(**{n: tuple(x) if isinstance(x, list) else x for n, x in v.items()})
+        kw[k] = v
+    return TrainConfig(**kw)

@@ -1,0 +1,174 @@
+"""DAgger on ``rsl_rl``'s distillation algorithm: beta-mixing and an aggregated data set.
+
+``rsl_rl.algorithms.Distillation`` already runs the DAgger loop of the paper's Eq. dagger:
+the student acts, the teacher labels the observations the student reached, the student
+regresses the labels (Adam, the library's loss and gradient clipping). :class:`DAgger`
+extends it where DAgger proper differs:
+
+- **beta-mixing**: with probability ``beta`` (per environment and step, decaying per
+  iteration) the teacher's action is executed instead of the student's sample, so the
+  first rollouts reach the states an opening passes through;
+- **aggregation**: every rollout's (observation, label) pairs join a bounded buffer
+  (oldest dropped first), and each update draws minibatches from all of it, rather than
+  from the last rollout only. Points are kept in float16 (half the memory; the cloud's
+  coordinates are millimetre-exact at that precision within a few metres).
+
+It logs the behaviour loss and the teacher agreement: the share of samples whose every
+action component is within 0.1 (of the [-1, 1] box) of the label, and the share whose
+gripper command has the label's sign.
+"""
+
+from __future__ import annotations
+
+import torch
+from rsl_rl.algorithms import Distillation
+
+__all__ = ["DAgger", "AggregateBuffer"]
+
+
+class AggregateBuffer:
+    """A ring buffer of observation groups and labels.
+
+    Args:
+        capacity: samples kept.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = int(capacity)
+        self.data: dict[str, torch.Tensor] = {}
+        self.size = 0
+        self.cursor = 0
+
+    def add(self, groups: dict[str, torch.Tensor], labels: torch.Tensor) -> None:
+        """Append ``B`` samples: ``groups`` of ``(B, ...)`` and ``labels`` ``(B, A)``."""
+        items = {**groups, "_labels": labels}
+        b = int(labels.shape[0])
+        if not self.data:
+            for k, v in items.items():
+                dt = torch.float16 if v.ndim == 3 and v.is_floating_point() else v.dtype
+                self.data[k] = torch.zeros(self.capacity, *v.shape[1:], dtype=dt)
+        idx = (self.cursor + torch.arange(b)) % self.capacity
+        for k, v in items.items():
+            self.data[k][idx] = v.detach().to("cpu", self.data[k].dtype)
+        self.cursor = int((self.cursor + b) % self.capacity)
+        self.size = min(self.capacity, self.size + b)
+
+    def sample(self, batch: int, device: torch.device | str) -> tuple[dict, torch.Tensor]:
+        """A minibatch drawn uniformly (with replacement) by the global torch RNG."""
+        idx = torch.randint(0, self.size, (batch,))
+        out = {k: v[idx].to(device, torch.float32 if v.is_floating_point() else v.dtype)
+               for k, v in self.data.items()}
+        labels = out.pop("_labels")
+        return out, labels
+
+    def state_dict(self) -> dict:
+        return {"data": self.data, "size": self.size, "cursor": self.cursor,
+                "capacity": self.capacity}
+
+    def load_state_dict(self, state: dict) -> None:
+        if int(state["capacity"]) != self.capacity:
+            raise ValueError(
+                f"buffer capacity {state['capacity']} in the checkpoint, {self.capacity} here"
+            )
+        self.data = dict(state["data"])
+        self.size = int(state["size"])
+        self.cursor = int(state["cursor"])
+
+
+class DAgger(Distillation):
+    """Distillation with beta-mixing and an aggregated buffer (module docstring).
+
+    Args:
+        student, teacher, storage: as for ``Distillation``.
+        buffer_size: samples aggregated.
+        batch_size: samples per minibatch.
+        updates_per_iteration: minibatch steps per ``update``.
+        beta0: teacher-execution probability at the first iteration.
+        beta_decay: factor applied to ``beta`` after every update.
+        **kwargs: ``Distillation`` settings (``learning_rate``, ``max_grad_norm``, ...).
+    """
+
+    def __init__(
+        self,
+        student,
+        teacher,
+        storage,
+        *,
+        buffer_size: int = 16384,
+        batch_size: int = 256,
+        updates_per_iteration: int = 8,
+        beta0: float = 1.0,
+        beta_decay: float = 0.95,
+        **kwargs,
+    ) -> None:
+        kwargs.setdefault("gradient_length", 1)
+        super().__init__(student, teacher, storage, **kwargs)
+        self.teacher_loaded = True  # the labels come from the environment
+        self.buffer = AggregateBuffer(buffer_size)
+        self.batch_size = int(batch_size)
+        self.updates_per_iteration = int(updates_per_iteration)
+        self.beta = float(beta0)
+        self.beta_decay = float(beta_decay)
+
+    def act(self, obs):
+        """Sample the student, label with the teacher, execute the beta-mixture."""
+        student = self.student(obs, stochastic_output=True).detach()
+        label = self.teacher(obs).detach()
+        if self.beta > 0:
+            use = torch.rand(student.shape[0], 1, device=student.device) < self.beta
+            executed = torch.where(use, label, student)
+        else:
+            executed = student
+        self.transition.actions = executed
+        self.transition.privileged_actions = label
+        self.transition.observations = obs
+        return executed
+
+    def update(self) -> tuple[dict[str, float], dict[str, float]]:
+        """Aggregate the rollout, then ``updates_per_iteration`` minibatch steps on all of it."""
+        self.num_updates += 1
+        st = self.storage
+        groups = {g: st.observations[g].flatten(0, 1) for g in self.student.obs_groups}
+        labels = st.privileged_actions.flatten(0, 1)
+        self.buffer.add(groups, labels)
+        total, agree, grip = 0.0, 0.0, 0.0
+        for _ in range(self.updates_per_iteration):
+            obs, target = self.buffer.sample(self.batch_size, self.device)
+            actions = self.student(obs)
+            loss = self.loss_fn(actions, target)
+            self.optimizer.zero_grad()
+            loss.backward()
+            if self.max_grad_norm:
+                torch.nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
+            self.optimizer.step()
+            with torch.no_grad():
+                total += float(loss)
+                agree += float(((actions - target).abs() <= 0.1).all(-1).float().mean())
+                grip += float(((actions[:, -1] > 0) == (target[:, -1] > 0)).float().mean())
+        n = self.updates_per_iteration
+        self.student.update_normalization(st.observations.flatten(0, 1))
+        st.clear()
+        stats = {
+            "Optimizer/learning_rate": self.learning_rate,
+            "DAgger/beta": self.beta,
+            "DAgger/teacher_agreement": agree / n,
+            "DAgger/gripper_agreement": grip / n,
+            "DAgger/buffer": float(self.buffer.size),
+        }
+        if self.student.distribution is not None:
+            stats["Model/mean_policy_std"] = float(self.student.output_std.mean())
+        self.beta *= self.beta_decay
+        return {"behavior": total / n}, stats
+
+    def save(self) -> dict:
+        out = super().save()
+        out.pop("teacher_state_dict", None)  # the teacher has no parameters
+        out["beta"] = self.beta
+        return out
+
+    def load(self, loaded: dict, load_cfg: dict | None = None, strict: bool = True) -> bool:
+        self._raw_student.load_state_dict(loaded["student_state_dict"], strict=strict)
+        if "optimizer_state_dict" in loaded and (load_cfg or {}).get("optimizer", True):
+            self.optimizer.load_state_dict(loaded["optimizer_state_dict"])
+        self.beta = float(loaded.get("beta", self.beta))
+        return True

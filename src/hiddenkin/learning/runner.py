@@ -1,0 +1,307 @@
+"""Training runs: the DAgger loop, a run folder, atomic checkpoints and exact resumption.
+
+The algorithm and its optimisation step are ``rsl_rl``'s (:class:`~hiddenkin.learning.dagger.
+DAgger` over ``Distillation``, built by the library's ``construct_algorithm`` from a config
+dict); :class:`DaggerRunner` owns the loop around them, as ``rsl_rl``'s runners do, with
+what a long CPU run needs that the library's runner does not give: a one-line progress bar
+with an ETA, checkpoints written atomically (a temporary file, fsynced, then renamed) that
+hold the optimizer, the aggregated data, ``beta`` and the RNG state and load with
+``weights_only=True``, and resumption that continues *exactly*: at every checkpoint the
+environments and the belief's generator are reseeded from the run seed and the iteration,
+so a run killed and resumed takes the same steps as one that was never stopped.
+
+Run folder::
+
+    RUN/config.json         the resolved TrainConfig
+    RUN/meta.json           git revision, versions, start time
+    RUN/progress.jsonl      one line per iteration (losses, agreement, success, timing)
+    RUN/tb/                 TensorBoard logs
+    RUN/checkpoints/last.pt the resumable checkpoint
+    RUN/policy.pt           the student alone (weights + config), a few hundred kB
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiddenkin.learning.config import TrainConfig, config_from_dict, config_to_dict
+
+__all__ = [
+    "DaggerRunner", "algorithm_cfg", "save_atomic", "load_checkpoint", "POLICY_FORMAT",
+    "RESUME_FORMAT",
+]
+
+log = logging.getLogger(__name__)
+
+POLICY_FORMAT = "hiddenkin-policy-1"
+RESUME_FORMAT = "hiddenkin-dagger-1"
+
+
+def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
+    """The ``rsl_rl`` configuration dict of a run (algorithm, student, teacher, groups)."""
+    n, d = cfg.network, cfg.dagger
+    return {
+        "algorithm": {
+            "class_name": "hiddenkin.learning.dagger:DAgger",
+            "learning_rate": d.learning_rate,
+            "max_grad_norm": d.max_grad_norm,
+            "buffer_size": d.buffer_size,
+            "batch_size": d.batch_size,
+            "updates_per_iteration": d.updates_per_iteration,
+            "beta0": d.beta0,
+            "beta_decay": d.beta_decay,
+            "loss_type": "mse",
+        },
+        "student": {
+            "class_name": "hiddenkin.learning.networks:PointNetModel",
+            "hidden_dims": list(n.head_widths),
+            "point_widths": list(n.point_widths),
+            "proprio_widths": list(n.proprio_widths),
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": n.init_std},
+        },
+        "teacher": {"class_name": "hiddenkin.learning.networks:TeacherLabelModel"},
+        "obs_groups": {"student": ["points", "proprio"], "teacher": ["teacher"]},
+        "num_steps_per_env": d.num_steps_per_env,
+        "multi_gpu": None,
+        "channels": channels,
+    }
+
+
+def save_atomic(obj: dict, path: str | Path) -> None:
+    """``torch.save`` to a temporary file beside ``path``, fsync, then rename over it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: str | Path, expect: str | None = None) -> dict:
+    """Load a checkpoint safely (``weights_only=True``); a clear error when it is not one.
+
+    Args:
+        path: the file.
+        expect: the ``format`` it must have (``POLICY_FORMAT`` / ``RESUME_FORMAT``);
+            a resumable checkpoint is also accepted where a policy is expected.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: unreadable (truncated, corrupt, not a torch file) or of another format.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - every failure of a bad file means the same
+        raise ValueError(
+            f"checkpoint {path} is unreadable (truncated, corrupt or not a hiddenkin "
+            f"checkpoint): {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+        ) from None
+    fmt = ck.get("format") if isinstance(ck, dict) else None
+    ok = {POLICY_FORMAT, RESUME_FORMAT} if expect == POLICY_FORMAT else {expect}
+    if fmt is None or (expect is not None and fmt not in ok):
+        raise ValueError(f"checkpoint {path} has format {fmt!r}, expected {expect!r}")
+    return ck
+
+
+def _git_revision() -> str:
+    try:
+        here = Path(__file__).resolve().parent
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
+                             text=True, timeout=5)
+        rev = out.stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=here, capture_output=True, text=True, timeout=5).stdout
+        return (rev + ("+dirty" if dirty.strip() else "")) if rev else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _fmt(s: float) -> str:
+    s = int(max(s, 0))
+    return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class DaggerRunner:
+    """Train a student by DAgger in a run folder (module docstring).
+
+    Args:
+        config: the run's configuration.
+        out: the run folder (created; must be empty or hold the same run to resume).
+        resume: continue from ``out/checkpoints/last.pt``.
+        stream: where the progress line goes (``sys.stderr`` by default).
+    """
+
+    def __init__(
+        self, config: TrainConfig, out: str | Path, *, resume: bool = False, stream=None
+    ) -> None:
+        self.out = Path(out)
+        self.stream = stream if stream is not None else sys.stderr
+        ck_path = self.out / "checkpoints" / "last.pt"
+        self.checkpoint: dict | None = None
+        if resume:
+            if not ck_path.exists():
+                raise FileNotFoundError(f"--resume: no checkpoint at {ck_path}")
+            self.checkpoint = load_checkpoint(ck_path, RESUME_FORMAT)
+            stored = config_from_dict(json.loads(self.checkpoint["config"]))
+            # a resumed run keeps its configuration; only the iteration budget may grow
+            if stored.dagger.iterations != config.dagger.iterations:
+                from dataclasses import replace
+
+                stored = replace(stored, dagger=replace(
+                    stored.dagger, iterations=config.dagger.iterations))
+            config = stored
+        elif ck_path.exists():
+            raise ValueError(f"{self.out} already holds a run; pass --resume or another --out")
+        self.config = config
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "config.json").write_text(json.dumps(config_to_dict(config), indent=2))
+        if not resume:
+            (self.out / "meta.json").write_text(json.dumps({
+                "git": _git_revision(), "python": platform.python_version(),
+                "torch": torch.__version__, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+            }, indent=2))
+        self._build()
+
+    def _build(self) -> None:
+        from hiddenkin.learning.dagger import DAgger
+        from hiddenkin.learning.wrapper import BeliefVecEnv
+
+        cfg = self.config
+        torch.manual_seed(cfg.seed)
+        self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
+        obs = self.env.get_observations()
+        self.rsl_cfg = algorithm_cfg(cfg, self.env.channels)
+        self.alg: DAgger = DAgger.construct_algorithm(obs, self.env, self.rsl_cfg, cfg.device)
+        self.iteration = 0
+        if self.checkpoint is not None:
+            ck = self.checkpoint
+            self.alg.load(ck)
+            self.alg.buffer.load_state_dict(ck["buffer"])
+            self.iteration = int(ck["iteration"])
+            torch.set_rng_state(ck["torch_rng"])
+            self.env.reset(seed=self._env_seed(self.iteration))
+
+    def _env_seed(self, iteration: int) -> int:
+        return int(self.config.seed) * 1_000_003 + iteration * 7919
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def _policy_dict(self) -> dict:
+        return {
+            "format": POLICY_FORMAT,
+            "config": json.dumps(config_to_dict(self.config)),
+            "channels": self.env.channels,
+            "iteration": self.iteration,
+            "student_state_dict": self.alg.get_policy().state_dict(),
+        }
+
+    def save(self) -> None:
+        """Write ``checkpoints/last.pt`` and ``policy.pt`` (each atomically)."""
+        ck = self._policy_dict()
+        save_atomic(ck, self.out / "policy.pt")
+        ck = {
+            **ck,
+            **self.alg.save(),
+            "format": RESUME_FORMAT,
+            "buffer": self.alg.buffer.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+        save_atomic(ck, self.out / "checkpoints" / "last.pt")
+
+    # -- the loop --------------------------------------------------------------------------
+    def learn(self, iterations: int | None = None) -> dict:
+        """Run until ``config.dagger.iterations`` (or ``iterations`` more) are done.
+
+        Returns:
+            The last iteration's metrics.
+        """
+        from torch.utils.tensorboard import SummaryWriter
+
+        d = self.config.dagger
+        stop = d.iterations if iterations is None else self.iteration + int(iterations)
+        writer = SummaryWriter(str(self.out / "tb"), purge_step=self.iteration)
+        alg, env = self.alg, self.env
+        t_start, it_start = time.perf_counter(), self.iteration
+        last: dict = {}
+        episodes: list = []
+        try:
+            while self.iteration < stop:
+                if self.iteration % d.save_interval == 0:
+                    if self.iteration > it_start or self.checkpoint is None:
+                        env.reset(seed=self._env_seed(self.iteration))
+                    self.save()
+                obs = env.get_observations()
+                alg.train_mode()
+                t0 = time.perf_counter()
+                its_eps: list = []
+                with torch.inference_mode():
+                    for _ in range(d.num_steps_per_env):
+                        actions = alg.act(obs)
+                        obs, rewards, dones, extras = env.step(actions)
+                        alg.process_env_step(obs, rewards, dones, extras)
+                        its_eps += extras["episodes"]
+                t1 = time.perf_counter()
+                loss, stats = alg.update()
+                t2 = time.perf_counter()
+                self.iteration += 1
+                episodes = (episodes + its_eps)[-100:]
+                last = {
+                    "iteration": self.iteration, **loss, **stats,
+                    "episodes": len(its_eps),
+                    "success_recent": float(np.mean([e.success for e in episodes]))
+                    if episodes else None,
+                    "collect_s": round(t1 - t0, 3), "learn_s": round(t2 - t1, 3),
+                }
+                self._log(writer, last, its_eps)
+                self._progress(last, t_start, it_start, stop)
+            self.save()
+        finally:
+            writer.close()
+            print(file=self.stream)
+        return last
+
+    def _log(self, writer, row: dict, eps: list) -> None:
+        it = self.iteration
+        for k, v in row.items():
+            if isinstance(v, int | float) and k != "iteration" and v is not None:
+                writer.add_scalar(k if "/" in k else f"Loss/{k}", v, it)
+        if eps:
+            writer.add_scalar("Episode/success", float(np.mean([e.success for e in eps])), it)
+            writer.add_scalar("Episode/final_entropy", float(np.mean([e.entropy for e in eps])),
+                              it)
+            right = [e.estimate_type == e.joint_type for e in eps]
+            writer.add_scalar("Episode/type_accuracy", float(np.mean(right)), it)
+        with open(self.out / "progress.jsonl", "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+    def _progress(self, row: dict, t0: float, it0: int, stop: int) -> None:
+        done = self.iteration - it0
+        el = time.perf_counter() - t0
+        eta = el / max(done, 1) * (stop - self.iteration)
+        succ = row["success_recent"]
+        line = (
+            f"[{self.config.method}] it {self.iteration}/{stop} {_fmt(el)}<{_fmt(eta)} "
+            f"loss {row['behavior']:.4f} agree {row['DAgger/teacher_agreement']:.2f} "
+            f"beta {row['DAgger/beta']:.2f} success(100 eps) "
+            f"{'-' if succ is None else f'{succ:.2f}'}"
+        )
+        end = "\r" if getattr(self.stream, "isatty", lambda: False)() else "\n"
+        print(line, end=end, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        self.env.close()

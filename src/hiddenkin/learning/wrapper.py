@@ -1,0 +1,477 @@
+"""Belief in the loop: the vector env with a particle belief per environment and O'_t.
+
+:class:`BeliefVecEnv` wraps a point-cloud :class:`~hiddenkin.envs.vector.HiddenkinVecEnv`.
+At every reset it samples ``K`` particles from the prior given the first observation (the
+target part's points of the first cloud and the handle cue every method gets), and at
+every step it folds each environment's tracks into its belief (one batched update: the
+compiled kernels on CPU, the torch path on CUDA) and renders the flow at the cloud's
+points. It is an ``rsl_rl.env.VecEnv``.
+
+**Observation groups** (a ``TensorDict``, batch ``[N]``):
+
+- ``"points"`` ``(N, P, C)``: O'_t, the cloud in the robot-base frame (world axes, origin
+  at the robot's base: xyz in m), its colour (rgb in [0, 1]) and, for ``C = 9``, the flow
+  channels; ``C = 6`` for the ``none`` source (PartManip).
+- ``"proprio"`` ``(N, 2 J + 13)``: the environment's proprioception with the ``ee``
+  position and the part centre expressed relative to the base.
+- ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
+  (:func:`hiddenkin.learning.actions.absolute_to_delta`).
+- ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
+
+**Flow channels** (zero off the target part, by the cloud's part mask):
+
+- ``posterior``: the belief's flow (:func:`hiddenkin.articulation.flow.belief_flow`): each
+  particle's field is divided by its mean magnitude over the part, so a field is
+  dimensionless with unit mean norm per particle, and the weighted vector sum has norm
+  <= 1 on average (smaller where the particles disagree).
+- ``prior``: the same for the belief frozen at its prior sample.
+- ``observed``: the displacement of the tracked points since the previous step, given to
+  each cloud point of the part from its nearest tracked point, in units of
+  ``OBSERVED_FLOW_SCALE`` (1 cm per step reads 1), clipped to ``[-3, 3]``; zero where the
+  nearest track is unobserved in either frame.
+
+**Step info** (``extras``): ``time_outs`` (bool), ``final_obs`` (groups of the ended
+episodes' last observations), ``log`` (means for TensorBoard), and ``terms``, the
+per-environment reward terms of the step: the task's (``rot``, ``dist``, ``succ``), the
+entropy drop ``info_gain`` = H[b_t] - H[b_{t+1}], the ``kl`` between consecutive beliefs,
+the joint displacement ``dq`` (privileged, for the ablation), and ``episodes``, the records
+of the episodes that ended (success, opening, the belief's final estimate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.entropy import belief_kl
+from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.envs.rewards import term_weights, weighted_sum
+from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
+from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
+from hiddenkin.learning.config import TrainConfig
+from hiddenkin.priors import PartObservation, get_prior
+from hiddenkin.sim.tracking import TrackerConfig
+from hiddenkin.sim.transforms import rotate
+
+try:  # rsl-rl is optional (extra "rl")
+    from rsl_rl.env import VecEnv as _RslVecEnv
+except ImportError:  # pragma: no cover - exercised only without rsl-rl
+    _RslVecEnv = object
+
+__all__ = ["BeliefVecEnv", "OBSERVED_FLOW_SCALE", "EpisodeRecord", "make_teacher"]
+
+OBSERVED_FLOW_SCALE = 0.01
+"""Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
+
+_DT = torch.float64
+
+
+@dataclass
+class EpisodeRecord:
+    """What one finished episode did (for logs and the evaluation)."""
+
+    env: int
+    object: str
+    joint_type: int
+    success: bool
+    opening: float
+    steps: int
+    estimate_type: int
+    type_probs: list[float]
+    axis: list[float] | None
+    pivot: list[float] | None
+    entropy: float
+    true_axis: list[float]
+    true_pivot: list[float]
+    fault: bool
+
+
+def make_teacher(kind: str = "state"):
+    """The teacher that labels the states the student reaches.
+
+    ``"state"``: :class:`hiddenkin.experts.teacher.StateTeacher` (its label is a function of
+    the privileged state alone) where it is installed, else the scripted expert run along
+    the episode (``"scripted"``: labels only its own trajectory well).
+    """
+    if kind == "state":
+        try:
+            from hiddenkin.experts.teacher import StateTeacher
+        except ImportError:
+            kind = "scripted"
+        else:
+            return StateTeacher()
+    if kind == "scripted":
+        return _ScriptedTeacher()
+    raise ValueError(f"unknown teacher {kind!r}; choose 'state' or 'scripted'")
+
+
+class _ScriptedTeacher:
+    """The scripted expert's phase machine, one per scene (restarted on a new episode)."""
+
+    def __init__(self) -> None:
+        self._experts: dict[int, Any] = {}
+
+    def restart(self, scene) -> None:
+        from hiddenkin.experts.scripted import ScriptedExpert
+
+        self._experts[id(scene)] = ScriptedExpert(scene)
+
+    def label(self, scene):
+        ex = self._experts.get(id(scene))
+        if ex is None or ex.scene is not scene:
+            self.restart(scene)
+            ex = self._experts[id(scene)]
+        p, q, f = ex.act()
+        return np.concatenate([p, q, f])
+
+
+def _teacher_action(teacher, scene) -> np.ndarray:
+    out = teacher.label(scene)
+    return np.asarray(getattr(out, "action", out), dtype=np.float64)
+
+
+class BeliefVecEnv(_RslVecEnv):
+    """The point-cloud vector env with a belief per environment (module docstring).
+
+    Args:
+        config: the run's configuration (environments, belief, action box, method).
+        seed: environment ``i``'s first episode is seeded with ``seed + i``.
+        objects: explicit objects instead of the configured splits (evaluation, tests).
+        terminate_on_success: end an episode once the part is open.
+        teacher: ``"state"``, ``"scripted"`` or ``None`` (no labels: evaluation).
+    """
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        *,
+        seed: int = 0,
+        objects: list | None = None,
+        terminate_on_success: bool = True,
+        teacher: str | None = "state",
+    ) -> None:
+        e = config.env
+        self.config = config
+        kw: dict[str, Any] = dict(
+            robot=e.robot, obs_mode="pointcloud", num_points=e.num_points,
+            num_tracks=e.num_tracks, camera_size=e.camera_size,
+            tracker=TrackerConfig(num_points=e.num_tracks, visibility_tol=e.visibility_tol),
+            episode_length=e.episode_length, terminate_on_success=terminate_on_success,
+        )
+        if objects is not None:
+            kw["objects"] = tuple(objects)
+        else:
+            kw["splits"] = tuple(e.splits)
+            kw["max_objects"] = e.max_objects
+        self.venv = HiddenkinVecEnv(e.num_envs, seed=seed, **kw)
+        self.num_envs = e.num_envs
+        self.num_actions = ACTION_DIM
+        self.max_episode_length = e.episode_length
+        self.device = torch.device(config.device)
+        self.cfg = config_dict(self.venv.config)
+        self.flow_source = config.flow_source
+        self.channels = 6 if self.flow_source == "none" else 9
+        self.prior = get_prior(config.belief.prior)
+        self.belief_config = BeliefConfig(threads=config.belief.threads)
+        self.teacher = make_teacher(teacher) if teacher is not None else None
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self._J = self.venv.envs[0]._J
+        self.belief: ArticulationBelief | None = None
+        self._obs: dict[str, torch.Tensor] | None = None
+        self._raw: dict[str, np.ndarray] | None = None
+        self._prev_tracks: np.ndarray | None = None
+        self._entropy: torch.Tensor | None = None
+        self._succeeded = np.zeros(self.num_envs, bool)
+        self._t = np.zeros(self.num_envs, np.int64)
+        self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
+
+    # -- rsl-rl VecEnv -----------------------------------------------------------------
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        return self.venv.episode_length_buf
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.venv.episode_length_buf = value.to(dtype=torch.long)
+
+    def reset(self, seed: int | None = None) -> Any:
+        """Reset every environment and its belief; returns the observation groups."""
+        if seed is not None:
+            self.generator.manual_seed(int(seed))
+        obs, _ = self.venv.reset(seed=seed)
+        return self._start(obs, np.ones(self.num_envs, bool))
+
+    def reset_to(self, object_indices: list[int], seeds: list[int]) -> Any:
+        """Start every environment on a given pool object with a given seed (evaluation).
+
+        Args:
+            object_indices: ``N`` pool indices.
+            seeds: ``N`` episode seeds (the belief's generator is seeded by the first).
+        """
+        if len(object_indices) != self.num_envs or len(seeds) != self.num_envs:
+            raise ValueError(f"reset_to needs {self.num_envs} object indices and seeds")
+        self.generator.manual_seed(int(seeds[0]))
+        obs = self.venv.reset_rows(list(range(self.num_envs)), list(seeds),
+                                   [{"object_index": int(i)} for i in object_indices])
+        return self._start(obs, np.ones(self.num_envs, bool))
+
+    def get_observations(self) -> Any:
+        if self._obs is None:
+            return self.reset()
+        return self._groups(self._obs)
+
+    def step(self, actions: torch.Tensor) -> tuple[Any, torch.Tensor, torch.Tensor, dict]:
+        """Apply ``(N, 7)`` policy actions (see :mod:`hiddenkin.learning.actions`)."""
+        if self._obs is None:
+            raise RuntimeError("step() before reset()")
+        a = actions.detach().to("cpu", torch.float64).numpy()
+        if a.shape != (self.num_envs, ACTION_DIM):
+            raise ValueError(f"actions must be (N, 7) = ({self.num_envs}, 7), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (the policy produced NaN or inf)")
+        prev = self._raw
+        target = delta_to_absolute(a, *self._ee_pose(prev["proprio"]), self.config.actions)
+        obs, _, term, trunc, info = self.venv.step(target)
+        done = (term | trunc).numpy()
+        final = info["final_obs"]
+        last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
+        # fold the step into every belief (the ended rows with their last frame)
+        h_before = self.belief.hypotheses
+        h_prev_entropy = self._entropy
+        self._update_belief(last, prev)
+        h_after = self.belief.hypotheses
+        ent = self.belief.entropy()
+        gain = (h_prev_entropy - ent).numpy()
+        kl = np.zeros(self.num_envs)
+        if self.config.belief.report_kl and h_after is not h_before:
+            kl = belief_kl(h_before, h_after).numpy()
+        q_prev = prev["privileged"][:, 9].astype(np.float64)
+        dq = np.nan_to_num(last["privileged"][:, 9] - q_prev)
+        self._succeeded |= info["success"].numpy()
+        self._t += 1
+        episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
+        terms = {k: v.numpy() for k, v in info["reward_terms"].items()}
+        terms.update(info_gain=gain, kl=kl, dq=dq)
+        reward = weighted_sum(terms, self.reward_weights)
+        self._entropy = ent
+        # the ended rows start over: a new prior sample anchored at their first frame
+        groups = self._start(obs, done) if done.any() else self._advance(obs)
+        log = {f"/reward/{k}": float(np.mean(v)) for k, v in terms.items()}
+        log["/belief/entropy"] = float(ent.mean())
+        if episodes:
+            log["/episode/success"] = float(np.mean([r.success for r in episodes]))
+        extras = {
+            "time_outs": trunc.to(self.device),
+            "log": log,
+            "terms": terms,
+            "episodes": episodes,
+        }
+        if final is not None:
+            extras["final_obs"] = self._groups(self._observation(final, flow=None))
+        return (groups, torch.as_tensor(reward, dtype=torch.float32, device=self.device),
+                torch.as_tensor(done, dtype=torch.long, device=self.device), extras)
+
+    def close(self) -> None:
+        self.venv.close()
+
+    # -- belief --------------------------------------------------------------------------
+    def _prior_sample(self, raw: dict[str, np.ndarray], rows: np.ndarray) -> Hypotheses:
+        parts, hp, hd = [], [], []
+        for i in rows:
+            cloud, mask = raw["pointcloud"][i], raw["pointcloud_mask"][i].astype(bool)
+            part = cloud[mask, :3]
+            if len(part) < 3:
+                tr = raw["tracks"][i]
+                part = tr[np.isfinite(tr).all(1)]
+            if len(part) < 3:  # nothing of the part in view: its centre stands in
+                part = raw["proprio"][i, None, 2 * self._J + 10:2 * self._J + 13].repeat(3, 0)
+                part = part + np.eye(3) * 1e-3
+            parts.append(part)
+            scene = self.venv.envs[i].scene
+            p, q = scene.handle_world()
+            hp.append(p)
+            hd.append(rotate(q, np.array([0.0, 0.0, 1.0])))
+        p_max = max(len(p) for p in parts)
+        pts = np.full((len(rows), p_max, 3), np.nan)
+        for j, p in enumerate(parts):
+            pts[j, :len(p)] = p
+        obs = PartObservation(
+            torch.as_tensor(pts, dtype=_DT),
+            handle_pos=torch.as_tensor(np.array(hp), dtype=_DT),
+            handle_dir=torch.as_tensor(np.array(hd), dtype=_DT),
+        )
+        return self.prior.sample(obs, self.config.belief.num_particles, self.generator)
+
+    def _start(self, obs: dict[str, torch.Tensor], rows: np.ndarray) -> Any:
+        """New episodes in ``rows``: prior samples, anchors, teacher restarts."""
+        raw = {k: v.numpy() for k, v in obs.items()}
+        idx = np.flatnonzero(rows)
+        sample = self._prior_sample(raw, idx)
+        anchor = torch.as_tensor(self._gated_tracks(raw, np.ones(self.num_envs, bool)))
+        if self.belief is None or len(idx) == self.num_envs:
+            full = sample if len(idx) == self.num_envs else None
+            if full is None:  # pragma: no cover - the first start resets every row
+                raise RuntimeError("the first start must reset every environment")
+            self.belief = ArticulationBelief(full, self.belief_config, generator=self.generator)
+            self.belief.update(anchor)  # records every anchor
+        else:
+            h = self.belief.hypotheses
+            sel = torch.zeros(self.num_envs, dtype=torch.bool)
+            sel[torch.as_tensor(idx)] = True
+            full = _scatter(h, idx, sample)
+            self.belief.reset_rows(sel, full, anchor)
+        self._entropy = self.belief.entropy()
+        self._succeeded[idx] = False
+        self._t[idx] = 0
+        if self.teacher is not None and hasattr(self.teacher, "restart"):
+            for i in idx:
+                self.teacher.restart(self.venv.envs[i].scene)
+        prev = self._prev_tracks
+        self._prev_tracks = raw["tracks"].copy() if prev is None else np.where(
+            rows[:, None, None], raw["tracks"], prev)
+        return self._advance(obs, raw)
+
+    def _gated_tracks(self, raw: dict[str, np.ndarray], near: np.ndarray) -> np.ndarray:
+        tr = raw["tracks"].astype(np.float64)
+        return np.where(near[:, None, None], tr, np.nan)
+
+    def _near(self, raw: dict[str, np.ndarray]) -> np.ndarray:
+        """Whether each hand is within ``contact_radius`` of its nearest tracked point."""
+        ee = raw["proprio"][:, 2 * self._J + 3:2 * self._J + 6].astype(np.float64)
+        tr = raw["tracks"].astype(np.float64)
+        d = np.linalg.norm(tr - ee[:, None, :], axis=-1)
+        d = np.where(np.isfinite(d), d, np.inf).min(1)
+        return d < self.config.belief.contact_radius
+
+    def _update_belief(self, last: dict[str, np.ndarray], prev: dict[str, np.ndarray]) -> None:
+        if self.flow_source == "prior":
+            return  # NAP w/o post.: the belief stays at its prior sample
+        near = self._near(last) | self._near(prev)
+        if not near.any():
+            return
+        self.belief.update(torch.as_tensor(self._gated_tracks(last, near)))
+
+    # -- observation ---------------------------------------------------------------------
+    def _advance(self, obs: dict[str, torch.Tensor], raw: dict | None = None) -> Any:
+        raw = raw if raw is not None else {k: v.numpy() for k, v in obs.items()}
+        flow = self._flow(raw)
+        self._prev_tracks = raw["tracks"].copy()
+        self._raw = raw
+        self._obs = self._observation(raw, flow)
+        if self.teacher is not None:
+            self._obs["teacher"] = torch.as_tensor(self._labels(raw), dtype=torch.float32)
+        return self._groups(self._obs)
+
+    def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
+        acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
+        return absolute_to_delta(acts, *self._ee_pose(raw["proprio"]), self.config.actions)
+
+    def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        j = self._J
+        return (proprio[:, 2 * j + 3:2 * j + 6].astype(np.float64),
+                proprio[:, 2 * j + 6:2 * j + 10].astype(np.float64))
+
+    def _flow(self, raw: dict[str, np.ndarray]) -> np.ndarray | None:
+        src = self.flow_source
+        if src == "none":
+            return None
+        pts = raw["pointcloud"][:, :, :3].astype(np.float64)
+        mask = raw["pointcloud_mask"].astype(bool)
+        if src in ("posterior", "prior"):
+            # the belief of the "prior" source is never updated: its flow is the prior's
+            h = self.belief.hypotheses
+            from hiddenkin.articulation.flow import belief_flow
+
+            f = belief_flow(h, torch.as_tensor(pts), torch.as_tensor(mask)).numpy()
+            return np.where(mask[..., None], np.nan_to_num(f), 0.0)
+        return _observed_flow(pts, mask, self._prev_tracks, raw["tracks"])
+
+    def _observation(self, raw: dict, flow: np.ndarray | None) -> dict[str, torch.Tensor]:
+        if isinstance(raw.get("proprio"), torch.Tensor):
+            raw = {k: v.numpy() for k, v in raw.items()}
+        j = self._J
+        prop = raw["proprio"].astype(np.float32).copy()
+        base = prop[:, 2 * j:2 * j + 3].copy()
+        prop[:, 2 * j + 3:2 * j + 6] -= base
+        prop[:, 2 * j + 10:2 * j + 13] -= base
+        cloud = raw["pointcloud"].astype(np.float32)
+        xyz = cloud[:, :, :3] - base[:, None, :]
+        parts = [xyz, cloud[:, :, 3:6]]
+        if self.channels == 9:
+            parts.append(np.zeros_like(xyz) if flow is None else flow.astype(np.float32))
+        out = {
+            "points": torch.as_tensor(np.concatenate(parts, -1)),
+            "proprio": torch.as_tensor(prop),
+            "privileged": torch.as_tensor(raw["privileged"].astype(np.float32)),
+        }
+        if self.teacher is not None and "teacher" not in out:
+            out["teacher"] = torch.zeros(self.num_envs, ACTION_DIM)
+        return out
+
+    def _groups(self, obs: dict[str, torch.Tensor]) -> Any:
+        from tensordict import TensorDict
+
+        return TensorDict(
+            {k: v.to(self.device) for k, v in obs.items()}, batch_size=[self.num_envs],
+            device=self.device,
+        )
+
+    def _record(self, i: int, last: dict, info: dict, entropy: torch.Tensor) -> EpisodeRecord:
+        env = self.venv.envs[i]
+        est = self.belief.estimate()
+        jt = int(np.argmax(last["privileged"][i, :3]))
+        t = int(est.type[i])
+        moving = t != int(JointType.FIXED)
+        q = float(last["privileged"][i, 9])
+        return EpisodeRecord(
+            env=i, object=env.scene.obj.name, joint_type=jt,
+            success=bool(self._succeeded[i]) and not bool(info["fault"][i]),
+            opening=q if math.isfinite(q) else float("nan"),
+            steps=int(self._t[i]),
+            estimate_type=t, type_probs=[float(v) for v in est.type_probs[i]],
+            axis=[float(v) for v in est.axis[i]] if moving else None,
+            pivot=[float(v) for v in est.pivot[i]] if t == int(JointType.REVOLUTE) else None,
+            entropy=float(entropy[i]),
+            true_axis=[float(v) for v in last["privileged"][i, 3:6]],
+            true_pivot=[float(v) for v in last["privileged"][i, 6:9]],
+            fault=bool(info["fault"][i]),
+        )
+
+
+def _scatter(h: Hypotheses, rows: np.ndarray, sample: Hypotheses) -> Hypotheses:
+    """``h`` with rows ``rows`` replaced by the rows of ``sample`` (``len(rows)`` of them)."""
+    r = torch.as_tensor(rows, dtype=torch.long)
+    types, axis, pivot = h.types.clone(), h.axis.clone(), h.pivot.clone()
+    lw, ref = h.log_weights.clone(), h.reference.clone()
+    types[r] = sample.types
+    axis[r] = sample.axis.to(axis.dtype)
+    pivot[r] = sample.pivot.to(pivot.dtype)
+    lw[r] = sample.log_weights.to(lw.dtype)
+    ref[r] = sample.reference.to(ref.dtype)
+    return Hypotheses(types, axis, pivot, lw, ref)
+
+
+def _observed_flow(
+    pts: np.ndarray, mask: np.ndarray, prev: np.ndarray | None, tracks: np.ndarray
+) -> np.ndarray:
+    """``(N, P, 3)`` displacement of the nearest tracked point since the previous step."""
+    out = np.zeros_like(pts)
+    if prev is None:
+        return out
+    disp = (tracks - prev).astype(np.float64)  # NaN where unseen in either frame
+    for i in range(len(pts)):
+        sel = np.flatnonzero(mask[i])
+        ok = np.isfinite(tracks[i]).all(1)
+        if len(sel) == 0 or not ok.any():
+            continue
+        tr = tracks[i][ok].astype(np.float64)
+        d2 = ((pts[i, sel, None, :] - tr[None]) ** 2).sum(-1)
+        near = np.argmin(d2, 1)
+        v = disp[i][ok][near]
+        out[i, sel] = np.clip(np.nan_to_num(v) / OBSERVED_FLOW_SCALE, -3.0, 3.0)
+    return out

@@ -1,0 +1,141 @@
+"""Belief in the loop, the student network, and DAgger runs (tiny budgets)."""
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+pytest.importorskip("rsl_rl")
+
+from hiddenkin.learning.config import preset  # noqa: E402
+from hiddenkin.learning.wrapper import BeliefVecEnv  # noqa: E402
+
+TINY = {
+    "env": {"robot": "gripper", "num_envs": 2, "num_points": 64, "camera_size": 16,
+            "num_tracks": 32, "episode_length": 12, "max_objects": 2},
+    "belief": {"num_particles": 20},
+    "network": {"point_widths": (16, 32), "proprio_widths": (16,), "head_widths": (32,)},
+    "dagger": {"iterations": 4, "num_steps_per_env": 4, "buffer_size": 256, "batch_size": 16,
+               "updates_per_iteration": 2, "save_interval": 2},
+}
+
+
+def tiny(method="ours", **kw):
+    return preset("cpu", method=method, **{**TINY, **kw})
+
+
+@pytest.mark.parametrize("method", ["ours", "partmanip", "obs-flow", "nap-wo-post"])
+def test_observation_groups_and_flow_channels(method):
+    env = BeliefVecEnv(tiny(method), seed=0, teacher="scripted")
+    td = env.get_observations()
+    c = 6 if method == "partmanip" else 9
+    assert td["points"].shape == (2, 64, c)
+    assert td["proprio"].shape == (2, 29) and td["teacher"].shape == (2, 7)
+    assert bool((td["teacher"].abs() <= 1).all())
+    for _ in range(14):  # past the episode length: every row resets once
+        td, rew, done, extras = env.step(td["teacher"])
+        assert torch.isfinite(rew).all()
+        assert not any(torch.isnan(v).any() for v in td.values())
+        if c == 9:
+            mask = env._raw["pointcloud_mask"].astype(bool)
+            flow = td["points"][..., 6:].numpy()
+            assert np.all(flow[~mask] == 0)  # zero off the part
+        assert {"rot", "dist", "succ", "info_gain", "kl", "dq"} <= set(extras["terms"])
+        for r in extras["episodes"]:
+            assert r.steps >= 1 and len(r.type_probs) == 3
+    if method in ("ours", "nap-wo-post"):
+        assert float(np.abs(td["points"][..., 6:].numpy()).max()) > 0
+    env.close()
+
+
+def test_frozen_prior_is_never_updated_and_posterior_is():
+    long = {"env": {**TINY["env"], "episode_length": 80}}
+    env_p = BeliefVecEnv(tiny("nap-wo-post", **long), seed=1, teacher="scripted")
+    env_o = BeliefVecEnv(tiny("ours", **long), seed=1, teacher="scripted")
+    for env in (env_p, env_o):
+        td = env.get_observations()
+        for _ in range(50):
+            td, *_ = env.step(td["teacher"])
+    assert int(env_p.belief.state.steps.max()) == 0
+    assert int(env_o.belief.state.steps.max()) > 0
+
+
+def test_actions_are_checked():
+    env = BeliefVecEnv(tiny(), seed=0, teacher=None)
+    env.get_observations()
+    with pytest.raises(ValueError, match=r"\(N, 7\)"):
+        env.step(torch.zeros(2, 9))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(torch.full((2, 7), float("nan")))
+
+
+def test_student_is_invariant_to_point_order():
+    from tensordict import TensorDict
+
+    from hiddenkin.learning.networks import PointNetModel
+
+    obs = TensorDict({"points": torch.randn(3, 50, 9), "proprio": torch.randn(3, 29)},
+                     batch_size=[3])
+    m = PointNetModel(obs, {"actor": ["points", "proprio"]}, "actor", 7, hidden_dims=[16],
+                      point_widths=[8, 16], proprio_widths=[8],
+                      distribution_cfg={"class_name": "GaussianDistribution", "init_std": 0.2})
+    perm = torch.randperm(50)
+    shuffled = TensorDict({"points": obs["points"][:, perm], "proprio": obs["proprio"]},
+                          batch_size=[3])
+    assert torch.allclose(m(obs), m(shuffled), atol=1e-6)
+    assert m(obs, stochastic_output=True).shape == (3, 7)
+    with pytest.raises(ValueError, match="exactly one point group"):
+        PointNetModel(obs, {"actor": ["proprio"]}, "actor", 7)
+
+
+def _weights(path):
+    from hiddenkin.learning.runner import load_checkpoint
+
+    return load_checkpoint(path)["student_state_dict"]
+
+
+def test_resume_after_a_kill_continues_exactly(tmp_path):
+    """4 iterations straight == 2 iterations, the process gone, then resumed to 4."""
+    from hiddenkin.learning.runner import DaggerRunner
+
+    straight = DaggerRunner(tiny(), tmp_path / "a")
+    straight.learn()
+    straight.close()
+    first = DaggerRunner(tiny(), tmp_path / "b")
+    first.learn(iterations=2)  # saves at iteration 2 (save_interval) before stopping
+    first.close()
+    del first
+    resumed = DaggerRunner(tiny(), tmp_path / "b", resume=True)
+    assert resumed.iteration == 2
+    resumed.learn()
+    resumed.close()
+    a, b = _weights(tmp_path / "a" / "policy.pt"), _weights(tmp_path / "b" / "policy.pt")
+    assert a.keys() == b.keys()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    rows = [line for line in (tmp_path / "b" / "progress.jsonl").read_text().splitlines()]
+    assert len(rows) == 4
+
+
+def test_checkpoint_errors(tmp_path):
+    from hiddenkin.learning.runner import DaggerRunner, load_checkpoint
+
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"\x00not a checkpoint")
+    with pytest.raises(ValueError, match="unreadable"):
+        load_checkpoint(bad)
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    with pytest.raises(FileNotFoundError, match="--resume"):
+        DaggerRunner(tiny(), tmp_path / "none", resume=True)
+    r = DaggerRunner(tiny(), tmp_path / "run")
+    r.learn(iterations=1)
+    r.close()
+    ck = tmp_path / "run" / "checkpoints" / "last.pt"
+    ck.write_bytes(ck.read_bytes()[:200])  # a truncated copy
+    with pytest.raises(ValueError, match="unreadable"):
+        DaggerRunner(tiny(), tmp_path / "run", resume=True)
+    with pytest.raises(ValueError, match="already holds a run"):
+        DaggerRunner(tiny(), tmp_path / "run")
