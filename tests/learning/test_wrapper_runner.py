@@ -23,7 +23,7 @@ TINY = {
 
 
 def tiny(method="ours", **kw):
-    return preset("cpu", method=method, **{**TINY, **kw})
+    return preset("cpu", method=method, **{"teacher": "scripted", **TINY, **kw})
 
 
 @pytest.mark.parametrize("method", ["ours", "partmanip", "obs-flow", "nap-wo-post"])
@@ -44,7 +44,8 @@ def test_observation_groups_and_flow_channels(method):
             assert np.all(flow[~mask] == 0)  # zero off the part
         assert {"rot", "dist", "succ", "info_gain", "kl", "dq"} <= set(extras["terms"])
         for r in extras["episodes"]:
-            assert r.steps >= 1 and len(r.type_probs) == 3
+            assert r.steps >= 1 and r.estimate.type_probs.shape == (1, 3)
+            assert len(r.q_trace) == r.steps
     if method in ("ours", "nap-wo-post"):
         assert float(np.abs(td["points"][..., 6:].numpy()).max()) > 0
     env.close()

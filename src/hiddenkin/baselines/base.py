@@ -20,7 +20,7 @@ import numpy as np
 
 from hiddenkin.articulation.metrics import JointEstimate
 
-__all__ = ["EstimationMethod", "METHODS", "make_method"]
+__all__ = ["EstimationMethod", "METHODS", "PRIVILEGED", "make_method"]
 
 
 @runtime_checkable
@@ -58,6 +58,9 @@ class EstimationMethod(Protocol):
 METHODS = ("ours", "prior-only", "wang", "hsaur", "akm")
 """Registered method names (the rows of the estimation table)."""
 
+PRIVILEGED = ("expert",)
+"""Methods that read the true joint (rows of the manipulation table only)."""
+
 
 def make_method(name: str, **kw: Any) -> EstimationMethod:
     """The method registered as ``name``.
@@ -89,4 +92,8 @@ def make_method(name: str, **kw: Any) -> EstimationMethod:
         from hiddenkin.baselines.akm import AKM, AKMConfig
 
         return AKM(AKMConfig(**kw))
+    if name in PRIVILEGED:
+        from hiddenkin.baselines.expert import PrivilegedExpert
+
+        return PrivilegedExpert(**kw)
     raise ValueError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")

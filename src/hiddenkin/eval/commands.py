@@ -193,6 +193,90 @@ def _estimation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _manip_job(job: tuple) -> str:
+    """Worker process: one (row, split, kind, seed) of the manipulation table."""
+    import torch
+
+    torch.set_num_threads(1)
+    from hiddenkin.eval import manipulation as mt
+
+    row, split, kind, seed, limit, out, robot, steps, ckpt = job
+    if row in mt.SCRIPTED:
+        return str(mt.run_scripted(row, split, kind, seed, limit, out, robot, steps))
+    return str(mt.run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps))
+
+
+def run_manipulation(
+    rows: list[str], splits: list[str], seeds: int, limit: int | None, out: str,
+    robot: str = "franka", steps: int = 200, checkpoints: dict[str, str] | None = None,
+    workers: int = 1, stream=None,
+) -> dict:
+    """Run the manipulation grid (resumable), then write its tables and plot."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    from hiddenkin.eval import manipulation as mt
+
+    stream = stream if stream is not None else sys.stdout
+    checkpoints = dict(checkpoints or {})
+    for r in rows:
+        if r not in mt.ROWS:
+            raise ValueError(f"unknown method {r!r}; choose from {', '.join(mt.ROWS)}")
+        if r in mt.LEARNED and r not in checkpoints:
+            if r != "ours":
+                raise ValueError(f"--checkpoint {r}=PATH is needed for the learned row {r!r}")
+            from hiddenkin.learning.policy import shipped_policy_path
+
+            checkpoints[r] = str(shipped_policy_path())
+    if seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    parts = [p for s in splits for p in mt.manip_parts(s)]
+    jobs = [(r, s, k, seed, limit, out, robot, steps, checkpoints.get(r))
+            for seed in range(seeds) for s, k in parts for r in rows]
+    t0 = time.perf_counter()
+    print(f"[manip] {len(jobs)} runs ({len(rows)} methods x {len(parts)} split parts x "
+          f"{seeds} seeds) on {workers} worker(s)", file=stream, flush=True)
+
+    def note(i: int, job: tuple) -> None:
+        el = time.perf_counter() - t0
+        eta = el / i * (len(jobs) - i)
+        print(f"[manip {_fmt_s(el)}<{_fmt_s(eta)}] {i}/{len(jobs)} done: {job[0]} {job[1]} "
+              f"{job[2]} seed {job[3]}", file=stream, flush=True)
+
+    if workers <= 1:
+        for i, job in enumerate(jobs, 1):
+            _manip_job(job)
+            note(i, job)
+    else:
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            futs = {pool.submit(_manip_job, j): j for j in jobs}
+            for i, f in enumerate(as_completed(futs), 1):
+                f.result()
+                note(i, futs[f])
+    files = mt.write_outputs(out)
+    wall = time.perf_counter() - t0
+    print(open(files["table_md"]).read(), file=stream)
+    print(f"[manip] {', '.join(files.values())}; wall {wall:.1f} s", file=stream)
+    return {**files, "wall_s": wall}
+
+
+def _manipulation(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    ck = {}
+    for item in args.checkpoint or []:
+        if "=" not in item:
+            raise ValueError(f"--checkpoint takes METHOD=PATH, got {item!r}")
+        k, v = item.split("=", 1)
+        ck[k.strip()] = v.strip()
+    rows = [m.strip() for m in args.methods.split(",") if m.strip()]
+    splits = [s.strip() for s in args.split.split(",") if s.strip()]
+    run_manipulation(rows, splits, args.seeds, args.limit, args.out, robot=args.robot,
+                     steps=args.steps, checkpoints=ck, workers=args.workers or 1)
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``eval`` command group."""
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
@@ -213,4 +297,21 @@ def register(subparsers) -> None:
                    help="worker processes running the runs in parallel (default: one per "
                         "CPU core)")
     e.set_defaults(func=_estimation)
+    m = sub.add_parser("manipulation", help="manipulation success (paper Table: success rate)")
+    m.add_argument("--methods",
+                   default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,"
+                           "obs-flow,ours",
+                   help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
+                        "nap-wo-post, obs-flow, ours")
+    m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
+    m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
+    m.add_argument("--limit", type=int, default=None,
+                   help="first N objects per split (ArticuRiddle: N doors and N drawers)")
+    m.add_argument("--robot", choices=("gripper", "franka"), default="franka")
+    m.add_argument("--steps", type=int, default=200, help="control steps per episode")
+    m.add_argument("--checkpoint", action="append", metavar="METHOD=PATH",
+                   help="policy of a learned row (repeatable; ours defaults to the shipped one)")
+    m.add_argument("--out", default="runs/manip", help="output folder")
+    m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")
+    m.set_defaults(func=_manipulation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

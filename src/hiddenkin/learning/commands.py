@@ -32,6 +32,8 @@ def train(args: argparse.Namespace) -> int:
         over["dagger"] = dag
     if args.particles is not None:
         over["belief"] = {"num_particles": args.particles}
+    if args.teacher is not None:
+        over["teacher"] = args.teacher
     if args.device is not None:
         over["device"] = args.device
     cfg = preset(args.preset, **over)
@@ -64,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps-per-env", dest="steps_per_env", type=int, default=None)
     p.add_argument("--updates", type=int, default=None, help="minibatch steps per iteration")
     p.add_argument("--save-interval", dest="save_interval", type=int, default=None)
+    p.add_argument("--teacher", default=None, choices=["state", "scripted"],
+                   help="labelling teacher (default: state)")
     p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.set_defaults(func=train)

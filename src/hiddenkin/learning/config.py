@@ -208,8 +208,13 @@ class TrainConfig:
     actions: DeltaActionConfig = field(default_factory=DeltaActionConfig)
     device: str = "cpu"
     """Device of the networks (and of the belief on CUDA)."""
+    teacher: str = "state"
+    """The labelling teacher: ``"state"`` (a function of the privileged state, labels any
+    state) or ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
 
     def __post_init__(self) -> None:
+        if self.teacher not in ("state", "scripted"):
+            raise ValueError(f"teacher must be 'state' or 'scripted', got {self.teacher!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.stage != "dagger":

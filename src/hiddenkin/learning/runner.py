@@ -186,6 +186,7 @@ class DaggerRunner:
         torch.manual_seed(cfg.seed)
         self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
         obs = self.env.get_observations()
+        self._obs_example = {g: obs[g] for g in ("points", "proprio")}
         self.rsl_cfg = algorithm_cfg(cfg, self.env.channels)
         self.alg: DAgger = DAgger.construct_algorithm(obs, self.env, self.rsl_cfg, cfg.device)
         self.iteration = 0
@@ -206,6 +207,7 @@ class DaggerRunner:
             "format": POLICY_FORMAT,
             "config": json.dumps(config_to_dict(self.config)),
             "channels": self.env.channels,
+            "obs_shapes": {k: list(v.shape[1:]) for k, v in self._obs_example.items()},
             "iteration": self.iteration,
             "student_state_dict": self.alg.get_policy().state_dict(),
         }

@@ -49,7 +49,8 @@ import torch
 
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.entropy import belief_kl
-from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.joints import Hypotheses
+from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.envs.rewards import term_weights, weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
@@ -73,7 +74,21 @@ _DT = torch.float64
 
 @dataclass
 class EpisodeRecord:
-    """What one finished episode did (for logs and the evaluation)."""
+    """What one finished episode did (for logs and the evaluation).
+
+    Attributes:
+        env: the environment's row.
+        object: the object's name.
+        joint_type: the true joint type (``JointType`` value).
+        success: the part was open past the success line when the episode ended.
+        opening: the final joint coordinate (rad or m).
+        steps: control steps taken.
+        estimate: the belief's final point estimate (``N = 1``).
+        entropy: the belief's final entropy.
+        true_axis, true_pivot: the true joint (world).
+        fault: the episode ended on a physics fault.
+        q_trace: the joint coordinate after every step.
+    """
 
     env: int
     object: str
@@ -81,30 +96,29 @@ class EpisodeRecord:
     success: bool
     opening: float
     steps: int
-    estimate_type: int
-    type_probs: list[float]
-    axis: list[float] | None
-    pivot: list[float] | None
+    estimate: JointEstimate
     entropy: float
     true_axis: list[float]
     true_pivot: list[float]
     fault: bool
+    q_trace: list[float]
+
+    @property
+    def estimate_type(self) -> int:
+        return int(self.estimate.type[0])
 
 
 def make_teacher(kind: str = "state"):
     """The teacher that labels the states the student reaches.
 
     ``"state"``: :class:`hiddenkin.experts.teacher.StateTeacher` (its label is a function of
-    the privileged state alone) where it is installed, else the scripted expert run along
-    the episode (``"scripted"``: labels only its own trajectory well).
+    the privileged state alone); ``"scripted"``: the scripted expert's phase machine run
+    along the episode (it labels its own trajectory well, the student's less so).
     """
     if kind == "state":
-        try:
-            from hiddenkin.experts.teacher import StateTeacher
-        except ImportError:
-            kind = "scripted"
-        else:
-            return StateTeacher()
+        from hiddenkin.experts.teacher import StateTeacher
+
+        return StateTeacher()
     if kind == "scripted":
         return _ScriptedTeacher()
     raise ValueError(f"unknown teacher {kind!r}; choose 'state' or 'scripted'")
@@ -143,7 +157,8 @@ class BeliefVecEnv(_RslVecEnv):
         seed: environment ``i``'s first episode is seeded with ``seed + i``.
         objects: explicit objects instead of the configured splits (evaluation, tests).
         terminate_on_success: end an episode once the part is open.
-        teacher: ``"state"``, ``"scripted"`` or ``None`` (no labels: evaluation).
+        teacher: ``"config"`` (the configuration's), ``"state"``, ``"scripted"`` or
+            ``None`` (no labels: evaluation).
     """
 
     def __init__(
@@ -153,7 +168,7 @@ class BeliefVecEnv(_RslVecEnv):
         seed: int = 0,
         objects: list | None = None,
         terminate_on_success: bool = True,
-        teacher: str | None = "state",
+        teacher: str | None = "config",
     ) -> None:
         e = config.env
         self.config = config
@@ -178,6 +193,8 @@ class BeliefVecEnv(_RslVecEnv):
         self.channels = 6 if self.flow_source == "none" else 9
         self.prior = get_prior(config.belief.prior)
         self.belief_config = BeliefConfig(threads=config.belief.threads)
+        if teacher == "config":
+            teacher = config.teacher
         self.teacher = make_teacher(teacher) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
         self._J = self.venv.envs[0]._J
@@ -186,8 +203,8 @@ class BeliefVecEnv(_RslVecEnv):
         self._raw: dict[str, np.ndarray] | None = None
         self._prev_tracks: np.ndarray | None = None
         self._entropy: torch.Tensor | None = None
-        self._succeeded = np.zeros(self.num_envs, bool)
         self._t = np.zeros(self.num_envs, np.int64)
+        self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
         self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
@@ -252,8 +269,9 @@ class BeliefVecEnv(_RslVecEnv):
             kl = belief_kl(h_before, h_after).numpy()
         q_prev = prev["privileged"][:, 9].astype(np.float64)
         dq = np.nan_to_num(last["privileged"][:, 9] - q_prev)
-        self._succeeded |= info["success"].numpy()
         self._t += 1
+        for i, qi in enumerate(last["privileged"][:, 9]):
+            self._q_trace[i].append(round(float(qi), 5))
         episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
         terms = {k: v.numpy() for k, v in info["reward_terms"].items()}
         terms.update(info_gain=gain, kl=kl, dq=dq)
@@ -326,8 +344,9 @@ class BeliefVecEnv(_RslVecEnv):
             full = _scatter(h, idx, sample)
             self.belief.reset_rows(sel, full, anchor)
         self._entropy = self.belief.entropy()
-        self._succeeded[idx] = False
         self._t[idx] = 0
+        for i in idx:
+            self._q_trace[i] = []
         if self.teacher is not None and hasattr(self.teacher, "restart"):
             for i in idx:
                 self.teacher.restart(self.venv.envs[i].scene)
@@ -424,22 +443,18 @@ class BeliefVecEnv(_RslVecEnv):
     def _record(self, i: int, last: dict, info: dict, entropy: torch.Tensor) -> EpisodeRecord:
         env = self.venv.envs[i]
         est = self.belief.estimate()
-        jt = int(np.argmax(last["privileged"][i, :3]))
-        t = int(est.type[i])
-        moving = t != int(JointType.FIXED)
+        row = JointEstimate(est.type[i:i + 1], est.type_probs[i:i + 1], est.axis[i:i + 1],
+                            est.pivot[i:i + 1])
         q = float(last["privileged"][i, 9])
+        fault = bool(info["fault"][i])
         return EpisodeRecord(
-            env=i, object=env.scene.obj.name, joint_type=jt,
-            success=bool(self._succeeded[i]) and not bool(info["fault"][i]),
+            env=i, object=env.scene.obj.name, joint_type=int(np.argmax(last["privileged"][i, :3])),
+            success=bool(info["success"][i]) and not fault,
             opening=q if math.isfinite(q) else float("nan"),
-            steps=int(self._t[i]),
-            estimate_type=t, type_probs=[float(v) for v in est.type_probs[i]],
-            axis=[float(v) for v in est.axis[i]] if moving else None,
-            pivot=[float(v) for v in est.pivot[i]] if t == int(JointType.REVOLUTE) else None,
-            entropy=float(entropy[i]),
+            steps=int(self._t[i]), estimate=row, entropy=float(entropy[i]),
             true_axis=[float(v) for v in last["privileged"][i, 3:6]],
             true_pivot=[float(v) for v in last["privileged"][i, 6:9]],
-            fault=bool(info["fault"][i]),
+            fault=fault, q_trace=list(self._q_trace[i]),
         )
 
 

@@ -1,0 +1,328 @@
+"""The manipulation table: every method opening every object, success rate per split.
+
+Rows (paper Table "Manipulation success rate", plus an upper bound):
+
+- ``expert``: the privileged scripted expert (reads the true joint: an upper bound);
+- ``flow-following``: the belief-driven flow-following controller (no learning);
+- ``wang``, ``hsaur``, ``akm``: the baselines, each with its own controller;
+- ``partmanip``, ``nap-wo-post``, ``obs-flow``, ``ours``: the point-cloud student of each
+  flow variant, from checkpoints (``ours`` defaults to the shipped one).
+
+Every row runs on the same objects, robot and step budget. Columns: door train / val,
+drawer train / val, ArticuRiddle (its doors and drawers together); success is the paper's
+(door > 30 deg, drawer > 0.2 m) at the end of the episode. The non-learned rows go
+through the estimation harness (:func:`hiddenkin.eval.harness.run_estimation`), the
+learned ones through :func:`run_learned` (``N`` environments of the learned policy's own
+wrapper at a time); both write the harness's episode records, one JSONL per (row, split,
+kind, seed) under ``OUT/episodes/ROW/``, flushed per episode and resumed when rerun. Each
+episode is seeded by its object's name and the evaluation seed alone.
+
+Outputs in ``OUT``: ``table.md`` / ``table.tex`` (success, mean +- std over seeds),
+``estimation.md`` (the belief's final estimate on the same episodes: type accuracy,
+ASR_10, ASR_20) and ``opening.png`` (median opening against the step over the objects,
+bootstrap 95% bands).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import zlib
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "MANIP_SPLITS", "ROWS", "LEARNED", "SCRIPTED", "episode_seed", "manip_parts",
+    "run_learned", "run_scripted", "collect_rows", "success_cells", "to_markdown",
+    "to_latex", "plot_opening", "write_outputs",
+]
+
+MANIP_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
+SCRIPTED = {"expert": "expert", "flow-following": "ours", "wang": "wang", "hsaur": "hsaur",
+            "akm": "akm"}
+"""Non-learned rows and their estimation-harness method names."""
+LEARNED = ("partmanip", "nap-wo-post", "obs-flow", "ours")
+ROWS = (*SCRIPTED, *LEARNED)
+LABELS = {
+    "expert": "Privileged expert (upper bound)",
+    "flow-following": "Belief-driven flow following",
+    "wang": "Wang et al.",
+    "hsaur": "H-SAUR",
+    "akm": "AKM*",
+    "partmanip": "PartManip",
+    "nap-wo-post": "NAP w/o post.",
+    "obs-flow": "Obs-flow",
+    "ours": "Ours",
+}
+COLUMNS = (("door", "train"), ("door", "val"), ("drawer", "train"), ("drawer", "val"),
+           ("riddle", "riddle"))
+COLUMN_LABELS = ("Door train", "Door val", "Drawer train", "Drawer val", "ArticuRiddle")
+
+
+def episode_seed(name: str, seed: int) -> int:
+    """The seed of an object's episode: its name and the evaluation seed alone."""
+    return int(zlib.crc32(f"{name}:{int(seed)}".encode()) & 0x7FFFFFFF)
+
+
+def manip_parts(split: str) -> list[tuple[str, str]]:
+    """The estimation harness's ``(split, kind)`` pairs of a manipulation split."""
+    if split not in MANIP_SPLITS:
+        raise ValueError(f"unknown split {split!r}; choose from {', '.join(MANIP_SPLITS)}")
+    if split == "riddle":
+        return [("riddle", "door"), ("riddle", "drawer")]
+    s, k = split.split("_")
+    return [(s, k)]
+
+
+def run_scripted(
+    row: str, split: str, kind: str, seed: int, limit: int | None, out: str | Path,
+    robot: str, steps: int,
+) -> Path:
+    """One non-learned row on one (split, kind, seed) through the estimation harness."""
+    from hiddenkin.eval.harness import run_estimation
+
+    return run_estimation(SCRIPTED[row], split, kind, seed, limit=limit,
+                          out_dir=Path(out) / "episodes" / row, robot=robot, steps=steps)
+
+
+def run_learned(
+    row: str, checkpoint: str | Path, split: str, kind: str, seed: int, limit: int | None,
+    out: str | Path, robot: str, steps: int | None = None, objects: list | None = None,
+) -> Path:
+    """One learned row on one (split, kind, seed): ``N`` episodes at a time.
+
+    The policy acts deterministically (its Gaussian's mean); its own wrapper carries the
+    belief, so the estimation fields are the belief's final estimate.
+    """
+    import dataclasses
+
+    from hiddenkin.eval.harness import (
+        _append,
+        _repair,
+        episode_metrics,
+        jsonl_path,
+        read_jsonl,
+        split_objects,
+    )
+    from hiddenkin.learning.policy import StudentPolicy
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    policy = StudentPolicy.load(checkpoint)
+    cfg = policy.config
+    if cfg.method != row:
+        raise ValueError(f"checkpoint {checkpoint} is a {cfg.method!r} policy, not {row!r}")
+    if cfg.env.robot != robot:
+        raise ValueError(f"checkpoint {checkpoint} was trained with the {cfg.env.robot}, "
+                         f"not the {robot}")
+    objs = objects if objects is not None else split_objects(split, kind, limit)
+    path = jsonl_path(Path(out) / "episodes" / row, row, split, kind, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _repair(path)
+    done = {r["object"] for r in read_jsonl(path)}
+    todo = [i for i, o in enumerate(objs) if o.name not in done]
+    if not todo:
+        return path
+    n = min(cfg.env.num_envs, len(todo))
+    env_cfg = dataclasses.replace(cfg.env, num_envs=n, episode_length=steps or
+                                  cfg.env.episode_length)
+    cfg = dataclasses.replace(cfg, env=env_cfg, device="cpu")
+    env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
+    try:
+        for start in range(0, len(todo), n):
+            wave = todo[start:start + n]
+            rows = wave + [wave[0]] * (n - len(wave))  # pad the last wave
+            t0 = time.perf_counter()
+            td = env.reset_to(rows, [episode_seed(objs[i].name, seed) for i in rows])
+            recs: dict[int, Any] = {}
+            for _ in range(env_cfg.episode_length):
+                td, _, _, extras = env.step(policy.act(td))
+                for r in extras["episodes"]:
+                    recs.setdefault(r.env, r)
+                if len(recs) == n:
+                    break
+            wall = (time.perf_counter() - t0) / n
+            for j, i in enumerate(wave):
+                r = recs[j]
+                m = episode_metrics(r.estimate, r.joint_type, np.array(r.true_axis),
+                                    np.array(r.true_pivot))
+                est = r.estimate
+                _append(path, {
+                    "object": objs[i].name, "index": i, "seed": int(seed), "method": row,
+                    "split": split, "kind": kind, "robot": robot,
+                    "true": {"type": ["revolute", "prismatic", "fixed"][r.joint_type],
+                             "axis": r.true_axis, "pivot": r.true_pivot},
+                    "estimate": {"type": ["revolute", "prismatic", "fixed"][int(est.type[0])],
+                                 "type_probs": [float(v) for v in est.type_probs[0]],
+                                 "axis": [float(v) for v in est.axis[0]],
+                                 "pivot": [float(v) for v in est.pivot[0]]},
+                    **m,
+                    "opening": None if math.isnan(r.opening) else r.opening,
+                    "success": r.success, "fault": r.fault, "steps": r.steps,
+                    "checkpoint": str(checkpoint), "iteration": policy.iteration,
+                    "wall_s": round(wall, 3), "per_step": {"q": r.q_trace},
+                })
+    finally:
+        env.close()
+    return path
+
+
+# -- tables --------------------------------------------------------------------------------
+def collect_rows(out: str | Path) -> list[dict]:
+    """Every episode record under ``OUT/episodes/ROW/``, with ``row`` set."""
+    from hiddenkin.eval.harness import read_jsonl
+
+    recs = []
+    for folder in sorted((Path(out) / "episodes").glob("*")):
+        for p in sorted(folder.glob("*.jsonl")):
+            for r in read_jsonl(p):
+                recs.append({**r, "row": folder.name})
+    return recs
+
+
+def _column(r: dict) -> tuple[str, str]:
+    return ("riddle", "riddle") if r["split"] == "riddle" else (r["kind"], r["split"])
+
+
+def success_cells(recs: list[dict]) -> dict[tuple[str, tuple[str, str]], tuple]:
+    """``{(row, column): (mean %, std %, seeds, episodes)}`` of the success rate."""
+    per: dict = defaultdict(lambda: defaultdict(list))
+    for r in recs:
+        per[(r["row"], _column(r))][int(r["seed"])].append(100.0 * float(bool(r["success"])))
+    out = {}
+    for k, seeds in per.items():
+        rates = [sum(v) / len(v) for v in seeds.values()]
+        mean = sum(rates) / len(rates)
+        std = (math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
+               if len(rates) > 1 else 0.0)
+        out[k] = (mean, std, len(rates), sum(len(v) for v in seeds.values()))
+    return out
+
+
+def _rows(cells: dict) -> list[str]:
+    present = {k[0] for k in cells}
+    return [r for r in ROWS if r in present] + sorted(present - set(ROWS))
+
+
+def to_markdown(cells: dict) -> str:
+    """The success table (best learned or baseline mean per column in bold)."""
+    rows = _rows(cells)
+    lines = ["| Method | " + " | ".join(COLUMN_LABELS) + " |", "|---" * 6 + "|"]
+    best = {c: max((cells[(r, c)][0] for r in rows if (r, c) in cells and r != "expert"),
+                   default=None) for c in COLUMNS}
+    for r in rows:
+        vals = []
+        for c in COLUMNS:
+            cell = cells.get((r, c))
+            if cell is None:
+                vals.append("-")
+                continue
+            txt = f"{cell[0]:.1f} ± {cell[1]:.1f}"
+            vals.append(f"**{txt}**" if r != "expert" and cell[0] == best[c] else txt)
+        lines.append(f"| {LABELS.get(r, r)} | " + " | ".join(vals) + " |")
+    seeds = sorted({c[2] for c in cells.values()})
+    eps = sorted({c[3] for c in cells.values()})
+    lines += ["", f"Success rate (%, door > 30 deg, drawer > 0.2 m at the end of the episode), "
+              f"mean ± std over seeds (seeds per cell: {seeds}; episodes per cell: {eps}). "
+              "The expert reads the true joint.", ""]
+    return "\n".join(lines) + "\n"
+
+
+def to_latex(cells: dict) -> str:
+    """The success table in the paper's layout."""
+    rows = _rows(cells)
+    out = [r"\begin{table}[!t]", r"\centering", r"\caption{\textbf{Manipulation success rate.}}",
+           r"\label{tab:manipulation_success}", r"\scriptsize",
+           r"\begin{tabular*}{\columnwidth}{@{\extracolsep{\fill}}lccccc@{}}", r"\toprule",
+           r"\multirow{2}{*}{\textbf{Method}} & \multicolumn{2}{c}{\textbf{Door}} & "
+           r"\multicolumn{2}{c}{\textbf{Drawer}} & \multirow{2}{*}{\textbf{ArticuRiddle}} \\",
+           r"\cmidrule(lr){2-3}\cmidrule(lr){4-5}", r"& Train & Val & Train & Val & \\",
+           r"\midrule"]
+    for r in rows:
+        if r == "partmanip":
+            out.append(r"\midrule")
+        vals = []
+        for c in COLUMNS:
+            cell = cells.get((r, c))
+            vals.append("--" if cell is None else rf"{cell[0]:.1f}$\pm${cell[1]:.1f}")
+        out.append(LABELS.get(r, r).replace("*", r"$^*$") + " & " + " & ".join(vals) + r" \\")
+    out += [r"\bottomrule", r"\end{tabular*}", r"\end{table}"]
+    return "\n".join(out) + "\n"
+
+
+def _bootstrap_median(x: np.ndarray, rng: np.random.Generator, n: int = 500):
+    """Median over rows of ``x`` ``(A, T)`` and its bootstrap 95% band (over rows)."""
+    med = np.nanmedian(x, 0)
+    idx = rng.integers(0, len(x), (n, len(x)))
+    boots = np.nanmedian(x[idx], 1)
+    return med, np.nanpercentile(boots, 2.5, 0), np.nanpercentile(boots, 97.5, 0)
+
+
+def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
+    """Median opening against the step per row, doors (deg) and drawers (m), with
+    bootstrap 95% bands over the objects (paper Fig. "Reward alignment", bottom)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(0)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    drew = False
+    for ax, jtype, scale, thr, unit in ((axes[0], "revolute", 180 / math.pi, 30.0, "deg"),
+                                        (axes[1], "prismatic", 1.0, 0.2, "m")):
+        for row in _rows({(r["row"], None): 0 for r in recs}):
+            traces = [r["per_step"]["q"] for r in recs if r["row"] == row
+                      and r["true"]["type"] == jtype and r.get("per_step", {}).get("q")]
+            if not traces:
+                continue
+            t = max(len(q) for q in traces)
+            x = np.full((len(traces), t), np.nan)
+            for i, q in enumerate(traces):
+                q = [np.nan if v is None else v for v in q]
+                x[i, :len(q)] = q
+                x[i, len(q):] = q[-1] if q else np.nan  # an episode that stopped holds
+            med, lo, hi = _bootstrap_median(x * scale, rng)
+            steps = np.arange(1, t + 1)
+            ax.plot(steps, med, label=LABELS.get(row, row))
+            ax.fill_between(steps, lo, hi, alpha=0.2)
+            drew = True
+        ax.axhline(thr, ls="--", c="k", lw=1)
+        ax.set_xlabel("step")
+        ax.set_ylabel(f"median opening ({unit})")
+        ax.set_title("doors (true joint revolute)" if jtype == "revolute"
+                     else "drawers (true joint prismatic)")
+    if not drew:
+        plt.close(fig)
+        return None
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def write_outputs(out: str | Path) -> dict[str, str]:
+    """``table.md``, ``table.tex``, ``estimation.md`` and ``opening.png`` from the records."""
+    from hiddenkin.eval import table as est_table
+
+    out = Path(out)
+    recs = collect_rows(out)
+    cells = success_cells(recs)
+    (out / "table.md").write_text(to_markdown(cells))
+    (out / "table.tex").write_text(to_latex(cells))
+    est = [{**r, "method": r["row"]} for r in recs if r["row"] != "expert"]
+    (out / "estimation.md").write_text(
+        "Belief's final estimate on the manipulation episodes.\n\n"
+        + est_table.to_markdown(est_table.aggregate(est)))
+    png = plot_opening(recs, out / "opening.png")
+    files = {"table_md": str(out / "table.md"), "table_tex": str(out / "table.tex"),
+             "estimation_md": str(out / "estimation.md")}
+    if png is not None:
+        files["opening_png"] = str(png)
+    (out / "summary.json").write_text(json.dumps(
+        {f"{r}|{c[0]}_{c[1]}": v for (r, c), v in cells.items()}, indent=1))
+    return files

@@ -1,0 +1,73 @@
+"""A trained student as a controller: load a checkpoint, act on O'_t deterministically.
+
+Checkpoints load with ``weights_only=True`` (:func:`hiddenkin.learning.runner.
+load_checkpoint`); the network is rebuilt from the configuration stored in the checkpoint.
+The shipped ``cpu``-preset ``ours`` policy is :data:`SHIPPED_POLICY`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import torch
+
+from hiddenkin.learning.config import TrainConfig, config_from_dict
+from hiddenkin.learning.runner import POLICY_FORMAT, algorithm_cfg, load_checkpoint
+
+__all__ = ["StudentPolicy", "SHIPPED_POLICY", "shipped_policy_path"]
+
+_PROPRIO_DIM = {"franka": 35, "gripper": 29}  # 2 J + 13 (J = 11 and 8 joints)
+
+SHIPPED_POLICY = Path(__file__).resolve().parent / "checkpoints" / "ours_cpu.pt"
+"""The trained ``cpu``-preset ``ours`` student that ships with the package."""
+
+
+def shipped_policy_path() -> Path:
+    """The shipped policy (a clear error if the package was installed without it)."""
+    if not SHIPPED_POLICY.is_file():
+        raise FileNotFoundError(f"the shipped policy is missing: {SHIPPED_POLICY}")
+    return SHIPPED_POLICY
+
+
+class StudentPolicy:
+    """The student network of a checkpoint.
+
+    Args:
+        model: the ``PointNetModel`` actor.
+        config: the run's configuration.
+        iteration: training iterations behind the weights.
+    """
+
+    def __init__(self, model: torch.nn.Module, config: TrainConfig, iteration: int) -> None:
+        self.model = model.eval()
+        self.config = config
+        self.iteration = iteration
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "cpu") -> StudentPolicy:
+        """Rebuild the student of a policy (or resumable) checkpoint."""
+        from tensordict import TensorDict
+
+        from hiddenkin.learning.networks import PointNetModel
+
+        ck = load_checkpoint(path, POLICY_FORMAT)
+        cfg = config_from_dict(json.loads(ck["config"]))
+        shapes = ck.get("obs_shapes") or {
+            "points": [cfg.env.num_points, int(ck["channels"])],
+            "proprio": [_PROPRIO_DIM[cfg.env.robot]],
+        }
+        obs = TensorDict({k: torch.zeros(1, *v) for k, v in shapes.items()}, batch_size=[1])
+        st = algorithm_cfg(cfg, int(ck["channels"]))["student"]
+        st.pop("class_name")
+        model = PointNetModel(obs, {"student": ["points", "proprio"]}, "student", 7, **st)
+        try:
+            model.load_state_dict(ck["student_state_dict"])
+        except RuntimeError as e:
+            raise ValueError(f"checkpoint {path} does not match its configuration: {e}") from None
+        return cls(model.to(device), cfg, int(ck.get("iteration", 0)))
+
+    @torch.no_grad()
+    def act(self, obs) -> torch.Tensor:
+        """``(N, 7)`` deterministic actions (the Gaussian's mean) for observation groups."""
+        return self.model(obs).clamp(-1.0, 1.0)
