@@ -41,7 +41,19 @@ from hiddenkin.sim.transforms import (
     rotation_error,
 )
 
-__all__ = ["ExpertConfig", "ScriptedExpert", "Action", "success"]
+__all__ = [
+    "ExpertConfig",
+    "ScriptedExpert",
+    "Action",
+    "success",
+    "rollout",
+    "limit_step",
+    "probe_front_depth",
+    "approach_tilt",
+    "grasp_pose",
+    "rot_follow",
+    "open_goal",
+]
 
 Action = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -124,9 +136,20 @@ class ExpertConfig:
             raise ValueError("ExpertConfig: tilt_full_below must be < tilt_none_above")
 
 
-def _limit_step(
-    cur_p, cur_q, goal_p, goal_q, lin: float, ang: float
+def limit_step(
+    cur_p: np.ndarray, cur_q: np.ndarray, goal_p: np.ndarray, goal_q: np.ndarray,
+    lin: float, ang: float,
 ) -> tuple[np.ndarray, np.ndarray]:
+    """A pose at most ``lin`` (m) and ``ang`` (rad) from the current one towards a goal.
+
+    Args:
+        cur_p, cur_q: current position ``(3,)`` and orientation ``(4,)`` wxyz.
+        goal_p, goal_q: goal position and orientation.
+        lin, ang: largest translation and rotation.
+
+    Returns:
+        The limited target ``pos (3,)``, ``quat (4,)``.
+    """
     d = goal_p - cur_p
     n = np.linalg.norm(d)
     p = goal_p if n <= lin else cur_p + d * (lin / n)
@@ -135,6 +158,130 @@ def _limit_step(
     if a <= ang:
         return p, goal_q
     return p, quat_mul(quat_from_axis_angle(e / a, ang), cur_q)
+
+
+# -- grasp geometry shared by the experts (pure functions of the scene's state) ------------
+def probe_front_depth(scene: Scene, data=None) -> float:
+    """Distance from the handle centre back to the part's front surface (m).
+
+    Ray casts towards the front beside the handle: the farthest hit on the target part is
+    the front, nearer hits are the handle; 0.05 when nothing is hit.
+
+    Args:
+        scene: the scene (its handle and front at the state of ``data``).
+        data: the ``MjData`` to cast in (default ``scene.data``); its kinematics must be
+            computed.
+    """
+    import mujoco
+
+    sc = scene
+    d = sc.data if data is None else data
+    hp, hq = sc.handle_world()
+    n = sc.front_normal_world()
+    if data is not None:  # the handle and front carried from the scene's state to data's
+        bp, bq = sc.body_pose(sc.target_body_id)
+        inv = quat_conj(bq)
+        bid = sc.target_body_id
+        dp, dq = d.xpos[bid].copy(), d.xquat[bid].copy()
+        hp = dp + rotate(dq, rotate(inv, hp - bp))
+        hq = quat_mul(dq, quat_mul(inv, hq))
+        n = rotate(dq, rotate(inv, n))
+    long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+    side = np.cross(n, long_dir)
+    if np.linalg.norm(side) < 1e-6:
+        side = np.cross(n, np.array([0.0, 0.0, 1.0]))
+    side /= np.linalg.norm(side)
+    up = np.cross(side, n)
+    best = None
+    gid = np.zeros(1, dtype=np.int32)
+    for off in (0.035, 0.05):
+        for v in (side, -side, up, -up):
+            start = hp + n * 0.2 + v * off
+            dist = mujoco.mj_ray(sc.model, d, start, -n, None, 1, -1, gid)
+            if dist >= 0 and int(sc.model.geom_bodyid[gid[0]]) in sc.target_body_ids:
+                best = dist - 0.2 if best is None else max(best, dist - 0.2)
+    return 0.05 if best is None else float(best)
+
+
+def approach_tilt(scene: Scene, config: ExpertConfig, handle_z: float) -> float:
+    """Downward tilt of the approach axis for a handle at height ``handle_z`` (rad).
+
+    Only the Franka tilts: its wrist cannot hold a horizontal hand low above its base.
+    """
+    sc, c = scene, config
+    if sc.robot.name != "franka":
+        return 0.0
+    base_z = float(sc.data.xpos[sc.robot.base_body_id][2])
+    rel = handle_z - base_z - sc.robot.config.mount_height
+    f = (c.tilt_none_above - rel) / (c.tilt_none_above - c.tilt_full_below)
+    return float(np.clip(f, 0.0, 1.0) * c.tilt_max)
+
+
+def grasp_pose(
+    scene: Scene, config: ExpertConfig, front_depth: float, cur_quat: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World pose of the ``ee`` site that grasps the handle now.
+
+    Approach axis into the front (tilted down for low handles on the Franka), closing
+    axis across a bar's long direction (horizontal for knobs); of the two equivalent
+    parallel-jaw orientations the one nearer ``cur_quat`` is returned; the grasp point
+    stays far enough from the front for the fingertips.
+
+    Args:
+        scene: the scene (handle and front read at its current state).
+        config: expert parameters (``grasp_depth`` and the tilt).
+        front_depth: :func:`probe_front_depth` of the part (m).
+        cur_quat: ``(4,)`` current hand orientation (picks one of the two grasps).
+
+    Returns:
+        ``pos (3,)``, ``quat (4,)`` wxyz.
+    """
+    sc = scene
+    hp, hq = sc.handle_world()
+    n = sc.front_normal_world()
+    a = -n
+    kind = sc.obj.handle.kind
+    if kind == "knob":
+        long_dir = np.array([0.0, 0.0, 1.0])
+    else:
+        long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+    c = np.cross(a, long_dir)
+    if np.linalg.norm(c) < 1e-6:  # bar along the approach: close horizontally
+        c = np.cross(a, np.array([0.0, 0.0, 1.0]))
+    c /= np.linalg.norm(c)
+    tilt = approach_tilt(sc, config, hp[2])
+    if tilt > 0:
+        k = np.cross(a, np.array([0.0, 0.0, -1.0]))
+        if np.linalg.norm(k) > 1e-6:
+            rq = quat_from_axis_angle(k / np.linalg.norm(k), tilt)
+            a, c = rotate(rq, a), rotate(rq, c)
+    r = np.stack([np.cross(c, a), c, a], 1)
+    # keep the fingertips (TIP beyond the ee, pads W wide along the hand x) off the front
+    tip, w = _FINGER_GEOMETRY.get(sc.robot.name, (0.02, 0.015))
+    room = front_depth - 0.004 - w * np.sin(tilt)
+    depth = min(config.grasp_depth, room / max(np.cos(tilt), 0.3) - tip)
+    q1 = mat_to_quat(r)
+    q2 = mat_to_quat(r @ np.diag([-1.0, -1.0, 1.0]))  # same grasp, fingers swapped
+    q = q1 if quat_angle(q1, cur_quat) <= quat_angle(q2, cur_quat) else q2
+    return hp + a * depth, q
+
+
+def rot_follow(scene: Scene, config: ExpertConfig, axis: np.ndarray, hq: np.ndarray) -> float:
+    """Share of the door's rotation about ``axis`` the hand follows (1 = rigidly).
+
+    Less than 1 for a round bar turning about its own axis (``bar_turn_follow``).
+    """
+    bar = rotate(hq, np.array([0.0, 0.0, 1.0]))
+    if scene.obj.handle.kind == "bar" and abs(float(bar @ axis)) > 0.9:
+        return config.bar_turn_follow.get(scene.robot.name, 1.0)
+    return 1.0
+
+
+def open_goal(scene: Scene, config: ExpertConfig) -> float:
+    """Opening at which the experts stop: the door / drawer goal or just below the limit."""
+    j = scene.obj.joint
+    g = config.door_goal if j.type == JointType.REVOLUTE else config.drawer_goal
+    return min(g, j.upper - 0.02 * (j.upper - j.lower))
 
 
 class ScriptedExpert:
@@ -164,74 +311,20 @@ class ScriptedExpert:
     def front_depth(self) -> float:
         """Distance from the handle centre back to the part's front surface (m).
 
-        Probed once per episode by ray casts towards the front beside the handle
-        (the farthest hit on the target part is the front, nearer hits are the handle).
+        Probed once per episode (:func:`probe_front_depth`).
         """
-        if self._front_depth is not None:
-            return self._front_depth
-        import mujoco
-
-        sc = self.scene
-        hp, hq = sc.handle_world()
-        n = sc.front_normal_world()
-        long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
-        side = np.cross(n, long_dir)
-        if np.linalg.norm(side) < 1e-6:
-            side = np.cross(n, np.array([0.0, 0.0, 1.0]))
-        side /= np.linalg.norm(side)
-        up = np.cross(side, n)
-        best = None
-        gid = np.zeros(1, dtype=np.int32)
-        for off in (0.035, 0.05):
-            for d in (side, -side, up, -up):
-                start = hp + n * 0.2 + d * off
-                dist = mujoco.mj_ray(sc.model, sc.data, start, -n, None, 1, -1, gid)
-                if dist >= 0 and int(sc.model.geom_bodyid[gid[0]]) in sc.target_body_ids:
-                    best = dist - 0.2 if best is None else max(best, dist - 0.2)
-        self._front_depth = 0.05 if best is None else float(best)
+        if self._front_depth is None:
+            self._front_depth = probe_front_depth(self.scene)
         return self._front_depth
 
     # -- grasp geometry ------------------------------------------------------------------
     def _tilt(self, handle_z: float) -> float:
-        sc, c = self.scene, self.config
-        if sc.robot.name != "franka":
-            return 0.0
-        base_z = float(sc.data.xpos[sc.robot.base_body_id][2])
-        rel = handle_z - base_z - sc.robot.config.mount_height
-        f = (c.tilt_none_above - rel) / (c.tilt_none_above - c.tilt_full_below)
-        return float(np.clip(f, 0.0, 1.0) * c.tilt_max)
+        return approach_tilt(self.scene, self.config, handle_z)
 
     def grasp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World pose of the ``ee`` site that grasps the handle now: ``pos``, ``quat``."""
-        sc = self.scene
-        hp, hq = sc.handle_world()
-        n = sc.front_normal_world()
-        a = -n
-        kind = sc.obj.handle.kind
-        if kind == "knob":
-            long_dir = np.array([0.0, 0.0, 1.0])
-        else:
-            long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
-        c = np.cross(a, long_dir)
-        if np.linalg.norm(c) < 1e-6:  # bar along the approach: close horizontally
-            c = np.cross(a, np.array([0.0, 0.0, 1.0]))
-        c /= np.linalg.norm(c)
-        tilt = self._tilt(hp[2])
-        if tilt > 0:
-            k = np.cross(a, np.array([0.0, 0.0, -1.0]))
-            if np.linalg.norm(k) > 1e-6:
-                rq = quat_from_axis_angle(k / np.linalg.norm(k), tilt)
-                a, c = rotate(rq, a), rotate(rq, c)
-        r = np.stack([np.cross(c, a), c, a], 1)
-        # keep the fingertips (TIP beyond the ee, pads W wide along the hand x) off the front
-        tip, w = _FINGER_GEOMETRY.get(sc.robot.name, (0.02, 0.015))
-        room = self.front_depth() - 0.004 - w * np.sin(tilt)
-        depth = min(self.config.grasp_depth, room / max(np.cos(tilt), 0.3) - tip)
-        q1 = mat_to_quat(r)
-        q2 = mat_to_quat(r @ np.diag([-1.0, -1.0, 1.0]))  # same grasp, fingers swapped
-        _, cur_q = sc.robot.ee_pose(sc.data)
-        q = q1 if quat_angle(q1, cur_q) <= quat_angle(q2, cur_q) else q2
-        return hp + a * depth, q
+        _, cur_q = self.scene.robot.ee_pose(self.scene.data)
+        return grasp_pose(self.scene, self.config, self.front_depth(), cur_q)
 
     # -- policy --------------------------------------------------------------------------
     def act(self) -> Action:
@@ -250,13 +343,13 @@ class ScriptedExpert:
             if self.phase == "pregrasp":
                 goal = gp - a * c.pregrasp_dist
                 tol = c.pos_tol
-                p, q = _limit_step(cur_p, cur_q, goal, gq, c.max_lin_step, c.max_ang_step)
+                p, q = limit_step(cur_p, cur_q, goal, gq, c.max_lin_step, c.max_ang_step)
             else:
                 # stay on the approach line: lateral error corrected at once, depth in steps
                 goal, tol = gp, c.grasp_tol
                 depth = float((gp - cur_p) @ a)
                 p = gp - a * max(depth - c.approach_step, 0.0)
-                p, q = _limit_step(cur_p, cur_q, p, gq, c.max_lin_step, c.max_ang_step)
+                p, q = limit_step(cur_p, cur_q, p, gq, c.max_lin_step, c.max_ang_step)
             err = np.linalg.norm(goal - cur_p)
             aerr = quat_angle(gq, cur_q)
             if (err < tol and aerr < c.ang_tol) or self.t_phase > c.reach_timeout:
@@ -284,15 +377,10 @@ class ScriptedExpert:
 
     def _rot_follow(self, axis: np.ndarray, hq: np.ndarray) -> float:
         """Share of the door's rotation the hand follows (1 = rigidly)."""
-        bar = rotate(hq, np.array([0.0, 0.0, 1.0]))
-        if self.scene.obj.handle.kind == "bar" and abs(float(bar @ axis)) > 0.9:
-            return self.config.bar_turn_follow.get(self.scene.robot.name, 1.0)
-        return 1.0
+        return rot_follow(self.scene, self.config, axis, hq)
 
     def _goal(self) -> float:
-        j = self.scene.obj.joint
-        g = self.config.door_goal if j.type == JointType.REVOLUTE else self.config.drawer_goal
-        return min(g, j.upper - 0.02 * (j.upper - j.lower))
+        return open_goal(self.scene, self.config)
 
     def _open_step(self, cur_p: np.ndarray, cur_q: np.ndarray) -> Action:
         sc, c = self.scene, self.config
