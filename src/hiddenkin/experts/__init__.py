@@ -1,9 +1,29 @@
-"""Privileged experts: the scripted grasp-and-open expert and its evaluation.
+"""Privileged experts: the scripted grasp-and-open expert, the state teacher, evaluation.
 
 ``ScriptedExpert(scene).act() -> (pos, quat, fingers)``; ``rollout(scene, expert)`` runs
-one episode; ``python -m hiddenkin.experts.evaluate`` measures success rates per split.
+one episode. ``StateTeacher().label(scene) -> TeacherLabel(action (9,), phase)`` labels any
+state (DAgger); ``teacher_rollout(scene, teacher)`` runs it, ``perturbed_start`` makes the
+states a student reaches. ``python -m hiddenkin.experts.evaluate`` measures success rates
+per split.
 """
 
 from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert, rollout, success
+from hiddenkin.experts.teacher import (
+    StateTeacher,
+    TeacherLabel,
+    TeacherParams,
+    clip_action,
+    teacher_rollout,
+)
 
-__all__ = ["ExpertConfig", "ScriptedExpert", "rollout", "success"]
+__all__ = [
+    "ExpertConfig",
+    "ScriptedExpert",
+    "StateTeacher",
+    "TeacherLabel",
+    "TeacherParams",
+    "clip_action",
+    "rollout",
+    "success",
+    "teacher_rollout",
+]

@@ -1,0 +1,461 @@
+"""A privileged teacher that labels any state: the action is a function of the state alone.
+
+DAgger asks the teacher what to do in the states the *student* reaches (the hand off the
+handle, the part half open, the grasp lost), so :class:`StateTeacher` keeps no memory of
+a trajectory: at every call it reads the ground truth of a
+:class:`~hiddenkin.sim.scene.Scene` (the true joint, the handle pose, the joint coordinate,
+the hand pose and velocity, the finger openings and contacts), decides the phase from it
+and returns an absolute target in the environment's action format ``(pos (3,), quat wxyz
+(4,), fingers (2,))``. The grasp geometry is the scripted expert's
+(:mod:`hiddenkin.experts.scripted`).
+
+Phases, checked in this order:
+
+1. ``done``: the part is open past the goal: hold the current pose, fingers closed.
+2. ``holding``: the fingers are closed on the target part (both touch it, or one does
+   with the fingers closed and settling) and the hand is where a grasp of the current
+   handle puts it: the grasp pose moved along the true joint by a lead ahead of the
+   current opening (rotated about the true axis through the pivot, or translated along
+   it), fingers closed. The lead grows with the part's speed, so a part at rest is pulled
+   gently.
+3. ``closing``: the hand is at the grasp pose and the fingers are open, or still closing
+   (moving or touching the part): the grasp pose, fingers closed.
+4. ``approach``: fingers open, the hand on the approach line in front of the handle and
+   aligned with the grasp: slide onto the handle along the approach axis.
+5. ``retreat``: the hand is close to the part's front and its fingers are not open or it
+   is misaligned: open the fingers (without moving while they touch the part), then back
+   off along the outward normal, so that the next move does not sweep through the part.
+6. ``pregrasp``: otherwise a speed-limited move to the stand-off point in front of the
+   handle, fingers open.
+
+Only geometry is cached (the front depth behind the handle, per scene, probed in a scratch
+copy with the part closed and the robot at home), so two teachers, or one teacher asked
+twice, give the same label for the same state.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from hiddenkin.articulation.joints import JointType
+from hiddenkin.experts.scripted import (
+    ExpertConfig,
+    grasp_pose,
+    limit_step,
+    open_goal,
+    probe_front_depth,
+    rot_follow,
+    success,
+)
+from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.scene import Scene
+from hiddenkin.sim.transforms import (
+    quat_angle,
+    quat_from_axis_angle,
+    quat_mul,
+    rotate,
+)
+
+__all__ = [
+    "TeacherParams",
+    "TeacherLabel",
+    "StateTeacher",
+    "TEACHER_PHASES",
+    "clip_action",
+    "teacher_rollout",
+]
+
+TEACHER_PHASES = ("done", "holding", "closing", "approach", "retreat", "pregrasp")
+
+
+@dataclass(frozen=True)
+class TeacherParams:
+    """Thresholds of the state classification and the opening lead of the teacher."""
+
+    lead_angle: float = 0.15
+    """Largest lead of the commanded door angle over the current one while holding (rad)."""
+    lead_dist: float = 0.045
+    """Largest lead of the commanded drawer opening over the current one (m)."""
+    lead_gain: float = 5.0
+    """The lead is the expert's opening rate per step (``dtheta`` / ``dstep``) plus this
+    many times the part's current displacement per step: a part at rest is pulled gently,
+    a moving one is led further."""
+    open_frac: float = 0.75
+    """Fingers count as open when both openings exceed this share of ``FINGER_MAX``."""
+    grip_max: float = 0.4
+    """With one finger on the part, both openings must be below this share of
+    ``FINGER_MAX`` (closed) to count as a grip."""
+    grip_min: float = 0.002
+    """... and their sum above this (not closed on nothing) (m)."""
+    finger_settle: float = 0.2
+    """... and the fingers slower than this (m/s)."""
+    finger_still: float = 0.02
+    """Fingers count as still below this speed (m/s)."""
+    hold_tol: float = 0.05
+    """Largest distance of the hand from the grasp point while holding (m; along a bar
+    only the part beyond the bar's half length counts)."""
+    close_start_tol: float = 0.008
+    """Distance to the grasp pose at which open fingers start closing (m)."""
+    close_still_tol: float = 0.016
+    """The same for a hand at rest (the approach cannot get closer) (m)."""
+    hand_still: float = 0.02
+    """A hand slower than this counts as at rest (m/s)."""
+    close_keep_tol: float = 0.025
+    """Distance to the grasp pose within which closing fingers keep closing (m)."""
+    lat_tol: float = 0.02
+    """Largest distance from the approach line to slide in, at the grasp point (m)."""
+    lat_slope: float = 0.1
+    """Growth of that distance per metre of depth in front of the grasp point."""
+    approach_ang_tol: float = 0.2
+    """Largest orientation error to slide in (rad)."""
+    clearance: float = 0.08
+    """Height above the handle centre, along the outward normal, below which a
+    misaligned or closed hand backs off before moving to the stand-off point (m)."""
+    retreat_ang: float = 0.35
+    """Orientation error that counts as misaligned near the part (rad)."""
+    contact_dist: float = 1e-3
+    """Contacts with a larger distance are ignored (m)."""
+
+    def __post_init__(self) -> None:
+        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min", "finger_settle",
+                  "finger_still", "hold_tol", "close_start_tol",
+                  "close_still_tol", "hand_still", "close_keep_tol", "lat_tol",
+                  "approach_ang_tol", "clearance", "retreat_ang"):
+            if not getattr(self, f) > 0:
+                raise ValueError(f"TeacherParams.{f} must be > 0")
+        if not self.lead_gain >= 0:
+            raise ValueError("TeacherParams.lead_gain must be >= 0")
+        if not 0 < self.open_frac < 1:
+            raise ValueError("TeacherParams.open_frac must be in (0, 1)")
+
+
+@dataclass(frozen=True)
+class TeacherLabel:
+    """The teacher's label of one state.
+
+    Attributes:
+        action: ``(9,)`` absolute target: ``ee`` position (3, world, m), orientation
+            quaternion wxyz (4), finger openings (2, m).
+        phase: the phase the state was classified as (one of :data:`TEACHER_PHASES`).
+    """
+
+    action: np.ndarray
+    phase: str
+
+    @property
+    def pos(self) -> np.ndarray:
+        """``(3,)`` target position."""
+        return self.action[:3]
+
+    @property
+    def quat(self) -> np.ndarray:
+        """``(4,)`` target orientation wxyz."""
+        return self.action[3:7]
+
+    @property
+    def fingers(self) -> np.ndarray:
+        """``(2,)`` target finger openings."""
+        return self.action[7:9]
+
+
+@dataclass
+class _SceneGeometry:
+    """Per-scene constants that depend on the geometry only."""
+
+    front_depth: float
+    finger_bodies: tuple[np.ndarray, np.ndarray]
+    target_mask: np.ndarray = field(repr=False)
+
+
+def _finger_bodies(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Bodies of finger 0 and finger 1 (the finger joints' bodies and bodies below)."""
+    m = scene.model
+    out = []
+    for jid in scene.robot.joint_ids[-2:]:
+        root = int(m.jnt_bodyid[jid])
+        ids = [root] + [b for b in range(root + 1, m.nbody) if m.body_parentid[b] == root]
+        out.append(np.array(ids, dtype=np.int32))
+    return out[0], out[1]
+
+
+def _probe_scene(scene: Scene) -> _SceneGeometry:
+    """Probe the front depth in a scratch copy: part closed, robot at home."""
+    m = scene.model
+    scratch = mujoco.MjData(m)
+    scratch.qpos[scene.target_qpos_adr] = 0.0
+    scene.robot.reset(scratch)
+    mujoco.mj_forward(m, scratch)
+    mask = np.zeros(m.nbody, dtype=bool)
+    mask[scene.target_body_ids] = True
+    return _SceneGeometry(probe_front_depth(scene, scratch), _finger_bodies(scene), mask)
+
+
+def clip_action(
+    action: np.ndarray,
+    ee_pos: np.ndarray,
+    ee_quat: np.ndarray,
+    max_lin: float = 0.06,
+    max_ang: float = 0.2,
+) -> np.ndarray:
+    """Bound an absolute action to a delta of the measured hand pose.
+
+    The translation is clipped by norm to ``max_lin``, the rotation (axis-angle of
+    ``target * current^-1``) to ``max_ang``; the fingers are unchanged.
+
+    Args:
+        action: ``(9,)`` absolute target ``(pos, quat wxyz, fingers)``.
+        ee_pos, ee_quat: measured hand pose ``(3,)``, ``(4,)``.
+        max_lin: largest translation (m).
+        max_ang: largest rotation (rad).
+
+    Returns:
+        ``(9,)`` the clipped absolute target.
+    """
+    a = np.asarray(action, dtype=float)
+    q = a[3:7] / np.linalg.norm(a[3:7])
+    p, q = limit_step(np.asarray(ee_pos, float), np.asarray(ee_quat, float), a[:3], q,
+                      max_lin, max_ang)
+    return np.concatenate([p, q, a[7:9]])
+
+
+class StateTeacher:
+    """Labels any state of a scene with the privileged expert's action (module docstring).
+
+    Args:
+        config: the scripted expert's parameters (grasp geometry, speeds, goals).
+        params: the teacher's own thresholds and lead.
+    """
+
+    def __init__(self, config: ExpertConfig | None = None, *, params: TeacherParams | None = None):
+        self.config = config or ExpertConfig()
+        self.params = params or TeacherParams()
+        self._geometry: dict[int, tuple[weakref.ref, _SceneGeometry]] = {}
+
+    # -- geometry ------------------------------------------------------------------------
+    def geometry(self, scene: Scene) -> _SceneGeometry:
+        """The scene's geometry constants (probed on first use, then cached)."""
+        hit = self._geometry.get(id(scene))
+        if hit is not None and hit[0]() is scene:
+            return hit[1]
+        g = _probe_scene(scene)
+        self._geometry = {k: v for k, v in self._geometry.items() if v[0]() is not None}
+        self._geometry[id(scene)] = (weakref.ref(scene), g)
+        return g
+
+    def front_depth(self, scene: Scene) -> float:
+        """Distance from the handle centre back to the part's front (m)."""
+        return self.geometry(scene).front_depth
+
+    def grasp_pose(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+        """The ``ee`` pose that grasps the current handle (nearer of the two grasps)."""
+        _, cur_q = scene.robot.ee_pose(scene.data)
+        return grasp_pose(scene, self.config, self.front_depth(scene), cur_q)
+
+    def finger_contacts(self, scene: Scene) -> tuple[bool, bool]:
+        """Whether finger 0 and finger 1 touch the target part now."""
+        g = self.geometry(scene)
+        d, m = scene.data, scene.model
+        n = d.ncon
+        if n == 0:
+            return False, False
+        con = d.contact
+        near = con.dist[:n] < self.params.contact_dist
+        b = m.geom_bodyid[con.geom[:n]]  # (n, 2)
+        tgt = g.target_mask[b]
+        out = []
+        for fb in g.finger_bodies:
+            f = np.isin(b, fb)
+            out.append(bool(np.any(near & ((f[:, 0] & tgt[:, 1]) | (f[:, 1] & tgt[:, 0])))))
+        return out[0], out[1]
+
+    # -- labels --------------------------------------------------------------------------
+    def label(self, scene: Scene) -> TeacherLabel:
+        """The teacher's action and phase for the scene's current state.
+
+        Reads the state only (never writes to ``scene``); the kinematics and contacts of
+        ``scene.data`` must be those of its state (as after ``mj_step`` or ``mj_forward``).
+        """
+        phase, pos, quat, fingers = self._decide(scene)
+        action = np.concatenate([pos, quat, fingers]).astype(np.float64)
+        return TeacherLabel(action=action, phase=phase)
+
+    def __call__(self, scene: Scene) -> TeacherLabel:
+        return self.label(scene)
+
+    def _decide(self, scene: Scene) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+        sc, c, tp = scene, self.config, self.params
+        d = sc.data
+        cur_p, cur_q = sc.robot.ee_pose(d)
+        opened = np.full(2, FINGER_MAX)
+        closed = np.zeros(2)
+        q_now = sc.target_q()
+        goal = open_goal(sc, c)
+        if q_now >= goal:
+            return "done", cur_p, cur_q, closed
+
+        fing = sc.robot.finger_opening(d)
+        fvel = d.qvel[sc.robot.dof_adr[-2:]]
+        fingers_open = bool(np.all(fing > tp.open_frac * FINGER_MAX))
+        fingers_still = bool(np.all(np.abs(fvel) < tp.finger_still))
+        touch = self.finger_contacts(sc)
+
+        gp, gq = self.grasp_pose(sc)
+        hp, hq = sc.handle_world()
+        n = sc.front_normal_world()
+        a = rotate(gq, np.array([0.0, 0.0, 1.0]))
+        err = cur_p - gp
+        dist = float(np.linalg.norm(err))
+        aerr = float(quat_angle(gq, cur_q))
+
+        # holding: closed on the part, where a grasp of this handle puts the hand; one
+        # finger off the part for a moment (a bounce, a slip) with the fingers already
+        # closed and settling does not end the grasp
+        gripped = touch[0] and touch[1]
+        if not gripped and (touch[0] or touch[1]):
+            gripped = bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min
+                           and np.all(np.abs(fvel) < tp.finger_settle))
+        if gripped and not fingers_open:
+            if self._grasp_dist(sc, err, hq) < tp.hold_tol:
+                return ("holding", *self._open_step(sc, cur_p, gp, gq, hq, q_now, goal), closed)
+
+        # closing: at the grasp pose with open fingers, or fingers still closing there
+        v = self._hand_speed(sc)
+        if fingers_open:
+            start = dist < tp.close_start_tol or (dist < tp.close_still_tol and v < tp.hand_still)
+            if start and aerr < c.ang_tol:
+                return "closing", gp, gq, closed
+        elif dist < tp.close_keep_tol and aerr < 2 * c.ang_tol and (
+            not fingers_still or touch[0] or touch[1]
+        ):
+            return "closing", gp, gq, closed
+
+        # approach: open fingers on the approach line, aligned: slide in
+        depth = float((gp - cur_p) @ a)
+        lat = float(np.linalg.norm((gp - cur_p) - a * depth))
+        if (fingers_open and lat < tp.lat_tol + tp.lat_slope * max(depth, 0.0)
+                and aerr < tp.approach_ang_tol
+                and -0.01 < depth < c.pregrasp_dist + 0.03):
+            p = gp - a * max(depth - c.approach_step, 0.0)
+            p, q = limit_step(cur_p, cur_q, p, gq, c.max_lin_step, c.max_ang_step)
+            return "approach", p, q, opened
+
+        # retreat: near the front with closed fingers or misaligned: open, then back off
+        height = float((cur_p - hp) @ n)
+        if height < tp.clearance and (not fingers_open or aerr > tp.retreat_ang):
+            if touch[0] or touch[1]:
+                if not fingers_open:  # let go before moving
+                    return "retreat", cur_p, cur_q, opened
+                # an open finger caught on the part: back out along the approach line,
+                # turning to the grasp so that the fingers straddle the handle
+                back = gp - a * (max(depth, 0.0) + c.max_lin_step)
+                p, q = limit_step(cur_p, cur_q, back, gq, c.max_lin_step, c.max_ang_step)
+                return "retreat", p, q, opened
+            return "retreat", cur_p + n * c.max_lin_step, cur_q, opened
+
+        # pregrasp: speed-limited move to the stand-off point
+        goal_p = gp - a * c.pregrasp_dist
+        p, q = limit_step(cur_p, cur_q, goal_p, gq, c.max_lin_step, c.max_ang_step)
+        return "pregrasp", p, q, opened
+
+    @staticmethod
+    def _grasp_dist(scene: Scene, err: np.ndarray, hq: np.ndarray) -> float:
+        """Distance of the hand from the grasp point, free along a bar's length."""
+        h = scene.obj.handle
+        if h.kind == "knob":
+            return float(np.linalg.norm(err))
+        long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+        along = float(err @ long_dir)
+        perp = err - long_dir * along
+        excess = max(abs(along) - float(np.asarray(h.size)[2]), 0.0)
+        return float(np.hypot(np.linalg.norm(perp), excess))
+
+    @staticmethod
+    def _hand_speed(scene: Scene) -> float:
+        """Linear speed of the ``ee`` site (m/s)."""
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(scene.model, scene.data, mujoco.mjtObj.mjOBJ_SITE,
+                                 scene.robot.ee_site_id, vel, 0)
+        return float(np.linalg.norm(vel[3:]))
+
+    def _open_step(
+        self, sc: Scene, cur_p: np.ndarray, gp: np.ndarray, gq: np.ndarray, hq: np.ndarray,
+        q_now: float, goal: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The grasp of the current handle moved along the true joint by the lead.
+
+        The hand keeps its place along a bar (it may hold the bar off-centre); otherwise the
+        target is the grasp pose, so a slipping or twisting grip is pulled back to it. A
+        round bar turning about its own axis turns the hand by the share ``rot_follow`` of
+        the door's angle (counted from the closed door).
+        """
+        j = sc.joint_world()
+        tp, c = self.params, self.config
+        anchor = gp
+        if sc.obj.handle.kind != "knob":
+            long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
+            anchor = gp + long_dir * float((cur_p - gp) @ long_dir)
+        moved = max(float(sc.data.qvel[sc.target_dof_adr]), 0.0) * sc.control_dt * tp.lead_gain
+        if j.type == JointType.REVOLUTE:
+            step = min(c.dtheta + moved, tp.lead_angle, goal + 0.05 - q_now)
+            rq = quat_from_axis_angle(j.axis, step)
+            p = j.pivot + rotate(rq, anchor - j.pivot)
+            f = rot_follow(sc, c, j.axis, hq)
+            turn = rq if f >= 1.0 else quat_from_axis_angle(j.axis, f * (q_now + step) - q_now)
+            return p, quat_mul(turn, gq)
+        step = min(c.dstep + moved, tp.lead_dist, goal + 0.02 - q_now)
+        return anchor + j.axis * step, gq
+
+
+def teacher_rollout(
+    scene: Scene,
+    teacher: StateTeacher,
+    max_steps: int = 300,
+    clip: bool = True,
+    max_lin: float = 0.06,
+    max_ang: float = 0.2,
+) -> dict:
+    """Run the teacher from the scene's current state; returns a summary dict.
+
+    Args:
+        scene: the scene, at the episode's start state.
+        teacher: the teacher.
+        max_steps: control step budget.
+        clip: bound each action to a delta of the measured pose (:func:`clip_action`).
+        max_lin, max_ang: the bounds (m, rad).
+
+    Returns:
+        ``success`` (bool), ``steps`` (control steps until success in the ``done`` phase,
+        or the budget), ``q`` (final opening), ``fault`` (bool), ``phase`` (last phase),
+        ``phases`` (the phase of every step).
+    """
+    fault = False
+    steps = max_steps
+    phases: list[str] = []
+    lab = None
+    for t in range(max_steps):
+        lab = teacher.label(scene)
+        phases.append(lab.phase)
+        act = lab.action
+        if clip:
+            p, q = scene.robot.ee_pose(scene.data)
+            act = clip_action(act, p, q, max_lin, max_ang)
+        scene.apply_action(act[:3], act[3:7], act[7:9])
+        if scene.step():
+            fault = True
+            steps = t + 1
+            break
+        if success(scene) and scene.target_q() >= open_goal(scene, teacher.config):
+            steps = t + 1
+            break
+    return dict(
+        success=bool(success(scene)) and not fault,
+        steps=steps,
+        q=scene.target_q(),
+        fault=fault,
+        phase=phases[-1] if phases else "",
+        phases=phases,
+    )
