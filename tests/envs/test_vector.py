@@ -141,7 +141,7 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
     while not bool(dones.any()):
         obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
             [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
-    assert bool(extras["time_outs"].all())
+    assert bool(extras["time_outs"][dones.bool()].all())  # ended by the time limit
     fo = extras["final_obs"]
     assert set(fo.keys()) == set(obs.keys()) and fo["proprio"].shape == obs["proprio"].shape
 

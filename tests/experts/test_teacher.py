@@ -191,7 +191,7 @@ def test_front_depth_matches_scripted_and_is_cached():
         assert t.front_depth(sc) == pytest.approx(ex.front_depth(), abs=1e-9)
         # probed in a scratch copy: the hand in front of the handle does not change it
         _advance(sc, t, 45)
-        assert StateTeacher().front_depth(sc) == t.front_depth(sc)
+        assert StateTeacher().front_depth(sc) == pytest.approx(t.front_depth(sc), abs=1e-12)
 
 
 # -- (d) phases of constructed states (floating gripper: poses set exactly) -------------------

@@ -86,8 +86,19 @@ class EnvSettings:
     """First this many objects of each split only (``None``: all)."""
     visibility_tol: float = 0.06
     """Tracker visibility tolerance (m), as in the estimation harness."""
+    part_fraction: float = 0.5
+    """Share of the ``P`` points drawn from the target part's mask (the rest from the
+    scene). The part covers about 15% of a uniform sample of the fused cloud, so at
+    P = 256 a handle would be a handful of points; the paper's policy sees 4000. 0 keeps
+    the environment's uniform sample."""
+    oversample: int = 4
+    """The environment casts ``oversample * P`` points, from which ``P`` are drawn."""
 
     def __post_init__(self) -> None:
+        if not 0 <= self.part_fraction < 1:
+            raise ValueError(f"EnvSettings.part_fraction must be in [0, 1), got "
+                             f"{self.part_fraction!r}")
+        _count("EnvSettings.oversample", self.oversample)
         if self.robot not in ("franka", "gripper"):
             raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
         for f in ("num_envs", "num_points", "num_tracks", "episode_length"):
@@ -230,7 +241,8 @@ class TrainConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "cpu": {},
     "paper": {
-        "env": {"num_envs": 64, "num_points": 4000, "camera_size": None},
+        "env": {"num_envs": 64, "num_points": 4000, "camera_size": None, "part_fraction": 0.0,
+                "oversample": 1},
         "belief": {"num_particles": 200},
         "network": {"point_widths": (64, 128, 256), "head_widths": (256, 128)},
         "dagger": {"buffer_size": 65536, "batch_size": 1024, "updates_per_iteration": 16},

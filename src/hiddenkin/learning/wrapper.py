@@ -173,7 +173,7 @@ class BeliefVecEnv(_RslVecEnv):
         e = config.env
         self.config = config
         kw: dict[str, Any] = dict(
-            robot=e.robot, obs_mode="pointcloud", num_points=e.num_points,
+            robot=e.robot, obs_mode="pointcloud", num_points=e.num_points * e.oversample,
             num_tracks=e.num_tracks, camera_size=e.camera_size,
             tracker=TrackerConfig(num_points=e.num_tracks, visibility_tol=e.visibility_tol),
             episode_length=e.episode_length, terminate_on_success=terminate_on_success,
@@ -197,6 +197,7 @@ class BeliefVecEnv(_RslVecEnv):
             teacher = config.teacher
         self.teacher = make_teacher(teacher) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
+        self._rng = np.random.default_rng(int(seed))
         self._J = self.venv.envs[0]._J
         self.belief: ArticulationBelief | None = None
         self._obs: dict[str, torch.Tensor] | None = None
@@ -220,6 +221,7 @@ class BeliefVecEnv(_RslVecEnv):
         """Reset every environment and its belief; returns the observation groups."""
         if seed is not None:
             self.generator.manual_seed(int(seed))
+            self._rng = np.random.default_rng(int(seed))
         obs, _ = self.venv.reset(seed=seed)
         return self._start(obs, np.ones(self.num_envs, bool))
 
@@ -233,6 +235,7 @@ class BeliefVecEnv(_RslVecEnv):
         if len(object_indices) != self.num_envs or len(seeds) != self.num_envs:
             raise ValueError(f"reset_to needs {self.num_envs} object indices and seeds")
         self.generator.manual_seed(int(seeds[0]))
+        self._rng = np.random.default_rng(int(seeds[0]))
         obs = self.venv.reset_rows(list(range(self.num_envs)), list(seeds),
                                    [{"object_index": int(i)} for i in object_indices])
         return self._start(obs, np.ones(self.num_envs, bool))
@@ -378,6 +381,7 @@ class BeliefVecEnv(_RslVecEnv):
     # -- observation ---------------------------------------------------------------------
     def _advance(self, obs: dict[str, torch.Tensor], raw: dict | None = None) -> Any:
         raw = raw if raw is not None else {k: v.numpy() for k, v in obs.items()}
+        raw = self._subsample(raw)
         flow = self._flow(raw)
         self._prev_tracks = raw["tracks"].copy()
         self._raw = raw
@@ -385,6 +389,28 @@ class BeliefVecEnv(_RslVecEnv):
         if self.teacher is not None:
             self._obs["teacher"] = torch.as_tensor(self._labels(raw), dtype=torch.float32)
         return self._groups(self._obs)
+
+    def _subsample(self, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """``P`` of the environment's ``oversample * P`` points, ``part_fraction`` of them
+        from the target part (drawn with replacement where the part has fewer)."""
+        e = self.config.env
+        if e.oversample == 1 and e.part_fraction == 0:
+            return raw
+        cloud, mask = raw["pointcloud"], raw["pointcloud_mask"].astype(bool)
+        n, q = mask.shape
+        p = e.num_points
+        idx = np.empty((n, p), np.int64)
+        for i in range(n):
+            part, rest = np.flatnonzero(mask[i]), np.flatnonzero(~mask[i])
+            k = int(round(e.part_fraction * p)) if len(part) else 0
+            if not len(rest):
+                k = p
+            a = self._rng.choice(part, k, replace=len(part) < k) if k else part[:0]
+            b = self._rng.choice(rest, p - k, replace=len(rest) < p - k) if p > k else rest[:0]
+            idx[i] = np.concatenate([a, b])
+        rows = np.arange(n)[:, None]
+        return {**raw, "pointcloud": cloud[rows, idx], "pointcloud_mask": raw[
+            "pointcloud_mask"][rows, idx]}
 
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])

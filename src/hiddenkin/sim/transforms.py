@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 __all__ = [
@@ -17,8 +18,19 @@ __all__ = [
 ]
 
 
+def _single(*xs) -> bool:
+    """All inputs are single vectors: then MuJoCo's C routines (float64) do the work, which
+    beat NumPy's per-call dispatch by an order of magnitude. Every single-vector call takes
+    this path, whatever its input type, so equal inputs give equal outputs everywhere."""
+    return all(np.ndim(x) == 1 for x in xs)
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b``; ``(..., 4)`` each."""
+    if _single(a, b) and np.shape(a) == np.shape(b) == (4,):
+        out = np.empty(4)
+        mujoco.mju_mulQuat(out, np.asarray(a, np.float64), np.asarray(b, np.float64))
+        return out
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
     return np.stack(
@@ -39,6 +51,10 @@ def quat_conj(q: np.ndarray) -> np.ndarray:
 
 def quat_to_mat(q: np.ndarray) -> np.ndarray:
     """``(..., 4)`` unit quaternions to ``(..., 3, 3)`` rotation matrices."""
+    if _single(q) and np.shape(q) == (4,):
+        out = np.empty(9)
+        mujoco.mju_quat2Mat(out, np.asarray(q, np.float64))
+        return out.reshape(3, 3)
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.stack(
         [
@@ -104,4 +120,8 @@ def yaw_quat(yaw: float) -> np.ndarray:
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors ``(..., 3)`` by quaternions ``(..., 4)``."""
+    if _single(q, v) and np.shape(q) == (4,) and np.shape(v) == (3,):
+        out = np.empty(3)
+        mujoco.mju_rotVecQuat(out, np.asarray(v, np.float64), np.asarray(q, np.float64))
+        return out
     return (quat_to_mat(q) @ np.asarray(v, dtype=float)[..., None])[..., 0]
