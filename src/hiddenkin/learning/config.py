@@ -148,8 +148,13 @@ class NetworkConfig:
     """Widths of the proprioception MLP."""
     head_widths: tuple[int, ...] = (128, 64)
     """Widths of the actor's (and the critic's) MLP over the fused features."""
-    init_std: float = 0.3
-    """Initial standard deviation of the Gaussian actor (in action units of [-1, 1])."""
+    init_std: float = 0.05
+    """Initial standard deviation of the Gaussian actor (in action units of [-1, 1]; 0.05
+    is 3 mm of hand motion per step). DAgger samples the student's actions from it; a wide
+    Gaussian (0.3: 18 mm a step) makes the student miss every handle while it learns."""
+    hand_relative: bool = True
+    """Each point also sees its position relative to the hand
+    (``PointNetModel(relative_to=...)``)."""
 
     def __post_init__(self) -> None:
         for f in ("point_widths", "proprio_widths", "head_widths"):

@@ -60,6 +60,11 @@ class PointNetModel(MLPModel):
         activation: activation of the head (``rsl_rl`` name).
         obs_normalization: normalise the flat groups with running statistics.
         distribution_cfg: output distribution (``rsl_rl``), e.g. a Gaussian for the actor.
+        relative_to: start index, in the concatenated flat groups, of a 3-vector in the
+            points' frame (the ``ee`` position): each point's first layer then also sees
+            its xyz minus that vector (3 more input channels), so that "where is the
+            handle from the hand" is a per-point feature rather than something the max-pool
+            would have to combine with the proprioception after pooling. ``None``: off.
     """
 
     def __init__(
@@ -74,7 +79,9 @@ class PointNetModel(MLPModel):
         activation: str = "elu",
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
+        relative_to: int | None = None,
     ) -> None:
+        self.relative_to = relative_to
         self._point_widths = tuple(point_widths)
         self._proprio_widths = tuple(proprio_widths)
         super().__init__(
@@ -100,6 +107,11 @@ class PointNetModel(MLPModel):
             raise ValueError(f"groups {bad} are neither (N, D) nor (N, P, C)")
         self.flat_dim = sum(int(obs[g].shape[-1]) for g in self.flat_groups)
         channels = int(obs[self.point_groups[0]].shape[-1])
+        if self.relative_to is not None:
+            if not 0 <= self.relative_to <= self.flat_dim - 3:
+                raise ValueError(f"relative_to {self.relative_to} is outside the flat groups "
+                                 f"({self.flat_dim} values)")
+            channels += 3
         self.point_encoder = PointNetEncoder(channels, self._point_widths)
         if self.flat_dim:
             layers: list[nn.Module] = []
@@ -118,9 +130,14 @@ class PointNetModel(MLPModel):
         return self.point_encoder.out_dim + self._flat_out
 
     def get_latent(self, obs, masks=None, hidden_state=None) -> torch.Tensor:
-        feats = [self.point_encoder(obs[self.point_groups[0]])]
-        if self.flat_groups:
-            flat = torch.cat([obs[g] for g in self.flat_groups], dim=-1)
+        pts = obs[self.point_groups[0]]
+        flat = torch.cat([obs[g] for g in self.flat_groups], dim=-1) if self.flat_groups \
+            else None
+        if self.relative_to is not None:
+            ref = flat[..., self.relative_to:self.relative_to + 3]
+            pts = torch.cat([pts, pts[..., :3] - ref[..., None, :]], dim=-1)
+        feats = [self.point_encoder(pts)]
+        if flat is not None:
             feats.append(self.flat_encoder(self.obs_normalizer(flat)))
         return torch.cat(feats, dim=-1)
 

@@ -48,9 +48,14 @@ POLICY_FORMAT = "hiddenkin-policy-1"
 RESUME_FORMAT = "hiddenkin-dagger-1"
 
 
+_JOINTS = {"franka": 11, "gripper": 8}  # J: proprio = 2 J joint values, base, ee, ...
+
+
 def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
     """The ``rsl_rl`` configuration dict of a run (algorithm, student, teacher, groups)."""
     n, d = cfg.network, cfg.dagger
+    # the ee position relative to the base sits after the joints and the base position
+    rel = 2 * _JOINTS[cfg.env.robot] + 3 if n.hand_relative else None
     return {
         "algorithm": {
             "class_name": "hiddenkin.learning.dagger:DAgger",
@@ -68,6 +73,7 @@ def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "hidden_dims": list(n.head_widths),
             "point_widths": list(n.point_widths),
             "proprio_widths": list(n.proprio_widths),
+            "relative_to": rel,
             "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": n.init_std},
         },
         "teacher": {"class_name": "hiddenkin.learning.networks:TeacherLabelModel"},
