@@ -27,6 +27,7 @@ BENCH_TARGETS = {
     "accuracy": "hiddenkin.benchmarks.accuracy:run",
     "env": "hiddenkin.benchmarks.env:run",
     "sim": "hiddenkin.sim.bench:bench_target",
+    "train": "hiddenkin.benchmarks.train:run",
 }
 
 

@@ -52,12 +52,12 @@ def test_observation_groups_and_flow_channels(method):
 
 
 def test_frozen_prior_is_never_updated_and_posterior_is():
-    long = {"env": {**TINY["env"], "episode_length": 80}}
+    long = {"env": {**TINY["env"], "episode_length": 150}}
     env_p = BeliefVecEnv(tiny("nap-wo-post", **long), seed=1, teacher="scripted")
     env_o = BeliefVecEnv(tiny("ours", **long), seed=1, teacher="scripted")
     for env in (env_p, env_o):
         td = env.get_observations()
-        for _ in range(50):
+        for _ in range(130):
             td, *_ = env.step(td["teacher"])
     assert int(env_p.belief.state.steps.max()) == 0
     assert int(env_o.belief.state.steps.max()) > 0

@@ -22,6 +22,19 @@ def _demo(args: argparse.Namespace) -> int:
             extra = f", belief: {o['belief']['estimate']['type']}"
         print(f"  {role:8s} {o['name']}: looks {o['looks']}, {o['joint_type']} joint, "
               f"success={o['success']}, final q={o['final_q']:.3f} {o['final_q_unit']}{extra}")
+    if args.policy != "none":
+        from hiddenkin.envs.demo import joint_edit_pair
+        from hiddenkin.learning.demo import run_policy_demo
+
+        original, edited, _ = joint_edit_pair(args.seed)
+        ck = None if args.policy == "shipped" else args.policy
+        expert_q = {role: o["q_curve"][1:] for role, o in summary["objects"].items()}
+        pol = run_policy_demo(args.out, [original, edited], ["original", "edited"],
+                              checkpoint=ck, seed=args.seed, expert_q=expert_q)
+        for role, o in pol["objects"].items():
+            print(f"  student  {role:8s} {o['name']}: success={o['success']}, final q="
+                  f"{o['final_q']:.3f}, belief: {o['estimate']['type']}")
+        summary["files"] += pol["files"]
     print(f"demo report: {args.out} ({', '.join(summary['files'])})")
     return 0
 
@@ -104,6 +117,9 @@ def register(subparsers) -> None:
     demo.add_argument("--points", type=int, default=4000, help="P, points per cloud")
     demo.add_argument("--particles", type=int, default=200, help="K, belief particles")
     demo.add_argument("--no-belief", action="store_true", help="skip the articulation belief")
+    demo.add_argument("--policy", default="none",
+                      help="also run a learned student on the pair: 'shipped' (the packaged "
+                           "policy), a checkpoint path, or 'none' (default)")
     demo.add_argument("--belief-every", type=int, default=1,
                       help="update the belief on every this many frames (default 1)")
     demo.set_defaults(func=_demo)

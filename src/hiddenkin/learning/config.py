@@ -119,11 +119,14 @@ class BeliefSettings:
     generative prior stands in for NAP."""
     num_particles: int = 100
     """``K``."""
-    contact_radius: float = 0.1
-    """Frames are folded into the belief only while the hand is within this distance (m)
-    of the nearest tracked part point: a part the robot does not touch stands still
-    whatever its joint, and the likelihood's Occam term would read those frames as
-    evidence for ``fixed``. The test uses the proprioception and the tracks alone."""
+    motion_threshold: float = 0.005
+    """Frames are folded into an environment's belief from the first one in which its
+    tracked points have moved this far (median displacement from the episode's first
+    frame, m) on: before the robot moves the part, its standing still says nothing about
+    the joint, yet the likelihood's Occam term reads it as evidence for ``fixed`` and the
+    flow would fade to zero as the hand approaches (measured: a hand resting on a closed
+    drawer collapsed the type mass onto ``fixed`` within a few frames). Once the part has
+    moved, every frame counts, stalls included. A part that never moves keeps the prior."""
     threads: int = 1
     """Threads of the compiled belief kernels (the result does not depend on it)."""
     report_kl: bool = False
@@ -135,7 +138,7 @@ class BeliefSettings:
     def __post_init__(self) -> None:
         _count("BeliefSettings.num_particles", self.num_particles, 2)
         _count("BeliefSettings.threads", self.threads)
-        _positive("BeliefSettings.contact_radius", self.contact_radius)
+        _positive("BeliefSettings.motion_threshold", self.motion_threshold)
 
 
 @dataclass(frozen=True)

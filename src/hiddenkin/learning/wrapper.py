@@ -83,7 +83,7 @@ class EpisodeRecord:
         success: the part was open past the success line when the episode ended.
         opening: the final joint coordinate (rad or m).
         steps: control steps taken.
-        estimate: the belief's final point estimate (``N = 1``).
+        estimate: the belief's final point estimate (``N = 1``; None without a belief).
         entropy: the belief's final entropy.
         true_axis, true_pivot: the true joint (world).
         fault: the episode ended on a physics fault.
@@ -96,7 +96,7 @@ class EpisodeRecord:
     success: bool
     opening: float
     steps: int
-    estimate: JointEstimate
+    estimate: JointEstimate | None
     entropy: float
     true_axis: list[float]
     true_pivot: list[float]
@@ -105,7 +105,7 @@ class EpisodeRecord:
 
     @property
     def estimate_type(self) -> int:
-        return int(self.estimate.type[0])
+        return -1 if self.estimate is None else int(self.estimate.type[0])
 
 
 def make_teacher(kind: str = "state"):
@@ -159,6 +159,9 @@ class BeliefVecEnv(_RslVecEnv):
         terminate_on_success: end an episode once the part is open.
         teacher: ``"config"`` (the configuration's), ``"state"``, ``"scripted"`` or
             ``None`` (no labels: evaluation).
+        belief: keep a belief; ``False`` runs the same wrapper without one (no prior
+            samples, updates or flow; zero information terms; no estimate in the
+            episode records): the reference of ``hiddenkin bench train``.
     """
 
     def __init__(
@@ -169,7 +172,9 @@ class BeliefVecEnv(_RslVecEnv):
         objects: list | None = None,
         terminate_on_success: bool = True,
         teacher: str | None = "config",
+        belief: bool = True,
     ) -> None:
+        self.use_belief = bool(belief)
         e = config.env
         self.config = config
         kw: dict[str, Any] = dict(
@@ -206,6 +211,8 @@ class BeliefVecEnv(_RslVecEnv):
         self._entropy: torch.Tensor | None = None
         self._t = np.zeros(self.num_envs, np.int64)
         self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
+        self._names = [""] * self.num_envs  # each row's object (the env may have reset)
+        self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
         self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
@@ -261,15 +268,19 @@ class BeliefVecEnv(_RslVecEnv):
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
         # fold the step into every belief (the ended rows with their last frame)
-        h_before = self.belief.hypotheses
-        h_prev_entropy = self._entropy
-        self._update_belief(last, prev)
-        h_after = self.belief.hypotheses
-        ent = self.belief.entropy()
-        gain = (h_prev_entropy - ent).numpy()
         kl = np.zeros(self.num_envs)
-        if self.config.belief.report_kl and h_after is not h_before:
-            kl = belief_kl(h_before, h_after).numpy()
+        if self.use_belief:
+            h_before = self.belief.hypotheses
+            h_prev_entropy = self._entropy
+            self._update_belief(last, prev)
+            h_after = self.belief.hypotheses
+            ent = self.belief.entropy()
+            gain = (h_prev_entropy - ent).numpy()
+            if self.config.belief.report_kl and h_after is not h_before:
+                kl = belief_kl(h_before, h_after).numpy()
+        else:
+            ent = torch.zeros(self.num_envs, dtype=_DT)
+            gain = np.zeros(self.num_envs)
         q_prev = prev["privileged"][:, 9].astype(np.float64)
         dq = np.nan_to_num(last["privileged"][:, 9] - q_prev)
         self._t += 1
@@ -332,6 +343,22 @@ class BeliefVecEnv(_RslVecEnv):
         """New episodes in ``rows``: prior samples, anchors, teacher restarts."""
         raw = {k: v.numpy() for k, v in obs.items()}
         idx = np.flatnonzero(rows)
+        if self.use_belief:
+            self._start_belief(raw, idx)
+        self._t[idx] = 0
+        self._moved[idx] = False
+        for i in idx:
+            self._q_trace[i] = []
+            self._names[i] = self.venv.envs[i].scene.obj.name
+        if self.teacher is not None and hasattr(self.teacher, "restart"):
+            for i in idx:
+                self.teacher.restart(self.venv.envs[i].scene)
+        prev = self._prev_tracks
+        self._prev_tracks = raw["tracks"].copy() if prev is None else np.where(
+            rows[:, None, None], raw["tracks"], prev)
+        return self._advance(obs, raw)
+
+    def _start_belief(self, raw: dict[str, np.ndarray], idx: np.ndarray) -> None:
         sample = self._prior_sample(raw, idx)
         anchor = torch.as_tensor(self._gated_tracks(raw, np.ones(self.num_envs, bool)))
         if self.belief is None or len(idx) == self.num_envs:
@@ -347,36 +374,25 @@ class BeliefVecEnv(_RslVecEnv):
             full = _scatter(h, idx, sample)
             self.belief.reset_rows(sel, full, anchor)
         self._entropy = self.belief.entropy()
-        self._t[idx] = 0
-        for i in idx:
-            self._q_trace[i] = []
-        if self.teacher is not None and hasattr(self.teacher, "restart"):
-            for i in idx:
-                self.teacher.restart(self.venv.envs[i].scene)
-        prev = self._prev_tracks
-        self._prev_tracks = raw["tracks"].copy() if prev is None else np.where(
-            rows[:, None, None], raw["tracks"], prev)
-        return self._advance(obs, raw)
 
-    def _gated_tracks(self, raw: dict[str, np.ndarray], near: np.ndarray) -> np.ndarray:
+    def _gated_tracks(self, raw: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+        """The tracks of ``rows``; NaN (an unobserved frame) elsewhere."""
         tr = raw["tracks"].astype(np.float64)
-        return np.where(near[:, None, None], tr, np.nan)
-
-    def _near(self, raw: dict[str, np.ndarray]) -> np.ndarray:
-        """Whether each hand is within ``contact_radius`` of its nearest tracked point."""
-        ee = raw["proprio"][:, 2 * self._J + 3:2 * self._J + 6].astype(np.float64)
-        tr = raw["tracks"].astype(np.float64)
-        d = np.linalg.norm(tr - ee[:, None, :], axis=-1)
-        d = np.where(np.isfinite(d), d, np.inf).min(1)
-        return d < self.config.belief.contact_radius
+        return np.where(rows[:, None, None], tr, np.nan)
 
     def _update_belief(self, last: dict[str, np.ndarray], prev: dict[str, np.ndarray]) -> None:
         if self.flow_source == "prior":
             return  # NAP w/o post.: the belief stays at its prior sample
-        near = self._near(last) | self._near(prev)
-        if not near.any():
+        anchor = self.belief.state.anchor
+        if anchor is None:
             return
-        self.belief.update(torch.as_tensor(self._gated_tracks(last, near)))
+        d = np.linalg.norm(last["tracks"].astype(np.float64) - anchor.numpy(), axis=-1)
+        d = np.where(np.isfinite(d), d, np.nan)
+        with np.errstate(all="ignore"):
+            med = np.nan_to_num(np.nanmedian(d, axis=1), nan=0.0)
+        self._moved |= med > self.config.belief.motion_threshold
+        if self._moved.any():
+            self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
 
     # -- observation ---------------------------------------------------------------------
     def _advance(self, obs: dict[str, torch.Tensor], raw: dict | None = None) -> Any:
@@ -425,6 +441,8 @@ class BeliefVecEnv(_RslVecEnv):
         src = self.flow_source
         if src == "none":
             return None
+        if not self.use_belief and src in ("posterior", "prior"):
+            return np.zeros_like(raw["pointcloud"][:, :, :3], dtype=np.float64)
         pts = raw["pointcloud"][:, :, :3].astype(np.float64)
         mask = raw["pointcloud_mask"].astype(bool)
         if src in ("posterior", "prior"):
@@ -467,14 +485,15 @@ class BeliefVecEnv(_RslVecEnv):
         )
 
     def _record(self, i: int, last: dict, info: dict, entropy: torch.Tensor) -> EpisodeRecord:
-        env = self.venv.envs[i]
-        est = self.belief.estimate()
-        row = JointEstimate(est.type[i:i + 1], est.type_probs[i:i + 1], est.axis[i:i + 1],
-                            est.pivot[i:i + 1])
+        row = None
+        if self.use_belief:
+            est = self.belief.estimate()
+            row = JointEstimate(est.type[i:i + 1], est.type_probs[i:i + 1],
+                                est.axis[i:i + 1], est.pivot[i:i + 1])
         q = float(last["privileged"][i, 9])
         fault = bool(info["fault"][i])
         return EpisodeRecord(
-            env=i, object=env.scene.obj.name, joint_type=int(np.argmax(last["privileged"][i, :3])),
+            env=i, object=self._names[i], joint_type=int(np.argmax(last["privileged"][i, :3])),
             success=bool(info["success"][i]) and not fault,
             opening=q if math.isfinite(q) else float("nan"),
             steps=int(self._t[i]), estimate=row, entropy=float(entropy[i]),

@@ -1,0 +1,93 @@
+"""Rollout speed of the learned policy's environment, with and without the belief.
+
+Times ``BeliefVecEnv.step`` of the ``cpu`` preset (Franka, point clouds, ``N`` = the
+preset's environments) along the same actions in two wrappers that differ only in the
+belief: ``ours`` (a prior sample at every reset, a batched update of every environment's
+belief each step, the flow rendered at the cloud's points) and the same wrapper with no
+belief (``belief=False``: no prior, update or flow). Neither computes teacher labels (a
+DAgger rollout adds them to both alike). The actions are the state teacher's along one
+episode, recorded once and replayed in both: the hands reach, grasp and pull, so the belief
+is updated in the steps where a robot touches its part, as in training.
+
+Times are wall clock per environment step, the best of several chunks (a shared machine
+inflates every chunk; the best one is the least disturbed). Headline keys:
+``belief_step_ms``, ``no_belief_step_ms``, ``belief_overhead`` (their ratio minus one;
+goal <= 0.25) and ``belief_steps_per_s`` / ``no_belief_steps_per_s``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+__all__ = ["run", "measure"]
+
+
+def _teacher_actions(cfg, steps: int, seed: int) -> list[torch.Tensor]:
+    """The state teacher's labels along ``steps`` steps of every environment."""
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    env = BeliefVecEnv(cfg, seed=seed, teacher="state", belief=False)
+    td = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        a = td["teacher"].clone()
+        out.append(a)
+        td, *_ = env.step(a)
+    env.close()
+    return out
+
+
+def measure(num_envs: int | None = None, steps: int = 160, chunks: int = 3,
+            seed: int = 0) -> dict[str, Any]:
+    """Both wrappers' step time (module docstring)."""
+    from hiddenkin.learning.config import preset
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    over = {"env": {"max_objects": 10}}
+    if num_envs is not None:
+        over["env"]["num_envs"] = num_envs
+    cfg = preset("cpu", **over)
+    n = cfg.env.num_envs
+    acts = _teacher_actions(cfg, steps, seed)
+    out: dict[str, Any] = {"num_envs": n, "num_points": cfg.env.num_points,
+                           "num_particles": cfg.belief.num_particles}
+    envs = {name: BeliefVecEnv(cfg, seed=seed, teacher=None, belief=b)
+            for name, b in (("belief", True), ("no_belief", False))}
+    best = {name: np.inf for name in envs}
+    updates = 0
+    for _ in range(chunks):  # the two wrappers alternate, so that load drift hits both
+        for name, env in envs.items():
+            env.reset(seed=seed)
+            t0 = time.perf_counter()
+            for a in acts:
+                env.step(a)
+            best[name] = min(best[name], (time.perf_counter() - t0) / (steps * n))
+            if env.use_belief:
+                updates = int(env.belief.state.steps.sum())
+    for name, env in envs.items():
+        env.close()
+        out[f"{name}_step_ms"] = round(best[name] * 1e3, 3)
+        out[f"{name}_steps_per_s"] = round(1.0 / best[name], 1)
+    out["belief_updates_per_env_step"] = round(updates / (steps * n), 3)
+    out["belief_overhead"] = round(out["belief_step_ms"] / out["no_belief_step_ms"] - 1.0, 3)
+    return out
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """``hiddenkin bench train``: print the figures (``--quick``: fewer steps)."""
+    torch.set_num_threads(1)
+    quick = bool(getattr(args, "quick", False))
+    r = measure(steps=20 if quick else 160, chunks=1 if quick else 3)
+    print(f"rollout step of the cpu preset (N = {r['num_envs']}, P = {r['num_points']}, "
+          f"K = {r['num_particles']}), per environment step:")
+    print(f"  with the belief    {r['belief_step_ms']:.2f} ms  ({r['belief_steps_per_s']:.0f}"
+          f" steps/s; {r['belief_updates_per_env_step']:.2f} updates per step)")
+    print(f"  without the belief {r['no_belief_step_ms']:.2f} ms  "
+          f"({r['no_belief_steps_per_s']:.0f} steps/s)")
+    print(f"  the belief adds {100 * r['belief_overhead']:.1f}% (goal <= 25%)")
+    return r
