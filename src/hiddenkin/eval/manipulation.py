@@ -274,12 +274,15 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
     drew = False
     for ax, jtype, scale, thr, unit in ((axes[0], "revolute", 180 / math.pi, 30.0, "deg"),
                                         (axes[1], "prismatic", 1.0, 0.2, "m")):
+        panel = [r for r in recs if r["true"]["type"] == jtype and r.get("per_step", {}).get("q")]
+        if not panel:
+            continue
+        # every episode padded to the longest budget: one that stopped early holds its q
+        t = max(len(r["per_step"]["q"]) for r in panel)
         for row in _rows({(r["row"], None): 0 for r in recs}):
-            traces = [r["per_step"]["q"] for r in recs if r["row"] == row
-                      and r["true"]["type"] == jtype and r.get("per_step", {}).get("q")]
+            traces = [r["per_step"]["q"] for r in panel if r["row"] == row]
             if not traces:
                 continue
-            t = max(len(q) for q in traces)
             x = np.full((len(traces), t), np.nan)
             for i, q in enumerate(traces):
                 q = [np.nan if v is None else v for v in q]
@@ -298,7 +301,9 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
     if not drew:
         plt.close(fig)
         return None
-    axes[0].legend(fontsize=7)
+    for ax in axes:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
