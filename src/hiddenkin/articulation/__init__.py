@@ -1,44 +1,50 @@
 """The articulation belief: joint hypotheses, closed-form fits, the particle filter,
-entropy, flow and metrics. Imports neither MuJoCo nor a learning library."""
+entropy, flow and metrics. Imports neither MuJoCo nor a learning library.
 
-from hiddenkin.articulation.belief import (
-    ArticulationBelief,
-    BeliefConfig,
-    BeliefState,
-    UpdateInfo,
-    init_belief,
-    update_belief,
-)
-from hiddenkin.articulation.entropy import belief_entropy, belief_kl, info_gain
-from hiddenkin.articulation.flow import belief_flow
-from hiddenkin.articulation.joints import Hypotheses, JointType, apply_joint_motion
-from hiddenkin.articulation.metrics import (
-    JointEstimate,
-    asr,
-    axis_angle_error,
-    credible_set_contains,
-    pivot_line_distance,
-    point_estimate,
-)
+The names below load on first use (the package itself imports nothing heavy), so that
+``hiddenkin --help`` and the tracks-file checks do not pay for importing torch.
+"""
 
-__all__ = [
-    "ArticulationBelief",
-    "BeliefConfig",
-    "BeliefState",
-    "UpdateInfo",
-    "init_belief",
-    "update_belief",
-    "belief_entropy",
-    "belief_kl",
-    "info_gain",
-    "belief_flow",
-    "Hypotheses",
-    "JointType",
-    "apply_joint_motion",
-    "JointEstimate",
-    "asr",
-    "axis_angle_error",
-    "credible_set_contains",
-    "pivot_line_distance",
-    "point_estimate",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "ArticulationBelief": "belief",
+    "BeliefConfig": "belief",
+    "BeliefState": "belief",
+    "UpdateInfo": "belief",
+    "init_belief": "belief",
+    "update_belief": "belief",
+    "belief_entropy": "entropy",
+    "belief_kl": "entropy",
+    "info_gain": "entropy",
+    "Evidence": "evidence",
+    "EvidenceConfig": "evidence",
+    "STATUSES": "evidence",
+    "belief_flow": "flow",
+    "Hypotheses": "joints",
+    "JointType": "joints",
+    "apply_joint_motion": "joints",
+    "JointEstimate": "metrics",
+    "asr": "metrics",
+    "axis_angle_error": "metrics",
+    "credible_set_contains": "metrics",
+    "pivot_line_distance": "metrics",
+    "point_estimate": "metrics",
+}
+
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    mod = _EXPORTS.get(name)
+    if mod is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{mod}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

@@ -64,6 +64,7 @@ from hiddenkin.articulation.fit import (
     unpack_stats,
     use_fused,
 )
+from hiddenkin.articulation.inputs import as_real_tensor
 from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
 
 __all__ = [
@@ -174,8 +175,8 @@ class BeliefConfig:
             raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {self.backend!r}")
         if self.mode not in ("anchored", "pairs"):
             raise ValueError(f"mode must be 'anchored' or 'pairs', got {self.mode!r}")
-        if self.sigma is not None and not self.sigma > 0:
-            raise ValueError(f"sigma must be > 0 or None, got {self.sigma}")
+        if self.sigma is not None and not (self.sigma > 0 and math.isfinite(self.sigma)):
+            raise ValueError(f"sigma must be finite and > 0, or None, got {self.sigma}")
         if not self.sigma_min > 0:
             raise ValueError(f"sigma_min must be > 0, got {self.sigma_min}")
         if not 0 < self.temperature <= 1:
@@ -254,6 +255,9 @@ class UpdateInfo:
         accept_data: ``(N,)`` acceptance rate of data-driven moves.
         rigid: the trimmed rigid fit of the scored motion (anchor to now in ``"anchored"``
             mode, previous frame to now in ``"pairs"`` mode); ``None`` for the anchor frame.
+        points_used: ``(N,)`` int64 correspondences this update scored (0 where skipped).
+        frames_used: ``(N,)`` int64 updates that have changed the belief so far, this one
+            included (0: the belief is still the prior).
     """
 
     skipped: Tensor
@@ -265,6 +269,8 @@ class UpdateInfo:
     accept_rw: Tensor
     accept_data: Tensor
     rigid: RigidFit | None = None
+    points_used: Tensor | None = None
+    frames_used: Tensor | None = None
 
 
 def init_belief(hypotheses: Hypotheses) -> BeliefState:
@@ -680,6 +686,7 @@ def _jitter(h: Hypotheses, cfg: BeliefConfig, gen: torch.Generator) -> Hypothese
 
 
 def _check_points(points: Tensor, state: BeliefState) -> Tensor:
+    points = as_real_tensor("points", points, device=state.hypotheses.types.device)
     n = state.hypotheses.num_envs
     if points.ndim != 3 or points.shape[0] != n or points.shape[-1] != 3:
         raise ValueError(f"points must be (N, M, 3) with N = {n}, got {tuple(points.shape)}")
@@ -688,15 +695,13 @@ def _check_points(points: Tensor, state: BeliefState) -> Tensor:
             f"points must keep the shape of the first observation {tuple(state.anchor.shape)}, "
             f"got {tuple(points.shape)}"
         )
-    if points.is_complex() or not points.is_floating_point():
-        raise ValueError(f"points must be a real floating tensor, got {points.dtype}")
     # Non-finite entries mark unobserved points; the fit gives them weight zero.
     return points
 
 
 def update_belief(
     state: BeliefState,
-    points: Tensor,
+    points: Tensor | np.ndarray,
     config: BeliefConfig,
     generator: torch.Generator,
     *,
@@ -711,7 +716,8 @@ def update_belief(
     Args:
         state: the belief.
         points: ``(N, M, 3)`` current positions of the M tracked points, same order every
-            call; NaN (or any non-finite value) where a point is not observed.
+            call; NaN (or any non-finite value) where a point is not observed. A tensor
+            or NumPy array of float32 / float64.
         config: filter settings.
         generator: randomness (same seed, same result).
         scorer: the likelihood implementation (the closed form; a reference exists for
@@ -719,8 +725,29 @@ def update_belief(
 
     Returns:
         The new state and diagnostics.
+
+    Raises:
+        TypeError: ``points`` is not a tensor or array of a real floating dtype.
+        ValueError: ``points`` has the wrong shape.
     """
     points = _check_points(points, state)
+    new_state, info = _update(state, points, config, generator, scorer)
+    used = ~info.skipped
+    if info.rigid is not None:
+        kept = torch.where(used, info.rigid.inliers.sum(-1), 0)
+    else:
+        kept = torch.zeros_like(new_state.steps)
+    return new_state, replace(info, points_used=kept.to(torch.int64), frames_used=new_state.steps)
+
+
+def _update(
+    state: BeliefState,
+    points: Tensor,
+    config: BeliefConfig,
+    generator: torch.Generator,
+    scorer: type,
+) -> tuple[BeliefState, UpdateInfo]:
+    """:func:`update_belief` on checked points, without the usage counts."""
     h = state.hypotheses
     n, k = h.types.shape
     dev = h.types.device
@@ -1188,8 +1215,9 @@ class ArticulationBelief:
     def hypotheses(self) -> Hypotheses:
         return self._state.hypotheses
 
-    def update(self, points: Tensor) -> UpdateInfo:
-        """Fold in the current tracked-point positions ``(N, M, 3)``."""
+    def update(self, points: Tensor | np.ndarray) -> UpdateInfo:
+        """Fold in the current tracked-point positions ``(N, M, 3)`` (a tensor or NumPy array
+        of float32 / float64; NaN where unobserved)."""
         new_state, info = update_belief(self._state, points, self.config, self.generator)
         if new_state.hypotheses is not self._state.hypotheses:
             self.state = new_state
@@ -1211,11 +1239,38 @@ class ArticulationBelief:
             self._cache["entropy"] = belief_entropy(self._state.hypotheses)
         return self._cache["entropy"].clone()
 
-    def flow(self, points: Tensor, mask: Tensor | None = None) -> Tensor:
-        """``(N, P, 3)`` articulation flow of the belief at ``points`` (zero off ``mask``)."""
+    def flow(self, points: Tensor | np.ndarray, mask: Tensor | np.ndarray | None = None) -> Tensor:
+        """``(N, P, 3)`` articulation flow of the belief at ``points`` (zero off ``mask``);
+        NumPy input is cast to the belief's dtype."""
         from hiddenkin.articulation.flow import belief_flow
+        from hiddenkin.articulation.inputs import as_mask_tensor
 
-        return belief_flow(self.state.hypotheses, points, mask)
+        h = self.state.hypotheses
+        dt = h.axis.dtype if isinstance(points, np.ndarray) else None
+        points = as_real_tensor("points", points, device=h.axis.device, dtype=dt)
+        if mask is not None:
+            mask = as_mask_tensor("mask", mask, device=h.axis.device)
+        return belief_flow(h, points, mask)
+
+    def evidence(self, config=None) -> list:
+        """Whether the observed tracks support an estimate, per environment
+        (:mod:`hiddenkin.articulation.evidence`): ``status``, ``cause``, frames and points
+        used, the noise estimate, the inlier fraction and the observed motion.
+
+        Args:
+            config: :class:`~hiddenkin.articulation.evidence.EvidenceConfig` thresholds.
+
+        Returns:
+            One :class:`~hiddenkin.articulation.evidence.Evidence` per environment.
+        """
+        from hiddenkin.articulation.evidence import assess_batch
+
+        def host(t: Tensor | None) -> np.ndarray | None:
+            return None if t is None else t.detach().cpu().numpy().astype(np.float64)
+
+        s = self._state
+        steps = s.steps.cpu().numpy()
+        return assess_batch(host(s.anchor), host(s.previous), steps, self.config, config)
 
     def type_probs(self) -> Tensor:
         """``(N, 3)`` posterior mass of revolute, prismatic, fixed."""

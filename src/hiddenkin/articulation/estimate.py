@@ -1,17 +1,12 @@
 """Offline articulation estimation from recorded tracks (a real robot's first use).
 
-``TRACKS.npz`` format:
-
-* ``points``: float ``(T+1, M, 3)``, world frame, metres: the positions of M tracked points
-  on the target part in each of T+1 frames, the same point in the same row every frame
-  (as a tracker registering every frame to the first gives them); NaN where a point is not
-  observed in a frame. The first frame should be the least-open state (``opening_only``).
-* ``part_points`` (optional): float ``(P, 3)`` points of the target part at the first frame,
-  for the prior's reference and extent; defaults to the finite points of the first frame.
-* ``object_points`` (optional): float ``(Q, 3)`` the rest of the object at the first frame;
-  tells the geometric and learned priors which side of the part faces outward.
-* ``handle_pos`` / ``handle_dir`` (optional): float ``(3,)`` the grasp point and the long
-  direction of the handle, an appearance cue for the priors.
+The tracks file format and its loading live in :mod:`hiddenkin.articulation.tracks`
+(re-exported here). :func:`estimate_from_tracks` runs the belief over every frame and
+reports, beside the estimate, whether the data could support one
+(:mod:`hiddenkin.articulation.evidence`): ``status`` is ``"ok"``, ``"no_motion_observed"``,
+``"insufficient_points"`` (``type`` is then None: nothing was observed) or ``"poor_fit"``
+(``cause`` names why), with the frames and points used, the noise estimate and the inlier
+fraction.
 
 This module imports neither MuJoCo nor a learning library.
 """
@@ -19,92 +14,78 @@ This module imports neither MuJoCo nor a learning library.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.evidence import Evidence, EvidenceConfig
 from hiddenkin.articulation.joints import JointType
+from hiddenkin.articulation.tracks import (
+    Tracks,
+    TracksError,
+    check_units,
+    load_tracks,
+    save_tracks,
+)
 
-__all__ = ["Tracks", "load_tracks", "save_tracks", "EstimateResult", "estimate_from_tracks"]
+__all__ = [
+    "Tracks",
+    "TracksError",
+    "load_tracks",
+    "save_tracks",
+    "EstimateResult",
+    "estimate_from_tracks",
+    "MAX_PARTICLES",
+]
 
-
-@dataclass(frozen=True)
-class Tracks:
-    """Recorded tracks: ``points`` ``(T+1, M, 3)`` and ``part_points`` ``(P, 3)``."""
-
-    points: np.ndarray
-    part_points: np.ndarray
-    object_points: np.ndarray | None = None
-    handle_pos: np.ndarray | None = None
-    handle_dir: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        p = self.points
-        if p.ndim != 3 or p.shape[-1] != 3:
-            raise ValueError(f"points must have shape (T+1, M, 3), got {p.shape}")
-        if p.shape[0] < 2:
-            raise ValueError(f"points needs at least 2 frames, got {p.shape[0]}")
-        if np.isinf(p).any():
-            raise ValueError("points holds inf values; mark unobserved points with NaN")
-        pp = self.part_points
-        if pp.ndim != 2 or pp.shape[-1] != 3:
-            raise ValueError(f"part_points must have shape (P, 3), got {pp.shape}")
-        if np.isfinite(pp).all(-1).sum() < 3:
-            raise ValueError("part_points needs at least 3 finite points")
-        op = self.object_points
-        if op is not None and (op.ndim != 2 or op.shape[-1] != 3):
-            raise ValueError(f"object_points must have shape (Q, 3), got {op.shape}")
-        for name in ("handle_pos", "handle_dir"):
-            v = getattr(self, name)
-            if v is not None and (v.shape != (3,) or not np.isfinite(v).all()):
-                raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
-
-
-def load_tracks(path: str | Path) -> Tracks:
-    """Read a ``TRACKS.npz`` file (see the module docstring)."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"no tracks file at {path}")
-    with np.load(path, allow_pickle=False) as z:
-        if "points" not in z:
-            raise ValueError(f"{path} has no 'points' array (found {sorted(z.files)})")
-        points = np.asarray(z["points"], dtype=np.float64)
-        if "part_points" in z:
-            part = np.asarray(z["part_points"], dtype=np.float64)
-        else:
-            if points.ndim != 3:
-                raise ValueError(f"points must have shape (T+1, M, 3), got {points.shape}")
-            part = points[0][np.isfinite(points[0]).all(-1)]
-        extra = {
-            key: np.asarray(z[key], dtype=np.float64)
-            for key in ("object_points", "handle_pos", "handle_dir")
-            if key in z
-        }
-    return Tracks(points, part, **extra)
-
-
-def save_tracks(path: str | Path, points: np.ndarray, part_points: np.ndarray | None = None):
-    """Write a ``TRACKS.npz`` file."""
-    arrays = {"points": np.asarray(points, dtype=np.float32)}
-    if part_points is not None:
-        arrays["part_points"] = np.asarray(part_points, dtype=np.float32)
-    np.savez_compressed(path, **arrays)
+MAX_PARTICLES = 20_000
+"""Most particles :func:`estimate_from_tracks` runs: the entropy readout is O(K^2) per
+step (K = 5000 takes ~20 s over 20 frames on a laptop core, K = 20000 ~5 min)."""
 
 
 @dataclass(frozen=True)
 class EstimateResult:
-    """What ``hiddenkin estimate`` prints (one JSON object)."""
+    """What ``hiddenkin estimate`` prints (one JSON object).
 
-    type: str
+    Attributes:
+        status: the evidence outcome (:data:`hiddenkin.articulation.evidence.STATUSES`).
+        cause: why, in one line (empty for ``"ok"``).
+        type: MAP joint type name; None when nothing was observed.
+        type_probs: posterior mass per type name.
+        axis: ``(3,)`` unit axis, None for fixed (or nothing observed).
+        pivot: ``(3,)`` canonical pivot, revolute only.
+        entropy: belief entropy per step, the prior first.
+        steps: frames after the first in the file.
+        frames_used: updates that changed the belief.
+        points_used: correspondences the last used update kept.
+        points_valid: correspondences observed in the first and the last used frame.
+        sigma: robust noise estimate per coordinate (m) of the observed motion.
+        inlier_fraction: ``points_used / points_valid``.
+        motion: rms displacement (m) of the kept points from the first frame.
+        type_probs_history: ``(steps + 1, 3)`` type masses per step (not printed).
+    """
+
+    status: str
+    cause: str
+    type: str | None
     type_probs: dict[str, float]
     axis: list[float] | None
     pivot: list[float] | None
     entropy: list[float]
     steps: int
-    type_probs_history: list[list[float]]
+    frames_used: int
+    points_used: int
+    points_valid: int
+    sigma: float | None
+    inlier_fraction: float | None
+    motion: float | None
+    type_probs_history: list[list[float]] = field(default_factory=list)
 
     def to_json(self) -> str:
         d = dict(self.__dict__)
@@ -127,6 +108,22 @@ def make_prior(name: str, **kw):
     return UniformPrior(**kw)
 
 
+def _check_run(particles: int, seed: int, sigma: float | None) -> None:
+    if isinstance(particles, bool) or not isinstance(particles, int | np.integer):
+        raise TypeError(f"particles must be an int, got {type(particles).__name__}")
+    if not 3 <= particles <= MAX_PARTICLES:
+        raise ValueError(
+            f"particles must be in [3, {MAX_PARTICLES}], got {particles} (the entropy is "
+            "O(K^2) per step: more would not fit a machine's time)"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise TypeError(f"seed must be an int, got {type(seed).__name__}")
+    if not 0 <= seed < 2**63:
+        raise ValueError(f"seed must be in [0, 2**63 - 1], got {seed}")
+    if sigma is not None and not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma must be finite and > 0 (metres), got {sigma}")
+
+
 def estimate_from_tracks(
     tracks: Tracks,
     *,
@@ -135,27 +132,37 @@ def estimate_from_tracks(
     prior: str = "uniform",
     seed: int = 0,
     config: BeliefConfig | None = None,
+    evidence: EvidenceConfig | None = None,
+    progress: Callable[[int, int, float], None] | None = None,
 ) -> EstimateResult:
     """Run the belief over every frame of ``tracks``.
 
     Args:
-        tracks: the recorded tracks.
-        particles: K.
+        tracks: the recorded tracks, in metres (checked for plausibility).
+        particles: K, in ``[3, MAX_PARTICLES]``.
         sigma: noise std per coordinate (m); None estimates it from the data.
         prior: prior name.
-        seed: randomness.
+        seed: randomness, in ``[0, 2**63)``.
         config: filter settings (``sigma`` overrides its ``sigma`` when given).
+        evidence: thresholds of the adequacy check.
+        progress: called after every frame with ``(frames done, frames, seconds)``.
 
     Returns:
-        The final point estimate and the per-step entropy.
+        The final point estimate, the per-step entropy and the evidence outcome.
+
+    Raises:
+        TracksError: coordinates implausible for metres (the message names ``--units``).
+        ValueError: ``particles``, ``seed`` or ``sigma`` out of range.
     """
     from hiddenkin.articulation.metrics import point_estimate
     from hiddenkin.priors.base import PartObservation
 
+    _check_run(particles, seed, sigma)
+    check_units(tracks)
     cfg = config or BeliefConfig()
     if sigma is not None:
         cfg = BeliefConfig(**{**cfg.__dict__, "sigma": sigma})
-    gen = torch.Generator().manual_seed(seed)
+    gen = torch.Generator().manual_seed(int(seed))
     def batch(a: np.ndarray | None) -> torch.Tensor | None:
         return None if a is None else torch.tensor(a[None], dtype=torch.float32)
 
@@ -167,23 +174,42 @@ def estimate_from_tracks(
     belief = ArticulationBelief(hyps, cfg, generator=gen)
     entropy = [float(belief.entropy()[0])]
     history = [belief.type_probs()[0].tolist()]
-    for frame in tracks.points:
+    t0 = time.perf_counter()
+    for i, frame in enumerate(tracks.points):
         info = belief.update(torch.tensor(frame[None], dtype=torch.float32))
+        if progress is not None:
+            progress(i + 1, len(tracks.points), time.perf_counter() - t0)
         if info.reason.startswith("first"):
             continue
         entropy.append(float(belief.entropy()[0]))
         history.append(belief.type_probs()[0].tolist())
-    est = point_estimate(belief.hypotheses)
+    ev = belief.evidence(evidence)[0]
+    return _result(point_estimate(belief.hypotheses), ev, entropy, history,
+                   len(tracks.points) - 1)
+
+
+def _result(est, ev: Evidence, entropy: list[float], history: list, steps: int) -> EstimateResult:
+    """The printed result of a point estimate and its evidence."""
     t = JointType(int(est.type[0]))
     names = [jt.name.lower() for jt in JointType]
     probs = {nm: float(p) for nm, p in zip(names, est.type_probs[0].tolist(), strict=True)}
+    seen = ev.observed
+    e = ev.to_dict()
     return EstimateResult(
-        type=t.name.lower(),
+        status=ev.status,
+        cause=ev.cause,
+        type=t.name.lower() if seen else None,
         type_probs=probs,
-        axis=[float(v) for v in est.axis[0]] if t != JointType.FIXED else None,
-        pivot=[float(v) for v in est.pivot[0]] if t == JointType.REVOLUTE else None,
+        axis=[float(v) for v in est.axis[0]] if seen and t != JointType.FIXED else None,
+        pivot=[float(v) for v in est.pivot[0]] if seen and t == JointType.REVOLUTE else None,
         entropy=entropy,
-        steps=len(tracks.points) - 1,
+        steps=steps,
+        frames_used=ev.frames_used,
+        points_used=ev.points_used,
+        points_valid=ev.points_valid,
+        sigma=e["sigma"],
+        inlier_fraction=e["inlier_fraction"],
+        motion=e["motion"],
         type_probs_history=history,
     )
 

@@ -38,6 +38,7 @@ import torch
 from torch import Tensor
 
 from hiddenkin.articulation.fit import Backend, to_numpy, use_fused
+from hiddenkin.articulation.inputs import InputTypeError, as_mask_tensor, as_real_tensor
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = ["belief_flow", "particle_flow", "particle_normalizers", "default_rel_tol"]
@@ -60,7 +61,9 @@ def _check_inputs(h: Hypotheses, points: Tensor, mask: Tensor | None) -> Tensor:
     if points.dim() != 3 or points.shape[0] != n or points.shape[-1] != 3:
         raise ValueError(f"points must be (N, P, 3) with N = {n}, got {tuple(points.shape)}")
     if points.dtype != h.axis.dtype:
-        raise ValueError(f"points dtype {points.dtype} differs from the belief's {h.axis.dtype}")
+        raise InputTypeError(
+            f"points must have the belief's dtype {h.axis.dtype}, got {points.dtype}"
+        )
     if mask is None:
         mask = torch.ones(points.shape[:2], dtype=torch.bool, device=points.device)
     if mask.shape != points.shape[:2] or mask.dtype != torch.bool:
@@ -243,7 +246,14 @@ def belief_flow(
 
     Returns:
         ``(N, P, 3)`` ``sum_k w_k f_k(x) / s_k`` on the part, 0 off it.
+
+    Raises:
+        TypeError: ``points`` or ``mask`` is not a tensor / NumPy array of the right dtype
+            (the belief's floating dtype; bool).
     """
+    points = as_real_tensor("points", points, device=h.axis.device)
+    if mask is not None:
+        mask = as_mask_tensor("mask", mask, device=h.axis.device)
     if use_fused(backend, h.axis, points):
         return _belief_flow_fused(h, points, mask, rel_tol)
     y, m, count, q = _prepare(h, points, mask)

@@ -4,6 +4,11 @@ A part is a thin box panel; its joint is a hinge along one of the panel's edges,
 along its outward normal, or fixed. Tracks imitate a real tracker registering to the first
 frame: millimetre noise on every frame, occasional glitches of centimetres, and points
 missing in some frames (NaN).
+
+Two generators break the one-rigid-part assumption on purpose, to test the adequacy check
+(:mod:`hiddenkin.articulation.evidence`): points that each wander on their own
+(:func:`random_walk_tracks`) and two panels moving on joints of their own
+(:func:`two_part_tracks`).
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ __all__ = [
     "random_joint",
     "move_points",
     "make_tracks",
+    "random_walk_tracks",
+    "two_part_tracks",
 ]
 
 
@@ -145,3 +152,56 @@ def make_tracks(
         p[miss] = np.nan
         frames.append(p)
     return np.stack(frames)
+
+
+def random_walk_tracks(
+    rng: np.random.Generator, num_points: int = 300, steps: int = 20, total: float = 0.045
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points of a panel that each take an independent Gaussian random walk: no rigid motion.
+
+    Args:
+        rng: randomness.
+        num_points: M.
+        steps: T.
+        total: rms distance (m) a point has wandered after ``steps`` steps.
+
+    Returns:
+        ``(T+1, M, 3)`` tracks and the ``(M, 3)`` panel points of the first frame.
+    """
+    pts, _ = random_panel(rng, num_points)
+    step = total / np.sqrt(3 * steps)
+    walk = np.cumsum(rng.normal(scale=step, size=(steps, num_points, 3)), 0)
+    return np.concatenate([pts[None], pts[None] + walk]), pts
+
+
+def two_part_tracks(
+    rng: np.random.Generator,
+    num_points: int = 300,
+    steps: int = 20,
+    share: float = 0.5,
+    noise: TrackNoise | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Two panels side by side, one hinged, one sliding, moving at once (as two doors or a
+    door and a drawer tracked as one part).
+
+    Args:
+        rng: randomness.
+        num_points: M over both panels.
+        steps: T.
+        share: share of the points on the hinged panel.
+        noise: tracker noise (default: 1.5 mm, nothing else).
+
+    Returns:
+        ``(T+1, M, 3)`` tracks and the ``(M, 3)`` points of the first frame.
+    """
+    noise = noise or TrackNoise()
+    m_a = int(round(share * num_points))
+    pts_a, frame = random_panel(rng, m_a)
+    pts_b = random_panel(rng, num_points - m_a, random_pose=False)[0] @ (frame / np.linalg.norm(
+        frame, axis=0)).T + pts_a.mean(0) + 0.8 * frame[:, 0]
+    hinge = random_joint(rng, pts_a, frame, JointType.REVOLUTE)
+    slide = SyntheticJoint(JointType.PRISMATIC, frame[:, 2].copy(), pts_b.mean(0))
+    q = np.linspace(0.0, 1.0, steps + 1)
+    a = make_tracks(pts_a, hinge, 0.6 * q, noise, rng)
+    b = make_tracks(pts_b, slide, 0.15 * q, noise, rng)
+    return np.concatenate([a, b], 1), np.concatenate([pts_a, pts_b])

@@ -8,6 +8,7 @@ from typing import Protocol, runtime_checkable
 import torch
 from torch import Tensor
 
+from hiddenkin.articulation.inputs import as_real_tensor
 from hiddenkin.articulation.joints import Hypotheses
 
 __all__ = ["PartObservation", "Prior", "part_reference"]
@@ -16,6 +17,9 @@ __all__ = ["PartObservation", "Prior", "part_reference"]
 @dataclass(frozen=True)
 class PartObservation:
     """What a prior sees at the first observation, batched over N environments.
+
+    Every field is a tensor or a NumPy array of float32 / float64 (NumPy input is kept
+    as a CPU tensor of its dtype); other types or dtypes raise ``TypeError``.
 
     Attributes:
         part_points: ``(N, P, 3)`` segmented target-part points (world frame, metres);
@@ -31,6 +35,10 @@ class PartObservation:
     handle_dir: Tensor | None = None
 
     def __post_init__(self) -> None:
+        for name in ("part_points", "object_points", "handle_pos", "handle_dir"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, as_real_tensor(name, v))
         pp = self.part_points
         if pp.ndim != 3 or pp.shape[-1] != 3:
             raise ValueError(f"part_points must be (N, P, 3), got {tuple(pp.shape)}")
