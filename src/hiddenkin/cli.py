@@ -3,6 +3,13 @@
 Each sub-package that offers commands has a ``commands`` module with a
 ``register(subparsers)`` function; sub-commands set ``func`` on their parser. Modules are
 imported only when present, so the articulation core works without the simulator.
+
+``COMMANDS`` lists the sub-commands of those modules with their one-line help, so that
+``hiddenkin --help`` (and a mistyped command) answers without importing any of them (they
+import torch and MuJoCo: seconds), and ``hiddenkin CMD`` imports only the module of CMD.
+A module in ``COMMAND_MODULES`` whose commands are not listed is imported on every call
+that names no listed command; ``tests/test_cli.py`` checks the listing against what the
+modules register.
 """
 
 from __future__ import annotations
@@ -20,6 +27,23 @@ COMMAND_MODULES = (
     "hiddenkin.eval.commands",
     "hiddenkin.learning.commands",
 )
+
+COMMANDS = {
+    "estimate": (
+        "hiddenkin.articulation.commands",
+        "estimate the joint of a part from recorded point tracks (TRACKS.npz)",
+    ),
+    "synth-tracks": ("hiddenkin.articulation.commands", "write synthetic tracks of a moving panel"),
+    "assets": ("hiddenkin.assets.commands", "benchmark objects: generate, show, list"),
+    "demo": (
+        "hiddenkin.envs.commands",
+        "open an ArticuRiddle joint-edit pair with the expert; write a report folder",
+    ),
+    "env": ("hiddenkin.envs.commands", "environment utilities"),
+    "expert-eval": ("hiddenkin.experts.commands", "scripted expert success rate on a split"),
+    "prior": ("hiddenkin.priors.commands", "articulation priors: train, evaluate"),
+    "eval": ("hiddenkin.eval.commands", "evaluation: the estimation table and its baselines"),
+}
 
 # `hiddenkin bench TARGET` dispatches to `module:function(args) -> dict`.
 BENCH_TARGETS = {
@@ -41,20 +65,40 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _register(sub: argparse._SubParsersAction, name: str) -> None:
+    """``name.register(sub)`` if the module exists (optional sub-packages may not)."""
+    try:
+        mod = importlib.import_module(name)
+    except ModuleNotFoundError as e:
+        if e.name == name:
+            return
+        raise
+    mod.register(sub)
+
+
+def _command_in(argv: list[str]) -> str | None:
+    """The sub-command ``argv`` names (its first non-option word), if any."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser for ``argv``: with a listed command only its module is imported; without
+    one, the listed commands are placeholders carrying their help (never run)."""
     parser = argparse.ArgumentParser(
         prog="hiddenkin",
         description="Articulation beliefs, flow-conditioned policies and a MuJoCo benchmark.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            mod = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:
-                continue
-            raise
-        mod.register(sub)
+    command = _command_in(argv or [])
+    if command in COMMANDS:
+        _register(sub, COMMANDS[command][0])
+    else:
+        listed = {mod for mod, _ in COMMANDS.values()}
+        for name, (_, text) in COMMANDS.items():
+            sub.add_parser(name, help=text)
+        for name in COMMAND_MODULES:
+            if name not in listed:
+                _register(sub, name)
     bench = sub.add_parser("bench", help="speed measurements (ratios measured in one run)")
     bench.add_argument("target", choices=sorted(BENCH_TARGETS))
     bench.add_argument("--json", action="store_true", help="print one JSON line of results")
@@ -65,7 +109,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

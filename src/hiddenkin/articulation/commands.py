@@ -3,40 +3,99 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from pathlib import Path
 
-from hiddenkin.articulation.belief import BeliefConfig
+from hiddenkin.argtypes import SEED_MAX, float_range, int_range
+
+# Exit status of ``hiddenkin estimate`` when the data cannot support an estimate
+# (status insufficient_points or poor_fit); 2 is a usage or input error.
+EXIT_NO_ESTIMATE = 3
+_MAX_PARTICLES = 20_000  # hiddenkin.articulation.estimate.MAX_PARTICLES (checked there too)
+
+
+def _plot_path(path: str | None) -> Path | None:
+    """The plot's path, checked before any computation so that a bad one fails first."""
+    if path is None:
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    p = Path(path)
+    if p.is_dir():
+        raise ValueError(f"--plot {p} is a directory; give a file name such as est.png")
+    kinds = FigureCanvasAgg.get_supported_filetypes()
+    ext = p.suffix.lower().lstrip(".")
+    if ext not in kinds:
+        raise ValueError(f"--plot {p}: unknown image type {ext!r}; use one of {', '.join(kinds)}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"--plot {p}: cannot create its folder ({e.strerror or e})") from None
+    if not os.access(p.parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ValueError(f"--plot {p}: not writable")
+    return p
+
+
+def _progress(particles: int):
+    """A callback printing one progress line to stderr every few seconds of a long run."""
+    last = [0.0]
+
+    def report(done: int, total: int, elapsed: float) -> None:
+        if elapsed < 2.0 or (elapsed - last[0] < 2.0 and done < total):
+            return
+        last[0] = elapsed
+        left = elapsed / done * (total - done)
+        print(
+            f"hiddenkin estimate: frame {done}/{total} (K = {particles}), {elapsed:.0f} s, "
+            f"about {left:.0f} s left",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return report
 
 
 def _estimate(args: argparse.Namespace) -> int:
-    from hiddenkin.articulation.estimate import estimate_from_tracks, load_tracks, plot_estimate
+    from hiddenkin.articulation.tracks import check_units, load_tracks
 
-    if args.particles < 3:
-        raise ValueError(f"--particles must be >= 3, got {args.particles}")
-    cfg = BeliefConfig(
-        mode=args.mode, temperature=args.temperature, opening_only=not args.both_directions
-    )
+    tracks = load_tracks(args.tracks, units=args.units)
+    check_units(tracks, args.units)
+    plot = _plot_path(args.plot)
+    from hiddenkin.articulation.belief import BeliefConfig
+    from hiddenkin.articulation.estimate import estimate_from_tracks, plot_estimate
+    from hiddenkin.articulation.evidence import HARD_STATUSES
+
+    kw = {} if args.temperature is None else {"temperature": args.temperature}
+    cfg = BeliefConfig(mode=args.mode, opening_only=not args.both_directions, **kw)
     result = estimate_from_tracks(
-        load_tracks(args.tracks),
+        tracks,
         particles=args.particles,
         sigma=args.sigma,
         prior=args.prior,
         seed=args.seed,
         config=cfg,
+        progress=_progress(args.particles),
     )
-    if args.plot:
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        plot_estimate(result, args.plot)
-    print(result.to_json())
+    print(result.to_json(), flush=True)
+    if plot is not None:
+        try:
+            plot_estimate(result, plot)
+        except (OSError, ValueError) as e:
+            print(f"hiddenkin estimate: error: cannot write --plot {plot}: {e}", file=sys.stderr)
+            return 2
+    if result.status in HARD_STATUSES:
+        print(f"hiddenkin estimate: {result.status}: {result.cause}", file=sys.stderr)
+        return EXIT_NO_ESTIMATE
     return 0
 
 
 def _synth(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hiddenkin.articulation.estimate import save_tracks
     from hiddenkin.articulation.joints import JointType
     from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+    from hiddenkin.articulation.tracks import save_tracks
 
     rng = np.random.default_rng(args.seed)
     pts, frame = random_panel(rng, args.points)
@@ -61,21 +120,36 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="estimate the joint of a part from recorded point tracks (TRACKS.npz)",
         description=(
             "Run the articulation belief over recorded tracks and print one JSON object: "
-            "type, type_probs, axis, pivot, entropy (per step), steps. TRACKS.npz holds "
-            "'points' (T+1, M, 3) in metres, NaN where unobserved, and optionally "
-            "'part_points' (P, 3)."
+            "status (ok | no_motion_observed | insufficient_points | poor_fit), cause, type "
+            "(null when nothing was observed), type_probs, axis, pivot, entropy (per step), "
+            "steps, frames_used, points_used, points_valid, sigma, inlier_fraction, motion. "
+            "TRACKS.npz holds 'points' (T+1, M, 3), NaN where unobserved, and optionally "
+            "'part_points' (P, 3). Exit status: 0 (ok, no_motion_observed), 2 (bad input), "
+            f"{EXIT_NO_ESTIMATE} (insufficient_points, poor_fit; the JSON is printed)."
         ),
     )
     p.add_argument("tracks", help="path to TRACKS.npz")
-    p.add_argument("--particles", type=int, default=200, help="number of particles K")
+    p.add_argument(
+        "--units",
+        choices=("m", "mm"),
+        default="m",
+        help="unit of every length in the file (default m); coordinates implausible for "
+        "metres are an error",
+    )
+    p.add_argument(
+        "--particles",
+        type=int_range(3, _MAX_PARTICLES),
+        default=200,
+        help=f"number of particles K in [3, {_MAX_PARTICLES}] (the entropy costs O(K^2))",
+    )
     p.add_argument(
         "--sigma",
-        type=float,
+        type=float_range(0.0, 1.0, lo_open=True),
         default=None,
-        help="track noise std per coordinate in metres (default: estimated)",
+        help="track noise std per coordinate in metres, in (0, 1] (default: estimated)",
     )
     p.add_argument("--prior", default="uniform", help="prior: uniform | geometric | learned")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int_range(0, SEED_MAX), default=0, help=f"in [0, {SEED_MAX}]")
     p.add_argument(
         "--mode",
         choices=("anchored", "pairs"),
@@ -84,26 +158,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--temperature",
-        type=float,
-        default=BeliefConfig().temperature,
-        help="likelihood exponent in (0, 1] (calibration)",
+        type=float_range(0.0, 1.0, lo_open=True),
+        default=None,
+        help="likelihood exponent in (0, 1] (calibration; default: BeliefConfig's)",
     )
     p.add_argument(
         "--both-directions",
         action="store_true",
         help="do not assume the first frame is the least-open state",
     )
-    p.add_argument("--plot", default=None, help="write entropy / type probabilities PNG here")
+    p.add_argument(
+        "--plot", default=None, help="write entropy / type probabilities here (after the JSON)"
+    )
     p.set_defaults(func=_estimate)
 
     s = sub.add_parser("synth-tracks", help="write synthetic tracks of a moving panel")
     s.add_argument("--out", required=True)
     s.add_argument("--type", choices=("revolute", "prismatic", "fixed"), default="revolute")
-    s.add_argument("--steps", type=int, default=20)
-    s.add_argument("--points", type=int, default=300)
-    s.add_argument("--opening", type=float, default=None, help="total displacement (rad or m)")
-    s.add_argument("--noise", type=float, default=0.0015)
-    s.add_argument("--glitch", type=float, default=0.1)
-    s.add_argument("--missing", type=float, default=0.2)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--steps", type=int_range(1, 100_000), default=20)
+    s.add_argument("--points", type=int_range(3, 1_000_000), default=300)
+    s.add_argument(
+        "--opening", type=float_range(0.0, 10.0), default=None,
+        help="total displacement (rad or m)",
+    )
+    s.add_argument("--noise", type=float_range(0.0, 1.0), default=0.0015)
+    s.add_argument("--glitch", type=float_range(0.0, 1.0), default=0.1)
+    s.add_argument("--missing", type=float_range(0.0, 1.0), default=0.2)
+    s.add_argument("--seed", type=int_range(0, SEED_MAX), default=0)
     s.set_defaults(func=_synth)

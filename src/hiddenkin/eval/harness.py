@@ -17,13 +17,19 @@ Episode record (JSON keys): ``object``, ``index``, ``split``, ``kind``, ``seed``
 ``method``, ``true`` (``type`` name, ``axis``, ``pivot``), ``estimate`` (``type``,
 ``type_probs``, ``axis``, ``pivot``), ``type_correct``, ``asr10``, ``asr20``,
 ``axis_err_deg``, ``pivot_err_cm`` (revolute truths; else ``null``), ``opening`` (final
-joint coordinate), ``success`` (paper: > 30 deg or > 0.2 m), ``fault``, ``phase``,
+joint coordinate), ``moved`` (the part moved at all: :func:`part_moved`), ``success``
+(paper: > 30 deg or > 0.2 m), ``fault``, ``phase``,
 ``steps``, ``wall_s`` and per-step arrays ``per_step`` = ``{"type_probs" (T, 3),
 "entropy" (T,) or null, "axis_err_deg" (T,), "pivot_err_cm" (T,) or null, "q" (T,)}``.
+
+Seeding: an episode's randomisation and its method's randomness come from the object's
+name and the evaluation seed alone (:func:`episode_seed`), so an object's result is the
+same whichever subset, order or machine it runs in.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -52,6 +58,8 @@ __all__ = [
     "jsonl_path",
     "read_jsonl",
     "episode_metrics",
+    "episode_seed",
+    "part_moved",
     "run_estimation",
 ]
 
@@ -220,15 +228,38 @@ def _first_cloud(env, obs: dict) -> dict:
     return {**obs, "pointcloud": cloud, "pointcloud_mask": mask}
 
 
+def episode_seed(object_name: str, seed: int) -> int:
+    """The seed of an episode on ``object_name`` under evaluation seed ``seed``: a hash of
+    the two alone (not of the object's position in the run), in ``[0, 2**63)``."""
+    digest = hashlib.blake2b(f"{object_name}\0{int(seed)}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") >> 1
+
+
+MOVED_THRESHOLD = {int(JointType.REVOLUTE): math.radians(1.0), int(JointType.PRISMATIC): 0.005}
+"""Joint displacement (rad, m) beyond which the part counts as having moved."""
+
+
+def part_moved(joint_type: int, q: list) -> bool:
+    """Whether the joint coordinate ever left its first value by more than
+    :data:`MOVED_THRESHOLD` (``q``: per-step values, ``None`` after a fault)."""
+    vals = [v for v in q if v is not None]
+    thr = MOVED_THRESHOLD.get(int(joint_type))
+    if thr is None or len(vals) < 1:
+        return False
+    return max(abs(v - vals[0]) for v in vals) > thr
+
+
 def run_episode(env, method, index: int, seed: int) -> dict:
     """One episode of ``method`` on pool object ``index``; returns its record (no I/O)."""
     t0 = time.perf_counter()
-    obs, info = env.reset(seed=int(seed) * 1_000_003 + index, options={"object_index": index})
+    ep_seed = episode_seed(env.pool[index].name, seed)
+    obs, info = env.reset(seed=ep_seed, options={"object_index": index})
     obs = _first_cloud(env, obs)
+    info_q = float(info["q"])
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
     revolute = jt == int(JointType.REVOLUTE)  # a pivot error means something only then
-    method.reset(env, obs, np.random.default_rng([int(seed), index]))
+    method.reset(env, obs, np.random.default_rng(ep_seed))
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
     fault = False
     t = 0
@@ -268,6 +299,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
         "estimate": _est_json(est),
         **m,
         "opening": None if math.isnan(q) else float(q),
+        "moved": part_moved(jt, [info_q, *per["q"]]),
         "success": bool(env.evaluate()["success"]) and not fault,
         "fault": fault,
         "phase": method.readout().get("phase", ""),

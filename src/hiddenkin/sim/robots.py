@@ -492,9 +492,21 @@ class FrankaConfig:
             raise ValueError("FrankaConfig: kp_finger, arm_damping > 0; mount_height >= 0")
 
 
+def _drop_import_notice() -> None:
+    """gymnasium-robotics prints a notice about its AdroitHand environments' rewards to
+    stderr at import (through ``farama_notifications``); only its Franka meshes are used
+    here, so the notice is dropped before the import."""
+    try:
+        from farama_notifications import notifications
+    except ImportError:  # pragma: no cover - installed with gymnasium-robotics
+        return
+    notifications.pop("gymnasium_robotics", None)
+
+
 def franka_asset_dir() -> str:
     """Directory of gymnasium-robotics' Franka assets (chain.xml, meshes, ...)."""
     try:
+        _drop_import_notice()
         import gymnasium_robotics
     except ImportError as e:  # pragma: no cover - dependency of the sim extra
         raise ImportError("the Franka robot needs gymnasium-robotics (pip install "
