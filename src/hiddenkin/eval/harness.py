@@ -259,7 +259,8 @@ def run_episode(env, method, index: int, seed: int) -> dict:
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
     revolute = jt == int(JointType.REVOLUTE)  # a pivot error means something only then
-    method.reset(env, obs, np.random.default_rng(ep_seed))
+    # The method's stream is derived from the episode seed but differs from the env's.
+    method.reset(env, obs, np.random.default_rng([ep_seed, 1]))
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
     fault = False
     t = 0
