@@ -4,17 +4,22 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 export MUJOCO_GL ?= egl
+# torch from PyPI on Linux x86_64 is the CUDA build (its nvidia-* wheels add several GB).
+# `make TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu` (or the variable in the
+# environment) installs the CPU build from PyTorch's index instead; unset, pip's configured
+# indexes decide.
+TORCH_INDEX_URL ?=
+TORCH_INDEX := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: demo test test-all slow lint bench clean venv
+.PHONY: demo test test-all slow lint bench clean venv constraints
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	# The CPU wheel of torch; an unpinned torch would pull a multi-GB CUDA build.
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[sim,rl,dev]'
+	$(BIN)/pip install -q $(TORCH_INDEX) torch==2.13.0
+	$(BIN)/pip install -q -c constraints.txt -e '.[sim,rl,dev]'
 	# Compile the belief's and the simulation's CPU kernels once (cached on disk; about
 	# a minute and a quarter).
 	$(BIN)/python -m hiddenkin.articulation.warmup
@@ -43,3 +48,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
+
+# Record the versions of the current virtualenv (after the tests passed with them).
+constraints: $(STAMP)
+	{ sed -n '1,3p' constraints.txt; $(BIN)/pip freeze --exclude-editable \
+	  | sed -E 's/\+[a-z0-9.]+$$//' | grep -v '^hiddenkin'; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt

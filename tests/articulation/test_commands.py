@@ -32,8 +32,9 @@ def test_synth_then_estimate(tmp_path, capsys):
     plot = tmp_path / "est.png"
     assert main(["estimate", str(tracks), "--particles", "60", "--plot", str(plot)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert set(out) == {"type", "type_probs", "axis", "pivot", "entropy", "steps"}
+    assert {"type", "type_probs", "axis", "pivot", "entropy", "steps"} <= set(out)
     assert out["type"] == "revolute" and out["steps"] == 8 and len(out["entropy"]) == 9
+    assert out["status"] == "ok" and out["frames_used"] == 8 and out["points_used"] > 50
     assert plot.stat().st_size > 1000
     assert abs(sum(out["type_probs"].values()) - 1) < 1e-5
 
@@ -63,9 +64,10 @@ def test_estimate_all_missing_frames_keep_the_prior(tmp_path, capsys):
     pts[1:] = np.nan
     f = tmp_path / "m.npz"
     np.savez(f, points=pts)
-    assert main(["estimate", str(f), "--particles", "30"]) == 0
+    assert main(["estimate", str(f), "--particles", "30"]) == 3
     out = json.loads(capsys.readouterr().out)
     assert out["entropy"][0] == pytest.approx(out["entropy"][-1])
+    assert out["status"] == "insufficient_points" and out["type"] is None
 
 
 def test_estimate_uses_object_points_and_handle_cue_for_the_prior(tmp_path, capsys):

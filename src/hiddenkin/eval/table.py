@@ -3,6 +3,10 @@
 Rows: Door / Drawer x methods; columns: Train / Val / ArticuRiddle x Acc., ASR_10,
 ASR_20, in percent, mean +- std over seeds (the sample standard deviation; 0 with one
 seed). Each seed's number is the rate over that seed's episodes of the cell.
+
+Beside the table, a footnote gives per cell how often the part moved at all (the record's
+``moved``; derived from its per-step joint coordinate for records written without it): an
+episode where the part never moved is scored on what the prior alone said.
 """
 
 from __future__ import annotations
@@ -12,10 +16,10 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from hiddenkin.eval.harness import KINDS, SPLITS, read_jsonl
+from hiddenkin.eval.harness import KINDS, SPLITS, part_moved, read_jsonl
 
-__all__ = ["Cell", "collect", "aggregate", "to_markdown", "to_latex", "write_tables",
-           "METHOD_LABELS", "FOOTNOTE"]
+__all__ = ["Cell", "collect", "aggregate", "moved_rates", "to_markdown", "to_latex",
+           "write_tables", "METHOD_LABELS", "FOOTNOTE"]
 
 METRICS = (("type_correct", "Acc."), ("asr10", "ASR_10"), ("asr20", "ASR_20"))
 SPLIT_LABELS = {"train": "Train", "val": "Val", "riddle": "ArticuRiddle"}
@@ -70,6 +74,50 @@ def aggregate(records: list[dict]) -> dict[tuple[str, str, str, str], Cell]:
     return out
 
 
+def _moved(record: dict) -> bool | None:
+    """Whether the part of an episode moved; None where the record cannot tell."""
+    if "moved" in record:
+        return bool(record["moved"])
+    q = (record.get("per_step") or {}).get("q")
+    true = (record.get("true") or {}).get("type")
+    if not q or true not in ("revolute", "prismatic"):
+        return None
+    return part_moved(0 if true == "revolute" else 1, q)
+
+
+def moved_rates(records: list[dict]) -> dict[tuple[str, str, str], Cell]:
+    """``{(kind, method, split): Cell}``: percent of episodes whose part moved at all."""
+    per_seed: dict[tuple, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        m = _moved(r)
+        if m is not None:
+            per_seed[(r["kind"], r["method"], r["split"])][int(r["seed"])].append(100.0 * m)
+    out = {}
+    for k, seeds in per_seed.items():
+        rates = [sum(v) / len(v) for v in seeds.values()]
+        mean = sum(rates) / len(rates)
+        std = (math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
+               if len(rates) > 1 else 0.0)
+        out[k] = Cell(mean, std, len(rates), sum(len(v) for v in seeds.values()))
+    return out
+
+
+def _moved_lines(moved: dict, cells: dict) -> list[str]:
+    """One footnote line per (kind, method) row: the moved rate per split."""
+    lines = []
+    for kind in KINDS:
+        for m in _methods(cells):
+            parts = [f"{SPLIT_LABELS[s]} {moved[(kind, m, s)].mean:.1f}" for s in SPLITS
+                     if (kind, m, s) in moved]
+            if parts:
+                lines.append(f"{kind.capitalize()}, {METHOD_LABELS.get(m, m)}: " + ", ".join(parts))
+    return lines
+
+
+MOVED_NOTE = ("Part moved at all (percent of the cell's episodes, mean over seeds; where it "
+              "did not, the accuracy is the prior's):")
+
+
 def _methods(cells: dict) -> list[str]:
     present = {k[1] for k in cells}
     return [m for m in METHOD_ORDER if m in present] + sorted(present - set(METHOD_ORDER))
@@ -81,8 +129,9 @@ def _best(cells: dict, kind: str, split: str, metric: str, methods: list[str]) -
     return max(vals) if vals else None
 
 
-def to_markdown(cells: dict) -> str:
-    """The table as GitHub Markdown (best mean per column in bold)."""
+def to_markdown(cells: dict, moved: dict | None = None) -> str:
+    """The table as GitHub Markdown (best mean per column in bold); ``moved``
+    (:func:`moved_rates`) adds the moved footnote."""
     methods = _methods(cells)
     head = ["Category", "Method"] + [f"{SPLIT_LABELS[s]} {lab}" for s in SPLITS
                                      for _, lab in METRICS]
@@ -107,11 +156,15 @@ def to_markdown(cells: dict) -> str:
     seeds = sorted({c.seeds for c in cells.values()})
     lines += ["", f"Percent, mean ± std over seeds (seeds per cell: {seeds}; episodes per "
               f"cell: {eps}).", "", FOOTNOTE]
+    notes = _moved_lines(moved or {}, cells)
+    if notes:
+        lines += ["", MOVED_NOTE, ""] + [f"- {ln}" for ln in notes]
     return "\n".join(lines) + "\n"
 
 
-def to_latex(cells: dict) -> str:
-    """The table in the paper's LaTeX layout (booktabs, multirow; best in bold)."""
+def to_latex(cells: dict, moved: dict | None = None) -> str:
+    """The table in the paper's LaTeX layout (booktabs, multirow; best in bold); ``moved``
+    adds the moved rates to the footnote."""
     methods = _methods(cells)
     cols = "llccccccccc"
     out = [
@@ -147,8 +200,12 @@ def to_latex(cells: dict) -> str:
                     else:
                         vals.append(rf"{c.mean:.1f}$\pm${c.std:.1f}")
             out.append(f"{first} & {label} & " + " & ".join(vals) + r" \\")
+    notes = _moved_lines(moved or {}, cells)
+    note = ""
+    if notes:
+        note = " " + MOVED_NOTE.replace("%", r"\%") + " " + "; ".join(notes) + "."
     out += [r"\bottomrule", r"\end{tabular*}",
-            r"\par\smallskip{\footnotesize " + FOOTNOTE.replace("*AKM", r"$^*$AKM") + "}",
+            r"\par\smallskip{\footnotesize " + FOOTNOTE.replace("*AKM", r"$^*$AKM") + note + "}",
             r"\end{table*}"]
     return "\n".join(out) + "\n"
 
@@ -156,8 +213,9 @@ def to_latex(cells: dict) -> str:
 def write_tables(out_dir: str | Path) -> tuple[Path, Path]:
     """Build ``table.md`` and ``table.tex`` in ``out_dir`` from its JSONL files."""
     out = Path(out_dir)
-    cells = aggregate(collect(out))
+    records = collect(out)
+    cells, moved = aggregate(records), moved_rates(records)
     md, tex = out / "table.md", out / "table.tex"
-    md.write_text(to_markdown(cells))
-    tex.write_text(to_latex(cells))
+    md.write_text(to_markdown(cells, moved))
+    tex.write_text(to_latex(cells, moved))
     return md, tex
