@@ -62,7 +62,8 @@ class EvidenceConfig:
             keep.
         second_motion_fraction: share of the valid points (and at least
             ``second_motion_min_points``) that, left out by the fit, follow a second rigid
-            motion of their own: evidence of several parts.
+            motion of their own: evidence of several parts. A smaller group (a few points
+            tracked on the static frame around a door) is left to the trimming.
         second_motion_min_points: see ``second_motion_fraction``.
         second_motion_sigma: residual std (m) under which a group of points counts as
             moving rigidly (floored at three times the first fit's scale).
@@ -169,10 +170,20 @@ def _lts_split(
         cost = float(r2[sel].sum())
         if cost < best_cost:
             best, best_cost = r2, cost
-    med = float(np.median(np.sort(best)[:h]))
-    scale = math.sqrt(med / CHI2_3_MEDIAN)
+    # The best half's own median understates the noise: reweight from it (fit the points
+    # under the cut, rescale from their median, cut again) until the set settles.
+    keep = best <= 16.27 * max(math.sqrt(np.median(np.sort(best)[:h]) / CHI2_3_MEDIAN), 1e-4) ** 2
+    scale = 0.0
+    for _ in range(4):
+        r, t = _kabsch(xs[keep], ys[keep])
+        r2 = ((ys - xs @ r.T - t) ** 2).sum(1)
+        scale = math.sqrt(float(np.median(r2[keep])) / CHI2_3_MEDIAN)
+        new = r2 <= 16.27 * max(scale, 1e-4) ** 2
+        if new.sum() < 4 or np.array_equal(new, keep):
+            break
+        keep = new
     mask = np.zeros(len(x), bool)
-    mask[idx] = best <= 16.27 * max(scale, 1e-4) ** 2
+    mask[idx] = keep
     return mask, scale
 
 
@@ -269,16 +280,14 @@ def assess_motion(
         )
     bound = cfg.sigma_factor * sigma if sigma is not None else cfg.max_sigma
     n_second = _second_motion(x, y, valid & ~keep, scale, cfg)
-    if n_second:
-        return Evidence(
-            "poor_fit",
-            f"several parts: {n_keep} of {n_valid} points follow one rigid motion and "
-            f"{n_second} of the rest another; track one part at a time",
-            *figures,
-        )
-    if scale > bound or frac < cfg.min_inlier_fraction:
-        return Evidence("poor_fit", _poor_fit_cause(x, y, valid, scale, frac, bound, cfg),
-                        *figures)
+    if n_second or scale > bound or frac < cfg.min_inlier_fraction:
+        cause = _poor_fit_cause(x, y, valid, scale, frac, bound, cfg)
+        if n_second and not cause.startswith("several"):
+            cause = (
+                f"several parts: {n_keep} of {n_valid} points follow one rigid motion and "
+                f"{n_second} of the rest another; track one part at a time"
+            )
+        return Evidence("poor_fit", cause, *figures)
     if motion < cfg.min_motion_sigmas * noise:
         return Evidence(
             "no_motion_observed",
