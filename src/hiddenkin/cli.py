@@ -49,6 +49,7 @@ COMMANDS = {
 BENCH_TARGETS = {
     "belief": "hiddenkin.benchmarks.belief:run",
     "accuracy": "hiddenkin.benchmarks.accuracy:run",
+    "adequacy": "hiddenkin.benchmarks.adequacy:run",
     "env": "hiddenkin.benchmarks.env:run",
     "sim": "hiddenkin.sim.bench:bench_target",
     "train": "hiddenkin.benchmarks.train:run",

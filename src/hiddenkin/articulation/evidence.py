@@ -195,21 +195,22 @@ def _kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return r, cy - r @ cx
 
 
-def _poor_fit_cause(
-    x: np.ndarray, y: np.ndarray, valid: np.ndarray, scale: float, frac: float, bound: float,
-    cfg: EvidenceConfig,
-) -> str:
-    """One line naming the likely reason no rigid motion fits."""
-    rng = np.random.default_rng(0)
-    part_a, scale_a = _lts_split(x, y, valid, rng)
-    n_valid = int(valid.sum())
-    if scale_a <= max(cfg.second_motion_sigma, 0.25 * bound):
-        n_b = _second_motion(x, y, valid & ~part_a, scale_a, cfg)
-        if n_b:
-            return (
-                f"several parts: {int(part_a.sum())} of {n_valid} points follow one rigid "
-                f"motion and {n_b} another; track one part at a time"
-            )
+def _several_parts(
+    x: np.ndarray, y: np.ndarray, valid: np.ndarray, bound: float, cfg: EvidenceConfig
+) -> tuple[int, int]:
+    """Sizes of two groups of points that each move rigidly (to ``second_motion_sigma``)
+    but not together, found by the best-fitting rigid half; ``(0, 0)`` when there are not.
+    """
+    if int(valid.sum()) < 2 * cfg.second_motion_min_points:
+        return 0, 0
+    part_a, scale_a = _lts_split(x, y, valid, np.random.default_rng(0))
+    if scale_a > max(cfg.second_motion_sigma, 0.25 * bound):
+        return 0, 0
+    n_b = _second_motion(x, y, valid & ~part_a, scale_a, cfg)
+    return (int(part_a.sum()), n_b) if n_b else (0, 0)
+
+
+def _not_rigid(scale: float, frac: float, bound: float) -> str:
     return (
         f"not one rigid part: the best rigid motion leaves {100 * scale:.2g} cm of residual "
         f"noise per coordinate (expected at most {100 * bound:.2g} cm) and keeps "
@@ -279,15 +280,18 @@ def assess_motion(
             *figures,
         )
     bound = cfg.sigma_factor * sigma if sigma is not None else cfg.max_sigma
-    n_second = _second_motion(x, y, valid & ~keep, scale, cfg)
-    if n_second or scale > bound or frac < cfg.min_inlier_fraction:
-        cause = _poor_fit_cause(x, y, valid, scale, frac, bound, cfg)
-        if n_second and not cause.startswith("several"):
-            cause = (
-                f"several parts: {n_keep} of {n_valid} points follow one rigid motion and "
-                f"{n_second} of the rest another; track one part at a time"
-            )
-        return Evidence("poor_fit", cause, *figures)
+    n_a, n_b = _several_parts(x, y, valid, bound, cfg)
+    if not n_b:
+        n_a, n_b = n_keep, _second_motion(x, y, valid & ~keep, scale, cfg)
+    if n_b:
+        return Evidence(
+            "poor_fit",
+            f"several parts: {n_a} of {n_valid} points follow one rigid motion and {n_b} "
+            "another; track one part at a time",
+            *figures,
+        )
+    if scale > bound or frac < cfg.min_inlier_fraction:
+        return Evidence("poor_fit", _not_rigid(scale, frac, bound), *figures)
     if motion < cfg.min_motion_sigmas * noise:
         return Evidence(
             "no_motion_observed",

@@ -6,9 +6,12 @@ tracker-like noise model (1.5 mm per coordinate, and optionally 10% glitches of 
 the uniform prior with K = 200 and is run batched over all joints at once.
 
 Reported per setting: joint-type accuracy, median / max axis error (deg, between lines),
-median / max pivot error (cm, line to line) and ASR_10, and the share of joints whose truth
+median / max pivot error (cm, line to line) and ASR_10, the share of joints whose truth
 lies in the belief's 90% credible region, for the default tempering and for tau = 1
-(untempered). A PNG with coverage against tempering sits next to the JSON when ``--out``
+(untempered), and the false-alarm rate of the evidence status
+(:mod:`hiddenkin.articulation.evidence`): the share of joints whose status is not the one
+their data deserve (``ok`` for a moving joint; ``ok`` or ``no_motion_observed`` for a fixed
+one). A PNG with coverage against tempering sits next to the JSON when ``--out``
 is given.
 """
 
@@ -71,6 +74,10 @@ def evaluate_setting(
     for frame in tracks:
         belief.update(frame)
     est = point_estimate(belief.hypotheses)
+    status = [e.status for e in belief.evidence()]
+    fixed = (tt == JointType.FIXED).tolist()
+    alarms = [s != "ok" and not (f and s == "no_motion_observed")
+              for s, f in zip(status, fixed, strict=True)]
     right = est.type == tt
     moving = right & (tt != JointType.FIXED)
     rev = right & (tt == JointType.REVOLUTE)
@@ -90,6 +97,8 @@ def evaluate_setting(
         "coverage90": float(
             credible_set_contains(belief.hypotheses, tt, ta, tp, 0.9).float().mean()
         ),
+        "false_alarm_rate": sum(alarms) / n,
+        "status_counts": {s: status.count(s) for s in sorted(set(status))},
     }
 
 
@@ -110,7 +119,8 @@ def run(args: argparse.Namespace) -> dict:
                         f"type {r['type_accuracy']:.3f}  axis {r['axis_err_median_deg']:.2f}/"
                         f"{r['axis_err_max_deg']:.2f} deg  pivot {r['pivot_err_median_cm']:.2f}/"
                         f"{r['pivot_err_max_cm']:.2f} cm  ASR10 {r['asr10']:.3f}  "
-                        f"coverage90 {r['coverage90']:.3f}",
+                        f"coverage90 {r['coverage90']:.3f}  false alarms "
+                        f"{r['false_alarm_rate']:.3f}",
                         flush=True,
                     )
     out = getattr(args, "out", None)
