@@ -17,7 +17,9 @@ Episode record (JSON keys): ``object``, ``index``, ``split``, ``kind``, ``seed``
 ``method``, ``true`` (``type`` name, ``axis``, ``pivot``), ``estimate`` (``type``,
 ``type_probs``, ``axis``, ``pivot``), ``type_correct``, ``asr10``, ``asr20``,
 ``axis_err_deg``, ``pivot_err_cm`` (revolute truths; else ``null``), ``opening`` (final
-joint coordinate), ``moved`` (the part moved at all: :func:`part_moved`), ``success``
+joint coordinate), ``moved`` (the part moved at all: :func:`part_moved`), ``status`` (the
+evidence status of a method's articulation belief, ``null`` for methods without one),
+``success``
 (paper: > 30 deg or > 0.2 m), ``fault``, ``phase``,
 ``steps``, ``wall_s`` and per-step arrays ``per_step`` = ``{"type_probs" (T, 3),
 "entropy" (T,) or null, "axis_err_deg" (T,), "pivot_err_cm" (T,) or null, "q" (T,)}``.
@@ -249,6 +251,12 @@ def part_moved(joint_type: int, q: list) -> bool:
     return max(abs(v - vals[0]) for v in vals) > thr
 
 
+def _status(method) -> str | None:
+    """The evidence status of a method that keeps an articulation belief (else None)."""
+    evidence = getattr(getattr(method, "belief", None), "evidence", None)
+    return evidence()[0].status if callable(evidence) else None
+
+
 def run_episode(env, method, index: int, seed: int) -> dict:
     """One episode of ``method`` on pool object ``index``; returns its record (no I/O)."""
     t0 = time.perf_counter()
@@ -301,6 +309,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
         **m,
         "opening": None if math.isnan(q) else float(q),
         "moved": part_moved(jt, [info_q, *per["q"]]),
+        "status": _status(method),
         "success": bool(env.evaluate()["success"]) and not fault,
         "fault": fault,
         "phase": method.readout().get("phase", ""),
