@@ -384,7 +384,15 @@ def test_help_imports_no_heavy_library():
         "    try:\n        main(['estimate', '--help'])\n    except SystemExit:\n        pass\n"
         "print(sorted(m for m in ('torch', 'mujoco', 'numba', 'matplotlib') if m in sys.modules))"
     )
+    # A command module that imports these at import time slows every `hiddenkin --help`:
+    # list its commands in hiddenkin.cli.COMMANDS and import inside the command.
     assert out.strip().splitlines()[-1] == "[]", out
+
+
+def test_particle_cap_is_one_number():
+    from hiddenkin.articulation import commands, estimate
+
+    assert commands._MAX_PARTICLES == estimate.MAX_PARTICLES
 
 
 def test_command_listing_matches_the_modules():

@@ -46,7 +46,8 @@ __all__ = [
 
 MAX_PARTICLES = 20_000
 """Most particles :func:`estimate_from_tracks` runs: the entropy readout is O(K^2) per
-step (K = 5000 takes ~20 s over 20 frames on a laptop core, K = 20000 ~5 min)."""
+step (over 20 frames on a shared 2-core CPU: K = 5000 took 30 s, K = 20000 3 min and
+0.5 GB)."""
 
 
 @dataclass(frozen=True)
