@@ -8,8 +8,8 @@ imported only when present, so the articulation core works without the simulator
 ``hiddenkin --help`` (and a mistyped command) answers without importing any of them (they
 import torch and MuJoCo: seconds), and ``hiddenkin CMD`` imports only the module of CMD.
 A module in ``COMMAND_MODULES`` whose commands are not listed is imported on every call
-that names no listed command; ``tests/test_cli.py`` checks the listing against what the
-modules register.
+that names no listed command; ``tests/test_bad_input.py`` checks the listing against what
+the modules register.
 """
 
 from __future__ import annotations
@@ -43,6 +43,10 @@ COMMANDS = {
     "expert-eval": ("hiddenkin.experts.commands", "scripted expert success rate on a split"),
     "prior": ("hiddenkin.priors.commands", "articulation priors: train, evaluate"),
     "eval": ("hiddenkin.eval.commands", "evaluation: the estimation table and its baselines"),
+    "train": (
+        "hiddenkin.learning.commands",
+        "train the point-cloud student (DAgger from the teacher)",
+    ),
 }
 
 # `hiddenkin bench TARGET` dispatches to `module:function(args) -> dict`.
