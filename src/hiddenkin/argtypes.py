@@ -19,17 +19,17 @@ SEED_MAX = 2**32 - 1
 
 def int_range(lo: int, hi: int | None = None) -> Callable[[str], int]:
     """An argparse ``type`` for integers in ``[lo, hi]`` (``hi = None``: no upper bound)."""
-    where = f"[{lo}, {hi}]" if hi is not None else f">= {lo}"
+    where = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
 
     def parse(text: str) -> int:
         try:
             v = int(text, 10)
         except ValueError:
             raise argparse.ArgumentTypeError(
-                f"expected an integer in {where}, got {text!r}"
+                f"expected an integer {where}, got {text!r}"
             ) from None
         if v < lo or (hi is not None and v > hi):
-            raise argparse.ArgumentTypeError(f"expected an integer in {where}, got {text}")
+            raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text}")
         return v
 
     parse.__name__ = "integer"

@@ -279,21 +279,27 @@ def _manipulation(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``eval`` command group."""
+    from hiddenkin.argtypes import int_range
+
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
     sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
     e = sub.add_parser("estimation", help="articulation estimation (paper Table: Acc., ASR)")
     e.add_argument("--split", default="train,val,riddle",
                    help="train, val, riddle, or a comma list (default: all three)")
     e.add_argument("--objects", choices=("door", "drawer", "both"), default="both")
-    e.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
+    e.add_argument("--seeds", type=int_range(1, 10_000), default=3,
+                   help="evaluation seeds 0..S-1")
     e.add_argument("--methods", default="ours,prior-only,wang,hsaur,akm",
                    help="comma list of ours, prior-only, wang, hsaur, akm")
-    e.add_argument("--limit", type=int, default=None, help="first N objects per split/kind")
+    e.add_argument("--limit", type=int_range(1), default=None,
+                   help="first N objects per split/kind")
     e.add_argument("--out", default="runs/estimation", help="output folder")
-    e.add_argument("--steps", type=int, default=80, help="control steps per episode")
+    e.add_argument("--steps", type=int_range(1, 100_000), default=80,
+                   help="control steps per episode")
     e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
-    e.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
-    e.add_argument("--workers", type=int, default=None,
+    e.add_argument("--threads", type=int_range(1, 1024), default=1,
+                   help="torch intra-op threads")
+    e.add_argument("--workers", type=int_range(1, 1024), default=None,
                    help="worker processes running the runs in parallel (default: one per "
                         "CPU core)")
     e.set_defaults(func=_estimation)
