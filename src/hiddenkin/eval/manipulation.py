@@ -28,7 +28,6 @@ from __future__ import annotations
 import json
 import math
 import time
-import zlib
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -64,8 +63,11 @@ COLUMN_LABELS = ("Door train", "Door val", "Drawer train", "Drawer val", "Articu
 
 
 def episode_seed(name: str, seed: int) -> int:
-    """The seed of an object's episode: its name and the evaluation seed alone."""
-    return int(zlib.crc32(f"{name}:{int(seed)}".encode()) & 0x7FFFFFFF)
+    """The seed of an object's episode: its name and the evaluation seed alone (the
+    estimation harness's, so every row of the table sees the same randomisation)."""
+    from hiddenkin.eval.harness import episode_seed as harness_seed
+
+    return harness_seed(name, seed)
 
 
 def manip_parts(split: str) -> list[tuple[str, str]]:
