@@ -12,14 +12,13 @@ and returns an absolute target in the environment's action format ``(pos (3,), q
 Phases, checked in this order:
 
 1. ``done``: the part is open past the goal: hold the current pose, fingers closed.
-2. ``holding``: the fingers are closed on the target part (both touch it, or one does
-   with the fingers closed and settling) and the hand is where a grasp of the current
+2. ``holding``: the fingers are closed on the handle (both touch it, or one does with
+   the fingers closed and settling) and the hand is where a grasp of the current
    handle puts it: the grasp pose moved along the true joint by a lead ahead of the
    current opening (rotated about the true axis through the pivot, or translated along
-   it), fingers closed. The lead grows with the part's speed, so a part at rest is pulled
-   gently.
-3. ``closing``: the hand is at the grasp pose and the fingers are open, or still closing
-   (moving or touching the part): the grasp pose, fingers closed.
+   it), fingers closed.
+3. ``closing``: the hand is at the grasp pose and the fingers are open, or closing and
+   not yet closed on nothing: the grasp pose, fingers closed.
 4. ``approach``: fingers open, the hand on the approach line in front of the handle and
    aligned with the grasp: slide onto the handle along the approach axis.
 5. ``retreat``: the hand is close to the part's front and its fingers are not open or it
@@ -55,9 +54,11 @@ from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.scene import Scene
 from hiddenkin.sim.transforms import (
     quat_angle,
+    quat_conj,
     quat_from_axis_angle,
     quat_mul,
     rotate,
+    rotation_error,
 )
 
 __all__ = [
@@ -77,27 +78,31 @@ class TeacherParams:
     """Thresholds of the state classification and the opening lead of the teacher."""
 
     lead_angle: float = 0.15
-    """Largest lead of the commanded door angle over the current one while holding (rad)."""
+    """Lead of the commanded door angle over the current one while holding (rad)."""
     lead_dist: float = 0.045
-    """Largest lead of the commanded drawer opening over the current one (m)."""
-    lead_gain: float = 5.0
-    """The lead is the expert's opening rate per step (``dtheta`` / ``dstep``) plus this
-    many times the part's current displacement per step: a part at rest is pulled gently,
-    a moving one is led further."""
+    """Lead of the commanded drawer opening over the current one while holding (m)."""
+    lead_dist_robot: dict = field(default_factory=lambda: {"gripper": 0.03})
+    """Per robot, a drawer lead replacing ``lead_dist``: the floating gripper's pads slip
+    under the longer lead's pull on a drawer at rest."""
     open_frac: float = 0.75
     """Fingers count as open when both openings exceed this share of ``FINGER_MAX``."""
-    grip_max: float = 0.4
-    """With one finger on the part, both openings must be below this share of
-    ``FINGER_MAX`` (closed) to count as a grip."""
+    grip_max: float = 0.75
+    """With one finger on the handle, both openings must be below this share of
+    ``FINGER_MAX`` to count as a grip ..."""
     grip_min: float = 0.002
-    """... and their sum above this (not closed on nothing) (m)."""
+    """... and their sum above this (not closed on nothing) (m), the fingers slower than
+    ``finger_settle`` and the hand within ``close_keep_tol`` of the grasp pose."""
     finger_settle: float = 0.2
-    """... and the fingers slower than this (m/s)."""
-    finger_still: float = 0.02
-    """Fingers count as still below this speed (m/s)."""
+    """Finger speed below which one finger on the handle may count as a grip (m/s)."""
     hold_tol: float = 0.05
     """Largest distance of the hand from the grasp point while holding (m; along a bar
     only the part beyond the bar's half length counts)."""
+    hold_offset: float = 0.015
+    """Largest offset of the hand from the grasp point (across a bar) kept while opening;
+    a larger one is pulled back to this (m)."""
+    hold_twist: float = 0.15
+    """Largest rotation of the hand from the grasp orientation kept while opening; a larger
+    one is turned back to this (rad)."""
     close_start_tol: float = 0.008
     """Distance to the grasp pose at which open fingers start closing (m)."""
     close_still_tol: float = 0.016
@@ -121,14 +126,13 @@ class TeacherParams:
     """Contacts with a larger distance are ignored (m)."""
 
     def __post_init__(self) -> None:
-        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min", "finger_settle",
-                  "finger_still", "hold_tol", "close_start_tol",
+        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min",
+                  "finger_settle", "hold_tol", "hold_offset", "hold_twist",
+                  "close_start_tol",
                   "close_still_tol", "hand_still", "close_keep_tol", "lat_tol",
                   "approach_ang_tol", "clearance", "retreat_ang"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TeacherParams.{f} must be > 0")
-        if not self.lead_gain >= 0:
-            raise ValueError("TeacherParams.lead_gain must be >= 0")
         if not 0 < self.open_frac < 1:
             raise ValueError("TeacherParams.open_frac must be in (0, 1)")
 
@@ -164,11 +168,18 @@ class TeacherLabel:
 
 @dataclass
 class _SceneGeometry:
-    """Per-scene constants that depend on the geometry only."""
+    """Per-scene constants that depend on the geometry only.
+
+    Attributes:
+        front_depth: distance from the handle centre back to the part's front (m).
+        finger_bodies: body ids of finger 0 and of finger 1.
+        handle_mask: ``(ngeom,)`` the geoms of the handle (target-part geoms inside the
+            handle's box, grown by a margin, and not larger than it).
+    """
 
     front_depth: float
     finger_bodies: tuple[np.ndarray, np.ndarray]
-    target_mask: np.ndarray = field(repr=False)
+    handle_mask: np.ndarray = field(repr=False)
 
 
 def _finger_bodies(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -189,9 +200,27 @@ def _probe_scene(scene: Scene) -> _SceneGeometry:
     scratch.qpos[scene.target_qpos_adr] = 0.0
     scene.robot.reset(scratch)
     mujoco.mj_forward(m, scratch)
-    mask = np.zeros(m.nbody, dtype=bool)
-    mask[scene.target_body_ids] = True
-    return _SceneGeometry(probe_front_depth(scene, scratch), _finger_bodies(scene), mask)
+    return _SceneGeometry(probe_front_depth(scene, scratch), _finger_bodies(scene),
+                          _handle_geoms(scene, scratch))
+
+
+def _handle_geoms(scene: Scene, data: mujoco.MjData, margin: float = 0.03) -> np.ndarray:
+    """``(ngeom,)`` mask of the handle's geoms (see :class:`_SceneGeometry`)."""
+    m = scene.model
+    hp, hq = scene.handle_world()
+    bp, bq = scene.body_pose(scene.target_body_id)
+    bid = scene.target_body_id
+    # the handle frame carried from the scene's state to the scratch state
+    inv = quat_conj(bq)
+    dp, dq = data.xpos[bid].copy(), data.xquat[bid].copy()
+    hp = dp + rotate(dq, rotate(inv, hp - bp))
+    hq = quat_mul(dq, quat_mul(inv, hq))
+    size = np.abs(np.asarray(scene.obj.handle.size, dtype=float))
+    on_part = np.isin(m.geom_bodyid, scene.target_body_ids)
+    local = rotate(quat_conj(hq), data.geom_xpos - hp)  # (ngeom, 3)
+    inside = np.all(np.abs(local) <= size + margin, axis=1)
+    small = m.geom_rbound <= np.linalg.norm(size) + margin
+    return on_part & inside & small
 
 
 def clip_action(
@@ -256,7 +285,7 @@ class StateTeacher:
         return grasp_pose(scene, self.config, self.front_depth(scene), cur_q)
 
     def finger_contacts(self, scene: Scene) -> tuple[bool, bool]:
-        """Whether finger 0 and finger 1 touch the target part now."""
+        """Whether finger 0 and finger 1 touch the handle now."""
         g = self.geometry(scene)
         d, m = scene.data, scene.model
         n = d.ncon
@@ -264,8 +293,9 @@ class StateTeacher:
             return False, False
         con = d.contact
         near = con.dist[:n] < self.params.contact_dist
-        b = m.geom_bodyid[con.geom[:n]]  # (n, 2)
-        tgt = g.target_mask[b]
+        geoms = con.geom[:n]  # (n, 2)
+        b = m.geom_bodyid[geoms]
+        tgt = g.handle_mask[geoms]
         out = []
         for fb in g.finger_bodies:
             f = np.isin(b, fb)
@@ -298,9 +328,7 @@ class StateTeacher:
             return "done", cur_p, cur_q, closed
 
         fing = sc.robot.finger_opening(d)
-        fvel = d.qvel[sc.robot.dof_adr[-2:]]
         fingers_open = bool(np.all(fing > tp.open_frac * FINGER_MAX))
-        fingers_still = bool(np.all(np.abs(fvel) < tp.finger_still))
         touch = self.finger_contacts(sc)
 
         gp, gq = self.grasp_pose(sc)
@@ -317,10 +345,11 @@ class StateTeacher:
         gripped = touch[0] and touch[1]
         if not gripped and (touch[0] or touch[1]):
             gripped = bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min
-                           and np.all(np.abs(fvel) < tp.finger_settle))
+                           and dist < tp.close_keep_tol)
         if gripped and not fingers_open:
             if self._grasp_dist(sc, err, hq) < tp.hold_tol:
-                return ("holding", *self._open_step(sc, cur_p, gp, gq, hq, q_now, goal), closed)
+                p, q = self._open_step(sc, cur_p, cur_q, gp, gq, hq, q_now, goal)
+                return "holding", p, q, closed
 
         # closing: at the grasp pose with open fingers, or fingers still closing there
         v = self._hand_speed(sc)
@@ -329,8 +358,8 @@ class StateTeacher:
             if start and aerr < c.ang_tol:
                 return "closing", gp, gq, closed
         elif dist < tp.close_keep_tol and aerr < 2 * c.ang_tol and (
-            not fingers_still or touch[0] or touch[1]
-        ):
+            fing.sum() > tp.grip_min or touch[0] or touch[1]
+        ):  # fingers closed all the way, touching nothing, hold nothing
             return "closing", gp, gq, closed
 
         # approach: open fingers on the approach line, aligned: slide in
@@ -382,32 +411,47 @@ class StateTeacher:
         return float(np.linalg.norm(vel[3:]))
 
     def _open_step(
-        self, sc: Scene, cur_p: np.ndarray, gp: np.ndarray, gq: np.ndarray, hq: np.ndarray,
-        q_now: float, goal: float,
+        self, sc: Scene, cur_p: np.ndarray, cur_q: np.ndarray, gp: np.ndarray, gq: np.ndarray,
+        hq: np.ndarray, q_now: float, goal: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The grasp of the current handle moved along the true joint by the lead.
 
-        The hand keeps its place along a bar (it may hold the bar off-centre); otherwise the
-        target is the grasp pose, so a slipping or twisting grip is pulled back to it. A
-        round bar turning about its own axis turns the hand by the share ``rot_follow`` of
-        the door's angle (counted from the closed door).
+        The hand keeps its place on the handle (along a bar freely, otherwise up to
+        ``hold_offset``: a slipping grip is pulled back) and its twist from the grasp
+        orientation up to ``hold_twist`` (a grip turning between the pads is turned back).
+        A round bar turning about its own axis turns the hand by the share ``rot_follow``
+        of the door's angle (counted from the closed door).
         """
         j = sc.joint_world()
         tp, c = self.params, self.config
-        anchor = gp
+        off = cur_p - gp
+        along = np.zeros(3)
         if sc.obj.handle.kind != "knob":
             long_dir = rotate(hq, np.array([0.0, 0.0, 1.0]))
-            anchor = gp + long_dir * float((cur_p - gp) @ long_dir)
-        moved = max(float(sc.data.qvel[sc.target_dof_adr]), 0.0) * sc.control_dt * tp.lead_gain
-        if j.type == JointType.REVOLUTE:
-            step = min(c.dtheta + moved, tp.lead_angle, goal + 0.05 - q_now)
+            along = long_dir * float(off @ long_dir)
+        across = off - along
+        r = float(np.linalg.norm(across))
+        if r > tp.hold_offset:
+            across *= tp.hold_offset / r
+        anchor = gp + along + across
+        rev = j.type == JointType.REVOLUTE
+        f = rot_follow(sc, c, j.axis, hq) if rev else 1.0
+        if f < 1.0:  # the grasp's orientation, turned back by the share not followed
+            gq = quat_mul(quat_from_axis_angle(j.axis, (f - 1.0) * q_now), gq)
+        twist = rotation_error(cur_q, gq)  # the grip's own twist, kept up to hold_twist
+        t = float(np.linalg.norm(twist))
+        anchor_q = gq
+        if t > 1e-9:
+            anchor_q = quat_mul(quat_from_axis_angle(twist / t, min(t, tp.hold_twist)), gq)
+        if rev:
+            step = min(tp.lead_angle, goal + 0.05 - q_now)
             rq = quat_from_axis_angle(j.axis, step)
             p = j.pivot + rotate(rq, anchor - j.pivot)
-            f = rot_follow(sc, c, j.axis, hq)
-            turn = rq if f >= 1.0 else quat_from_axis_angle(j.axis, f * (q_now + step) - q_now)
-            return p, quat_mul(turn, gq)
-        step = min(c.dstep + moved, tp.lead_dist, goal + 0.02 - q_now)
-        return anchor + j.axis * step, gq
+            turn = rq if f >= 1.0 else quat_from_axis_angle(j.axis, f * step)
+            return p, quat_mul(turn, anchor_q)
+        lead = tp.lead_dist_robot.get(sc.robot.name, tp.lead_dist)
+        step = min(lead, goal + 0.02 - q_now)
+        return anchor + j.axis * step, anchor_q
 
 
 def teacher_rollout(
