@@ -92,6 +92,30 @@ def test_teacher_not_slower_than_scripted():
         assert res["steps"] <= 1.15 * ref["steps"], (res["steps"], ref["steps"])
 
 
+@pytest.mark.parametrize("robot,kind", [("gripper", "door"), ("franka", "drawer")])
+def test_teacher_drives_the_environment(robot, kind):
+    """The label is the environment's action; placements and initial openings vary."""
+    from hiddenkin.envs.config import RandomizationConfig
+    from hiddenkin.envs.task import OpenPartEnv
+
+    env = OpenPartEnv(robot=robot, objects=(simple_cabinet(kind),), obs_mode="state",
+                      episode_length=300, terminate_on_success=True,
+                      randomization=RandomizationConfig(initial_q_range=0.3))
+    t = StateTeacher()
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        info = {"success": False}
+        for _ in range(300):
+            sc = env.scene
+            p, q = sc.robot.ee_pose(sc.data)
+            a = clip_action(t.label(sc).action, p, q).astype(np.float32)
+            assert env.action_space.contains(a)
+            _, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        assert info["success"] and not info.get("fault", False), info
+
+
 # -- (b) perturbed starts -------------------------------------------------------------------
 @pytest.mark.parametrize("robot", ["gripper", "franka"])
 @pytest.mark.parametrize("kind", ["door", "drawer"])
