@@ -12,9 +12,9 @@ and returns an absolute target in the environment's action format ``(pos (3,), q
 Phases, checked in this order:
 
 1. ``done``: the part is open past the goal: hold the current pose, fingers closed.
-2. ``holding``: the fingers are closed on the handle (both touch it, or one does with
-   the fingers closed and settling) and the hand is where a grasp of the current
-   handle puts it: the grasp pose moved along the true joint by a lead ahead of the
+2. ``holding``: the fingers are closed on the handle (both touch it, or one does while
+   the fingers are closed and the hand stays at the grasp) and the hand is where a grasp
+   of the current handle puts it: the grasp pose moved along the true joint by a lead ahead of the
    current opening (rotated about the true axis through the pivot, or translated along
    it), fingers closed.
 3. ``closing``: the hand is at the grasp pose and the fingers are open, or closing and
@@ -22,14 +22,17 @@ Phases, checked in this order:
 4. ``approach``: fingers open, the hand on the approach line in front of the handle and
    aligned with the grasp: slide onto the handle along the approach axis.
 5. ``retreat``: the hand is close to the part's front and its fingers are not open or it
-   is misaligned: open the fingers (without moving while they touch the part), then back
-   off along the outward normal, so that the next move does not sweep through the part.
+   is misaligned: open the fingers (without moving while closed fingers touch the
+   handle), then back off along the outward normal, so that the next move does not sweep
+   through the part (an open finger caught on the handle backs out along the approach
+   line instead).
 6. ``pregrasp``: otherwise a speed-limited move to the stand-off point in front of the
    handle, fingers open.
 
-Only geometry is cached (the front depth behind the handle, per scene, probed in a scratch
-copy with the part closed and the robot at home), so two teachers, or one teacher asked
-twice, give the same label for the same state.
+Only geometry is cached, per scene: the front depth behind the handle and the handle's
+geoms (found in a scratch copy with the part closed and the robot at home), and the finger
+bodies. So two teachers, or one teacher asked twice, give the same label for the same
+state.
 """
 
 from __future__ import annotations
@@ -339,9 +342,8 @@ class StateTeacher:
         dist = float(np.linalg.norm(err))
         aerr = float(quat_angle(gq, cur_q))
 
-        # holding: closed on the part, where a grasp of this handle puts the hand; one
-        # finger off the part for a moment (a bounce, a slip) with the fingers already
-        # closed and settling does not end the grasp
+        # holding: closed on the handle, where a grasp of it puts the hand; one finger off
+        # the handle for a moment (a bounce, a slip) does not end the grasp
         gripped = touch[0] and touch[1]
         if not gripped and (touch[0] or touch[1]):
             gripped = bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min
