@@ -13,10 +13,10 @@ Phases, checked in this order:
 
 1. ``done``: the part is open past the goal: hold the current pose, fingers closed.
 2. ``holding``: the fingers are closed on the handle (both touch it, or one does while
-   the fingers are closed and the hand stays at the grasp) and the hand is where a grasp
-   of the current handle puts it: the grasp pose moved along the true joint by a lead ahead of the
-   current opening (rotated about the true axis through the pivot, or translated along
-   it), fingers closed.
+   the fingers are closed and the hand stays at the grasp), they no longer close fast,
+   and the hand is where a grasp of the current handle puts it: the grasp pose moved
+   along the true joint by a lead ahead of the current opening (rotated about the true
+   axis through the pivot, or translated along it), fingers closed.
 3. ``closing``: the hand is at the grasp pose and the fingers are open, or closing and
    not yet closed on nothing: the grasp pose, fingers closed.
 4. ``approach``: fingers open, the hand on the approach line in front of the handle and
@@ -95,6 +95,8 @@ class TeacherParams:
     grip_min: float = 0.002
     """... and their sum above this (not closed on nothing) (m), the fingers slower than
     ``finger_settle`` and the hand within ``close_keep_tol`` of the grasp pose."""
+    hold_finger_speed: float = 0.3
+    """Fingers faster than this (m/s) are still closing: no pull yet."""
     finger_settle: float = 0.2
     """Finger speed below which one finger on the handle may count as a grip (m/s)."""
     hold_tol: float = 0.05
@@ -108,10 +110,10 @@ class TeacherParams:
     one is turned back to this (rad)."""
     close_start_tol: float = 0.008
     """Distance to the grasp pose at which open fingers start closing (m)."""
-    close_still_tol: float = 0.016
+    close_still_tol: float = 0.011
     """The same for a hand at rest (the approach cannot get closer) (m)."""
     hand_still: float = 0.02
-    """A hand slower than this counts as at rest (m/s)."""
+    """A hand slower than this relative to the handle counts as at rest (m/s)."""
     close_keep_tol: float = 0.025
     """Distance to the grasp pose within which closing fingers keep closing (m)."""
     lat_tol: float = 0.02
@@ -130,7 +132,7 @@ class TeacherParams:
 
     def __post_init__(self) -> None:
         for f in ("lead_angle", "lead_dist", "grip_max", "grip_min",
-                  "finger_settle", "hold_tol", "hold_offset", "hold_twist",
+                  "finger_settle", "hold_finger_speed", "hold_tol", "hold_offset", "hold_twist",
                   "close_start_tol",
                   "close_still_tol", "hand_still", "close_keep_tol", "lat_tol",
                   "approach_ang_tol", "clearance", "retreat_ang"):
@@ -348,13 +350,14 @@ class StateTeacher:
         if not gripped and (touch[0] or touch[1]):
             gripped = bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min
                            and dist < tp.close_keep_tol)
-        if gripped and not fingers_open:
+        settling = bool(np.abs(d.qvel[sc.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed)
+        if gripped and not fingers_open and not settling:
             if self._grasp_dist(sc, err, hq) < tp.hold_tol:
                 p, q = self._open_step(sc, cur_p, cur_q, gp, gq, hq, q_now, goal)
                 return "holding", p, q, closed
 
         # closing: at the grasp pose with open fingers, or fingers still closing there
-        v = self._hand_speed(sc)
+        v = self._hand_speed(sc, hp)
         if fingers_open:
             start = dist < tp.close_start_tol or (dist < tp.close_still_tol and v < tp.hand_still)
             if start and aerr < c.ang_tol:
@@ -405,12 +408,17 @@ class StateTeacher:
         return float(np.hypot(np.linalg.norm(perp), excess))
 
     @staticmethod
-    def _hand_speed(scene: Scene) -> float:
-        """Linear speed of the ``ee`` site (m/s)."""
-        vel = np.zeros(6)
-        mujoco.mj_objectVelocity(scene.model, scene.data, mujoco.mjtObj.mjOBJ_SITE,
-                                 scene.robot.ee_site_id, vel, 0)
-        return float(np.linalg.norm(vel[3:]))
+    def _hand_speed(scene: Scene, hp: np.ndarray) -> float:
+        """Speed of the ``ee`` site relative to the handle point ``hp`` (m/s)."""
+        m, d = scene.model, scene.data
+        hand = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, scene.robot.ee_site_id,
+                                 hand, 0)
+        part = np.zeros(6)  # (angular, linear) at the body's origin, world axes
+        bid = scene.target_body_id
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, bid, part, 0)
+        handle = part[3:] + np.cross(part[:3], hp - d.xpos[bid])
+        return float(np.linalg.norm(hand[3:] - handle))
 
     def _open_step(
         self, sc: Scene, cur_p: np.ndarray, cur_q: np.ndarray, gp: np.ndarray, gq: np.ndarray,
