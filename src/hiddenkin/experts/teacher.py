@@ -93,12 +93,10 @@ class TeacherParams:
     """With one finger on the handle, both openings must be below this share of
     ``FINGER_MAX`` to count as a grip ..."""
     grip_min: float = 0.002
-    """... and their sum above this (not closed on nothing) (m), the fingers slower than
-    ``finger_settle`` and the hand within ``close_keep_tol`` of the grasp pose."""
+    """... and their sum above this (not closed on nothing) (m), with the hand within
+    ``close_keep_tol`` of the grasp pose."""
     hold_finger_speed: float = 0.3
     """Fingers faster than this (m/s) are still closing: no pull yet."""
-    finger_settle: float = 0.2
-    """Finger speed below which one finger on the handle may count as a grip (m/s)."""
     hold_tol: float = 0.05
     """Largest distance of the hand from the grasp point while holding (m; along a bar
     only the part beyond the bar's half length counts)."""
@@ -131,13 +129,14 @@ class TeacherParams:
     """Contacts with a larger distance are ignored (m)."""
 
     def __post_init__(self) -> None:
-        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min",
-                  "finger_settle", "hold_finger_speed", "hold_tol", "hold_offset", "hold_twist",
-                  "close_start_tol",
+        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min", "hold_finger_speed",
+                  "hold_tol", "hold_offset", "hold_twist", "close_start_tol",
                   "close_still_tol", "hand_still", "close_keep_tol", "lat_tol",
                   "approach_ang_tol", "clearance", "retreat_ang"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TeacherParams.{f} must be > 0")
+        if not all(v > 0 for v in self.lead_dist_robot.values()):
+            raise ValueError("TeacherParams.lead_dist_robot values must be > 0")
         if not 0 < self.open_frac < 1:
             raise ValueError("TeacherParams.open_frac must be in (0, 1)")
 
