@@ -48,6 +48,7 @@ def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
     assert "Ours" in (out / "estimation.md").read_text() or "ours" in (
         out / "estimation.md").read_text()
     assert (out / "opening.png").stat().st_size > 0
+    assert "never moved" in (out / "failures.md").read_text()
     json.loads((out / "summary.json").read_text())
     # a rerun finds everything written and runs nothing again
     n = len(recs)

@@ -19,7 +19,8 @@ episode is seeded by its object's name and the evaluation seed alone.
 
 Outputs in ``OUT``: ``table.md`` / ``table.tex`` (success, mean +- std over seeds),
 ``estimation.md`` (the belief's final estimate on the same episodes: type accuracy,
-ASR_10, ASR_20) and ``opening.png`` (median opening against the step over the objects,
+ASR_10, ASR_20), ``failures.md`` (why episodes failed: fault, never moved, moved but
+short) and ``opening.png`` (median opening against the step over the objects,
 bootstrap 95% bands).
 """
 
@@ -37,7 +38,7 @@ import numpy as np
 __all__ = [
     "MANIP_SPLITS", "ROWS", "LEARNED", "SCRIPTED", "episode_seed", "manip_parts",
     "run_learned", "run_scripted", "collect_rows", "success_cells", "to_markdown",
-    "to_latex", "plot_opening", "write_outputs",
+    "to_latex", "plot_opening", "failure_breakdown", "write_outputs",
 ]
 
 MANIP_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
@@ -312,6 +313,29 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
     return Path(path)
 
 
+def failure_breakdown(recs: list[dict]) -> str:
+    """Why episodes failed, per row (Markdown): a physics fault; the part never moved
+    (> 1 deg / 5 mm: the reach or the grasp failed, or the pull did not start it); it moved
+    but stopped short of the success line (a stall or a slip); the percentages are of the
+    row's episodes."""
+    from hiddenkin.eval.harness import part_moved
+
+    lines = ["| Method | episodes | success | fault | never moved | moved, short |",
+             "|---|---|---|---|---|---|"]
+    for row in _rows({(r["row"], None): 0 for r in recs}):
+        rs = [r for r in recs if r["row"] == row]
+        n = len(rs)
+        fault = sum(bool(r.get("fault")) for r in rs)
+        ok = sum(bool(r["success"]) for r in rs)
+        jt = {"revolute": 0, "prismatic": 1, "fixed": 2}
+        never = sum(1 for r in rs if not r["success"] and not r.get("fault") and not part_moved(
+            jt[r["true"]["type"]], (r.get("per_step") or {}).get("q") or []))
+        short = n - ok - fault - never
+        cells = " | ".join(f"{100.0 * k / max(n, 1):.0f}%" for k in (ok, fault, never, short))
+        lines.append(f"| {LABELS.get(row, row)} | {n} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
 def write_outputs(out: str | Path) -> dict[str, str]:
     """``table.md``, ``table.tex``, ``estimation.md`` and ``opening.png`` from the records."""
     from hiddenkin.eval import table as est_table
@@ -326,8 +350,9 @@ def write_outputs(out: str | Path) -> dict[str, str]:
         "Belief's final estimate on the manipulation episodes.\n\n"
         + est_table.to_markdown(est_table.aggregate(est)))
     png = plot_opening(recs, out / "opening.png")
+    (out / "failures.md").write_text("Why episodes failed.\n\n" + failure_breakdown(recs))
     files = {"table_md": str(out / "table.md"), "table_tex": str(out / "table.tex"),
-             "estimation_md": str(out / "estimation.md")}
+             "estimation_md": str(out / "estimation.md"), "failures_md": str(out / "failures.md")}
     if png is not None:
         files["opening_png"] = str(png)
     (out / "summary.json").write_text(json.dumps(
