@@ -322,3 +322,20 @@ def test_teacher_params_validation():
         TeacherParams(lead_angle=0.0)
     with pytest.raises(ValueError, match="open_frac"):
         TeacherParams(open_frac=1.5)
+
+
+def test_compare_teacher_cli(tmp_path):
+    import json
+
+    from hiddenkin.experts.evaluate import TEACHER_METHODS, main
+
+    out = tmp_path / "t.json"
+    assert main(["--teacher", "--split", "train_drawer", "--robot", "gripper", "--limit", "1",
+                 "--starts", "own,grasp_lost", "--max-steps", "200", "--out", str(out),
+                 "--quiet"]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["summary"]) == {"own", "grasp_lost"}
+    assert set(res["summary"]["own"]) == set(TEACHER_METHODS)
+    assert len(res["episodes"]) == 2 * len(TEACHER_METHODS)
+    assert res["summary"]["own"]["teacher"]["successes"] == 1
+    assert main(["--teacher", "--starts", "nope", "--limit", "1", "--out", str(out)]) == 2
