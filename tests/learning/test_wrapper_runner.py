@@ -108,6 +108,8 @@ def test_resume_after_a_kill_continues_exactly(tmp_path):
     first.learn(iterations=2)  # saves at iteration 2 (save_interval) before stopping
     first.close()
     del first
+    with open(tmp_path / "b" / "progress.jsonl", "a") as f:  # a row logged after the save
+        f.write('{"iteration": 3, "behavior": 1.0}\n')
     resumed = DaggerRunner(tiny(), tmp_path / "b", resume=True)
     assert resumed.iteration == 2
     resumed.learn()

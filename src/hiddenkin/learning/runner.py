@@ -202,7 +202,18 @@ class DaggerRunner:
             self.alg.buffer.load_state_dict(ck["buffer"])
             self.iteration = int(ck["iteration"])
             torch.set_rng_state(ck["torch_rng"])
+            self._truncate_progress(self.iteration)
             self.env.reset(seed=self._env_seed(self.iteration))
+
+    def _truncate_progress(self, iteration: int) -> None:
+        """Drop the progress rows of iterations after the checkpoint (a killed run logged
+        them; the resumed run takes them again)."""
+        path = self.out / "progress.jsonl"
+        if not path.exists():
+            return
+        rows = [line for line in path.read_text().splitlines()
+                if line.strip() and json.loads(line).get("iteration", 0) <= iteration]
+        path.write_text("".join(r + "\n" for r in rows))
 
     def _env_seed(self, iteration: int) -> int:
         return int(self.config.seed) * 1_000_003 + iteration * 7919
