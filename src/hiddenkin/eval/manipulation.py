@@ -345,7 +345,10 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     cells = success_cells(recs)
     (out / "table.md").write_text(to_markdown(cells))
     (out / "table.tex").write_text(to_latex(cells))
-    est = [{**r, "method": r["row"]} for r in recs if r["row"] != "expert"]
+    # rows by their table label: the harness's own name "ours" is the flow-following
+    # controller, here "ours" is the student
+    est = [{**r, "method": LABELS.get(r["row"], r["row"]) + (
+        " (student)" if r["row"] in LEARNED else "")} for r in recs if r["row"] != "expert"]
     (out / "estimation.md").write_text(
         "Belief's final estimate on the manipulation episodes.\n\n"
         + est_table.to_markdown(est_table.aggregate(est)))
