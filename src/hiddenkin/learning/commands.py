@@ -24,7 +24,8 @@ def train(args: argparse.Namespace) -> int:
     over["env"] = env
     dag: dict = {}
     for flag, key in (("iterations", "iterations"), ("steps_per_env", "num_steps_per_env"),
-                      ("save_interval", "save_interval"), ("updates", "updates_per_iteration")):
+                      ("save_interval", "save_interval"), ("updates", "updates_per_iteration"),
+                      ("beta_decay", "beta_decay"), ("buffer", "buffer_size")):
         v = getattr(args, flag)
         if v is not None:
             dag[key] = v
@@ -66,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps-per-env", dest="steps_per_env", type=int, default=None)
     p.add_argument("--updates", type=int, default=None, help="minibatch steps per iteration")
     p.add_argument("--save-interval", dest="save_interval", type=int, default=None)
+    p.add_argument("--beta-decay", dest="beta_decay", type=float, default=None,
+                   help="per-iteration decay of the teacher-execution probability")
+    p.add_argument("--buffer", type=int, default=None, help="samples in the DAgger buffer")
     p.add_argument("--teacher", default=None, choices=["state", "scripted"],
                    help="labelling teacher (default: state)")
     p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
