@@ -31,7 +31,7 @@ demo: $(STAMP)
 
 # Slow tests are reported as skipped (with the reason) unless --run-slow is given.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q --durations=15 tests
 
 slow: $(STAMP)
 	$(BIN)/python -m pytest -q --run-slow -m slow tests
