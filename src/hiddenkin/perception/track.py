@@ -1,0 +1,301 @@
+"""Point tracks of the target part from an RGB-D sequence (the paper's real-world path).
+
+1. Segment the part in the first image (a mask file, a handle pixel, or SAM 2).
+2. Lift the mask to 3D, keep the moving front face by the local surface-normal test
+   (:func:`hiddenkin.perception.geometry.front_face`) and reduce it to ``M`` points by
+   farthest-point sampling.
+3. Register the initial part cloud to every later frame's cloud (cropped to a workspace
+   box around the part), always from frame 0 (no compounding drift), warm-started from the
+   previous frame's transform extrapolated at constant velocity. Registration is trimmed
+   (coarse-to-fine correspondence distances) and occlusion-aware: source points that the
+   predicted pose puts behind a closer surface (the hand) or off the image are left out of
+   the fit.
+4. The tracks are the registered positions of the initial points in the world frame, NaN
+   where the registration cannot vouch for a point: off the image, no depth reading there,
+   a surface in front of it (occluded) or none near it, or the whole frame when too few
+   points found a correspondence.
+
+Every point of a frame moves by one transform, so the tracks' errors are one shared rigid
+error per frame; the tracks file records its size (``registration_sigma``, the median
+inlier RMSE of the registrations) so that the belief treats them as such
+(``BeliefConfig.shared_sigma``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hiddenkin.perception.geometry import (
+    backproject,
+    backproject_pixels,
+    farthest_point_sampling,
+    front_face,
+    pixel_normals,
+    project,
+    to_world,
+)
+from hiddenkin.perception.register import RegistrationConfig, make_registrar
+from hiddenkin.perception.sequence import RGBDSequence, SequenceError
+
+__all__ = ["TrackConfig", "FrameReport", "TrackResult", "track_sequence", "part_cloud"]
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Settings of the tracker.
+
+    Attributes:
+        points: ``M``, points kept by farthest-point sampling.
+        crop_margin: the workspace of a frame: points within this distance of the bounding
+            box of the part where the warm start puts it (m); bounds the motion between
+            two frames the registration can follow.
+        pixel_stride: use every this many pixels of a frame (rows and columns) for its
+            cloud; the cloud is voxel-downsampled afterwards anyway.
+        front_face: apply the front-face normal test to the mask.
+        face_band: half thickness of the front face (m).
+        registration: the registration settings.
+        occlusion_tol: a point counts as occluded (or as not on the observed surface) when
+            the depth at its pixel differs from its own by more than this (m).
+        vouch_dist: a point farther than this from every observed point is not vouched for.
+        min_fitness: a frame whose registration fits fewer source points than this share
+            is lost: all its tracks are NaN and the next frame starts from the last good
+            transform.
+        extrapolate: warm-start from the constant-velocity prediction (else the previous
+            transform).
+    """
+
+    points: int = 4000
+    crop_margin: float = 0.1
+    pixel_stride: int = 2
+    front_face: bool = True
+    face_band: float = 0.015
+    registration: RegistrationConfig = field(default_factory=RegistrationConfig)
+    occlusion_tol: float = 0.02
+    vouch_dist: float = 0.015
+    min_fitness: float = 0.25
+    extrapolate: bool = True
+
+    def __post_init__(self) -> None:
+        if self.points < 3:
+            raise ValueError(f"--points must be >= 3, got {self.points}")
+        for f in ("crop_margin", "face_band", "occlusion_tol", "vouch_dist"):
+            if not getattr(self, f) > 0:
+                raise ValueError(f"TrackConfig.{f} must be > 0")
+        if self.pixel_stride < 1:
+            raise ValueError("TrackConfig.pixel_stride must be >= 1")
+        if not 0 <= self.min_fitness <= 1:
+            raise ValueError("TrackConfig.min_fitness must be in [0, 1]")
+
+
+@dataclass(frozen=True)
+class FrameReport:
+    """Registration diagnostics of one frame."""
+
+    frame: int
+    fitness: float
+    rmse: float
+    vouched: float
+    lost: bool
+    ms: float
+
+    def line(self) -> str:
+        """One printable line."""
+        state = "LOST" if self.lost else ""
+        return (f"frame {self.frame:4d}  fitness {self.fitness:.3f}  inlier rmse "
+                f"{self.rmse * 1000:6.2f} mm  vouched {self.vouched:.2f}  {self.ms:6.1f} ms {state}")
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """Tracks in the ``TRACKS.npz`` layout and per-frame diagnostics.
+
+    Attributes:
+        points: ``(T+1, M, 3)`` world positions, NaN where not vouched for.
+        part_points: ``(P, 3)`` the part at frame 0 (world).
+        object_points: ``(Q, 3)`` the rest of the workspace crop at frame 0 (world).
+        handle_pos: ``(3,)`` handle point (world) when a handle pixel was given.
+        transforms: ``(T+1, 4, 4)`` camera-frame registrations (frame t from frame 0).
+        registration_sigma: median inlier RMSE of the registrations (m).
+        reports: per-frame diagnostics (frames 1..T).
+    """
+
+    points: np.ndarray
+    part_points: np.ndarray
+    object_points: np.ndarray
+    handle_pos: np.ndarray | None
+    transforms: np.ndarray
+    registration_sigma: float
+    reports: list[FrameReport]
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays of ``TRACKS.npz``."""
+        out = {
+            "points": self.points.astype(np.float32),
+            "part_points": self.part_points.astype(np.float32),
+            "object_points": self.object_points.astype(np.float32),
+            "registration_sigma": np.float32(self.registration_sigma),
+        }
+        if self.handle_pos is not None:
+            out["handle_pos"] = self.handle_pos.astype(np.float32)
+        return out
+
+    def save(self, path) -> None:
+        """Write ``TRACKS.npz``."""
+        np.savez_compressed(path, **self.arrays())
+
+
+def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tuple[
+        np.ndarray, np.ndarray]:
+    """The frame-0 part points (camera frame) after the front-face test, and the crop.
+
+    Returns:
+        ``(M, 3)`` FPS part points and the ``(Q, 3)`` other points of the workspace crop.
+    """
+    depth = seq.depth_m(0)
+    if not np.isfinite(depth).any():
+        raise SequenceError(f"{seq.source}: depth frame 0 has no reading (all zero)")
+    xyz = backproject(depth, seq.intrinsics)
+    valid = np.isfinite(depth)
+    sel = mask & valid
+    pts = xyz[sel].astype(np.float64)
+    # a mask leaking onto the background: keep the depth mode of the part
+    z = pts[:, 2]
+    med = np.median(z)
+    mad = np.median(np.abs(z - med)) + 1e-3
+    near = np.abs(z - med) < max(10 * mad, 0.1)
+    pts = pts[near]
+    if config.front_face and len(pts) > 50:
+        normals = pixel_normals(xyz)[sel][near]
+        _, keep = front_face(pts, normals, band=config.face_band)
+        if keep.sum() >= 50:
+            pts = pts[keep]
+    if len(pts) < 10:
+        raise ValueError("the part mask leaves fewer than 10 points with depth")
+    idx = farthest_point_sampling(pts, config.points)
+    part = pts[idx]
+    lo, hi = part.min(0) - 0.1, part.max(0) + 0.1
+    rest = xyz[valid & ~mask].astype(np.float64)
+    rest = rest[((rest > lo) & (rest < hi)).all(1)]
+    if len(rest) > 4000:
+        rest = rest[np.random.default_rng(0).choice(len(rest), 4000, replace=False)]
+    return part, rest
+
+
+def _crop_pixels(intr, lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice]:
+    """Image rectangle covering the projection of the camera-frame box ``[lo, hi]``."""
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                        for z in (max(lo[2], 0.05), max(hi[2], 0.05))])
+    u = intr.fx * corners[:, 0] / corners[:, 2] + intr.cx
+    v = intr.fy * corners[:, 1] / corners[:, 2] + intr.cy
+    c0, c1 = int(max(np.floor(u.min()), 0)), int(min(np.ceil(u.max()) + 1, intr.width))
+    r0, r1 = int(max(np.floor(v.min()), 0)), int(min(np.ceil(v.max()) + 1, intr.height))
+    return slice(r0, max(r1, r0)), slice(c0, max(c1, c0))
+
+
+class _Target:
+    """One frame's cropped cloud and the depth image for the visibility test."""
+
+    def __init__(self, depth: np.ndarray, intr, lo, hi, stride: int) -> None:
+        rs, cs = _crop_pixels(intr, lo, hi)
+        sub = depth[rs, cs][::stride, ::stride]
+        ok = np.isfinite(sub)
+        rows, cols = np.nonzero(ok)
+        pts = backproject_pixels(depth, intr, rows * stride + rs.start, cols * stride + cs.start)
+        inside = ((pts > lo) & (pts < hi)).all(1)
+        self.points = pts[inside].astype(np.float64)
+        self.depth = depth
+
+
+def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float) -> np.ndarray:
+    """``(M,)`` bool: in the image, with a depth reading within ``tol`` of the point's own."""
+    rows, cols, inside = project(points, intr)
+    z_obs = depth[rows, cols]
+    ok = inside & np.isfinite(z_obs)
+    return ok & (np.abs(z_obs - points[:, 2]) < tol)
+
+
+def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    return pts @ t[:3, :3].T + t[:3, 3]
+
+
+def track_sequence(
+    seq: RGBDSequence,
+    mask: np.ndarray,
+    config: TrackConfig | None = None,
+    handle_pixel: tuple[int, int] | None = None,
+    on_frame=None,
+) -> TrackResult:
+    """Track the masked part through the sequence.
+
+    Args:
+        seq: the RGB-D sequence.
+        mask: ``(H, W)`` bool target-part mask of frame 0.
+        config: tracker settings.
+        handle_pixel: ``(x, y)`` pixel on the handle (recorded as ``handle_pos``).
+        on_frame: called with each :class:`FrameReport` as it is made.
+
+    Returns:
+        The tracks and per-frame diagnostics.
+    """
+    cfg = config or TrackConfig()
+    intr = seq.intrinsics
+    src, rest = part_cloud(seq, mask, cfg)
+    reg = make_registrar(src, cfg.registration)
+    n = len(seq)
+    transforms = np.repeat(np.eye(4)[None], n, 0)
+    pts_cam = np.full((n, len(src), 3), np.nan)
+    pts_cam[0] = src
+    reports: list[FrameReport] = []
+    last_good, prev_good = np.eye(4), np.eye(4)
+    for t in range(1, n):
+        t0 = time.perf_counter()
+        depth = seq.depth_m(t)
+        init = last_good
+        if cfg.extrapolate:
+            init = last_good @ np.linalg.inv(prev_good) @ last_good
+        pred = _apply(init, src)
+        lo, hi = pred.min(0) - cfg.crop_margin, pred.max(0) + cfg.crop_margin
+        target = _Target(depth, intr, lo, hi, cfg.pixel_stride)
+        if len(target.points) < 10:
+            rep = FrameReport(t, 0.0, float("inf"), 0.0, True, 1000 * (time.perf_counter() - t0))
+            reports.append(rep)
+            if on_frame:
+                on_frame(rep)
+            continue
+        handle = reg.prepare(target.points)
+        seen = _visible(pred, depth, intr, 4 * cfg.occlusion_tol)
+        subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
+        res = reg.align(handle, init, subset)
+        moved = _apply(res.transform, src)
+        vis = _visible(moved, depth, intr, cfg.occlusion_tol) & (res.nn_dist < cfg.vouch_dist)
+        lost = res.fitness < cfg.min_fitness or vis.sum() < 3
+        if not lost:
+            prev_good, last_good = last_good, res.transform
+            transforms[t] = res.transform
+            pts_cam[t][vis] = moved[vis]
+        rep = FrameReport(t, res.fitness, res.rmse, float(vis.mean()) if not lost else 0.0,
+                          lost, 1000 * (time.perf_counter() - t0))
+        reports.append(rep)
+        if on_frame:
+            on_frame(rep)
+    pose = seq.camera_pose
+    rmses = [r.rmse for r in reports if not r.lost and np.isfinite(r.rmse)]
+    hp = None
+    if handle_pixel is not None:
+        d0 = seq.depth_m(0)
+        x, y = handle_pixel
+        if np.isfinite(d0[y, x]):
+            hp = to_world(backproject_pixels(d0, intr, np.array([y]), np.array([x]))[0]
+                          .astype(np.float64), pose)
+    return TrackResult(
+        points=to_world(pts_cam, pose),
+        part_points=to_world(src, pose),
+        object_points=to_world(rest, pose) if len(rest) else np.zeros((0, 3)),
+        handle_pos=hp,
+        transforms=transforms,
+        registration_sigma=float(np.median(rmses)) if rmses else 0.0,
+        reports=reports,
+    )
