@@ -55,7 +55,7 @@ class RecordConfig:
     hold: int = 6
     robot: str = "gripper"
     depth_noise: float = 0.002
-    camera_offset: tuple[float, float, float] = (1.0, 0.25, 0.65)
+    camera_offset: tuple[float, float, float] = (1.0, 0.0, 0.65)
     pose_jitter: tuple[float, float] = (0.02, 0.02)
     calib_bias: tuple[float, float] = (0.003, 0.003)
     max_depth: float = 4.0
@@ -127,14 +127,15 @@ class _Camera:
         self.model = model
 
     def pose(self) -> np.ndarray:
-        """The camera pose the renderer used (OpenCV axes)."""
-        gl = self.renderer.scene.camera[0]
-        fwd, up = np.array(gl.forward, float), np.array(gl.up, float)
+        """The camera pose the renderer used (OpenCV axes): the midpoint of the scene's two
+        stereo eyes (each is ``ipd / 2`` to the side; a mono image is rendered between)."""
+        eyes = self.renderer.scene.camera
+        fwd, up = np.array(eyes[0].forward, float), np.array(eyes[0].up, float)
         y = -up
         x = np.cross(y, fwd)
         p = np.eye(4)
         p[:3, :3] = np.stack([x, y, fwd], 1)
-        p[:3, 3] = np.array(gl.pos, float)
+        p[:3, 3] = 0.5 * (np.array(eyes[0].pos, float) + np.array(eyes[1].pos, float))
         return p
 
     def render(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -16,14 +16,15 @@ the tracker reuses for the visibility and fitness checks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 __all__ = ["RegistrationConfig", "RegistrationResult", "Registrar", "make_registrar"]
 
-Method = Literal["gicp", "plane", "icp", "open3d-gicp", "open3d-plane", "naive"]
+Method = Literal["vgicp", "gicp", "plane", "icp", "open3d-gicp", "open3d-plane", "naive"]
+METHODS = ("vgicp", "gicp", "plane", "icp", "open3d-gicp", "open3d-plane", "naive")
 
 
 @dataclass(frozen=True)
@@ -31,26 +32,31 @@ class RegistrationConfig:
     """Settings of one registration.
 
     Attributes:
-        method: ``"gicp"`` (default), ``"plane"`` (point-to-plane), ``"icp"``
-            (point-to-point) with ``small_gicp``; ``"open3d-gicp"`` / ``"open3d-plane"``
+        method: ``"vgicp"`` (default: voxelized GICP, the target's covariances are voxel
+            statistics, no nearest-neighbour search), ``"gicp"``, ``"plane"``
+            (point-to-plane), ``"icp"`` (point-to-point) with ``small_gicp``; ``"open3d-gicp"`` / ``"open3d-plane"``
             with Open3D; ``"naive"``: brute-force nearest-neighbour point-to-point ICP.
-        voxel: voxel size of the target cloud (m).
+        voxel: voxel size of the target cloud (m) for the nearest-neighbour methods.
         max_corr: correspondence-distance schedule (m), coarse to fine: a pair farther
-            apart is not a correspondence (the trimming).
+            apart is not a correspondence (the trimming). ``vgicp`` uses voxels of
+            ``vgicp_scale`` times these sizes.
+        vgicp_scale: voxel size of a ``vgicp`` stage relative to its correspondence
+            distance.
         max_iterations: iterations per stage.
         num_neighbors: neighbours for normals / covariances.
         threads: threads of the C++ backends.
     """
 
-    method: Method = "gicp"
+    method: Method = "vgicp"
     voxel: float = 0.008
     max_corr: tuple[float, ...] = (0.05, 0.015)
+    vgicp_scale: float = 1.0
     max_iterations: int = 20
     num_neighbors: int = 10
     threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.method not in ("gicp", "plane", "icp", "open3d-gicp", "open3d-plane", "naive"):
+        if self.method not in METHODS:
             raise ValueError(f"unknown registration method {self.method!r}")
         if not self.voxel > 0 or not self.max_corr or min(self.max_corr) <= 0:
             raise ValueError("registration: voxel and max_corr must be positive")
@@ -60,22 +66,16 @@ class RegistrationConfig:
 
 @dataclass(frozen=True)
 class RegistrationResult:
-    """The transform taking source points onto the target, and how well it fits.
+    """The transform taking source points onto the target.
+
+    How well it fits is judged by the caller against the depth image (every backend alike).
 
     Attributes:
         transform: ``(4, 4)`` target-from-source.
-        fitness: share of source points with a target point within the finest
-            correspondence distance.
-        rmse: RMS distance of those inlier pairs (m).
-        nn_dist: ``(M,)`` distance of each transformed source point to its nearest target
-            point (m).
         iterations: iterations of the last stage.
     """
 
     transform: np.ndarray
-    fitness: float
-    rmse: float
-    nn_dist: np.ndarray = field(repr=False)
     iterations: int = 0
 
 
@@ -95,22 +95,12 @@ class Registrar:
         """Register ``source[subset]`` (all when None) to a prepared target from ``init``."""
         raise NotImplementedError
 
-    def nearest(self, target, points: np.ndarray) -> np.ndarray:
-        """``(Q,)`` distance of each point to its nearest target point."""
-        raise NotImplementedError
-
     def _result(self, target, t: np.ndarray, iterations: int) -> RegistrationResult:
-        moved = self.source @ t[:3, :3].T + t[:3, 3]
-        d = self.nearest(target, moved)
-        thr = self.config.max_corr[-1]
-        inl = d < thr
-        fit = float(inl.mean()) if d.size else 0.0
-        rmse = float(np.sqrt(np.mean(d[inl] ** 2))) if inl.any() else float("inf")
-        return RegistrationResult(t, fit, rmse, d, iterations)
+        return RegistrationResult(np.asarray(t, dtype=np.float64), iterations)
 
 
 class _SmallGicp(Registrar):
-    _TYPES = {"gicp": "GICP", "plane": "PLANE_ICP", "icp": "ICP"}
+    _TYPES = {"vgicp": "VGICP", "gicp": "GICP", "plane": "PLANE_ICP", "icp": "ICP"}
 
     def __init__(self, source: np.ndarray, config: RegistrationConfig) -> None:
         super().__init__(source, config)
@@ -125,7 +115,7 @@ class _SmallGicp(Registrar):
         pts = self.source if subset is None else self.source[subset]
         cloud = sg.PointCloud(pts)
         tree = sg.KdTree(cloud, c.threads)
-        if c.method == "gicp":
+        if c.method in ("gicp", "vgicp"):
             sg.estimate_covariances(cloud, tree, c.num_neighbors, c.threads)
         elif c.method == "plane":
             sg.estimate_normals(cloud, tree, c.num_neighbors, c.threads)
@@ -133,6 +123,15 @@ class _SmallGicp(Registrar):
 
     def prepare(self, target: np.ndarray):
         c = self.config
+        pts = np.ascontiguousarray(target, dtype=np.float64)
+        if c.method == "vgicp":
+            cloud = self._sg.PointCloud(pts)
+            maps = []
+            for corr in c.max_corr:
+                vm = self._sg.GaussianVoxelMap(corr * c.vgicp_scale)
+                vm.insert(cloud)
+                maps.append(vm)
+            return maps, None
         cloud, tree = self._sg.preprocess_points(
             np.ascontiguousarray(target, dtype=np.float64), c.voxel, c.num_neighbors, c.threads
         )
@@ -141,8 +140,15 @@ class _SmallGicp(Registrar):
     def align(self, target, init, subset=None):
         cloud, tree = target
         c = self.config
-        src = self._full if subset is None or subset.all() else self._cloud(np.flatnonzero(subset))
         t, it = np.asarray(init, dtype=np.float64), 0
+        if c.method == "vgicp":  # voxels without points give no correspondence: no subset
+            for vm, corr in zip(cloud, c.max_corr, strict=True):
+                res = self._sg.align(vm, self._full, init_T_target_source=t,
+                                     max_correspondence_distance=corr, num_threads=c.threads,
+                                     max_iterations=c.max_iterations)
+                t, it = np.asarray(res.T_target_source), int(res.iterations)
+            return self._result(target, t, it)
+        src = self._full if subset is None or subset.all() else self._cloud(np.flatnonzero(subset))
         for corr in c.max_corr:
             res = self._sg.align(cloud, src, tree, init_T_target_source=t,
                                  registration_type=self._TYPES[c.method],
@@ -151,12 +157,6 @@ class _SmallGicp(Registrar):
             t, it = np.asarray(res.T_target_source), int(res.iterations)
         return self._result(target, t, it)
 
-    def nearest(self, target, points):
-        _, tree = target
-        _, d2 = tree.batch_nearest_neighbor_search(
-            np.ascontiguousarray(points, dtype=np.float64), self.config.threads
-        )
-        return np.sqrt(np.asarray(d2, dtype=np.float64).reshape(-1))
 
 
 class _Open3d(Registrar):
@@ -197,11 +197,6 @@ class _Open3d(Registrar):
             t = np.asarray(fn(src, pcd, corr, t, est, crit).transformation)
         return self._result(target, t, c.max_iterations)
 
-    def nearest(self, target, points):
-        pcd, _ = target
-        o3d = self._o3d
-        q = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, np.float64)))
-        return np.asarray(q.compute_point_cloud_distance(pcd))
 
 
 class _Naive(Registrar):
@@ -242,8 +237,6 @@ class _Naive(Registrar):
                     break
         return self._result(target, t, it)
 
-    def nearest(self, target, points):
-        return self._nn(target, np.asarray(points, np.float64))[1]
 
 
 def _kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +250,7 @@ def _kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def make_registrar(source: np.ndarray, config: RegistrationConfig | None = None) -> Registrar:
     """The registrar of ``config.method`` for a ``(M, 3)`` source cloud."""
     config = config or RegistrationConfig()
-    if config.method in ("gicp", "plane", "icp"):
+    if config.method in ("vgicp", "gicp", "plane", "icp"):
         try:
             return _SmallGicp(source, config)
         except ImportError as e:

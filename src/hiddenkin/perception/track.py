@@ -65,6 +65,10 @@ class TrackConfig:
             transform.
         extrapolate: warm-start from the constant-velocity prediction (else the previous
             transform).
+        max_view_angle: a point whose surface normal turns more than this from the camera
+            (degrees) is not vouched for and not registered: the face is seen edge-on or
+            from behind (a door opened past the view), and the surface the camera sees
+            there is another one (its edge, its inner side).
     """
 
     points: int = 4000
@@ -77,6 +81,7 @@ class TrackConfig:
     vouch_dist: float = 0.015
     min_fitness: float = 0.25
     extrapolate: bool = True
+    max_view_angle: float = 75.0
 
     def __post_init__(self) -> None:
         if self.points < 3:
@@ -96,16 +101,19 @@ class FrameReport:
 
     frame: int
     fitness: float
+    """Share of the part's points the registered pose puts on the observed surface (within
+    ``vouch_dist``, not occluded): the share of tracks vouched for in this frame."""
     rmse: float
-    vouched: float
+    """RMS point-to-surface distance of those points (m)."""
     lost: bool
     ms: float
+    """Time of the frame's tracking (crop, registration, checks), image decoding excluded."""
 
     def line(self) -> str:
         """One printable line."""
         state = "LOST" if self.lost else ""
         return (f"frame {self.frame:4d}  fitness {self.fitness:.3f}  inlier rmse "
-                f"{self.rmse * 1000:6.2f} mm  vouched {self.vouched:.2f}  {self.ms:6.1f} ms {state}")
+                f"{self.rmse * 1000:6.2f} mm  {self.ms:6.1f} ms {state}")
 
 
 @dataclass(frozen=True)
@@ -148,11 +156,12 @@ class TrackResult:
 
 
 def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tuple[
-        np.ndarray, np.ndarray]:
+        np.ndarray, np.ndarray, np.ndarray]:
     """The frame-0 part points (camera frame) after the front-face test, and the crop.
 
     Returns:
-        ``(M, 3)`` FPS part points and the ``(Q, 3)`` other points of the workspace crop.
+        ``(M, 3)`` FPS part points, their ``(M, 3)`` normals (NaN where unknown) and the
+        ``(Q, 3)`` other points near the part.
     """
     depth = seq.depth_m(0)
     if not np.isfinite(depth).any():
@@ -161,17 +170,17 @@ def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tupl
     valid = np.isfinite(depth)
     sel = mask & valid
     pts = xyz[sel].astype(np.float64)
+    normals = pixel_normals(xyz)[sel].astype(np.float64)
     # a mask leaking onto the background: keep the depth mode of the part
     z = pts[:, 2]
     med = np.median(z)
     mad = np.median(np.abs(z - med)) + 1e-3
     near = np.abs(z - med) < max(10 * mad, 0.1)
-    pts = pts[near]
-    if config.front_face and len(pts) > 50:
-        normals = pixel_normals(xyz)[sel][near]
+    pts, normals = pts[near], normals[near]
+    if config.front_face and np.isfinite(normals).all(-1).sum() > 50:
         _, keep = front_face(pts, normals, band=config.face_band)
         if keep.sum() >= 50:
-            pts = pts[keep]
+            pts, normals = pts[keep], normals[keep]
     if len(pts) < 10:
         raise ValueError("the part mask leaves fewer than 10 points with depth")
     idx = farthest_point_sampling(pts, config.points)
@@ -181,7 +190,7 @@ def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tupl
     rest = rest[((rest > lo) & (rest < hi)).all(1)]
     if len(rest) > 4000:
         rest = rest[np.random.default_rng(0).choice(len(rest), 4000, replace=False)]
-    return part, rest
+    return part, normals[idx], rest
 
 
 def _crop_pixels(intr, lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice]:
@@ -217,8 +226,32 @@ def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float) -> np.ndar
     return ok & (np.abs(z_obs - points[:, 2]) < tol)
 
 
+def _surface_residual(points: np.ndarray, normals: np.ndarray, depth: np.ndarray, intr,
+                      tol: float) -> np.ndarray:
+    """``(M,)`` point-to-plane distance between each point and the surface observed at its
+    pixel (along the point's normal; along the ray where it has none); NaN where the point
+    is off the image, has no reading, or the reading is more than ``tol`` nearer or
+    farther (occluded, or no surface there)."""
+    rows, cols, inside = project(points, intr)
+    z_obs = depth[rows, cols]
+    ok = inside & np.isfinite(z_obs) & (np.abs(z_obs - points[:, 2]) < tol)
+    obs = backproject_pixels(depth, intr, rows, cols).astype(np.float64)
+    diff = obs - points
+    r = np.abs(np.einsum("ij,ij->i", diff, np.nan_to_num(normals)))
+    r = np.where(np.isfinite(normals).all(-1), r, np.abs(diff[:, 2]))
+    return np.where(ok, r, np.nan)
+
+
 def _apply(t: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return pts @ t[:3, :3].T + t[:3, 3]
+
+
+def _facing(points: np.ndarray, normals: np.ndarray, max_angle_deg: float) -> np.ndarray:
+    """``(M,)`` bool: the normal faces the camera within ``max_angle_deg`` (True where a
+    point has no normal)."""
+    ray = points / np.linalg.norm(points, axis=1, keepdims=True)
+    cos = -np.einsum("ij,ij->i", ray, normals)
+    return ~np.isfinite(cos) | (cos > np.cos(np.deg2rad(max_angle_deg)))
 
 
 def track_sequence(
@@ -242,7 +275,7 @@ def track_sequence(
     """
     cfg = config or TrackConfig()
     intr = seq.intrinsics
-    src, rest = part_cloud(seq, mask, cfg)
+    src, src_n, rest = part_cloud(seq, mask, cfg)
     reg = make_registrar(src, cfg.registration)
     n = len(seq)
     transforms = np.repeat(np.eye(4)[None], n, 0)
@@ -251,8 +284,8 @@ def track_sequence(
     reports: list[FrameReport] = []
     last_good, prev_good = np.eye(4), np.eye(4)
     for t in range(1, n):
-        t0 = time.perf_counter()
         depth = seq.depth_m(t)
+        t0 = time.perf_counter()
         init = last_good
         if cfg.extrapolate:
             init = last_good @ np.linalg.inv(prev_good) @ last_good
@@ -260,24 +293,28 @@ def track_sequence(
         lo, hi = pred.min(0) - cfg.crop_margin, pred.max(0) + cfg.crop_margin
         target = _Target(depth, intr, lo, hi, cfg.pixel_stride)
         if len(target.points) < 10:
-            rep = FrameReport(t, 0.0, float("inf"), 0.0, True, 1000 * (time.perf_counter() - t0))
+            rep = FrameReport(t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0))
             reports.append(rep)
             if on_frame:
                 on_frame(rep)
             continue
         handle = reg.prepare(target.points)
         seen = _visible(pred, depth, intr, 4 * cfg.occlusion_tol)
+        seen &= _facing(pred, src_n @ init[:3, :3].T, cfg.max_view_angle)
         subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
         res = reg.align(handle, init, subset)
         moved = _apply(res.transform, src)
-        vis = _visible(moved, depth, intr, cfg.occlusion_tol) & (res.nn_dist < cfg.vouch_dist)
-        lost = res.fitness < cfg.min_fitness or vis.sum() < 3
+        normals = src_n @ res.transform[:3, :3].T
+        resid = _surface_residual(moved, normals, depth, intr, cfg.occlusion_tol)
+        vis = (resid < cfg.vouch_dist) & _facing(moved, normals, cfg.max_view_angle)
+        fitness = float(vis.mean())
+        rmse = float(np.sqrt(np.mean(resid[vis] ** 2))) if vis.any() else float("inf")
+        lost = fitness < cfg.min_fitness or vis.sum() < 3
         if not lost:
             prev_good, last_good = last_good, res.transform
             transforms[t] = res.transform
             pts_cam[t][vis] = moved[vis]
-        rep = FrameReport(t, res.fitness, res.rmse, float(vis.mean()) if not lost else 0.0,
-                          lost, 1000 * (time.perf_counter() - t0))
+        rep = FrameReport(t, fitness, rmse, lost, 1000 * (time.perf_counter() - t0))
         reports.append(rep)
         if on_frame:
             on_frame(rep)
