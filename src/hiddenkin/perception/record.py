@@ -41,7 +41,10 @@ class RecordConfig:
         depth_noise: depth noise std at 1 m (m), growing with depth squared (the
             environment's ``CameraNoise.depth_sigma``).
         camera_offset: camera position relative to the part centre, object frame (m;
-            the object front faces +x).
+            the object front faces +x), for a part up to ``part_span`` across; the camera
+            backs off in proportion for larger parts, so that the part and its motion stay
+            in view.
+        part_span: see ``camera_offset`` (m).
         pose_jitter: per-episode camera position jitter (m) and look-at jitter (rad).
         calib_bias: per-episode calibration bias std: translation (m), rotation (rad).
         max_depth: readings beyond this are 0 (no reading), as a depth sensor's range.
@@ -56,6 +59,7 @@ class RecordConfig:
     robot: str = "gripper"
     depth_noise: float = 0.002
     camera_offset: tuple[float, float, float] = (1.0, 0.0, 0.65)
+    part_span: float = 0.5
     pose_jitter: tuple[float, float] = (0.02, 0.02)
     calib_bias: tuple[float, float] = (0.003, 0.003)
     max_depth: float = 4.0
@@ -189,7 +193,11 @@ def record_episode(obj, out: Path, cfg: RecordConfig, seed: int, split: str = ""
     scene = env.scene
     expert = ScriptedExpert(scene)
     centre = scene.part_center_world()
+    m = scene.model
+    geoms = np.isin(m.geom_bodyid, scene.target_body_ids)
+    span = 2 * float(m.geom_rbound[geoms].max()) if geoms.any() else cfg.part_span
     off = scene.placement.dir_to_world(np.asarray(cfg.camera_offset, float))
+    off = off * max(1.0, span / cfg.part_span)
     pos = centre + off + rng.normal(0, cfg.pose_jitter[0], 3)
     look = centre + rng.normal(0, cfg.pose_jitter[1] * np.linalg.norm(off), 3)
     cam = _Camera(scene.model, _look_at_pose(pos, look), cfg)

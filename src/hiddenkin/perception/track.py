@@ -37,7 +37,11 @@ from hiddenkin.perception.geometry import (
     project,
     to_world,
 )
-from hiddenkin.perception.register import RegistrationConfig, make_registrar
+from hiddenkin.perception.register import (
+    RegistrationConfig,
+    RegistrationResult,
+    make_registrar,
+)
 from hiddenkin.perception.sequence import RGBDSequence, SequenceError
 
 __all__ = ["TrackConfig", "FrameReport", "TrackResult", "track_sequence", "part_cloud"]
@@ -63,8 +67,12 @@ class TrackConfig:
         min_fitness: a frame whose registration fits fewer source points than this share
             is lost: all its tracks are NaN and the next frame starts from the last good
             transform.
-        extrapolate: warm-start from the constant-velocity prediction (else the previous
-            transform).
+        extrapolate: also register from the constant-velocity prediction (besides the
+            previous transform) and keep the better.
+        colour_tol: colour difference (mean absolute RGB in [0, 1]) at which a point's
+            photometric cost saturates.
+        search_steps: in-plane translation steps (m) of the photometric refinement that
+            follows the registration (coarse to fine; empty to skip).
         max_view_angle: a point whose surface normal turns more than this from the camera
             (degrees) is not vouched for and not registered: the face is seen edge-on or
             from behind (a door opened past the view), and the surface the camera sees
@@ -81,6 +89,8 @@ class TrackConfig:
     vouch_dist: float = 0.015
     min_fitness: float = 0.25
     extrapolate: bool = True
+    colour_tol: float = 0.15
+    search_steps: tuple[float, ...] = (0.02, 0.01, 0.005)
     max_view_angle: float = 75.0
 
     def __post_init__(self) -> None:
@@ -254,6 +264,61 @@ def _facing(points: np.ndarray, normals: np.ndarray, max_angle_deg: float) -> np
     return ~np.isfinite(cos) | (cos > np.cos(np.deg2rad(max_angle_deg)))
 
 
+class _Cost:
+    """Projective cost of a pose of the part in one frame: per point, the truncated
+    point-to-surface distance plus the truncated colour difference at its pixel, and the
+    full cost where the pose puts it where no surface is seen; points behind a nearer
+    surface (occluded) or off the image cost half. A pose that slides a flat part along its
+    own plane keeps the geometric cost but changes the colours at the edges and the handle,
+    which is what the nearest-neighbour registration cannot see."""
+
+    def __init__(self, src, normals, colours, depth, colour, intr, cfg: TrackConfig) -> None:
+        self.src, self.normals, self.colours = src, normals, colours
+        self.depth, self.colour, self.intr, self.cfg = depth, colour, intr, cfg
+
+    def __call__(self, t: np.ndarray) -> float:
+        cfg = self.cfg
+        p = _apply(t, self.src)
+        n = self.normals @ t[:3, :3].T
+        rows, cols, inside = project(p, self.intr)
+        z = self.depth[rows, cols]
+        has = inside & np.isfinite(z)
+        occluded = has & (z < p[:, 2] - cfg.occlusion_tol)
+        obs = backproject_pixels(self.depth, self.intr, rows, cols).astype(np.float64)
+        rg = np.abs(np.einsum("ij,ij->i", obs - p, np.nan_to_num(n)))
+        rg = np.minimum(np.nan_to_num(rg, nan=1.0) / cfg.vouch_dist, 1.0) ** 2
+        rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
+        rc = np.minimum(rc / cfg.colour_tol, 1.0)
+        c = np.where(has, rg + rc, 1.0)
+        c = np.where(occluded | ~inside, 1.0, c)
+        return float(c.mean())
+
+
+def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarray:
+    """Coordinate descent of ``cost`` over translations in the part's front plane."""
+    if not steps:
+        return t
+    nf = np.nanmedian(normals, 0)
+    nf = t[:3, :3] @ (nf / np.linalg.norm(nf))
+    a = np.cross(nf, [0.0, 0.0, 1.0] if abs(nf[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    dirs = [a, np.cross(nf, a)]
+    best, cb = t, cost(t)
+    for s in steps:
+        for _ in range(3):
+            improved = False
+            for d in dirs:
+                for sign in (1.0, -1.0):
+                    c = best.copy()
+                    c[:3, 3] += sign * s * d
+                    v = cost(c)
+                    if v < cb - 0.005:
+                        best, cb, improved = c, v, True
+            if not improved:
+                break
+    return best
+
+
 def track_sequence(
     seq: RGBDSequence,
     mask: np.ndarray,
@@ -276,6 +341,8 @@ def track_sequence(
     cfg = config or TrackConfig()
     intr = seq.intrinsics
     src, src_n, rest = part_cloud(seq, mask, cfg)
+    rows, cols, _ = project(src, intr)
+    src_c = seq.color(0)[rows, cols].astype(np.float64) / 255.0
     reg = make_registrar(src, cfg.registration)
     n = len(seq)
     transforms = np.repeat(np.eye(4)[None], n, 0)
@@ -299,10 +366,19 @@ def track_sequence(
                 on_frame(rep)
             continue
         handle = reg.prepare(target.points)
-        seen = _visible(pred, depth, intr, 4 * cfg.occlusion_tol)
-        seen &= _facing(pred, src_n @ init[:3, :3].T, cfg.max_view_angle)
-        subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
-        res = reg.align(handle, init, subset)
+        colour = seq.color(t)
+        cost = _Cost(src, src_n, src_c, depth, colour, intr, cfg)
+        cands = [last_good]
+        for start in ([init, last_good] if cfg.extrapolate else [last_good]):
+            pr = _apply(start, src)
+            seen = _visible(pr, depth, intr, 4 * cfg.occlusion_tol)
+            seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
+            subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
+            cands.append(reg.align(handle, start, subset).transform)
+        costs = [cost(c) for c in cands]
+        best = cands[int(np.argmin(costs))]
+        best = _refine(best, cost, src_n, cfg.search_steps)
+        res = RegistrationResult(best)
         moved = _apply(res.transform, src)
         normals = src_n @ res.transform[:3, :3].T
         resid = _surface_residual(moved, normals, depth, intr, cfg.occlusion_tol)
