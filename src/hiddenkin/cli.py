@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "hiddenkin.experts.commands",
     "hiddenkin.priors.commands",
     "hiddenkin.eval.commands",
+    "hiddenkin.perception.commands",
     "hiddenkin.learning.commands",
 )
 
@@ -47,6 +48,11 @@ COMMANDS = {
         "hiddenkin.learning.commands",
         "train the point-cloud student (DAgger from the teacher)",
     ),
+    "track": (
+        "hiddenkin.perception.commands",
+        "point tracks of the target part from an RGB-D sequence (folder or ROS bag)",
+    ),
+    "record": ("hiddenkin.perception.commands", "record simulated RGB-D sequences (scripted expert)"),
 }
 
 # `hiddenkin bench TARGET` dispatches to `module:function(args) -> dict`.
@@ -57,6 +63,7 @@ BENCH_TARGETS = {
     "env": "hiddenkin.benchmarks.env:run",
     "sim": "hiddenkin.sim.bench:bench_target",
     "train": "hiddenkin.benchmarks.train:run",
+    "perception": "hiddenkin.perception.bench:run",
 }
 
 

@@ -94,6 +94,16 @@ class BeliefConfig:
             at every update from the rigid-fit residuals (floored at ``sigma_min``).
         sigma_min: floor of the estimated sigma (m): keeps noise-free data from making the
             likelihood infinitely sharp.
+        shared_sigma: std (m, per coordinate) of an error shared by every point of a
+            frame, as tracks from a registration carry it (one rigid transform moves them
+            all, so its error moves them all). Residuals of the M scored points about the
+            best rigid motion are independent; the part of a hypothesis' residual that a
+            rigid motion explains is one error seen M times. To first order in the small
+            rigid error, the hypotheses' sums of squares differ only in that part, so the
+            likelihood is scored with ``sigma^2 + M shared_sigma^2``: motion smaller than
+            what the registration vouches for is no evidence of a joint (a still part
+            whose registrations carry a steady sub-millimetre bias stays ``fixed``).
+            ``None`` or 0: independent errors only (point trackers).
         temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior
             (finite particle sets and a few MH moves per step under-disperse an exact
             posterior). Measured with ``hiddenkin bench accuracy`` (150 synthetic joints per
@@ -145,6 +155,7 @@ class BeliefConfig:
     mode: Literal["anchored", "pairs"] = "anchored"
     sigma: float | None = None
     sigma_min: float = 1e-3
+    shared_sigma: float | None = None
     temperature: float = 0.8
     occam: OccamMode = "laplace"
     dq_range: tuple[float, float] = (math.pi, 0.6)
@@ -179,6 +190,10 @@ class BeliefConfig:
             raise ValueError(f"sigma must be finite and > 0, or None, got {self.sigma}")
         if not self.sigma_min > 0:
             raise ValueError(f"sigma_min must be > 0, got {self.sigma_min}")
+        if self.shared_sigma is not None and not (
+            math.isfinite(self.shared_sigma) and self.shared_sigma >= 0
+        ):
+            raise ValueError(f"shared_sigma must be >= 0 or None, got {self.shared_sigma}")
         if not 0 < self.temperature <= 1:
             raise ValueError(f"temperature must be in (0, 1], got {self.temperature}")
         if self.occam not in ("laplace", "bic", "none"):
@@ -796,6 +811,8 @@ def _update(
         if config.sigma is not None
         else rf.scale.clamp_min(config.sigma_min)
     )
+    if config.shared_sigma:
+        sigma = torch.sqrt(sigma * sigma + stats.m * config.shared_sigma**2)
     score = scorer(x, y, inliers, stats, sigma, config)
     if config.mode == "anchored":
         h3, ll3, ess, do_resample, acc_rw, acc_dd = _anchored_update(
@@ -1042,7 +1059,7 @@ def _update_fused(
         (cfg.trim_chi2 if cfg.trim else math.inf, cfg.sigma_min / 4, cfg.trim_iterations),
         cfg.min_points,
         cfg.sigma if cfg.sigma is not None else -1.0,
-        cfg.sigma_min,
+        (cfg.sigma_min, cfg.shared_sigma or 0.0),
         (
             to_numpy(h.types),
             to_numpy(h.axis, f64),

@@ -57,9 +57,9 @@ def _progress(particles: int):
 
 
 def _estimate(args: argparse.Namespace) -> int:
-    from hiddenkin.articulation.tracks import check_units, load_tracks
+    from hiddenkin.articulation.tracks import check_units
 
-    tracks = load_tracks(args.tracks, units=args.units)
+    tracks = _load_input(args)
     check_units(tracks, args.units)
     plot = _plot_path(args.plot)
     from hiddenkin.articulation.belief import BeliefConfig
@@ -88,6 +88,21 @@ def _estimate(args: argparse.Namespace) -> int:
         print(f"hiddenkin estimate: {result.status}: {result.cause}", file=sys.stderr)
         return EXIT_NO_ESTIMATE
     return 0
+
+
+def _load_input(args: argparse.Namespace):
+    """Tracks from a ``TRACKS.npz``, or tracked from an RGB-D sequence folder / ROS bag."""
+    from hiddenkin.articulation.estimate import Tracks, load_tracks
+
+    try:
+        from hiddenkin.perception.commands import is_sequence, tracks_from_sequence
+    except ImportError:
+        return load_tracks(args.tracks, units=args.units)
+    if not is_sequence(args.tracks):
+        return load_tracks(args.tracks, units=args.units)
+    res = tracks_from_sequence(args, args.tracks)
+    return Tracks(**{k: v for k, v in res.arrays().items() if k != "registration_sigma"},
+                  registration_sigma=res.registration_sigma)
 
 
 def _synth(args: argparse.Namespace) -> int:
@@ -128,7 +143,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             f"{EXIT_NO_ESTIMATE} (insufficient_points, poor_fit; the JSON is printed)."
         ),
     )
-    p.add_argument("tracks", help="path to TRACKS.npz")
+    p.add_argument("tracks", help="path to TRACKS.npz, or an RGB-D sequence folder / ROS bag "
+                   "(tracked first with `hiddenkin track`'s defaults)")
     p.add_argument(
         "--units",
         choices=("m", "mm"),

@@ -163,6 +163,8 @@ def estimate_from_tracks(
     cfg = config or BeliefConfig()
     if sigma is not None:
         cfg = BeliefConfig(**{**cfg.__dict__, "sigma": sigma})
+    if tracks.registration_sigma and cfg.shared_sigma is None:
+        cfg = BeliefConfig(**{**cfg.__dict__, "shared_sigma": tracks.registration_sigma})
     gen = torch.Generator().manual_seed(int(seed))
     def batch(a: np.ndarray | None) -> torch.Tensor | None:
         return None if a is None else torch.tensor(a[None], dtype=torch.float32)

@@ -1394,7 +1394,10 @@ def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
         stats[i, _SX] ** 2 + stats[i, _SX + 1] ** 2 + stats[i, _SX + 2] ** 2
     ) / (w * w)
     usable[i] = count[i] >= min_points and spread2 > 1e-12
-    sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], sigma_min)
+    floor, shared = sigma_min
+    sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], floor)
+    if shared > 0:  # an error shared by every point (BeliefConfig.shared_sigma)
+        sigma[i] = np.sqrt(sigma[i] * sigma[i] + stats[i, _M] * shared * shared)
     frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
         i, usable, types, axis, pivot, ref, lw, loglik, stats, sigma, st_prev, sig_prev,
@@ -1415,7 +1418,9 @@ def update_kernel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, 
         trim: ``(chi2_cut, min_scale, iterations)``.
         min_points: an environment is usable with at least this many kept correspondences
             that are not all at one point; the others pass through unchanged.
-        sigma_fixed: the noise std, or ``<= 0`` to estimate it (floored at ``sigma_min``).
+        sigma_fixed: the noise std, or ``<= 0`` to estimate it.
+        sigma_min: ``(floor, shared)``: the floor of the estimated std, and the std of an
+            error shared by every point (``BeliefConfig.shared_sigma``, 0 for none).
         belief: ``(types, axis, pivot, reference, log_weights, loglik)`` float64 arrays.
         prev: packed statistics ``(N, 24)`` and sigma ``(N,)`` of the frame ``loglik``
             refers to; ``has_prev`` False when no frame was scored yet.

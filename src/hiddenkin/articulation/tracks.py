@@ -12,6 +12,9 @@
   tells the geometric and learned priors which side of the part faces outward.
 * ``handle_pos`` / ``handle_dir`` (optional): float ``(3,)`` the grasp point and the long
   direction of the handle, an appearance cue for the priors.
+* ``registration_sigma`` (optional): float scalar, metres: the tracks come from a rigid
+  registration whose error (of about this size per coordinate) is shared by every point of
+  a frame; the belief then scores them with ``BeliefConfig.shared_sigma``.
 
 Every way a file can fail to be such an archive (missing, a directory, empty, truncated,
 a lone ``.npy``, a pickle, text, arrays of Python objects, strings or booleans) raises
@@ -65,6 +68,7 @@ class Tracks:
     object_points: np.ndarray | None = None
     handle_pos: np.ndarray | None = None
     handle_dir: np.ndarray | None = None
+    registration_sigma: float | None = None
 
     def __post_init__(self) -> None:
         for name in _KEYS:
@@ -90,6 +94,12 @@ class Tracks:
             v = getattr(self, name)
             if v is not None and (v.shape != (3,) or not np.isfinite(v).all()):
                 raise TracksError(f"{name} must be 3 finite numbers, got {v!r}")
+        rs = self.registration_sigma
+        if rs is not None:
+            rs = float(np.asarray(_as_float("registration_sigma", rs)).reshape(-1)[0])
+            if not (np.isfinite(rs) and rs >= 0):
+                raise TracksError(f"registration_sigma must be finite and >= 0, got {rs!r}")
+            object.__setattr__(self, "registration_sigma", rs)
 
     def scaled(self, factor: float) -> Tracks:
         """The same tracks with every length multiplied by ``factor`` (directions kept)."""
@@ -104,6 +114,8 @@ class Tracks:
             part_points=self.part_points * factor,
             object_points=mul(self.object_points),
             handle_pos=mul(self.handle_pos),
+            registration_sigma=None if self.registration_sigma is None
+            else self.registration_sigma * factor,
         )
 
 
@@ -240,6 +252,11 @@ def load_tracks(path: str | Path, units: str = "m") -> Tracks:
         if "points" not in z.files:
             raise TracksError(f"{path} has no 'points' array (found {sorted(z.files)})")
         arrays = {k: _read_array(z, path, k) for k in _KEYS if k in z.files}
+        if "registration_sigma" in z.files:
+            rs = _read_array(z, path, "registration_sigma")
+            if rs.size != 1:
+                raise TracksError(f"{path}: 'registration_sigma' must be one number")
+            arrays["registration_sigma"] = rs.reshape(())
     points = _as_float("points", arrays.pop("points"))
     if "part_points" not in arrays:
         if points.ndim != 3:

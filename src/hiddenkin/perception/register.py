@@ -47,7 +47,7 @@ class RegistrationConfig:
         threads: threads of the C++ backends.
     """
 
-    method: Method = "vgicp"
+    method: Method = "icp"
     voxel: float = 0.008
     max_corr: tuple[float, ...] = (0.05, 0.015)
     vgicp_scale: float = 1.0

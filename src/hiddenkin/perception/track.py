@@ -63,7 +63,9 @@ class TrackConfig:
         registration: the registration settings.
         occlusion_tol: a point counts as occluded (or as not on the observed surface) when
             the depth at its pixel differs from its own by more than this (m).
-        vouch_dist: a point farther than this from every observed point is not vouched for.
+        vouch_dist: a point farther than this from the surface observed at its pixel is
+            not vouched for (m); raised to ``3 * depth_noise * z^2`` at depth ``z``.
+        depth_noise: the sensor's depth noise std at 1 m (m), growing with depth squared.
         min_fitness: a frame whose registration fits fewer source points than this share
             is lost: all its tracks are NaN and the next frame starts from the last good
             transform.
@@ -87,6 +89,7 @@ class TrackConfig:
     registration: RegistrationConfig = field(default_factory=RegistrationConfig)
     occlusion_tol: float = 0.02
     vouch_dist: float = 0.015
+    depth_noise: float = 0.002
     min_fitness: float = 0.25
     extrapolate: bool = True
     colour_tol: float = 0.15
@@ -228,7 +231,7 @@ class _Target:
         self.depth = depth
 
 
-def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float) -> np.ndarray:
+def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float | np.ndarray) -> np.ndarray:
     """``(M,)`` bool: in the image, with a depth reading within ``tol`` of the point's own."""
     rows, cols, inside = project(points, intr)
     z_obs = depth[rows, cols]
@@ -237,7 +240,7 @@ def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float) -> np.ndar
 
 
 def _surface_residual(points: np.ndarray, normals: np.ndarray, depth: np.ndarray, intr,
-                      tol: float) -> np.ndarray:
+                      tol: float | np.ndarray) -> np.ndarray:
     """``(M,)`` point-to-plane distance between each point and the surface observed at its
     pixel (along the point's normal; along the ray where it has none); NaN where the point
     is off the image, has no reading, or the reading is more than ``tol`` nearer or
@@ -264,6 +267,13 @@ def _facing(points: np.ndarray, normals: np.ndarray, max_angle_deg: float) -> np
     return ~np.isfinite(cos) | (cos > np.cos(np.deg2rad(max_angle_deg)))
 
 
+def _tolerance(points: np.ndarray, cfg: TrackConfig, base: float | None = None) -> np.ndarray:
+    """``(M,)`` tolerance ``base`` (default ``vouch_dist``) raised to three times the depth
+    noise at each point's depth (m)."""
+    z = np.nan_to_num(points[:, 2], nan=1.0)
+    return np.maximum(cfg.vouch_dist if base is None else base, 3 * cfg.depth_noise * z * z)
+
+
 class _Cost:
     """Projective cost of a pose of the part in one frame: per point, the truncated
     point-to-surface distance plus the truncated colour difference at its pixel, and the
@@ -283,10 +293,10 @@ class _Cost:
         rows, cols, inside = project(p, self.intr)
         z = self.depth[rows, cols]
         has = inside & np.isfinite(z)
-        occluded = has & (z < p[:, 2] - cfg.occlusion_tol)
+        occluded = has & (z < p[:, 2] - _tolerance(p, cfg, cfg.occlusion_tol))
         obs = backproject_pixels(self.depth, self.intr, rows, cols).astype(np.float64)
         rg = np.abs(np.einsum("ij,ij->i", obs - p, np.nan_to_num(n)))
-        rg = np.minimum(np.nan_to_num(rg, nan=1.0) / cfg.vouch_dist, 1.0) ** 2
+        rg = np.minimum(np.nan_to_num(rg, nan=1.0) / _tolerance(p, cfg), 1.0) ** 2
         rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
         c = np.where(has, rg + rc, 1.0)
@@ -371,7 +381,7 @@ def track_sequence(
         cands = [last_good]
         for start in ([init, last_good] if cfg.extrapolate else [last_good]):
             pr = _apply(start, src)
-            seen = _visible(pr, depth, intr, 4 * cfg.occlusion_tol)
+            seen = _visible(pr, depth, intr, 4 * _tolerance(pr, cfg, cfg.occlusion_tol))
             seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
             subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
             cands.append(reg.align(handle, start, subset).transform)
@@ -381,8 +391,9 @@ def track_sequence(
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)
         normals = src_n @ res.transform[:3, :3].T
-        resid = _surface_residual(moved, normals, depth, intr, cfg.occlusion_tol)
-        vis = (resid < cfg.vouch_dist) & _facing(moved, normals, cfg.max_view_angle)
+        resid = _surface_residual(moved, normals, depth, intr,
+                                  _tolerance(moved, cfg, cfg.occlusion_tol))
+        vis = (resid < _tolerance(moved, cfg)) & _facing(moved, normals, cfg.max_view_angle)
         fitness = float(vis.mean())
         rmse = float(np.sqrt(np.mean(resid[vis] ** 2))) if vis.any() else float("inf")
         lost = fitness < cfg.min_fitness or vis.sum() < 3
