@@ -132,6 +132,9 @@ class _SmallGicp(Registrar):
                 vm.insert(cloud)
                 maps.append(vm)
             return maps, None
+        if c.method == "icp":  # point-to-point needs no normals or covariances
+            cloud = self._sg.voxelgrid_sampling(self._sg.PointCloud(pts), c.voxel, c.threads)
+            return cloud, self._sg.KdTree(cloud, c.threads)
         cloud, tree = self._sg.preprocess_points(
             np.ascontiguousarray(target, dtype=np.float64), c.voxel, c.num_neighbors, c.threads
         )

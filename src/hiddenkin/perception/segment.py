@@ -127,7 +127,8 @@ class HandlePixelSegmenter:
         pixel: ``(x, y)`` column and row of a pixel on the handle in frame 0.
         band: half thickness of the front plane (m).
         max_angle_deg: normal agreement with the plane.
-        max_step: largest 3D step between neighbouring pixels of the region (m).
+        max_step: largest 3D step between neighbouring pixels of the region (m); raised
+            to 2.5 pixel footprints at the handle's depth for coarse images.
     """
 
     pixel: tuple[int, int]
@@ -163,9 +164,9 @@ class HandlePixelSegmenter:
         seeds = np.argwhere(plane & (dist > 0.03) & (dist < 0.08))
         if len(seeds) == 0:
             raise ValueError(f"{flag}: no planar front around the pixel")
+        step = max(self.max_step, 2.5 * float(h[2]) / min(intr.fx, intr.fy))
         region = _grow(plane | handle, np.nan_to_num(xyz, nan=1e6).astype(np.float64),
-                       seeds[:, 0].astype(np.int64), seeds[:, 1].astype(np.int64),
-                       self.max_step)
+                       seeds[:, 0].astype(np.int64), seeds[:, 1].astype(np.int64), step)
         valid = np.isfinite(depth)
         if region.sum() > 0.5 * valid.sum():
             raise ValueError(f"{flag}: the region grown from the pixel covers "

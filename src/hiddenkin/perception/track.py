@@ -70,7 +70,7 @@ class TrackConfig:
             is lost: all its tracks are NaN and the next frame starts from the last good
             transform.
         extrapolate: also register from the constant-velocity prediction (besides the
-            previous transform) and keep the better.
+            previous transform); the candidate that explains the frame best is kept.
         colour_tol: colour difference (mean absolute RGB in [0, 1]) at which a point's
             photometric cost saturates.
         search_steps: in-plane translation steps (m) of the photometric refinement that
@@ -287,6 +287,10 @@ class _Cost:
         self.depth, self.colour, self.intr, self.cfg = depth, colour, intr, cfg
 
     def __call__(self, t: np.ndarray) -> float:
+        return sum(self.parts(t))
+
+    def parts(self, t: np.ndarray) -> tuple[float, float]:
+        """The geometric and the photometric mean cost of pose ``t``."""
         cfg = self.cfg
         p = _apply(t, self.src)
         n = self.normals @ t[:3, :3].T
@@ -299,13 +303,16 @@ class _Cost:
         rg = np.minimum(np.nan_to_num(rg, nan=1.0) / _tolerance(p, cfg), 1.0) ** 2
         rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
-        c = np.where(has, rg + rc, 1.0)
-        c = np.where(occluded | ~inside, 1.0, c)
-        return float(c.mean())
+        far = occluded | ~inside
+        geo = np.where(far, 0.5, np.where(has, rg, 1.0))
+        col = np.where(far, 0.5, np.where(has, rc, 1.0))
+        return float(geo.mean()), float(col.mean())
 
 
 def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarray:
-    """Coordinate descent of ``cost`` over translations in the part's front plane."""
+    """Coordinate descent of ``cost`` over translations in the part's front plane, taking
+    only steps that leave the geometric cost as it was: along directions the geometry pins
+    down, the registration is trusted; colour decides only where it does not."""
     if not steps:
         return t
     nf = np.nanmedian(normals, 0)
@@ -313,7 +320,9 @@ def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarra
     a = np.cross(nf, [0.0, 0.0, 1.0] if abs(nf[2]) < 0.9 else [1.0, 0.0, 0.0])
     a /= np.linalg.norm(a)
     dirs = [a, np.cross(nf, a)]
-    best, cb = t, cost(t)
+    best = t
+    gb, cb = cost.parts(t)
+    cb += gb
     for s in steps:
         for _ in range(3):
             improved = False
@@ -321,9 +330,9 @@ def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarra
                 for sign in (1.0, -1.0):
                     c = best.copy()
                     c[:3, 3] += sign * s * d
-                    v = cost(c)
-                    if v < cb - 0.005:
-                        best, cb, improved = c, v, True
+                    g, v = cost.parts(c)
+                    if g + v < cb - 0.005 and g < gb + 0.002:
+                        best, cb, gb, improved = c, g + v, g, True
             if not improved:
                 break
     return best
@@ -361,7 +370,7 @@ def track_sequence(
     reports: list[FrameReport] = []
     last_good, prev_good = np.eye(4), np.eye(4)
     for t in range(1, n):
-        depth = seq.depth_m(t)
+        depth, colour = seq.depth_m(t), seq.color(t)
         t0 = time.perf_counter()
         init = last_good
         if cfg.extrapolate:
@@ -376,7 +385,6 @@ def track_sequence(
                 on_frame(rep)
             continue
         handle = reg.prepare(target.points)
-        colour = seq.color(t)
         cost = _Cost(src, src_n, src_c, depth, colour, intr, cfg)
         cands = [last_good]
         for start in ([init, last_good] if cfg.extrapolate else [last_good]):
@@ -385,8 +393,7 @@ def track_sequence(
             seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
             subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
             cands.append(reg.align(handle, start, subset).transform)
-        costs = [cost(c) for c in cands]
-        best = cands[int(np.argmin(costs))]
+        best = min(cands, key=cost)
         best = _refine(best, cost, src_n, cfg.search_steps)
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)

@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+
+from hiddenkin.articulation.estimate import Tracks, estimate_from_tracks, load_tracks
+from hiddenkin.articulation.synthetic import random_panel
+from hiddenkin.perception.bench import _truth_points, track_errors
+from hiddenkin.perception.segment import MaskFile
+from hiddenkin.perception.sequence import open_sequence
+from hiddenkin.perception.synthetic import synthetic_sequence
+from hiddenkin.perception.track import TrackConfig, track_sequence
+
+CFG = TrackConfig(points=600)
+
+
+def _estimate(res):
+    return estimate_from_tracks(
+        Tracks(res.points, res.part_points, registration_sigma=res.registration_sigma)
+    )
+
+
+def test_door_tracks_and_estimate(door_folder):
+    seq = open_sequence(door_folder)
+    res = track_sequence(seq, MaskFile().segment(seq), CFG)
+    assert res.points.shape == (6, 600, 3)
+    assert not any(r.lost for r in res.reports)
+    import json
+
+    truth = json.loads((door_folder / "truth.json").read_text())
+    err = track_errors(res.points, _truth_points(truth, res.points[0]))
+    assert np.nanmax(err) < 0.015  # on a 50 cm door swung 0.5 rad, 2 mm depth noise at 1 m
+    est = _estimate(res)
+    assert est.type == "revolute"
+    u = np.array(est.axis)
+    assert np.degrees(np.arccos(min(1.0, abs(u @ truth["axis"])))) < 5
+
+
+def test_occluded_and_off_image_points_are_nan():
+    seq, _ = synthetic_sequence("revolute", total=0.5, frames=4, size=(160, 120), hand=True)
+    res = track_sequence(seq, MaskFile().segment(seq), CFG)
+    assert np.isfinite(res.points[0]).all()
+    later = np.isnan(res.points[1:, :, 0])
+    assert later.any() and later.mean() < 0.5  # the hand hides part of the handle / panel
+
+
+def test_still_part_with_biased_registration_is_fixed():
+    """A still part whose registered tracks carry a steady 0.77 mm offset from frame 1 on
+    (2000 points moved by one shared transform) is fixed once the likelihood knows the
+    error is shared, and prismatic with certainty when it treats the points as
+    independent."""
+    rng = np.random.default_rng(0)
+    part, _ = random_panel(rng, 2000)
+    pts = np.repeat(part[None], 21, 0)
+    off = rng.normal(size=3)
+    pts[1:] += off * 0.00077 / np.linalg.norm(off)
+    shared = estimate_from_tracks(Tracks(pts, part, registration_sigma=0.001))
+    assert shared.type == "fixed" and shared.type_probs["fixed"] > 0.9
+    independent = estimate_from_tracks(Tracks(pts, part))
+    assert independent.type == "prismatic"
+
+
+@pytest.mark.parametrize("motion,expected", [("fixed", "fixed"), ("slide", "prismatic"),
+                                             ("prismatic", "prismatic")])
+def test_rendered_traps(motion, expected):
+    """End to end on rendered depth: a still part (with a 0.77 mm bias of the rendered part
+    from frame 1 on) is fixed; a panel sliding 20 cm in its own plane is prismatic."""
+    seq, truth = synthetic_sequence(motion, frames=6, size=(160, 120),
+                                    bias=0.00077 if motion == "fixed" else 0.0)
+    res = track_sequence(seq, MaskFile().segment(seq), CFG)
+    est = _estimate(res)
+    assert est.type == expected
+    if expected == "prismatic":
+        u = np.array(est.axis)
+        assert np.degrees(np.arccos(min(1.0, abs(u @ truth["axis"])))) < 10
+
+
+def test_tracks_file_roundtrip(door_folder, tmp_path):
+    seq = open_sequence(door_folder)
+    res = track_sequence(seq, MaskFile().segment(seq), CFG, handle_pixel=(80, 60))
+    res.save(tmp_path / "t.npz")
+    tr = load_tracks(tmp_path / "t.npz")
+    assert tr.registration_sigma == pytest.approx(res.registration_sigma, rel=1e-5)
+    assert tr.points.shape == res.points.shape and tr.object_points is not None
