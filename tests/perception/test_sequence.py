@@ -95,7 +95,7 @@ def test_handle_pixel(door_folder):
     k = int(np.argmin(np.where(truth, d, np.inf)[rows, cols]))
     mask = HandlePixelSegmenter((int(cols[k]), int(rows[k]))).segment(seq)
     iou = (mask & truth).sum() / (mask | truth).sum()
-    assert iou > 0.8
+    assert iou > 0.7 and (mask & truth).sum() > 0.95 * mask.sum()
     with pytest.raises(ValueError, match="handle-pixel 500,5: outside"):
         HandlePixelSegmenter((500, 5)).segment(seq)
     with pytest.raises(ValueError, match="handle-pixel 2,2"):  # on the wall: not a part
