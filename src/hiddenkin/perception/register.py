@@ -32,10 +32,11 @@ class RegistrationConfig:
     """Settings of one registration.
 
     Attributes:
-        method: ``"vgicp"`` (default: voxelized GICP, the target's covariances are voxel
-            statistics, no nearest-neighbour search), ``"gicp"``, ``"plane"``
-            (point-to-plane), ``"icp"`` (point-to-point) with ``small_gicp``; ``"open3d-gicp"`` / ``"open3d-plane"``
-            with Open3D; ``"naive"``: brute-force nearest-neighbour point-to-point ICP.
+        method: with ``small_gicp``: ``"icp"`` (point-to-point, the default), ``"plane"``
+            (point-to-plane), ``"gicp"`` (generalized ICP), ``"vgicp"`` (voxelized GICP,
+            the target's covariances are voxel statistics); with Open3D: ``"open3d-gicp"``,
+            ``"open3d-plane"``; ``"naive"``: point-to-point ICP with brute-force nearest
+            neighbours in NumPy (the speed reference).
         voxel: voxel size of the target cloud (m) for the nearest-neighbour methods.
         max_corr: correspondence-distance schedule (m), coarse to fine: a pair farther
             apart is not a correspondence (the trimming). ``vgicp`` uses voxels of

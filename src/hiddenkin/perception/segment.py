@@ -30,7 +30,9 @@ def parse_pixel(text: str) -> tuple[int, int]:
     try:
         x, y = (int(round(float(v))) for v in text.split(","))
     except ValueError:
-        raise ValueError(f"--mask-from handle-pixel expects X,Y (column,row), got {text!r}") from None
+        raise ValueError(
+            f"--mask-from handle-pixel expects X,Y (column,row), got {text!r}"
+        ) from None
     return x, y
 
 
