@@ -120,7 +120,7 @@ class HandlePixelSegmenter:
     """Geometric segmentation from one pixel on the handle.
 
     The front plane is fitted to the surface around the handle (points 4-15 cm from the
-    handle point, dominant normal); the part is the connected region of pixels on that
+    handle point, dominant normal); the pixel must stand out of it (a bar or knob handle); the part is the connected region of pixels on that
     plane (within ``band``, normals within ``max_angle_deg``) grown from the pixels next
     to the handle, stopped by depth edges (the gaps around a door or a drawer front), plus
     the handle itself (pixels in front of the plane near the handle point).
@@ -159,6 +159,9 @@ class HandlePixelSegmenter:
         n = _dominant(normals[ring], self.max_angle_deg)
         off = float(np.median(xyz[ring] @ n))
         sd = xyz @ n - off
+        if not sd[r0, c0] > self.band:
+            raise ValueError(f"{flag}: the pixel does not stand out of the surface around it "
+                             f"({1000 * sd[r0, c0]:.0f} mm in front of it); click the handle")
         cos = np.cos(np.deg2rad(self.max_angle_deg))
         plane = (np.abs(sd) < self.band) & (normals @ n > cos)
         plane &= np.isfinite(sd)
