@@ -18,10 +18,13 @@ DEFAULT_TOPICS = (
 
 
 def is_sequence(path: str | Path) -> bool:
-    """Whether ``path`` names an RGB-D input (a sequence folder or a ROS bag), not a file of
-    tracks."""
+    """Whether ``path`` names an RGB-D input (a sequence folder, with ``intrinsics.json`` or
+    ``depth/``, or a ROS bag), not a file of tracks."""
     p = Path(path)
-    return p.is_dir() or p.suffix in (".bag", ".mcap", ".db3")
+    if p.is_dir():
+        return (p / "intrinsics.json").exists() or (p / "metadata.yaml").exists() or (
+            p / "depth").is_dir()
+    return p.suffix in (".bag", ".mcap", ".db3")
 
 
 def _segmenter(args: argparse.Namespace):
