@@ -52,7 +52,10 @@ COMMANDS = {
         "hiddenkin.perception.commands",
         "point tracks of the target part from an RGB-D sequence (folder or ROS bag)",
     ),
-    "record": ("hiddenkin.perception.commands", "record simulated RGB-D sequences (scripted expert)"),
+    "record": (
+        "hiddenkin.perception.commands",
+        "record simulated RGB-D sequences (scripted expert)",
+    ),
 }
 
 # `hiddenkin bench TARGET` dispatches to `module:function(args) -> dict`.

@@ -7,11 +7,12 @@ source (the frame-0 part points). Two more backends exist for comparison
 (``hiddenkin bench perception``): Open3D's CPU build, when it is installed, and a naive
 point-to-point ICP with brute-force nearest neighbours in NumPy (the reference).
 
-Why ``small_gicp``: on the same rendered 640x480 frames (4000 source points) its GICP
-registered a frame several times faster than Open3D's GICP and point-to-plane ICP, with
-the same or smaller error (numbers in the README); its wheel is small (pure C++ with
-pybind11, no GUI stack), and it exposes the covariances and the KD-tree it builds, which
-the tracker reuses for the visibility and fitness checks.
+Why ``small_gicp``: on synthetic 640x480 sequences at 4000 points (a door swinging
+0.6 rad, a panel sliding 20 cm in its own plane), its point-to-point ICP tracked with
+1.6 / 1.9 mm median error at 112 / 71 ms per frame, against 3.1 / 3.5 mm at 196 / 222 ms
+for Open3D's point-to-plane ICP and 1.3 / 1.7 mm at 338 / 691 ms for Open3D's GICP (whole
+tracker per frame, a loaded 2-core CPU); its wheel is small and self-contained, while
+Open3D's CPU wheel needs system libraries (``libusb``) to import.
 """
 
 from __future__ import annotations
