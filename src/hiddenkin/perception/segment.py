@@ -122,8 +122,9 @@ class HandlePixelSegmenter:
     The front plane is fitted to the surface around the handle (points 4-15 cm from the
     handle point, dominant normal); the pixel must stand out of it (a bar or knob handle).
     The part is the connected region of pixels on that plane (within ``band``, normals
-    within ``max_angle_deg``) grown from the pixels next to the handle, stopped by depth edges (the gaps around a door or a drawer front), plus
-    the handle itself (pixels in front of the plane near the handle point).
+    within ``max_angle_deg``) grown from the pixels next to the handle, stopped by depth
+    edges (the gaps around a door or a drawer front), plus the handle itself (pixels in
+    front of the plane near the handle point).
 
     Attributes:
         pixel: ``(x, y)`` column and row of a pixel on the handle in frame 0.
