@@ -192,17 +192,12 @@ def _column(r: dict) -> tuple[str, str]:
 
 def success_cells(recs: list[dict]) -> dict[tuple[str, tuple[str, str]], tuple]:
     """``{(row, column): (mean %, std %, seeds, episodes)}`` of the success rate."""
+    from hiddenkin.eval.table import seed_cells
+
     per: dict = defaultdict(lambda: defaultdict(list))
     for r in recs:
         per[(r["row"], _column(r))][int(r["seed"])].append(100.0 * float(bool(r["success"])))
-    out = {}
-    for k, seeds in per.items():
-        rates = [sum(v) / len(v) for v in seeds.values()]
-        mean = sum(rates) / len(rates)
-        std = (math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
-               if len(rates) > 1 else 0.0)
-        out[k] = (mean, std, len(rates), sum(len(v) for v in seeds.values()))
-    return out
+    return {k: (c.mean, c.std, c.seeds, c.episodes) for k, c in seed_cells(per).items()}
 
 
 def _rows(cells: dict) -> list[str]:

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from hiddenkin.eval.harness import KINDS, SPLITS, part_moved, read_jsonl
 
-__all__ = ["Cell", "collect", "aggregate", "moved_rates", "to_markdown", "to_latex",
+__all__ = ["Cell", "collect", "seed_cells", "aggregate", "moved_rates", "to_markdown", "to_latex",
            "write_tables", "METHOD_LABELS", "FOOTNOTE"]
 
 METRICS = (("type_correct", "Acc."), ("asr10", "ASR_10"), ("asr20", "ASR_20"))
@@ -56,14 +56,9 @@ def collect(out_dir: str | Path) -> list[dict]:
     return recs
 
 
-def aggregate(records: list[dict]) -> dict[tuple[str, str, str, str], Cell]:
-    """``{(kind, method, split, metric): Cell}`` from episode records."""
-    per_seed: dict[tuple, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in records:
-        for key, _ in METRICS:
-            per_seed[(r["kind"], r["method"], r["split"], key)][int(r["seed"])].append(
-                100.0 * float(bool(r[key]))
-            )
+def seed_cells(per_seed: dict) -> dict:
+    """``{key: Cell}`` from ``{key: {seed: [per-episode percent]}}``: each seed's rate, then
+    their mean and sample standard deviation (0 with one seed)."""
     out = {}
     for k, seeds in per_seed.items():
         rates = [sum(v) / len(v) for v in seeds.values()]
@@ -72,6 +67,17 @@ def aggregate(records: list[dict]) -> dict[tuple[str, str, str, str], Cell]:
                if len(rates) > 1 else 0.0)
         out[k] = Cell(mean, std, len(rates), sum(len(v) for v in seeds.values()))
     return out
+
+
+def aggregate(records: list[dict]) -> dict[tuple[str, str, str, str], Cell]:
+    """``{(kind, method, split, metric): Cell}`` from episode records."""
+    per_seed: dict[tuple, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in records:
+        for key, _ in METRICS:
+            per_seed[(r["kind"], r["method"], r["split"], key)][int(r["seed"])].append(
+                100.0 * float(bool(r[key]))
+            )
+    return seed_cells(per_seed)
 
 
 def _moved(record: dict) -> bool | None:
@@ -92,14 +98,7 @@ def moved_rates(records: list[dict]) -> dict[tuple[str, str, str], Cell]:
         m = _moved(r)
         if m is not None:
             per_seed[(r["kind"], r["method"], r["split"])][int(r["seed"])].append(100.0 * m)
-    out = {}
-    for k, seeds in per_seed.items():
-        rates = [sum(v) / len(v) for v in seeds.values()]
-        mean = sum(rates) / len(rates)
-        std = (math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
-               if len(rates) > 1 else 0.0)
-        out[k] = Cell(mean, std, len(rates), sum(len(v) for v in seeds.values()))
-    return out
+    return seed_cells(per_seed)
 
 
 def _moved_lines(moved: dict, cells: dict) -> list[str]:
