@@ -43,6 +43,8 @@ def test_observation_groups_and_flow_channels(method):
             flow = td["points"][..., 6:].numpy()
             assert np.all(flow[~mask] == 0)  # zero off the part
         assert {"rot", "dist", "succ", "info_gain", "kl", "dq"} <= set(extras["terms"])
+        if "final_obs" in extras:
+            assert extras["final_obs"]["points"].shape == td["points"].shape
         for r in extras["episodes"]:
             assert r.steps >= 1 and r.estimate.type_probs.shape == (1, 3)
             assert len(r.q_trace) == r.steps

@@ -13,11 +13,9 @@ from pathlib import Path
 import torch
 
 from hiddenkin.learning.config import TrainConfig, config_from_dict
-from hiddenkin.learning.runner import POLICY_FORMAT, algorithm_cfg, load_checkpoint
+from hiddenkin.learning.runner import JOINTS, POLICY_FORMAT, algorithm_cfg, load_checkpoint
 
 __all__ = ["StudentPolicy", "SHIPPED_POLICY", "shipped_policy_path"]
-
-_PROPRIO_DIM = {"franka": 35, "gripper": 29}  # 2 J + 13 (J = 11 and 8 joints)
 
 SHIPPED_POLICY = Path(__file__).resolve().parent / "checkpoints" / "ours_cpu.pt"
 """The trained ``cpu``-preset ``ours`` student that ships with the package."""
@@ -55,7 +53,7 @@ class StudentPolicy:
         cfg = config_from_dict(json.loads(ck["config"]))
         shapes = ck.get("obs_shapes") or {
             "points": [cfg.env.num_points, int(ck["channels"])],
-            "proprio": [_PROPRIO_DIM[cfg.env.robot]],
+            "proprio": [2 * JOINTS[cfg.env.robot] + 13],
         }
         obs = TensorDict({k: torch.zeros(1, *v) for k, v in shapes.items()}, batch_size=[1])
         st = algorithm_cfg(cfg, int(ck["channels"]))["student"]

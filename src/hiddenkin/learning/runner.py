@@ -48,14 +48,15 @@ POLICY_FORMAT = "hiddenkin-policy-1"
 RESUME_FORMAT = "hiddenkin-dagger-1"
 
 
-_JOINTS = {"franka": 11, "gripper": 8}  # J: proprio = 2 J joint values, base, ee, ...
+JOINTS = {"franka": 11, "gripper": 8}
+"""Robot joints ``J``: the proprioception is ``2 J`` joint values, then base, ee, part centre."""
 
 
 def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
     """The ``rsl_rl`` configuration dict of a run (algorithm, student, teacher, groups)."""
     n, d = cfg.network, cfg.dagger
     # the ee position relative to the base sits after the joints and the base position
-    rel = 2 * _JOINTS[cfg.env.robot] + 3 if n.hand_relative else None
+    rel = 2 * JOINTS[cfg.env.robot] + 3 if n.hand_relative else None
     return {
         "algorithm": {
             "class_name": "hiddenkin.learning.dagger:DAgger",

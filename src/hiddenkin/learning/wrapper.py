@@ -272,7 +272,7 @@ class BeliefVecEnv(_RslVecEnv):
         if self.use_belief:
             h_before = self.belief.hypotheses
             h_prev_entropy = self._entropy
-            self._update_belief(last, prev)
+            self._update_belief(last)
             h_after = self.belief.hypotheses
             ent = self.belief.entropy()
             gain = (h_prev_entropy - ent).numpy()
@@ -304,7 +304,9 @@ class BeliefVecEnv(_RslVecEnv):
             "episodes": episodes,
         }
         if final is not None:
-            extras["final_obs"] = self._groups(self._observation(final, flow=None))
+            # the same P points as the returned groups (the env casts oversample * P)
+            extras["final_obs"] = self._groups(self._observation(self._subsample(last),
+                                                                 flow=None))
         return (groups, torch.as_tensor(reward, dtype=torch.float32, device=self.device),
                 torch.as_tensor(done, dtype=torch.long, device=self.device), extras)
 
@@ -380,7 +382,7 @@ class BeliefVecEnv(_RslVecEnv):
         tr = raw["tracks"].astype(np.float64)
         return np.where(rows[:, None, None], tr, np.nan)
 
-    def _update_belief(self, last: dict[str, np.ndarray], prev: dict[str, np.ndarray]) -> None:
+    def _update_belief(self, last: dict[str, np.ndarray]) -> None:
         if self.flow_source == "prior":
             return  # NAP w/o post.: the belief stays at its prior sample
         anchor = self.belief.state.anchor
