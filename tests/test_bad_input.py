@@ -189,8 +189,7 @@ def test_json_is_printed_before_a_failing_plot(rev, tmp_path, capsys, monkeypatc
         raise OSError("disk full")
 
     monkeypatch.setattr(est, "plot_estimate", broken)
-    rc, out, err = _run(capsys, str(rev[0]), "--particles", "30", "--plot",
-                        str(tmp_path / "p.png"))
+    rc, out, err = _run(capsys, str(rev[0]), "--particles", "30", "--plot", str(tmp_path / "p.png"))
     assert rc == 2 and json.loads(out)["type"] == "revolute"
     assert "disk full" in _one_line_error(err)
 
@@ -211,8 +210,9 @@ def _nothing_cases(good: np.ndarray, part: np.ndarray) -> dict[str, tuple]:
     }
 
 
-@pytest.mark.parametrize("case", ["all_nan", "zero_points", "two_points", "anchor_unobserved",
-                                  "coincident"])
+@pytest.mark.parametrize(
+    "case", ["all_nan", "zero_points", "two_points", "anchor_unobserved", "coincident"]
+)
 def test_nothing_observed_gives_no_type(case, rev, tmp_path, capsys):
     pts, part = _nothing_cases(rev[1], rev[2])[case]
     path = tmp_path / f"{case}.npz"
@@ -361,8 +361,9 @@ def test_api_ranges():
 def test_progress_is_reported_every_frame():
     pts, part = _joint_tracks(JointType.PRISMATIC, steps=3, m=40)
     seen = []
-    estimate_from_tracks(Tracks(pts, part), particles=30,
-                         progress=lambda i, n, s: seen.append((i, n)))
+    estimate_from_tracks(
+        Tracks(pts, part), particles=30, progress=lambda i, n, s: seen.append((i, n))
+    )
     assert seen == [(i, 4) for i in range(1, 5)]
 
 
@@ -370,8 +371,9 @@ def test_progress_is_reported_every_frame():
 
 
 def _fresh(code: str) -> str:
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, check=True)
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
     return proc.stdout + proc.stderr
 
 
@@ -430,12 +432,34 @@ def test_moved_footnote(tmp_path):
 
     recs = []
     for i in range(4):
-        recs.append({"method": "ours", "split": "train", "kind": "door", "seed": 0,
-                     "object": f"o{i}", "type_correct": True, "asr10": True, "asr20": True,
-                     "moved": i < 3, "per_step": {}})
-    recs.append({"method": "ours", "split": "val", "kind": "door", "seed": 0, "object": "old",
-                 "type_correct": True, "asr10": True, "asr20": True,
-                 "true": {"type": "revolute"}, "per_step": {"q": [0.0, 0.0, 0.001]}})
+        recs.append(
+            {
+                "method": "ours",
+                "split": "train",
+                "kind": "door",
+                "seed": 0,
+                "object": f"o{i}",
+                "type_correct": True,
+                "asr10": True,
+                "asr20": True,
+                "moved": i < 3,
+                "per_step": {},
+            }
+        )
+    recs.append(
+        {
+            "method": "ours",
+            "split": "val",
+            "kind": "door",
+            "seed": 0,
+            "object": "old",
+            "type_correct": True,
+            "asr10": True,
+            "asr20": True,
+            "true": {"type": "revolute"},
+            "per_step": {"q": [0.0, 0.0, 0.001]},
+        }
+    )
     (tmp_path / "r.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
     from hiddenkin.eval.table import aggregate, collect
 

@@ -69,8 +69,17 @@ def test_bench_sim_quick():
 
 def test_bench_belief_quick():
     res = bench_json("belief")
-    for key in ("update_ms", "naive_ms", "speedup", "entropy_ms", "flow_ms",
-                "batched_per_env_ms", "step_ratio", "update_torch_ms", "batched_torch_per_env_ms"):
+    for key in (
+        "update_ms",
+        "naive_ms",
+        "speedup",
+        "entropy_ms",
+        "flow_ms",
+        "batched_per_env_ms",
+        "step_ratio",
+        "update_torch_ms",
+        "batched_torch_per_env_ms",
+    ):
         assert res[key] > 0
     assert res["speedup"] > 10
     assert res["backend"] == "fused"

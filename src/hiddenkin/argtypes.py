@@ -25,9 +25,7 @@ def int_range(lo: int, hi: int | None = None) -> Callable[[str], int]:
         try:
             v = int(text, 10)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected an integer {where}, got {text!r}"
-            ) from None
+            raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text!r}") from None
         if v < lo or (hi is not None and v > hi):
             raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text}")
         return v
@@ -48,8 +46,10 @@ def float_range(
         except ValueError:
             msg = f"expected a number in {where}, got {text!r}"
             raise argparse.ArgumentTypeError(msg) from None
-        ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (
-            v < hi if hi_open else v <= hi
+        ok = (
+            math.isfinite(v)
+            and (v > lo if lo_open else v >= lo)
+            and (v < hi if hi_open else v <= hi)
         )
         if not ok:
             raise argparse.ArgumentTypeError(f"expected a finite number in {where}, got {text}")

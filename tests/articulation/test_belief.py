@@ -363,8 +363,9 @@ def test_resampling_keeps_a_type_whose_mass_underflows_exp():
     k = 60
     types = (torch.arange(k) % 3)[None]
     lw = torch.where(types == JointType.REVOLUTE, -2000.0, 0.0).to(torch.float64)
-    h = Hypotheses.create(types, torch.randn(1, k, 3, generator=gen), torch.randn(1, k, 3),
-                          torch.zeros(1, 3), lw)
+    h = Hypotheses.create(
+        types, torch.randn(1, k, 3, generator=gen), torch.randn(1, k, 3), torch.zeros(1, 3), lw
+    )
     new, _ = stratified_resample(h, gen, 0.05)
     assert int((new.types == JointType.REVOLUTE).sum()) >= 3
     log_rev = torch.logsumexp(new.log_weights[new.types == JointType.REVOLUTE], 0)

@@ -81,9 +81,12 @@ def test_estimate_uses_object_points_and_handle_cue_for_the_prior(tmp_path, caps
     tracks = make_tracks(pts, joint, np.linspace(0, 0.05, 6), TrackNoise(sigma=0.001), rng)
     f = tmp_path / "drawer.npz"
     np.savez(
-        f, points=tracks, part_points=pts,
+        f,
+        points=tracks,
+        part_points=pts,
         object_points=part.obs.object_points[0].numpy(),
-        handle_pos=part.obs.handle_pos[0].numpy(), handle_dir=part.obs.handle_dir[0].numpy(),
+        handle_pos=part.obs.handle_pos[0].numpy(),
+        handle_dir=part.obs.handle_dir[0].numpy(),
     )
     assert main(["estimate", str(f), "--prior", "geometric", "--particles", "100"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -99,12 +99,28 @@ def test_likelihood_kernel_equals_the_tensor_path(occam, opening):
     sigma = torch.tensor([1e-3, 2e-3, 5e-3], dtype=F64)
     lims = ((0.0, 0.0), (math.pi, math.inf)) if opening else (None, None)
     ref, _ = log_likelihood(
-        stats, types, axis, pivot, sigma, temperature=0.8, occam=occam, dq_range=(math.pi, 0.6),
-        lower=lims[0], upper=lims[1],
+        stats,
+        types,
+        axis,
+        pivot,
+        sigma,
+        temperature=0.8,
+        occam=occam,
+        dq_range=(math.pi, 0.6),
+        lower=lims[0],
+        upper=lims[1],
     )
     out = F.log_likelihood_kernel(
-        pack_stats(stats).numpy(), types.numpy(), axis.numpy(), pivot.numpy(), sigma.numpy(),
-        0.8, F.OCCAM_CODES[occam], math.log(math.pi), math.log(0.6), opening,
+        pack_stats(stats).numpy(),
+        types.numpy(),
+        axis.numpy(),
+        pivot.numpy(),
+        sigma.numpy(),
+        0.8,
+        F.OCCAM_CODES[occam],
+        math.log(math.pi),
+        math.log(0.6),
+        opening,
     )
     np.testing.assert_allclose(out, ref.numpy(), rtol=1e-9, atol=1e-6)
 
@@ -122,8 +138,11 @@ def test_resampling_kernel_equals_the_tensor_path(seed, masses, spread):
     lw = torch.randn(n, k, generator=g, dtype=F64) * spread
     lw = lw + torch.tensor(masses, dtype=F64).log()[types]
     h = Hypotheses.create(
-        types, torch.randn(n, k, 3, generator=g, dtype=F64), torch.zeros(n, k, 3, dtype=F64),
-        torch.zeros(n, 3, dtype=F64), lw,
+        types,
+        torch.randn(n, k, 3, generator=g, dtype=F64),
+        torch.zeros(n, k, 3, dtype=F64),
+        torch.zeros(n, 3, dtype=F64),
+        lw,
     )
     u0 = torch.rand(n, 1, generator=torch.Generator().manual_seed(seed + 1), dtype=F64)
     new, parent = stratified_resample(h, torch.Generator().manual_seed(seed + 1), 0.05)
@@ -163,10 +182,18 @@ def test_proposal_density_kernel_equals_the_tensor_path(opening_only):
     cfg = BeliefConfig(opening_only=opening_only)
     ref_lq = _data_log_q(types, axis, pivot, prop, ref[:, None], cfg)
     out = F.proposal_log_density_kernel(
-        types.numpy(), axis.numpy(), pivot.numpy(), prop.rev_axis.numpy(),
-        prop.rev_pivot.numpy(), prop.pri_axis.numpy(), ref.numpy(),
-        np.array([_kappa(d) for d in cfg.proposal_axis_deg]), np.array(cfg.proposal_pivot),
-        cfg.proposal_wide, cfg.proposal_wide_pivot, opening_only,
+        types.numpy(),
+        axis.numpy(),
+        pivot.numpy(),
+        prop.rev_axis.numpy(),
+        prop.rev_pivot.numpy(),
+        prop.pri_axis.numpy(),
+        ref.numpy(),
+        np.array([_kappa(d) for d in cfg.proposal_axis_deg]),
+        np.array(cfg.proposal_pivot),
+        cfg.proposal_wide,
+        cfg.proposal_wide_pivot,
+        opening_only,
     )
     np.testing.assert_allclose(out, ref_lq.numpy(), rtol=1e-9, atol=1e-8)
 
@@ -216,8 +243,11 @@ def test_entropy_kernel_of_edge_cases():
     )
     assert float(belief_entropy(fixed, backend="fused")) == 0.0
     nan = Hypotheses(
-        torch.tensor([[0, 1]]), torch.tensor([[[0.0, 0, 1], [math.nan, 0, 1]]]),
-        torch.zeros(1, 2, 3), torch.log(torch.tensor([[0.5, 0.5]])), ref,
+        torch.tensor([[0, 1]]),
+        torch.tensor([[[0.0, 0, 1], [math.nan, 0, 1]]]),
+        torch.zeros(1, 2, 3),
+        torch.log(torch.tensor([[0.5, 0.5]])),
+        ref,
     )
     with pytest.raises(ValueError, match="PRISMATIC"):
         belief_entropy(nan, backend="fused")
@@ -283,8 +313,12 @@ def test_an_environment_does_not_depend_on_its_batch():
         gen = torch.Generator().manual_seed(0)
         obs = PartObservation(torch.tensor(batch[0, :1], dtype=torch.float32))
         h = UniformPrior().sample(obs, 100, gen)
-        h = Hypotheses(*(t.expand(n, *t.shape[1:]).contiguous() for t in (
-            h.types, h.axis, h.pivot, h.log_weights, h.reference)))
+        h = Hypotheses(
+            *(
+                t.expand(n, *t.shape[1:]).contiguous()
+                for t in (h.types, h.axis, h.pivot, h.log_weights, h.reference)
+            )
+        )
         b = ArticulationBelief(h, BeliefConfig(backend="fused"), generator=gen)
         for f in batch:
             b.update(torch.tensor(f, dtype=torch.float32))

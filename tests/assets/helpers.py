@@ -41,9 +41,12 @@ def geom_table(m: mujoco.MjModel, d: mujoco.MjData, prefix: str) -> dict[str, tu
     for i in range(m.ngeom):
         name = m.geom(i).name
         assert name.startswith(prefix)
-        out[name[len(prefix):]] = (
-            int(m.geom_type[i]), m.geom_size[i].copy(), d.geom_xpos[i].copy(),
-            d.geom_xmat[i].copy(), m.geom_rgba[i].copy(),
+        out[name[len(prefix) :]] = (
+            int(m.geom_type[i]),
+            m.geom_size[i].copy(),
+            d.geom_xpos[i].copy(),
+            d.geom_xmat[i].copy(),
+            m.geom_rgba[i].copy(),
         )
     return out
 

@@ -15,8 +15,22 @@ from hiddenkin.cli import main
 @pytest.mark.parametrize("split", ["train_drawer", "riddle"])
 def test_generate(split: str, tmp_path: Path, capsys) -> None:
     preview = ["--preview", "1"] if split == "riddle" else []
-    assert main(["assets", "generate", "--split", split, "--out", str(tmp_path), "--limit",
-                 "2", *preview]) == 0
+    assert (
+        main(
+            [
+                "assets",
+                "generate",
+                "--split",
+                split,
+                "--out",
+                str(tmp_path),
+                "--limit",
+                "2",
+                *preview,
+            ]
+        )
+        == 0
+    )
     index = json.loads((tmp_path / "index.json").read_text())
     assert index["split"] == split and len(index["objects"]) == 2
     for entry in index["objects"]:
@@ -34,14 +48,42 @@ def test_show(backend: str, tmp_path: Path) -> None:
     # "auto" renders offscreen when MUJOCO_GL=egl was set before mujoco's import (make
     # test does), and falls back to matplotlib otherwise; both must write a PNG.
     out = tmp_path / "pic.png"
-    assert main(["assets", "show", "--split", "riddle", "--index", "55", "--out", str(out),
-                 "--backend", backend]) == 0
+    assert (
+        main(
+            [
+                "assets",
+                "show",
+                "--split",
+                "riddle",
+                "--index",
+                "55",
+                "--out",
+                str(out),
+                "--backend",
+                backend,
+            ]
+        )
+        == 0
+    )
     assert out.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_show_bad_index(tmp_path: Path) -> None:
-    assert main(["assets", "show", "--split", "val_door", "--index", "63", "--out",
-                 str(tmp_path / "x.png")]) == 2
+    assert (
+        main(
+            [
+                "assets",
+                "show",
+                "--split",
+                "val_door",
+                "--index",
+                "63",
+                "--out",
+                str(tmp_path / "x.png"),
+            ]
+        )
+        == 2
+    )
 
 
 def test_list(capsys) -> None:
@@ -52,8 +94,9 @@ def test_list(capsys) -> None:
 
 
 def test_stats(tmp_path: Path, capsys) -> None:
-    assert main(["assets", "stats", "--split", "riddle", "--out", str(tmp_path), "--limit",
-                 "60"]) == 0
+    assert (
+        main(["assets", "stats", "--split", "riddle", "--out", str(tmp_path), "--limit", "60"]) == 0
+    )
     st = json.loads((tmp_path / "stats.json").read_text())
     assert st["objects"] == 60 and sum(st["edits"].values()) == 60
     assert sum(st["joint_types"].values()) == 60

@@ -177,8 +177,9 @@ def test_load_mesh_urdf(tmp_path: Path) -> None:
 
 
 @settings(max_examples=8, deadline=None)
-@given(seed=st.integers(0, 10**6), kind=st.sampled_from(["door", "drawer"]),
-       family=st.integers(0, 999))
+@given(
+    seed=st.integers(0, 10**6), kind=st.sampled_from(["door", "drawer"]), family=st.integers(0, 999)
+)
 def test_urdf_round_trip_any_seed(seed: int, kind: str, family: int) -> None:
     obj = generate_object(seed, kind, family)
     with tempfile.TemporaryDirectory() as td:
@@ -188,4 +189,5 @@ def test_urdf_round_trip_any_seed(seed: int, kind: str, family: int) -> None:
     np.testing.assert_allclose(back.joint.axis, obj.joint.axis, atol=2e-5)
     np.testing.assert_allclose(back.joint.pivot, obj.joint.pivot, atol=2e-5)
     assert (back.joint.lower, back.joint.upper) == pytest.approx(
-        (obj.joint.lower, obj.joint.upper), abs=2e-5)
+        (obj.joint.lower, obj.joint.upper), abs=2e-5
+    )

@@ -25,8 +25,11 @@ def check_metadata(obj) -> None:
     tb = m.body(obj.target_body).id
     assert int(m.jnt_bodyid[j.id]) == tb
     np.testing.assert_allclose(d.xaxis[j.id], obj.joint.axis, atol=1e-9)
-    want = mujoco.mjtJoint.mjJNT_HINGE if obj.joint.type == JointType.REVOLUTE else (
-        mujoco.mjtJoint.mjJNT_SLIDE)
+    want = (
+        mujoco.mjtJoint.mjJNT_HINGE
+        if obj.joint.type == JointType.REVOLUTE
+        else (mujoco.mjtJoint.mjJNT_SLIDE)
+    )
     assert int(m.jnt_type[j.id]) == int(want)
     assert abs(np.linalg.norm(obj.joint.axis) - 1) < 1e-12
     if obj.joint.type == JointType.REVOLUTE:
@@ -96,8 +99,11 @@ def test_deterministic() -> None:
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1), kind=st.sampled_from(["door", "drawer"]),
-       family=st.integers(0, 5000))
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    kind=st.sampled_from(["door", "drawer"]),
+    family=st.integers(0, 5000),
+)
 def test_any_seed_builds_valid_metadata(seed: int, kind: str, family: int) -> None:
     p = sample_params(seed, kind, family)
     obj = build_object(json.loads(json.dumps(p)))  # params survive a JSON round trip
@@ -161,9 +167,16 @@ def test_same_mjcf_in_a_fresh_process() -> None:
     import subprocess
     import sys
 
-    code = ("import hashlib; from hiddenkin.assets import generate_object; "
-            "print(hashlib.sha256(generate_object(5, 'door', 3).mjcf.encode()).hexdigest())")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, env={"PYTHONHASHSEED": "123", "PATH": ""}).stdout.strip()
+    code = (
+        "import hashlib; from hiddenkin.assets import generate_object; "
+        "print(hashlib.sha256(generate_object(5, 'door', 3).mjcf.encode()).hexdigest())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONHASHSEED": "123", "PATH": ""},
+    ).stdout.strip()
     generate_object(9, "drawer")  # unrelated generation first must not matter
     assert out == hashlib.sha256(generate_object(5, "door", 3).mjcf.encode()).hexdigest()

@@ -30,8 +30,11 @@ def test_counts_and_groups() -> None:
     assert {x.edit for x in e if x.group == "handle"} <= set(HANDLE_EDITS)
     assert {x.edit for x in e if x.group == "joint"} == set(JOINT_EDITS)
     # originals are benchmark objects, each used once
-    bench = {t for s in ("train_door", "val_door", "train_drawer", "val_drawer")
-             for t in split_entries(s)}
+    bench = {
+        t
+        for s in ("train_door", "val_door", "train_drawer", "val_drawer")
+        for t in split_entries(s)
+    }
     assert all(x.original in bench for x in e)
     assert len({x.original for x in e}) == 100
     objs = articuriddle()
@@ -81,11 +84,17 @@ def test_joint_edit_looks_identical_and_moves_differently(pair) -> None:
             np.testing.assert_allclose(x, y, atol=1e-9, err_msg=k)
     # the joint differs ...
     same_type = a.joint.type == b.joint.type
-    assert not (same_type and np.allclose(a.joint.axis, b.joint.axis)
-                and np.allclose(a.joint.pivot, b.joint.pivot))
+    assert not (
+        same_type
+        and np.allclose(a.joint.axis, b.joint.axis)
+        and np.allclose(a.joint.pivot, b.joint.pivot)
+    )
     # ... and so does the motion of the visible target part
-    names = [ma.geom(i).name[len(a.name) + 1:] for i in range(ma.ngeom)
-             if ma.geom_bodyid[i] == ma.body(a.target_body).id and "box_" not in ma.geom(i).name]
+    names = [
+        ma.geom(i).name[len(a.name) + 1 :]
+        for i in range(ma.ngeom)
+        if ma.geom_bodyid[i] == ma.body(a.target_body).id and "box_" not in ma.geom(i).name
+    ]
     pa = _moved_points(a, ma, da, names, _displacement(a))
     pb = _moved_points(b, mb, db, names, _displacement(b))
     assert np.linalg.norm(pa - pb, axis=1).max() > 0.05
@@ -100,9 +109,11 @@ def test_handle_edit_keeps_joint_changes_handle(pair) -> None:
     assert a.joint.type == b.joint.type
     np.testing.assert_allclose(a.joint.axis, b.joint.axis)
     np.testing.assert_allclose(a.joint.pivot, b.joint.pivot, atol=0.03)
-    changed = (a.handle.kind != b.handle.kind
-               or not np.allclose(a.handle.pos, b.handle.pos, atol=1e-3)
-               or not np.allclose(a.handle.quat, b.handle.quat))
+    changed = (
+        a.handle.kind != b.handle.kind
+        or not np.allclose(a.handle.pos, b.handle.pos, atol=1e-3)
+        or not np.allclose(a.handle.quat, b.handle.quat)
+    )
     assert changed
     mb, db = compile_obj(b)
     np.testing.assert_allclose(db.geom(b.handle_geom).xpos, b.handle.pos, atol=1e-9)

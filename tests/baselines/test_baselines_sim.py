@@ -21,10 +21,10 @@ def _panel():
 def test_simulated_pushes_follow_each_hypothesis():
     pts = _panel()
     g = np.array([0.0, 0.15, 0.5])  # handle near the free edge
-    types = torch.tensor([[int(JointType.REVOLUTE), int(JointType.PRISMATIC),
-                           int(JointType.FIXED)]])
-    axis = torch.tensor([[[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]],
-                        dtype=torch.float64)
+    types = torch.tensor(
+        [[int(JointType.REVOLUTE), int(JointType.PRISMATIC), int(JointType.FIXED)]]
+    )
+    axis = torch.tensor([[[0.0, 0.0, -1.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]], dtype=torch.float64)
     pivot = torch.tensor([[[0.0, -0.2, 0.5]] * 3], dtype=torch.float64)
     h = Hypotheses.create(types, axis, pivot, torch.tensor([[0.0, 0.0, 0.5]], dtype=torch.float64))
     dirs = candidate_directions(np.array([1.0, 0.0, 0.0]))
@@ -35,7 +35,8 @@ def test_simulated_pushes_follow_each_hypothesis():
     assert np.abs(pull[2]).max() < 1e-9  # fixed does not move
     side = disp[5]  # in-plane: the slide (along +x) and a hinge (tangent +x) do not move
     assert np.linalg.norm(side[1]) < 1e-3 and np.linalg.norm(side[0]) < 0.3 * np.linalg.norm(
-        pull[0])
+        pull[0]
+    )
     assert np.abs(disp[:, 1, 1:]).max() < 1e-6  # slide stays on its axis
 
 

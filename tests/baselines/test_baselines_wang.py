@@ -13,8 +13,7 @@ from hiddenkin.baselines.wang import fit_joint, joint_direction
 
 
 def _truth(j):
-    return (torch.tensor([int(j.type)]), torch.tensor(j.axis[None]),
-            torch.tensor(j.pivot[None]))
+    return (torch.tensor([int(j.type)]), torch.tensor(j.axis[None]), torch.tensor(j.pivot[None]))
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -40,8 +39,13 @@ def test_fit_noisy_tracks_and_no_motion():
     rng = np.random.default_rng(7)
     pts, frame = random_panel(rng)
     j = random_joint(rng, pts, frame, JointType.REVOLUTE)
-    tr = make_tracks(pts, j, np.array([0.0, 0.5]),
-                     TrackNoise(sigma=0.0015, glitch_prob=0.05, missing_prob=0.2), rng)
+    tr = make_tracks(
+        pts,
+        j,
+        np.array([0.0, 0.5]),
+        TrackNoise(sigma=0.0015, glitch_prob=0.05, missing_prob=0.2),
+        rng,
+    )
     est = fit_joint(tr[0], tr[-1])
     assert int(est.type[0]) == int(JointType.REVOLUTE)
     assert float(axis_angle_error(est.axis, torch.tensor(j.axis[None]))[0]) < 5.0

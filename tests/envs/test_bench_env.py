@@ -38,8 +38,14 @@ def test_bench_env_table(capsys):
         fake[f"{robot}_cloud_hits"] = 3000
         fake[f"{robot}_state_over_physics"] = 4.0
         fake[f"{robot}_n1_pointcloud_full_cast_step_ms"] = 6.0
-        fake.update({f"{robot}_render_incremental_ms": 1.0, f"{robot}_render_full_ms": 4.0,
-                     f"{robot}_render_speedup": 4.0, f"{robot}_recast_rays_per_step": 60.0})
+        fake.update(
+            {
+                f"{robot}_render_incremental_ms": 1.0,
+                f"{robot}_render_full_ms": 4.0,
+                f"{robot}_render_speedup": 4.0,
+                f"{robot}_recast_rays_per_step": 60.0,
+            }
+        )
         for n in (1, 16):
             for mode in ("state", "pointcloud"):
                 fake[f"{robot}_n{n}_{mode}_step_ms"] = 2.0
@@ -48,9 +54,16 @@ def test_bench_env_table(capsys):
         fake[f"{robot}_n1_state_expert_step_ms"] = 1.5
         fake[f"{robot}_n1_state_expert_raw_physics_ms"] = 0.5
         fake[f"{robot}_expert_final_q"] = 0.6
-        for p in ("ik_ms", "physics_ms", "tracker_ms", "tracker_full_cast_ms",
-                  "proprio_privileged_reward_ms", "env_overhead_ms", "render_ms",
-                  "downsample_ms"):
+        for p in (
+            "ik_ms",
+            "physics_ms",
+            "tracker_ms",
+            "tracker_full_cast_ms",
+            "proprio_privileged_reward_ms",
+            "env_overhead_ms",
+            "render_ms",
+            "downsample_ms",
+        ):
             fake[f"{robot}_{p}"] = 0.1
     fake.update(pointcloud_step_ms=2.0, state_over_physics=4.0, franka_ik_reference_ms=0.2)
     table = format_table(fake)

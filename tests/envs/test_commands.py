@@ -7,8 +7,21 @@ from hiddenkin.cli import main
 
 def test_demo_smoke(tmp_path, capsys):
     out = tmp_path / "demo"
-    rc = main(["demo", "--out", str(out), "--steps", "6", "--points", "256",
-               "--particles", "12", "--belief-every", "3"])
+    rc = main(
+        [
+            "demo",
+            "--out",
+            str(out),
+            "--steps",
+            "6",
+            "--points",
+            "256",
+            "--particles",
+            "12",
+            "--belief-every",
+            "3",
+        ]
+    )
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["objects"]) == {"original", "edited"}
@@ -25,8 +38,25 @@ def test_demo_smoke(tmp_path, capsys):
 
 def test_demo_without_belief(tmp_path):
     out = tmp_path / "d"
-    assert main(["demo", "--out", str(out), "--steps", "3", "--points", "128",
-                 "--no-belief", "--robot", "franka", "--seed", "3"]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--out",
+                str(out),
+                "--steps",
+                "3",
+                "--points",
+                "128",
+                "--no-belief",
+                "--robot",
+                "franka",
+                "--seed",
+                "3",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert "belief" not in summary["objects"]["edited"]
     assert "belief.png" not in summary["files"]

@@ -24,8 +24,14 @@ def run_expert(env: OpenPartEnv, seed: int) -> dict:
 
 @pytest.mark.parametrize("split", ["train_door", "train_drawer"])
 def test_expert_opens_parts_with_the_gripper(split):
-    env = OpenPartEnv(robot="gripper", splits=(split,), max_objects=3, obs_mode="state",
-                      num_tracks=32, episode_length=200)
+    env = OpenPartEnv(
+        robot="gripper",
+        splits=(split,),
+        max_objects=3,
+        obs_mode="state",
+        num_tracks=32,
+        episode_length=200,
+    )
     out = run_expert(env, seed=0)
     assert not out["fault"] and out["success"], out
     assert out["paid"] == 1.0  # the bonus is paid exactly once
@@ -34,7 +40,13 @@ def test_expert_opens_parts_with_the_gripper(split):
 @pytest.mark.slow
 @pytest.mark.parametrize("split", ["train_door", "train_drawer"])
 def test_expert_opens_parts_with_the_franka(split):
-    env = OpenPartEnv(robot="franka", splits=(split,), max_objects=6, obs_mode="state",
-                      num_tracks=32, episode_length=300)
+    env = OpenPartEnv(
+        robot="franka",
+        splits=(split,),
+        max_objects=6,
+        obs_mode="state",
+        num_tracks=32,
+        episode_length=300,
+    )
     wins = [run_expert(env, seed)["success"] for seed in range(4)]
     assert sum(wins) >= 2, wins

@@ -9,14 +9,25 @@ from gymnasium.utils.env_checker import check_env
 import hiddenkin.envs
 from hiddenkin.sim.tracking import TrackerConfig
 
-TINY = dict(robot="gripper", max_objects=2, num_points=128, num_tracks=8, camera_size=32,
-            episode_length=4, tracker=TrackerConfig.exact(8))
+TINY = dict(
+    robot="gripper",
+    max_objects=2,
+    num_points=128,
+    num_tracks=8,
+    camera_size=32,
+    episode_length=4,
+    tracker=TrackerConfig.exact(8),
+)
 
 
 def test_ids_are_registered_on_import():
     assert set(hiddenkin.envs.ENV_IDS) <= set(gym.registry)
-    assert {"hiddenkin/OpenDoor-v0", "hiddenkin/OpenDrawer-v0", "hiddenkin/OpenPart-v0",
-            "hiddenkin/ArticuRiddle-v0"} <= set(hiddenkin.envs.ENV_IDS)
+    assert {
+        "hiddenkin/OpenDoor-v0",
+        "hiddenkin/OpenDrawer-v0",
+        "hiddenkin/OpenPart-v0",
+        "hiddenkin/ArticuRiddle-v0",
+    } <= set(hiddenkin.envs.ENV_IDS)
     assert hiddenkin.envs.register_envs() == list(hiddenkin.envs.ENV_IDS)  # idempotent
 
 

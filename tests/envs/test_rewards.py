@@ -39,8 +39,14 @@ def test_bonus_paid_exactly_once_per_episode(qs):
     total = 0.0
     for q in qs:
         t = task_reward(
-            np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]), np.zeros(3), np.zeros(3),
-            np.float64(q), np.float64(cfg.bonus_door), paid, cfg,
+            np.array([1.0, 0, 0]),
+            np.array([-1.0, 0, 0]),
+            np.zeros(3),
+            np.zeros(3),
+            np.float64(q),
+            np.float64(cfg.bonus_door),
+            paid,
+            cfg,
         )
         total += float(t.succ)
         paid = t.bonus_paid

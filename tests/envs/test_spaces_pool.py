@@ -13,8 +13,7 @@ box = NanBox(-1.0, 1.0, (4, 3), np.float32)
 
 
 @settings(max_examples=60, deadline=None)
-@given(arrays(np.float32, (4, 3), elements=st.floats(-2, 2, width=32)),
-       arrays(np.bool_, (4, 3)))
+@given(arrays(np.float32, (4, 3), elements=st.floats(-2, 2, width=32)), arrays(np.bool_, (4, 3)))
 def test_nanbox_ignores_nan_and_checks_the_rest(x, hide):
     y = x.copy()
     y[hide] = np.nan
@@ -38,6 +37,7 @@ def test_pool_is_lazy_and_indexed():
             from hiddenkin.sim.demo_objects import simple_cabinet
 
             return simple_cabinet("door", name=f"c{i}")
+
         return f
 
     pool = ObjectPool([loader(0), loader(1)], ["a", "b"])

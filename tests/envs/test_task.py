@@ -13,8 +13,15 @@ from hiddenkin.envs.task import PRIVILEGED_NAMES, OpenPartEnv
 from hiddenkin.sim.scene import build_scene, default_placement
 from hiddenkin.sim.tracking import TrackerConfig
 
-SMALL = dict(robot="gripper", max_objects=2, num_points=512, num_tracks=32, camera_size=40,
-             episode_length=6, tracker=TrackerConfig.exact(32))
+SMALL = dict(
+    robot="gripper",
+    max_objects=2,
+    num_points=512,
+    num_tracks=32,
+    camera_size=40,
+    episode_length=6,
+    tracker=TrackerConfig.exact(32),
+)
 
 
 @pytest.fixture(scope="module", params=["train_door", "train_drawer"])
@@ -27,7 +34,7 @@ def env(request):
 def hold_action(obs, j):
     """Stay where the gripper is (target = current ee pose), fingers open."""
     p = obs["proprio"]
-    return np.concatenate([p[2 * j + 3: 2 * j + 10], [0.04, 0.04]]).astype(np.float32)
+    return np.concatenate([p[2 * j + 3 : 2 * j + 10], [0.04, 0.04]]).astype(np.float32)
 
 
 def test_observation_matches_ground_truth(env):
@@ -65,8 +72,11 @@ def test_tracks_follow_the_true_joint(env):
     tracks = env._observe()["tracks"]
     x0 = torch.as_tensor(obs["tracks_initial"], dtype=torch.float64)
     ref = apply_joint_motion(
-        torch.tensor(int(jw.type)), torch.as_tensor(jw.axis), torch.as_tensor(jw.pivot),
-        torch.tensor(dq, dtype=torch.float64), x0,
+        torch.tensor(int(jw.type)),
+        torch.as_tensor(jw.axis),
+        torch.as_tensor(jw.pivot),
+        torch.tensor(dq, dtype=torch.float64),
+        x0,
     ).numpy()
     seen = ~np.isnan(tracks).any(1)
     assert seen.mean() > 0.5
@@ -81,10 +91,12 @@ def test_moved_scene_equals_a_fresh_build(env):
     fresh = build_scene(s.obj, "gripper", s.placement)
     fresh.reset(None, 0.0)
     obj_geoms = np.isin(s.model.geom_bodyid, s.object_body_ids)
-    np.testing.assert_allclose(s.data.geom_xpos[obj_geoms], fresh.data.geom_xpos[obj_geoms],
-                               atol=1e-9)
-    np.testing.assert_allclose(s.data.geom_xmat[obj_geoms], fresh.data.geom_xmat[obj_geoms],
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        s.data.geom_xpos[obj_geoms], fresh.data.geom_xpos[obj_geoms], atol=1e-9
+    )
+    np.testing.assert_allclose(
+        s.data.geom_xmat[obj_geoms], fresh.data.geom_xmat[obj_geoms], atol=1e-9
+    )
 
 
 def test_placement_randomisation_within_ranges():
@@ -243,10 +255,19 @@ def test_cached_visibility_gives_the_same_tracks_while_the_part_opens(robot, spl
     with cached, compiled visibility reports exactly what casting every ray reports."""
     from hiddenkin.experts.scripted import ScriptedExpert
 
-    kw = dict(robot=robot, splits=(split,), max_objects=3, obs_mode="state", num_tracks=64,
-              episode_length=150, terminate_on_success=False)
-    envs = [OpenPartEnv(**kw, tracker=TrackerConfig(num_points=64, incremental_visibility=v))
-            for v in (True, False)]
+    kw = dict(
+        robot=robot,
+        splits=(split,),
+        max_objects=3,
+        obs_mode="state",
+        num_tracks=64,
+        episode_length=150,
+        terminate_on_success=False,
+    )
+    envs = [
+        OpenPartEnv(**kw, tracker=TrackerConfig(num_points=64, incremental_visibility=v))
+        for v in (True, False)
+    ]
     moved = 0.0
     for seed in range(2):
         obs = [e.reset(seed=seed, options={"object_index": seed})[0] for e in envs]

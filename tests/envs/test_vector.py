@@ -10,14 +10,21 @@ from hiddenkin.envs.task import OpenPartEnv
 from hiddenkin.envs.vector import HiddenkinVecEnv, RslRlVecEnv, make_vec_env
 from hiddenkin.sim.tracking import TrackerConfig
 
-SMALL = dict(robot="gripper", max_objects=2, num_points=128, num_tracks=16, camera_size=32,
-             episode_length=3, tracker=TrackerConfig.exact(16))
+SMALL = dict(
+    robot="gripper",
+    max_objects=2,
+    num_points=128,
+    num_tracks=16,
+    camera_size=32,
+    episode_length=3,
+    tracker=TrackerConfig.exact(16),
+)
 
 
 def hold(obs: dict[str, torch.Tensor], j: int = 8) -> torch.Tensor:
     p = obs["proprio"]
     fingers = torch.full((p.shape[0], 2), 0.04)
-    return torch.cat([p[:, 2 * j + 3: 2 * j + 10], fingers], 1)
+    return torch.cat([p[:, 2 * j + 3 : 2 * j + 10], fingers], 1)
 
 
 @pytest.mark.parametrize("n", [2, 3, 4])
@@ -119,8 +126,11 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
     assert not any(torch.isnan(v).any() for v in td.values())
     cfg = {
         "algorithm": {"class_name": "PPO", "num_learning_epochs": 1, "num_mini_batches": 1},
-        "actor": {"class_name": "MLPModel", "hidden_dims": [16],
-                  "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.01}},
+        "actor": {
+            "class_name": "MLPModel",
+            "hidden_dims": [16],
+            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.01},
+        },
         "critic": {"class_name": "MLPModel", "hidden_dims": [16]},
         "obs_groups": {"actor": ["proprio"], "critic": ["proprio", "privileged"]},
         "num_steps_per_env": 6,
@@ -132,15 +142,17 @@ def test_rsl_rl_adapter_interface_and_one_ppo_iteration(tmp_path):
     json.dumps(env.cfg)  # the runner's loggers store it
     runner = OnPolicyRunner(env, cfg, log_dir=str(tmp_path), device="cpu")
     runner.learn(1, init_at_random_ep_len=True)
-    obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
-        [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
+    obs, rew, dones, extras = env.step(
+        torch.zeros(2, 9) + torch.tensor([0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04])
+    )
     assert dones.dtype == torch.long and extras["time_outs"].shape == (2,)
     assert extras["time_outs"].dtype == torch.bool
     assert "/reward/rot" in extras["log"]
     # run to the time limit: the ended episodes' last observations come back as groups
     while not bool(dones.any()):
-        obs, rew, dones, extras = env.step(torch.zeros(2, 9) + torch.tensor(
-            [0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04]))
+        obs, rew, dones, extras = env.step(
+            torch.zeros(2, 9) + torch.tensor([0.0, 0, 0.6, 1, 0, 0, 0, 0.04, 0.04])
+        )
     assert bool(extras["time_outs"][dones.bool()].all())  # ended by the time limit
     fo = extras["final_obs"]
     assert set(fo.keys()) == set(obs.keys()) and fo["proprio"].shape == obs["proprio"].shape

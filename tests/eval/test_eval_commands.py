@@ -6,8 +6,26 @@ from hiddenkin.cli import main
 
 
 def test_eval_estimation_smoke(tmp_path, capsys):
-    rc = main(["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1",
-               "--methods", "wang", "--limit", "1", "--steps", "6", "--out", str(tmp_path)])
+    rc = main(
+        [
+            "eval",
+            "estimation",
+            "--split",
+            "train",
+            "--objects",
+            "drawer",
+            "--seeds",
+            "1",
+            "--methods",
+            "wang",
+            "--limit",
+            "1",
+            "--steps",
+            "6",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     out = capsys.readouterr().out
     assert "1/1 episodes" in out and "ETA" in out
@@ -25,9 +43,28 @@ def test_eval_estimation_bad_method(tmp_path, capsys):
 
 
 def test_eval_estimation_parallel_workers(tmp_path, capsys):
-    rc = main(["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1",
-               "--methods", "wang,prior-only", "--limit", "1", "--steps", "4", "--workers", "2",
-               "--out", str(tmp_path)])
+    rc = main(
+        [
+            "eval",
+            "estimation",
+            "--split",
+            "train",
+            "--objects",
+            "drawer",
+            "--seeds",
+            "1",
+            "--methods",
+            "wang,prior-only",
+            "--limit",
+            "1",
+            "--steps",
+            "4",
+            "--workers",
+            "2",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     assert rc == 0
     out = capsys.readouterr().out
     assert "2 runs on 2 worker processes" in out and "2/2 episodes" in out

@@ -8,10 +8,13 @@ from hiddenkin.eval.convergence import convergence_table, steps_to_asr
 def _rec(axis_err, q, types=None, kind="door", method="ours"):
     t = len(q)
     tp = [[1.0, 0.0, 0.0]] * t if types is None else types
-    return {"kind": kind, "method": method, "split": "train",
-            "true": {"type": "revolute"},
-            "per_step": {"type_probs": tp, "axis_err_deg": axis_err,
-                         "pivot_err_cm": [1.0] * t, "q": q}}
+    return {
+        "kind": kind,
+        "method": method,
+        "split": "train",
+        "true": {"type": "revolute"},
+        "per_step": {"type_probs": tp, "axis_err_deg": axis_err, "pivot_err_cm": [1.0] * t, "q": q},
+    }
 
 
 def test_steps_to_asr():

@@ -17,9 +17,12 @@ from hiddenkin.eval.harness import episode_metrics, read_jsonl, run_estimation, 
 def _est(jt: int, axis, pivot) -> JointEstimate:
     probs = torch.zeros(1, 3, dtype=torch.float64)
     probs[0, jt] = 1.0
-    return JointEstimate(torch.tensor([jt]), probs,
-                         torch.tensor([axis], dtype=torch.float64),
-                         torch.tensor([pivot], dtype=torch.float64))
+    return JointEstimate(
+        torch.tensor([jt]),
+        probs,
+        torch.tensor([axis], dtype=torch.float64),
+        torch.tensor([pivot], dtype=torch.float64),
+    )
 
 
 def test_metrics_oracle_and_broken():
@@ -32,8 +35,9 @@ def test_metrics_oracle_and_broken():
     assert off["type_correct"] and not off["asr10"] and off["asr20"]
     bad = episode_metrics(_est(1, axis.tolist(), pivot.tolist()), 0, axis, pivot)
     assert not (bad["type_correct"] or bad["asr10"] or bad["asr20"])
-    pri = episode_metrics(_est(1, [0.0, 0.0, -1.0], [9.0, 9.0, 9.0]), int(JointType.PRISMATIC),
-                          axis, pivot)
+    pri = episode_metrics(
+        _est(1, [0.0, 0.0, -1.0], [9.0, 9.0, 9.0]), int(JointType.PRISMATIC), axis, pivot
+    )
     assert pri["asr10"] and pri["pivot_err_cm"] is None
 
 
@@ -54,8 +58,7 @@ def test_resume_runs_only_the_missing_episode(tmp_path):
             ran.append(rec["object"])
 
     # "killed" after two episodes: the first two objects are written ...
-    path = run_estimation("wang", "train", "drawer", 0, **{**kw, "objects": objs[:2]},
-                          progress=cb)
+    path = run_estimation("wang", "train", "drawer", 0, **{**kw, "objects": objs[:2]}, progress=cb)
     assert len(read_jsonl(path)) == 2 and len(ran) == 2
     # ... and a third line was torn mid-write
     with open(path, "a") as f:
@@ -68,8 +71,21 @@ def test_resume_runs_only_the_missing_episode(tmp_path):
     for line in path.read_text().splitlines():
         json.loads(line)  # every line complete
     r = recs[-1]
-    for key in ("type_correct", "asr10", "asr20", "axis_err_deg", "opening", "success",
-                "estimate", "true", "per_step", "seed", "method", "split", "kind"):
+    for key in (
+        "type_correct",
+        "asr10",
+        "asr20",
+        "axis_err_deg",
+        "opening",
+        "success",
+        "estimate",
+        "true",
+        "per_step",
+        "seed",
+        "method",
+        "split",
+        "kind",
+    ):
         assert key in r
     assert len(r["per_step"]["axis_err_deg"]) == r["steps"] <= 4
     ran.clear()

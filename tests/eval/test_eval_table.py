@@ -10,9 +10,17 @@ from hiddenkin.eval.table import aggregate, collect, to_latex, to_markdown, writ
 
 
 def _rec(method, split, kind, seed, ok, asr10, asr20):
-    return {"method": method, "split": split, "kind": kind, "seed": seed, "object": "o",
-            "type_correct": ok, "asr10": asr10, "asr20": asr20,
-            "per_step": {"entropy": [1.0, 0.5], "axis_err_deg": [30.0, 2.0]}}
+    return {
+        "method": method,
+        "split": split,
+        "kind": kind,
+        "seed": seed,
+        "object": "o",
+        "type_correct": ok,
+        "asr10": asr10,
+        "asr20": asr20,
+        "per_step": {"entropy": [1.0, 0.5], "axis_err_deg": [30.0, 2.0]},
+    }
 
 
 def _write(tmp_path):

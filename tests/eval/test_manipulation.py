@@ -17,13 +17,29 @@ def tiny_policy(tmp_path_factory):
     from hiddenkin.learning.config import preset
     from hiddenkin.learning.runner import DaggerRunner
 
-    cfg = preset("cpu", teacher="scripted", env={
-        "robot": "gripper", "num_envs": 2, "num_points": 64, "camera_size": 16,
-        "num_tracks": 32, "episode_length": 10, "max_objects": 2},
+    cfg = preset(
+        "cpu",
+        teacher="scripted",
+        env={
+            "robot": "gripper",
+            "num_envs": 2,
+            "num_points": 64,
+            "camera_size": 16,
+            "num_tracks": 32,
+            "episode_length": 10,
+            "max_objects": 2,
+        },
         belief={"num_particles": 20},
         network={"point_widths": (16, 32), "proprio_widths": (16,), "head_widths": (32,)},
-        dagger={"iterations": 1, "num_steps_per_env": 4, "buffer_size": 64, "batch_size": 8,
-                "updates_per_iteration": 1, "save_interval": 1})
+        dagger={
+            "iterations": 1,
+            "num_steps_per_env": 4,
+            "buffer_size": 64,
+            "batch_size": 8,
+            "updates_per_iteration": 1,
+            "save_interval": 1,
+        },
+    )
     out = tmp_path_factory.mktemp("run")
     r = DaggerRunner(cfg, out)
     r.learn()
@@ -33,20 +49,47 @@ def tiny_policy(tmp_path_factory):
 
 def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
     out = tmp_path / "manip"
-    args = ["eval", "manipulation", "--methods", "expert,ours", "--split", "train_drawer",
-            "--seeds", "1", "--limit", "1", "--robot", "gripper", "--steps", "12",
-            "--checkpoint", f"ours={tiny_policy}", "--out", str(out)]
+    args = [
+        "eval",
+        "manipulation",
+        "--methods",
+        "expert,ours",
+        "--split",
+        "train_drawer",
+        "--seeds",
+        "1",
+        "--limit",
+        "1",
+        "--robot",
+        "gripper",
+        "--steps",
+        "12",
+        "--checkpoint",
+        f"ours={tiny_policy}",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     recs = mt.collect_rows(out)
     assert {r["row"] for r in recs} == {"expert", "ours"}
     for r in recs:
-        assert {"object", "method", "seed", "success", "opening", "type_correct", "asr10",
-                "estimate"} <= set(r)
+        assert {
+            "object",
+            "method",
+            "seed",
+            "success",
+            "opening",
+            "type_correct",
+            "asr10",
+            "estimate",
+        } <= set(r)
     md = (out / "table.md").read_text()
     assert "Privileged expert" in md and "| Ours |" in md
     assert (out / "table.tex").read_text().startswith(r"\begin{table}")
-    assert "Ours" in (out / "estimation.md").read_text() or "ours" in (
-        out / "estimation.md").read_text()
+    assert (
+        "Ours" in (out / "estimation.md").read_text()
+        or "ours" in (out / "estimation.md").read_text()
+    )
     assert (out / "opening.png").stat().st_size > 0
     assert "never moved" in (out / "failures.md").read_text()
     json.loads((out / "summary.json").read_text())
@@ -61,8 +104,21 @@ def test_learned_rows_check_their_checkpoint(tmp_path, tiny_policy):
         mt.run_learned("partmanip", tiny_policy, "train", "drawer", 0, 1, tmp_path, "gripper")
     with pytest.raises(ValueError, match="trained with the gripper"):
         mt.run_learned("ours", tiny_policy, "train", "drawer", 0, 1, tmp_path, "franka")
-    assert main(["eval", "manipulation", "--methods", "partmanip", "--out", str(tmp_path),
-                 "--limit", "1"]) == 2  # no checkpoint given for a learned row
+    assert (
+        main(
+            [
+                "eval",
+                "manipulation",
+                "--methods",
+                "partmanip",
+                "--out",
+                str(tmp_path),
+                "--limit",
+                "1",
+            ]
+        )
+        == 2
+    )  # no checkpoint given for a learned row
 
 
 def test_episode_seed_depends_on_the_object_and_seed_only():

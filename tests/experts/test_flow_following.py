@@ -15,8 +15,9 @@ from hiddenkin.experts.flow_following import (
 )
 
 
-@pytest.mark.parametrize("split,jt", [("train_door", JointType.REVOLUTE),
-                                      ("train_drawer", JointType.PRISMATIC)])
+@pytest.mark.parametrize(
+    "split,jt", [("train_door", JointType.REVOLUTE), ("train_drawer", JointType.PRISMATIC)]
+)
 def test_opens_and_gets_the_type(split, jt):
     obj = load_split(split, 1)
     env = _make_env(obj, HarnessConfig(steps=80))

@@ -72,8 +72,24 @@ def test_cli_smoke(tmp_path):
     from hiddenkin.experts.evaluate import main
 
     out = tmp_path / "r.json"
-    assert main(["--split", "train_drawer", "--robot", "gripper", "--limit", "1",
-                 "--max-steps", "200", "--out", str(out), "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "--split",
+                "train_drawer",
+                "--robot",
+                "gripper",
+                "--limit",
+                "1",
+                "--max-steps",
+                "200",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     import json
 
     res = json.loads(out.read_text())
@@ -103,6 +119,18 @@ def test_cli_command_registration(tmp_path):
     parser = argparse.ArgumentParser()
     commands.register(parser.add_subparsers(dest="command"))
     out = tmp_path / "c.json"
-    args = parser.parse_args(["expert-eval", "--split", "train_door", "--limit", "1",
-                              "--max-steps", "150", "--out", str(out), "--quiet"])
+    args = parser.parse_args(
+        [
+            "expert-eval",
+            "--split",
+            "train_door",
+            "--limit",
+            "1",
+            "--max-steps",
+            "150",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert args.func(args) == 0 and out.exists()

@@ -61,8 +61,12 @@ def test_teacher_opens_clipped(robot, kind):
 
 @pytest.mark.parametrize(
     "robot,entry",
-    [("gripper", (0, "door", 0)), ("franka", (3, "door", 2)), ("franka", (5, "drawer", 55)),
-     ("gripper", (7, "drawer", 51))],
+    [
+        ("gripper", (0, "door", 0)),
+        ("franka", (3, "door", 2)),
+        ("franka", (5, "drawer", 55)),
+        ("gripper", (7, "drawer", 51)),
+    ],
 )
 def test_teacher_opens_procedural(robot, entry):
     from hiddenkin.assets import generate_object
@@ -98,9 +102,14 @@ def test_teacher_drives_the_environment(robot, kind):
     from hiddenkin.envs.config import RandomizationConfig
     from hiddenkin.envs.task import OpenPartEnv
 
-    env = OpenPartEnv(robot=robot, objects=(simple_cabinet(kind),), obs_mode="state",
-                      episode_length=300, terminate_on_success=True,
-                      randomization=RandomizationConfig(initial_q_range=0.3))
+    env = OpenPartEnv(
+        robot=robot,
+        objects=(simple_cabinet(kind),),
+        obs_mode="state",
+        episode_length=300,
+        terminate_on_success=True,
+        randomization=RandomizationConfig(initial_q_range=0.3),
+    )
     t = StateTeacher()
     for seed in (0, 1):
         env.reset(seed=seed)
@@ -181,8 +190,10 @@ def test_label_is_a_function_of_state():
         assert isinstance(la, TeacherLabel) and la.action.shape == (9,)
         assert la.phase in TEACHER_PHASES
         # reading the state leaves it unchanged
-        assert all(np.array_equal(x, y) for x, y in zip(snap, (sa.data.qpos, sa.data.qvel,
-                                                               sa.data.ctrl), strict=True))
+        assert all(
+            np.array_equal(x, y)
+            for x, y in zip(snap, (sa.data.qpos, sa.data.qvel, sa.data.ctrl), strict=True)
+        )
         np.testing.assert_array_equal(t.label(sa).action, la.action)  # asked twice
         np.testing.assert_array_equal(StateTeacher().label(sa).action, la.action)  # fresh
         lb = t.label(sb)  # another scene in between changes nothing
@@ -306,8 +317,9 @@ def test_holding_moves_along_the_true_joint(kind):
 def test_clip_action():
     p = np.array([0.1, 0.2, 0.5])
     q = np.array([1.0, 0.0, 0.0, 0.0])
-    far = np.concatenate([p + [0.3, 0.0, 0.4], quat_from_axis_angle(np.array([0, 0, 1.0]), 1.0),
-                          [0.01, 0.02]])
+    far = np.concatenate(
+        [p + [0.3, 0.0, 0.4], quat_from_axis_angle(np.array([0, 0, 1.0]), 1.0), [0.01, 0.02]]
+    )
     out = clip_action(far, p, q)
     assert np.linalg.norm(out[:3] - p) == pytest.approx(0.06)
     np.testing.assert_allclose((out[:3] - p) / 0.06, [0.6, 0.0, 0.8], atol=1e-12)
@@ -330,9 +342,27 @@ def test_compare_teacher_cli(tmp_path):
     from hiddenkin.experts.evaluate import TEACHER_METHODS, main
 
     out = tmp_path / "t.json"
-    assert main(["--teacher", "--split", "train_drawer", "--robot", "gripper", "--limit", "1",
-                 "--starts", "own,grasp_lost", "--max-steps", "200", "--out", str(out),
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "--teacher",
+                "--split",
+                "train_drawer",
+                "--robot",
+                "gripper",
+                "--limit",
+                "1",
+                "--starts",
+                "own,grasp_lost",
+                "--max-steps",
+                "200",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     res = json.loads(out.read_text())
     assert set(res["summary"]) == {"own", "grasp_lost"}
     assert set(res["summary"]["own"]) == set(TEACHER_METHODS)

@@ -24,8 +24,7 @@ def _unit(v):
 @settings(max_examples=40, deadline=None)
 @given(
     d=st.lists(st.floats(-1, 1), min_size=7, max_size=7),
-    q=st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(
-        lambda v: np.linalg.norm(v) > 0.1),
+    q=st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1),
     p=st.lists(st.floats(-1, 1), min_size=3, max_size=3),
 )
 def test_delta_round_trip(d, q, p):
@@ -60,8 +59,9 @@ def test_action_errors_name_the_problem():
     with pytest.raises(ValueError, match=r"delta must be \(N, 7\)"):
         delta_to_absolute(np.zeros((1, 6)), np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), cfg)
     with pytest.raises(ValueError, match="finite"):
-        delta_to_absolute(np.full((1, 7), np.nan), np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]),
-                          cfg)
+        delta_to_absolute(
+            np.full((1, 7), np.nan), np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), cfg
+        )
     with pytest.raises(ValueError, match="max_translation"):
         DeltaActionConfig(max_translation=0.0)
 
@@ -75,7 +75,11 @@ def test_presets_and_round_trip():
     for cfg in (cpu, paper):
         assert config_from_dict(config_to_dict(cfg)) == cfg
     assert {preset("cpu", method=m).flow_source for m in METHODS} == {
-        "posterior", "prior", "observed", "none"}
+        "posterior",
+        "prior",
+        "observed",
+        "none",
+    }
     assert preset("cpu", env={"robot": "gripper"}).env.num_points == cpu.env.num_points
 
 

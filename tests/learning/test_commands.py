@@ -10,9 +10,28 @@ pytest.importorskip("rsl_rl")
 
 from hiddenkin.cli import main  # noqa: E402
 
-TINY = ["--robot", "gripper", "--envs", "2", "--points", "64", "--particles", "20",
-        "--max-objects", "2", "--episode-length", "10", "--steps-per-env", "4",
-        "--updates", "1", "--save-interval", "1", "--teacher", "scripted"]
+TINY = [
+    "--robot",
+    "gripper",
+    "--envs",
+    "2",
+    "--points",
+    "64",
+    "--particles",
+    "20",
+    "--max-objects",
+    "2",
+    "--episode-length",
+    "10",
+    "--steps-per-env",
+    "4",
+    "--updates",
+    "1",
+    "--save-interval",
+    "1",
+    "--teacher",
+    "scripted",
+]
 
 
 def test_train_resume_and_policy_demo(tmp_path, capsys):
@@ -30,8 +49,23 @@ def test_train_resume_and_policy_demo(tmp_path, capsys):
     assert main(["train", "--out", str(run), "--iterations", "1", *TINY]) == 2
     assert "already holds a run" in capsys.readouterr().err
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--steps", "5", "--points", "128",
-                 "--no-belief", "--policy", str(run / "policy.pt")]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "--out",
+                str(out),
+                "--steps",
+                "5",
+                "--points",
+                "128",
+                "--no-belief",
+                "--policy",
+                str(run / "policy.pt"),
+            ]
+        )
+        == 0
+    )
     for f in ("policy_opening.png", "policy_flow.png", "policy_summary.json"):
         assert (out / f).stat().st_size > 0
     s = json.loads((out / "policy_summary.json").read_text())

@@ -13,12 +13,25 @@ from hiddenkin.learning.config import preset  # noqa: E402
 from hiddenkin.learning.wrapper import BeliefVecEnv  # noqa: E402
 
 TINY = {
-    "env": {"robot": "gripper", "num_envs": 2, "num_points": 64, "camera_size": 16,
-            "num_tracks": 32, "episode_length": 12, "max_objects": 2},
+    "env": {
+        "robot": "gripper",
+        "num_envs": 2,
+        "num_points": 64,
+        "camera_size": 16,
+        "num_tracks": 32,
+        "episode_length": 12,
+        "max_objects": 2,
+    },
     "belief": {"num_particles": 20},
     "network": {"point_widths": (16, 32), "proprio_widths": (16,), "head_widths": (32,)},
-    "dagger": {"iterations": 4, "num_steps_per_env": 4, "buffer_size": 256, "batch_size": 16,
-               "updates_per_iteration": 2, "save_interval": 2},
+    "dagger": {
+        "iterations": 4,
+        "num_steps_per_env": 4,
+        "buffer_size": 256,
+        "batch_size": 16,
+        "updates_per_iteration": 2,
+        "save_interval": 2,
+    },
 }
 
 
@@ -79,14 +92,23 @@ def test_student_is_invariant_to_point_order():
 
     from hiddenkin.learning.networks import PointNetModel
 
-    obs = TensorDict({"points": torch.randn(3, 50, 9), "proprio": torch.randn(3, 29)},
-                     batch_size=[3])
-    m = PointNetModel(obs, {"actor": ["points", "proprio"]}, "actor", 7, hidden_dims=[16],
-                      point_widths=[8, 16], proprio_widths=[8],
-                      distribution_cfg={"class_name": "GaussianDistribution", "init_std": 0.2})
+    obs = TensorDict(
+        {"points": torch.randn(3, 50, 9), "proprio": torch.randn(3, 29)}, batch_size=[3]
+    )
+    m = PointNetModel(
+        obs,
+        {"actor": ["points", "proprio"]},
+        "actor",
+        7,
+        hidden_dims=[16],
+        point_widths=[8, 16],
+        proprio_widths=[8],
+        distribution_cfg={"class_name": "GaussianDistribution", "init_std": 0.2},
+    )
     perm = torch.randperm(50)
-    shuffled = TensorDict({"points": obs["points"][:, perm], "proprio": obs["proprio"]},
-                          batch_size=[3])
+    shuffled = TensorDict(
+        {"points": obs["points"][:, perm], "proprio": obs["proprio"]}, batch_size=[3]
+    )
     assert torch.allclose(m(obs), m(shuffled), atol=1e-6)
     assert m(obs, stochastic_output=True).shape == (3, 7)
     with pytest.raises(ValueError, match="exactly one point group"):

@@ -16,6 +16,5 @@ def door_folder(tmp_path_factory):
     seq, truth = synthetic_sequence("revolute", total=0.5, frames=6, size=(160, 120))
     colors, depths = _frames(seq)
     root = tmp_path_factory.mktemp("seq") / "door"
-    write_sequence(root, seq.intrinsics, colors, depths, {0: seq.mask(0)}, seq.camera_pose,
-                   truth)
+    write_sequence(root, seq.intrinsics, colors, depths, {0: seq.mask(0)}, seq.camera_pose, truth)
     return root

@@ -58,13 +58,15 @@ def test_still_part_with_biased_registration_is_fixed():
     assert independent.type == "prismatic"
 
 
-@pytest.mark.parametrize("motion,expected", [("fixed", "fixed"), ("slide", "prismatic"),
-                                             ("prismatic", "prismatic")])
+@pytest.mark.parametrize(
+    "motion,expected", [("fixed", "fixed"), ("slide", "prismatic"), ("prismatic", "prismatic")]
+)
 def test_rendered_traps(motion, expected):
     """End to end on rendered depth: a still part (with a 0.77 mm bias of the rendered part
     from frame 1 on) is fixed; a panel sliding 20 cm in its own plane is prismatic."""
-    seq, truth = synthetic_sequence(motion, frames=6, size=(160, 120),
-                                    bias=0.00077 if motion == "fixed" else 0.0)
+    seq, truth = synthetic_sequence(
+        motion, frames=6, size=(160, 120), bias=0.00077 if motion == "fixed" else 0.0
+    )
     res = track_sequence(seq, MaskFile().segment(seq), CFG)
     est = _estimate(res)
     assert est.type == expected

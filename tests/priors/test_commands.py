@@ -7,13 +7,32 @@ from hiddenkin.cli import main
 
 def test_train_then_eval(tmp_path, capsys):
     out = tmp_path / "ck" / "tiny.npz"
-    assert main(["prior", "train", "--epochs", "1", "--limit", "2", "--views", "1",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["prior", "train", "--epochs", "1", "--limit", "2", "--views", "1", "--out", str(out)])
+        == 0
+    )
     assert out.is_file() and out.with_suffix(".json").is_file()
     assert out.with_suffix(".png").is_file()
     res = tmp_path / "eval.json"
-    assert main(["prior", "eval", "--split", "val_drawer", "--limit", "2", "--checkpoint",
-                 str(out), "--particles", "32", "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "prior",
+                "eval",
+                "--split",
+                "val_drawer",
+                "--limit",
+                "2",
+                "--checkpoint",
+                str(out),
+                "--particles",
+                "32",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     doc = json.loads(res.read_text())
     assert doc["splits"]["val_drawer"]["n"] == 2
     assert res.with_suffix(".png").is_file()
@@ -22,8 +41,25 @@ def test_train_then_eval(tmp_path, capsys):
 
 
 def test_eval_geometric_json_line(capsys):
-    assert main(["prior", "eval", "--split", "train_door", "--prior", "geometric",
-                 "--limit", "2", "--particles", "32", "--estimate", "mode"]) == 0
+    assert (
+        main(
+            [
+                "prior",
+                "eval",
+                "--split",
+                "train_door",
+                "--prior",
+                "geometric",
+                "--limit",
+                "2",
+                "--particles",
+                "32",
+                "--estimate",
+                "mode",
+            ]
+        )
+        == 0
+    )
     last = capsys.readouterr().out.strip().splitlines()[-1]
     doc = json.loads(last)
     assert doc["prior"] == "geometric" and doc["splits"]["train_door"]["n"] == 2

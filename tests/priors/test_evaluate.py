@@ -24,7 +24,14 @@ def test_mode_estimate_picks_the_dominant_hinge():
 
 
 def test_format_table_handles_missing_values():
-    row = {"n": 2, "type_acc": 0.5, "asr10": 0.5, "asr20": 0.5, "mean_confidence": 0.9,
-           "mean_true_type_mass": 0.5, "median_axis_err_deg": None,
-           "median_pivot_err_cm": None}
+    row = {
+        "n": 2,
+        "type_acc": 0.5,
+        "asr10": 0.5,
+        "asr20": 0.5,
+        "mean_confidence": 0.9,
+        "mean_true_type_mass": 0.5,
+        "median_axis_err_deg": None,
+        "median_pivot_err_cm": None,
+    }
     assert "-" in format_table({"x": row}).splitlines()[-1]

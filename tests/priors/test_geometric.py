@@ -93,8 +93,16 @@ def test_unknown_side_hedges_both_sides():
     assert abs(w[cos > 0.9].sum() - w[cos < -0.9].sum()) < 1e-5
 
 
-@pytest.mark.parametrize("bad", [dict(floor=0.0), dict(fixed_mass=1.0), dict(pivot_jitter=-1),
-                                 dict(axis_jitter_deg=120.0), dict(cue_softness=0.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(floor=0.0),
+        dict(fixed_mass=1.0),
+        dict(pivot_jitter=-1),
+        dict(axis_jitter_deg=120.0),
+        dict(cue_softness=0.0),
+    ],
+)
 def test_config_validation(bad):
     with pytest.raises(ValueError, match="GeometricPrior"):
         GeometricPrior(**bad)

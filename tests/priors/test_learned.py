@@ -137,8 +137,9 @@ def test_retrain_fits_its_training_objects(tmp_path):
     from hiddenkin.priors.data import load_objects, observe_objects
     from hiddenkin.priors.train import TrainConfig, train_learned_prior
 
-    cfg = TrainConfig(epochs=150, limit=12, views=3, batch_size=64,
-                      model=LearnedPriorConfig(hidden=64))
+    cfg = TrainConfig(
+        epochs=150, limit=12, views=3, batch_size=64, model=LearnedPriorConfig(hidden=64)
+    )
     res = train_learned_prior(cfg, progress=False)
     assert res.history[-1]["train_nll"] < res.history[0]["train_nll"] - 5
     objs = load_objects("train_door", 12) + load_objects("train_drawer", 12)

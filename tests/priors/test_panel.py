@@ -14,8 +14,11 @@ from hiddenkin.priors.synthetic import synthetic_part
 @pytest.mark.parametrize("cues", ["object", "handle"])
 def test_normal_points_out_of_the_object(seed, cues):
     sp = synthetic_part("door", "left", seed=seed, with_object=cues == "object")
-    obs = sp.obs if cues == "object" else PartObservation(
-        sp.obs.part_points, None, sp.obs.handle_pos, sp.obs.handle_dir)
+    obs = (
+        sp.obs
+        if cues == "object"
+        else PartObservation(sp.obs.part_points, None, sp.obs.handle_pos, sp.obs.handle_dir)
+    )
     p = fit_panel(obs)
     want = torch.as_tensor(sp.normal, dtype=torch.float32)
     assert bool(p.outward_known[0])
@@ -58,6 +61,7 @@ def test_stray_points_do_not_move_the_edges():
     clean = fit_panel(sp.obs)
     pp = sp.obs.part_points.clone()
     pp[0, :2] = pp[0, :2] + torch.tensor([0.0, 0.0, 0.5])  # two points leak 50 cm up
-    leaky = fit_panel(PartObservation(pp, sp.obs.object_points, sp.obs.handle_pos,
-                                      sp.obs.handle_dir))
+    leaky = fit_panel(
+        PartObservation(pp, sp.obs.object_points, sp.obs.handle_pos, sp.obs.handle_dir)
+    )
     assert torch.allclose(leaky.half_extent, clean.half_extent, atol=5e-3)

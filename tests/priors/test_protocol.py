@@ -9,15 +9,25 @@ from hiddenkin.priors.synthetic import synthetic_part
 
 
 def _batch(**kw) -> PartObservation:
-    parts = [synthetic_part("door", "left", seed=0, **kw),
-             synthetic_part("drawer", seed=1, **kw),
-             synthetic_part("door", "top", seed=2, **kw)]
-    cat = lambda f: None if getattr(parts[0].obs, f) is None else torch.cat(  # noqa: E731
-        [getattr(p.obs, f) for p in parts])
+    parts = [
+        synthetic_part("door", "left", seed=0, **kw),
+        synthetic_part("drawer", seed=1, **kw),
+        synthetic_part("door", "top", seed=2, **kw),
+    ]
+
+    def cat(f):
+        if getattr(parts[0].obs, f) is None:
+            return None
+        return torch.cat([getattr(p.obs, f) for p in parts])
+
     pp = [p.obs.part_points for p in parts]
     n = min(x.shape[1] for x in pp)
-    return PartObservation(torch.cat([x[:, :n] for x in pp]), cat("object_points"),
-                           cat("handle_pos"), cat("handle_dir"))
+    return PartObservation(
+        torch.cat([x[:, :n] for x in pp]),
+        cat("object_points"),
+        cat("handle_pos"),
+        cat("handle_dir"),
+    )
 
 
 @pytest.fixture(scope="module", params=PRIORS)
@@ -27,8 +37,11 @@ def prior(request) -> Prior:
 
 @pytest.mark.parametrize("cues", ["all", "no_object", "none"])
 def test_shapes_weights_and_canonical_pivots(prior, cues):
-    kw = {"all": {}, "no_object": {"with_object": False},
-          "none": {"with_object": False, "with_handle": False}}[cues]
+    kw = {
+        "all": {},
+        "no_object": {"with_object": False},
+        "none": {"with_object": False, "with_handle": False},
+    }[cues]
     obs = _batch(**kw)
     k = 64
     h = prior.sample(obs, k, torch.Generator().manual_seed(0))
@@ -61,8 +74,12 @@ def test_deterministic_under_a_seeded_generator(prior):
 
 def test_float64_input(prior):
     obs = _batch()
-    obs64 = PartObservation(*(None if t is None else t.double() for t in (
-        obs.part_points, obs.object_points, obs.handle_pos, obs.handle_dir)))
+    obs64 = PartObservation(
+        *(
+            None if t is None else t.double()
+            for t in (obs.part_points, obs.object_points, obs.handle_pos, obs.handle_dir)
+        )
+    )
     h = prior.sample(obs64, 30, torch.Generator().manual_seed(0))
     assert h.axis.dtype == torch.float64
 
@@ -71,8 +88,11 @@ def test_nan_rows_are_ignored(prior):
     obs = _batch()
     pp = obs.part_points.clone()
     pp[:, ::5] = float("nan")
-    h = prior.sample(PartObservation(pp, obs.object_points, obs.handle_pos, obs.handle_dir),
-                     40, torch.Generator().manual_seed(0))
+    h = prior.sample(
+        PartObservation(pp, obs.object_points, obs.handle_pos, obs.handle_dir),
+        40,
+        torch.Generator().manual_seed(0),
+    )
     assert bool(torch.isfinite(h.axis).all() & torch.isfinite(h.log_weights).all())
 
 
@@ -99,12 +119,14 @@ def test_inference_does_not_import_mujoco():
     import subprocess
     import sys
 
-    code = ("import sys, torch; from hiddenkin.priors import get_prior; "
-            "from hiddenkin.priors.synthetic import synthetic_part; "
-            "o = synthetic_part('door').obs; "
-            "[get_prior(n).sample(o, 30, torch.Generator().manual_seed(0)) "
-            "for n in ('uniform', 'geometric', 'learned')]; "
-            "assert 'mujoco' not in sys.modules, 'mujoco was imported'")
+    code = (
+        "import sys, torch; from hiddenkin.priors import get_prior; "
+        "from hiddenkin.priors.synthetic import synthetic_part; "
+        "o = synthetic_part('door').obs; "
+        "[get_prior(n).sample(o, 30, torch.Generator().manual_seed(0)) "
+        "for n in ('uniform', 'geometric', 'learned')]; "
+        "assert 'mujoco' not in sys.modules, 'mujoco was imported'"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
 
@@ -115,9 +137,11 @@ def test_missing_handle_direction_rows(name):
     hd = obs.handle_dir.clone()
     hd[0] = float("nan")  # a knob: no long direction
     hd[1] = 0.0
-    h = get_prior(name).sample(PartObservation(obs.part_points, obs.object_points,
-                                               obs.handle_pos, hd),
-                               40, torch.Generator().manual_seed(0))
+    h = get_prior(name).sample(
+        PartObservation(obs.part_points, obs.object_points, obs.handle_pos, hd),
+        40,
+        torch.Generator().manual_seed(0),
+    )
     assert bool(torch.isfinite(h.log_weights).all() & torch.isfinite(h.axis).all())
 
 

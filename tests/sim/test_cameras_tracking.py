@@ -311,8 +311,8 @@ def test_exact_occluder_tests_agree_with_mj_ray(seed):
     quat /= np.linalg.norm(quat)
     size = rng.uniform(0.05, 0.3, 3)
     kind, name = [(1, "box"), (2, "cylinder"), (3, "sphere")][seed % 3]
-    xml = f"""<mujoco><worldbody><body pos="0.1 -0.2 0.3" quat="{' '.join(map(str, quat))}">
-      <geom type="{name}" size="{' '.join(map(str, size))}"/></body></worldbody></mujoco>"""
+    xml = f"""<mujoco><worldbody><body pos="0.1 -0.2 0.3" quat="{" ".join(map(str, quat))}">
+      <geom type="{name}" size="{" ".join(map(str, size))}"/></body></worldbody></mujoco>"""
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)

@@ -14,9 +14,11 @@ from hiddenkin.sim.transforms import (
     rotation_error,
 )
 
-quats = arrays(np.float64, 4, elements=st.floats(-1, 1)).filter(
-    lambda q: np.linalg.norm(q) > 0.1
-).map(lambda q: q / np.linalg.norm(q))
+quats = (
+    arrays(np.float64, 4, elements=st.floats(-1, 1))
+    .filter(lambda q: np.linalg.norm(q) > 0.1)
+    .map(lambda q: q / np.linalg.norm(q))
+)
 vecs = arrays(np.float64, 3, elements=st.floats(-2, 2))
 
 

@@ -1147,8 +1147,7 @@ def reset_rows(
         types=torch.where(sel, hypotheses.types, h.types),
         axis=torch.where(sel[..., None], hypotheses.axis.to(h.axis.dtype), h.axis),
         pivot=torch.where(sel[..., None], hypotheses.pivot.to(h.pivot.dtype), h.pivot),
-        log_weights=torch.where(sel, hypotheses.log_weights.to(h.log_weights.dtype),
-                                h.log_weights),
+        log_weights=torch.where(sel, hypotheses.log_weights.to(h.log_weights.dtype), h.log_weights),
         reference=torch.where(sel, hypotheses.reference.to(h.reference.dtype), h.reference),
     )
     loglik = torch.where(sel, torch.zeros_like(state.loglik), state.loglik)
@@ -1301,5 +1300,10 @@ class ArticulationBelief:
         if "estimate" not in self._cache:
             self._cache["estimate"] = point_estimate(self._state.hypotheses)
         e = self._cache["estimate"]
-        return replace(e, type=e.type.clone(), type_probs=e.type_probs.clone(),
-                       axis=e.axis.clone(), pivot=e.pivot.clone())
+        return replace(
+            e,
+            type=e.type.clone(),
+            type_probs=e.type_probs.clone(),
+            axis=e.axis.clone(),
+            pivot=e.pivot.clone(),
+        )

@@ -101,8 +101,10 @@ def _load_input(args: argparse.Namespace):
     if not is_sequence(args.tracks):
         return load_tracks(args.tracks, units=args.units)
     res = tracks_from_sequence(args, args.tracks)
-    return Tracks(**{k: v for k, v in res.arrays().items() if k != "registration_sigma"},
-                  registration_sigma=res.registration_sigma)
+    return Tracks(
+        **{k: v for k, v in res.arrays().items() if k != "registration_sigma"},
+        registration_sigma=res.registration_sigma,
+    )
 
 
 def _synth(args: argparse.Namespace) -> int:
@@ -143,8 +145,11 @@ def register(sub: argparse._SubParsersAction) -> None:
             f"{EXIT_NO_ESTIMATE} (insufficient_points, poor_fit; the JSON is printed)."
         ),
     )
-    p.add_argument("tracks", help="path to TRACKS.npz, or an RGB-D sequence folder / ROS bag "
-                   "(tracked first with `hiddenkin track`'s defaults)")
+    p.add_argument(
+        "tracks",
+        help="path to TRACKS.npz, or an RGB-D sequence folder / ROS bag "
+        "(tracked first with `hiddenkin track`'s defaults)",
+    )
     p.add_argument(
         "--units",
         choices=("m", "mm"),
@@ -194,7 +199,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--steps", type=int_range(1, 100_000), default=20)
     s.add_argument("--points", type=int_range(3, 1_000_000), default=300)
     s.add_argument(
-        "--opening", type=float_range(0.0, 10.0), default=None,
+        "--opening",
+        type=float_range(0.0, 10.0),
+        default=None,
         help="total displacement (rad or m)",
     )
     s.add_argument("--noise", type=float_range(0.0, 1.0), default=0.0015)

@@ -340,8 +340,12 @@ def _entropy_terms_fused(h: Hypotheses, min_bandwidth: float, count: Count) -> d
     from hiddenkin.articulation.fused import entropy_kernel
 
     out, err = entropy_kernel(
-        to_numpy(h.types), to_numpy(h.log_weights), to_numpy(h.axis), to_numpy(h.pivot),
-        float(min_bandwidth), count == "ess",
+        to_numpy(h.types),
+        to_numpy(h.log_weights),
+        to_numpy(h.axis),
+        to_numpy(h.pivot),
+        float(min_bandwidth),
+        count == "ess",
     )
     if err.any():
         jt = JointType(int(err[err > 0][0]) - 1)

@@ -166,11 +166,14 @@ def estimate_from_tracks(
     if tracks.registration_sigma and cfg.shared_sigma is None:
         cfg = BeliefConfig(**{**cfg.__dict__, "shared_sigma": tracks.registration_sigma})
     gen = torch.Generator().manual_seed(int(seed))
+
     def batch(a: np.ndarray | None) -> torch.Tensor | None:
         return None if a is None else torch.tensor(a[None], dtype=torch.float32)
 
     obs = PartObservation(
-        batch(tracks.part_points), batch(tracks.object_points), batch(tracks.handle_pos),
+        batch(tracks.part_points),
+        batch(tracks.object_points),
+        batch(tracks.handle_pos),
         batch(tracks.handle_dir),
     )
     hyps = make_prior(prior).sample(obs, particles, gen)
@@ -187,8 +190,7 @@ def estimate_from_tracks(
         entropy.append(float(belief.entropy()[0]))
         history.append(belief.type_probs()[0].tolist())
     ev = belief.evidence(evidence)[0]
-    return _result(point_estimate(belief.hypotheses), ev, entropy, history,
-                   len(tracks.points) - 1)
+    return _result(point_estimate(belief.hypotheses), ev, entropy, history, len(tracks.points) - 1)
 
 
 def _result(est, ev: Evidence, entropy: list[float], history: list, steps: int) -> EstimateResult:

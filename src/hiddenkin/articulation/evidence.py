@@ -328,8 +328,14 @@ def assess_batch(
     cut = c.trim_chi2 if c.trim else math.inf
     return [
         assess_motion(
-            anchor[i], last[i], int(frames_used[i]), sigma=c.sigma, sigma_min=c.sigma_min,
-            trim_chi2=cut, trim_iterations=c.trim_iterations, min_points=c.min_points,
+            anchor[i],
+            last[i],
+            int(frames_used[i]),
+            sigma=c.sigma,
+            sigma_min=c.sigma_min,
+            trim_chi2=cut,
+            trim_iterations=c.trim_iterations,
+            min_points=c.min_points,
             config=config,
         )
         for i in range(n)

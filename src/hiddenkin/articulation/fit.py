@@ -376,9 +376,7 @@ def log_likelihood(
     moving = types != _FIX
     if occam == "laplace":
         lam = (temperature * curv / (2 * sig2)).clamp_min(1e-300)
-        log_width = torch.where(
-            types == _REV, math.log(dq_range[0]), math.log(dq_range[1])
-        )
+        log_width = torch.where(types == _REV, math.log(dq_range[0]), math.log(dq_range[1]))
         term = (0.5 * (math.log(2 * math.pi) - torch.log(lam)) - log_width).clamp_max(0)
         ll = ll + torch.where(moving, term, 0.0)
     elif occam == "bic":
@@ -492,19 +490,23 @@ def pack_stats(st: MotionStats) -> Tensor:
     origin (the layout of :mod:`hiddenkin.articulation.fused`)."""
     if st.packed is not None:
         return st.packed
-    return torch.cat(
-        [
-            st.m[:, None],
-            st.sx,
-            st.sy,
-            st.sxy.reshape(-1, 9),
-            st.wxy,
-            st.sxx[:, None],
-            st.syy[:, None],
-            st.origin,
-        ],
-        1,
-    ).to(_F64).contiguous()
+    return (
+        torch.cat(
+            [
+                st.m[:, None],
+                st.sx,
+                st.sy,
+                st.sxy.reshape(-1, 9),
+                st.wxy,
+                st.sxx[:, None],
+                st.syy[:, None],
+                st.origin,
+            ],
+            1,
+        )
+        .to(_F64)
+        .contiguous()
+    )
 
 
 def unpack_stats(packed: Tensor, count: Tensor) -> MotionStats:
@@ -684,8 +686,9 @@ def rigid_fit_numpy(
         res = yc - xc @ r.T - t
         r2 = (res * res).sum(1)
         sub = r2[::stride][keep[::stride]]
-        lower_median = np.partition(sub, (len(sub) - 1) // 2)[(len(sub) - 1) // 2] \
-            if len(sub) else 0.0  # torch.nanmedian's convention
+        lower_median = (
+            np.partition(sub, (len(sub) - 1) // 2)[(len(sub) - 1) // 2] if len(sub) else 0.0
+        )  # torch.nanmedian's convention
         scale = max(math.sqrt(float(lower_median) / CHI2_3_MEDIAN), min_scale)
         if math.isinf(chi2_cut):
             break

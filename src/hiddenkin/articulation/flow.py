@@ -217,8 +217,14 @@ def _belief_flow_fused(
 
     out = torch.empty(points.shape, dtype=points.dtype)
     err = flow_kernel(
-        to_numpy(h.types), to_numpy(h.log_weights), to_numpy(h.axis), to_numpy(h.pivot),
-        to_numpy(h.reference, np.float64), to_numpy(points), to_numpy(mask), float(tol),
+        to_numpy(h.types),
+        to_numpy(h.log_weights),
+        to_numpy(h.axis),
+        to_numpy(h.pivot),
+        to_numpy(h.reference, np.float64),
+        to_numpy(points),
+        to_numpy(mask),
+        float(tol),
         out.numpy(),
     )
     if err.any():

@@ -237,8 +237,9 @@ def kabsch_kernel(stats):
 
 
 @njit(cache=True, error_model="numpy")
-def _trim_env(x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r, trans,
-              residual, inliers):
+def _trim_env(
+    x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r, trans, residual, inliers
+):
     """:func:`trimmed_stats_kernel` for one environment: ``x``, ``y`` ``(M, 3)``; writes the
     packed stats ``st``, rotation ``r``, world translation ``trans``, the residuals and the
     inlier mask; returns ``(scale, count, valid)``: the kept and the valid points."""
@@ -320,8 +321,8 @@ def _trim_env(x, y, weights, use_weights, chi2_cut, min_scale, iterations, st, r
         if keep[j] and w[j] > 0:
             c += 1
     for a in range(3):
-        trans[a] = t[a] + origin[a] - (
-            r[a, 0] * origin[0] + r[a, 1] * origin[1] + r[a, 2] * origin[2]
+        trans[a] = (
+            t[a] + origin[a] - (r[a, 0] * origin[0] + r[a, 1] * origin[1] + r[a, 2] * origin[2])
         )
     return scale, c, cnt
 
@@ -358,8 +359,18 @@ def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterat
     for i in range(n):
         wi = weights[i] if use_weights else weights[0]
         scale[i], count[i], _ = _trim_env(
-            x[i], y[i], wi, use_weights, chi2_cut, min_scale, iterations, stats[i], rot[i],
-            trans[i], residual[i], inliers[i],
+            x[i],
+            y[i],
+            wi,
+            use_weights,
+            chi2_cut,
+            min_scale,
+            iterations,
+            stats[i],
+            rot[i],
+            trans[i],
+            residual[i],
+            inliers[i],
         )
     return stats, rot, trans, residual, inliers, scale, count
 
@@ -386,7 +397,7 @@ def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_
         csy = c0 * st[_SY] + c1 * st[_SY + 1] + c2 * st[_SY + 2]
         uc = u0 * c0 + u1 * c1 + u2 * c2
         cc = c0 * c0 + c1 * c1 + c2 * c2
-        s = st[_SXY:_SXY + 9]
+        s = st[_SXY : _SXY + 9]
         v0 = u0 * s[0] + u1 * s[3] + u2 * s[6]
         v1 = u0 * s[1] + u1 * s[4] + u2 * s[7]
         v2 = u0 * s[2] + u1 * s[5] + u2 * s[8]
@@ -432,22 +443,56 @@ def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_
 
 
 @njit(cache=True, error_model="numpy")
-def _score(st_new, st_prev, with_prev, beta, tp, u0, u1, u2, p0, p1, p2, sig2_new, sig2_prev,
-           temp, occam, log_w_rev, log_w_pri, opening):
+def _score(
+    st_new,
+    st_prev,
+    with_prev,
+    beta,
+    tp,
+    u0,
+    u1,
+    u2,
+    p0,
+    p1,
+    p2,
+    sig2_new,
+    sig2_prev,
+    temp,
+    occam,
+    log_w_rev,
+    log_w_pri,
+    opening,
+):
     """A candidate's log-likelihoods of the previous and the new frame, and the tempered
     target ``(1 - beta) ll_prev + beta ll_new`` (``ll_prev = 0`` without ``with_prev``)."""
-    ln = _loglik(st_new, tp, u0, u1, u2, p0, p1, p2, sig2_new, temp, occam, log_w_rev,
-                 log_w_pri, opening)
+    ln = _loglik(
+        st_new, tp, u0, u1, u2, p0, p1, p2, sig2_new, temp, occam, log_w_rev, log_w_pri, opening
+    )
     lp = 0.0
     if with_prev:
-        lp = _loglik(st_prev, tp, u0, u1, u2, p0, p1, p2, sig2_prev, temp, occam, log_w_rev,
-                     log_w_pri, opening)
+        lp = _loglik(
+            st_prev,
+            tp,
+            u0,
+            u1,
+            u2,
+            p0,
+            p1,
+            p2,
+            sig2_prev,
+            temp,
+            occam,
+            log_w_rev,
+            log_w_pri,
+            opening,
+        )
     return lp, ln, (1 - beta) * lp + beta * ln
 
 
 @njit(cache=True, error_model="numpy")
-def log_likelihood_kernel(stats, types, axis, pivot, sigma, temp, occam, log_w_rev, log_w_pri,
-                          opening):
+def log_likelihood_kernel(
+    stats, types, axis, pivot, sigma, temp, occam, log_w_rev, log_w_pri, opening
+):
     """``(N, K)`` log-likelihoods of every particle (for tests against the tensor path)."""
     n, k = types.shape
     out = np.empty((n, k))
@@ -455,9 +500,20 @@ def log_likelihood_kernel(stats, types, axis, pivot, sigma, temp, occam, log_w_r
         sig2 = sigma[i] * sigma[i]
         for j in range(k):
             out[i, j] = _loglik(
-                stats[i], types[i, j], axis[i, j, 0], axis[i, j, 1], axis[i, j, 2],
-                pivot[i, j, 0], pivot[i, j, 1], pivot[i, j, 2], sig2, temp, occam,
-                log_w_rev, log_w_pri, opening,
+                stats[i],
+                types[i, j],
+                axis[i, j, 0],
+                axis[i, j, 1],
+                axis[i, j, 2],
+                pivot[i, j, 0],
+                pivot[i, j, 1],
+                pivot[i, j, 2],
+                sig2,
+                temp,
+                occam,
+                log_w_rev,
+                log_w_pri,
+                opening,
             )
     return out
 
@@ -753,8 +809,24 @@ def _plane_noise(rs, u0, u1, u2, s, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _log_q(tp, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot, pri_axis, ref, qa_rev, qa_pri, qb,
-           qc, opening_only):
+def _log_q(
+    tp,
+    a0,
+    a1,
+    a2,
+    q0,
+    q1,
+    q2,
+    rev_axis,
+    rev_pivot,
+    pri_axis,
+    ref,
+    qa_rev,
+    qa_pri,
+    qb,
+    qc,
+    opening_only,
+):
     """log density of the data-driven independence proposal at one particle.
 
     Component ``c`` contributes ``qa + qb[c] (u . mu) - qc[c] |p - centre|^2`` (revolute:
@@ -927,8 +999,22 @@ def _anchored_env(
     r_i = ref[i]
     for j in range(k):
         c0[j] = loglik_in[i, j]
-        c1[j] = _loglik(sn, tp[j], ax[j, 0], ax[j, 1], ax[j, 2], pv[j, 0], pv[j, 1],
-                        pv[j, 2], sgn2, temp, occam, lw_rev, lw_pri, opening)
+        c1[j] = _loglik(
+            sn,
+            tp[j],
+            ax[j, 0],
+            ax[j, 1],
+            ax[j, 2],
+            pv[j, 0],
+            pv[j, 1],
+            pv[j, 2],
+            sgn2,
+            temp,
+            occam,
+            lw_rev,
+            lw_pri,
+            opening,
+        )
         incr[j] = c1[j] - c0[j]
     first_ess[i] = _ess_shifted(lw, incr, 1.0)
     # Proposal centres: the screw axis of the rigid fit, the mean displacement.
@@ -997,8 +1083,24 @@ def _anchored_env(
             q0, q1, q2 = pv[j, 0], pv[j, 1], pv[j, 2]
             cur_c0, cur_c1 = c0[j], c1[j]
             ll = (1 - b) * cur_c0 + b * cur_c1
-            lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot, pri_axis, r_i,
-                          qa_rev, qa_pri, qb, qc, opening)
+            lq_c = _log_q(
+                t_j,
+                a0,
+                a1,
+                a2,
+                q0,
+                q1,
+                q2,
+                rev_axis,
+                rev_pivot,
+                pri_axis,
+                r_i,
+                qa_rev,
+                qa_pri,
+                qb,
+                qc,
+                opening,
+            )
             is_rev = t_j == _REV
             for _ in range(sweeps):
                 # Random walk: axis on the sphere, pivot in the plane normal to it.
@@ -1024,20 +1126,55 @@ def _anchored_env(
                     g1 = q1 - (r_i[1] + e1 - de * a1)
                     g2 = q2 - (r_i[2] + e2 - de * a2)
                     log_ratio = (
-                        noise[0] * noise[0] + noise[1] * noise[1] + noise[2] * noise[2]
+                        noise[0] * noise[0]
+                        + noise[1] * noise[1]
+                        + noise[2] * noise[2]
                         - (g0 * g0 + g1 * g1 + g2 * g2)
                     ) / (2 * s_pv * s_pv)
                 else:
                     r0, r1, r2_ = q0, q1, q2
                     log_ratio = 0.0
-                p0_, n0, ll_new = _score(sn, sp_row, need_prev and has_prev, b, t_j, b0, b1,
-                                         b2, r0, r1, r2_, sgn2, sgp2, temp, occam, lw_rev,
-                                         lw_pri, opening)
+                p0_, n0, ll_new = _score(
+                    sn,
+                    sp_row,
+                    need_prev and has_prev,
+                    b,
+                    t_j,
+                    b0,
+                    b1,
+                    b2,
+                    r0,
+                    r1,
+                    r2_,
+                    sgn2,
+                    sgp2,
+                    temp,
+                    occam,
+                    lw_rev,
+                    lw_pri,
+                    opening,
+                )
                 if math.log(_uniform(rs)) < ll_new - ll + log_ratio:
                     a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
                     cur_c0, cur_c1, ll = p0_, n0, ll_new
-                    lq_c = _log_q(t_j, a0, a1, a2, q0, q1, q2, rev_axis, rev_pivot,
-                                  pri_axis, r_i, qa_rev, qa_pri, qb, qc, opening)
+                    lq_c = _log_q(
+                        t_j,
+                        a0,
+                        a1,
+                        a2,
+                        q0,
+                        q1,
+                        q2,
+                        rev_axis,
+                        rev_pivot,
+                        pri_axis,
+                        r_i,
+                        qa_rev,
+                        qa_pri,
+                        qb,
+                        qc,
+                        opening,
+                    )
                     n_rw += 1.0
                 # Data-driven independence proposal around the fitted screw axis.
                 comp = min(int(_uniform(rs) * n_comp), n_comp - 1)
@@ -1080,11 +1217,44 @@ def _anchored_env(
                     r2_ = r_i[2] + e2 - de * b2 + noise[2]
                 else:
                     r0, r1, r2_ = r_i[0], r_i[1], r_i[2]
-                p0_, n0, ll_new = _score(sn, sp_row, need_prev and has_prev, b, t_j, b0, b1,
-                                         b2, r0, r1, r2_, sgn2, sgp2, temp, occam, lw_rev,
-                                         lw_pri, opening)
-                lq_new = _log_q(t_j, b0, b1, b2, r0, r1, r2_, rev_axis, rev_pivot, pri_axis,
-                                r_i, qa_rev, qa_pri, qb, qc, opening)
+                p0_, n0, ll_new = _score(
+                    sn,
+                    sp_row,
+                    need_prev and has_prev,
+                    b,
+                    t_j,
+                    b0,
+                    b1,
+                    b2,
+                    r0,
+                    r1,
+                    r2_,
+                    sgn2,
+                    sgp2,
+                    temp,
+                    occam,
+                    lw_rev,
+                    lw_pri,
+                    opening,
+                )
+                lq_new = _log_q(
+                    t_j,
+                    b0,
+                    b1,
+                    b2,
+                    r0,
+                    r1,
+                    r2_,
+                    rev_axis,
+                    rev_pivot,
+                    pri_axis,
+                    r_i,
+                    qa_rev,
+                    qa_pri,
+                    qb,
+                    qc,
+                    opening,
+                )
                 if math.log(_uniform(rs)) < ll_new - ll + lq_c - lq_new:
                     a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
                     cur_c0, cur_c1, ll, lq_c = p0_, n0, ll_new, lq_new
@@ -1374,8 +1544,25 @@ def _update_outputs(n, m, k):
 
 
 @njit(cache=True, error_model="numpy")
-def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
-                fparams, consts, kap, sp, levels, seed, out):
+def _update_env(
+    i,
+    x,
+    y,
+    trim,
+    min_points,
+    sigma_fixed,
+    sigma_min,
+    belief,
+    prev,
+    has_prev,
+    fparams,
+    consts,
+    kap,
+    sp,
+    levels,
+    seed,
+    out,
+):
     """Environment ``i`` of :func:`update_kernel`: trimming and statistics, the usability
     test and sigma, then the anchored update."""
     chi2_cut, min_scale, iterations = trim
@@ -1386,8 +1573,18 @@ def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
     stats, rot, trans, residual, inliers, scale, count = out[:7]
     usable, sigma, frac = out[7], out[8], out[9]
     scale[i], count[i], n_valid = _trim_env(
-        x[i], y[i], np.empty(0), False, chi2_cut, min_scale, iterations, stats[i], rot[i],
-        trans[i], residual[i], inliers[i],
+        x[i],
+        y[i],
+        np.empty(0),
+        False,
+        chi2_cut,
+        min_scale,
+        iterations,
+        stats[i],
+        rot[i],
+        trans[i],
+        residual[i],
+        inliers[i],
     )
     w = max(stats[i, _M], 1e-300)
     spread2 = stats[i, _SXX] / w - (
@@ -1400,16 +1597,61 @@ def _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
         sigma[i] = np.sqrt(sigma[i] * sigma[i] + stats[i, _M] * shared * shared)
     frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
-        i, usable, types, axis, pivot, ref, lw, loglik, stats, sigma, st_prev, sig_prev,
-        has_prev, rot, trans, fparams, qa_rev, qa_pri, qb, qc, kap, sp, max_levels,
-        sweeps_plain, sweeps_resampled, seed, out[10], out[11], out[12], out[13], out[14],
-        out[15], out[16], out[17], out[18],
+        i,
+        usable,
+        types,
+        axis,
+        pivot,
+        ref,
+        lw,
+        loglik,
+        stats,
+        sigma,
+        st_prev,
+        sig_prev,
+        has_prev,
+        rot,
+        trans,
+        fparams,
+        qa_rev,
+        qa_pri,
+        qb,
+        qc,
+        kap,
+        sp,
+        max_levels,
+        sweeps_plain,
+        sweeps_resampled,
+        seed,
+        out[10],
+        out[11],
+        out[12],
+        out[13],
+        out[14],
+        out[15],
+        out[16],
+        out[17],
+        out[18],
     )
 
 
 @njit(cache=True, error_model="numpy")
-def update_kernel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
-                  fparams, kap, sp, levels, seed):
+def update_kernel(
+    x,
+    y,
+    trim,
+    min_points,
+    sigma_fixed,
+    sigma_min,
+    belief,
+    prev,
+    has_prev,
+    fparams,
+    kap,
+    sp,
+    levels,
+    seed,
+):
     """One anchored update of every environment: :func:`trimmed_stats_kernel`, then the
     re-weighting, tempering, resampling and moves of :func:`_anchored_env`.
 
@@ -1438,28 +1680,77 @@ def update_kernel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, 
     out = _update_outputs(n, m, k)
     consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
     for i in range(n):
-        _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
-                    fparams, consts, kap, sp, levels, seed, out)
+        _update_env(
+            i,
+            x,
+            y,
+            trim,
+            min_points,
+            sigma_fixed,
+            sigma_min,
+            belief,
+            prev,
+            has_prev,
+            fparams,
+            consts,
+            kap,
+            sp,
+            levels,
+            seed,
+            out,
+        )
     return out
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def update_kernel_parallel(x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev,
-                           has_prev, fparams, kap, sp, levels, seed):
+def update_kernel_parallel(
+    x,
+    y,
+    trim,
+    min_points,
+    sigma_fixed,
+    sigma_min,
+    belief,
+    prev,
+    has_prev,
+    fparams,
+    kap,
+    sp,
+    levels,
+    seed,
+):
     """:func:`update_kernel` with the environments spread over Numba's threads (the same
     result: every environment has its own scratch space and random stream)."""
     n, m, k = x.shape[0], x.shape[1], belief[0].shape[1]
     out = _update_outputs(n, m, k)
     consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
     for i in prange(n):
-        _update_env(i, x, y, trim, min_points, sigma_fixed, sigma_min, belief, prev, has_prev,
-                    fparams, consts, kap, sp, levels, seed, out)
+        _update_env(
+            i,
+            x,
+            y,
+            trim,
+            min_points,
+            sigma_fixed,
+            sigma_min,
+            belief,
+            prev,
+            has_prev,
+            fparams,
+            consts,
+            kap,
+            sp,
+            levels,
+            seed,
+            out,
+        )
     return out
 
 
 @njit(cache=True, error_model="numpy")
-def proposal_log_density_kernel(types, axis, pivot, rev_axis, rev_pivot, pri_axis, ref, kap, sp,
-                                wide, wide_pivot, opening_only):
+def proposal_log_density_kernel(
+    types, axis, pivot, rev_axis, rev_pivot, pri_axis, ref, kap, sp, wide, wide_pivot, opening_only
+):
     """``(N, K)`` log density of the data-driven proposal (for tests against the tensor
     path); the centres are ``(N, 3)``."""
     n, k = types.shape
@@ -1468,8 +1759,21 @@ def proposal_log_density_kernel(types, axis, pivot, rev_axis, rev_pivot, pri_axi
     for i in range(n):
         for j in range(k):
             out[i, j] = _log_q(
-                types[i, j], axis[i, j, 0], axis[i, j, 1], axis[i, j, 2], pivot[i, j, 0],
-                pivot[i, j, 1], pivot[i, j, 2], rev_axis[i], rev_pivot[i], pri_axis[i], ref[i],
-                qa_rev, qa_pri, qb, qc, opening_only,
+                types[i, j],
+                axis[i, j, 0],
+                axis[i, j, 1],
+                axis[i, j, 2],
+                pivot[i, j, 0],
+                pivot[i, j, 1],
+                pivot[i, j, 2],
+                rev_axis[i],
+                rev_pivot[i],
+                pri_axis[i],
+                ref[i],
+                qa_rev,
+                qa_pri,
+                qb,
+                qc,
+                opening_only,
             )
     return out

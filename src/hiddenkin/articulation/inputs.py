@@ -25,8 +25,7 @@ def _to_tensor(name: str, value, expected: str) -> Tensor:
             raise InputTypeError(f"{name} must be a numeric array of {expected}, got {value.dtype}")
         return torch.from_numpy(np.ascontiguousarray(value))
     raise InputTypeError(
-        f"{name} must be a torch.Tensor or numpy.ndarray of {expected}, "
-        f"got {type(value).__name__}"
+        f"{name} must be a torch.Tensor or numpy.ndarray of {expected}, got {type(value).__name__}"
     )
 
 

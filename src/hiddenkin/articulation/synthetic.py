@@ -197,8 +197,12 @@ def two_part_tracks(
     noise = noise or TrackNoise()
     m_a = int(round(share * num_points))
     pts_a, frame = random_panel(rng, m_a)
-    pts_b = random_panel(rng, num_points - m_a, random_pose=False)[0] @ (frame / np.linalg.norm(
-        frame, axis=0)).T + pts_a.mean(0) + 0.8 * frame[:, 0]
+    pts_b = (
+        random_panel(rng, num_points - m_a, random_pose=False)[0]
+        @ (frame / np.linalg.norm(frame, axis=0)).T
+        + pts_a.mean(0)
+        + 0.8 * frame[:, 0]
+    )
     hinge = random_joint(rng, pts_a, frame, JointType.REVOLUTE)
     slide = SyntheticJoint(JointType.PRISMATIC, frame[:, 2].copy(), pts_b.mean(0))
     q = np.linspace(0.0, 1.0, steps + 1)

@@ -105,6 +105,7 @@ class Tracks:
         """The same tracks with every length multiplied by ``factor`` (directions kept)."""
         if factor == 1.0:
             return self
+
         def mul(a: np.ndarray | None) -> np.ndarray | None:
             return None if a is None else a * factor
 
@@ -114,7 +115,8 @@ class Tracks:
             part_points=self.part_points * factor,
             object_points=mul(self.object_points),
             handle_pos=mul(self.handle_pos),
-            registration_sigma=None if self.registration_sigma is None
+            registration_sigma=None
+            if self.registration_sigma is None
             else self.registration_sigma * factor,
         )
 

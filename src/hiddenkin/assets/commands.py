@@ -27,8 +27,10 @@ def _progress(i: int, n: int, t0: float, label: str) -> None:
     eta = el / max(i, 1) * (n - i)
     width = 30
     filled = int(width * i / max(n, 1))
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {i}/{n} "
-                     f"{el:5.1f}s eta {eta:5.1f}s {label[:40]:<40}")
+    sys.stderr.write(
+        f"\r[{'#' * filled}{'.' * (width - filled)}] {i}/{n} "
+        f"{el:5.1f}s eta {eta:5.1f}s {label[:40]:<40}"
+    )
     if i == n:
         sys.stderr.write("\n")
     sys.stderr.flush()
@@ -50,13 +52,18 @@ def generate(args: argparse.Namespace) -> int:
         to_urdf(obj, folder / "urdf")
         meta = object_meta(obj)
         (folder / "meta.json").write_text(json.dumps(meta, indent=1))
-        index.append({"name": obj.name, "kind": obj.kind, "family": obj.family,
-                      "joint": meta["joint"]["type"],
-                      "edit": (obj.params.get("edit") or {}).get("kind")})
+        index.append(
+            {
+                "name": obj.name,
+                "kind": obj.kind,
+                "family": obj.family,
+                "joint": meta["joint"]["type"],
+                "edit": (obj.params.get("edit") or {}).get("kind"),
+            }
+        )
         if not args.quiet:
             _progress(i + 1, len(objs), t0, obj.name)
-    (out / "index.json").write_text(json.dumps({"split": args.split, "objects": index},
-                                               indent=1))
+    (out / "index.json").write_text(json.dumps({"split": args.split, "objects": index}, indent=1))
     print(f"wrote {len(objs)} objects of {args.split} to {out}")
     if args.preview and objs:
         from hiddenkin.assets.render import contact_sheet
@@ -93,13 +100,19 @@ def show(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     if args.backend != "matplotlib":
         try:
-            rows = [np.concatenate([render_object(o, 0.0, 480, 400),
-                                    render_object(o, args.open, 480, 400)], 1) for o in objs]
+            rows = [
+                np.concatenate(
+                    [render_object(o, 0.0, 480, 400), render_object(o, args.open, 480, 400)], 1
+                )
+                for o in objs
+            ]
         except Exception as e:  # no OpenGL context
             if args.backend == "mujoco":
                 raise
-            print(f"offscreen rendering unavailable ({type(e).__name__}); using matplotlib",
-                  file=sys.stderr)
+            print(
+                f"offscreen rendering unavailable ({type(e).__name__}); using matplotlib",
+                file=sys.stderr,
+            )
         else:
             import matplotlib.image
 
@@ -130,8 +143,14 @@ def stats(args: argparse.Namespace) -> int:
     st = split_stats(load_split(args.split, args.limit))
     (out / "stats.json").write_text(json.dumps(st, indent=1))
     plot_stats(st, out / "stats.png", args.split)
-    print(json.dumps({k: st[k] for k in ("objects", "families", "looks", "joint_types",
-                                         "handle_kinds", "edits")}))
+    print(
+        json.dumps(
+            {
+                k: st[k]
+                for k in ("objects", "families", "looks", "joint_types", "handle_kinds", "edits")
+            }
+        )
+    )
     print(f"wrote {out / 'stats.json'} and {out / 'stats.png'}")
     return 0
 
@@ -147,15 +166,24 @@ def register(subparsers) -> None:
     g.add_argument("--out", required=True, help="output folder")
     g.add_argument("--limit", type=int, default=None, help="only the first N objects")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
-    g.add_argument("--preview", type=int, default=0, metavar="N",
-                   help="also render the first N objects into DIR/overview.png")
+    g.add_argument(
+        "--preview",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also render the first N objects into DIR/overview.png",
+    )
     g.set_defaults(func=generate)
     s = sub.add_parser("show", help="picture of one object (PNG)")
     s.add_argument("--split", required=True, choices=split_names())
     s.add_argument("--index", type=int, required=True)
     s.add_argument("--out", required=True, help="output PNG")
-    s.add_argument("--open", type=float, default=0.6,
-                   help="opening of the second view, fraction of the joint range")
+    s.add_argument(
+        "--open",
+        type=float,
+        default=0.6,
+        help="opening of the second view, fraction of the joint range",
+    )
     s.add_argument("--backend", choices=["auto", "mujoco", "matplotlib"], default="auto")
     s.set_defaults(func=show)
     ls = sub.add_parser("list", help="print a split's (seed, kind, family) entries")

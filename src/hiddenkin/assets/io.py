@@ -38,11 +38,13 @@ META_NAME = "meta.json"
 
 def _quat_to_mat(q: np.ndarray) -> np.ndarray:
     w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _mat_to_quat(r: np.ndarray) -> np.ndarray:
@@ -98,7 +100,7 @@ def to_mjcf(obj: ArticulatedObject, path: str | Path) -> Path:
 
 def _local_name(obj_name: str, name: str) -> str:
     pre = obj_name + "/"
-    return name[len(pre):] if name.startswith(pre) else name
+    return name[len(pre) :] if name.startswith(pre) else name
 
 
 def object_meta(obj: ArticulatedObject, target_link: str | None = None) -> dict:
@@ -168,19 +170,29 @@ def to_urdf(obj: ArticulatedObject, folder: str | Path) -> Path:
         if m.body_mass[b] > 0:
             inert = ET.SubElement(link, "inertial")
             rot = _quat_to_mat(m.body_iquat[b])
-            ET.SubElement(inert, "origin", xyz=_fmt(m.body_ipos[b] - off),
-                          rpy=_fmt(_mat_to_rpy(rot)))
+            ET.SubElement(
+                inert, "origin", xyz=_fmt(m.body_ipos[b] - off), rpy=_fmt(_mat_to_rpy(rot))
+            )
             ET.SubElement(inert, "mass", value=f"{float(m.body_mass[b]):.9g}")
             i1, i2, i3 = m.body_inertia[b]
-            ET.SubElement(inert, "inertia", ixx=f"{i1:.9g}", iyy=f"{i2:.9g}", izz=f"{i3:.9g}",
-                          ixy="0", ixz="0", iyz="0")
+            ET.SubElement(
+                inert,
+                "inertia",
+                ixx=f"{i1:.9g}",
+                iyy=f"{i2:.9g}",
+                izz=f"{i3:.9g}",
+                ixy="0",
+                ixz="0",
+                iyz="0",
+            )
         for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
             gname = _local_name(obj.name, m.geom(g).name) or f"geom{g}"
             gt = int(m.geom_type[g])
             size = m.geom_size[g]
             rgba = m.geom_rgba[g]
-            origin = dict(xyz=_fmt(m.geom_pos[g] - off),
-                          rpy=_fmt(_mat_to_rpy(_quat_to_mat(m.geom_quat[g]))))
+            origin = dict(
+                xyz=_fmt(m.geom_pos[g] - off), rpy=_fmt(_mat_to_rpy(_quat_to_mat(m.geom_quat[g])))
+            )
             for tag in ("visual", "collision"):
                 el = ET.SubElement(link, tag, name=gname)
                 ET.SubElement(el, "origin", **origin)
@@ -188,8 +200,9 @@ def to_urdf(obj: ArticulatedObject, folder: str | Path) -> Path:
                 if gt == int(mujoco.mjtGeom.mjGEOM_BOX):
                     ET.SubElement(geo, "box", size=_fmt(2 * size))
                 elif gt == int(mujoco.mjtGeom.mjGEOM_CYLINDER):
-                    ET.SubElement(geo, "cylinder", radius=f"{size[0]:.9g}",
-                                  length=f"{2 * size[1]:.9g}")
+                    ET.SubElement(
+                        geo, "cylinder", radius=f"{size[0]:.9g}", length=f"{2 * size[1]:.9g}"
+                    )
                 elif gt == int(mujoco.mjtGeom.mjGEOM_SPHERE):
                     ET.SubElement(geo, "sphere", radius=f"{size[0]:.9g}")
                 else:
@@ -225,11 +238,16 @@ def to_urdf(obj: ArticulatedObject, folder: str | Path) -> Path:
             j = int(m.body_jntadr[b])
             ET.SubElement(joint, "axis", xyz=_fmt(m.jnt_axis[j]))
             lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-math.pi, math.pi)
-            ET.SubElement(joint, "limit", lower=f"{lo:.9g}", upper=f"{hi:.9g}", effort="100",
-                          velocity="10")
+            ET.SubElement(
+                joint, "limit", lower=f"{lo:.9g}", upper=f"{hi:.9g}", effort="100", velocity="10"
+            )
             dof = int(m.jnt_dofadr[j])
-            ET.SubElement(joint, "dynamics", damping=f"{m.dof_damping[dof]:.9g}",
-                          friction=f"{m.dof_frictionloss[dof]:.9g}")
+            ET.SubElement(
+                joint,
+                "dynamics",
+                damping=f"{m.dof_damping[dof]:.9g}",
+                friction=f"{m.dof_frictionloss[dof]:.9g}",
+            )
     ET.indent(robot)
     path = folder / URDF_NAME
     path.write_text('<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n")
@@ -258,8 +276,13 @@ def _parse_inertial(le: ET.Element) -> tuple[float, np.ndarray, np.ndarray] | No
     pos, rot = _origin(el.find("origin"))
     ie = el.find("inertia")
     g = (lambda k: float(ie.get(k, 0.0))) if ie is not None else (lambda k: 0.0)
-    inertia = np.array([[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")],
-                        [g("ixz"), g("iyz"), g("izz")]])
+    inertia = np.array(
+        [
+            [g("ixx"), g("ixy"), g("ixz")],
+            [g("ixy"), g("iyy"), g("iyz")],
+            [g("ixz"), g("iyz"), g("izz")],
+        ]
+    )
     return mass, pos, rot @ inertia @ rot.T
 
 
@@ -292,8 +315,10 @@ def _parse_geometry(el: ET.Element, folder: Path) -> dict:
     if shape.tag == "box":
         return {"type": "box", "size": [float(x) / 2 for x in shape.get("size", "").split()]}
     if shape.tag == "cylinder":
-        return {"type": "cylinder",
-                "size": [float(shape.get("radius")), float(shape.get("length")) / 2]}
+        return {
+            "type": "cylinder",
+            "size": [float(shape.get("radius")), float(shape.get("length")) / 2],
+        }
     if shape.tag == "sphere":
         return {"type": "sphere", "size": [float(shape.get("radius"))]}
     if shape.tag == "mesh":
@@ -324,8 +349,11 @@ def _parse_urdf(path: Path) -> tuple[dict[str, _Link], str]:
             mat = v.find("material")
             if mat is not None:
                 c = mat.find("color")
-                rgba = ([float(x) for x in c.get("rgba").split()] if c is not None
-                        else materials.get(mat.get("name")))
+                rgba = (
+                    [float(x) for x in c.get("rgba").split()]
+                    if c is not None
+                    else materials.get(mat.get("name"))
+                )
             if rgba is not None:
                 colours[v.get("name")] = rgba
                 default_rgba = default_rgba or rgba
@@ -344,8 +372,9 @@ def _parse_urdf(path: Path) -> tuple[dict[str, _Link], str]:
             raise ValueError(f"{path}: joint {je.get('name')!r} names an unknown link")
         xyz, rot = _origin(je.find("origin"))
         axis_el = je.find("axis")
-        axis = np.array([float(x) for x in (axis_el.get("xyz") if axis_el is not None
-                                            else "1 0 0").split()])
+        axis = np.array(
+            [float(x) for x in (axis_el.get("xyz") if axis_el is not None else "1 0 0").split()]
+        )
         lim = je.find("limit")
         dyn = je.find("dynamics")
         links[child].parent_joint = {
@@ -419,8 +448,10 @@ def load_urdf_folder(
         raise ValueError(f"{path}: no link {target_link!r}; links are {sorted(links)}")
     tj = links[target_link].parent_joint
     if tj is None or tj["type"] not in ("revolute", "prismatic", "continuous"):
-        raise ValueError(f"target link {target_link!r} must hang on a revolute, continuous "
-                         f"or prismatic joint, not {None if tj is None else tj['type']!r}")
+        raise ValueError(
+            f"target link {target_link!r} must hang on a revolute, continuous "
+            f"or prismatic joint, not {None if tj is None else tj['type']!r}"
+        )
     name = name or meta.get("name") or folder.name
     pre = name + "/"
 
@@ -434,8 +465,14 @@ def load_urdf_folder(
             gpos = pos + rot @ g["pos"]
             grot = rot @ g["rot"]
             gname = pre + (g["name"] or f"{lk.name}/geom{i}")
-            kw = dict(name=gname, pos=gpos, quat=_mat_to_quat(grot), rgba=g["rgba"],
-                      contype=OBJECT_CONTYPE, conaffinity=OBJECT_CONAFFINITY)
+            kw = dict(
+                name=gname,
+                pos=gpos,
+                quat=_mat_to_quat(grot),
+                rgba=g["rgba"],
+                contype=OBJECT_CONTYPE,
+                conaffinity=OBJECT_CONAFFINITY,
+            )
             if g["type"] == "mesh":
                 key = (g["file"], tuple(g["scale"]))
                 if key not in mesh_ids:
@@ -443,16 +480,20 @@ def load_urdf_folder(
                     spec.add_mesh(name=mesh_ids[key], file=g["file"], scale=g["scale"])
                 body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh_ids[key], **kw)
             else:
-                t = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
-                     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE}[g["type"]]
+                t = {
+                    "box": mujoco.mjtGeom.mjGEOM_BOX,
+                    "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
+                    "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+                }[g["type"]]
                 size = list(g["size"]) + [0.0] * (3 - len(g["size"]))
                 body.add_geom(type=t, size=size, **kw)
 
     flips: dict[str, float] = {}
     inertials: dict[int, list] = {}
 
-    def add_link(parent_body, lname: str, pos: np.ndarray, rot: np.ndarray,
-                 body_rot: np.ndarray) -> None:
+    def add_link(
+        parent_body, lname: str, pos: np.ndarray, rot: np.ndarray, body_rot: np.ndarray
+    ) -> None:
         """Add ``lname``; fixed children merge into it, moving children become bodies.
 
         ``pos, rot``: the link frame in ``parent_body``; ``body_rot``: that body's world
@@ -463,7 +504,8 @@ def load_urdf_folder(
         if lk.inertial is not None:
             mass, com, inertia = lk.inertial
             inertials.setdefault(id(parent_body), [parent_body]).append(
-                (mass, pos + rot @ com, rot @ inertia @ rot.T))
+                (mass, pos + rot @ com, rot @ inertia @ rot.T)
+            )
         for c in lk.children:
             cj = links[c].parent_joint
             cpos, crot = pos + rot @ cj["pos"], rot @ cj["rot"]
@@ -478,15 +520,23 @@ def load_urdf_folder(
             axis = sign * cj["axis"] / np.linalg.norm(cj["axis"])
             body.add_joint(
                 name=pre + (cj["name"] or c),
-                type=(mujoco.mjtJoint.mjJNT_SLIDE if cj["type"] == "prismatic"
-                      else mujoco.mjtJoint.mjJNT_HINGE),
-                axis=axis, range=[lo, hi], limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                damping=cj["damping"], frictionloss=cj["friction"], armature=0.01,
+                type=(
+                    mujoco.mjtJoint.mjJNT_SLIDE
+                    if cj["type"] == "prismatic"
+                    else mujoco.mjtJoint.mjJNT_HINGE
+                ),
+                axis=axis,
+                range=[lo, hi],
+                limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+                damping=cj["damping"],
+                frictionloss=cj["friction"],
+                armature=0.01,
             )
             world_axis = body_rot @ crot @ axis
             is_slide = cj["type"] == "prismatic"
-            if counterbalance and (abs(world_axis[2]) > 1e-9 if is_slide
-                                   else abs(world_axis[2]) < 1 - 1e-9):
+            if counterbalance and (
+                abs(world_axis[2]) > 1e-9 if is_slide else abs(world_axis[2]) < 1 - 1e-9
+            ):
                 body.gravcomp = 1.0
             add_link(body, c, np.zeros(3), np.eye(3), body_rot @ crot)
 
@@ -500,8 +550,14 @@ def load_urdf_folder(
         body.explicitinertial = True
         body.mass = mass
         body.ipos = com
-        body.fullinertia = [inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1],
-                            inertia[0, 2], inertia[1, 2]]
+        body.fullinertia = [
+            inertia[0, 0],
+            inertia[1, 1],
+            inertia[2, 2],
+            inertia[0, 1],
+            inertia[0, 2],
+            inertia[1, 2],
+        ]
     mjcf = spec.to_xml()
     # Metadata comes from the text (MjSpec writes ~6 significant digits), so that it
     # matches what an environment compiles from ``obj.mjcf`` exactly.
@@ -531,8 +587,9 @@ def load_urdf_folder(
     joint = JointSpec(JointType.REVOLUTE if is_rev else JointType.PRISMATIC, axis, pivot, jlo, jhi)
 
     handle_geom = ""
-    hnames = [g for g in geoms if m.geom(g).name.endswith("/handle") or
-              m.geom(g).name.endswith("handle")]
+    hnames = [
+        g for g in geoms if m.geom(g).name.endswith("/handle") or m.geom(g).name.endswith("handle")
+    ]
     hnames = hnames or [g for g in geoms if "handle" in m.geom(g).name]
     if hnames:
         g = hnames[0]
@@ -554,8 +611,9 @@ def load_urdf_folder(
             if n > 1e-9:
                 front = front + 0.4 * off / n * min(n, float(np.max(extent)))
                 front = np.clip(front, lo, hi)
-        handle = HandleSpec("edge", front, np.array([1.0, 0.0, 0.0, 0.0]),
-                            np.array([0.01, 0.01, 0.01]))
+        handle = HandleSpec(
+            "edge", front, np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.01, 0.01, 0.01])
+        )
     if kind is None:
         kind = meta.get("kind") or ("door" if is_rev else "drawer")
     if kind not in ("door", "drawer"):
@@ -571,8 +629,11 @@ def load_urdf_folder(
         part_center=centre,
         part_extent=extent,
         mjcf=mjcf,
-        params={"source": str(path), "target_link": target_link,
-                "axis_flipped": bool(flips.get(target_link, 1.0) < 0)},
+        params={
+            "source": str(path),
+            "target_link": target_link,
+            "axis_flipped": bool(flips.get(target_link, 1.0) < 0),
+        },
         handle_geom=handle_geom,
         root_body=pre + links[root_name].name,
     )

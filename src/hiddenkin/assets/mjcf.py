@@ -63,8 +63,9 @@ class GeomDesc:
     def __post_init__(self) -> None:
         want = {"box": 3, "cylinder": 2, "sphere": 1}[self.type]
         if len(self.size) != want or min(self.size) <= 0:
-            raise ValueError(f"geom {self.name!r}: {self.type} needs {want} positive sizes, "
-                             f"got {self.size}")
+            raise ValueError(
+                f"geom {self.name!r}: {self.type} needs {want} positive sizes, got {self.size}"
+            )
 
     @property
     def half_extents(self) -> np.ndarray:
@@ -158,22 +159,22 @@ def _v(xs) -> str:
 
 def _body_xml(b: BodyDesc, indent: int) -> list[str]:
     pad = "  " * indent
-    gc = f" gravcomp=\"{_f(b.gravcomp)}\"" if b.gravcomp else ""
-    lines = [f"{pad}<body name={quoteattr(b.name)} pos=\"{_v(b.pos)}\"{gc}>"]
+    gc = f' gravcomp="{_f(b.gravcomp)}"' if b.gravcomp else ""
+    lines = [f'{pad}<body name={quoteattr(b.name)} pos="{_v(b.pos)}"{gc}>']
     if b.joint is not None:
         j = b.joint
         lines.append(
-            f"{pad}  <joint name={quoteattr(j.name)} type=\"{j.type}\" pos=\"0 0 0\" "
-            f"axis=\"{_v(j.axis)}\" limited=\"true\" range=\"{_v(j.range)}\" "
-            f"damping=\"{_f(j.damping)}\" frictionloss=\"{_f(j.frictionloss)}\" "
-            f"armature=\"{_f(j.armature)}\" solimpfriction=\"{_SOLIMP_FRICTION}\"/>"
+            f'{pad}  <joint name={quoteattr(j.name)} type="{j.type}" pos="0 0 0" '
+            f'axis="{_v(j.axis)}" limited="true" range="{_v(j.range)}" '
+            f'damping="{_f(j.damping)}" frictionloss="{_f(j.frictionloss)}" '
+            f'armature="{_f(j.armature)}" solimpfriction="{_SOLIMP_FRICTION}"/>'
         )
     for g in b.geoms:
-        quat = "" if g.quat == _AXIS_QUAT["z"] else f" quat=\"{_v(g.quat)}\""
+        quat = "" if g.quat == _AXIS_QUAT["z"] else f' quat="{_v(g.quat)}"'
         lines.append(
-            f"{pad}  <geom name={quoteattr(g.name)} type=\"{g.type}\" size=\"{_v(g.size)}\" "
-            f"pos=\"{_v(g.pos)}\"{quat} rgba=\"{_v(g.rgba)}\" density=\"{_f(g.density)}\" "
-            f"contype=\"{OBJECT_CONTYPE}\" conaffinity=\"{OBJECT_CONAFFINITY}\"/>"
+            f'{pad}  <geom name={quoteattr(g.name)} type="{g.type}" size="{_v(g.size)}" '
+            f'pos="{_v(g.pos)}"{quat} rgba="{_v(g.rgba)}" density="{_f(g.density)}" '
+            f'contype="{OBJECT_CONTYPE}" conaffinity="{OBJECT_CONAFFINITY}"/>'
         )
     for c in b.children:
         lines.extend(_body_xml(c, indent + 1))

@@ -64,15 +64,30 @@ _BAR_QUAT = {
 }
 
 _PALETTE_CARCASS = [
-    (0.93, 0.92, 0.89), (0.78, 0.64, 0.45), (0.55, 0.38, 0.24), (0.35, 0.36, 0.38),
-    (0.20, 0.21, 0.23), (0.86, 0.80, 0.70), (0.62, 0.66, 0.60), (0.42, 0.30, 0.22),
+    (0.93, 0.92, 0.89),
+    (0.78, 0.64, 0.45),
+    (0.55, 0.38, 0.24),
+    (0.35, 0.36, 0.38),
+    (0.20, 0.21, 0.23),
+    (0.86, 0.80, 0.70),
+    (0.62, 0.66, 0.60),
+    (0.42, 0.30, 0.22),
 ]
 _PALETTE_FRONT = [
-    (0.95, 0.95, 0.93), (0.82, 0.70, 0.52), (0.60, 0.42, 0.28), (0.30, 0.42, 0.55),
-    (0.56, 0.62, 0.50), (0.75, 0.30, 0.25), (0.25, 0.26, 0.28), (0.88, 0.84, 0.66),
+    (0.95, 0.95, 0.93),
+    (0.82, 0.70, 0.52),
+    (0.60, 0.42, 0.28),
+    (0.30, 0.42, 0.55),
+    (0.56, 0.62, 0.50),
+    (0.75, 0.30, 0.25),
+    (0.25, 0.26, 0.28),
+    (0.88, 0.84, 0.66),
 ]
 _PALETTE_HANDLE = [
-    (0.75, 0.76, 0.78), (0.10, 0.10, 0.11), (0.72, 0.58, 0.30), (0.55, 0.56, 0.58),
+    (0.75, 0.76, 0.78),
+    (0.10, 0.10, 0.11),
+    (0.72, 0.58, 0.30),
+    (0.55, 0.56, 0.58),
     (0.90, 0.90, 0.88),
 ]
 
@@ -213,16 +228,18 @@ def _sample_handle(r: np.random.Generator, p: dict, part: dict, style: dict) -> 
     m = _FACE_KEEP_OUT + (h.get("radius", 0.0) if kind == "bar" else 0.0)
     if look == "drawer":
         y = (y0 + y1) / 2
-        zpref = z1 - max(0.25 * fh, 0.04) if style["drawer_handle_place"] == "top" else (
-            (z0 + z1) / 2)
+        zpref = (
+            z1 - max(0.25 * fh, 0.04) if style["drawer_handle_place"] == "top" else ((z0 + z1) / 2)
+        )
         z = zpref
     elif edge in ("left", "right"):
         free = y1 if edge == "left" else y0
         inset = m + (h["length"] / 2 if orient == "horizontal" else 0.02)
         y = free - inset if edge == "left" else free + inset
         if style["door_handle_place"] == "top":
-            z = min(z1 - max(0.15 * fh, 0.06) - (h["length"] / 2 if orient == "vertical"
-                                                 else 0.0), 0.95)
+            z = min(
+                z1 - max(0.15 * fh, 0.06) - (h["length"] / 2 if orient == "vertical" else 0.0), 0.95
+            )
         else:
             z = min((z0 + z1) / 2, 0.95)
     else:  # flaps: handle near the free (opposite) edge, centred left-right
@@ -275,8 +292,9 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
         raise ValueError(f"family must be non-negative, got {family}")
     style = _family_style(family)
     r = np.random.default_rng([_SEED_SALT, family, seed, _KIND_CODE[kind]])
-    style["object_handle"] = (style["handle_pref"] if r.random() < 0.75
-                              else str(r.choice(["bar", "knob", "edge"])))
+    style["object_handle"] = (
+        style["handle_pref"] if r.random() < 0.75 else str(r.choice(["bar", "knob", "edge"]))
+    )
 
     tc = _jitter(r, style["carcass_t"], 0.1, 0.012, 0.03)
     width = _jitter(r, style["width"], 0.12, 0.4, 1.2)
@@ -325,13 +343,17 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
         else:
             ncols = 1
         cw = (inner_w - (ncols - 1) * tc) / ncols
-        cols = [[round(-inner_w / 2 + j * (cw + tc), 4), round(-inner_w / 2 + j * (cw + tc) + cw,
-                                                              4)] for j in range(ncols)]
-        rows.append({
-            "z": [round(z, 4), round(z + float(heights[i]), 4)],
-            "cols": cols,
-            "box_depth": round(depth - tc - 0.03, 4),
-        })
+        cols = [
+            [round(-inner_w / 2 + j * (cw + tc), 4), round(-inner_w / 2 + j * (cw + tc) + cw, 4)]
+            for j in range(ncols)
+        ]
+        rows.append(
+            {
+                "z": [round(z, 4), round(z + float(heights[i]), 4)],
+                "cols": cols,
+                "box_depth": round(depth - tc - 0.03, 4),
+            }
+        )
         z += float(heights[i]) + tc
     p["rows"] = rows
 
@@ -358,12 +380,14 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
             for j in range(ncols):
                 part = {"row": i, "col": j, "look": looks[i]}
                 part["motion"] = _sample_motion(r, p, part, ncols)
-                part["rgba"] = (p["carcass"]["rgba"] if style["same_colour"]
-                                else _colour(r, _PALETTE_FRONT[style["front_rgba"]]))
+                part["rgba"] = (
+                    p["carcass"]["rgba"]
+                    if style["same_colour"]
+                    else _colour(r, _PALETTE_FRONT[style["front_rgba"]])
+                )
                 if looks[i] != "open":
                     part["handle"] = _sample_handle(r, p, part, style)
-                    part["handle"]["rgba"] = _colour(r, _PALETTE_HANDLE[style["handle_rgba"]],
-                                                     0.03)
+                    part["handle"]["rgba"] = _colour(r, _PALETTE_HANDLE[style["handle_rgba"]], 0.03)
                 if looks[i] == "drawer":
                     rh = row["z"][1] - row["z"][0]
                     part["box_height"] = round(float(rh * r.uniform(0.6, 0.85)), 4)
@@ -386,12 +410,16 @@ def sample_params(seed: int, kind: PartKind, family: int | None = None) -> dict:
             # A tall compartment becomes a stack of drawers, not one tall drawer.
             n = int(math.ceil((bh + tc) / (_MAX_DRAWER_ROW + tc)))
             sub = (bh - (n - 1) * tc) / n
-            new_rows = [dict(rows[best], z=[round(bz0 + i * (sub + tc), 4),
-                                            round(bz0 + i * (sub + tc) + sub, 4)])
-                        for i in range(n)]
+            new_rows = [
+                dict(
+                    rows[best],
+                    z=[round(bz0 + i * (sub + tc), 4), round(bz0 + i * (sub + tc) + sub, 4)],
+                )
+                for i in range(n)
+            ]
             new_rows[-1]["z"][1] = bz1
-            rows[best:best + 1] = new_rows
-            looks[best:best + 1] = ["drawer"] * n
+            rows[best : best + 1] = new_rows
+            looks[best : best + 1] = ["drawer"] * n
             nrows = len(rows)
         elif kind == "drawer":
             looks[best] = "drawer"
@@ -422,8 +450,9 @@ _EDGE_AXIS = {
 
 def _box(name, lo, hi, rgba, density=500.0) -> GeomDesc:
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    return GeomDesc(name, "box", tuple((hi - lo) / 2), tuple((hi + lo) / 2), tuple(rgba),
-                    density=density)
+    return GeomDesc(
+        name, "box", tuple((hi - lo) / 2), tuple((hi + lo) / 2), tuple(rgba), density=density
+    )
 
 
 def _carcass_geoms(p: dict, pre: str) -> list[GeomDesc]:
@@ -438,14 +467,26 @@ def _carcass_geoms(p: dict, pre: str) -> list[GeomDesc]:
         _box(pre + "back", (-d / 2, -w / 2 + t, pl + t), (-d / 2 + t, w / 2 - t, h - t), rgba),
     ]
     if pl > 0:
-        g.append(_box(pre + "plinth", (d / 2 - t - 0.03, -w / 2 + t, 0),
-                      (d / 2 - 0.03, w / 2 - t, pl), rgba))
+        g.append(
+            _box(
+                pre + "plinth",
+                (d / 2 - t - 0.03, -w / 2 + t, 0),
+                (d / 2 - 0.03, w / 2 - t, pl),
+                rgba,
+            )
+        )
     rows = p["rows"]
     for i, row in enumerate(rows):
         z0, z1 = row["z"]
         if i > 0:
-            g.append(_box(pre + f"shelf{i}", (-d / 2 + t, -w / 2 + t, z0 - t),
-                          (d / 2, w / 2 - t, z0), rgba))
+            g.append(
+                _box(
+                    pre + f"shelf{i}",
+                    (-d / 2 + t, -w / 2 + t, z0 - t),
+                    (d / 2, w / 2 - t, z0),
+                    rgba,
+                )
+            )
         for j in range(1, len(row["cols"])):
             y = row["cols"][j][0]
             g.append(_box(pre + f"divider{i}_{j}", (-d / 2 + t, y - t, z0), (d / 2, y, z1), rgba))
@@ -462,22 +503,40 @@ def _handle_geoms(pre: str, h: dict, face_x: float) -> tuple[list[GeomDesc], Han
     if kind == "bar":
         r, L, s = h["radius"], h["length"], h["standoff"]
         cx = face_x + s + r
-        geoms.append(GeomDesc(pre + "handle", "cylinder", (r, L / 2), (cx, y, z), rgba,
-                              long_axis, 2000.0))
+        geoms.append(
+            GeomDesc(pre + "handle", "cylinder", (r, L / 2), (cx, y, z), rgba, long_axis, 2000.0)
+        )
         post_r = max(0.004, 0.8 * r)
         off = L / 2 - max(post_r, 0.01)
         for k, sgn in enumerate((-1.0, 1.0)):
             py, pz = (y + sgn * off, z) if orient == "horizontal" else (y, z + sgn * off)
-            geoms.append(GeomDesc(pre + f"handle_post{k}", "cylinder", (post_r, (s + r) / 2),
-                                  (face_x + (s + r) / 2, py, pz), rgba, "x", 2000.0))
+            geoms.append(
+                GeomDesc(
+                    pre + f"handle_post{k}",
+                    "cylinder",
+                    (post_r, (s + r) / 2),
+                    (face_x + (s + r) / 2, py, pz),
+                    rgba,
+                    "x",
+                    2000.0,
+                )
+            )
         size = np.array([r, r, L / 2])
     elif kind == "knob":
         nr, nl, hr, hh = h["neck_radius"], h["neck_length"], h["head_radius"], h["head_half"]
         cx = face_x + nl + hh
-        geoms.append(GeomDesc(pre + "handle", "cylinder", (hr, hh), (cx, y, z), rgba, "x",
-                              2000.0))
-        geoms.append(GeomDesc(pre + "handle_neck", "cylinder", (nr, nl / 2 + 0.001),
-                              (face_x + nl / 2, y, z), rgba, "x", 2000.0))
+        geoms.append(GeomDesc(pre + "handle", "cylinder", (hr, hh), (cx, y, z), rgba, "x", 2000.0))
+        geoms.append(
+            GeomDesc(
+                pre + "handle_neck",
+                "cylinder",
+                (nr, nl / 2 + 0.001),
+                (face_x + nl / 2, y, z),
+                rgba,
+                "x",
+                2000.0,
+            )
+        )
         quat = np.array(_BAR_QUAT["vertical"])
         size = np.array([hh, hr, hr])
     elif kind == "edge":
@@ -485,16 +544,43 @@ def _handle_geoms(pre: str, h: dict, face_x: float) -> tuple[list[GeomDesc], Han
         cx = face_x + pr / 2
         lip_t, lip_h = 0.006, 0.02
         if orient == "horizontal":
-            geoms.append(_box(pre + "handle", (face_x, y - L / 2, z - th / 2),
-                              (face_x + pr, y + L / 2, z + th / 2), rgba, 2000.0))
-            geoms.append(_box(pre + "handle_lip", (face_x + pr - lip_t, y - L / 2, z - th / 2
-                                                   - lip_h), (face_x + pr, y + L / 2, z - th / 2),
-                              rgba, 2000.0))
+            geoms.append(
+                _box(
+                    pre + "handle",
+                    (face_x, y - L / 2, z - th / 2),
+                    (face_x + pr, y + L / 2, z + th / 2),
+                    rgba,
+                    2000.0,
+                )
+            )
+            geoms.append(
+                _box(
+                    pre + "handle_lip",
+                    (face_x + pr - lip_t, y - L / 2, z - th / 2 - lip_h),
+                    (face_x + pr, y + L / 2, z - th / 2),
+                    rgba,
+                    2000.0,
+                )
+            )
         else:
-            geoms.append(_box(pre + "handle", (face_x, y - th / 2, z - L / 2),
-                              (face_x + pr, y + th / 2, z + L / 2), rgba, 2000.0))
-            geoms.append(_box(pre + "handle_lip", (face_x + pr - lip_t, y + th / 2, z - L / 2),
-                              (face_x + pr, y + th / 2 + lip_h, z + L / 2), rgba, 2000.0))
+            geoms.append(
+                _box(
+                    pre + "handle",
+                    (face_x, y - th / 2, z - L / 2),
+                    (face_x + pr, y + th / 2, z + L / 2),
+                    rgba,
+                    2000.0,
+                )
+            )
+            geoms.append(
+                _box(
+                    pre + "handle_lip",
+                    (face_x + pr - lip_t, y + th / 2, z - L / 2),
+                    (face_x + pr, y + th / 2 + lip_h, z + L / 2),
+                    rgba,
+                    2000.0,
+                )
+            )
         size = np.array([pr / 2, th / 2, L / 2])
     else:
         raise ValueError(f"unknown handle kind {kind!r}")
@@ -534,10 +620,16 @@ def _part_body(p: dict, k: int, pre: str) -> tuple[BodyDesc, HandleSpec | None, 
         box = [
             _box(ppre + "box_left", (bx0, by0, bz0), (bx1, by0 + bt, bz1), brgba, 400.0),
             _box(ppre + "box_right", (bx0, by1 - bt, bz0), (bx1, by1, bz1), brgba, 400.0),
-            _box(ppre + "box_bottom", (bx0, by0 + bt, bz0), (bx1, by1 - bt, bz0 + bt), brgba,
-                 400.0),
-            _box(ppre + "box_back", (bx0, by0 + bt, bz0 + bt), (bx0 + bt, by1 - bt, bz1), brgba,
-                 400.0),
+            _box(
+                ppre + "box_bottom", (bx0, by0 + bt, bz0), (bx1, by1 - bt, bz0 + bt), brgba, 400.0
+            ),
+            _box(
+                ppre + "box_back",
+                (bx0, by0 + bt, bz0 + bt),
+                (bx0 + bt, by1 - bt, bz1),
+                brgba,
+                400.0,
+            ),
         ]
         if part.get("box_fixed", False):
             fixed_geoms = box
@@ -563,8 +655,9 @@ def _part_body(p: dict, k: int, pre: str) -> tuple[BodyDesc, HandleSpec | None, 
         raise ValueError(f"part {k}: unknown motion type {m['type']!r}")
     anchor_a = np.asarray(anchor, dtype=float)
     body_geoms = [
-        GeomDesc(g.name, g.type, g.size, tuple(np.asarray(g.pos) - anchor_a), g.rgba, g.axis,
-                 g.density)
+        GeomDesc(
+            g.name, g.type, g.size, tuple(np.asarray(g.pos) - anchor_a), g.rgba, g.axis, g.density
+        )
         for g in geoms
     ]
     joint = None
@@ -576,12 +669,14 @@ def _part_body(p: dict, k: int, pre: str) -> tuple[BodyDesc, HandleSpec | None, 
         ax = np.asarray(axis, dtype=float)
         loaded = abs(ax[2]) < 1 - 1e-9 if jtype == "hinge" else abs(ax[2]) > 1e-9
         gravcomp = 1.0 if loaded else 0.0
-        joint = JointDesc(ppre + "joint", jtype, tuple(axis), (0.0, float(m["upper"])),
-                          damping, friction)
+        joint = JointDesc(
+            ppre + "joint", jtype, tuple(axis), (0.0, float(m["upper"])), damping, friction
+        )
     else:
         gravcomp = 0.0
-    body = BodyDesc(f"{pre}part{k}", tuple(float(a) for a in anchor_a), joint, body_geoms,
-                    gravcomp=gravcomp)
+    body = BodyDesc(
+        f"{pre}part{k}", tuple(float(a) for a in anchor_a), joint, body_geoms, gravcomp=gravcomp
+    )
     return body, handle, fixed_geoms
 
 

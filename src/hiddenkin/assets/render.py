@@ -31,8 +31,13 @@ def compile_object(obj: ArticulatedObject, scene: bool = False):
     if scene:
         spec.worldbody.add_light(pos=[2.0, 1.0, 3.0], dir=[-0.5, -0.25, -1.0], diffuse=[0.8] * 3)
         spec.worldbody.add_light(pos=[2.0, -1.5, 2.0], dir=[-1.0, 0.6, -0.6], diffuse=[0.4] * 3)
-        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1],
-                                rgba=[0.82, 0.82, 0.8, 1], contype=0, conaffinity=0)
+        spec.worldbody.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_PLANE,
+            size=[3, 3, 0.1],
+            rgba=[0.82, 0.82, 0.8, 1],
+            contype=0,
+            conaffinity=0,
+        )
     m = spec.compile()
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -67,8 +72,10 @@ def _ensure_gl() -> None:
         chosen = getattr(ctx, "__module__", "mujoco.glfw").rsplit(".", 1)[-1]
     has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
     if chosen.lower() in ("", "glfw") and not has_display and sys.platform.startswith("linux"):
-        raise RuntimeError("offscreen rendering needs MUJOCO_GL=egl (or osmesa) set before "
-                           "mujoco is imported, or a display for GLFW")
+        raise RuntimeError(
+            "offscreen rendering needs MUJOCO_GL=egl (or osmesa) set before "
+            "mujoco is imported, or a display for GLFW"
+        )
 
 
 def render_object(
@@ -129,8 +136,7 @@ def plot_object(obj: ArticulatedObject, path: str | Path, open_fraction: float =
     m, d = compile_object(obj)
     set_open(obj, m, d, open_fraction)
     tb = m.body(obj.target_body).id
-    faces_idx = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4],
-                 [1, 3, 7, 5]]
+    faces_idx = [[0, 1, 3, 2], [4, 5, 7, 6], [0, 1, 5, 4], [2, 3, 7, 6], [0, 2, 6, 4], [1, 3, 7, 5]]
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     for g in range(m.ngeom):
@@ -139,9 +145,14 @@ def plot_object(obj: ArticulatedObject, path: str | Path, open_fraction: float =
         corners = _box_corners(c, half, d.geom_xmat[g].reshape(3, 3))
         target = int(m.geom_bodyid[g]) == tb
         colour = (0.85, 0.2, 0.2, 0.6) if target else tuple(m.geom_rgba[g, :3]) + (0.25,)
-        ax.add_collection3d(Poly3DCollection([corners[f] for f in faces_idx],
-                                             facecolor=colour, edgecolor=(0, 0, 0, 0.3),
-                                             linewidth=0.3))
+        ax.add_collection3d(
+            Poly3DCollection(
+                [corners[f] for f in faces_idx],
+                facecolor=colour,
+                edgecolor=(0, 0, 0, 0.3),
+                linewidth=0.3,
+            )
+        )
     lo, hi = d.geom_xpos.min(0) - 0.1, d.geom_xpos.max(0) + 0.1
     mid, r = (lo + hi) / 2, float((hi - lo).max()) / 2
     ax.set_xlim(mid[0] - r, mid[0] + r)
@@ -216,11 +227,15 @@ def contact_sheet(
         raise ValueError("contact_sheet needs at least one object")
     if cols < 1:
         raise ValueError(f"cols must be >= 1, got {cols}")
-    tiles = [np.concatenate([render_object(o, 0.0, 240, 200),
-                             render_object(o, open_fraction, 240, 200)], 1) for o in objs]
+    tiles = [
+        np.concatenate(
+            [render_object(o, 0.0, 240, 200), render_object(o, open_fraction, 240, 200)], 1
+        )
+        for o in objs
+    ]
     blank = np.zeros_like(tiles[0])
     tiles += [blank] * (-len(tiles) % cols)
-    rows = [np.concatenate(tiles[i:i + cols], 1) for i in range(0, len(tiles), cols)]
+    rows = [np.concatenate(tiles[i : i + cols], 1) for i in range(0, len(tiles), cols)]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     matplotlib.image.imsave(path, np.concatenate(rows, 0))

@@ -73,8 +73,7 @@ def _front_size(p: dict) -> tuple[float, float]:
 
 
 def _set_bar(h: dict, orient: str, length: float) -> None:
-    for k in ("neck_radius", "neck_length", "head_radius", "head_half", "thickness",
-              "protrusion"):
+    for k in ("neck_radius", "neck_length", "head_radius", "head_half", "thickness", "protrusion"):
         h.pop(k, None)
     h["kind"] = "bar"
     h["orient"] = orient
@@ -154,8 +153,10 @@ def _handle_on_hinge_side(p: dict) -> dict | None:
     hh = _target(out)["handle"]
     mid_y, mid_z = (y0 + y1) / 2, (z0 + z1) / 2
     on_hinge = {
-        "left": hh["y"] < mid_y, "right": hh["y"] > mid_y,
-        "bottom": hh["z"] < mid_z, "top": hh["z"] > mid_z,
+        "left": hh["y"] < mid_y,
+        "right": hh["y"] > mid_y,
+        "bottom": hh["z"] < mid_z,
+        "top": hh["z"] > mid_z,
     }[edge]
     return out if on_hinge else None
 
@@ -166,8 +167,16 @@ def _swap_knob_bar(p: dict) -> dict | None:
     if h["kind"] != "knob":
         for k in ("radius", "standoff", "thickness", "protrusion"):
             h.pop(k, None)
-        h.update({"kind": "knob", "neck_radius": 0.006, "neck_length": 0.03,
-                  "head_radius": 0.018, "head_half": 0.009, "length": 0.036})
+        h.update(
+            {
+                "kind": "knob",
+                "neck_radius": 0.006,
+                "neck_length": 0.03,
+                "head_radius": 0.018,
+                "head_half": 0.009,
+                "length": 0.036,
+            }
+        )
     else:
         fw, fh = _front_size(p)
         orient = "vertical" if t["look"] == "drawer" else "horizontal"
@@ -210,13 +219,17 @@ HANDLE_EDITS: dict[str, Edit] = {
 
 def _revolute(edge: str, upper_deg: float) -> dict:
     upper = math.ceil(math.radians(upper_deg) * 1e4) / 1e4  # never rounds below the spec
-    return {"type": "revolute", "edge": edge, "upper": upper, "damping": 0.5,
-            "frictionloss": 0.15}
+    return {"type": "revolute", "edge": edge, "upper": upper, "damping": 0.5, "frictionloss": 0.15}
 
 
 def _prismatic(direction: tuple[float, float, float], upper: float) -> dict:
-    return {"type": "prismatic", "dir": list(direction), "upper": round(float(upper), 4),
-            "damping": 2.0, "frictionloss": 1.0}
+    return {
+        "type": "prismatic",
+        "dir": list(direction),
+        "upper": round(float(upper), 4),
+        "damping": 2.0,
+        "frictionloss": 1.0,
+    }
 
 
 def _drawer_hinges(p: dict) -> dict | None:

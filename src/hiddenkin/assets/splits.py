@@ -36,8 +36,12 @@ SPLIT_FAMILIES: dict[str, tuple[int, ...]] = {
 }
 """Shape families of each procedural split (pairwise disjoint)."""
 
-_SPLIT_SEED_BASE = {"train_door": 0, "val_door": 100_000, "train_drawer": 200_000,
-                    "val_drawer": 300_000}
+_SPLIT_SEED_BASE = {
+    "train_door": 0,
+    "val_door": 100_000,
+    "train_drawer": 200_000,
+    "val_drawer": 300_000,
+}
 
 
 def split_names() -> list[str]:

@@ -56,7 +56,8 @@ def split_stats(objs: list[ArticulatedObject]) -> dict:
             vals["slide_range_m"].append(o.joint.upper - o.joint.lower)
     summary = {
         k: {"min": float(np.min(v)), "median": float(np.median(v)), "max": float(np.max(v))}
-        for k, v in vals.items() if v
+        for k, v in vals.items()
+        if v
     }
     return {
         "objects": len(objs),
@@ -79,8 +80,7 @@ def plot_stats(stats: dict, path: str | Path, title: str = "") -> Path:
     import matplotlib.pyplot as plt
 
     hists = [k for k, v in stats["values"].items() if v]
-    bars = [k for k in ("looks", "joint_types", "edges", "handle_kinds", "edits")
-            if stats[k]]
+    bars = [k for k in ("looks", "joint_types", "edges", "handle_kinds", "edits") if stats[k]]
     n = len(hists) + len(bars)
     cols = 4
     rows = math.ceil(n / cols)
@@ -88,7 +88,7 @@ def plot_stats(stats: dict, path: str | Path, title: str = "") -> Path:
     for ax, k in zip(axes.flat, hists, strict=False):
         ax.hist(stats["values"][k], bins=20, color="#4a7ab0")
         ax.set_title(k, fontsize=9)
-    for ax, k in zip(list(axes.flat)[len(hists):], bars, strict=False):
+    for ax, k in zip(list(axes.flat)[len(hists) :], bars, strict=False):
         items = sorted(stats[k].items())
         ax.bar([str(a) for a, _ in items], [b for _, b in items], color="#b0704a")
         ax.set_title(k, fontsize=9)

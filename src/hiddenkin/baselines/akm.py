@@ -163,8 +163,9 @@ class AKM(MotionFollower):
         sim = self.dirs0 @ self.dirs0[self.choice]
         k = np.exp((sim - 1) / (1 - math.cos(math.radians(c.kernel_deg))))
         self.dir_map = (1 - k) * self.dir_map + k * eff
-        near = np.exp(-np.sum((self.contacts - self.best_contact()) ** 2, 1)
-                      / (2 * c.contact_kernel ** 2))
+        near = np.exp(
+            -np.sum((self.contacts - self.best_contact()) ** 2, 1) / (2 * c.contact_kernel**2)
+        )
         self.contact_map = self.contact_map * (1 - near * (1 - max(eff, 0.2)) * 0.5)
 
     def direction(self, grasp_point: np.ndarray, obs: dict[str, Any]) -> np.ndarray:
@@ -184,6 +185,7 @@ class AKM(MotionFollower):
     def estimate(self) -> JointEstimate:
         if self._est is None:
             c = self.config
-            self._est = fit_joint(self.frames[0], self.frames[-1], c.min_angle, 1.0,
-                                  c.min_motion, self.grasp.normal0)
+            self._est = fit_joint(
+                self.frames[0], self.frames[-1], c.min_angle, 1.0, c.min_motion, self.grasp.normal0
+            )
         return self._est

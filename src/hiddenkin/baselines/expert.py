@@ -30,7 +30,8 @@ class PrivilegedExpert:
         onehot = torch.zeros(1, 3, dtype=torch.float64)
         onehot[0, int(jw.type)] = 1.0
         self._truth = JointEstimate(
-            torch.tensor([int(jw.type)]), onehot,
+            torch.tensor([int(jw.type)]),
+            onehot,
             torch.as_tensor(np.asarray(jw.axis, float)[None]),
             torch.as_tensor(np.asarray(jw.pivot, float)[None]),
         )

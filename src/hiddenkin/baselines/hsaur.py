@@ -80,8 +80,16 @@ class HSaurConfig(MotionLoopConfig):
         super().__post_init__()
         if self.num_hypotheses < 1 or self.sim_steps < 1 or self.act_steps < 1:
             raise ValueError("HSaurConfig: num_hypotheses, sim_steps, act_steps >= 1")
-        for f in ("sim_timestep", "push_force", "part_mass", "sigma", "step", "door_goal",
-                  "drawer_goal", "lost_dist"):
+        for f in (
+            "sim_timestep",
+            "push_force",
+            "part_mass",
+            "sigma",
+            "step",
+            "door_goal",
+            "drawer_goal",
+            "lost_dist",
+        ):
             if not getattr(self, f) > 0:
                 raise ValueError(f"HSaurConfig.{f} must be > 0")
         if self.joint_damping < 0:
@@ -98,8 +106,17 @@ def candidate_directions(normal: np.ndarray) -> np.ndarray:
     side /= np.linalg.norm(side)
     up = np.cross(n, side)
     c = math.cos(math.pi / 4)
-    dirs = [n, c * n + c * side, c * n - c * side, c * n + c * up, c * n - c * up,
-            side, -side, up, -up]
+    dirs = [
+        n,
+        c * n + c * side,
+        c * n - c * side,
+        c * n + c * up,
+        c * n - c * up,
+        side,
+        -side,
+        up,
+        -up,
+    ]
     return np.stack(dirs)
 
 
@@ -116,8 +133,9 @@ def _box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return centre, r, np.maximum((hi - lo) / 2, 0.005)
 
 
-def _model_xml(h: Hypotheses, centre: np.ndarray, rot: np.ndarray, half: np.ndarray,
-               cfg: HSaurConfig) -> str:
+def _model_xml(
+    h: Hypotheses, centre: np.ndarray, rot: np.ndarray, half: np.ndarray, cfg: HSaurConfig
+) -> str:
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot.reshape(-1)))
     f = lambda v: " ".join(f"{x:.6g}" for x in v)  # noqa: E731
@@ -142,19 +160,28 @@ def _model_xml(h: Hypotheses, centre: np.ndarray, rot: np.ndarray, half: np.ndar
         )
     return (
         f'<mujoco><option timestep="{cfg.sim_timestep}" gravity="0 0 0"/>'
-        f'<worldbody>{"".join(bodies)}</worldbody></mujoco>'
+        f"<worldbody>{''.join(bodies)}</worldbody></mujoco>"
     )
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a x b`` for ``(K, 3)`` rows and one ``(3,)`` vector (``np.cross`` costs ~10x more
     at this size)."""
-    return np.stack([a[:, 1] * b[2] - a[:, 2] * b[1], a[:, 2] * b[0] - a[:, 0] * b[2],
-                     a[:, 0] * b[1] - a[:, 1] * b[0]], -1)
+    return np.stack(
+        [
+            a[:, 1] * b[2] - a[:, 2] * b[1],
+            a[:, 2] * b[0] - a[:, 0] * b[2],
+            a[:, 0] * b[1] - a[:, 1] * b[0],
+        ],
+        -1,
+    )
 
 
 def simulate_pushes(
-    h: Hypotheses, part_points: np.ndarray, grasp_point: np.ndarray, dirs: np.ndarray,
+    h: Hypotheses,
+    part_points: np.ndarray,
+    grasp_point: np.ndarray,
+    dirs: np.ndarray,
     cfg: HSaurConfig,
 ) -> np.ndarray:
     """Grasp-point displacement under every hypothesis and push direction.
@@ -181,13 +208,13 @@ def simulate_pushes(
         force = cfg.push_force * d
         for _ in range(cfg.sim_steps):
             # the grasp point moves with each body (body frames start at the world origin)
-            g = data.xpos[ids] + np.einsum("kij,j->ki", data.xmat[ids].reshape(-1, 3, 3),
-                                           grasp_point)
+            g = data.xpos[ids] + np.einsum(
+                "kij,j->ki", data.xmat[ids].reshape(-1, 3, 3), grasp_point
+            )
             data.xfrc_applied[ids, :3] = force
             data.xfrc_applied[ids, 3:] = _cross(g - data.xipos[ids], force)
             mujoco.mj_step(model, data)
-        g = data.xpos[ids] + np.einsum("kij,j->ki", data.xmat[ids].reshape(-1, 3, 3),
-                                       grasp_point)
+        g = data.xpos[ids] + np.einsum("kij,j->ki", data.xmat[ids].reshape(-1, 3, 3), grasp_point)
         out[i] = g - grasp_point
     return out
 
@@ -227,8 +254,7 @@ class HSaur(MotionFollower):
         nn = (pred * pred).sum(-1)
         s = np.where(nn > 1e-12, np.maximum(0.0, pred @ d_obs) / np.maximum(nn, 1e-12), 0.0)
         r2 = ((d_obs[None] - s[:, None] * pred) ** 2).sum(-1)
-        lw = self.h.log_weights + torch.as_tensor(-r2 / (2 * self.config.sigma ** 2),
-                                                  dtype=_DT)[None]
+        lw = self.h.log_weights + torch.as_tensor(-r2 / (2 * self.config.sigma**2), dtype=_DT)[None]
         self.h = self.h.replace(log_weights=lw - torch.logsumexp(lw, -1, keepdim=True))
         self._readouts = {}
 

@@ -54,8 +54,11 @@ class WangConfig(MotionLoopConfig):
 
 
 def fit_joint(
-    x: np.ndarray, y: np.ndarray, min_angle: float = math.radians(4.0),
-    rot_ratio: float = 1.0, min_motion: float = 0.005,
+    x: np.ndarray,
+    y: np.ndarray,
+    min_angle: float = math.radians(4.0),
+    rot_ratio: float = 1.0,
+    min_motion: float = 0.005,
     fallback_axis: np.ndarray | None = None,
 ) -> JointEstimate:
     """One joint from tracked points before ``x`` and after ``y`` (``(M, 3)``, NaN unseen).
@@ -75,7 +78,8 @@ def fit_joint(
     ref = np.nanmean(x, 0) if np.isfinite(x).any() else np.zeros(3)
     fb = np.array([0.0, 0.0, 1.0]) if fallback_axis is None else np.asarray(fallback_axis, float)
     fixed = JointEstimate(
-        torch.tensor([int(JointType.FIXED)]), torch.tensor([[0.0, 0.0, 1.0]], dtype=_DT),
+        torch.tensor([int(JointType.FIXED)]),
+        torch.tensor([[0.0, 0.0, 1.0]], dtype=_DT),
         torch.as_tensor(fb / np.linalg.norm(fb), dtype=_DT)[None],
         torch.as_tensor(ref, dtype=_DT)[None],
     )
@@ -93,13 +97,20 @@ def fit_joint(
     radius = float(np.sqrt(((xo - c) ** 2).sum(1).mean()))
     ang = float(angle[0])
     if ang > min_angle and ang * radius > rot_ratio * abs(float(slide[0])):
-        return JointEstimate(torch.tensor([int(JointType.REVOLUTE)]),
-                             torch.tensor([[1.0, 0.0, 0.0]], dtype=_DT), axis, pivot)
+        return JointEstimate(
+            torch.tensor([int(JointType.REVOLUTE)]),
+            torch.tensor([[1.0, 0.0, 0.0]], dtype=_DT),
+            axis,
+            pivot,
+        )
     d = moved.mean(0)
     u = d / max(np.linalg.norm(d), 1e-12)
-    return JointEstimate(torch.tensor([int(JointType.PRISMATIC)]),
-                         torch.tensor([[0.0, 1.0, 0.0]], dtype=_DT),
-                         torch.as_tensor(u, dtype=_DT)[None], torch.as_tensor(c, dtype=_DT)[None])
+    return JointEstimate(
+        torch.tensor([int(JointType.PRISMATIC)]),
+        torch.tensor([[0.0, 1.0, 0.0]], dtype=_DT),
+        torch.as_tensor(u, dtype=_DT)[None],
+        torch.as_tensor(c, dtype=_DT)[None],
+    )
 
 
 def joint_direction(est: JointEstimate, g: np.ndarray) -> np.ndarray | None:
@@ -135,7 +146,7 @@ class WangOnline(MotionFollower):
         c = self.config
         self.frames.append(np.asarray(obs["tracks"], float))
         if len(self.frames) > c.window:
-            self.frames = self.frames[-c.window:]
+            self.frames = self.frames[-c.window :]
         self._est = None
 
     def estimate(self) -> JointEstimate:

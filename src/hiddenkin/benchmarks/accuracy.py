@@ -76,8 +76,10 @@ def evaluate_setting(
     est = point_estimate(belief.hypotheses)
     status = [e.status for e in belief.evidence()]
     fixed = (tt == JointType.FIXED).tolist()
-    alarms = [s != "ok" and not (f and s == "no_motion_observed")
-              for s, f in zip(status, fixed, strict=True)]
+    alarms = [
+        s != "ok" and not (f and s == "no_motion_observed")
+        for s, f in zip(status, fixed, strict=True)
+    ]
     right = est.type == tt
     moving = right & (tt != JointType.FIXED)
     rev = right & (tt == JointType.REVOLUTE)

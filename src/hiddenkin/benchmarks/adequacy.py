@@ -63,8 +63,15 @@ def _case(name: str, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     raise ValueError(f"unknown case {name!r}")
 
 
-CASES = ("random_walk", "two_parts_50", "two_parts_75", "millimetres", "mm_points_m_part",
-         "all_nan", "two_points")
+CASES = (
+    "random_walk",
+    "two_parts_50",
+    "two_parts_75",
+    "millimetres",
+    "mm_points_m_part",
+    "all_nan",
+    "two_points",
+)
 
 
 def run_case(name: str, seeds: int) -> dict:
@@ -84,9 +91,13 @@ def run_case(name: str, seeds: int) -> dict:
         top.append(p)
         if r.type is not None and p > 0.9 and r.status != "poor_fit":
             unflagged += 1
-    return {"case": name, "runs": seeds, "outcomes": dict(outcomes),
-            "unflagged_confident": unflagged,
-            "max_type_prob": max(top) if top else None}
+    return {
+        "case": name,
+        "runs": seeds,
+        "outcomes": dict(outcomes),
+        "unflagged_confident": unflagged,
+        "max_type_prob": max(top) if top else None,
+    }
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -97,6 +108,8 @@ def run(args: argparse.Namespace) -> dict:
         rows.append(run_case(name, seeds))
         if not getattr(args, "json", False):
             r = rows[-1]
-            print(f"{name:18s} {r['outcomes']}  unflagged p>0.9: {r['unflagged_confident']}",
-                  flush=True)
+            print(
+                f"{name:18s} {r['outcomes']}  unflagged p>0.9: {r['unflagged_confident']}",
+                flush=True,
+            )
     return {"rows": rows}

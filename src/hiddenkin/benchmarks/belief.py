@@ -149,8 +149,14 @@ def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
     for t in (1, n_threads):
         c = BeliefConfig(threads=t)
         update_belief(st_b, tr_b[5], c, gen_b)  # warm-up (and compile)
-        wall[t] = _median_ms(lambda c=c: update_belief(st_b, tr_b[5], c, gen_b),
-                             2 if quick else 5, time.perf_counter) / n_env
+        wall[t] = (
+            _median_ms(
+                lambda c=c: update_belief(st_b, tr_b[5], c, gen_b),
+                2 if quick else 5,
+                time.perf_counter,
+            )
+            / n_env
+        )
 
     # Per-step cost over a long episode: small motions each step, 200 steps.
     n_steps = 40 if quick else 200
@@ -219,14 +225,18 @@ def run(args: argparse.Namespace) -> dict:
         print(f"  {'naive_ms':<20} {result['naive_ms']:10.1f}")
         print(f"  {'update_violent_ms':<20} {result['update_violent_ms']:10.3f}")
         print(f"  {'batched_per_env_ms_m256':<20} {result['batched_per_env_ms_m256']:10.3f}")
-        print(f"  backend {result['backend']}; the batched torch path (what CUDA runs), "
-              "ms and torch / fused:")
+        print(
+            f"  backend {result['backend']}; the batched torch path (what CUDA runs), "
+            "ms and torch / fused:"
+        )
         for key in ("update", "entropy", "flow"):
             t, r = result[f"{key}_torch_ms"], result[f"fused_over_torch_{key}"]
             print(f"  {key + '_torch_ms':<20} {t:10.3f}   {r:5.1f}x")
         t, r = result["batched_torch_per_env_ms"], result["fused_over_torch_batched"]
         print(f"  {'batched_torch_per_env_ms':<24} {t:6.3f}   {r:5.1f}x")
-        print(f"  batched, wall clock: {result['batched_wall_per_env_ms']:.3f} ms per env on one "
-              f"thread, {result['batched_threads_per_env_ms']:.3f} on "
-              f"{result['batched_threads']} ({result['threads_speedup']:.2f}x)")
+        print(
+            f"  batched, wall clock: {result['batched_wall_per_env_ms']:.3f} ms per env on one "
+            f"thread, {result['batched_threads_per_env_ms']:.3f} on "
+            f"{result['batched_threads']} ({result['threads_speedup']:.2f}x)"
+        )
     return result

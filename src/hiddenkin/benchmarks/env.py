@@ -74,8 +74,9 @@ def _circle_actions(obs: dict[str, torch.Tensor], num_joints: int, steps: int) -
     Computed before timing, so the timed loop is the environment's step alone.
     """
     p = obs["proprio"]
-    a0 = torch.cat([p[:, 2 * num_joints + 3: 2 * num_joints + 10],
-                    torch.full((p.shape[0], 2), 0.04)], 1)
+    a0 = torch.cat(
+        [p[:, 2 * num_joints + 3 : 2 * num_joints + 10], torch.full((p.shape[0], 2), 0.04)], 1
+    )
     out = []
     for t in range(steps):
         a = a0.clone()
@@ -127,8 +128,16 @@ def _time_env(
     tends to hit both). Best of ``_CHUNKS`` chunks of each (CPU time, as ``_best_ms``)."""
     from hiddenkin.envs.vector import HiddenkinVecEnv
 
-    venv = HiddenkinVecEnv(n, robot=robot, obs_mode=obs_mode, splits=("train_door",),
-                           max_objects=4, episode_length=10_000, seed=0, **overrides)
+    venv = HiddenkinVecEnv(
+        n,
+        robot=robot,
+        obs_mode=obs_mode,
+        splits=("train_door",),
+        max_objects=4,
+        episode_length=10_000,
+        seed=0,
+        **overrides,
+    )
     obs, _ = venv.reset()
     j = len(venv.envs[0].scene.robot.joint_names)
     actions = _circle_actions(obs, j, warmup + steps * _CHUNKS)
@@ -161,9 +170,16 @@ def _time_expert(robot: str, steps: int) -> tuple[float, float, float]:
     best_env = best_raw = float("inf")
     q = 0.0
     for _ in range(2):
-        venv = HiddenkinVecEnv(1, robot=robot, obs_mode="state", splits=("train_door",),
-                               max_objects=1, episode_length=10_000, seed=0,
-                               terminate_on_success=False)
+        venv = HiddenkinVecEnv(
+            1,
+            robot=robot,
+            obs_mode="state",
+            splits=("train_door",),
+            max_objects=1,
+            episode_length=10_000,
+            seed=0,
+            terminate_on_success=False,
+        )
         venv.reset()
         sc = venv.envs[0].scene
         expert = ScriptedExpert(sc)
@@ -199,14 +215,19 @@ def _breakdown(env, steps: int) -> dict[str, float]:
     parts = {
         "ik_ms": lambda: s.robot.apply_action(s.data, pos, quat, fingers),
         "physics_ms": lambda: s.step(env.config.control_substeps),
-        "render_ms": lambda: render_point_cloud(s.model, s.data, env.cameras, rng,
-                                                env.camera_noise),
+        "render_ms": lambda: render_point_cloud(
+            s.model, s.data, env.cameras, rng, env.camera_noise
+        ),
         "tracker_ms": lambda: env.tracker.observe(s.data, rng, s.model),
         # the reference path: every visibility ray cast (what a moving part costs)
         "tracker_full_cast_ms": lambda: env.tracker.visible(
-            s.model, s.data, env.tracker.true_positions(s.data)),
-        "proprio_privileged_reward_ms": lambda: (env._proprio(), env._privileged(),
-                                                 env.compute_dense_reward()),
+            s.model, s.data, env.tracker.true_positions(s.data)
+        ),
+        "proprio_privileged_reward_ms": lambda: (
+            env._proprio(),
+            env._privileged(),
+            env.compute_dense_reward(),
+        ),
     }
     if hasattr(s.robot, "ik_reference"):  # the Franka: the MuJoCo / NumPy IK beside it
         parts["ik_reference_ms"] = lambda: s.robot.ik_reference(s.data, pos, quat)
@@ -261,8 +282,7 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
     ns = (1, 2) if quick else (1, 16)
     steps = {1: 4 if quick else 20, ns[1]: 2 if quick else 4}
     warmup = 1 if quick else 3
-    res: dict[str, Any] = {"num_envs": list(ns), "num_points": 4000, "cameras": 3,
-                           "quick": quick}
+    res: dict[str, Any] = {"num_envs": list(ns), "num_points": 4000, "cameras": 3, "quick": quick}
     for robot in ROBOTS:
         raw = None
         for n in ns:
@@ -275,7 +295,8 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                     raw = raw_ms
                     res[f"{robot}_raw_physics_ms"] = raw
                     res[f"{robot}_raw_repeated_ms"] = _time_raw_repeated(
-                        env0.scene, env0.config.control_substeps, 20 if quick else 300)
+                        env0.scene, env0.config.control_substeps, 20 if quick else 300
+                    )
                     res[f"{robot}_substeps"] = env0.config.control_substeps
                     for k, v in _breakdown(env0, 3 if quick else 30).items():
                         res[f"{robot}_{k}"] = v
@@ -289,15 +310,15 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
                     print(f"  {robot:7s} N={n:<3d} {mode:10s} {ms:8.2f} ms/env-step", flush=True)
                 venv.close()
         # the reference path: the point-cloud step casting every ray every step
-        ms, _, venv = _time_env(robot, 1, "pointcloud", steps[1], warmup,
-                                incremental_cast=False)
+        ms, _, venv = _time_env(robot, 1, "pointcloud", steps[1], warmup, incremental_cast=False)
         venv.close()
         res[f"{robot}_n1_pointcloud_full_cast_step_ms"] = ms
         if progress:
             print(f"  {robot:7s} N=1   pointcloud, full cast {ms:8.2f} ms/env-step", flush=True)
         # the same state step with an exact tracker (no per-point visibility rays)
-        ms, _, venv = _time_env(robot, 1, "state", steps[1], warmup,
-                                tracker=TrackerConfig.exact(256))
+        ms, _, venv = _time_env(
+            robot, 1, "state", steps[1], warmup, tracker=TrackerConfig.exact(256)
+        )
         venv.close()
         res[f"{robot}_n1_state_exact_tracks_step_ms"] = ms
         res[f"{robot}_state_over_physics"] = res[f"{robot}_n1_state_step_ms"] / raw
@@ -308,7 +329,8 @@ def measure(quick: bool = False, progress: bool = True) -> dict[str, Any]:
         res[f"{robot}_expert_final_q"] = q
         big = ns[1]
         res[f"{robot}_n{big}_state_over_physics"] = (
-            res[f"{robot}_n{big}_state_step_ms"] / res[f"{robot}_n{big}_state_raw_physics_ms"])
+            res[f"{robot}_n{big}_state_step_ms"] / res[f"{robot}_n{big}_state_raw_physics_ms"]
+        )
         parts = sum(res[f"{robot}_{k}"] for k in ("ik_ms", "physics_ms", "tracker_ms"))
         res[f"{robot}_env_overhead_ms"] = res[f"{robot}_n1_state_step_ms"] - parts
     res["pointcloud_step_ms"] = res["franka_n1_pointcloud_step_ms"]
@@ -337,13 +359,16 @@ def format_table(res: dict[str, Any]) -> str:
             lines.append(f"{robot:8s} {mode:11s} " + " ".join(cells))
         raw = res[f"{robot}_raw_physics_ms"]
         ex = res[f"{robot}_n1_state_exact_tracks_step_ms"]
-        lines.append(f"{robot:8s} {'state, exact tracks':20s} {ex:8.3f} (vs {raw:.3f}: "
-                     f"{ex / raw:.1f}x)")
+        lines.append(
+            f"{robot:8s} {'state, exact tracks':20s} {ex:8.3f} (vs {raw:.3f}: {ex / raw:.1f}x)"
+        )
         key = f"{robot}_n1_state_expert"
         ms, raw = res[f"{key}_step_ms"], res[f"{key}_raw_physics_ms"]
         q = res[f"{robot}_expert_final_q"]
-        lines.append(f"{robot:8s} {'state, expert opening':20s} {ms:8.3f} {raw:6.3f} "
-                     f"{ms / raw:5.1f}x   (door opened to q = {q:.2f})")
+        lines.append(
+            f"{robot:8s} {'state, expert opening':20s} {ms:8.3f} {raw:6.3f} "
+            f"{ms / raw:5.1f}x   (door opened to q = {q:.2f})"
+        )
     for robot in ROBOTS:
         full_step = res[f"{robot}_n1_pointcloud_full_cast_step_ms"]
         lines.append(
@@ -354,18 +379,34 @@ def format_table(res: dict[str, Any]) -> str:
             f"({res[f'{robot}_render_speedup']:.1f}x; "
             f"{res[f'{robot}_recast_rays_per_step']:.0f} rays re-cast per step)"
         )
-    lines.append("breakdown of one step at N=1, at rest (ms; render: the full cast; tracker: "
-                 "cached visibility, full: every ray cast):")
-    parts = ("ik_ms", "physics_ms", "tracker_ms", "tracker_full_cast_ms",
-             "proprio_privileged_reward_ms", "env_overhead_ms", "render_ms", "downsample_ms")
-    lines.append(f"{'robot':8s} " + " ".join(f"{p[:-3][:12]:>12s}" for p in parts)
-                 + f" {'cloud hits':>11s}")
+    lines.append(
+        "breakdown of one step at N=1, at rest (ms; render: the full cast; tracker: "
+        "cached visibility, full: every ray cast):"
+    )
+    parts = (
+        "ik_ms",
+        "physics_ms",
+        "tracker_ms",
+        "tracker_full_cast_ms",
+        "proprio_privileged_reward_ms",
+        "env_overhead_ms",
+        "render_ms",
+        "downsample_ms",
+    )
+    lines.append(
+        f"{'robot':8s} " + " ".join(f"{p[:-3][:12]:>12s}" for p in parts) + f" {'cloud hits':>11s}"
+    )
     for robot in ROBOTS:
-        lines.append(f"{robot:8s} " + " ".join(f"{res[f'{robot}_{p}']:12.3f}" for p in parts)
-                     + f" {res[f'{robot}_cloud_hits']:11.0f}")
+        lines.append(
+            f"{robot:8s} "
+            + " ".join(f"{res[f'{robot}_{p}']:12.3f}" for p in parts)
+            + f" {res[f'{robot}_cloud_hits']:11.0f}"
+        )
     if "franka_ik_reference_ms" in res:
-        lines.append(f"franka IK: compiled {res['franka_ik_ms']:.3f} ms (with the action check), "
-                     f"MuJoCo/NumPy reference {res['franka_ik_reference_ms']:.3f} ms")
+        lines.append(
+            f"franka IK: compiled {res['franka_ik_ms']:.3f} ms (with the action check), "
+            f"MuJoCo/NumPy reference {res['franka_ik_reference_ms']:.3f} ms"
+        )
     big = ns[1]
     lines.append(
         f"goals: point-cloud step <= 5 ms (franka: {res['pointcloud_step_ms']:.1f} ms); "

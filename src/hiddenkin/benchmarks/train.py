@@ -42,8 +42,9 @@ def _teacher_actions(cfg, steps: int, seed: int) -> list[torch.Tensor]:
     return out
 
 
-def measure(num_envs: int | None = None, steps: int = 160, chunks: int = 3,
-            seed: int = 0) -> dict[str, Any]:
+def measure(
+    num_envs: int | None = None, steps: int = 160, chunks: int = 3, seed: int = 0
+) -> dict[str, Any]:
     """Both wrappers' step time (module docstring)."""
     from hiddenkin.learning.config import preset
     from hiddenkin.learning.wrapper import BeliefVecEnv
@@ -54,10 +55,15 @@ def measure(num_envs: int | None = None, steps: int = 160, chunks: int = 3,
     cfg = preset("cpu", **over)
     n = cfg.env.num_envs
     acts = _teacher_actions(cfg, steps, seed)
-    out: dict[str, Any] = {"num_envs": n, "num_points": cfg.env.num_points,
-                           "num_particles": cfg.belief.num_particles}
-    envs = {name: BeliefVecEnv(cfg, seed=seed, teacher=None, belief=b)
-            for name, b in (("belief", True), ("no_belief", False))}
+    out: dict[str, Any] = {
+        "num_envs": n,
+        "num_points": cfg.env.num_points,
+        "num_particles": cfg.belief.num_particles,
+    }
+    envs = {
+        name: BeliefVecEnv(cfg, seed=seed, teacher=None, belief=b)
+        for name, b in (("belief", True), ("no_belief", False))
+    }
     best = {name: np.inf for name in envs}
     updates = 0
     for _ in range(chunks):  # the two wrappers alternate, so that load drift hits both
@@ -83,11 +89,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(1)
     quick = bool(getattr(args, "quick", False))
     r = measure(steps=20 if quick else 160, chunks=1 if quick else 3)
-    print(f"rollout step of the cpu preset (N = {r['num_envs']}, P = {r['num_points']}, "
-          f"K = {r['num_particles']}), per environment step:")
-    print(f"  with the belief    {r['belief_step_ms']:.2f} ms  ({r['belief_steps_per_s']:.0f}"
-          f" steps/s; {r['belief_updates_per_env_step']:.2f} updates per step)")
-    print(f"  without the belief {r['no_belief_step_ms']:.2f} ms  "
-          f"({r['no_belief_steps_per_s']:.0f} steps/s)")
+    print(
+        f"rollout step of the cpu preset (N = {r['num_envs']}, P = {r['num_points']}, "
+        f"K = {r['num_particles']}), per environment step:"
+    )
+    print(
+        f"  with the belief    {r['belief_step_ms']:.2f} ms  ({r['belief_steps_per_s']:.0f}"
+        f" steps/s; {r['belief_updates_per_env_step']:.2f} updates per step)"
+    )
+    print(
+        f"  without the belief {r['no_belief_step_ms']:.2f} ms  "
+        f"({r['no_belief_steps_per_s']:.0f} steps/s)"
+    )
     print(f"  the belief adds {100 * r['belief_overhead']:.1f}% (goal <= 25%)")
     return r

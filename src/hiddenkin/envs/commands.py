@@ -12,16 +12,23 @@ def _demo(args: argparse.Namespace) -> int:
     from hiddenkin.envs.demo import run_demo
 
     summary = run_demo(
-        out=args.out, robot=args.robot, seed=args.seed, episode_length=args.steps,
-        num_points=args.points, num_particles=args.particles, use_belief=not args.no_belief,
+        out=args.out,
+        robot=args.robot,
+        seed=args.seed,
+        episode_length=args.steps,
+        num_points=args.points,
+        num_particles=args.particles,
+        use_belief=not args.no_belief,
         belief_every=args.belief_every,
     )
     for role, o in summary["objects"].items():
         extra = ""
         if "belief" in o:
             extra = f", belief: {o['belief']['estimate']['type']}"
-        print(f"  {role:8s} {o['name']}: looks {o['looks']}, {o['joint_type']} joint, "
-              f"success={o['success']}, final q={o['final_q']:.3f} {o['final_q_unit']}{extra}")
+        print(
+            f"  {role:8s} {o['name']}: looks {o['looks']}, {o['joint_type']} joint, "
+            f"success={o['success']}, final q={o['final_q']:.3f} {o['final_q_unit']}{extra}"
+        )
     if args.policy != "none":
         from hiddenkin.envs.demo import joint_edit_pair
         from hiddenkin.learning.demo import run_policy_demo
@@ -29,11 +36,19 @@ def _demo(args: argparse.Namespace) -> int:
         original, edited, _ = joint_edit_pair(args.seed)
         ck = None if args.policy == "shipped" else args.policy
         expert_q = {role: o["q_curve"][1:] for role, o in summary["objects"].items()}
-        pol = run_policy_demo(args.out, [original, edited], ["original", "edited"],
-                              checkpoint=ck, seed=args.seed, expert_q=expert_q)
+        pol = run_policy_demo(
+            args.out,
+            [original, edited],
+            ["original", "edited"],
+            checkpoint=ck,
+            seed=args.seed,
+            expert_q=expert_q,
+        )
         for role, o in pol["objects"].items():
-            print(f"  student  {role:8s} {o['name']}: success={o['success']}, final q="
-                  f"{o['final_q']:.3f}, belief: {o['estimate']['type']}")
+            print(
+                f"  student  {role:8s} {o['name']}: success={o['success']}, final q="
+                f"{o['final_q']:.3f}, belief: {o['estimate']['type']}"
+            )
         summary["files"] += pol["files"]
     print(f"demo report: {args.out} ({', '.join(summary['files'])})")
     return 0
@@ -78,9 +93,17 @@ def check_all(
             key = f"{env_id} [{mode}]"
             try:
                 # an exact tracker: NaN != NaN would fail the checker's determinism test
-                env = gym.make(env_id, robot=robot, obs_mode=mode, max_objects=2,
-                               num_points=256, num_tracks=16, camera_size=32, episode_length=4,
-                               tracker=TrackerConfig.exact(16))
+                env = gym.make(
+                    env_id,
+                    robot=robot,
+                    obs_mode=mode,
+                    max_objects=2,
+                    num_points=256,
+                    num_tracks=16,
+                    camera_size=32,
+                    episode_length=4,
+                    tracker=TrackerConfig.exact(16),
+                )
                 with warnings.catch_warnings():
                     warnings.filterwarnings("ignore", message=".*symmetric and normalized.*")
                     check_env(env.unwrapped, skip_render_check=skip_render)
@@ -117,17 +140,29 @@ def register(subparsers) -> None:
     demo.add_argument("--points", type=int, default=4000, help="P, points per cloud")
     demo.add_argument("--particles", type=int, default=200, help="K, belief particles")
     demo.add_argument("--no-belief", action="store_true", help="skip the articulation belief")
-    demo.add_argument("--policy", default="none",
-                      help="also run a learned student on the pair: 'shipped' (the packaged "
-                           "policy), a checkpoint path, or 'none' (default)")
-    demo.add_argument("--belief-every", type=int, default=1,
-                      help="update the belief on every this many frames (default 1)")
+    demo.add_argument(
+        "--policy",
+        default="none",
+        help="also run a learned student on the pair: 'shipped' (the packaged "
+        "policy), a checkpoint path, or 'none' (default)",
+    )
+    demo.add_argument(
+        "--belief-every",
+        type=int,
+        default=1,
+        help="update the belief on every this many frames (default 1)",
+    )
     demo.set_defaults(func=_demo)
 
     env = subparsers.add_parser("env", help="environment utilities")
     env_sub = env.add_subparsers(dest="env_command", metavar="ENV_COMMAND", required=True)
     check = env_sub.add_parser("check", help="run gymnasium's env checker on every registered id")
     check.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
-    check.add_argument("--id", action="append", default=None, metavar="ENV_ID",
-                       help="check only this id (repeatable; default: all registered ids)")
+    check.add_argument(
+        "--id",
+        action="append",
+        default=None,
+        metavar="ENV_ID",
+        help="check only this id (repeatable; default: all registered ids)",
+    )
     check.set_defaults(func=_check)

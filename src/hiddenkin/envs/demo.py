@@ -146,9 +146,17 @@ def run_expert_episode(
     if "pointcloud" in obs:
         clouds[t] = (obs["pointcloud"], obs["pointcloud_mask"])
     rec = EpisodeRecord(
-        name=obj.name, role=role, kind=obj.kind, joint_type=int(obj.joint.type),
-        q=np.asarray(qs), success=np.asarray(succ), reward=np.asarray(rews),
-        tracks=np.stack(tracks), clouds=clouds, handle=handle, fault=fault,
+        name=obj.name,
+        role=role,
+        kind=obj.kind,
+        joint_type=int(obj.joint.type),
+        q=np.asarray(qs),
+        success=np.asarray(succ),
+        reward=np.asarray(rews),
+        tracks=np.stack(tracks),
+        clouds=clouds,
+        handle=handle,
+        fault=fault,
         expert_phase=expert.phase,
     )
     env.close()
@@ -249,8 +257,10 @@ def _plot_clouds(rec: EpisodeRecord, path: Path) -> Path:
         ax = fig.add_subplot(1, len(steps), i + 1, projection="3d")
         ax.scatter(*cloud[~m, :3].T, c=np.clip(cloud[~m, 3:], 0, 1), s=1.5, depthshade=False)
         ax.scatter(*cloud[m, :3].T, c="red", s=2.0, depthshade=False, label="target part")
-        ax.set_title(f"{rec.role} ({rec.kind}, {JointType(rec.joint_type).name.lower()})"
-                     f"  t={t}  q={rec.q[min(t, len(rec.q) - 1)]:.2f}")
+        ax.set_title(
+            f"{rec.role} ({rec.kind}, {JointType(rec.joint_type).name.lower()})"
+            f"  t={t}  q={rec.q[min(t, len(rec.q) - 1)]:.2f}"
+        )
         ax.set_box_aspect(np.maximum(np.ptp(cloud[:, :3], axis=0), 1e-3))  # true proportions
         ax.view_init(elev=25, azim=200)
         ax.set_xlabel("x")
@@ -278,8 +288,10 @@ def _plot_opening(recs: list[EpisodeRecord], config: OpenPartConfig, path: Path)
         ax.set_xlabel("control step")
         ax.set_ylabel("q (rad)" if rev else "q (m)")
         ok = "success" if rec.success[-1] else "no success"
-        ax.set_title(f"{rec.role}: looks {rec.kind}, {JointType(rec.joint_type).name.lower()}"
-                     f" ({ok})", fontsize=9)
+        ax.set_title(
+            f"{rec.role}: looks {rec.kind}, {JointType(rec.joint_type).name.lower()} ({ok})",
+            fontsize=9,
+        )
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -300,8 +312,9 @@ def _plot_belief(recs: list[EpisodeRecord], path: Path) -> Path:
             continue
         axes[0, j].plot(b["entropy"], lw=2)
         axes[0, j].set_ylabel("belief entropy (nats)")
-        axes[0, j].set_title(f"{rec.role}: true {JointType(rec.joint_type).name.lower()}",
-                             fontsize=9)
+        axes[0, j].set_title(
+            f"{rec.role}: true {JointType(rec.joint_type).name.lower()}", fontsize=9
+        )
         tp = np.asarray(b["type_probs"])
         for t in JointType:
             axes[1, j].plot(tp[:, int(t)], lw=2, label=t.name.lower())
@@ -358,21 +371,28 @@ def run_demo(
     original, edited, edit = joint_edit_pair(seed)
     say(f"riddle pair: {original.name} vs {edited.name} (edit: {edit})")
     config = OpenPartConfig(
-        robot=robot, objects=(original,), obs_mode="pointcloud", num_points=num_points,
+        robot=robot,
+        objects=(original,),
+        obs_mode="pointcloud",
+        num_points=num_points,
         episode_length=episode_length,
     )
     recs = []
     for role, obj in (("original", original), ("edited", edited)):
         rec = run_expert_episode(obj, role, config, seed, snapshot_every=None)
-        say(f"{role}: {JointType(rec.joint_type).name.lower()} joint, final q = {rec.q[-1]:.3f},"
-            f" success = {bool(rec.success[-1])}")
+        say(
+            f"{role}: {JointType(rec.joint_type).name.lower()} joint, final q = {rec.q[-1]:.3f},"
+            f" success = {bool(rec.success[-1])}"
+        )
         if use_belief:
             rec.belief = track_belief(
                 rec, num_particles=num_particles, seed=seed, every=belief_every
             )
             if rec.belief is not None:
-                say(f"{role}: belief says {rec.belief['estimate']['type']} "
-                    f"(p = {[round(p, 3) for p in rec.belief['estimate']['type_probs']]})")
+                say(
+                    f"{role}: belief says {rec.belief['estimate']['type']} "
+                    f"(p = {[round(p, 3) for p in rec.belief['estimate']['type_probs']]})"
+                )
         recs.append(rec)
     files = [str(_plot_clouds(r, out / f"pointcloud_{r.role}.png")) for r in recs]
     files.append(str(_plot_opening(recs, config, out / "opening.png")))

@@ -22,8 +22,13 @@ import numpy as np
 from hiddenkin.envs.config import RewardConfig
 
 __all__ = [
-    "RewardTerms", "TASK_TERMS", "term_weights", "weighted_sum", "rotation_reward",
-    "distance_reward", "task_reward",
+    "RewardTerms",
+    "TASK_TERMS",
+    "term_weights",
+    "weighted_sum",
+    "rotation_reward",
+    "distance_reward",
+    "task_reward",
 ]
 
 TASK_TERMS = ("rot", "dist", "succ")

@@ -36,7 +36,12 @@ from hiddenkin.sim.scene import Placement, Scene, build_scene, default_placement
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = [
-    "OpenPartEnv", "step_envs", "default_config", "PRIVILEGED_NAMES", "ACTION_LOW", "ACTION_HIGH",
+    "OpenPartEnv",
+    "step_envs",
+    "default_config",
+    "PRIVILEGED_NAMES",
+    "ACTION_LOW",
+    "ACTION_HIGH",
 ]
 
 PRIVILEGED_NAMES = (
@@ -160,8 +165,10 @@ class OpenPartEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = cfg
         self.render_mode = render_mode
-        self.metadata = {**self.metadata,
-                         "render_fps": round(1.0 / (cfg.control_substeps * cfg.timestep))}
+        self.metadata = {
+            **self.metadata,
+            "render_fps": round(1.0 / (cfg.control_substeps * cfg.timestep)),
+        }
         self.pool: ObjectPool = make_pool(cfg.splits, cfg.objects, cfg.max_objects)
         r = cfg.randomization
         self.camera_noise = CameraNoise(
@@ -181,7 +188,9 @@ class OpenPartEnv(gym.Env):
         probe = self._load_scene(0)
         self._J = len(probe.robot.joint_names)
         self._proprio_names = probe.robot.proprio_names() + [
-            "part_center/x", "part_center/y", "part_center/z"
+            "part_center/x",
+            "part_center/y",
+            "part_center/z",
         ]
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         self.observation_space = self._make_observation_space()
@@ -206,7 +215,8 @@ class OpenPartEnv(gym.Env):
         }
         if cfg.obs_mode == "pointcloud":
             groups["pointcloud"] = spaces.Box(
-                np.tile(cloud_lo, (cfg.num_points, 1)), np.tile(cloud_hi, (cfg.num_points, 1)),
+                np.tile(cloud_lo, (cfg.num_points, 1)),
+                np.tile(cloud_hi, (cfg.num_points, 1)),
                 dtype=np.float32,
             )
             groups["pointcloud_mask"] = spaces.MultiBinary(cfg.num_points)
@@ -351,16 +361,24 @@ class OpenPartEnv(gym.Env):
         d, s = self.scene.data, self.scene
         sid = s.robot.ee_site_id
         handle, normal = self.part_frame()
-        return (d.site_xmat[sid][2::3], normal, d.site_xpos[sid], handle,
-                float(d.qpos[s.target_qpos_adr]), self._bonus_threshold, self._bonus_paid)
+        return (
+            d.site_xmat[sid][2::3],
+            normal,
+            d.site_xpos[sid],
+            handle,
+            float(d.qpos[s.target_qpos_adr]),
+            self._bonus_threshold,
+            self._bonus_paid,
+        )
 
     def compute_dense_reward(self) -> RewardTerms:
         """The paper's task reward of the current state (pays the bonus at most once).
 
         ``step`` computes the same terms for a batch of environments (``step_envs``)."""
         a, n, g, h, q, thr, paid = self._reward_inputs()
-        terms = task_reward(a, n, g, h, np.float64(q), np.float64(thr), np.bool_(paid),
-                            self.config.reward)
+        terms = task_reward(
+            a, n, g, h, np.float64(q), np.float64(thr), np.bool_(paid), self.config.reward
+        )
         self._bonus_paid = bool(terms.bonus_paid)
         return terms
 
@@ -369,7 +387,7 @@ class OpenPartEnv(gym.Env):
         s = self.scene
         d, bid = s.data, s.target_body_id
         s.robot.proprio_into(d, out)  # the robot's 2 J + 10, then the part centre
-        out[2 * self._J + 10:] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
+        out[2 * self._J + 10 :] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
 
     def _privileged_into(self, out: np.ndarray) -> None:
         s = self.scene
@@ -392,8 +410,9 @@ class OpenPartEnv(gym.Env):
         self._privileged_into(out)
         return out
 
-    def _pointcloud_into(self, cloud: np.ndarray, mask: np.ndarray,
-                         rng: np.random.Generator) -> None:
+    def _pointcloud_into(
+        self, cloud: np.ndarray, mask: np.ndarray, rng: np.random.Generator
+    ) -> None:
         s, cfg = self.scene, self.config
         if self._caster is not None:
             pc = self._caster.render(s.model, s.data, rng, self.camera_noise)
@@ -478,16 +497,21 @@ class OpenPartEnv(gym.Env):
         obs = {k: v.copy() for k, v in self._obs_buf.items()}
         if r["fault"][0]:  # obs: the last observation before the fault
             info = {
-                "fault": True, "fault_reason": self.scene.last_fault, "success": False,
-                "q": math.nan, "reward_rot": 0.0, "reward_dist": 0.0, "reward_succ": 0.0,
+                "fault": True,
+                "fault_reason": self.scene.last_fault,
+                "success": False,
+                "q": math.nan,
+                "reward_rot": 0.0,
+                "reward_dist": 0.0,
+                "reward_succ": 0.0,
             }
             return obs, 0.0, True, False, info
         info = {"fault": False, "success": bool(r["success"][0])}
-        info.update({k: float(r[k][0]) for k in ("q", "dq", "reward_rot", "reward_dist",
-                                                 "reward_succ")})
+        info.update(
+            {k: float(r[k][0]) for k in ("q", "dq", "reward_rot", "reward_dist", "reward_succ")}
+        )
         info["bonus_paid"] = bool(r["bonus_paid"][0])
-        return (obs, float(r["reward"][0]), bool(r["terminated"][0]), bool(r["truncated"][0]),
-                info)
+        return (obs, float(r["reward"][0]), bool(r["terminated"][0]), bool(r["truncated"][0]), info)
 
     def render(self):
         """An RGB image ``(H, W, 3)`` uint8 of the scene (``render_mode="rgb_array"``)."""
@@ -567,8 +591,12 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
         e._observe_into(e._obs_buf)
     live = ~out["fault"]
     terms = task_reward(*inputs, envs[0].config.reward)
-    for k, v in (("reward", terms.reward), ("reward_rot", terms.rot),
-                 ("reward_dist", terms.dist), ("reward_succ", terms.succ)):
+    for k, v in (
+        ("reward", terms.reward),
+        ("reward_rot", terms.rot),
+        ("reward_dist", terms.dist),
+        ("reward_succ", terms.succ),
+    ):
         out[k] = np.where(live, v, 0.0)
     out["bonus_paid"] = live & terms.bonus_paid
     out["terms"] = {k: np.where(live, v, 0.0) for k, v in terms.named().items()}

@@ -86,8 +86,10 @@ class HiddenkinVecEnv:
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._seed = int(seed)
         # stacked observation buffers; environment i writes its row in place
-        self._buf = {k: np.zeros((num_envs, *sp.shape), sp.dtype)
-                     for k, sp in self.single_observation_space.spaces.items()}
+        self._buf = {
+            k: np.zeros((num_envs, *sp.shape), sp.dtype)
+            for k, sp in self.single_observation_space.spaces.items()
+        }
         for i, e in enumerate(self.envs):
             e._obs_buf = {k: v[i] for k, v in self._buf.items()}
         self._started = False
@@ -173,8 +175,10 @@ class HiddenkinVecEnv:
                 self.envs[i].reset()
             lengths[done] = 0
         self.episode_length_buf = _tensor(lengths, dev)  # r's arrays are fresh: no copies
-        info: dict[str, Any] = {k: _tensor(r[k], dev) for k in (
-            "success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")}
+        info: dict[str, Any] = {
+            k: _tensor(r[k], dev)
+            for k in ("success", "q", "fault", "reward_rot", "reward_dist", "reward_succ")
+        }
         info["reward_terms"] = {k: _tensor(v, dev) for k, v in r["terms"].items()}
         info["done"] = _tensor(done, dev)
         info["final_obs"] = final
@@ -209,8 +213,12 @@ def config_dict(config: OpenPartConfig) -> dict[str, Any]:
 
 
 def make_vec_env(
-    num_envs: int, env_id: str = "hiddenkin/OpenPart-v0", *, seed: int = 0,
-    device: str | torch.device = "cpu", **overrides: Any,
+    num_envs: int,
+    env_id: str = "hiddenkin/OpenPart-v0",
+    *,
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+    **overrides: Any,
 ) -> HiddenkinVecEnv:
     """A vector env of a registered id (``hiddenkin.envs.registry.ENV_IDS``)."""
     from hiddenkin.envs.registry import ENV_IDS

@@ -38,14 +38,16 @@ def _run_one(job: tuple, queue) -> str:
     def cb(done: int, n: int, rec: dict | None) -> None:
         queue.put((job[:4], done, None if rec is None else _brief(rec)))
 
-    return str(run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
-                              steps=steps, progress=cb))
+    return str(
+        run_estimation(
+            m, s, k, seed, limit=limit, out_dir=out, robot=robot, steps=steps, progress=cb
+        )
+    )
 
 
 def _brief(rec: dict) -> dict:
     """The fields of an episode record that the progress line shows."""
-    return {k: rec[k] for k in ("object", "estimate", "type_correct", "asr10", "opening",
-                                "wall_s")}
+    return {k: rec[k] for k in ("object", "estimate", "type_correct", "asr10", "opening", "wall_s")}
 
 
 def _fmt_s(s: float) -> str:
@@ -90,8 +92,9 @@ def run_table(
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
-    runs = [(m, s, k, seed) for seed in range(seeds) for s in splits for k in kinds
-            for m in methods]
+    runs = [
+        (m, s, k, seed) for seed in range(seeds) for s in splits for k in kinds for m in methods
+    ]
     sizes = {(s, k): len(split_objects(s, k, limit)) for s in splits for k in kinds}
     total = sum(sizes[(s, k)] for _, s, k, _ in runs)
     state = {"done": 0, "ran": 0, "ran_s": 0.0}
@@ -106,27 +109,49 @@ def run_table(
             left = total - state["done"]
             rate = (time.perf_counter() - t0) / max(state["ran"], 1)
             eta = _fmt_s(left * rate) if state["ran"] else "?"
-            tag = "" if rec is None else (
-                f" {rec['object']}: {rec['estimate']['type']} "
-                f"({'ok' if rec['type_correct'] else 'wrong'}), "
-                f"asr10={int(rec['asr10'])}, open={rec['opening']:.2f}" if rec["opening"]
-                is not None else f" {rec['object']}: fault")
-            print(f"[eval {_fmt_s(time.perf_counter() - t0)}] {state['done']}/{total} "
-                  f"episodes, ETA {eta}{tag}", file=stream, flush=True)
+            tag = (
+                ""
+                if rec is None
+                else (
+                    f" {rec['object']}: {rec['estimate']['type']} "
+                    f"({'ok' if rec['type_correct'] else 'wrong'}), "
+                    f"asr10={int(rec['asr10'])}, open={rec['opening']:.2f}"
+                    if rec["opening"] is not None
+                    else f" {rec['object']}: fault"
+                )
+            )
+            print(
+                f"[eval {_fmt_s(time.perf_counter() - t0)}] {state['done']}/{total} "
+                f"episodes, ETA {eta}{tag}",
+                file=stream,
+                flush=True,
+            )
+
         return cb
 
     def plot(path, m, s, k, seed) -> None:
-        plot_run(read_jsonl(path), Path(path).with_suffix(".png"),
-                 title=f"{m}  {s} {k}  seed {seed}")
+        plot_run(
+            read_jsonl(path), Path(path).with_suffix(".png"), title=f"{m}  {s} {k}  seed {seed}"
+        )
 
     workers = min(workers, len(runs))
     if workers == 1:
         base = 0
         for m, s, k, seed in runs:
-            print(f"[eval] {m} {s} {k} seed {seed}: {sizes[(s, k)]} objects", file=stream,
-                  flush=True)
-            path = run_estimation(m, s, k, seed, limit=limit, out_dir=out, robot=robot,
-                                  steps=steps, progress=progress(base))
+            print(
+                f"[eval] {m} {s} {k} seed {seed}: {sizes[(s, k)]} objects", file=stream, flush=True
+            )
+            path = run_estimation(
+                m,
+                s,
+                k,
+                seed,
+                limit=limit,
+                out_dir=out,
+                robot=robot,
+                steps=steps,
+                progress=progress(base),
+            )
             base += sizes[(s, k)]
             plot(path, m, s, k, seed)
     else:
@@ -137,11 +162,19 @@ def run_table(
     conv = write_convergence(out)
     wall = time.perf_counter() - t0
     print(Path(md).read_text(), file=stream)
-    print(f"[eval] tables: {md}, {tex}, {conv}; wall {wall:.1f} s "
-          f"({state['ran']} episodes run, {total - state['ran']} found written)", file=stream)
-    return {"table_md": str(md), "table_tex": str(tex), "convergence": str(conv),
-            "wall_s": wall,
-            "episodes_run": state["ran"], "jsonl": [str(jsonl_path(out, *r)) for r in runs]}
+    print(
+        f"[eval] tables: {md}, {tex}, {conv}; wall {wall:.1f} s "
+        f"({state['ran']} episodes run, {total - state['ran']} found written)",
+        file=stream,
+    )
+    return {
+        "table_md": str(md),
+        "table_tex": str(tex),
+        "convergence": str(conv),
+        "wall_s": wall,
+        "episodes_run": state["ran"],
+        "jsonl": [str(jsonl_path(out, *r)) for r in runs],
+    }
 
 
 def _run_parallel(runs, sizes, workers, rest, progress, plot, stream) -> None:
@@ -188,8 +221,17 @@ def _estimation(args: argparse.Namespace) -> int:
     kinds = ["door", "drawer"] if args.objects == "both" else [args.objects]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    run_table(splits, kinds, args.seeds, methods, args.limit, args.out, steps=args.steps,
-              robot=args.robot, workers=args.workers or default_workers())
+    run_table(
+        splits,
+        kinds,
+        args.seeds,
+        methods,
+        args.limit,
+        args.out,
+        steps=args.steps,
+        robot=args.robot,
+        workers=args.workers or default_workers(),
+    )
     return 0
 
 
@@ -207,9 +249,16 @@ def _manip_job(job: tuple) -> str:
 
 
 def run_manipulation(
-    rows: list[str], splits: list[str], seeds: int, limit: int | None, out: str,
-    robot: str = "franka", steps: int = 200, checkpoints: dict[str, str] | None = None,
-    workers: int = 1, stream=None,
+    rows: list[str],
+    splits: list[str],
+    seeds: int,
+    limit: int | None,
+    out: str,
+    robot: str = "franka",
+    steps: int = 200,
+    checkpoints: dict[str, str] | None = None,
+    workers: int = 1,
+    stream=None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -231,17 +280,29 @@ def run_manipulation(
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     parts = [p for s in splits for p in mt.manip_parts(s)]
-    jobs = [(r, s, k, seed, limit, out, robot, steps, checkpoints.get(r))
-            for seed in range(seeds) for s, k in parts for r in rows]
+    jobs = [
+        (r, s, k, seed, limit, out, robot, steps, checkpoints.get(r))
+        for seed in range(seeds)
+        for s, k in parts
+        for r in rows
+    ]
     t0 = time.perf_counter()
-    print(f"[manip] {len(jobs)} runs ({len(rows)} methods x {len(parts)} split parts x "
-          f"{seeds} seeds) on {workers} worker(s)", file=stream, flush=True)
+    print(
+        f"[manip] {len(jobs)} runs ({len(rows)} methods x {len(parts)} split parts x "
+        f"{seeds} seeds) on {workers} worker(s)",
+        file=stream,
+        flush=True,
+    )
 
     def note(i: int, job: tuple) -> None:
         el = time.perf_counter() - t0
         eta = el / i * (len(jobs) - i)
-        print(f"[manip {_fmt_s(el)}<{_fmt_s(eta)}] {i}/{len(jobs)} done: {job[0]} {job[1]} "
-              f"{job[2]} seed {job[3]}", file=stream, flush=True)
+        print(
+            f"[manip {_fmt_s(el)}<{_fmt_s(eta)}] {i}/{len(jobs)} done: {job[0]} {job[1]} "
+            f"{job[2]} seed {job[3]}",
+            file=stream,
+            flush=True,
+        )
 
     if workers <= 1:
         for i, job in enumerate(jobs, 1):
@@ -272,8 +333,17 @@ def _manipulation(args: argparse.Namespace) -> int:
         ck[k.strip()] = v.strip()
     rows = [m.strip() for m in args.methods.split(",") if m.strip()]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
-    run_manipulation(rows, splits, args.seeds, args.limit, args.out, robot=args.robot,
-                     steps=args.steps, checkpoints=ck, workers=args.workers or 1)
+    run_manipulation(
+        rows,
+        splits,
+        args.seeds,
+        args.limit,
+        args.out,
+        robot=args.robot,
+        steps=args.steps,
+        checkpoints=ck,
+        workers=args.workers or 1,
+    )
     return 0
 
 
@@ -284,39 +354,57 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
     sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
     e = sub.add_parser("estimation", help="articulation estimation (paper Table: Acc., ASR)")
-    e.add_argument("--split", default="train,val,riddle",
-                   help="train, val, riddle, or a comma list (default: all three)")
+    e.add_argument(
+        "--split",
+        default="train,val,riddle",
+        help="train, val, riddle, or a comma list (default: all three)",
+    )
     e.add_argument("--objects", choices=("door", "drawer", "both"), default="both")
-    e.add_argument("--seeds", type=int_range(1, 10_000), default=3,
-                   help="evaluation seeds 0..S-1")
-    e.add_argument("--methods", default="ours,prior-only,wang,hsaur,akm",
-                   help="comma list of ours, prior-only, wang, hsaur, akm")
-    e.add_argument("--limit", type=int_range(1), default=None,
-                   help="first N objects per split/kind")
+    e.add_argument("--seeds", type=int_range(1, 10_000), default=3, help="evaluation seeds 0..S-1")
+    e.add_argument(
+        "--methods",
+        default="ours,prior-only,wang,hsaur,akm",
+        help="comma list of ours, prior-only, wang, hsaur, akm",
+    )
+    e.add_argument(
+        "--limit", type=int_range(1), default=None, help="first N objects per split/kind"
+    )
     e.add_argument("--out", default="runs/estimation", help="output folder")
-    e.add_argument("--steps", type=int_range(1, 100_000), default=80,
-                   help="control steps per episode")
+    e.add_argument(
+        "--steps", type=int_range(1, 100_000), default=80, help="control steps per episode"
+    )
     e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
-    e.add_argument("--threads", type=int_range(1, 1024), default=1,
-                   help="torch intra-op threads")
-    e.add_argument("--workers", type=int_range(1, 1024), default=None,
-                   help="worker processes running the runs in parallel (default: one per "
-                        "CPU core)")
+    e.add_argument("--threads", type=int_range(1, 1024), default=1, help="torch intra-op threads")
+    e.add_argument(
+        "--workers",
+        type=int_range(1, 1024),
+        default=None,
+        help="worker processes running the runs in parallel (default: one per CPU core)",
+    )
     e.set_defaults(func=_estimation)
     m = sub.add_parser("manipulation", help="manipulation success (paper Table: success rate)")
-    m.add_argument("--methods",
-                   default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,"
-                           "obs-flow,ours",
-                   help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
-                        "nap-wo-post, obs-flow, ours")
+    m.add_argument(
+        "--methods",
+        default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours",
+        help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
+        "nap-wo-post, obs-flow, ours",
+    )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
     m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
-    m.add_argument("--limit", type=int, default=None,
-                   help="first N objects per split (ArticuRiddle: N doors and N drawers)")
+    m.add_argument(
+        "--limit",
+        type=int,
+        default=None,
+        help="first N objects per split (ArticuRiddle: N doors and N drawers)",
+    )
     m.add_argument("--robot", choices=("gripper", "franka"), default="franka")
     m.add_argument("--steps", type=int, default=200, help="control steps per episode")
-    m.add_argument("--checkpoint", action="append", metavar="METHOD=PATH",
-                   help="policy of a learned row (repeatable; ours defaults to the shipped one)")
+    m.add_argument(
+        "--checkpoint",
+        action="append",
+        metavar="METHOD=PATH",
+        help="policy of a learned row (repeatable; ours defaults to the shipped one)",
+    )
     m.add_argument("--out", default="runs/manip", help="output folder")
     m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")
     m.set_defaults(func=_manipulation)

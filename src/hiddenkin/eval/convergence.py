@@ -51,14 +51,21 @@ def convergence_table(records: list[dict], x: float = 10.0) -> str:
     cells: dict[tuple[str, str, str], list[int | None]] = defaultdict(list)
     for r in records:
         cells[(r["kind"], r["method"], r["split"])].append(steps_to_asr(r, x))
-    lines = [f"| Category | Method | Split | episodes | reached ASR_{x:g} | median steps "
-             f"(IQR) from motion onset |", "|---|---|---|---|---|---|"]
+    lines = [
+        f"| Category | Method | Split | episodes | reached ASR_{x:g} | median steps "
+        f"(IQR) from motion onset |",
+        "|---|---|---|---|---|---|",
+    ]
     for (kind, method, split), v in sorted(cells.items()):
         got = np.array([s for s in v if s is not None], float)
-        med = (f"{np.median(got):.0f} ({np.percentile(got, 25):.0f}-"
-               f"{np.percentile(got, 75):.0f})") if len(got) else "-"
-        lines.append(f"| {kind} | {method} | {split} | {len(v)} | "
-                     f"{100 * len(got) / len(v):.0f}% | {med} |")
+        med = (
+            (f"{np.median(got):.0f} ({np.percentile(got, 25):.0f}-{np.percentile(got, 75):.0f})")
+            if len(got)
+            else "-"
+        )
+        lines.append(
+            f"| {kind} | {method} | {split} | {len(v)} | {100 * len(got) / len(v):.0f}% | {med} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -216,10 +216,14 @@ def _make_env(objs: list, cfg: HarnessConfig):
 
     return OpenPartEnv(
         OpenPartConfig(
-            robot=cfg.robot, objects=tuple(objs), obs_mode="state",
-            num_points=cfg.num_points, num_tracks=cfg.num_tracks,
+            robot=cfg.robot,
+            objects=tuple(objs),
+            obs_mode="state",
+            num_points=cfg.num_points,
+            num_tracks=cfg.num_tracks,
             tracker=TrackerConfig(num_points=cfg.num_tracks, visibility_tol=cfg.visibility_tol),
-            episode_length=cfg.steps, terminate_on_success=False,
+            episode_length=cfg.steps,
+            terminate_on_success=False,
         )
     )
 

@@ -36,14 +36,31 @@ from typing import Any
 import numpy as np
 
 __all__ = [
-    "MANIP_SPLITS", "ROWS", "LEARNED", "SCRIPTED", "episode_seed", "manip_parts",
-    "run_learned", "run_scripted", "collect_rows", "success_cells", "to_markdown",
-    "to_latex", "plot_opening", "failure_breakdown", "write_outputs",
+    "MANIP_SPLITS",
+    "ROWS",
+    "LEARNED",
+    "SCRIPTED",
+    "episode_seed",
+    "manip_parts",
+    "run_learned",
+    "run_scripted",
+    "collect_rows",
+    "success_cells",
+    "to_markdown",
+    "to_latex",
+    "plot_opening",
+    "failure_breakdown",
+    "write_outputs",
 ]
 
 MANIP_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
-SCRIPTED = {"expert": "expert", "flow-following": "ours", "wang": "wang", "hsaur": "hsaur",
-            "akm": "akm"}
+SCRIPTED = {
+    "expert": "expert",
+    "flow-following": "ours",
+    "wang": "wang",
+    "hsaur": "hsaur",
+    "akm": "akm",
+}
 """Non-learned rows and their estimation-harness method names."""
 LEARNED = ("partmanip", "nap-wo-post", "obs-flow", "ours")
 ROWS = (*SCRIPTED, *LEARNED)
@@ -58,8 +75,13 @@ LABELS = {
     "obs-flow": "Obs-flow",
     "ours": "Ours",
 }
-COLUMNS = (("door", "train"), ("door", "val"), ("drawer", "train"), ("drawer", "val"),
-           ("riddle", "riddle"))
+COLUMNS = (
+    ("door", "train"),
+    ("door", "val"),
+    ("drawer", "train"),
+    ("drawer", "val"),
+    ("riddle", "riddle"),
+)
 COLUMN_LABELS = ("Door train", "Door val", "Drawer train", "Drawer val", "ArticuRiddle")
 
 
@@ -82,19 +104,41 @@ def manip_parts(split: str) -> list[tuple[str, str]]:
 
 
 def run_scripted(
-    row: str, split: str, kind: str, seed: int, limit: int | None, out: str | Path,
-    robot: str, steps: int,
+    row: str,
+    split: str,
+    kind: str,
+    seed: int,
+    limit: int | None,
+    out: str | Path,
+    robot: str,
+    steps: int,
 ) -> Path:
     """One non-learned row on one (split, kind, seed) through the estimation harness."""
     from hiddenkin.eval.harness import run_estimation
 
-    return run_estimation(SCRIPTED[row], split, kind, seed, limit=limit,
-                          out_dir=Path(out) / "episodes" / row, robot=robot, steps=steps)
+    return run_estimation(
+        SCRIPTED[row],
+        split,
+        kind,
+        seed,
+        limit=limit,
+        out_dir=Path(out) / "episodes" / row,
+        robot=robot,
+        steps=steps,
+    )
 
 
 def run_learned(
-    row: str, checkpoint: str | Path, split: str, kind: str, seed: int, limit: int | None,
-    out: str | Path, robot: str, steps: int | None = None, objects: list | None = None,
+    row: str,
+    checkpoint: str | Path,
+    split: str,
+    kind: str,
+    seed: int,
+    limit: int | None,
+    out: str | Path,
+    robot: str,
+    steps: int | None = None,
+    objects: list | None = None,
 ) -> Path:
     """One learned row on one (split, kind, seed): ``N`` episodes at a time.
 
@@ -119,8 +163,9 @@ def run_learned(
     if cfg.method != row:
         raise ValueError(f"checkpoint {checkpoint} is a {cfg.method!r} policy, not {row!r}")
     if cfg.env.robot != robot:
-        raise ValueError(f"checkpoint {checkpoint} was trained with the {cfg.env.robot}, "
-                         f"not the {robot}")
+        raise ValueError(
+            f"checkpoint {checkpoint} was trained with the {cfg.env.robot}, not the {robot}"
+        )
     objs = objects if objects is not None else split_objects(split, kind, limit)
     path = jsonl_path(Path(out) / "episodes" / row, row, split, kind, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -130,13 +175,14 @@ def run_learned(
     if not todo:
         return path
     n = min(cfg.env.num_envs, len(todo))
-    env_cfg = dataclasses.replace(cfg.env, num_envs=n, episode_length=steps or
-                                  cfg.env.episode_length)
+    env_cfg = dataclasses.replace(
+        cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
+    )
     cfg = dataclasses.replace(cfg, env=env_cfg, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
     try:
         for start in range(0, len(todo), n):
-            wave = todo[start:start + n]
+            wave = todo[start : start + n]
             rows = wave + [wave[0]] * (n - len(wave))  # pad the last wave
             t0 = time.perf_counter()
             td = env.reset_to(rows, [episode_seed(objs[i].name, seed) for i in rows])
@@ -150,24 +196,42 @@ def run_learned(
             wall = (time.perf_counter() - t0) / n
             for j, i in enumerate(wave):
                 r = recs[j]
-                m = episode_metrics(r.estimate, r.joint_type, np.array(r.true_axis),
-                                    np.array(r.true_pivot))
+                m = episode_metrics(
+                    r.estimate, r.joint_type, np.array(r.true_axis), np.array(r.true_pivot)
+                )
                 est = r.estimate
-                _append(path, {
-                    "object": objs[i].name, "index": i, "seed": int(seed), "method": row,
-                    "split": split, "kind": kind, "robot": robot,
-                    "true": {"type": ["revolute", "prismatic", "fixed"][r.joint_type],
-                             "axis": r.true_axis, "pivot": r.true_pivot},
-                    "estimate": {"type": ["revolute", "prismatic", "fixed"][int(est.type[0])],
-                                 "type_probs": [float(v) for v in est.type_probs[0]],
-                                 "axis": [float(v) for v in est.axis[0]],
-                                 "pivot": [float(v) for v in est.pivot[0]]},
-                    **m,
-                    "opening": None if math.isnan(r.opening) else r.opening,
-                    "success": r.success, "fault": r.fault, "steps": r.steps,
-                    "checkpoint": str(checkpoint), "iteration": policy.iteration,
-                    "wall_s": round(wall, 3), "per_step": {"q": r.q_trace},
-                })
+                _append(
+                    path,
+                    {
+                        "object": objs[i].name,
+                        "index": i,
+                        "seed": int(seed),
+                        "method": row,
+                        "split": split,
+                        "kind": kind,
+                        "robot": robot,
+                        "true": {
+                            "type": ["revolute", "prismatic", "fixed"][r.joint_type],
+                            "axis": r.true_axis,
+                            "pivot": r.true_pivot,
+                        },
+                        "estimate": {
+                            "type": ["revolute", "prismatic", "fixed"][int(est.type[0])],
+                            "type_probs": [float(v) for v in est.type_probs[0]],
+                            "axis": [float(v) for v in est.axis[0]],
+                            "pivot": [float(v) for v in est.pivot[0]],
+                        },
+                        **m,
+                        "opening": None if math.isnan(r.opening) else r.opening,
+                        "success": r.success,
+                        "fault": r.fault,
+                        "steps": r.steps,
+                        "checkpoint": str(checkpoint),
+                        "iteration": policy.iteration,
+                        "wall_s": round(wall, 3),
+                        "per_step": {"q": r.q_trace},
+                    },
+                )
     finally:
         env.close()
     return path
@@ -209,8 +273,10 @@ def to_markdown(cells: dict) -> str:
     """The success table (best learned or baseline mean per column in bold)."""
     rows = _rows(cells)
     lines = ["| Method | " + " | ".join(COLUMN_LABELS) + " |", "|---" * 6 + "|"]
-    best = {c: max((cells[(r, c)][0] for r in rows if (r, c) in cells and r != "expert"),
-                   default=None) for c in COLUMNS}
+    best = {
+        c: max((cells[(r, c)][0] for r in rows if (r, c) in cells and r != "expert"), default=None)
+        for c in COLUMNS
+    }
     for r in rows:
         vals = []
         for c in COLUMNS:
@@ -223,22 +289,33 @@ def to_markdown(cells: dict) -> str:
         lines.append(f"| {LABELS.get(r, r)} | " + " | ".join(vals) + " |")
     seeds = sorted({c[2] for c in cells.values()})
     eps = sorted({c[3] for c in cells.values()})
-    lines += ["", f"Success rate (%, door > 30 deg, drawer > 0.2 m at the end of the episode), "
-              f"mean ± std over seeds (seeds per cell: {seeds}; episodes per cell: {eps}). "
-              "The expert reads the true joint.", ""]
+    lines += [
+        "",
+        f"Success rate (%, door > 30 deg, drawer > 0.2 m at the end of the episode), "
+        f"mean ± std over seeds (seeds per cell: {seeds}; episodes per cell: {eps}). "
+        "The expert reads the true joint.",
+        "",
+    ]
     return "\n".join(lines) + "\n"
 
 
 def to_latex(cells: dict) -> str:
     """The success table in the paper's layout."""
     rows = _rows(cells)
-    out = [r"\begin{table}[!t]", r"\centering", r"\caption{\textbf{Manipulation success rate.}}",
-           r"\label{tab:manipulation_success}", r"\scriptsize",
-           r"\begin{tabular*}{\columnwidth}{@{\extracolsep{\fill}}lccccc@{}}", r"\toprule",
-           r"\multirow{2}{*}{\textbf{Method}} & \multicolumn{2}{c}{\textbf{Door}} & "
-           r"\multicolumn{2}{c}{\textbf{Drawer}} & \multirow{2}{*}{\textbf{ArticuRiddle}} \\",
-           r"\cmidrule(lr){2-3}\cmidrule(lr){4-5}", r"& Train & Val & Train & Val & \\",
-           r"\midrule"]
+    out = [
+        r"\begin{table}[!t]",
+        r"\centering",
+        r"\caption{\textbf{Manipulation success rate.}}",
+        r"\label{tab:manipulation_success}",
+        r"\scriptsize",
+        r"\begin{tabular*}{\columnwidth}{@{\extracolsep{\fill}}lccccc@{}}",
+        r"\toprule",
+        r"\multirow{2}{*}{\textbf{Method}} & \multicolumn{2}{c}{\textbf{Door}} & "
+        r"\multicolumn{2}{c}{\textbf{Drawer}} & \multirow{2}{*}{\textbf{ArticuRiddle}} \\",
+        r"\cmidrule(lr){2-3}\cmidrule(lr){4-5}",
+        r"& Train & Val & Train & Val & \\",
+        r"\midrule",
+    ]
     for r in rows:
         if r == "partmanip":
             out.append(r"\midrule")
@@ -270,8 +347,10 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
     rng = np.random.default_rng(0)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     drew = False
-    for ax, jtype, scale, thr, unit in ((axes[0], "revolute", 180 / math.pi, 30.0, "deg"),
-                                        (axes[1], "prismatic", 1.0, 0.2, "m")):
+    for ax, jtype, scale, thr, unit in (
+        (axes[0], "revolute", 180 / math.pi, 30.0, "deg"),
+        (axes[1], "prismatic", 1.0, 0.2, "m"),
+    ):
         panel = [r for r in recs if r["true"]["type"] == jtype and r.get("per_step", {}).get("q")]
         if not panel:
             continue
@@ -284,8 +363,8 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
             x = np.full((len(traces), t), np.nan)
             for i, q in enumerate(traces):
                 q = [np.nan if v is None else v for v in q]
-                x[i, :len(q)] = q
-                x[i, len(q):] = q[-1] if q else np.nan  # an episode that stopped holds
+                x[i, : len(q)] = q
+                x[i, len(q) :] = q[-1] if q else np.nan  # an episode that stopped holds
             med, lo, hi = _bootstrap_median(x * scale, rng)
             steps = np.arange(1, t + 1)
             ax.plot(steps, med, label=LABELS.get(row, row))
@@ -294,8 +373,11 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
         ax.axhline(thr, ls="--", c="k", lw=1)
         ax.set_xlabel("step")
         ax.set_ylabel(f"median opening ({unit})")
-        ax.set_title("doors (true joint revolute)" if jtype == "revolute"
-                     else "drawers (true joint prismatic)")
+        ax.set_title(
+            "doors (true joint revolute)"
+            if jtype == "revolute"
+            else "drawers (true joint prismatic)"
+        )
     if not drew:
         plt.close(fig)
         return None
@@ -315,16 +397,23 @@ def failure_breakdown(recs: list[dict]) -> str:
     row's episodes."""
     from hiddenkin.eval.harness import part_moved
 
-    lines = ["| Method | episodes | success | fault | never moved | moved, short |",
-             "|---|---|---|---|---|---|"]
+    lines = [
+        "| Method | episodes | success | fault | never moved | moved, short |",
+        "|---|---|---|---|---|---|",
+    ]
     for row in _rows({(r["row"], None): 0 for r in recs}):
         rs = [r for r in recs if r["row"] == row]
         n = len(rs)
         fault = sum(bool(r.get("fault")) for r in rs)
         ok = sum(bool(r["success"]) for r in rs)
         jt = {"revolute": 0, "prismatic": 1, "fixed": 2}
-        never = sum(1 for r in rs if not r["success"] and not r.get("fault") and not part_moved(
-            jt[r["true"]["type"]], (r.get("per_step") or {}).get("q") or []))
+        never = sum(
+            1
+            for r in rs
+            if not r["success"]
+            and not r.get("fault")
+            and not part_moved(jt[r["true"]["type"]], (r.get("per_step") or {}).get("q") or [])
+        )
         short = n - ok - fault - never
         cells = " | ".join(f"{100.0 * k / max(n, 1):.0f}%" for k in (ok, fault, never, short))
         lines.append(f"| {LABELS.get(row, row)} | {n} | {cells} |")
@@ -342,17 +431,30 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     (out / "table.tex").write_text(to_latex(cells))
     # rows by their table label: the harness's own name "ours" is the flow-following
     # controller, here "ours" is the student
-    est = [{**r, "method": LABELS.get(r["row"], r["row"]) + (
-        " (student)" if r["row"] in LEARNED else "")} for r in recs if r["row"] != "expert"]
+    est = [
+        {
+            **r,
+            "method": LABELS.get(r["row"], r["row"])
+            + (" (student)" if r["row"] in LEARNED else ""),
+        }
+        for r in recs
+        if r["row"] != "expert"
+    ]
     (out / "estimation.md").write_text(
         "Belief's final estimate on the manipulation episodes.\n\n"
-        + est_table.to_markdown(est_table.aggregate(est)))
+        + est_table.to_markdown(est_table.aggregate(est))
+    )
     png = plot_opening(recs, out / "opening.png")
     (out / "failures.md").write_text("Why episodes failed.\n\n" + failure_breakdown(recs))
-    files = {"table_md": str(out / "table.md"), "table_tex": str(out / "table.tex"),
-             "estimation_md": str(out / "estimation.md"), "failures_md": str(out / "failures.md")}
+    files = {
+        "table_md": str(out / "table.md"),
+        "table_tex": str(out / "table.tex"),
+        "estimation_md": str(out / "estimation.md"),
+        "failures_md": str(out / "failures.md"),
+    }
     if png is not None:
         files["opening_png"] = str(png)
-    (out / "summary.json").write_text(json.dumps(
-        {f"{r}|{c[0]}_{c[1]}": v for (r, c), v in cells.items()}, indent=1))
+    (out / "summary.json").write_text(
+        json.dumps({f"{r}|{c[0]}_{c[1]}": v for (r, c), v in cells.items()}, indent=1)
+    )
     return files

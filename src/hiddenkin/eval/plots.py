@@ -21,7 +21,7 @@ def padded(series: list[list[float | None]]) -> np.ndarray:
         v = np.array([np.nan if x is None else float(x) for x in s], float)
         if len(v):
             out[i, : len(v)] = v
-            out[i, len(v):] = v[-1]
+            out[i, len(v) :] = v[-1]
     return out
 
 
@@ -46,11 +46,19 @@ def plot_run(records: list[dict], path: str | Path, title: str = "") -> Path | N
     ent = [r["per_step"]["entropy"] for r in records if r["per_step"].get("entropy")]
     ax_err = [r["per_step"]["axis_err_deg"] for r in records]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-    for ax, series, label in ((axes[0], ent, "belief entropy (nats)"),
-                              (axes[1], ax_err, "axis error (deg)")):
+    for ax, series, label in (
+        (axes[0], ent, "belief entropy (nats)"),
+        (axes[1], ax_err, "axis error (deg)"),
+    ):
         if not series:
-            ax.text(0.5, 0.5, "no belief (single estimate)", ha="center", va="center",
-                    transform=ax.transAxes)
+            ax.text(
+                0.5,
+                0.5,
+                "no belief (single estimate)",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+            )
             ax.set_ylabel(label)
             continue
         a = padded(series)

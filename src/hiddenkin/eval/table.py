@@ -18,8 +18,18 @@ from pathlib import Path
 
 from hiddenkin.eval.harness import KINDS, SPLITS, part_moved, read_jsonl
 
-__all__ = ["Cell", "collect", "seed_cells", "aggregate", "moved_rates", "to_markdown", "to_latex",
-           "write_tables", "METHOD_LABELS", "FOOTNOTE"]
+__all__ = [
+    "Cell",
+    "collect",
+    "seed_cells",
+    "aggregate",
+    "moved_rates",
+    "to_markdown",
+    "to_latex",
+    "write_tables",
+    "METHOD_LABELS",
+    "FOOTNOTE",
+]
 
 METRICS = (("type_correct", "Acc."), ("asr10", "ASR_10"), ("asr20", "ASR_20"))
 SPLIT_LABELS = {"train": "Train", "val": "Val", "riddle": "ArticuRiddle"}
@@ -63,8 +73,11 @@ def seed_cells(per_seed: dict) -> dict:
     for k, seeds in per_seed.items():
         rates = [sum(v) / len(v) for v in seeds.values()]
         mean = sum(rates) / len(rates)
-        std = (math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
-               if len(rates) > 1 else 0.0)
+        std = (
+            math.sqrt(sum((x - mean) ** 2 for x in rates) / (len(rates) - 1))
+            if len(rates) > 1
+            else 0.0
+        )
         out[k] = Cell(mean, std, len(rates), sum(len(v) for v in seeds.values()))
     return out
 
@@ -106,15 +119,20 @@ def _moved_lines(moved: dict, cells: dict) -> list[str]:
     lines = []
     for kind in KINDS:
         for m in _methods(cells):
-            parts = [f"{SPLIT_LABELS[s]} {moved[(kind, m, s)].mean:.1f}" for s in SPLITS
-                     if (kind, m, s) in moved]
+            parts = [
+                f"{SPLIT_LABELS[s]} {moved[(kind, m, s)].mean:.1f}"
+                for s in SPLITS
+                if (kind, m, s) in moved
+            ]
             if parts:
                 lines.append(f"{kind.capitalize()}, {METHOD_LABELS.get(m, m)}: " + ", ".join(parts))
     return lines
 
 
-MOVED_NOTE = ("Part moved at all (percent of the cell's episodes, mean over seeds; where it "
-              "did not, the accuracy is the prior's):")
+MOVED_NOTE = (
+    "Part moved at all (percent of the cell's episodes, mean over seeds; where it "
+    "did not, the accuracy is the prior's):"
+)
 
 
 def _methods(cells: dict) -> list[str]:
@@ -123,8 +141,9 @@ def _methods(cells: dict) -> list[str]:
 
 
 def _best(cells: dict, kind: str, split: str, metric: str, methods: list[str]) -> float | None:
-    vals = [cells[(kind, m, split, metric)].mean for m in methods
-            if (kind, m, split, metric) in cells]
+    vals = [
+        cells[(kind, m, split, metric)].mean for m in methods if (kind, m, split, metric) in cells
+    ]
     return max(vals) if vals else None
 
 
@@ -132,8 +151,9 @@ def to_markdown(cells: dict, moved: dict | None = None) -> str:
     """The table as GitHub Markdown (best mean per column in bold); ``moved``
     (:func:`moved_rates`) adds the moved footnote."""
     methods = _methods(cells)
-    head = ["Category", "Method"] + [f"{SPLIT_LABELS[s]} {lab}" for s in SPLITS
-                                     for _, lab in METRICS]
+    head = ["Category", "Method"] + [
+        f"{SPLIT_LABELS[s]} {lab}" for s in SPLITS for _, lab in METRICS
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for kind in KINDS:
         for m in methods:
@@ -153,8 +173,12 @@ def to_markdown(cells: dict, moved: dict | None = None) -> str:
             lines.append("| " + " | ".join(row) + " |")
     eps = sorted({c.episodes for c in cells.values()})
     seeds = sorted({c.seeds for c in cells.values()})
-    lines += ["", f"Percent, mean ± std over seeds (seeds per cell: {seeds}; episodes per "
-              f"cell: {eps}).", "", FOOTNOTE]
+    lines += [
+        "",
+        f"Percent, mean ± std over seeds (seeds per cell: {seeds}; episodes per cell: {eps}).",
+        "",
+        FOOTNOTE,
+    ]
     notes = _moved_lines(moved or {}, cells)
     if notes:
         lines += ["", MOVED_NOTE, ""] + [f"- {ln}" for ln in notes]
@@ -167,16 +191,20 @@ def to_latex(cells: dict, moved: dict | None = None) -> str:
     methods = _methods(cells)
     cols = "llccccccccc"
     out = [
-        r"\begin{table*}[t]", r"\centering",
+        r"\begin{table*}[t]",
+        r"\centering",
         r"\caption{\textbf{Articulation estimation} on the procedural splits and ArticuRiddle.}",
-        r"\label{tab:articulation_estimation}", r"\footnotesize",
-        r"\begin{tabular*}{\textwidth}{@{\extracolsep{\fill}}" + cols + "@{}}", r"\toprule",
+        r"\label{tab:articulation_estimation}",
+        r"\footnotesize",
+        r"\begin{tabular*}{\textwidth}{@{\extracolsep{\fill}}" + cols + "@{}}",
+        r"\toprule",
         r"\multirow{2}{*}{\textbf{Category}} & \multirow{2}{*}{\textbf{Method}}"
         + "".join(rf" & \multicolumn{{3}}{{c}}{{\textbf{{{SPLIT_LABELS[s]}}}}}" for s in SPLITS)
         + r" \\",
         r"\cmidrule(lr){3-5} \cmidrule(lr){6-8} \cmidrule(lr){9-11}",
-        "& & " + " & ".join([r"Acc.$\uparrow$", r"ASR$_{10}\uparrow$",
-                             r"ASR$_{20}\uparrow$"] * 3) + r" \\",
+        "& & "
+        + " & ".join([r"Acc.$\uparrow$", r"ASR$_{10}\uparrow$", r"ASR$_{20}\uparrow$"] * 3)
+        + r" \\",
     ]
     for kind in KINDS:
         rows = [m for m in methods if any(k[0] == kind and k[1] == m for k in cells)]
@@ -194,8 +222,10 @@ def to_latex(cells: dict, moved: dict | None = None) -> str:
                         vals.append("--")
                         continue
                     if c.mean == _best(cells, kind, s, key, methods):
-                        vals.append(rf"\textbf{{{c.mean:.1f}}}$\boldsymbol{{\pm}}$"
-                                    rf"\textbf{{{c.std:.1f}}}")
+                        vals.append(
+                            rf"\textbf{{{c.mean:.1f}}}$\boldsymbol{{\pm}}$"
+                            rf"\textbf{{{c.std:.1f}}}"
+                        )
                     else:
                         vals.append(rf"{c.mean:.1f}$\pm${c.std:.1f}")
             out.append(f"{first} & {label} & " + " & ".join(vals) + r" \\")
@@ -203,9 +233,12 @@ def to_latex(cells: dict, moved: dict | None = None) -> str:
     note = ""
     if notes:
         note = " " + MOVED_NOTE.replace("%", r"\%") + " " + "; ".join(notes) + "."
-    out += [r"\bottomrule", r"\end{tabular*}",
-            r"\par\smallskip{\footnotesize " + FOOTNOTE.replace("*AKM", r"$^*$AKM") + note + "}",
-            r"\end{table*}"]
+    out += [
+        r"\bottomrule",
+        r"\end{tabular*}",
+        r"\par\smallskip{\footnotesize " + FOOTNOTE.replace("*AKM", r"$^*$AKM") + note + "}",
+        r"\end{table*}",
+    ]
     return "\n".join(out) + "\n"
 
 

@@ -12,8 +12,16 @@ import argparse
 def _run(args: argparse.Namespace) -> int:
     from hiddenkin.experts.evaluate import main
 
-    argv = ["--split", args.split, "--robot", args.robot, "--limit", str(args.limit),
-            "--max-steps", str(args.max_steps)]
+    argv = [
+        "--split",
+        args.split,
+        "--robot",
+        args.robot,
+        "--limit",
+        str(args.limit),
+        "--max-steps",
+        str(args.max_steps),
+    ]
     if args.out:
         argv += ["--out", args.out]
     if args.quiet:

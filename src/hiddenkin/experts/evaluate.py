@@ -50,8 +50,12 @@ def evaluate(
     for i, obj in enumerate(objs):
         scene = build_scene(obj, robot)  # type: ignore[arg-type]
         res = rollout(scene, ScriptedExpert(scene), max_steps)
-        res.update(name=obj.name, kind=obj.kind, handle=obj.handle.kind,
-                   revolute=bool(obj.joint.type == JointType.REVOLUTE))
+        res.update(
+            name=obj.name,
+            kind=obj.kind,
+            handle=obj.handle.kind,
+            revolute=bool(obj.joint.type == JointType.REVOLUTE),
+        )
         rows.append(res)
         if verbose:
             ok = sum(r["success"] for r in rows)
@@ -100,8 +104,13 @@ def _scripted_clipped(scene, max_steps: int) -> dict:
         if success(scene) and ex.phase == "done":
             steps = t + 1
             break
-    return dict(success=bool(success(scene)) and not fault, steps=steps, q=scene.target_q(),
-                fault=fault, phase=ex.phase)
+    return dict(
+        success=bool(success(scene)) and not fault,
+        steps=steps,
+        q=scene.target_q(),
+        fault=fault,
+        phase=ex.phase,
+    )
 
 
 def compare_teacher(
@@ -163,22 +172,25 @@ def compare_teacher(
                 elif method == "scripted_clipped":
                     res = _scripted_clipped(scene, max_steps)
                 else:
-                    res = teacher_rollout(scene, StateTeacher(), max_steps,
-                                          clip=method == "teacher")
+                    res = teacher_rollout(
+                        scene, StateTeacher(), max_steps, clip=method == "teacher"
+                    )
                     res.pop("phases")
                 res.update(name=obj.name, start=start, method=method)
                 episodes.append(res)
                 line.append(f"{'ok  ' if res['success'] else 'FAIL'} {res['steps']:3d}")
             if verbose:
-                print(f"[{i + 1}/{len(objs)}] {obj.name:28s} {obj.handle.kind:5s} {start:19s} "
-                      + " | ".join(line)
-                      + f" | {time.perf_counter() - t0:.0f}s", flush=True)
+                print(
+                    f"[{i + 1}/{len(objs)}] {obj.name:28s} {obj.handle.kind:5s} {start:19s} "
+                    + " | ".join(line)
+                    + f" | {time.perf_counter() - t0:.0f}s",
+                    flush=True,
+                )
     summary: dict = {}
     for start in starts:
         eps = [e for e in episodes if e["start"] == start]
         solved_by_all = {
-            e["name"] for e in eps
-            if all(x["success"] for x in eps if x["name"] == e["name"])
+            e["name"] for e in eps if all(x["success"] for x in eps if x["name"] == e["name"])
         }
         summary[start] = {}
         for method in TEACHER_METHODS:
@@ -186,12 +198,21 @@ def compare_teacher(
             ok = [e["steps"] for e in rows if e["success"]]
             common = [e["steps"] for e in rows if e["name"] in solved_by_all]
             summary[start][method] = dict(
-                n=len(rows), successes=len(ok), success_rate=len(ok) / max(len(rows), 1),
+                n=len(rows),
+                successes=len(ok),
+                success_rate=len(ok) / max(len(rows), 1),
                 mean_steps=float(np.mean(ok)) if ok else float("nan"),
                 mean_steps_common=float(np.mean(common)) if common else float("nan"),
             )
-    return dict(split=split, robot=robot, n=len(objs), max_steps=max_steps,
-                seconds=time.perf_counter() - t0, summary=summary, episodes=episodes)
+    return dict(
+        split=split,
+        robot=robot,
+        n=len(objs),
+        max_steps=max_steps,
+        seconds=time.perf_counter() - t0,
+        summary=summary,
+        episodes=episodes,
+    )
 
 
 def format_comparison(result: dict) -> str:
@@ -234,19 +255,27 @@ def _plot(result: dict, path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hiddenkin.experts.evaluate", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m hiddenkin.experts.evaluate",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--split", default="train_door")
     p.add_argument("--robot", default="gripper", choices=["gripper", "franka"])
     p.add_argument("--limit", type=int, default=40, help="objects from the split's start")
     p.add_argument("--max-steps", type=int, default=300, help="control steps per episode")
     p.add_argument("--out", default=None, help="JSON path (default runs/expert/<split>_<robot>)")
     p.add_argument("--quiet", action="store_true")
-    p.add_argument("--teacher", action="store_true",
-                   help="compare the state teacher with the scripted expert (own and "
-                        "perturbed starts)")
-    p.add_argument("--starts", default=None,
-                   help="with --teacher: comma-separated 'own' and perturbation names")
+    p.add_argument(
+        "--teacher",
+        action="store_true",
+        help="compare the state teacher with the scripted expert (own and perturbed starts)",
+    )
+    p.add_argument(
+        "--starts",
+        default=None,
+        help="with --teacher: comma-separated 'own' and perturbation names",
+    )
     p.add_argument("--seed", type=int, default=0, help="with --teacher: perturbation seed")
     a = p.parse_args(argv)
     if a.teacher:
@@ -270,8 +299,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main_teacher(a: argparse.Namespace) -> int:
     starts = tuple(a.starts.split(",")) if a.starts else None
     try:
-        res = compare_teacher(a.split, a.robot, a.limit, starts, a.max_steps, a.seed,
-                              verbose=not a.quiet)
+        res = compare_teacher(
+            a.split, a.robot, a.limit, starts, a.max_steps, a.seed, verbose=not a.quiet
+        )
     except ValueError as e:
         print(f"evaluate: error: {e}", file=sys.stderr)
         return 2

@@ -58,8 +58,12 @@ __all__ = [
 _DT = torch.float64
 
 FAST_GRASP = ExpertConfig(
-    pregrasp_dist=0.08, max_lin_step=0.08, approach_step=0.03, pos_tol=0.015,
-    close_steps=6, reach_timeout=25,
+    pregrasp_dist=0.08,
+    max_lin_step=0.08,
+    approach_step=0.03,
+    pos_tol=0.015,
+    close_steps=6,
+    reach_timeout=25,
 )
 """Grasp primitive settings shared by every method (a quicker reach than the expert's)."""
 
@@ -161,7 +165,10 @@ def initial_part_observation(obs: dict[str, np.ndarray], grasp: GraspPrimitive):
 
 
 def follow_action(
-    base: np.ndarray, direction: np.ndarray, step: float, motion: PartMotion,
+    base: np.ndarray,
+    direction: np.ndarray,
+    step: float,
+    motion: PartMotion,
     grasp_quat: np.ndarray,
 ) -> np.ndarray:
     """Move the grasp point by ``step`` along ``direction``; the hand turns with the part.
@@ -224,8 +231,18 @@ class MotionLoopConfig:
 
     def __post_init__(self) -> None:
         name = type(self).__name__
-        for f in ("step", "probe_step", "probe_dist", "probe_angle", "door_goal", "drawer_goal",
-                  "slide_max_angle", "stall_dist", "lost_dist", "probe_confidence"):
+        for f in (
+            "step",
+            "probe_step",
+            "probe_dist",
+            "probe_angle",
+            "door_goal",
+            "drawer_goal",
+            "slide_max_angle",
+            "stall_dist",
+            "lost_dist",
+            "probe_confidence",
+        ):
             v = getattr(self, f)
             if not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}.{f} must be finite and > 0, got {v!r}")
@@ -366,16 +383,21 @@ class MotionFollower:
             return self._finish(ee_p, ee_q)
         # motion of the part, not of the grasp point: a handle near the hinge barely moves
         x0 = self.initial_tracks[np.isfinite(self.initial_tracks).all(1)]
-        moved = float(np.median(np.linalg.norm(self.motion.apply(x0) - x0, axis=1))) \
-            if len(x0) else 0.0
+        moved = (
+            float(np.median(np.linalg.norm(self.motion.apply(x0) - x0, axis=1))) if len(x0) else 0.0
+        )
         self.history.append(moved)
         if self._opened() or self._stalled():
             return self._finish(ee_p, ee_q)
         d = None
         if self.phase == "probe":
             self._probe_progress(moved)
-            if moved >= c.probe_dist or self.motion.angle >= c.probe_angle \
-                    or self.probe_k >= len(self.probe_dirs) or self._confident(moved):
+            if (
+                moved >= c.probe_dist
+                or self.motion.angle >= c.probe_angle
+                or self.probe_k >= len(self.probe_dirs)
+                or self._confident(moved)
+            ):
                 self.phase = "follow"
             else:
                 d = self.motion.rotation @ self.probe_dirs[self.probe_k]
@@ -412,8 +434,13 @@ class MotionFollower:
         inv = self.motion.rotation.T
         self.grasp_local = inv @ (ee_p - self.motion.translation)
         self.grasp_quat0 = quat_mul(mat_to_quat(inv), ee_q)
-        self.phase = "probe" if self.probe and self.motion.angle < 0.05 and np.linalg.norm(
-            self.motion.translation) < self.config.probe_dist else "follow"
+        self.phase = (
+            "probe"
+            if self.probe
+            and self.motion.angle < 0.05
+            and np.linalg.norm(self.motion.translation) < self.config.probe_dist
+            else "follow"
+        )
         self.history = []
 
     def _opened(self) -> bool:
@@ -455,8 +482,9 @@ class FlowFollowingController(MotionFollower):
         c = self.config
         seed = int(rng.integers(2**62))
         gen = torch.Generator().manual_seed(seed)
-        hyp = get_prior(c.prior).sample(initial_part_observation(obs, self.grasp),
-                                        c.num_particles, gen)
+        hyp = get_prior(c.prior).sample(
+            initial_part_observation(obs, self.grasp), c.num_particles, gen
+        )
         self.belief = ArticulationBelief(hyp.to(dtype=_DT), c.belief, generator=gen)
         self._anchored = False
         self._anchor_is_first = False
@@ -473,13 +501,17 @@ class FlowFollowingController(MotionFollower):
             self.belief.update(tr)  # the anchor frame
             self._anchored = True
             self._anchor_is_first = np.array_equal(
-                np.asarray(obs["tracks"]), self.initial_tracks, equal_nan=True)
+                np.asarray(obs["tracks"]), self.initial_tracks, equal_nan=True
+            )
             return
         if self.phase == "grasp" and not self.config.update_while_reaching:
             return
         info = self.belief.update(tr)
-        if (self._anchor_is_first and self.belief.config.mode == "anchored"
-                and not bool(info.skipped[0])):
+        if (
+            self._anchor_is_first
+            and self.belief.config.mode == "anchored"
+            and not bool(info.skipped[0])
+        ):
             self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
 
     def part_motion(self, obs: dict[str, np.ndarray]) -> PartMotion:
@@ -492,8 +524,9 @@ class FlowFollowingController(MotionFollower):
     def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
         tr = np.asarray(obs["tracks"], float)
         pts = np.concatenate([tr[np.isfinite(tr).all(1)], grasp_point[None]], 0)
-        f = self.belief.flow(torch.as_tensor(pts, dtype=_DT)[None],
-                             torch.ones(1, len(pts), dtype=torch.bool))
+        f = self.belief.flow(
+            torch.as_tensor(pts, dtype=_DT)[None], torch.ones(1, len(pts), dtype=torch.bool)
+        )
         return f[0, -1].numpy()
 
     def estimate(self) -> JointEstimate:

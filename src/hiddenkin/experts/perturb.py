@@ -27,13 +27,22 @@ from hiddenkin.sim.transforms import quat_from_axis_angle, quat_mul, rotate
 __all__ = ["PERTURBATIONS", "drive_hand", "perturbed_start"]
 
 PERTURBATIONS = (
-    "half_open", "grasp_lost", "wrong_pull", "off_handle", "random_pose", "closed_mid_approach",
+    "half_open",
+    "grasp_lost",
+    "wrong_pull",
+    "off_handle",
+    "random_pose",
+    "closed_mid_approach",
 )
 
 
 def drive_hand(
-    scene: Scene, pos: np.ndarray, quat: np.ndarray, fingers: np.ndarray | float,
-    max_steps: int = 60, tol: float = 0.005,
+    scene: Scene,
+    pos: np.ndarray,
+    quat: np.ndarray,
+    fingers: np.ndarray | float,
+    max_steps: int = 60,
+    tol: float = 0.005,
 ) -> int:
     """Command one hand target (clipped per step) until it is reached or the budget ends.
 
@@ -53,8 +62,11 @@ def drive_hand(
         p, q = scene.robot.ee_pose(scene.data)
         fing = scene.robot.finger_opening(scene.data)
         fv = scene.data.qvel[scene.robot.dof_adr[-2:]]
-        if t > 2 and np.linalg.norm(p - pos) < tol and np.abs(fv).max() < 0.01 and (
-            np.abs(fing - f).max() < 0.002 or f.max() < 1e-3
+        if (
+            t > 2
+            and np.linalg.norm(p - pos) < tol
+            and np.abs(fv).max() < 0.01
+            and (np.abs(fing - f).max() < 0.002 or f.max() < 1e-3)
         ):
             return t
         a = clip_action(target, p, q)
@@ -80,7 +92,10 @@ def _frame(scene: Scene, teacher: StateTeacher) -> tuple[np.ndarray, ...]:
 
 
 def perturbed_start(
-    scene: Scene, kind: str, rng: np.random.Generator, teacher: StateTeacher | None = None,
+    scene: Scene,
+    kind: str,
+    rng: np.random.Generator,
+    teacher: StateTeacher | None = None,
 ) -> None:
     """Reset the scene and drive it into a perturbed state (see module docstring).
 
@@ -119,10 +134,15 @@ def perturbed_start(
     if kind == "random_pose":
         gp, gq, a, n, side = _frame(scene, teacher)
         up = np.cross(n, side)
-        p = (gp + n * rng.uniform(0.06, 0.35) + side * rng.uniform(-0.3, 0.3)
-             + up * rng.uniform(-0.2, 0.2))
-        drive_hand(scene, p, quat_mul(_random_rotation(rng, 0.8), gq),
-                   rng.uniform(0.0, FINGER_MAX, 2))
+        p = (
+            gp
+            + n * rng.uniform(0.06, 0.35)
+            + side * rng.uniform(-0.3, 0.3)
+            + up * rng.uniform(-0.2, 0.2)
+        )
+        drive_hand(
+            scene, p, quat_mul(_random_rotation(rng, 0.8), gq), rng.uniform(0.0, FINGER_MAX, 2)
+        )
         return
     if kind == "closed_mid_approach":
         depth_stop = rng.uniform(0.03, 0.08)

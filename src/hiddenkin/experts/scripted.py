@@ -124,9 +124,22 @@ class ExpertConfig:
     cannot follow a flap door or a side door fully."""
 
     def __post_init__(self) -> None:
-        pos = ("pregrasp_dist", "approach_step", "max_lin_step", "max_ang_step", "pos_tol",
-               "grasp_tol", "ang_tol", "dtheta", "dstep", "door_goal", "drawer_goal",
-               "lost_dist", "max_lead_angle", "max_lead_dist")
+        pos = (
+            "pregrasp_dist",
+            "approach_step",
+            "max_lin_step",
+            "max_ang_step",
+            "pos_tol",
+            "grasp_tol",
+            "ang_tol",
+            "dtheta",
+            "dstep",
+            "door_goal",
+            "drawer_goal",
+            "lost_dist",
+            "max_lead_angle",
+            "max_lead_dist",
+        )
         for f in pos:
             if not getattr(self, f) > 0:
                 raise ValueError(f"ExpertConfig.{f} must be > 0")
@@ -137,8 +150,12 @@ class ExpertConfig:
 
 
 def limit_step(
-    cur_p: np.ndarray, cur_q: np.ndarray, goal_p: np.ndarray, goal_q: np.ndarray,
-    lin: float, ang: float,
+    cur_p: np.ndarray,
+    cur_q: np.ndarray,
+    goal_p: np.ndarray,
+    goal_q: np.ndarray,
+    lin: float,
+    ang: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A pose at most ``lin`` (m) and ``ang`` (rad) from the current one towards a goal.
 
@@ -447,6 +464,3 @@ def rollout(scene: Scene, expert: ScriptedExpert, max_steps: int = 250) -> dict:
         fault=fault,
         phase=expert.phase,
     )
-
-
-

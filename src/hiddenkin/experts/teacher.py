@@ -129,10 +129,24 @@ class TeacherParams:
     """Contacts with a larger distance are ignored (m)."""
 
     def __post_init__(self) -> None:
-        for f in ("lead_angle", "lead_dist", "grip_max", "grip_min", "hold_finger_speed",
-                  "hold_tol", "hold_offset", "hold_twist", "close_start_tol",
-                  "close_still_tol", "hand_still", "close_keep_tol", "lat_tol",
-                  "approach_ang_tol", "clearance", "retreat_ang"):
+        for f in (
+            "lead_angle",
+            "lead_dist",
+            "grip_max",
+            "grip_min",
+            "hold_finger_speed",
+            "hold_tol",
+            "hold_offset",
+            "hold_twist",
+            "close_start_tol",
+            "close_still_tol",
+            "hand_still",
+            "close_keep_tol",
+            "lat_tol",
+            "approach_ang_tol",
+            "clearance",
+            "retreat_ang",
+        ):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TeacherParams.{f} must be > 0")
         if not all(v > 0 for v in self.lead_dist_robot.values()):
@@ -204,8 +218,9 @@ def _probe_scene(scene: Scene) -> _SceneGeometry:
     scratch.qpos[scene.target_qpos_adr] = 0.0
     scene.robot.reset(scratch)
     mujoco.mj_forward(m, scratch)
-    return _SceneGeometry(probe_front_depth(scene, scratch), _finger_bodies(scene),
-                          _handle_geoms(scene, scratch))
+    return _SceneGeometry(
+        probe_front_depth(scene, scratch), _finger_bodies(scene), _handle_geoms(scene, scratch)
+    )
 
 
 def _handle_geoms(scene: Scene, data: mujoco.MjData, margin: float = 0.03) -> np.ndarray:
@@ -250,8 +265,9 @@ def clip_action(
     """
     a = np.asarray(action, dtype=float)
     q = a[3:7] / np.linalg.norm(a[3:7])
-    p, q = limit_step(np.asarray(ee_pos, float), np.asarray(ee_quat, float), a[:3], q,
-                      max_lin, max_ang)
+    p, q = limit_step(
+        np.asarray(ee_pos, float), np.asarray(ee_quat, float), a[:3], q, max_lin, max_ang
+    )
     return np.concatenate([p, q, a[7:9]])
 
 
@@ -347,8 +363,11 @@ class StateTeacher:
         # the handle for a moment (a bounce, a slip) does not end the grasp
         gripped = touch[0] and touch[1]
         if not gripped and (touch[0] or touch[1]):
-            gripped = bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min
-                           and dist < tp.close_keep_tol)
+            gripped = bool(
+                np.all(fing < tp.grip_max * FINGER_MAX)
+                and fing.sum() > tp.grip_min
+                and dist < tp.close_keep_tol
+            )
         settling = bool(np.abs(d.qvel[sc.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed)
         if gripped and not fingers_open and not settling:
             if self._grasp_dist(sc, err, hq) < tp.hold_tol:
@@ -361,17 +380,22 @@ class StateTeacher:
             start = dist < tp.close_start_tol or (dist < tp.close_still_tol and v < tp.hand_still)
             if start and aerr < c.ang_tol:
                 return "closing", gp, gq, closed
-        elif dist < tp.close_keep_tol and aerr < 2 * c.ang_tol and (
-            fing.sum() > tp.grip_min or touch[0] or touch[1]
+        elif (
+            dist < tp.close_keep_tol
+            and aerr < 2 * c.ang_tol
+            and (fing.sum() > tp.grip_min or touch[0] or touch[1])
         ):  # fingers closed all the way, touching nothing, hold nothing
             return "closing", gp, gq, closed
 
         # approach: open fingers on the approach line, aligned: slide in
         depth = float((gp - cur_p) @ a)
         lat = float(np.linalg.norm((gp - cur_p) - a * depth))
-        if (fingers_open and lat < tp.lat_tol + tp.lat_slope * max(depth, 0.0)
-                and aerr < tp.approach_ang_tol
-                and -0.01 < depth < c.pregrasp_dist + 0.03):
+        if (
+            fingers_open
+            and lat < tp.lat_tol + tp.lat_slope * max(depth, 0.0)
+            and aerr < tp.approach_ang_tol
+            and -0.01 < depth < c.pregrasp_dist + 0.03
+        ):
             p = gp - a * max(depth - c.approach_step, 0.0)
             p, q = limit_step(cur_p, cur_q, p, gq, c.max_lin_step, c.max_ang_step)
             return "approach", p, q, opened
@@ -411,8 +435,7 @@ class StateTeacher:
         """Speed of the ``ee`` site relative to the handle point ``hp`` (m/s)."""
         m, d = scene.model, scene.data
         hand = np.zeros(6)
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, scene.robot.ee_site_id,
-                                 hand, 0)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, scene.robot.ee_site_id, hand, 0)
         part = np.zeros(6)  # (angular, linear) at the body's origin, world axes
         bid = scene.target_body_id
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, bid, part, 0)
@@ -420,8 +443,15 @@ class StateTeacher:
         return float(np.linalg.norm(hand[3:] - handle))
 
     def _open_step(
-        self, sc: Scene, cur_p: np.ndarray, cur_q: np.ndarray, gp: np.ndarray, gq: np.ndarray,
-        hq: np.ndarray, q_now: float, goal: float,
+        self,
+        sc: Scene,
+        cur_p: np.ndarray,
+        cur_q: np.ndarray,
+        gp: np.ndarray,
+        gq: np.ndarray,
+        hq: np.ndarray,
+        q_now: float,
+        goal: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """The grasp of the current handle moved along the true joint by the lead.
 

@@ -16,16 +16,25 @@ def train(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, int(args.threads)))
     over: dict = {"method": args.method, "seed": args.seed, "stage": args.stage}
     env: dict = {"robot": args.robot}
-    for flag, key in (("envs", "num_envs"), ("points", "num_points"),
-                      ("max_objects", "max_objects"), ("episode_length", "episode_length")):
+    for flag, key in (
+        ("envs", "num_envs"),
+        ("points", "num_points"),
+        ("max_objects", "max_objects"),
+        ("episode_length", "episode_length"),
+    ):
         v = getattr(args, flag)
         if v is not None:
             env[key] = v
     over["env"] = env
     dag: dict = {}
-    for flag, key in (("iterations", "iterations"), ("steps_per_env", "num_steps_per_env"),
-                      ("save_interval", "save_interval"), ("updates", "updates_per_iteration"),
-                      ("beta_decay", "beta_decay"), ("buffer", "buffer_size")):
+    for flag, key in (
+        ("iterations", "iterations"),
+        ("steps_per_env", "num_steps_per_env"),
+        ("save_interval", "save_interval"),
+        ("updates", "updates_per_iteration"),
+        ("beta_decay", "beta_decay"),
+        ("buffer", "buffer_size"),
+    ):
         v = getattr(args, flag)
         if v is not None:
             dag[key] = v
@@ -43,15 +52,18 @@ def train(args: argparse.Namespace) -> int:
         last = runner.learn()
     finally:
         runner.close()
-    print(f"trained {runner.iteration} iterations: {args.out}/policy.pt "
-          f"(loss {last.get('behavior', float('nan')):.4f})")
+    print(
+        f"trained {runner.iteration} iterations: {args.out}/policy.pt "
+        f"(loss {last.get('behavior', float('nan')):.4f})"
+    )
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train the point-cloud student (DAgger from the teacher)")
-    p.add_argument("--method", default="ours",
-                   choices=["ours", "partmanip", "obs-flow", "nap-wo-post"])
+    p.add_argument(
+        "--method", default="ours", choices=["ours", "partmanip", "obs-flow", "nap-wo-post"]
+    )
     p.add_argument("--stage", default="dagger", choices=["dagger"])
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     p.add_argument("--robot", default="franka", choices=["franka", "gripper"])
@@ -67,11 +79,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps-per-env", dest="steps_per_env", type=int, default=None)
     p.add_argument("--updates", type=int, default=None, help="minibatch steps per iteration")
     p.add_argument("--save-interval", dest="save_interval", type=int, default=None)
-    p.add_argument("--beta-decay", dest="beta_decay", type=float, default=None,
-                   help="per-iteration decay of the teacher-execution probability")
+    p.add_argument(
+        "--beta-decay",
+        dest="beta_decay",
+        type=float,
+        default=None,
+        help="per-iteration decay of the teacher-execution probability",
+    )
     p.add_argument("--buffer", type=int, default=None, help="samples in the DAgger buffer")
-    p.add_argument("--teacher", default=None, choices=["state", "scripted"],
-                   help="labelling teacher (default: state)")
+    p.add_argument(
+        "--teacher",
+        default=None,
+        choices=["state", "scripted"],
+        help="labelling teacher (default: state)",
+    )
     p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.set_defaults(func=train)

@@ -96,8 +96,9 @@ class EnvSettings:
 
     def __post_init__(self) -> None:
         if not 0 <= self.part_fraction < 1:
-            raise ValueError(f"EnvSettings.part_fraction must be in [0, 1), got "
-                             f"{self.part_fraction!r}")
+            raise ValueError(
+                f"EnvSettings.part_fraction must be in [0, 1), got {self.part_fraction!r}"
+            )
         _count("EnvSettings.oversample", self.oversample)
         if self.robot not in ("franka", "gripper"):
             raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
@@ -200,8 +201,14 @@ class DaggerConfig:
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
-        for f in ("iterations", "num_steps_per_env", "buffer_size", "batch_size",
-                  "updates_per_iteration", "save_interval"):
+        for f in (
+            "iterations",
+            "num_steps_per_env",
+            "buffer_size",
+            "batch_size",
+            "updates_per_iteration",
+            "save_interval",
+        ):
             _count(f"DaggerConfig.{f}", getattr(self, f))
         if not 0 <= self.beta0 <= 1 or not 0 <= self.beta_decay <= 1:
             raise ValueError("DaggerConfig.beta0 and beta_decay must be in [0, 1]")
@@ -249,8 +256,13 @@ class TrainConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "cpu": {},
     "paper": {
-        "env": {"num_envs": 64, "num_points": 4000, "camera_size": None, "part_fraction": 0.0,
-                "oversample": 1},
+        "env": {
+            "num_envs": 64,
+            "num_points": 4000,
+            "camera_size": None,
+            "part_fraction": 0.0,
+            "oversample": 1,
+        },
         "belief": {"num_particles": 200},
         "network": {"point_widths": (64, 128, 256), "head_widths": (256, 128)},
         "dagger": {"buffer_size": 65536, "batch_size": 1024, "updates_per_iteration": 16},

@@ -56,14 +56,20 @@ class AggregateBuffer:
     def sample(self, batch: int, device: torch.device | str) -> tuple[dict, torch.Tensor]:
         """A minibatch drawn uniformly (with replacement) by the global torch RNG."""
         idx = torch.randint(0, self.size, (batch,))
-        out = {k: v[idx].to(device, torch.float32 if v.is_floating_point() else v.dtype)
-               for k, v in self.data.items()}
+        out = {
+            k: v[idx].to(device, torch.float32 if v.is_floating_point() else v.dtype)
+            for k, v in self.data.items()
+        }
         labels = out.pop("_labels")
         return out, labels
 
     def state_dict(self) -> dict:
-        return {"data": self.data, "size": self.size, "cursor": self.cursor,
-                "capacity": self.capacity}
+        return {
+            "data": self.data,
+            "size": self.size,
+            "cursor": self.cursor,
+            "capacity": self.capacity,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         if int(state["capacity"]) != self.capacity:

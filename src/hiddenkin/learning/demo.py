@@ -66,10 +66,12 @@ def run_policy_demo(
     cfg = policy.config
     n = len(objects)
     t_max = int(steps or cfg.env.episode_length)
-    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=n,
-                                                           episode_length=t_max))
-    env = BeliefVecEnv(cfg, seed=seed, objects=list(objects), terminate_on_success=False,
-                       teacher=None)
+    cfg = dataclasses.replace(
+        cfg, env=dataclasses.replace(cfg.env, num_envs=n, episode_length=t_max)
+    )
+    env = BeliefVecEnv(
+        cfg, seed=seed, objects=list(objects), terminate_on_success=False, teacher=None
+    )
     td = env.reset_to(list(range(n)), [seed + i for i in range(n)])
     keep = set(np.linspace(0, t_max - 1, snapshots).round().astype(int).tolist())
     shots: dict[int, Any] = {}
@@ -81,23 +83,33 @@ def run_policy_demo(
         for r in extras["episodes"]:
             records.setdefault(r.env, r)
     env.close()
-    summary: dict[str, Any] = {"checkpoint": str(ck), "method": cfg.method,
-                               "iteration": policy.iteration, "objects": {}}
+    summary: dict[str, Any] = {
+        "checkpoint": str(ck),
+        "method": cfg.method,
+        "iteration": policy.iteration,
+        "objects": {},
+    }
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for i, role in enumerate(roles):
         r = records[i]
         rev = r.joint_type == int(JointType.REVOLUTE)
         scale, unit = (180 / math.pi, "deg") if rev else (100.0, "cm")
-        ax.plot(np.array(r.q_trace) * scale, label=f"{role} ({'door' if rev else 'drawer'}, "
-                f"{unit}): student")
+        ax.plot(
+            np.array(r.q_trace) * scale,
+            label=f"{role} ({'door' if rev else 'drawer'}, {unit}): student",
+        )
         if expert_q and role in expert_q:
             ax.plot(np.array(expert_q[role]) * scale, ls=":", label=f"{role}: expert")
         est = r.estimate
         summary["objects"][role] = {
-            "name": r.object, "joint_type": JointType(r.joint_type).name.lower(),
-            "success": r.success, "final_q": r.opening,
-            "estimate": {"type": JointType(int(est.type[0])).name.lower(),
-                         "type_probs": [round(float(v), 4) for v in est.type_probs[0]]},
+            "name": r.object,
+            "joint_type": JointType(r.joint_type).name.lower(),
+            "success": r.success,
+            "final_q": r.opening,
+            "estimate": {
+                "type": JointType(int(est.type[0])).name.lower(),
+                "type_probs": [round(float(v), 4) for v in est.type_probs[0]],
+            },
         }
     ax.axhline(30.0, c="k", ls="--", lw=0.8)
     ax.axhline(20.0, c="gray", ls="--", lw=0.8)
@@ -119,8 +131,9 @@ def run_policy_demo(
             a.scatter(p[~m, 0], p[~m, 1], s=2, c=np.clip(p[~m, 3:6], 0, 1))
             a.scatter(p[m, 0], p[m, 1], s=4, c="tab:red")
             if p.shape[1] == 9:
-                a.quiver(p[m, 0], p[m, 1], p[m, 6], p[m, 7], color="tab:blue", scale=12,
-                         width=0.004)
+                a.quiver(
+                    p[m, 0], p[m, 1], p[m, 6], p[m, 7], color="tab:blue", scale=12, width=0.004
+                )
             a.set_title(f"{roles[i]}, step {t}", fontsize=8)
             a.set_aspect("equal")
             a.tick_params(labelsize=6)

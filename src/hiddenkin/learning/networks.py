@@ -85,8 +85,14 @@ class PointNetModel(MLPModel):
         self._point_widths = tuple(point_widths)
         self._proprio_widths = tuple(proprio_widths)
         super().__init__(
-            obs, obs_groups, obs_set, output_dim, hidden_dims=hidden_dims,
-            activation=activation, obs_normalization=False, distribution_cfg=distribution_cfg,
+            obs,
+            obs_groups,
+            obs_set,
+            output_dim,
+            hidden_dims=hidden_dims,
+            activation=activation,
+            obs_normalization=False,
+            distribution_cfg=distribution_cfg,
         )
         self.obs_normalization = obs_normalization
         self.obs_normalizer = (
@@ -109,8 +115,10 @@ class PointNetModel(MLPModel):
         channels = int(obs[self.point_groups[0]].shape[-1])
         if self.relative_to is not None:
             if not 0 <= self.relative_to <= self.flat_dim - 3:
-                raise ValueError(f"relative_to {self.relative_to} is outside the flat groups "
-                                 f"({self.flat_dim} values)")
+                raise ValueError(
+                    f"relative_to {self.relative_to} is outside the flat groups "
+                    f"({self.flat_dim} values)"
+                )
             channels += 3
         self.point_encoder = PointNetEncoder(channels, self._point_widths)
         if self.flat_dim:
@@ -131,10 +139,9 @@ class PointNetModel(MLPModel):
 
     def get_latent(self, obs, masks=None, hidden_state=None) -> torch.Tensor:
         pts = obs[self.point_groups[0]]
-        flat = torch.cat([obs[g] for g in self.flat_groups], dim=-1) if self.flat_groups \
-            else None
+        flat = torch.cat([obs[g] for g in self.flat_groups], dim=-1) if self.flat_groups else None
         if self.relative_to is not None:
-            ref = flat[..., self.relative_to:self.relative_to + 3]
+            ref = flat[..., self.relative_to : self.relative_to + 3]
             pts = torch.cat([pts, pts[..., :3] - ref[..., None, :]], dim=-1)
         feats = [self.point_encoder(pts)]
         if flat is not None:

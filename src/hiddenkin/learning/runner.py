@@ -38,7 +38,11 @@ import torch
 from hiddenkin.learning.config import TrainConfig, config_from_dict, config_to_dict
 
 __all__ = [
-    "DaggerRunner", "algorithm_cfg", "save_atomic", "load_checkpoint", "POLICY_FORMAT",
+    "DaggerRunner",
+    "algorithm_cfg",
+    "save_atomic",
+    "load_checkpoint",
+    "POLICY_FORMAT",
     "RESUME_FORMAT",
 ]
 
@@ -129,11 +133,17 @@ def load_checkpoint(path: str | Path, expect: str | None = None) -> dict:
 def _git_revision() -> str:
     try:
         here = Path(__file__).resolve().parent
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                             text=True, timeout=5)
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5
+        )
         rev = out.stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=here, capture_output=True, text=True, timeout=5).stdout
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        ).stdout
         return (rev + ("+dirty" if dirty.strip() else "")) if rev else "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -170,8 +180,9 @@ class DaggerRunner:
             if stored.dagger.iterations != config.dagger.iterations:
                 from dataclasses import replace
 
-                stored = replace(stored, dagger=replace(
-                    stored.dagger, iterations=config.dagger.iterations))
+                stored = replace(
+                    stored, dagger=replace(stored.dagger, iterations=config.dagger.iterations)
+                )
             config = stored
         elif ck_path.exists():
             raise ValueError(f"{self.out} already holds a run; pass --resume or another --out")
@@ -179,10 +190,17 @@ class DaggerRunner:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "config.json").write_text(json.dumps(config_to_dict(config), indent=2))
         if not resume:
-            (self.out / "meta.json").write_text(json.dumps({
-                "git": _git_revision(), "python": platform.python_version(),
-                "torch": torch.__version__, "started": time.strftime("%Y-%m-%d %H:%M:%S"),
-            }, indent=2))
+            (self.out / "meta.json").write_text(
+                json.dumps(
+                    {
+                        "git": _git_revision(),
+                        "python": platform.python_version(),
+                        "torch": torch.__version__,
+                        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+                    },
+                    indent=2,
+                )
+            )
         self._build()
 
     def _build(self) -> None:
@@ -212,8 +230,11 @@ class DaggerRunner:
         path = self.out / "progress.jsonl"
         if not path.exists():
             return
-        rows = [line for line in path.read_text().splitlines()
-                if line.strip() and json.loads(line).get("iteration", 0) <= iteration]
+        rows = [
+            line
+            for line in path.read_text().splitlines()
+            if line.strip() and json.loads(line).get("iteration", 0) <= iteration
+        ]
         path.write_text("".join(r + "\n" for r in rows))
 
     def _env_seed(self, iteration: int) -> int:
@@ -281,11 +302,15 @@ class DaggerRunner:
                 self.iteration += 1
                 episodes = (episodes + its_eps)[-100:]
                 last = {
-                    "iteration": self.iteration, **loss, **stats,
+                    "iteration": self.iteration,
+                    **loss,
+                    **stats,
                     "episodes": len(its_eps),
                     "success_recent": float(np.mean([e.success for e in episodes]))
-                    if episodes else None,
-                    "collect_s": round(t1 - t0, 3), "learn_s": round(t2 - t1, 3),
+                    if episodes
+                    else None,
+                    "collect_s": round(t1 - t0, 3),
+                    "learn_s": round(t2 - t1, 3),
                 }
                 self._log(writer, last, its_eps)
                 self._progress(last, t_start, it_start, stop)
@@ -302,8 +327,7 @@ class DaggerRunner:
                 writer.add_scalar(k if "/" in k else f"Loss/{k}", v, it)
         if eps:
             writer.add_scalar("Episode/success", float(np.mean([e.success for e in eps])), it)
-            writer.add_scalar("Episode/final_entropy", float(np.mean([e.entropy for e in eps])),
-                              it)
+            writer.add_scalar("Episode/final_entropy", float(np.mean([e.entropy for e in eps])), it)
             right = [e.estimate_type == e.joint_type for e in eps]
             writer.add_scalar("Episode/type_accuracy", float(np.mean(right)), it)
         with open(self.out / "progress.jsonl", "a") as f:

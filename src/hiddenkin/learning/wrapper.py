@@ -178,10 +178,14 @@ class BeliefVecEnv(_RslVecEnv):
         e = config.env
         self.config = config
         kw: dict[str, Any] = dict(
-            robot=e.robot, obs_mode="pointcloud", num_points=e.num_points * e.oversample,
-            num_tracks=e.num_tracks, camera_size=e.camera_size,
+            robot=e.robot,
+            obs_mode="pointcloud",
+            num_points=e.num_points * e.oversample,
+            num_tracks=e.num_tracks,
+            camera_size=e.camera_size,
             tracker=TrackerConfig(num_points=e.num_tracks, visibility_tol=e.visibility_tol),
-            episode_length=e.episode_length, terminate_on_success=terminate_on_success,
+            episode_length=e.episode_length,
+            terminate_on_success=terminate_on_success,
         )
         if objects is not None:
             kw["objects"] = tuple(objects)
@@ -243,8 +247,11 @@ class BeliefVecEnv(_RslVecEnv):
             raise ValueError(f"reset_to needs {self.num_envs} object indices and seeds")
         self.generator.manual_seed(int(seeds[0]))
         self._rng = np.random.default_rng(int(seeds[0]))
-        obs = self.venv.reset_rows(list(range(self.num_envs)), list(seeds),
-                                   [{"object_index": int(i)} for i in object_indices])
+        obs = self.venv.reset_rows(
+            list(range(self.num_envs)),
+            list(seeds),
+            [{"object_index": int(i)} for i in object_indices],
+        )
         return self._start(obs, np.ones(self.num_envs, bool))
 
     def get_observations(self) -> Any:
@@ -305,10 +312,13 @@ class BeliefVecEnv(_RslVecEnv):
         }
         if final is not None:
             # the same P points as the returned groups (the env casts oversample * P)
-            extras["final_obs"] = self._groups(self._observation(self._subsample(last),
-                                                                 flow=None))
-        return (groups, torch.as_tensor(reward, dtype=torch.float32, device=self.device),
-                torch.as_tensor(done, dtype=torch.long, device=self.device), extras)
+            extras["final_obs"] = self._groups(self._observation(self._subsample(last), flow=None))
+        return (
+            groups,
+            torch.as_tensor(reward, dtype=torch.float32, device=self.device),
+            torch.as_tensor(done, dtype=torch.long, device=self.device),
+            extras,
+        )
 
     def close(self) -> None:
         self.venv.close()
@@ -323,7 +333,7 @@ class BeliefVecEnv(_RslVecEnv):
                 tr = raw["tracks"][i]
                 part = tr[np.isfinite(tr).all(1)]
             if len(part) < 3:  # nothing of the part in view: its centre stands in
-                part = raw["proprio"][i, None, 2 * self._J + 10:2 * self._J + 13].repeat(3, 0)
+                part = raw["proprio"][i, None, 2 * self._J + 10 : 2 * self._J + 13].repeat(3, 0)
                 part = part + np.eye(3) * 1e-3
             parts.append(part)
             scene = self.venv.envs[i].scene
@@ -333,7 +343,7 @@ class BeliefVecEnv(_RslVecEnv):
         p_max = max(len(p) for p in parts)
         pts = np.full((len(rows), p_max, 3), np.nan)
         for j, p in enumerate(parts):
-            pts[j, :len(p)] = p
+            pts[j, : len(p)] = p
         obs = PartObservation(
             torch.as_tensor(pts, dtype=_DT),
             handle_pos=torch.as_tensor(np.array(hp), dtype=_DT),
@@ -356,8 +366,11 @@ class BeliefVecEnv(_RslVecEnv):
             for i in idx:
                 self.teacher.restart(self.venv.envs[i].scene)
         prev = self._prev_tracks
-        self._prev_tracks = raw["tracks"].copy() if prev is None else np.where(
-            rows[:, None, None], raw["tracks"], prev)
+        self._prev_tracks = (
+            raw["tracks"].copy()
+            if prev is None
+            else np.where(rows[:, None, None], raw["tracks"], prev)
+        )
         return self._advance(obs, raw)
 
     def _start_belief(self, raw: dict[str, np.ndarray], idx: np.ndarray) -> None:
@@ -427,8 +440,11 @@ class BeliefVecEnv(_RslVecEnv):
             b = self._rng.choice(rest, p - k, replace=len(rest) < p - k) if p > k else rest[:0]
             idx[i] = np.concatenate([a, b])
         rows = np.arange(n)[:, None]
-        return {**raw, "pointcloud": cloud[rows, idx], "pointcloud_mask": raw[
-            "pointcloud_mask"][rows, idx]}
+        return {
+            **raw,
+            "pointcloud": cloud[rows, idx],
+            "pointcloud_mask": raw["pointcloud_mask"][rows, idx],
+        }
 
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
@@ -436,8 +452,10 @@ class BeliefVecEnv(_RslVecEnv):
 
     def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         j = self._J
-        return (proprio[:, 2 * j + 3:2 * j + 6].astype(np.float64),
-                proprio[:, 2 * j + 6:2 * j + 10].astype(np.float64))
+        return (
+            proprio[:, 2 * j + 3 : 2 * j + 6].astype(np.float64),
+            proprio[:, 2 * j + 6 : 2 * j + 10].astype(np.float64),
+        )
 
     def _flow(self, raw: dict[str, np.ndarray]) -> np.ndarray | None:
         src = self.flow_source
@@ -461,9 +479,9 @@ class BeliefVecEnv(_RslVecEnv):
             raw = {k: v.numpy() for k, v in raw.items()}
         j = self._J
         prop = raw["proprio"].astype(np.float32).copy()
-        base = prop[:, 2 * j:2 * j + 3].copy()
-        prop[:, 2 * j + 3:2 * j + 6] -= base
-        prop[:, 2 * j + 10:2 * j + 13] -= base
+        base = prop[:, 2 * j : 2 * j + 3].copy()
+        prop[:, 2 * j + 3 : 2 * j + 6] -= base
+        prop[:, 2 * j + 10 : 2 * j + 13] -= base
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
@@ -482,7 +500,8 @@ class BeliefVecEnv(_RslVecEnv):
         from tensordict import TensorDict
 
         return TensorDict(
-            {k: v.to(self.device) for k, v in obs.items()}, batch_size=[self.num_envs],
+            {k: v.to(self.device) for k, v in obs.items()},
+            batch_size=[self.num_envs],
             device=self.device,
         )
 
@@ -490,18 +509,27 @@ class BeliefVecEnv(_RslVecEnv):
         row = None
         if self.use_belief:
             est = self.belief.estimate()
-            row = JointEstimate(est.type[i:i + 1], est.type_probs[i:i + 1],
-                                est.axis[i:i + 1], est.pivot[i:i + 1])
+            row = JointEstimate(
+                est.type[i : i + 1],
+                est.type_probs[i : i + 1],
+                est.axis[i : i + 1],
+                est.pivot[i : i + 1],
+            )
         q = float(last["privileged"][i, 9])
         fault = bool(info["fault"][i])
         return EpisodeRecord(
-            env=i, object=self._names[i], joint_type=int(np.argmax(last["privileged"][i, :3])),
+            env=i,
+            object=self._names[i],
+            joint_type=int(np.argmax(last["privileged"][i, :3])),
             success=bool(info["success"][i]) and not fault,
             opening=q if math.isfinite(q) else float("nan"),
-            steps=int(self._t[i]), estimate=row, entropy=float(entropy[i]),
+            steps=int(self._t[i]),
+            estimate=row,
+            entropy=float(entropy[i]),
             true_axis=[float(v) for v in last["privileged"][i, 3:6]],
             true_pivot=[float(v) for v in last["privileged"][i, 6:9]],
-            fault=fault, q_trace=list(self._q_trace[i]),
+            fault=fault,
+            q_trace=list(self._q_trace[i]),
         )
 
 

@@ -56,8 +56,7 @@ def _stamp(msg, fallback: int) -> int:
     return int(st.sec) * 1_000_000_000 + int(getattr(st, "nanosec", getattr(st, "nsec", 0)))
 
 
-def open_bag(path: str | Path, color_topic: str, depth_topic: str, info_topic: str
-             ) -> RGBDSequence:
+def open_bag(path: str | Path, color_topic: str, depth_topic: str, info_topic: str) -> RGBDSequence:
     """Read an RGB-D sequence from a ROS 1 (``.bag``) or ROS 2 (folder / ``.db3`` /
     ``.mcap``) bag.
 
@@ -77,14 +76,20 @@ def open_bag(path: str | Path, color_topic: str, depth_topic: str, info_topic: s
         raise SequenceError(f"cannot read the bag {p}: {e}") from None
     try:
         topics = {c.topic for c in reader.connections}
-        flags = {color_topic: "--color-topic", depth_topic: "--depth-topic",
-                 info_topic: "--info-topic"}
+        flags = {
+            color_topic: "--color-topic",
+            depth_topic: "--depth-topic",
+            info_topic: "--info-topic",
+        }
         for topic, flag in flags.items():
             if topic not in topics:
-                raise SequenceError(f"{p}: no topic {topic!r} ({flag}); the bag has "
-                                    f"{', '.join(sorted(topics)) or 'no topics'}")
-        streams: dict[str, list] = {t: [] for t in (color_topic, depth_topic, info_topic,
-                                                    MASK_TOPIC, POSE_TOPIC)}
+                raise SequenceError(
+                    f"{p}: no topic {topic!r} ({flag}); the bag has "
+                    f"{', '.join(sorted(topics)) or 'no topics'}"
+                )
+        streams: dict[str, list] = {
+            t: [] for t in (color_topic, depth_topic, info_topic, MASK_TOPIC, POSE_TOPIC)
+        }
         conns = [c for c in reader.connections if c.topic in streams]
         for conn, t, raw in reader.messages(connections=conns):
             msg = reader.deserialize(raw, conn.msgtype)
@@ -100,11 +105,20 @@ def _sequence(p: Path, streams, color_topic, depth_topic, info_topic) -> RGBDSeq
     depths = [(s, *_image(m, depth_topic)) for s, m in streams[depth_topic]]
     colors = [(s, _image(m, color_topic)[0]) for s, m in streams[color_topic]]
     if len(depths) < 2 or not colors:
-        raise SequenceError(f"{p}: needs at least 2 depth frames and a colour frame "
-                            f"({len(depths)} depth, {len(colors)} colour)")
+        raise SequenceError(
+            f"{p}: needs at least 2 depth frames and a colour frame "
+            f"({len(depths)} depth, {len(colors)} colour)"
+        )
     unit = depths[0][2]
-    intr = Intrinsics(int(info.width), int(info.height), float(k[0, 0]), float(k[1, 1]),
-                      float(k[0, 2]), float(k[1, 2]), 0.001)
+    intr = Intrinsics(
+        int(info.width),
+        int(info.height),
+        float(k[0, 0]),
+        float(k[1, 1]),
+        float(k[0, 2]),
+        float(k[1, 2]),
+        0.001,
+    )
     c_stamps = np.array([s for s, _ in colors])
     frames = []
     for s, d, _ in depths:
@@ -125,11 +139,13 @@ def _sequence(p: Path, streams, color_topic, depth_topic, info_topic) -> RGBDSeq
 def _pose(msg) -> np.ndarray:
     q, o = msg.pose.orientation, msg.pose.position
     w, x, y, z = float(q.w), float(q.x), float(q.y), float(q.z)
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     pose = np.eye(4)
     pose[:3, :3], pose[:3, 3] = r, [float(o.x), float(o.y), float(o.z)]
     return pose
@@ -137,12 +153,20 @@ def _pose(msg) -> np.ndarray:
 
 def _quat(r: np.ndarray) -> tuple[float, float, float, float]:
     w = np.sqrt(max(1e-12, 1 + r[0, 0] + r[1, 1] + r[2, 2])) / 2
-    return (w, (r[2, 1] - r[1, 2]) / (4 * w), (r[0, 2] - r[2, 0]) / (4 * w),
-            (r[1, 0] - r[0, 1]) / (4 * w))
+    return (
+        w,
+        (r[2, 1] - r[1, 2]) / (4 * w),
+        (r[0, 2] - r[2, 0]) / (4 * w),
+        (r[1, 0] - r[0, 1]) / (4 * w),
+    )
 
 
-def write_bag(seq: RGBDSequence, path: str | Path, fps: float = 15.0,
-              topics: tuple[str, str, str] | None = None) -> Path:
+def write_bag(
+    seq: RGBDSequence,
+    path: str | Path,
+    fps: float = 15.0,
+    topics: tuple[str, str, str] | None = None,
+) -> Path:
     """Write a sequence as a ROS 1 bag (RealSense topic names, ``rgb8`` / ``16UC1`` in mm).
 
     Args:
@@ -173,40 +197,67 @@ def write_bag(seq: RGBDSequence, path: str | Path, fps: float = 15.0,
 
         def header(i: int, ns: int):
             return T["std_msgs/msg/Header"](
-                seq=i, stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9,
-                                                              nanosec=ns % 10**9),
-                frame_id="camera_color_optical_frame")
+                seq=i,
+                stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                frame_id="camera_color_optical_frame",
+            )
 
         def image(i, ns, arr: np.ndarray, enc: str, bpp: int):
             h, wd = arr.shape[:2]
             return T["sensor_msgs/msg/Image"](
-                header=header(i, ns), height=h, width=wd, encoding=enc, is_bigendian=0,
-                step=wd * bpp, data=np.frombuffer(np.ascontiguousarray(arr).tobytes(),
-                                                  dtype=np.uint8))
+                header=header(i, ns),
+                height=h,
+                width=wd,
+                encoding=enc,
+                is_bigendian=0,
+                step=wd * bpp,
+                data=np.frombuffer(np.ascontiguousarray(arr).tobytes(), dtype=np.uint8),
+            )
 
         def put(kind: str, ns: int, msg) -> None:
             w.write(conns[kind], ns, ts.serialize_ros1(msg, conns[kind].msgtype))
 
         kmat = np.array([intr.fx, 0, intr.cx, 0, intr.fy, intr.cy, 0, 0, 1], dtype=np.float64)
         pmat = np.array([intr.fx, 0, intr.cx, 0, 0, intr.fy, intr.cy, 0, 0, 0, 1, 0], float)
-        roi = T["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
-                                                    do_rectify=False)
+        roi = T["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
         pose = seq.camera_pose
         qw, qx, qy, qz = _quat(pose[:3, :3])
-        put("pose", 0, T["geometry_msgs/msg/PoseStamped"](
-            header=header(0, 0), pose=T["geometry_msgs/msg/Pose"](
-                position=T["geometry_msgs/msg/Point"](x=pose[0, 3], y=pose[1, 3], z=pose[2, 3]),
-                orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))))
+        put(
+            "pose",
+            0,
+            T["geometry_msgs/msg/PoseStamped"](
+                header=header(0, 0),
+                pose=T["geometry_msgs/msg/Pose"](
+                    position=T["geometry_msgs/msg/Point"](x=pose[0, 3], y=pose[1, 3], z=pose[2, 3]),
+                    orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+                ),
+            ),
+        )
         mask = seq.mask(0)
         if mask is not None:
             put("mask", 0, image(0, 0, mask.astype(np.uint8) * 255, "mono8", 1))
         scale = intr.depth_scale / 0.001
         for i in range(len(seq)):
             ns = int(round(i * 1e9 / fps))
-            put("info", ns, T["sensor_msgs/msg/CameraInfo"](
-                header=header(i, ns), height=intr.height, width=intr.width,
-                distortion_model="plumb_bob", D=np.zeros(5), K=kmat, R=np.eye(3).ravel(),
-                P=pmat, binning_x=0, binning_y=0, roi=roi))
+            put(
+                "info",
+                ns,
+                T["sensor_msgs/msg/CameraInfo"](
+                    header=header(i, ns),
+                    height=intr.height,
+                    width=intr.width,
+                    distortion_model="plumb_bob",
+                    D=np.zeros(5),
+                    K=kmat,
+                    R=np.eye(3).ravel(),
+                    P=pmat,
+                    binning_x=0,
+                    binning_y=0,
+                    roi=roi,
+                ),
+            )
             put("color", ns, image(i, ns, seq.color(i), "rgb8", 3))
             d = np.clip(seq.depth_raw(i).astype(np.float64) * scale, 0, 65535).round()
             put("depth", ns, image(i, ns, d.astype(np.uint16), "16UC1", 2))

@@ -49,8 +49,9 @@ def run(args: argparse.Namespace) -> dict:
 
     quick = getattr(args, "quick", False)
     frames = 5 if quick else 10
-    seq, truth = synthetic_sequence("revolute", total=0.3 if quick else 0.6, frames=frames,
-                                    size=(640, 480), seed=0)
+    seq, truth = synthetic_sequence(
+        "revolute", total=0.3 if quick else 0.6, frames=frames, size=(640, 480), seed=0
+    )
     mask = MaskFile().segment(seq)
     methods = ["icp", "plane", "gicp", "vgicp"]
     try:
@@ -78,12 +79,20 @@ def run(args: argparse.Namespace) -> dict:
         }
         if not getattr(args, "json", False):
             r = rows[m]
-            print(f"{m:13s} {r['ms_per_frame']:8.1f} ms/frame  track error {r['track_err_mm']:6.2f}"
-                  f" mm (final {r['final_err_mm']:6.2f})  vouched {r['vouched']:.2f}", flush=True)
+            print(
+                f"{m:13s} {r['ms_per_frame']:8.1f} ms/frame  track error {r['track_err_mm']:6.2f}"
+                f" mm (final {r['final_err_mm']:6.2f})  vouched {r['vouched']:.2f}",
+                flush=True,
+            )
     ref = rows["naive"]["ms_per_frame"]
-    result = {"frame": "640x480", "points": 4000, "frames": frames, "methods": rows,
-              "ratio_naive_over_icp": ref / rows["icp"]["ms_per_frame"],
-              "cpu_threads": os.cpu_count()}
+    result = {
+        "frame": "640x480",
+        "points": 4000,
+        "frames": frames,
+        "methods": rows,
+        "ratio_naive_over_icp": ref / rows["icp"]["ms_per_frame"],
+        "cpu_threads": os.cpu_count(),
+    }
     if not getattr(args, "json", False):
         print(f"default (icp) vs naive NN-ICP reference: {result['ratio_naive_over_icp']:.1f}x")
     out = getattr(args, "out", None)

@@ -22,8 +22,11 @@ def is_sequence(path: str | Path) -> bool:
     ``depth/``, or a ROS bag), not a file of tracks."""
     p = Path(path)
     if p.is_dir():
-        return (p / "intrinsics.json").exists() or (p / "metadata.yaml").exists() or (
-            p / "depth").is_dir()
+        return (
+            (p / "intrinsics.json").exists()
+            or (p / "metadata.yaml").exists()
+            or (p / "depth").is_dir()
+        )
     return p.suffix in (".bag", ".mcap", ".db3")
 
 
@@ -52,9 +55,12 @@ def _open(args: argparse.Namespace, path: str):
     if p.suffix in (".bag", ".mcap", ".db3") or (p.is_dir() and (p / "metadata.yaml").exists()):
         from hiddenkin.perception.bag import open_bag
 
-        return open_bag(p, color_topic=getattr(args, "color_topic", DEFAULT_TOPICS[0]),
-                        depth_topic=getattr(args, "depth_topic", DEFAULT_TOPICS[1]),
-                        info_topic=getattr(args, "info_topic", DEFAULT_TOPICS[2]))
+        return open_bag(
+            p,
+            color_topic=getattr(args, "color_topic", DEFAULT_TOPICS[0]),
+            depth_topic=getattr(args, "depth_topic", DEFAULT_TOPICS[1]),
+            info_topic=getattr(args, "info_topic", DEFAULT_TOPICS[2]),
+        )
     from hiddenkin.perception.sequence import open_sequence
 
     return open_sequence(p)
@@ -68,8 +74,10 @@ def tracks_from_sequence(args: argparse.Namespace, path: str, log=None):
     seq = _open(args, path)
     seg, px = _segmenter(args)
     mask = seg.segment(seq)
-    cfg = TrackConfig(points=getattr(args, "points", 4000),
-                      registration=RegistrationConfig(method=getattr(args, "registration", "icp")))
+    cfg = TrackConfig(
+        points=getattr(args, "points", 4000),
+        registration=RegistrationConfig(method=getattr(args, "registration", "icp")),
+    )
     return track_sequence(seq, mask, cfg, handle_pixel=px, on_frame=log)
 
 
@@ -80,9 +88,11 @@ def _track(args: argparse.Namespace) -> int:
     res.save(out)
     lost = sum(r.lost for r in res.reports)
     vouched = float((~__import__("numpy").isnan(res.points[1:, :, 0])).mean())
-    print(f"wrote {out}: {res.points.shape[0]} frames x {res.points.shape[1]} points, "
-          f"{vouched:.0%} vouched, {lost} frames lost, registration sigma "
-          f"{res.registration_sigma * 1000:.2f} mm")
+    print(
+        f"wrote {out}: {res.points.shape[0]} frames x {res.points.shape[1]} points, "
+        f"{vouched:.0%} vouched, {lost} frames lost, registration sigma "
+        f"{res.registration_sigma * 1000:.2f} mm"
+    )
     if args.plot:
         from hiddenkin.perception.plots import plot_tracking
 
@@ -113,20 +123,28 @@ def _record(args: argparse.Namespace) -> int:
 def add_input_flags(p: argparse.ArgumentParser) -> None:
     """Flags of an RGB-D input (segmentation, bag topics, tracker)."""
     g = p.add_argument_group("RGB-D input (a sequence folder or a ROS bag)")
-    g.add_argument("--mask-from", default=None, nargs=2, metavar=("KIND", "X,Y"),
-                   help="segment frame 0 from a pixel on the handle: 'handle-pixel X,Y' "
-                        "(geometric) or 'sam2 X,Y' (needs sam2 and --sam2-checkpoint); "
-                        "default: the mask file")
+    g.add_argument(
+        "--mask-from",
+        default=None,
+        nargs=2,
+        metavar=("KIND", "X,Y"),
+        help="segment frame 0 from a pixel on the handle: 'handle-pixel X,Y' "
+        "(geometric) or 'sam2 X,Y' (needs sam2 and --sam2-checkpoint); "
+        "default: the mask file",
+    )
     g.add_argument("--mask-dir", default=None, help="folder (or file) of the frame-0 mask")
     g.add_argument("--sam2-checkpoint", default=None, help="local SAM 2 checkpoint (.pt)")
     g.add_argument("--points", type=int, default=4000, help="points kept by FPS (M)")
-    g.add_argument("--registration", default="icp",
-                   choices=("icp", "plane", "gicp", "vgicp", "open3d-gicp", "open3d-plane",
-                            "naive"),
-                   help="registration backend (default: small_gicp point-to-point ICP)")
+    g.add_argument(
+        "--registration",
+        default="icp",
+        choices=("icp", "plane", "gicp", "vgicp", "open3d-gicp", "open3d-plane", "naive"),
+        help="registration backend (default: small_gicp point-to-point ICP)",
+    )
     g.add_argument("--color-topic", default=DEFAULT_TOPICS[0], help="bag colour topic")
-    g.add_argument("--depth-topic", default=DEFAULT_TOPICS[1],
-                   help="bag depth topic (aligned to colour)")
+    g.add_argument(
+        "--depth-topic", default=DEFAULT_TOPICS[1], help="bag depth topic (aligned to colour)"
+    )
     g.add_argument("--info-topic", default=DEFAULT_TOPICS[2], help="bag camera-info topic")
 
 
@@ -135,8 +153,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "track",
         help="point tracks of the target part from an RGB-D sequence (folder or ROS bag)",
         description="Segment the part in frame 0, keep its front face, sample M points by "
-                    "FPS and register them to every frame; writes TRACKS.npz for "
-                    "`hiddenkin estimate` and prints per-frame fitness / inlier RMSE.",
+        "FPS and register them to every frame; writes TRACKS.npz for "
+        "`hiddenkin estimate` and prints per-frame fitness / inlier RMSE.",
     )
     p.add_argument("seq", help="sequence folder (see README) or ROS bag")
     p.add_argument("--out", required=True, help="TRACKS.npz to write")
@@ -145,8 +163,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_track)
 
     r = sub.add_parser("record", help="record simulated RGB-D sequences (scripted expert)")
-    r.add_argument("--split", default="val_door",
-                   help="train_door | val_door | train_drawer | val_drawer | riddle")
+    r.add_argument(
+        "--split",
+        default="val_door",
+        help="train_door | val_door | train_drawer | val_drawer | riddle",
+    )
     r.add_argument("--limit", type=int, default=None, help="first N objects (riddle: spaced)")
     r.add_argument("--out", required=True, help="folder of sequences (one per object)")
     r.add_argument("--size", default="640x480", help="image WIDTHxHEIGHT")

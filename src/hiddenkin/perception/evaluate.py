@@ -54,13 +54,24 @@ def evaluate_folder(folder: Path) -> dict:
     truth = json.loads((folder / "truth.json").read_text())
     seq = open_sequence(folder)
     res = track_sequence(seq, MaskFile().segment(seq))
-    est = estimate_from_tracks(Tracks(res.points, res.part_points, res.object_points,
-                                      registration_sigma=res.registration_sigma))
+    est = estimate_from_tracks(
+        Tracks(
+            res.points,
+            res.part_points,
+            res.object_points,
+            registration_sigma=res.registration_sigma,
+        )
+    )
     sim = estimate_from_tracks(load_tracks(folder / "sim_tracks.npz"))
     return {
-        "seq": folder.name, "object": truth["object"], "type": truth["joint"]["type"],
-        "icp": score(est, truth), "sim": score(sim, truth), "icp_est": est.type,
-        "sim_est": sim.type, "ms_median": float(np.median([r.ms for r in res.reports])),
+        "seq": folder.name,
+        "object": truth["object"],
+        "type": truth["joint"]["type"],
+        "icp": score(est, truth),
+        "sim": score(sim, truth),
+        "icp_est": est.type,
+        "sim_est": sim.type,
+        "ms_median": float(np.median([r.ms for r in res.reports])),
         "lost": int(sum(r.lost for r in res.reports)),
         "vouched": float(np.isfinite(res.points[1:, :, 0]).mean()),
         "reg_sigma_mm": res.registration_sigma * 1000,
@@ -74,17 +85,22 @@ def summarize(rows: list[dict]) -> str:
     for r in rows:
         groups.setdefault(r["seq"].rsplit("_", 1)[0], []).append(r)
     for name, rs in groups.items():
+
         def pct(path: str, key: str, rs=rs) -> float:
             return 100 * float(np.mean([r[path][key] for r in rs]))
 
-        lines.append(f"{name:10s} n={len(rs):3d}  RGB-D tracks: type {pct('icp', 'type_ok'):5.1f}"
-                     f" ASR10 {pct('icp', 'asr10'):5.1f} | simulated tracker: type "
-                     f"{pct('sim', 'type_ok'):5.1f} ASR10 {pct('sim', 'asr10'):5.1f}")
+        lines.append(
+            f"{name:10s} n={len(rs):3d}  RGB-D tracks: type {pct('icp', 'type_ok'):5.1f}"
+            f" ASR10 {pct('icp', 'asr10'):5.1f} | simulated tracker: type "
+            f"{pct('sim', 'type_ok'):5.1f} ASR10 {pct('sim', 'asr10'):5.1f}"
+        )
     for path in ("icp", "sim"):
         ax = [r[path]["axis_deg"] for r in rows if r[path]["axis_deg"] is not None]
         pv = [r[path]["pivot_cm"] for r in rows if r[path]["pivot_cm"] is not None]
-        lines.append(f"{path}: median axis error {np.median(ax) if ax else math.nan:.2f} deg, "
-                     f"median pivot error {np.median(pv) if pv else math.nan:.2f} cm")
+        lines.append(
+            f"{path}: median axis error {np.median(ax) if ax else math.nan:.2f} deg, "
+            f"median pivot error {np.median(pv) if pv else math.nan:.2f} cm"
+        )
     return "\n".join(lines)
 
 
@@ -104,8 +120,9 @@ def main(argv: list[str] | None = None) -> int:
         with out.open("a") as f:
             f.write(json.dumps(rec) + "\n")
         rows.append(rec)
-        print(f"{folder.name}: {rec['type']} -> {rec['icp_est']} (sim {rec['sim_est']})",
-              flush=True)
+        print(
+            f"{folder.name}: {rec['type']} -> {rec['icp_est']} (sim {rec['sim_est']})", flush=True
+        )
     print(summarize(rows))
     return 0
 

@@ -24,8 +24,9 @@ __all__ = [
 ]
 
 
-def backproject_pixels(depth: np.ndarray, intr: Intrinsics, rows: np.ndarray,
-                       cols: np.ndarray) -> np.ndarray:
+def backproject_pixels(
+    depth: np.ndarray, intr: Intrinsics, rows: np.ndarray, cols: np.ndarray
+) -> np.ndarray:
     """Camera-frame points of selected pixels.
 
     Args:
@@ -89,8 +90,8 @@ def pixel_normals(xyz: np.ndarray, step: int = 2) -> np.ndarray:
     p = xyz
     dx = np.full_like(p, np.nan)
     dy = np.full_like(p, np.nan)
-    dx[:, step:-step] = p[:, 2 * step:] - p[:, : -2 * step]
-    dy[step:-step] = p[2 * step:] - p[: -2 * step]
+    dx[:, step:-step] = p[:, 2 * step :] - p[:, : -2 * step]
+    dy[step:-step] = p[2 * step :] - p[: -2 * step]
     n = np.cross(dx, dy)
     norm = np.linalg.norm(n, axis=-1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -154,8 +155,9 @@ class FrontFace:
         return points @ self.normal - self.offset
 
 
-def front_face(points: np.ndarray, normals: np.ndarray, max_angle_deg: float = 25.0,
-               band: float = 0.015) -> tuple[FrontFace, np.ndarray]:
+def front_face(
+    points: np.ndarray, normals: np.ndarray, max_angle_deg: float = 25.0, band: float = 0.015
+) -> tuple[FrontFace, np.ndarray]:
     """The local surface-normal test that keeps the moving front face of a part.
 
     A drawer's mask can include the box behind its front. The front face is the largest

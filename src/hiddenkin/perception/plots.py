@@ -29,8 +29,12 @@ def plot_tracking(result, path: str | Path) -> None:
     ax[2].set_ylim(0, 1.02)
     ax[2].set_xlabel("frame")
     a2 = ax[2].twinx()
-    a2.plot(frames, [1000 * r.rmse if np.isfinite(r.rmse) else np.nan for r in result.reports],
-            color="C1", label="inlier rmse [mm]")
+    a2.plot(
+        frames,
+        [1000 * r.rmse if np.isfinite(r.rmse) else np.nan for r in result.reports],
+        color="C1",
+        label="inlier rmse [mm]",
+    )
     a2.set_ylabel("inlier rmse [mm]")
     ax[2].legend(loc="lower left")
     fig.tight_layout()

@@ -170,8 +170,9 @@ def _target_mask(seg: np.ndarray, model, target_bodies: np.ndarray) -> np.ndarra
     return lut[ids]
 
 
-def record_episode(obj, out: Path, cfg: RecordConfig, seed: int, split: str = "",
-                   index: int = 0) -> dict:
+def record_episode(
+    obj, out: Path, cfg: RecordConfig, seed: int, split: str = "", index: int = 0
+) -> dict:
     """Record one scripted-expert episode of ``obj`` into the folder ``out``.
 
     Returns:
@@ -183,11 +184,18 @@ def record_episode(obj, out: Path, cfg: RecordConfig, seed: int, split: str = ""
     from hiddenkin.experts.scripted import ScriptedExpert
     from hiddenkin.sim.tracking import TrackerConfig
 
-    env = OpenPartEnv(OpenPartConfig(
-        robot=cfg.robot, objects=(obj,), obs_mode="state", num_tracks=128,
-        tracker=TrackerConfig(num_points=128, visibility_tol=0.06),
-        episode_length=cfg.steps, terminate_on_success=False,
-    ), max_objects=None)
+    env = OpenPartEnv(
+        OpenPartConfig(
+            robot=cfg.robot,
+            objects=(obj,),
+            obs_mode="state",
+            num_tracks=128,
+            tracker=TrackerConfig(num_points=128, visibility_tol=0.06),
+            episode_length=cfg.steps,
+            terminate_on_success=False,
+        ),
+        max_objects=None,
+    )
     obs, info = env.reset(seed=seed)
     rng = np.random.default_rng([seed, 7])
     scene = env.scene
@@ -243,11 +251,19 @@ def record_episode(obj, out: Path, cfg: RecordConfig, seed: int, split: str = ""
     from hiddenkin.articulation.joints import JointType
 
     truth = {
-        "object": obj.name, "split": split, "index": index, "seed": seed, "kind": obj.kind,
-        "joint": {"type": JointType(int(jw.type)).name.lower(),
-                  "axis": np.asarray(jw.axis, float).tolist(),
-                  "pivot": np.asarray(jw.pivot, float).tolist()},
-        "q": qs, "every": cfg.every, "camera_pose_true": true_pose.tolist(),
+        "object": obj.name,
+        "split": split,
+        "index": index,
+        "seed": seed,
+        "kind": obj.kind,
+        "joint": {
+            "type": JointType(int(jw.type)).name.lower(),
+            "axis": np.asarray(jw.axis, float).tolist(),
+            "pivot": np.asarray(jw.pivot, float).tolist(),
+        },
+        "q": qs,
+        "every": cfg.every,
+        "camera_pose_true": true_pose.tolist(),
         "success": bool(env.evaluate()["success"]) if frame else False,
     }
     write_meta(out, cam.intrinsics, believed, truth)
@@ -255,8 +271,9 @@ def record_episode(obj, out: Path, cfg: RecordConfig, seed: int, split: str = ""
     return truth
 
 
-def record_split(split: str, out: str | Path, limit: int | None, cfg: RecordConfig,
-                 seed: int = 0, log=print) -> list[Path]:
+def record_split(
+    split: str, out: str | Path, limit: int | None, cfg: RecordConfig, seed: int = 0, log=print
+) -> list[Path]:
     """Record one episode per object of a split into ``out/<split>_<index>/``."""
     objs = recording_objects(split, limit)
     root = Path(out)
@@ -267,8 +284,10 @@ def record_split(split: str, out: str | Path, limit: int | None, cfg: RecordConf
             done.append(folder)
             continue
         truth = record_episode(obj, folder, cfg, seed * 1_000_003 + i, split, i)
-        log(f"{folder}: {truth['object']} ({truth['joint']['type']}), "
-            f"{len(truth['q'])} frames, final opening {truth['q'][-1]:.3f}")
+        log(
+            f"{folder}: {truth['object']} ({truth['joint']['type']}), "
+            f"{len(truth['q'])} frames, final opening {truth['q'][-1]:.3f}"
+        )
         done.append(folder)
     (root / "index.json").write_text(json.dumps([str(p.name) for p in done]))
     return done

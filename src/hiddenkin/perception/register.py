@@ -92,8 +92,9 @@ class Registrar:
         """Downsample and index a target cloud ``(Q, 3)``; returns a backend handle."""
         raise NotImplementedError
 
-    def align(self, target, init: np.ndarray, subset: np.ndarray | None = None
-              ) -> RegistrationResult:
+    def align(
+        self, target, init: np.ndarray, subset: np.ndarray | None = None
+    ) -> RegistrationResult:
         """Register ``source[subset]`` (all when None) to a prepared target from ``init``."""
         raise NotImplementedError
 
@@ -148,20 +149,30 @@ class _SmallGicp(Registrar):
         t, it = np.asarray(init, dtype=np.float64), 0
         if c.method == "vgicp":  # voxels without points give no correspondence: no subset
             for vm, corr in zip(cloud, c.max_corr, strict=True):
-                res = self._sg.align(vm, self._full, init_T_target_source=t,
-                                     max_correspondence_distance=corr, num_threads=c.threads,
-                                     max_iterations=c.max_iterations)
+                res = self._sg.align(
+                    vm,
+                    self._full,
+                    init_T_target_source=t,
+                    max_correspondence_distance=corr,
+                    num_threads=c.threads,
+                    max_iterations=c.max_iterations,
+                )
                 t, it = np.asarray(res.T_target_source), int(res.iterations)
             return self._result(target, t, it)
         src = self._full if subset is None or subset.all() else self._cloud(np.flatnonzero(subset))
         for corr in c.max_corr:
-            res = self._sg.align(cloud, src, tree, init_T_target_source=t,
-                                 registration_type=self._TYPES[c.method],
-                                 max_correspondence_distance=corr, num_threads=c.threads,
-                                 max_iterations=c.max_iterations)
+            res = self._sg.align(
+                cloud,
+                src,
+                tree,
+                init_T_target_source=t,
+                registration_type=self._TYPES[c.method],
+                max_correspondence_distance=corr,
+                num_threads=c.threads,
+                max_iterations=c.max_iterations,
+            )
             t, it = np.asarray(res.T_target_source), int(res.iterations)
         return self._result(target, t, it)
-
 
 
 class _Open3d(Registrar):
@@ -191,17 +202,22 @@ class _Open3d(Registrar):
     def align(self, target, init, subset=None):
         reg, c = self._o3d.pipelines.registration, self.config
         pcd, _ = target
-        src = self._src if subset is None or subset.all() else self._src.select_by_index(
-            np.flatnonzero(subset).tolist())
-        est = (reg.TransformationEstimationForGeneralizedICP() if c.method == "open3d-gicp"
-               else reg.TransformationEstimationPointToPlane())
+        src = (
+            self._src
+            if subset is None or subset.all()
+            else self._src.select_by_index(np.flatnonzero(subset).tolist())
+        )
+        est = (
+            reg.TransformationEstimationForGeneralizedICP()
+            if c.method == "open3d-gicp"
+            else reg.TransformationEstimationPointToPlane()
+        )
         crit = reg.ICPConvergenceCriteria(max_iteration=c.max_iterations)
         t = np.asarray(init, dtype=np.float64)
         fn = reg.registration_generalized_icp if c.method == "open3d-gicp" else reg.registration_icp
         for corr in c.max_corr:
             t = np.asarray(fn(src, pcd, corr, t, est, crit).transformation)
         return self._result(target, t, c.max_iterations)
-
 
 
 class _Naive(Registrar):
@@ -241,7 +257,6 @@ class _Naive(Registrar):
                 if np.linalg.norm(tr) < 1e-5 and np.arccos(min(1.0, (np.trace(r) - 1) / 2)) < 1e-4:
                     break
         return self._result(target, t, it)
-
 
 
 def _kabsch(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

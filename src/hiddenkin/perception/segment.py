@@ -39,14 +39,18 @@ def parse_pixel(text: str) -> tuple[int, int]:
 def check_mask(mask: np.ndarray, depth: np.ndarray, what: str, min_pixels: int = 50) -> np.ndarray:
     """A usable part mask: enough masked pixels with depth; ``what`` names the source."""
     if mask.shape != depth.shape:
-        raise ValueError(f"{what}: mask is {mask.shape[1]} x {mask.shape[0]}, the depth "
-                         f"{depth.shape[1]} x {depth.shape[0]}")
+        raise ValueError(
+            f"{what}: mask is {mask.shape[1]} x {mask.shape[0]}, the depth "
+            f"{depth.shape[1]} x {depth.shape[0]}"
+        )
     n = int(mask.sum())
     if n == 0:
         raise ValueError(f"{what}: the mask is empty (no nonzero pixel)")
     if n > 0.9 * mask.size:
-        raise ValueError(f"{what}: the mask covers {n / mask.size:.0%} of the image "
-                         "(all background or inverted?)")
+        raise ValueError(
+            f"{what}: the mask covers {n / mask.size:.0%} of the image "
+            "(all background or inverted?)"
+        )
     ok = int((mask & np.isfinite(depth)).sum())
     if ok < min_pixels:
         raise ValueError(f"{what}: only {ok} masked pixels have depth (need {min_pixels})")
@@ -64,8 +68,10 @@ class MaskFile:
             m = seq.mask(0)
             what = f"{seq.source}/mask/000000.png"
             if m is None:
-                raise ValueError(f"{seq.source}: no mask/000000.png; pass --mask-dir or "
-                                 "--mask-from handle-pixel X,Y")
+                raise ValueError(
+                    f"{seq.source}: no mask/000000.png; pass --mask-dir or "
+                    "--mask-from handle-pixel X,Y"
+                )
         else:
             p = Path(self.path)
             p = p / "000000.png" if p.is_dir() else p
@@ -74,15 +80,18 @@ class MaskFile:
                 raise ValueError(f"--mask-dir: no mask at {p}")
             m = read_png(p, "mask")
             if m.shape != (seq.intrinsics.height, seq.intrinsics.width):
-                raise SequenceError(f"{p}: mask is {m.shape[1]} x {m.shape[0]}, the "
-                                    f"intrinsics say {seq.intrinsics.width} x "
-                                    f"{seq.intrinsics.height}")
+                raise SequenceError(
+                    f"{p}: mask is {m.shape[1]} x {m.shape[0]}, the "
+                    f"intrinsics say {seq.intrinsics.width} x "
+                    f"{seq.intrinsics.height}"
+                )
         return check_mask(m, seq.depth_m(0), what)
 
 
 @njit(cache=True)
-def _grow(cand: np.ndarray, xyz: np.ndarray, seeds_r: np.ndarray, seeds_c: np.ndarray,
-          max_step: float) -> np.ndarray:
+def _grow(
+    cand: np.ndarray, xyz: np.ndarray, seeds_r: np.ndarray, seeds_c: np.ndarray, max_step: float
+) -> np.ndarray:
     """4-connected region of ``cand`` pixels from the seeds; neighbours join only when
     their 3D points are within ``max_step`` (a depth edge stops the growth)."""
     h, w = cand.shape
@@ -155,14 +164,18 @@ class HandlePixelSegmenter:
         dist = np.linalg.norm(xyz - h, axis=-1)
         ring = (dist > 0.04) & (dist < 0.15) & np.isfinite(normals).all(-1)
         if ring.sum() < 30:
-            raise ValueError(f"{flag}: too little surface around the pixel to find the part's "
-                             "front (is the pixel on the object?)")
+            raise ValueError(
+                f"{flag}: too little surface around the pixel to find the part's "
+                "front (is the pixel on the object?)"
+            )
         n = _dominant(normals[ring], self.max_angle_deg)
         off = float(np.median(xyz[ring] @ n))
         sd = xyz @ n - off
         if not sd[r0, c0] > self.band:
-            raise ValueError(f"{flag}: the pixel does not stand out of the surface around it "
-                             f"({1000 * sd[r0, c0]:.0f} mm in front of it); click the handle")
+            raise ValueError(
+                f"{flag}: the pixel does not stand out of the surface around it "
+                f"({1000 * sd[r0, c0]:.0f} mm in front of it); click the handle"
+            )
         cos = np.cos(np.deg2rad(self.max_angle_deg))
         plane = (np.abs(sd) < self.band) & (normals @ n > cos)
         plane &= np.isfinite(sd)
@@ -171,20 +184,31 @@ class HandlePixelSegmenter:
         if len(seeds) == 0:
             raise ValueError(f"{flag}: no planar front around the pixel")
         step = max(self.max_step, 2.5 * float(h[2]) / min(intr.fx, intr.fy))
-        region = _grow(plane | handle, np.nan_to_num(xyz, nan=1e6).astype(np.float64),
-                       seeds[:, 0].astype(np.int64), seeds[:, 1].astype(np.int64), step)
+        region = _grow(
+            plane | handle,
+            np.nan_to_num(xyz, nan=1e6).astype(np.float64),
+            seeds[:, 0].astype(np.int64),
+            seeds[:, 1].astype(np.int64),
+            step,
+        )
         valid = np.isfinite(depth)
         if region.sum() > 0.5 * valid.sum():
-            raise ValueError(f"{flag}: the region grown from the pixel covers "
-                             f"{region.sum() / valid.sum():.0%} of the image; the pixel does "
-                             "not seem to be on a part's handle")
+            raise ValueError(
+                f"{flag}: the region grown from the pixel covers "
+                f"{region.sum() / valid.sum():.0%} of the image; the pixel does "
+                "not seem to be on a part's handle"
+            )
         return check_mask(region, depth, flag)
 
 
 def _nearest_valid(depth: np.ndarray, r: int, c: int, radius: int) -> tuple[int, int]:
     h, w = depth.shape
-    r0, r1, c0, c1 = max(r - radius, 0), min(r + radius + 1, h), max(c - radius, 0), min(
-        c + radius + 1, w)
+    r0, r1, c0, c1 = (
+        max(r - radius, 0),
+        min(r + radius + 1, h),
+        max(c - radius, 0),
+        min(c + radius + 1, w),
+    )
     win = depth[r0:r1, c0:c1]
     ok = np.argwhere(np.isfinite(win))
     if len(ok) == 0:
@@ -220,8 +244,10 @@ class Sam2Segmenter:
 
     def segment(self, seq: RGBDSequence) -> np.ndarray:
         if not self.checkpoint or not Path(self.checkpoint).is_file():
-            raise ValueError("--mask-from sam2 needs --sam2-checkpoint PATH (a local SAM 2 "
-                             f"checkpoint file); got {self.checkpoint!r}")
+            raise ValueError(
+                "--mask-from sam2 needs --sam2-checkpoint PATH (a local SAM 2 "
+                f"checkpoint file); got {self.checkpoint!r}"
+            )
         try:
             from sam2.build_sam import build_sam2
             from sam2.sam2_image_predictor import SAM2ImagePredictor
@@ -231,7 +257,8 @@ class Sam2Segmenter:
         predictor.set_image(seq.color(0))
         masks, scores, _ = predictor.predict(
             point_coords=np.array([self.pixel], dtype=np.float32),
-            point_labels=np.array([1]), multimask_output=True,
+            point_labels=np.array([1]),
+            multimask_output=True,
         )
         m = np.asarray(masks[int(np.argmax(scores))]) > 0
         return check_mask(m, seq.depth_m(0), "--mask-from sam2")

@@ -61,8 +61,9 @@ class Intrinsics:
 
     def __post_init__(self) -> None:
         if self.width < 2 or self.height < 2:
-            raise SequenceError(f"intrinsics: width and height must be >= 2, got "
-                                f"{self.width} x {self.height}")
+            raise SequenceError(
+                f"intrinsics: width and height must be >= 2, got {self.width} x {self.height}"
+            )
         for name in ("fx", "fy", "depth_scale"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
@@ -75,8 +76,9 @@ class Intrinsics:
     def from_fov(cls, width: int, height: int, fovy_deg: float, depth_scale: float = 0.001):
         """Square pixels with vertical field of view ``fovy_deg``, centred principal point."""
         f = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2)
-        return cls(width, height, float(f), float(f), (width - 1) / 2, (height - 1) / 2,
-                   depth_scale)
+        return cls(
+            width, height, float(f), float(f), (width - 1) / 2, (height - 1) / 2, depth_scale
+        )
 
     def to_json(self) -> dict:
         """The ``intrinsics.json`` object."""
@@ -113,8 +115,9 @@ def read_png(path: Path, kind: str) -> np.ndarray:
         return np.ascontiguousarray(arr[..., :3])
     if kind == "depth":
         if arr.ndim != 2 or arr.dtype not in (np.uint16, np.int32, np.uint32, np.int64):
-            raise SequenceError(f"{path}: depth must be a 16-bit single-channel PNG, got mode "
-                                f"{mode}")
+            raise SequenceError(
+                f"{path}: depth must be a 16-bit single-channel PNG, got mode {mode}"
+            )
         if arr.dtype != np.uint16:
             if arr.min() < 0 or arr.max() > 65535:
                 raise SequenceError(f"{path}: depth values outside 16 bits")
@@ -154,8 +157,9 @@ class RGBDSequence:
         source: where the frames come from (for error messages).
     """
 
-    def __init__(self, intrinsics: Intrinsics, camera_pose: np.ndarray, num_frames: int,
-                 source: str, reader) -> None:
+    def __init__(
+        self, intrinsics: Intrinsics, camera_pose: np.ndarray, num_frames: int, source: str, reader
+    ) -> None:
         self.intrinsics = intrinsics
         self.camera_pose = np.asarray(camera_pose, dtype=np.float64)
         self.num_frames = int(num_frames)
@@ -203,8 +207,13 @@ def _parse_intrinsics(path: Path) -> Intrinsics:
         raise SequenceError(f"{path}: needs keys {', '.join(keys)} (and depth_scale)")
     try:
         return Intrinsics(
-            int(d["width"]), int(d["height"]), float(d["fx"]), float(d["fy"]),
-            float(d["cx"]), float(d["cy"]), float(d.get("depth_scale", 0.001)),
+            int(d["width"]),
+            int(d["height"]),
+            float(d["fx"]),
+            float(d["fy"]),
+            float(d["cx"]),
+            float(d["cy"]),
+            float(d.get("depth_scale", 0.001)),
         )
     except (TypeError, ValueError) as e:
         if isinstance(e, SequenceError):
@@ -246,8 +255,9 @@ def open_sequence(folder: str | Path) -> RGBDSequence:
     for name, nums in (("depth", depth), ("color", color)):
         missing = sorted(set(range(max(nums) + 1)) - set(nums))
         if missing:
-            raise SequenceError(f"{root / name}: missing frame {missing[0]:06d}.png "
-                                f"({len(missing)} missing)")
+            raise SequenceError(
+                f"{root / name}: missing frame {missing[0]:06d}.png ({len(missing)} missing)"
+            )
     if len(color) != len(depth):
         raise SequenceError(f"{root}: {len(color)} colour frames but {len(depth)} depth frames")
     if len(depth) < 2:
@@ -262,8 +272,13 @@ def open_sequence(folder: str | Path) -> RGBDSequence:
     return RGBDSequence(intr, pose, len(depth), str(root), reader)
 
 
-def write_frame(root: Path, t: int, color: np.ndarray | None, depth: np.ndarray | None,
-                mask: np.ndarray | None = None) -> None:
+def write_frame(
+    root: Path,
+    t: int,
+    color: np.ndarray | None,
+    depth: np.ndarray | None,
+    mask: np.ndarray | None = None,
+) -> None:
     """Write frame ``t`` of a sequence folder (any of the images may be omitted).
 
     Args:
@@ -320,8 +335,9 @@ def write_sequence(
     return root
 
 
-def write_meta(root: Path, intrinsics: Intrinsics, camera_pose: np.ndarray | None,
-               truth: dict | None = None) -> None:
+def write_meta(
+    root: Path, intrinsics: Intrinsics, camera_pose: np.ndarray | None, truth: dict | None = None
+) -> None:
     """Write ``intrinsics.json``, ``camera_pose.json`` and (when given) ``truth.json``."""
     root.mkdir(parents=True, exist_ok=True)
     (root / "intrinsics.json").write_text(json.dumps(intrinsics.to_json(), indent=1))

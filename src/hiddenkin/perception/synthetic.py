@@ -67,14 +67,20 @@ class SyntheticScene:
 def _scene(motion: str, hand: bool) -> SyntheticScene:
     if motion not in MOTIONS:
         raise ValueError(f"motion must be one of {MOTIONS}, got {motion!r}")
-    axis = {"revolute": (0.0, 1.0, 0.0), "prismatic": (0.0, 0.0, -1.0),
-            "slide": (-1.0, 0.0, 0.0), "fixed": (0.0, 0.0, 1.0)}[motion]
-    return SyntheticScene(_default_boxes(hand), motion, np.array(axis, dtype=float),
-                          np.array([-0.25, 0.0, 1.195]))
+    axis = {
+        "revolute": (0.0, 1.0, 0.0),
+        "prismatic": (0.0, 0.0, -1.0),
+        "slide": (-1.0, 0.0, 0.0),
+        "fixed": (0.0, 0.0, 1.0),
+    }[motion]
+    return SyntheticScene(
+        _default_boxes(hand), motion, np.array(axis, dtype=float), np.array([-0.25, 0.0, 1.195])
+    )
 
 
-def _render(scene: SyntheticScene, pose: np.ndarray, intr: Intrinsics, bias: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _render(
+    scene: SyntheticScene, pose: np.ndarray, intr: Intrinsics, bias: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     h, w = intr.height, intr.width
     v, u = np.mgrid[0:h, 0:w]
     d = np.stack([(u - intr.cx) / intr.fx, (v - intr.cy) / intr.fy, np.ones_like(u, float)], -1)
@@ -157,5 +163,10 @@ def synthetic_sequence(
 
     seq = RGBDSequence(intr, np.eye(4), frames, f"synthetic:{motion}", reader)
     jtype = {"slide": "prismatic"}.get(motion, motion)
-    return seq, {"type": jtype, "motion": motion, "axis": scene.axis.tolist(),
-                 "pivot": scene.pivot.tolist(), "q": qs.tolist()}
+    return seq, {
+        "type": jtype,
+        "motion": motion,
+        "axis": scene.axis.tolist(),
+        "pivot": scene.pivot.tolist(),
+        "q": qs.tolist(),
+    }

@@ -125,8 +125,10 @@ class FrameReport:
     def line(self) -> str:
         """One printable line."""
         state = "LOST" if self.lost else ""
-        return (f"frame {self.frame:4d}  fitness {self.fitness:.3f}  inlier rmse "
-                f"{self.rmse * 1000:6.2f} mm  {self.ms:6.1f} ms {state}")
+        return (
+            f"frame {self.frame:4d}  fitness {self.fitness:.3f}  inlier rmse "
+            f"{self.rmse * 1000:6.2f} mm  {self.ms:6.1f} ms {state}"
+        )
 
 
 @dataclass(frozen=True)
@@ -168,8 +170,9 @@ class TrackResult:
         np.savez_compressed(path, **self.arrays())
 
 
-def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray]:
+def part_cloud(
+    seq: RGBDSequence, mask: np.ndarray, config: TrackConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The frame-0 part points (camera frame) after the front-face test, and the crop.
 
     Returns:
@@ -208,8 +211,14 @@ def part_cloud(seq: RGBDSequence, mask: np.ndarray, config: TrackConfig) -> tupl
 
 def _crop_pixels(intr, lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice]:
     """Image rectangle covering the projection of the camera-frame box ``[lo, hi]``."""
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (max(lo[2], 0.05), max(hi[2], 0.05))])
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in (lo[0], hi[0])
+            for y in (lo[1], hi[1])
+            for z in (max(lo[2], 0.05), max(hi[2], 0.05))
+        ]
+    )
     u = intr.fx * corners[:, 0] / corners[:, 2] + intr.cx
     v = intr.fy * corners[:, 1] / corners[:, 2] + intr.cy
     c0, c1 = int(max(np.floor(u.min()), 0)), int(min(np.ceil(u.max()) + 1, intr.width))
@@ -239,8 +248,9 @@ def _visible(points: np.ndarray, depth: np.ndarray, intr, tol: float | np.ndarra
     return ok & (np.abs(z_obs - points[:, 2]) < tol)
 
 
-def _surface_residual(points: np.ndarray, normals: np.ndarray, depth: np.ndarray, intr,
-                      tol: float | np.ndarray) -> np.ndarray:
+def _surface_residual(
+    points: np.ndarray, normals: np.ndarray, depth: np.ndarray, intr, tol: float | np.ndarray
+) -> np.ndarray:
     """``(M,)`` point-to-plane distance between each point and the surface observed at its
     pixel (along the point's normal; along the ray where it has none); NaN where the point
     is off the image, has no reading, or the reading is more than ``tol`` nearer or
@@ -387,7 +397,7 @@ def track_sequence(
         handle = reg.prepare(target.points)
         cost = _Cost(src, src_n, src_c, depth, colour, intr, cfg)
         cands = [last_good]
-        for start in ([init, last_good] if cfg.extrapolate else [last_good]):
+        for start in [init, last_good] if cfg.extrapolate else [last_good]:
             pr = _apply(start, src)
             seen = _visible(pr, depth, intr, 4 * _tolerance(pr, cfg, cfg.occlusion_tol))
             seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
@@ -398,8 +408,9 @@ def track_sequence(
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)
         normals = src_n @ res.transform[:3, :3].T
-        resid = _surface_residual(moved, normals, depth, intr,
-                                  _tolerance(moved, cfg, cfg.occlusion_tol))
+        resid = _surface_residual(
+            moved, normals, depth, intr, _tolerance(moved, cfg, cfg.occlusion_tol)
+        )
         vis = (resid < _tolerance(moved, cfg)) & _facing(moved, normals, cfg.max_view_angle)
         fitness = float(vis.mean())
         rmse = float(np.sqrt(np.mean(resid[vis] ** 2))) if vis.any() else float("inf")
@@ -419,8 +430,10 @@ def track_sequence(
         d0 = seq.depth_m(0)
         x, y = handle_pixel
         if np.isfinite(d0[y, x]):
-            hp = to_world(backproject_pixels(d0, intr, np.array([y]), np.array([x]))[0]
-                          .astype(np.float64), pose)
+            hp = to_world(
+                backproject_pixels(d0, intr, np.array([y]), np.array([x]))[0].astype(np.float64),
+                pose,
+            )
     return TrackResult(
         points=to_world(pts_cam, pose),
         part_points=to_world(src, pose),

@@ -23,8 +23,10 @@ def _train(args: argparse.Namespace) -> int:
     png = plot_history(result.history, path.with_suffix(".png"))
     hist = path.with_name(path.stem + "_history.json")
     hist.write_text(json.dumps(result.history) + "\n")
-    print(f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB), {path.with_suffix('.json')}, "
-          f"{png}, {hist}")
+    print(
+        f"wrote {path} ({path.stat().st_size / 1024:.0f} KiB), {path.with_suffix('.json')}, "
+        f"{png}, {hist}"
+    )
     return 0
 
 
@@ -45,8 +47,7 @@ def _eval(args: argparse.Namespace) -> int:
     rows: dict[str, dict] = {}
     for s in splits:
         batch = observe_objects(load_objects(s, args.limit), views=1, seed=args.seed)
-        scores = score_prior(prior, batch, args.particles, seed=args.seed,
-                             estimate=args.estimate)
+        scores = score_prior(prior, batch, args.particles, seed=args.seed, estimate=args.estimate)
         rows[s] = scores.summary()
         labels = batch.edits if args.by_edit else batch.groups
         for g in sorted(set(labels) - {""}):
@@ -54,8 +55,14 @@ def _eval(args: argparse.Namespace) -> int:
             rows[f"{s}/{g}"] = scores.subset(mask).summary()
     print(f"prior {args.prior}, {args.estimate} estimate, K={args.particles}")
     print(format_table(rows, width=max(22, 2 + max(len(r) for r in rows))))
-    doc = {"prior": args.prior, "estimate": args.estimate, "particles": args.particles,
-           "seed": args.seed, "limit": args.limit, "splits": rows}
+    doc = {
+        "prior": args.prior,
+        "estimate": args.estimate,
+        "particles": args.particles,
+        "seed": args.seed,
+        "limit": args.limit,
+        "splits": rows,
+    }
     print(json.dumps(doc))
     if args.out:
         out = Path(args.out)
@@ -74,8 +81,12 @@ def _plot_rows(rows: dict[str, dict], path: Path, title: str) -> Path:
     import numpy as np
 
     names = list(rows)
-    keys = [("type_acc", "type acc"), ("asr10", "ASR10"), ("asr20", "ASR20"),
-            ("mean_confidence", "MAP-type mass")]
+    keys = [
+        ("type_acc", "type acc"),
+        ("asr10", "ASR10"),
+        ("asr20", "ASR20"),
+        ("mean_confidence", "MAP-type mass"),
+    ]
     x = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(max(6, 1.3 * len(names)), 4))
     for i, (k, label) in enumerate(keys):
@@ -99,30 +110,40 @@ def register(subparsers) -> None:
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
     t = sub.add_parser("train", help="train the learned prior on train_door + train_drawer")
-    t.add_argument("--out", default=None,
-                   help="checkpoint .npz (default: the package's shipped checkpoint)")
+    t.add_argument(
+        "--out", default=None, help="checkpoint .npz (default: the package's shipped checkpoint)"
+    )
     t.add_argument("--epochs", type=int, default=200)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--views", type=int, default=8, help="views per training object")
     t.add_argument("--limit", type=int, default=None, help="objects per split (smoke runs)")
-    t.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (1 is fastest for this small net)")
+    t.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for this small net)"
+    )
     t.set_defaults(func=_train)
 
     e = sub.add_parser("eval", help="prior-only type accuracy and ASR_10/20 per split")
-    e.add_argument("--split", required=True,
-                   help="train_door, val_door, train_drawer, val_drawer, riddle, a comma "
-                        "list, or all")
+    e.add_argument(
+        "--split",
+        required=True,
+        help="train_door, val_door, train_drawer, val_drawer, riddle, a comma list, or all",
+    )
     e.add_argument("--prior", default="learned", choices=["uniform", "geometric", "learned"])
     e.add_argument("--checkpoint", default=None, help="learned prior checkpoint .npz")
     e.add_argument("--limit", type=int, default=None, help="objects per split")
     e.add_argument("--particles", type=int, default=200, help="K")
-    e.add_argument("--estimate", default="mean", choices=["mean", "mode"],
-                   help="point estimate: project weighted mean, or weighted-KDE mode")
+    e.add_argument(
+        "--estimate",
+        default="mean",
+        choices=["mean", "mode"],
+        help="point estimate: project weighted mean, or weighted-KDE mode",
+    )
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--by-edit", action="store_true",
-                   help="riddle rows per edit kind instead of per edit group")
-    e.add_argument("--threads", type=int, default=1,
-                   help="torch CPU threads (1 is fastest for this small net)")
+    e.add_argument(
+        "--by-edit", action="store_true", help="riddle rows per edit kind instead of per edit group"
+    )
+    e.add_argument(
+        "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for this small net)"
+    )
     e.add_argument("--out", default=None, help="write the JSON here and a PNG beside it")
     e.set_defaults(func=_eval)

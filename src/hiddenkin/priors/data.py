@@ -186,26 +186,38 @@ def observe_object(
     half_g = np.einsum("gij,gj->gi", np.abs(rot_g), m.geom_aabb[:, 3:])
     lo, hi = (centre_g - half_g).min(0), (centre_g + half_g).max(0)
     pc, pe = np.asarray(obj.part_center, float), np.asarray(obj.part_extent, float)
-    cam = np.array([
-        hi[0] + rng.uniform(*cfg.distance),
-        pc[1] + rng.uniform(-cfg.lateral, cfg.lateral),
-        rng.uniform(*cfg.height),
-    ])
+    cam = np.array(
+        [
+            hi[0] + rng.uniform(*cfg.distance),
+            pc[1] + rng.uniform(-cfg.lateral, cfg.lateral),
+            rng.uniform(*cfg.height),
+        ]
+    )
     # Aim at uniform points on the whole front and, more densely, on the part's front.
     front_x = hi[0]
-    tgt_all = np.stack([np.full(cfg.rays, front_x), rng.uniform(lo[1], hi[1], cfg.rays),
-                        rng.uniform(lo[2], hi[2], cfg.rays)], -1)
+    tgt_all = np.stack(
+        [
+            np.full(cfg.rays, front_x),
+            rng.uniform(lo[1], hi[1], cfg.rays),
+            rng.uniform(lo[2], hi[2], cfg.rays),
+        ],
+        -1,
+    )
     ph = pe + 0.02
-    tgt_part = np.stack([np.full(cfg.part_rays, pc[0] + pe[0]),
-                         rng.uniform(pc[1] - ph[1], pc[1] + ph[1], cfg.part_rays),
-                         rng.uniform(pc[2] - ph[2], pc[2] + ph[2], cfg.part_rays)], -1)
+    tgt_part = np.stack(
+        [
+            np.full(cfg.part_rays, pc[0] + pe[0]),
+            rng.uniform(pc[1] - ph[1], pc[1] + ph[1], cfg.part_rays),
+            rng.uniform(pc[2] - ph[2], pc[2] + ph[2], cfg.part_rays),
+        ],
+        -1,
+    )
     vec = np.concatenate([tgt_all, tgt_part]) - cam
     vec /= np.linalg.norm(vec, axis=-1, keepdims=True)
     nray = len(vec)
     geomid = np.full(nray, -1, dtype=np.int32)
     dist = np.full(nray, -1.0)
-    mujoco.mj_multiRay(m, d, cam, vec.reshape(-1), None, True, -1, geomid, dist, None, nray,
-                       10.0)
+    mujoco.mj_multiRay(m, d, cam, vec.reshape(-1), None, True, -1, geomid, dist, None, nray, 10.0)
     hit = geomid >= 0
     pts = cam + vec * dist[:, None]
     body = np.where(hit, m.geom_bodyid[np.clip(geomid, 0, None)], -1)
@@ -237,18 +249,24 @@ def observe_object(
     )
 
 
-def stack_samples(samples: Sequence[PriorSample], dtype: torch.dtype = torch.float32
-                  ) -> PriorBatch:
+def stack_samples(samples: Sequence[PriorSample], dtype: torch.dtype = torch.float32) -> PriorBatch:
     """Stack samples into one batched observation and truth tensors."""
     if not samples:
         raise ValueError("no samples to stack")
     t = lambda name: torch.as_tensor(  # noqa: E731
-        np.stack([getattr(s, name) for s in samples]), dtype=dtype)
-    obs = PartObservation(t("part_points"), t("object_points"), t("handle_pos"),
-                          t("handle_dir"))
+        np.stack([getattr(s, name) for s in samples]), dtype=dtype
+    )
+    obs = PartObservation(t("part_points"), t("object_points"), t("handle_pos"), t("handle_dir"))
     types = torch.tensor([int(s.type) for s in samples], dtype=torch.int64)
-    return PriorBatch([s.name for s in samples], obs, types, t("axis"), t("pivot"),
-                      [s.group for s in samples], [s.edit for s in samples])
+    return PriorBatch(
+        [s.name for s in samples],
+        obs,
+        types,
+        t("axis"),
+        t("pivot"),
+        [s.group for s in samples],
+        [s.edit for s in samples],
+    )
 
 
 def observe_objects(

@@ -108,10 +108,22 @@ class PriorScores:
     def subset(self, mask: Tensor) -> PriorScores:
         """The scores of the objects where ``mask`` ``(B,)`` is True."""
         idx = torch.nonzero(mask)[:, 0]
-        return PriorScores([self.names[i] for i in idx.tolist()], *(
-            getattr(self, f)[idx] for f in ("true_type", "map_type", "confidence",
-                                            "true_type_mass", "axis_err", "pivot_err",
-                                            "asr10", "asr20")))
+        return PriorScores(
+            [self.names[i] for i in idx.tolist()],
+            *(
+                getattr(self, f)[idx]
+                for f in (
+                    "true_type",
+                    "map_type",
+                    "confidence",
+                    "true_type_mass",
+                    "axis_err",
+                    "pivot_err",
+                    "asr10",
+                    "asr20",
+                )
+            ),
+        )
 
     def summary(self) -> dict:
         """Aggregates: counts, type accuracy, ASR_10/20, confidences, median errors."""
@@ -127,9 +139,11 @@ class PriorScores:
             "mean_true_type_mass": f(self.true_type_mass),
             "confidence_when_wrong_type": f(self.confidence[~ok_type]),
             "median_axis_err_deg": self.axis_err[ok_type].median().item()
-            if bool(ok_type.any()) else None,
+            if bool(ok_type.any())
+            else None,
             "median_pivot_err_cm": 100 * torch.nanmedian(piv).item()
-            if bool(torch.isfinite(piv).any()) else None,
+            if bool(torch.isfinite(piv).any())
+            else None,
         }
 
 
@@ -167,8 +181,9 @@ def score_prior(
         h = prior.sample(sub, num_particles, g)
         ests.append(point_estimate(h) if estimate == "mean" else mode_estimate(h))
         tms.append(h.type_probs().gather(1, batch.types[sl, None])[:, 0])
-    est = JointEstimate(*(torch.cat([getattr(e, f) for e in ests]) for f in (
-        "type", "type_probs", "axis", "pivot")))
+    est = JointEstimate(
+        *(torch.cat([getattr(e, f) for e in ests]) for f in ("type", "type_probs", "axis", "pivot"))
+    )
     tt = batch.types
     u = batch.axis.to(est.axis.dtype)
     piv = batch.pivot.to(est.axis.dtype)
@@ -177,15 +192,24 @@ def score_prior(
     p_err = torch.where(both_rev, pivot_line_distance(est.axis, est.pivot, u, piv), torch.nan)
     conf = est.type_probs.gather(1, est.type[:, None])[:, 0]
     return PriorScores(
-        batch.names, tt, est.type, conf, torch.cat(tms), a_err, p_err,
-        asr(est, tt, u, piv, 10.0), asr(est, tt, u, piv, 20.0),
+        batch.names,
+        tt,
+        est.type,
+        conf,
+        torch.cat(tms),
+        a_err,
+        p_err,
+        asr(est, tt, u, piv, 10.0),
+        asr(est, tt, u, piv, 20.0),
     )
 
 
 def format_table(rows: dict[str, dict], width: int = 22) -> str:
     """A fixed-width table of ``{split: summary}`` (``width``: first column's width)."""
-    head = f"{'split':<{width}}{'n':>5}{'type acc':>10}{'ASR10':>8}{'ASR20':>8}{'conf':>7}" \
-           f"{'P(true)':>9}{'axis deg':>10}{'pivot cm':>10}"
+    head = (
+        f"{'split':<{width}}{'n':>5}{'type acc':>10}{'ASR10':>8}{'ASR20':>8}{'conf':>7}"
+        f"{'P(true)':>9}{'axis deg':>10}{'pivot cm':>10}"
+    )
     lines = [head, "-" * len(head)]
     for split, s in rows.items():
         fmt = lambda v, spec: format("-", ">10") if v is None else format(v, spec)  # noqa: E731

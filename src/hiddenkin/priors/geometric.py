@@ -87,8 +87,9 @@ class GeometricPrior:
         }
         for field_name, ok in checks.items():
             if not ok:
-                raise ValueError(f"GeometricPrior.{field_name} out of range: "
-                                 f"{getattr(self, field_name)}")
+                raise ValueError(
+                    f"GeometricPrior.{field_name} out of range: {getattr(self, field_name)}"
+                )
 
     # ------------------------------------------------------------------ cues
     def component_mass(self, obs: PartObservation, panel: Panel) -> Tensor:
@@ -102,8 +103,9 @@ class GeometricPrior:
         hh = (loc[:, 0] / panel.half_extent[:, 0]).clamp(-1.5, 1.5)
         hv = (loc[:, 1] / panel.half_extent[:, 1]).clamp(-1.5, 1.5)
         dl = panel.to_local(hdir, direction=True)
-        vert = torch.where(has_dir, dl[:, 1] ** 2 / (dl[:, :2] ** 2).sum(-1).clamp_min(1e-12),
-                           0.5)  # 1: vertical bar, 0: horizontal bar, 0.5: a knob
+        vert = torch.where(
+            has_dir, dl[:, 1] ** 2 / (dl[:, :2] ** 2).sum(-1).clamp_min(1e-12), 0.5
+        )  # 1: vertical bar, 0: horizontal bar, 0.5: a knob
         horiz = 1.0 - vert
         step = lambda a: torch.sigmoid((a - self.side_offset) / self.cue_softness)  # noqa: E731
         at_pos_h, at_neg_h = step(hh), step(-hh)
@@ -120,8 +122,12 @@ class GeometricPrior:
         s_right = at_neg_h * (0.5 + vert)
         s_bottom = mid_h * near_top * (0.5 + horiz) * 0.8
         s_top = mid_h * near_bottom * (0.5 + horiz) * 0.8
-        s_prism = (mid_h * (1.0 - 0.6 * near_top - 0.9 * near_bottom).clamp_min(0.0)
-                   * (0.5 + wide) * (0.5 + horiz))
+        s_prism = (
+            mid_h
+            * (1.0 - 0.6 * near_top - 0.9 * near_bottom).clamp_min(0.0)
+            * (0.5 + wide)
+            * (0.5 + horiz)
+        )
         cue = torch.stack([s_left, s_right, s_bottom, s_top, s_prism], -1) + 0.005
         cue = cue / cue.sum(-1, keepdim=True)
         even = torch.full_like(cue, 1.0 / _NUM_MOVING)
@@ -170,8 +176,9 @@ class GeometricPrior:
         pivot = torch.gather(pivot_all, 1, idx)
         keep = first_of_component(comp)
         moving_slot = types != JointType.FIXED
-        axis = jitter_axis(axis, math.radians(self.axis_jitter_deg), generator,
-                           keep=keep | ~moving_slot)
+        axis = jitter_axis(
+            axis, math.radians(self.axis_jitter_deg), generator, keep=keep | ~moving_slot
+        )
         pivot = jitter_pivot(axis, pivot, self.pivot_jitter, generator, keep=keep)
         lw = torch.log(mass.gather(1, comp)) - torch.log(counts.gather(1, comp).to(mass.dtype))
         return Hypotheses.create(types, axis, pivot, panel.reference, lw)

@@ -167,9 +167,7 @@ def _protrusion_features(obs: PartObservation, panel: Panel) -> Tensor:
     return torch.where(has[:, None], feats, 0.0)
 
 
-def joint_targets(
-    panel: Panel, axis: Tensor, pivot: Tensor
-) -> tuple[Tensor, Tensor]:
+def joint_targets(panel: Panel, axis: Tensor, pivot: Tensor) -> tuple[Tensor, Tensor]:
     """Ground-truth joints in the panel frame (the network's regression targets).
 
     Args:
@@ -187,8 +185,9 @@ def joint_targets(
 
 def _pivot_scale(panel: Panel) -> Tensor:
     n = panel.half_extent.shape[0]
-    s = torch.full((n, 1), PIVOT_NORMAL_SCALE, dtype=panel.half_extent.dtype,
-                   device=panel.half_extent.device)
+    s = torch.full(
+        (n, 1), PIVOT_NORMAL_SCALE, dtype=panel.half_extent.dtype, device=panel.half_extent.device
+    )
     return torch.cat([panel.half_extent, s], -1)  # (N, 3)
 
 
@@ -242,8 +241,10 @@ class LearnedPriorConfig:
 
     def architecture(self) -> dict:
         """The fields that fix the network's parameter shapes."""
-        return {k: getattr(self, k) for k in ("hidden", "layers", "revolute_components",
-                                              "prismatic_components")}
+        return {
+            k: getattr(self, k)
+            for k in ("hidden", "layers", "revolute_components", "prismatic_components")
+        }
 
 
 @dataclass(frozen=True)
@@ -294,8 +295,13 @@ class MixtureDensityNet(nn.Module):
         n = features.shape[0]
         clamp = lambda t: t.clamp(_LOG_STD_MIN, _LOG_STD_MAX)  # noqa: E731
         return MixtureParams(
-            out[0], out[1], out[2].reshape(n, cr, 6), clamp(out[3].reshape(n, cr, 6)),
-            out[4], out[5].reshape(n, cp, 3), clamp(out[6].reshape(n, cp, 3)),
+            out[0],
+            out[1],
+            out[2].reshape(n, cr, 6),
+            clamp(out[3].reshape(n, cr, 6)),
+            out[4],
+            out[5].reshape(n, cp, 3),
+            clamp(out[6].reshape(n, cp, 3)),
         )
 
 
@@ -323,8 +329,11 @@ def mixture_nll(params: MixtureParams, types: Tensor, rev_x: Tensor, pri_x: Tens
     lp_type = torch.log_softmax(params.type_logits, -1).gather(1, types[:, None])[:, 0]
     lp_rev = _mixture_log_prob(rev_x, params.rev_logits, params.rev_mean, params.rev_log_std)
     lp_pri = _mixture_log_prob(pri_x, params.pri_logits, params.pri_mean, params.pri_log_std)
-    lp = lp_type + torch.where(types == JointType.REVOLUTE, lp_rev, 0.0) + torch.where(
-        types == JointType.PRISMATIC, lp_pri, 0.0)
+    lp = (
+        lp_type
+        + torch.where(types == JointType.REVOLUTE, lp_rev, 0.0)
+        + torch.where(types == JointType.PRISMATIC, lp_pri, 0.0)
+    )
     return -lp
 
 
@@ -333,7 +342,11 @@ def _temper(logits: Tensor, temperature: float) -> Tensor:
 
 
 def _sample_mixture(
-    logits: Tensor, mean: Tensor, log_std: Tensor, k: int, cfg: LearnedPriorConfig,
+    logits: Tensor,
+    mean: Tensor,
+    log_std: Tensor,
+    k: int,
+    cfg: LearnedPriorConfig,
     generator: torch.Generator,
 ) -> tuple[Tensor, Tensor]:
     """K draws per env from the inflated proposal and their ``log p - log q``.
@@ -352,11 +365,14 @@ def _sample_mixture(
     eps = torch.randn(n, k, dim, generator=generator, dtype=mean.dtype, device=mean.device)
     x = mu + eps * ls_q.exp()
     ls_inf = log_std + math.log(cfg.scale_inflation)
-    log_q = torch.logsumexp(log_q_comp[:, None] + _diag_log_prob(x[..., None, :], mean[:, None],
-                                                                 ls_inf[:, None]), -1)
-    log_p = torch.logsumexp(torch.log_softmax(logits, -1)[:, None]
-                            + _diag_log_prob(x[..., None, :], mean[:, None],
-                                             log_std[:, None]), -1)
+    log_q = torch.logsumexp(
+        log_q_comp[:, None] + _diag_log_prob(x[..., None, :], mean[:, None], ls_inf[:, None]), -1
+    )
+    log_p = torch.logsumexp(
+        torch.log_softmax(logits, -1)[:, None]
+        + _diag_log_prob(x[..., None, :], mean[:, None], log_std[:, None]),
+        -1,
+    )
     return x, log_p - log_q
 
 
@@ -437,8 +453,9 @@ class LearnedPrior:
         p = self.params(obs, panel)
         pan = _cast_panel(panel, torch.float32)
         # Types: stratified counts from the tempered, floored type proposal.
-        log_p_type = torch.log((1 - 3 * cfg.type_floor) * torch.softmax(p.type_logits, -1)
-                               + cfg.type_floor)
+        log_p_type = torch.log(
+            (1 - 3 * cfg.type_floor) * torch.softmax(p.type_logits, -1) + cfg.type_floor
+        )
         q_type = _temper(p.type_logits, cfg.type_temperature).exp()
         f = cfg.min_type_fraction
         q_type = (1 - 3 * f) * q_type + f
@@ -446,15 +463,17 @@ class LearnedPrior:
         mass = mass / mass.sum(-1, keepdim=True)
         types, counts = allocate(mass, k)
         log_w = log_p_type.gather(1, types) - torch.log(
-            counts.gather(1, types).to(torch.float32) / k)
+            counts.gather(1, types).to(torch.float32) / k
+        )
         rev, lr_rev = _sample_mixture(p.rev_logits, p.rev_mean, p.rev_log_std, k, cfg, generator)
         pri, lr_pri = _sample_mixture(p.pri_logits, p.pri_mean, p.pri_log_std, k, cfg, generator)
         is_rev = types == JointType.REVOLUTE
         is_pri = types == JointType.PRISMATIC
         log_w = log_w + torch.where(is_rev, lr_rev, 0.0) + torch.where(is_pri, lr_pri, 0.0)
         ax_loc = torch.where(is_rev[..., None], rev[..., :3], pri)
-        ax_loc = torch.where(is_rev[..., None] | is_pri[..., None], ax_loc,
-                             torch.tensor([0.0, 0.0, 1.0]))
+        ax_loc = torch.where(
+            is_rev[..., None] | is_pri[..., None], ax_loc, torch.tensor([0.0, 0.0, 1.0])
+        )
         # A draw near the origin has no direction: fall back to the panel normal.
         bad = ax_loc.norm(dim=-1) < 1e-3
         ax_loc = torch.where(bad[..., None], torch.tensor([0.0, 0.0, 1.0]), ax_loc)
@@ -464,8 +483,9 @@ class LearnedPrior:
         pivot = pan.to_world(piv_loc)
         if not bool(torch.isfinite(log_w).all()):
             raise ValueError("learned prior produced non-finite weights (corrupted weights?)")
-        return Hypotheses.create(types, axis.to(out_dtype), pivot.to(out_dtype),
-                                 panel.reference, log_w.to(out_dtype))
+        return Hypotheses.create(
+            types, axis.to(out_dtype), pivot.to(out_dtype), panel.reference, log_w.to(out_dtype)
+        )
 
     # ----------------------------------------------------------------- checkpoints
     def save(self, path: str | Path, meta: dict | None = None) -> Path:
@@ -547,11 +567,14 @@ class LearnedPrior:
         want = model.state_dict()
         if set(arrays) != set(want):
             raise CheckpointError(
-                f"{path}: arrays {sorted(set(arrays) ^ set(want))} do not match the model")
+                f"{path}: arrays {sorted(set(arrays) ^ set(want))} do not match the model"
+            )
         for k, v in want.items():
             if tuple(arrays[k].shape) != tuple(v.shape):
-                raise CheckpointError(f"{path}: array {k!r} has shape {tuple(arrays[k].shape)}, "
-                                      f"the model needs {tuple(v.shape)}")
+                raise CheckpointError(
+                    f"{path}: array {k!r} has shape {tuple(arrays[k].shape)}, "
+                    f"the model needs {tuple(v.shape)}"
+                )
             if not bool(torch.isfinite(arrays[k]).all()):
                 raise CheckpointError(f"{path}: array {k!r} holds non-finite values")
         model.load_state_dict({k: v.to(want[k].dtype) for k, v in arrays.items()})
@@ -559,6 +582,18 @@ class LearnedPrior:
 
 
 def _cast_panel(panel: Panel, dtype: torch.dtype) -> Panel:
-    return Panel(*(t.to(dtype) if t.is_floating_point() else t for t in (
-        panel.centre, panel.horizontal, panel.vertical, panel.normal, panel.half_extent,
-        panel.reference, panel.outward_known, panel.thickness)))
+    return Panel(
+        *(
+            t.to(dtype) if t.is_floating_point() else t
+            for t in (
+                panel.centre,
+                panel.horizontal,
+                panel.vertical,
+                panel.normal,
+                panel.half_extent,
+                panel.reference,
+                panel.outward_known,
+                panel.thickness,
+            )
+        )
+    )

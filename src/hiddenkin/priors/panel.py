@@ -88,17 +88,28 @@ class Panel:
     def flipped(self) -> Panel:
         """The same rectangle seen from the other side (normal and horizontal negated)."""
         return Panel(
-            self.centre, -self.horizontal, self.vertical, -self.normal, self.half_extent,
-            self.reference, self.outward_known, self.thickness,
+            self.centre,
+            -self.horizontal,
+            self.vertical,
+            -self.normal,
+            self.half_extent,
+            self.reference,
+            self.outward_known,
+            self.thickness,
         )
 
     def select(self, flip: Tensor) -> Panel:
         """Per environment, this panel or its flipped twin; ``flip`` is ``(N,)`` bool."""
         f = flip[:, None]
         return Panel(
-            self.centre, torch.where(f, -self.horizontal, self.horizontal), self.vertical,
-            torch.where(f, -self.normal, self.normal), self.half_extent, self.reference,
-            self.outward_known, self.thickness,
+            self.centre,
+            torch.where(f, -self.horizontal, self.horizontal),
+            self.vertical,
+            torch.where(f, -self.normal, self.normal),
+            self.half_extent,
+            self.reference,
+            self.outward_known,
+            self.thickness,
         )
 
 
@@ -112,8 +123,7 @@ def finite_handle_dir(obs: PartObservation) -> tuple[Tensor, Tensor]:
     """
     n, dt, dev = obs.num_envs, obs.part_points.dtype, obs.part_points.device
     if obs.handle_dir is None:
-        return torch.zeros(n, 3, dtype=dt, device=dev), torch.zeros(n, dtype=torch.bool,
-                                                                     device=dev)
+        return torch.zeros(n, 3, dtype=dt, device=dev), torch.zeros(n, dtype=torch.bool, device=dev)
     d = obs.handle_dir.to(dt)
     norm = d.norm(dim=-1)
     ok = torch.isfinite(d).all(-1) & (norm > 1e-6)
@@ -125,8 +135,7 @@ def finite_handle_pos(obs: PartObservation) -> tuple[Tensor, Tensor]:
     """Handle positions (zeros where missing) and ``(N,)`` bool presence."""
     n, dt, dev = obs.num_envs, obs.part_points.dtype, obs.part_points.device
     if obs.handle_pos is None:
-        return torch.zeros(n, 3, dtype=dt, device=dev), torch.zeros(n, dtype=torch.bool,
-                                                                     device=dev)
+        return torch.zeros(n, 3, dtype=dt, device=dev), torch.zeros(n, dtype=torch.bool, device=dev)
     h = obs.handle_pos.to(dt)
     ok = torch.isfinite(h).all(-1)
     return torch.where(ok[:, None], h, 0.0), ok

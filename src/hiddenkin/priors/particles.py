@@ -109,4 +109,3 @@ def jitter_pivot(
     if keep is not None:
         e = torch.where(keep[..., None], 0.0, e)
     return pivot + std * e
-

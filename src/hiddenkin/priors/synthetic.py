@@ -80,9 +80,7 @@ def synthetic_part(
         raise ValueError(f"kind must be 'door' or 'drawer', got {kind!r}")
     t = 0.02  # panel thickness; the front face is at x = 0
     n_face = int(num_points * 0.85)
-    face = np.stack(
-        [np.zeros(n_face), rng.uniform(-w, w, n_face), rng.uniform(-h, h, n_face)], -1
-    )
+    face = np.stack([np.zeros(n_face), rng.uniform(-w, w, n_face), rng.uniform(-h, h, n_face)], -1)
     n_h = num_points - n_face
     if kind == "drawer" or hinge in ("bottom", "top"):
         hz = {"bottom": h - 0.05, "top": -h + 0.05}.get(hinge, 0.0) if kind == "door" else 0.0
@@ -96,8 +94,11 @@ def synthetic_part(
     part = np.concatenate([face, bar]) if with_handle else face
 
     if kind == "drawer":
-        jt, axis, pivot = JointType.PRISMATIC, np.array([1.0, 0.0, 0.0]), np.array(
-            [-t / 2, 0.0, 0.0])
+        jt, axis, pivot = (
+            JointType.PRISMATIC,
+            np.array([1.0, 0.0, 0.0]),
+            np.array([-t / 2, 0.0, 0.0]),
+        )
     else:
         # Hinges on the front face's outer edge, as on the procedural cabinets.
         edge = {
@@ -116,8 +117,14 @@ def synthetic_part(
     depth = 0.4
     m = 800
     back = np.stack([np.full(m, -depth), rng.uniform(-w, w, m), rng.uniform(-h, h, m)], -1)
-    side = np.stack([rng.uniform(-depth, -t, m), np.where(rng.random(m) < 0.5, -w - 0.01,
-                                                          w + 0.01), rng.uniform(-h, h, m)], -1)
+    side = np.stack(
+        [
+            rng.uniform(-depth, -t, m),
+            np.where(rng.random(m) < 0.5, -w - 0.01, w + 0.01),
+            rng.uniform(-h, h, m),
+        ],
+        -1,
+    )
     obj = np.concatenate([back, side])
 
     rot = _yaw(rng.uniform(-math.pi, math.pi))

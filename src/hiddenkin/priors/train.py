@@ -78,8 +78,10 @@ class TrainConfig:
             raise ValueError("TrainConfig: epochs, batch_size and views must be >= 1")
         if not self.lr > 0 or self.weight_decay < 0:
             raise ValueError("TrainConfig: lr must be > 0 and weight_decay >= 0")
-        if not all(0 <= x <= 1 for x in (self.drop_object, self.drop_handle_dir,
-                                          self.drop_handle, self.drop_all)):
+        if not all(
+            0 <= x <= 1
+            for x in (self.drop_object, self.drop_handle_dir, self.drop_handle, self.drop_all)
+        ):
             raise ValueError("TrainConfig: drop shares must lie in [0, 1]")
         if not self.train_splits:
             raise ValueError("TrainConfig.train_splits must not be empty")
@@ -105,8 +107,9 @@ class TrainResult:
     num_val: int
 
 
-def featurise(obs: PartObservation, types: torch.Tensor, axis: torch.Tensor,
-              pivot: torch.Tensor) -> dict[str, torch.Tensor]:
+def featurise(
+    obs: PartObservation, types: torch.Tensor, axis: torch.Tensor, pivot: torch.Tensor
+) -> dict[str, torch.Tensor]:
     """Features and panel-frame targets of a batch.
 
     Returns:
@@ -136,26 +139,43 @@ def _dropped(obs: PartObservation, idx: torch.Tensor, what: str) -> PartObservat
     )
 
 
-def _rows(split_names: Sequence[str], cfg: TrainConfig, views: int, seed: int,
-          progress: bool, dropout: bool) -> dict[str, torch.Tensor] | None:
+def _rows(
+    split_names: Sequence[str],
+    cfg: TrainConfig,
+    views: int,
+    seed: int,
+    progress: bool,
+    dropout: bool,
+) -> dict[str, torch.Tensor] | None:
     objs = [o for s in split_names for o in load_objects(s, cfg.limit)]
     if not objs:
         return None
     if progress:
-        print(f"observing {len(objs)} objects x {views} views ({', '.join(split_names)})",
-              flush=True)
+        print(
+            f"observing {len(objs)} objects x {views} views ({', '.join(split_names)})", flush=True
+        )
     batch = observe_objects(objs, views=views, seed=seed, config=cfg.view, progress=progress)
     parts = [featurise(batch.obs, batch.types, batch.axis, batch.pivot)]
     if dropout:
         g = torch.Generator().manual_seed(seed + 1)
         b = batch.types.shape[0]
-        for what, share in (("object", cfg.drop_object), ("handle_dir", cfg.drop_handle_dir),
-                            ("handle", cfg.drop_handle), ("all", cfg.drop_all)):
+        for what, share in (
+            ("object", cfg.drop_object),
+            ("handle_dir", cfg.drop_handle_dir),
+            ("handle", cfg.drop_handle),
+            ("all", cfg.drop_all),
+        ):
             m = int(round(share * b))
             if m:
                 idx = torch.randperm(b, generator=g)[:m]
-                parts.append(featurise(_dropped(batch.obs, idx, what), batch.types[idx],
-                                       batch.axis[idx], batch.pivot[idx]))
+                parts.append(
+                    featurise(
+                        _dropped(batch.obs, idx, what),
+                        batch.types[idx],
+                        batch.axis[idx],
+                        batch.pivot[idx],
+                    )
+                )
     return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
 
 
@@ -173,8 +193,11 @@ def train_learned_prior(cfg: TrainConfig, progress: bool = True) -> TrainResult:
     torch.manual_seed(cfg.seed)
     train = _rows(cfg.train_splits, cfg, cfg.views, cfg.seed, progress, dropout=True)
     assert train is not None
-    val = _rows(cfg.val_splits, cfg, 1, cfg.seed + 7919, progress, dropout=False) if (
-        cfg.val_splits) else None
+    val = (
+        _rows(cfg.val_splits, cfg, 1, cfg.seed + 7919, progress, dropout=False)
+        if (cfg.val_splits)
+        else None
+    )
     prior = LearnedPrior.untrained(cfg.model, seed=cfg.seed)
     model = prior.model
     f = train["features"]
@@ -192,9 +215,10 @@ def train_learned_prior(cfg: TrainConfig, progress: bool = True) -> TrainResult:
         perm = torch.randperm(b, generator=g)
         total = 0.0
         for s in range(0, b, cfg.batch_size):
-            i = perm[s:s + cfg.batch_size]
-            loss = mixture_nll(model(f[i]), train["types"][i], train["rev"][i],
-                               train["pri"][i]).mean()
+            i = perm[s : s + cfg.batch_size]
+            loss = mixture_nll(
+                model(f[i]), train["types"][i], train["rev"][i], train["pri"][i]
+            ).mean()
             if not bool(torch.isfinite(loss)):
                 raise FloatingPointError(f"training loss became {loss.item()} at epoch {epoch}")
             opt.zero_grad()
@@ -207,13 +231,25 @@ def train_learned_prior(cfg: TrainConfig, progress: bool = True) -> TrainResult:
         val_nll = float("nan")
         if val is not None:
             with torch.no_grad():
-                val_nll = mixture_nll(model(val["features"]), val["types"], val["rev"],
-                                      val["pri"]).mean().item()
-        history.append({"epoch": epoch, "train_nll": total / b, "val_nll": val_nll,
-                        "seconds": time.perf_counter() - t0})
+                val_nll = (
+                    mixture_nll(model(val["features"]), val["types"], val["rev"], val["pri"])
+                    .mean()
+                    .item()
+                )
+        history.append(
+            {
+                "epoch": epoch,
+                "train_nll": total / b,
+                "val_nll": val_nll,
+                "seconds": time.perf_counter() - t0,
+            }
+        )
         if progress and (epoch % every == 0 or epoch == cfg.epochs):
-            print(f"epoch {epoch:4d}/{cfg.epochs}  train nll {total / b:8.3f}  "
-                  f"val nll {val_nll:8.3f}  ({time.perf_counter() - t0:5.1f} s)", flush=True)
+            print(
+                f"epoch {epoch:4d}/{cfg.epochs}  train nll {total / b:8.3f}  "
+                f"val nll {val_nll:8.3f}  ({time.perf_counter() - t0:5.1f} s)",
+                flush=True,
+            )
     meta = {
         "train": {k: v for k, v in asdict(cfg).items() if k not in ("model", "view")},
         "view": asdict(cfg.view),

@@ -114,8 +114,11 @@ def bench_target(args) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hiddenkin.sim.bench", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m hiddenkin.sim.bench",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--repeats", type=int, default=200)
     p.add_argument("--json", action="store_true", help="print one JSON line")
     a = p.parse_args(argv)

@@ -177,7 +177,9 @@ def add_cameras_to_spec(spec: mujoco.MjSpec, cameras: Sequence[CameraSpec]) -> N
     for i, c in enumerate(cameras):
         r = c.rotation()
         spec.worldbody.add_camera(
-            name=f"cam/{c.name}{i}", pos=c.pos.tolist(), quat=mat_to_quat(r).tolist(),
+            name=f"cam/{c.name}{i}",
+            pos=c.pos.tolist(),
+            quat=mat_to_quat(r).tolist(),
             fovy=float(c.fovy),
         )
 
@@ -439,8 +441,9 @@ class IncrementalCaster:
             return self._hits
         r = model.geom_rbound
         moved = self._moved
-        if moved_geoms(data.geom_xpos, data.geom_xmat, self._pose, r, self._vis,
-                       self._moving, self.tol, moved):  # scenery moved (the model was edited)
+        if moved_geoms(
+            data.geom_xpos, data.geom_xmat, self._pose, r, self._vis, self._moving, self.tol, moved
+        ):  # scenery moved (the model was edited)
             self._full_cast(model, data, np.concatenate([data.geom_xpos, data.geom_xmat], 1))
             return self._hits
         self.last_recast = 0
@@ -496,8 +499,9 @@ def _cast_rays(
         if saved is not None:
             model.geom_group[~only] = _HIDDEN_GROUP
         # bodyexclude=0 drops the world body's own geoms (the floor)
-        mujoco.mj_multiRay(model, data, origin, vec, VISUAL_GROUPS, 1, 0, geomid, dist, None,
-                           n, cutoff)
+        mujoco.mj_multiRay(
+            model, data, origin, vec, VISUAL_GROUPS, 1, 0, geomid, dist, None, n, cutoff
+        )
     finally:
         if saved is not None:
             model.geom_group[:] = saved

@@ -159,7 +159,7 @@ def simple_cabinet(
   <compiler angle="radian"/>
   <worldbody>
     <body name="{name}_root">
-      {''.join(walls)}
+      {"".join(walls)}
       <body name="{name}_part" pos="{bp}">
         {jxml}
         {panel}

@@ -23,7 +23,11 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "SiteChain", "site_chain", "chain_site_pose", "chain_site_jacobian", "dls_ik",
+    "SiteChain",
+    "site_chain",
+    "chain_site_pose",
+    "chain_site_jacobian",
+    "dls_ik",
     "zyx_targets",
 ]
 
@@ -129,8 +133,22 @@ def _qrot(q, v, out):
 
 
 @njit(cache=True)
-def _forward(q, body_pos, body_quat, body_jnt, jnt_type, jnt_pos, jnt_axis, jnt_qpos0,
-             site_pos, site_quat, anchor, axis, site_x, site_q):
+def _forward(
+    q,
+    body_pos,
+    body_quat,
+    body_jnt,
+    jnt_type,
+    jnt_pos,
+    jnt_axis,
+    jnt_qpos0,
+    site_pos,
+    site_quat,
+    anchor,
+    axis,
+    site_x,
+    site_q,
+):
     """Chain FK at joint values ``q`` (J,): each joint's world anchor and axis (before its
     own motion, as MuJoCo records them), the site's position and unit quaternion."""
     xpos = np.zeros(3)
@@ -248,8 +266,26 @@ def _chol_solve(a, b):
 
 
 @njit(cache=True)
-def _dls_ik(q_chain, ik_idx, target_pos, target_quat, body_pos, body_quat, body_jnt, jnt_type,
-            jnt_pos, jnt_axis, jnt_qpos0, site_pos, site_quat, w0, rest, lo, hi, params):
+def _dls_ik(
+    q_chain,
+    ik_idx,
+    target_pos,
+    target_quat,
+    body_pos,
+    body_quat,
+    body_jnt,
+    jnt_type,
+    jnt_pos,
+    jnt_axis,
+    jnt_qpos0,
+    site_pos,
+    site_quat,
+    w0,
+    rest,
+    lo,
+    hi,
+    params,
+):
     nj = q_chain.shape[0]
     ni = ik_idx.shape[0]
     damping, max_pos, max_rot, gain = params[0], params[1], params[2], params[3]
@@ -274,8 +310,22 @@ def _dls_ik(q_chain, ik_idx, target_pos, target_quat, body_pos, body_quat, body_
     for _ in range(iters):
         for i in range(ni):
             qc[ik_idx[i]] = q[i]
-        _forward(qc, body_pos, body_quat, body_jnt, jnt_type, jnt_pos, jnt_axis, jnt_qpos0,
-                 site_pos, site_quat, anchor, axis, site_x, site_q)
+        _forward(
+            qc,
+            body_pos,
+            body_quat,
+            body_jnt,
+            jnt_type,
+            jnt_pos,
+            jnt_axis,
+            jnt_qpos0,
+            site_pos,
+            site_quat,
+            anchor,
+            axis,
+            site_x,
+            site_q,
+        )
         n = 0.0
         for k in range(3):
             e[k] = target_pos[k] - site_x[k]
@@ -335,8 +385,17 @@ def _dls_ik(q_chain, ik_idx, target_pos, target_quat, body_pos, body_quat, body_
 
 
 def _chain_args(chain: SiteChain) -> tuple:
-    return (chain.body_pos, chain.body_quat, chain.body_jnt, chain.jnt_type, chain.jnt_pos,
-            chain.jnt_axis, chain.jnt_qpos0, chain.site_pos, chain.site_quat)
+    return (
+        chain.body_pos,
+        chain.body_quat,
+        chain.body_jnt,
+        chain.jnt_type,
+        chain.jnt_pos,
+        chain.jnt_axis,
+        chain.jnt_qpos0,
+        chain.site_pos,
+        chain.site_quat,
+    )
 
 
 def chain_site_pose(chain: SiteChain, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -389,9 +448,18 @@ def dls_ik(
         ``(I,)`` targets within the limits.
     """
     q = np.ascontiguousarray(qpos[chain.jnt_qposadr], dtype=np.float64)
-    return _dls_ik(q, ik_index, np.asarray(target_pos, np.float64),
-                   np.asarray(target_quat, np.float64), *_chain_args(chain), weights, rest,
-                   lower, upper, params)
+    return _dls_ik(
+        q,
+        ik_index,
+        np.asarray(target_pos, np.float64),
+        np.asarray(target_quat, np.float64),
+        *_chain_args(chain),
+        weights,
+        rest,
+        lower,
+        upper,
+        params,
+    )
 
 
 @njit(cache=True, inline="always")

@@ -132,9 +132,7 @@ class Robot:
         self.base_body_id = self._id(mujoco.mjtObj.mjOBJ_BODY, base_body)
         self.finger_qpos_adr = self.qpos_adr[-2:]
         self.last_action_valid = True
-        body_ids = [
-            b for b in range(model.nbody) if (model.body(b).name or "").startswith(PREFIX)
-        ]
+        body_ids = [b for b in range(model.nbody) if (model.body(b).name or "").startswith(PREFIX)]
         self.body_ids = np.array(body_ids, dtype=np.int32)
 
     def _id(self, kind: mujoco.mjtObj, name: str) -> int:
@@ -180,10 +178,10 @@ class Robot:
         """Write :meth:`proprio` into ``out[:2 J + 10]`` (the environment's observation row)."""
         j, sid = len(self.joint_names), self.ee_site_id
         out[:j] = data.qpos[self.qpos_adr]
-        out[j: 2 * j] = data.qvel[self.dof_adr]
-        out[2 * j: 2 * j + 3] = data.xpos[self.base_body_id]
-        out[2 * j + 3: 2 * j + 6] = data.site_xpos[sid]
-        out[2 * j + 6: 2 * j + 10] = _site_quat(data.site_xmat[sid])
+        out[j : 2 * j] = data.qvel[self.dof_adr]
+        out[2 * j : 2 * j + 3] = data.xpos[self.base_body_id]
+        out[2 * j + 3 : 2 * j + 6] = data.site_xpos[sid]
+        out[2 * j + 6 : 2 * j + 10] = _site_quat(data.site_xmat[sid])
 
     @property
     def proprio_dim(self) -> int:
@@ -395,14 +393,19 @@ class FloatingGripper(Robot):
         frame = spec.worldbody.add_frame()
         spec.attach(child, prefix=PREFIX, frame=frame)
 
-    def joint_targets(
-        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray
-    ) -> np.ndarray:
+    def joint_targets(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form (one
         compiled call; :meth:`joint_targets_reference` is the same in NumPy)."""
         out = np.empty(6)
-        zyx_targets(np.asarray(pos, np.float64), np.asarray(quat, np.float64), self._ws_lo,
-                    self._ws_hi, _R0, data.qpos[self.qpos_adr[3:6]], out)
+        zyx_targets(
+            np.asarray(pos, np.float64),
+            np.asarray(quat, np.float64),
+            self._ws_lo,
+            self._ws_hi,
+            _R0,
+            data.qpos[self.qpos_adr[3:6]],
+            out,
+        )
         return out
 
     def joint_targets_reference(
@@ -509,11 +512,15 @@ def franka_asset_dir() -> str:
         _drop_import_notice()
         import gymnasium_robotics
     except ImportError as e:  # pragma: no cover - dependency of the sim extra
-        raise ImportError("the Franka robot needs gymnasium-robotics (pip install "
-                          "'hiddenkin[sim]')") from e
+        raise ImportError(
+            "the Franka robot needs gymnasium-robotics (pip install 'hiddenkin[sim]')"
+        ) from e
     d = os.path.join(
         os.path.dirname(gymnasium_robotics.__file__),
-        "envs", "assets", "kitchen_franka", "franka_assets",
+        "envs",
+        "assets",
+        "kitchen_franka",
+        "franka_assets",
     )
     if not os.path.isfile(os.path.join(d, "chain.xml")):
         raise FileNotFoundError(f"Franka assets not found in {d}")
@@ -543,8 +550,14 @@ def _ray_proxies(xml: str) -> list[tuple[str, list, list, list]]:
         r = np.zeros(9)
         mujoco.mju_quat2Mat(r, m.geom_quat[g])
         pos = m.geom_pos[g] + r.reshape(3, 3) @ c
-        out.append((m.body(m.geom_bodyid[g]).name, pos.tolist(), m.geom_quat[g].tolist(),
-                    np.maximum(h * 0.92, 1e-3).tolist()))
+        out.append(
+            (
+                m.body(m.geom_bodyid[g]).name,
+                pos.tolist(),
+                m.geom_quat[g].tolist(),
+                np.maximum(h * 0.92, 1e-3).tolist(),
+            )
+        )
     _PROXY_CACHE[xml] = out
     return out
 
@@ -564,7 +577,7 @@ def _franka_xml(cfg: FrankaConfig) -> str:
     bx, by = cfg.base_home
     r = cfg.base_range
     return f"""<mujoco model="franka">
-  <compiler angle="radian" meshdir="{os.path.join(d, 'meshes')}" autolimits="true"/>
+  <compiler angle="radian" meshdir="{os.path.join(d, "meshes")}" autolimits="true"/>
   {assets}
   <worldbody>
     <body name="base" pos="0 0 0">
@@ -603,8 +616,7 @@ class Franka(Robot):
         self.config = config or FrankaConfig()
         super().__init__(model, ["base_x", "base_y", *_ARM, *_FINGERS], "base")
         self.arm_act = np.array(
-            [self._act(n) for n in ["base_x", "base_y"]
-             + [f"panda0_joint{i}" for i in range(1, 8)]]
+            [self._act(n) for n in ["base_x", "base_y"] + [f"panda0_joint{i}" for i in range(1, 8)]]
         )
         self.finger_act = np.array(
             [self._act("r_gripper_finger_joint"), self._act("l_gripper_finger_joint")]
@@ -623,8 +635,10 @@ class Franka(Robot):
         self.chain = site_chain(model, self.ee_site_id)
         self._ik_index = self.chain.index_of(self.ik_qpos)
         c = self.config
-        self._ik_params = np.array([c.damping, c.max_pos_step, c.max_rot_step,
-                                    c.nullspace_gain, c.ik_iters, 2], dtype=np.float64)
+        self._ik_params = np.array(
+            [c.damping, c.max_pos_step, c.max_rot_step, c.nullspace_gain, c.ik_iters, 2],
+            dtype=np.float64,
+        )
 
     @staticmethod
     def add_to_spec(spec: mujoco.MjSpec, config: FrankaConfig | None = None) -> None:
@@ -642,8 +656,15 @@ class Franka(Robot):
             b.gravcomp = 1.0  # the real arm compensates gravity in its controller
         for body_name, pos, quat, size in _ray_proxies(xml):
             child.body(body_name).add_geom(
-                type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, quat=quat, size=size, group=1,
-                contype=0, conaffinity=0, density=0.0, rgba=[0.9, 0.9, 0.88, 1.0],
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                pos=pos,
+                quat=quat,
+                size=size,
+                group=1,
+                contype=0,
+                conaffinity=0,
+                density=0.0,
+                rgba=[0.9, 0.9, 0.88, 1.0],
             )
         for g in child.geoms:
             if g.group == 0 and g.type == mujoco.mjtGeom.mjGEOM_MESH:
@@ -660,8 +681,18 @@ class Franka(Robot):
         chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`); :meth:`ik_reference`
         is the same computation on MuJoCo's kinematics.
         """
-        return dls_ik(self.chain, data.qpos, self._ik_index, pos, quat, self.w, self.rest,
-                      self.lo, self.hi, self._ik_params)
+        return dls_ik(
+            self.chain,
+            data.qpos,
+            self._ik_index,
+            pos,
+            quat,
+            self.w,
+            self.rest,
+            self.lo,
+            self.hi,
+            self._ik_params,
+        )
 
     def ik_reference(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """:meth:`ik` on MuJoCo's ``mj_kinematics`` / ``mj_jacSite`` of a scratch copy of
@@ -739,4 +770,3 @@ def make_robot(model: mujoco.MjModel, kind: str, config=None) -> Robot:
     if kind == "franka":
         return Franka(model, config)
     raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
-

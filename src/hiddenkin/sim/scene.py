@@ -97,11 +97,13 @@ class SceneConfig:
             raise ValueError("SceneConfig: max_speed > 0 and impratio >= 1")
 
 
-_FAULT_WARNINGS = np.array([
-    int(mujoco.mjtWarning.mjWARN_BADQACC),
-    int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    int(mujoco.mjtWarning.mjWARN_BADQPOS),
-])
+_FAULT_WARNINGS = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+    ]
+)
 
 
 @dataclass
@@ -286,7 +288,9 @@ def build_scene(
     spec.option.impratio = config.impratio
     wb = spec.worldbody
     wb.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[5, 5, 0.1],
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[5, 5, 0.1],
         rgba=[0.45, 0.47, 0.5, 1],
     )
     wb.add_light(pos=[0.5, 1.0, 3.0], dir=[0, -0.3, -1], diffuse=[0.7, 0.7, 0.7])

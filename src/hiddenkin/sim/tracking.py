@@ -73,8 +73,9 @@ as seen from the origin (about 25 us with this scene's geoms), ``mj_ray`` costs 
 1.5 us a ray from Python and ``mj_multiRay`` about 0.55 us a ray after that."""
 
 
-def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: float,
-                  batched: bool = False):
+def _cast_towards(
+    model, data, origin: np.ndarray, points: np.ndarray, tol: float, batched: bool = False
+):
     """Rays from ``origin`` towards ``points`` ``(n, 3)``: unit directions ``(n, 3)``,
     whether each reaches its point ``(n,)``, and the geom that stopped it short (``-1``
     where it reached the point). ``mj_multiRay`` casts them, or ``mj_ray`` one at a
@@ -87,8 +88,18 @@ def _cast_towards(model, data, origin: np.ndarray, points: np.ndarray, tol: floa
     dist = np.empty(n, dtype=np.float64)
     if batched or n >= _FEW_RAYS:
         mujoco.mj_multiRay(
-            model, data, origin, u.reshape(-1), VISUAL_GROUPS, 1, 0, geomid, dist, None,
-            n, float(r.max() + 1.0),
+            model,
+            data,
+            origin,
+            u.reshape(-1),
+            VISUAL_GROUPS,
+            1,
+            0,
+            geomid,
+            dist,
+            None,
+            n,
+            float(r.max() + 1.0),
         )
     else:
         one = np.empty(1, dtype=np.int32)
@@ -111,8 +122,11 @@ def _box_blocks(origin, u, reach, centre, mat, half) -> bool:
     t_in, t_out = 0.0, reach
     for k in range(3):
         # the box's k-th axis is column k of its rotation
-        o = ((origin[0] - centre[0]) * mat[k] + (origin[1] - centre[1]) * mat[3 + k]
-             + (origin[2] - centre[2]) * mat[6 + k])
+        o = (
+            (origin[0] - centre[0]) * mat[k]
+            + (origin[1] - centre[1]) * mat[3 + k]
+            + (origin[2] - centre[2]) * mat[6 + k]
+        )
         d = u[0] * mat[k] + u[1] * mat[3 + k] + u[2] * mat[6 + k]
         if abs(d) < 1e-15:
             if abs(o) > half[k]:
@@ -134,8 +148,11 @@ def _cylinder_blocks(origin, u, reach, centre, mat, size) -> bool:
     o = np.empty(3)
     d = np.empty(3)
     for k in range(3):
-        o[k] = ((origin[0] - centre[0]) * mat[k] + (origin[1] - centre[1]) * mat[3 + k]
-                + (origin[2] - centre[2]) * mat[6 + k])
+        o[k] = (
+            (origin[0] - centre[0]) * mat[k]
+            + (origin[1] - centre[1]) * mat[3 + k]
+            + (origin[2] - centre[2]) * mat[6 + k]
+        )
         d[k] = u[0] * mat[k] + u[1] * mat[3 + k] + u[2] * mat[6 + k]
     rad, half = size[0], size[1]
     a = d[0] * d[0] + d[1] * d[1]
@@ -182,8 +199,21 @@ def _blocks(kind, origin, u, reach, centre, mat, size) -> bool:
 
 
 @njit(cache=True)
-def _cast_kernel(origin, points, idx, xpos, xmat, size, rbound, kind, geoms, vis_tol, u_out,
-                 seen_out, blocker_out):
+def _cast_kernel(
+    origin,
+    points,
+    idx,
+    xpos,
+    xmat,
+    size,
+    rbound,
+    kind,
+    geoms,
+    vis_tol,
+    u_out,
+    seen_out,
+    blocker_out,
+):
     """:func:`_cast_towards` for scenes whose ray-tested geoms are all boxes, cylinders and
     spheres:
     the rays towards ``points[idx]``, each tested against ``geoms`` (bounding sphere of
@@ -218,8 +248,25 @@ def _cast_kernel(origin, points, idx, xpos, xmat, size, rbound, kind, geoms, vis
 
 
 @njit(cache=True)
-def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, exact, size, cam_pos, points,
-                       valid, seen, blocker, ray, at, tol, vis_tol) -> bool:
+def _invalidate_kernel(
+    xpos,
+    xmat,
+    pose,
+    rbound,
+    vis_geom,
+    moving,
+    exact,
+    size,
+    cam_pos,
+    points,
+    valid,
+    seen,
+    blocker,
+    ray,
+    at,
+    tol,
+    vis_tol,
+) -> bool:
     """Bring the cached answers to the current state (see :class:`VisibilityCache`):
     drop those the scene's changes can have altered, settle exactly the ones a moved box,
     cylinder or sphere now hides (``exact``: 1, 2, 3; 0 no exact test), update ``pose``
@@ -263,8 +310,7 @@ def _invalidate_kernel(xpos, xmat, pose, rbound, vis_geom, moving, exact, size, 
             b = blocker[c, j]
             if b >= 0:  # hidden: only its occluder moving can change that
                 if moved[b] and not (
-                    exact[b] and _blocks(exact[b], cam_pos[c], u, reach, xpos[b], xmat[b],
-                                         size[b])
+                    exact[b] and _blocks(exact[b], cam_pos[c], u, reach, xpos[b], xmat[b], size[b])
                 ):
                     valid[c, j] = False  # (a moved one that still hides it settles it)
                 continue
@@ -316,8 +362,12 @@ def _true_positions(xpos, xmat, body, local, out):
     for j in range(body.shape[0]):
         b = body[j]
         for k in range(3):
-            out[j, k] = (xpos[b, k] + xmat[b, 3 * k] * local[j, 0]
-                         + xmat[b, 3 * k + 1] * local[j, 1] + xmat[b, 3 * k + 2] * local[j, 2])
+            out[j, k] = (
+                xpos[b, k]
+                + xmat[b, 3 * k] * local[j, 0]
+                + xmat[b, 3 * k + 1] * local[j, 1]
+                + xmat[b, 3 * k + 2] * local[j, 2]
+            )
 
 
 class VisibilityCache:
@@ -386,10 +436,25 @@ class VisibilityCache:
             self._cameras = cameras
             self._cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
         cam_pos = self._cam_pos
-        if _invalidate_kernel(data.geom_xpos, data.geom_xmat, self._pose, model.geom_rbound,
-                              self._vis_geom, self._moving, self._exact, model.geom_size,
-                              cam_pos, points, self.valid, self.seen, self.blocker, self.ray,
-                              self.at, self.tol, vis_tol):
+        if _invalidate_kernel(
+            data.geom_xpos,
+            data.geom_xmat,
+            self._pose,
+            model.geom_rbound,
+            self._vis_geom,
+            self._moving,
+            self._exact,
+            model.geom_size,
+            cam_pos,
+            points,
+            self.valid,
+            self.seen,
+            self.blocker,
+            self.ray,
+            self.at,
+            self.tol,
+            vis_tol,
+        ):
             self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
 
     def query(
@@ -421,12 +486,23 @@ class VisibilityCache:
             if self._compiled_cast:
                 u, seen = np.empty((cast.size, 3)), np.empty(cast.size, dtype=bool)
                 blocker = np.empty(cast.size, dtype=np.int32)
-                _cast_kernel(cameras[c].pos, points, cast, data.geom_xpos, data.geom_xmat,
-                             model.geom_size, model.geom_rbound, self._kind,
-                             self._cast_geoms, vis_tol, u, seen, blocker)
+                _cast_kernel(
+                    cameras[c].pos,
+                    points,
+                    cast,
+                    data.geom_xpos,
+                    data.geom_xmat,
+                    model.geom_size,
+                    model.geom_rbound,
+                    self._kind,
+                    self._cast_geoms,
+                    vis_tol,
+                    u,
+                    seen,
+                    blocker,
+                )
             else:
-                u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast],
-                                                 vis_tol)
+                u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast], vis_tol)
             self.ray[c, cast], self.seen[c, cast], self.blocker[c, cast] = u, seen, blocker
             self.at[c, cast] = points[cast]
             self.valid[c, cast] = True
@@ -525,8 +601,9 @@ class PointTracker:
             todo = np.flatnonzero(~vis)  # a later camera only tests what is still unseen
             if todo.size == 0:
                 break
-            vis[todo] = _cast_towards(model, data, cam.pos, points[todo],
-                                      self.config.visibility_tol, batched=True)[1]
+            vis[todo] = _cast_towards(
+                model, data, cam.pos, points[todo], self.config.visibility_tol, batched=True
+            )[1]
         return vis
 
     def observe(
@@ -554,8 +631,7 @@ class PointTracker:
         if c.check_visibility:  # only for points the tracker reports at all
             model = model if model is not None else self._model
             if self._cache is not None:
-                keep &= self._cache.query(model, data, self.cameras, true, keep,
-                                          c.visibility_tol)
+                keep &= self._cache.query(model, data, self.cameras, true, keep, c.visibility_tol)
             else:
                 idx = np.flatnonzero(keep)
                 keep[idx] = self.visible(model, data, true[idx])

@@ -30,13 +30,16 @@ def compile_kernels(verbose: bool = True) -> float:
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
     # a generated object (the compiled ray kernel's path) and the demo cabinet (mj_multiRay)
-    for obj, robot in ((load_split("train_door", 1)[0], "gripper"),
-                       (load_split("train_door", 1)[0], "franka"),
-                       (simple_cabinet("door"), "gripper")):
+    for obj, robot in (
+        (load_split("train_door", 1)[0], "gripper"),
+        (load_split("train_door", 1)[0], "franka"),
+        (simple_cabinet("door"), "gripper"),
+    ):
         sc = build_scene(obj, robot)
         sc.reset()
         tracker = PointTracker.for_scene(sc, TrackerConfig(num_points=16)).reset(
-            sc.model, sc.data, rng)
+            sc.model, sc.data, rng
+        )
         caster = IncrementalCaster(sc.cameras)
         pos, quat = sc.robot.ee_pose(sc.data)
         for t in range(3):
