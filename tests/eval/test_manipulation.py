@@ -127,3 +127,17 @@ def test_episode_seed_depends_on_the_object_and_seed_only():
     assert mt.manip_parts("riddle") == [("riddle", "door"), ("riddle", "drawer")]
     with pytest.raises(ValueError, match="unknown split"):
         mt.manip_parts("test_door")
+
+
+def test_one_checkpoint_per_seed(tmp_path, tiny_policy, capsys):
+    out = tmp_path / "manip"
+    base = ["eval", "manipulation", "--methods", "ours", "--split", "train_drawer"]
+    base += ["--limit", "1", "--robot", "gripper", "--steps", "4", "--out", str(out)]
+    # two seeds, two trainings (here the same file twice): seed s runs the s-th
+    assert main(base + ["--seeds", "2", "--checkpoint", f"ours={tiny_policy},{tiny_policy}"]) == 0
+    recs = mt.collect_rows(out)
+    assert sorted({int(r["seed"]) for r in recs}) == [0, 1]
+    # three paths for two seeds is a usage error naming the count
+    bad = base + ["--seeds", "2", "--checkpoint", f"ours={tiny_policy},{tiny_policy},{tiny_policy}"]
+    assert main(bad) == 2
+    assert "names 3 checkpoints" in capsys.readouterr().err

@@ -239,8 +239,9 @@ def _place(sc, pos, quat, fingers, q_object=0.0):
 
 
 def test_phase_classification():
+    """The phase switches of the reach (``smooth_reach=False``)."""
     sc = _scene("gripper", "door")
-    t = StateTeacher()
+    t = StateTeacher(params=TeacherParams(smooth_reach=False))
     c = t.config
     gp, gq = t.grasp_pose(sc)
     a = rotate(gq, np.array([0.0, 0.0, 1.0]))
@@ -285,6 +286,43 @@ def test_phase_classification():
     sc.reset(q_object=goal + 0.01)
     lab = t.label(sc)
     assert lab.phase == "done" and np.all(lab.fingers == 0)
+
+
+def test_smooth_reach_is_one_funnel():
+    """The default reach: neighbouring states get neighbouring labels, the stand-off
+    shrinks as the hand lines up, a misaligned hand near the front backs out."""
+    sc = _scene("gripper", "door")  # placed by the gripper's joint targets
+    t = StateTeacher()
+    c = t.config
+    gp, gq = t.grasp_pose(sc, canonical=True)
+    a = rotate(gq, np.array([0.0, 0.0, 1.0]))
+    side = rotate(gq, np.array([0.0, 1.0, 0.0]))
+
+    def label_at(pos, quat):
+        _place(sc, pos, quat, FINGER_MAX)
+        p, _ = sc.robot.ee_pose(sc.data)
+        return t.label(sc), p
+
+    # aligned at the stand-off: slides in by the approach step
+    lab, p = label_at(gp - a * c.pregrasp_dist, gq)
+    assert lab.phase == "approach" and np.all(lab.fingers == FINGER_MAX)
+    assert 0.5 * c.approach_step < (lab.pos - p) @ a <= c.approach_step + 2e-3
+    # beside the approach line near the front: backs out toward the stand-off
+    lab, p = label_at(gp - a * 0.03 + side * 0.05, gq)
+    assert lab.phase == "pregrasp" and (lab.pos - p) @ a < -0.01
+    # continuity: along a line of states across the funnel's edge the label moves in
+    # small steps (the phase machine jumps by the reach speed there)
+    prev = None
+    for k in np.linspace(0.0, 0.06, 25):
+        lab, p = label_at(gp - a * 0.08 + side * k, gq)
+        if prev is not None:
+            assert np.linalg.norm((lab.pos - p) - prev) < 0.012, k
+        prev = lab.pos - p
+    # the grasp is one of the two, the same whatever the hand's roll before the grasp
+    for roll in (-1.2, 1.2):
+        rolled = quat_mul(gq, quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), roll))
+        _place(sc, gp - a * 0.2, rolled, FINGER_MAX)
+        np.testing.assert_allclose(t.grasp_pose(sc, canonical=True)[1], gq, atol=1e-6)
 
 
 @pytest.mark.parametrize("kind", ["door", "drawer"])

@@ -10,7 +10,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 pytest.importorskip("rsl_rl")
 
 from hiddenkin.learning.config import preset  # noqa: E402
-from hiddenkin.learning.wrapper import BeliefVecEnv  # noqa: E402
+from hiddenkin.learning.wrapper import CUE_DIM, BeliefVecEnv  # noqa: E402
 
 TINY = {
     "env": {
@@ -45,7 +45,7 @@ def test_observation_groups_and_flow_channels(method):
     td = env.get_observations()
     c = 6 if method == "partmanip" else 9
     assert td["points"].shape == (2, 64, c)
-    assert td["proprio"].shape == (2, 29) and td["teacher"].shape == (2, 7)
+    assert td["proprio"].shape == (2, 29 + CUE_DIM) and td["teacher"].shape == (2, 7)
     assert bool((td["teacher"].abs() <= 1).all())
     for _ in range(14):  # past the episode length: every row resets once
         td, rew, done, extras = env.step(td["teacher"])
@@ -64,6 +64,39 @@ def test_observation_groups_and_flow_channels(method):
     if method in ("ours", "nap-wo-post"):
         assert float(np.abs(td["points"][..., 6:].numpy()).max()) > 0
     env.close()
+
+
+def test_handle_cue_is_the_first_frames_handle_pose_held_for_the_episode():
+    env = BeliefVecEnv(tiny("partmanip"), seed=3, teacher="scripted")
+    td = env.get_observations()
+    j = 8  # gripper joints: proprio = 2 J joint values, base, ee, ee quat, part centre
+    base = env._raw["proprio"][:, 2 * j : 2 * j + 3]
+    hp0 = env._raw["privileged"][:, 11:14]
+    cue = td["proprio"][:, 29:].numpy()
+    np.testing.assert_allclose(cue[:, :3], hp0 - base, atol=1e-5)
+    ee = env._raw["proprio"][:, 2 * j + 3 : 2 * j + 6]
+    np.testing.assert_allclose(cue[:, 3:6], hp0 - ee, atol=1e-5)
+    for k in (6, 9, 12, 15):  # unit axes
+        np.testing.assert_allclose(np.linalg.norm(cue[:, k : k + 3], axis=1), 1, atol=1e-5)
+    world = cue[:, :3] + base  # the cue in the world frame (the gripper's base moves)
+    ended = False
+    for _ in range(14):  # the episode length is 12: every row resets once
+        td, _, done, extras = env.step(td["teacher"])
+        base = env._raw["proprio"][:, 2 * j : 2 * j + 3]
+        now = td["proprio"][:, 29:32].numpy() + base
+        d = done.numpy().astype(bool)
+        # held (not re-read) while the episode lasts, though the handle moves
+        np.testing.assert_allclose(now[~d], world[~d], atol=1e-5)
+        if d.any():
+            ended = True
+            # the new episode's cue is its own first frame's handle
+            np.testing.assert_allclose(now[d], env._raw["privileged"][d, 11:14], atol=1e-5)
+            world[d] = now[d]
+    assert ended
+    off = BeliefVecEnv(tiny("partmanip", env={**TINY["env"], "handle_cue": False}), seed=3)
+    assert off.get_observations()["proprio"].shape == (2, 29)
+    env.close()
+    off.close()
 
 
 def test_frozen_prior_is_never_updated_and_posterior_is():

@@ -279,9 +279,20 @@ def run_manipulation(
             checkpoints[r] = str(shipped_policy_path())
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    # a learned row may have one checkpoint per training seed: evaluation seed s runs
+    # checkpoint s (comma-separated), so that "3 seeds" are 3 trainings
+    per_seed: dict[str, list[str]] = {}
+    for r, spec in checkpoints.items():
+        paths = [p.strip() for p in str(spec).split(",") if p.strip()]
+        if len(paths) not in (1, seeds):
+            raise ValueError(
+                f"--checkpoint {r}= names {len(paths)} checkpoints; give one, or one per "
+                f"seed (--seeds {seeds})"
+            )
+        per_seed[r] = paths if len(paths) == seeds else paths * seeds
     parts = [p for s in splits for p in mt.manip_parts(s)]
     jobs = [
-        (r, s, k, seed, limit, out, robot, steps, checkpoints.get(r))
+        (r, s, k, seed, limit, out, robot, steps, per_seed[r][seed] if r in per_seed else None)
         for seed in range(seeds)
         for s, k in parts
         for r in rows
@@ -402,8 +413,10 @@ def register(subparsers) -> None:
     m.add_argument(
         "--checkpoint",
         action="append",
-        metavar="METHOD=PATH",
-        help="policy of a learned row (repeatable; ours defaults to the shipped one)",
+        metavar="METHOD=PATH[,PATH...]",
+        help="policy of a learned row (repeatable; ours defaults to the shipped one); "
+        "one path per seed (comma-separated) evaluates one training per seed: seed s runs "
+        "the s-th",
     )
     m.add_argument("--out", default="runs/manip", help="output folder")
     m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")

@@ -60,6 +60,7 @@ from hiddenkin.sim.transforms import (
     quat_conj,
     quat_from_axis_angle,
     quat_mul,
+    quat_to_mat,
     rotate,
     rotation_error,
 )
@@ -80,6 +81,10 @@ TEACHER_PHASES = ("done", "holding", "closing", "approach", "retreat", "pregrasp
 class TeacherParams:
     """Thresholds of the state classification and the opening lead of the teacher."""
 
+    canonical_grasp: bool = True
+    """Reach for the canonical one of the two parallel-jaw grasps (``grasp_pose``), not
+    the one nearer the hand; the hand that holds the handle keeps the nearer one either way.
+    """
     lead_angle: float = 0.15
     """Lead of the commanded door angle over the current one while holding (rad)."""
     lead_dist: float = 0.045
@@ -127,6 +132,12 @@ class TeacherParams:
     """Orientation error that counts as misaligned near the part (rad)."""
     contact_dist: float = 1e-3
     """Contacts with a larger distance are ignored (m)."""
+    smooth_reach: bool = True
+    """Reach with one continuous funnel (:meth:`StateTeacher._reach`) instead of the
+    phase switches pre-grasp / approach / retreat. The switches label neighbouring states
+    with opposite motions (slide in, hold at the stand-off, back off), and a student that
+    regresses the labels near a switch averages them: measured, it hovered at the
+    stand-off, 10-12 cm from the handle, with a mean label error of 0.3 per component."""
 
     def __post_init__(self) -> None:
         for f in (
@@ -193,11 +204,21 @@ class _SceneGeometry:
         finger_bodies: body ids of finger 0 and of finger 1.
         handle_mask: ``(ngeom,)`` the geoms of the handle (target-part geoms inside the
             handle's box, grown by a margin, and not larger than it).
+        closing_ref: ``(3,)`` unit world direction that picks one of the two parallel-jaw
+            grasps before the hand holds the handle (:meth:`StateTeacher.grasp_pose`): the
+            hand's closing axis at home, tipped down by ``CLOSING_TIP``.
     """
 
     front_depth: float
     finger_bodies: tuple[np.ndarray, np.ndarray]
     handle_mask: np.ndarray = field(repr=False)
+    closing_ref: np.ndarray = field(default_factory=lambda: np.array([0.0, -1.0, 0.0]))
+
+
+CLOSING_TIP = 0.5
+"""Downward share added to the home closing axis in :attr:`_SceneGeometry.closing_ref`: a
+horizontal bar's two grasps close vertically, both a quarter turn from the home hand
+(which closes horizontally), and the tip picks the one whose +y finger is below."""
 
 
 def _finger_bodies(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
@@ -218,8 +239,13 @@ def _probe_scene(scene: Scene) -> _SceneGeometry:
     scratch.qpos[scene.target_qpos_adr] = 0.0
     scene.robot.reset(scratch)
     mujoco.mj_forward(m, scratch)
+    _, home_q = scene.robot.ee_pose(scratch)
+    ref = quat_to_mat(home_q)[:, 1] - CLOSING_TIP * np.array([0.0, 0.0, 1.0])
     return _SceneGeometry(
-        probe_front_depth(scene, scratch), _finger_bodies(scene), _handle_geoms(scene, scratch)
+        probe_front_depth(scene, scratch),
+        _finger_bodies(scene),
+        _handle_geoms(scene, scratch),
+        ref / np.linalg.norm(ref),
     )
 
 
@@ -299,10 +325,22 @@ class StateTeacher:
         """Distance from the handle centre back to the part's front (m)."""
         return self.geometry(scene).front_depth
 
-    def grasp_pose(self, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-        """The ``ee`` pose that grasps the current handle (nearer of the two grasps)."""
+    def grasp_pose(self, scene: Scene, *, canonical: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The ``ee`` pose that grasps the current handle.
+
+        Of the two parallel-jaw grasps (fingers swapped), the one nearer the hand's current
+        orientation, or with ``canonical`` the one whose closing axis (the hand's y) points
+        along the scene's ``closing_ref``. The nearer one is what a hand holding the handle
+        keeps; before the grasp it makes the label flip where the two are about equally
+        far (a horizontal bar seen from the home orientation: a quarter turn from either),
+        and a student regressing such labels averages them. The reach phases use the
+        canonical grasp, so that the label is one function of the state there.
+        """
         _, cur_q = scene.robot.ee_pose(scene.data)
-        return grasp_pose(scene, self.config, self.front_depth(scene), cur_q)
+        gp, gq = grasp_pose(scene, self.config, self.front_depth(scene), cur_q)
+        if canonical and float(quat_to_mat(gq)[:, 1] @ self.geometry(scene).closing_ref) < 0:
+            gq = quat_mul(gq, np.array([0.0, 0.0, 0.0, 1.0]))  # half turn about the hand's z
+        return gp, gq
 
     def finger_contacts(self, scene: Scene) -> tuple[bool, bool]:
         """Whether finger 0 and finger 1 touch the handle now."""
@@ -374,6 +412,14 @@ class StateTeacher:
                 p, q = self._open_step(sc, cur_p, cur_q, gp, gq, hq, q_now, goal)
                 return "holding", p, q, closed
 
+        # before the grasp: one of the two grasps for every state (grasp_pose)
+        if self.params.canonical_grasp:
+            gp, gq = self.grasp_pose(sc, canonical=True)
+            a = rotate(gq, np.array([0.0, 0.0, 1.0]))
+            err = cur_p - gp
+            dist = float(np.linalg.norm(err))
+            aerr = float(quat_angle(gq, cur_q))
+
         # closing: at the grasp pose with open fingers, or fingers still closing there
         v = self._hand_speed(sc, hp)
         if fingers_open:
@@ -386,6 +432,9 @@ class StateTeacher:
             and (fing.sum() > tp.grip_min or touch[0] or touch[1])
         ):  # fingers closed all the way, touching nothing, hold nothing
             return "closing", gp, gq, closed
+
+        if tp.smooth_reach:
+            return self._reach(sc, cur_p, cur_q, gp, gq, a, hp, n, fingers_open, touch)
 
         # approach: open fingers on the approach line, aligned: slide in
         depth = float((gp - cur_p) @ a)
@@ -417,6 +466,55 @@ class StateTeacher:
         goal_p = gp - a * c.pregrasp_dist
         p, q = limit_step(cur_p, cur_q, goal_p, gq, c.max_lin_step, c.max_ang_step)
         return "pregrasp", p, q, opened
+
+    def _reach(
+        self,
+        sc: Scene,
+        cur_p: np.ndarray,
+        cur_q: np.ndarray,
+        gp: np.ndarray,
+        gq: np.ndarray,
+        a: np.ndarray,
+        hp: np.ndarray,
+        n: np.ndarray,
+        fingers_open: bool,
+        touch: tuple[bool, bool],
+    ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+        """The reach as one funnel: a target on the approach line whose stand-off shrinks
+        as the hand lines up.
+
+        ``m`` is the misalignment in units of the slide-in tolerances (lateral distance
+        from the approach line over ``lat_tol + lat_slope * depth``, orientation error over
+        ``approach_ang_tol``). The target's stand-off is 0 for ``m <= 0.5`` (slide in,
+        ``approach_step`` per step near the handle), ``pregrasp_dist`` for ``m >= 2``, and
+        linear between (a steeper ramp is as continuous but labels states a few mm apart
+        centimetres apart); a hand nearer the front than its stand-off backs out to it, one
+        farther moves in. Every term is continuous in the state, so neighbouring states
+        get neighbouring labels. The fingers open on the way; near the part, closed fingers
+        open before the hand moves, and an open finger caught on the part backs out along
+        the approach line.
+        """
+        c, tp = self.config, self.params
+        opened = np.full(2, FINGER_MAX)
+        height = float((cur_p - hp) @ n)
+        if height < tp.clearance and not fingers_open:  # near the part: open before moving
+            return "retreat", cur_p, cur_q, opened
+        if (touch[0] or touch[1]) and height < tp.clearance:
+            depth = float((gp - cur_p) @ a)
+            back = gp - a * (max(depth, 0.0) + c.max_lin_step)
+            p, q = limit_step(cur_p, cur_q, back, gq, c.max_lin_step, c.max_ang_step)
+            return "retreat", p, q, opened
+        depth = float((gp - cur_p) @ a)
+        lat = float(np.linalg.norm((gp - cur_p) - a * depth))
+        aerr = float(quat_angle(gq, cur_q))
+        m = max(lat / (tp.lat_tol + tp.lat_slope * max(depth, 0.0)), aerr / tp.approach_ang_tol)
+        stand = c.pregrasp_dist * float(np.clip((m - 0.5) / 1.5, 0.0, 1.0))
+        # speed in: approach_step near the stand-off, the reach speed from far away
+        far = float(np.clip((depth - c.pregrasp_dist) / 0.05, 0.0, 1.0))
+        step_in = c.approach_step + (c.max_lin_step - c.approach_step) * far
+        target = max(stand, depth - step_in)
+        p, q = limit_step(cur_p, cur_q, gp - a * target, gq, c.max_lin_step, c.max_ang_step)
+        return ("approach" if stand < 0.5 * c.pregrasp_dist else "pregrasp"), p, q, opened
 
     @staticmethod
     def _grasp_dist(scene: Scene, err: np.ndarray, hq: np.ndarray) -> float:

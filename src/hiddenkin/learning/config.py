@@ -93,6 +93,13 @@ class EnvSettings:
     the environment's uniform sample."""
     oversample: int = 4
     """The environment casts ``oversample * P`` points, from which ``P`` are drawn."""
+    handle_cue: bool = True
+    """Append the handle cue of the episode's first frame to the proprioception
+    (:class:`hiddenkin.learning.wrapper.BeliefVecEnv`): the handle's pose as every
+    controller of the tables reads it to grasp, and as the prior is conditioned on. Without
+    it the student must find the handle in the ``P`` points alone; measured at P = 256 it
+    then stopped about 14 cm short of the handle (its actions averaged over where the handle
+    might be)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.part_fraction < 1:

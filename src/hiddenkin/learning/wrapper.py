@@ -12,8 +12,15 @@ points. It is an ``rsl_rl.env.VecEnv``.
 - ``"points"`` ``(N, P, C)``: O'_t, the cloud in the robot-base frame (world axes, origin
   at the robot's base: xyz in m), its colour (rgb in [0, 1]) and, for ``C = 9``, the flow
   channels; ``C = 6`` for the ``none`` source (PartManip).
-- ``"proprio"`` ``(N, 2 J + 13)``: the environment's proprioception with the ``ee``
-  position and the part centre expressed relative to the base.
+- ``"proprio"`` ``(N, 2 J + 13 + 18)``: the environment's proprioception with the ``ee``
+  position and the part centre expressed relative to the base, then the **handle cue**
+  (``EnvSettings.handle_cue``; without it ``2 J + 13``): the handle's position at the
+  episode's first frame relative to the base (3) and to the current hand (3), the handle
+  frame's x and z axes at that frame (6), and the hand frame's x and z axes now (6). The
+  cue is what every method of the tables gets at the start of an episode, the same cue
+  the prior is conditioned on and the grasp primitive of the controllers reaches for (on
+  a robot: the handle pixel a person clicks, lifted to 3D by the depth). It is never
+  updated after the first frame: where the handle went since, the cloud says.
 - ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
   (:func:`hiddenkin.learning.actions.absolute_to_delta`).
 - ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
@@ -57,14 +64,17 @@ from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_a
 from hiddenkin.learning.config import TrainConfig
 from hiddenkin.priors import PartObservation, get_prior
 from hiddenkin.sim.tracking import TrackerConfig
-from hiddenkin.sim.transforms import rotate
+from hiddenkin.sim.transforms import quat_to_mat, rotate
 
 try:  # rsl-rl is optional (extra "rl")
     from rsl_rl.env import VecEnv as _RslVecEnv
 except ImportError:  # pragma: no cover - exercised only without rsl-rl
     _RslVecEnv = object
 
-__all__ = ["BeliefVecEnv", "OBSERVED_FLOW_SCALE", "EpisodeRecord", "make_teacher"]
+__all__ = ["BeliefVecEnv", "OBSERVED_FLOW_SCALE", "CUE_DIM", "EpisodeRecord", "make_teacher"]
+
+CUE_DIM = 18
+"""Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
 
 OBSERVED_FLOW_SCALE = 0.01
 """Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
@@ -217,6 +227,7 @@ class BeliefVecEnv(_RslVecEnv):
         self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
+        self._cue = np.zeros((self.num_envs, 7), np.float64)  # handle pose at the reset
         self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
@@ -298,6 +309,11 @@ class BeliefVecEnv(_RslVecEnv):
         terms.update(info_gain=gain, kl=kl, dq=dq)
         reward = weighted_sum(terms, self.reward_weights)
         self._entropy = ent
+        # the same P points as the returned groups (the env casts oversample * P), and
+        # the ended episodes' own handle cue: before the ended rows start over
+        final_groups = None
+        if final is not None:
+            final_groups = self._groups(self._observation(self._subsample(last), flow=None))
         # the ended rows start over: a new prior sample anchored at their first frame
         groups = self._start(obs, done) if done.any() else self._advance(obs)
         log = {f"/reward/{k}": float(np.mean(v)) for k, v in terms.items()}
@@ -310,9 +326,8 @@ class BeliefVecEnv(_RslVecEnv):
             "terms": terms,
             "episodes": episodes,
         }
-        if final is not None:
-            # the same P points as the returned groups (the env casts oversample * P)
-            extras["final_obs"] = self._groups(self._observation(self._subsample(last), flow=None))
+        if final_groups is not None:
+            extras["final_obs"] = final_groups
         return (
             groups,
             torch.as_tensor(reward, dtype=torch.float32, device=self.device),
@@ -359,6 +374,7 @@ class BeliefVecEnv(_RslVecEnv):
             self._start_belief(raw, idx)
         self._t[idx] = 0
         self._moved[idx] = False
+        self._cue[idx] = raw["privileged"][idx, 11:18]
         for i in idx:
             self._q_trace[i] = []
             self._names[i] = self.venv.envs[i].scene.obj.name
@@ -482,6 +498,8 @@ class BeliefVecEnv(_RslVecEnv):
         base = prop[:, 2 * j : 2 * j + 3].copy()
         prop[:, 2 * j + 3 : 2 * j + 6] -= base
         prop[:, 2 * j + 10 : 2 * j + 13] -= base
+        if self.config.env.handle_cue:
+            prop = np.concatenate([prop, self._cue_features(raw["proprio"])], 1)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
@@ -495,6 +513,24 @@ class BeliefVecEnv(_RslVecEnv):
         if self.teacher is not None and "teacher" not in out:
             out["teacher"] = torch.zeros(self.num_envs, ACTION_DIM)
         return out
+
+    def _cue_features(self, proprio: np.ndarray) -> np.ndarray:
+        """``CUE_DIM`` features of the handle cue (module docstring), float32."""
+        j = self._J
+        base = proprio[:, 2 * j : 2 * j + 3].astype(np.float64)
+        ee = proprio[:, 2 * j + 3 : 2 * j + 6].astype(np.float64)
+        ee_q = proprio[:, 2 * j + 6 : 2 * j + 10].astype(np.float64)
+        cue_p, cue_q = self._cue[:, :3], self._cue[:, 3:]
+        r_cue, r_ee = quat_to_mat(cue_q), quat_to_mat(ee_q)
+        feats = [
+            cue_p - base,
+            cue_p - ee,
+            r_cue[:, :, 0],
+            r_cue[:, :, 2],
+            r_ee[:, :, 0],
+            r_ee[:, :, 2],
+        ]
+        return np.nan_to_num(np.concatenate(feats, 1)).astype(np.float32)
 
     def _groups(self, obs: dict[str, torch.Tensor]) -> Any:
         from tensordict import TensorDict
