@@ -28,15 +28,23 @@ def _unit(v):
     p=st.lists(st.floats(-1, 1), min_size=3, max_size=3),
 )
 def test_delta_round_trip(d, q, p):
-    cfg = DeltaActionConfig()
     d = np.array([d])
     q = _unit(q)[None]
     p = np.array([p])
+    # a linear gripper round-trips every command
+    cfg = DeltaActionConfig(binary_gripper=False)
     a = delta_to_absolute(d, p, q, cfg)
     assert np.isclose(np.linalg.norm(a[0, 3:7]), 1.0)
     assert 0 <= a[0, 7] <= FINGER_MAX and a[0, 7] == a[0, 8]
     back = absolute_to_delta(a, p, q, cfg)
     np.testing.assert_allclose(back, d, atol=1e-7)
+    # the default one executes the command's sign: fully open at >= 0, closed below
+    cfg = DeltaActionConfig()
+    a = delta_to_absolute(d, p, q, cfg)
+    assert a[0, 7] == a[0, 8] == (FINGER_MAX if d[0, 6] >= 0 else 0.0)
+    back = absolute_to_delta(a, p, q, cfg)
+    np.testing.assert_allclose(back[:, :6], d[:, :6], atol=1e-7)
+    assert back[0, 6] == (1.0 if d[0, 6] >= 0 else -1.0)
 
 
 def test_absolute_targets_beyond_the_box_are_clipped_per_component():

@@ -4,8 +4,9 @@ A policy outputs ``a`` in ``[-1, 1]^7`` per environment: ``a[0:3]`` the translat
 ``ee`` site (world axes) in units of ``max_translation``, ``a[3:6]`` its rotation as an
 axis-angle vector (world axes, applied on the left: ``q' = exp(a[3:6] max_rotation) q``) in
 units of ``max_rotation``, and ``a[6]`` the gripper (``+1`` fully open, ``-1`` closed, both
-fingers alike). :func:`delta_to_absolute` turns it into the environment's absolute target
-(``pos (3), quat wxyz (4), fingers (2)``) relative to the *measured* current pose, and
+fingers alike; by default executed as a decision at 0,
+``DeltaActionConfig.binary_gripper``). :func:`delta_to_absolute` turns it into the
+environment's absolute target (``pos (3), quat wxyz (4), fingers (2)``) relative to the *measured* current pose, and
 :func:`absolute_to_delta` does the inverse for a teacher's absolute label, clipping it to
 the same box, so the student regresses exactly what it could have sent.
 
@@ -38,6 +39,13 @@ class DeltaActionConfig:
     max_rotation: float = 0.2
     """Largest commanded rotation per step about each world axis (rad); the expert turns
     at most 0.15 rad per step while reaching."""
+
+    binary_gripper: bool = True
+    """Execute the gripper command as a decision: ``a[6] >= 0`` opens the fingers fully,
+    ``a[6] < 0`` closes them (``False``: the opening is linear in ``a[6]``). The teacher's
+    labels are fully open or closed, and a student that regresses them is unsure where
+    the grasp pose begins: measured, its command there averaged to about +0.5, a
+    three-quarter open hand that neither straddles the handle nor holds it."""
 
     def __post_init__(self) -> None:
         for f in ("max_translation", "max_rotation"):
@@ -110,7 +118,8 @@ def delta_to_absolute(
     pos = p + d[:, 0:3] * cfg.max_translation
     quat = _quat_mul(_exp(d[:, 3:6] * cfg.max_rotation), q)
     quat = np.where(quat[:, :1] < 0, -quat, quat)
-    fingers = np.repeat(0.5 * (d[:, 6:7] + 1.0) * FINGER_MAX, 2, axis=1)
+    g = np.where(d[:, 6:7] >= 0.0, 1.0, -1.0) if cfg.binary_gripper else d[:, 6:7]
+    fingers = np.repeat(0.5 * (g + 1.0) * FINGER_MAX, 2, axis=1)
     return np.concatenate([pos, quat, fingers], 1)
 
 

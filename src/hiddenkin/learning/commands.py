@@ -34,6 +34,7 @@ def train(args: argparse.Namespace) -> int:
         ("updates", "updates_per_iteration"),
         ("beta_decay", "beta_decay"),
         ("buffer", "buffer_size"),
+        ("lr", "learning_rate"),
     ):
         v = getattr(args, flag)
         if v is not None:
@@ -87,6 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="per-iteration decay of the teacher-execution probability",
     )
     p.add_argument("--buffer", type=int, default=None, help="samples in the DAgger buffer")
+    p.add_argument("--lr", type=float, default=None, help="learning rate (preset's otherwise)")
     p.add_argument(
         "--teacher",
         default=None,

@@ -180,8 +180,12 @@ class DaggerConfig:
     """DAgger: the student acts, the teacher labels the states it reaches, the student
     regresses the labels of everything gathered so far (bounded)."""
 
-    learning_rate: float = 3e-4
-    """Adam learning rate (paper: 3e-4)."""
+    learning_rate: float = 1e-3
+    """Adam learning rate. The ``paper`` preset uses the paper's 3e-4 with its larger
+    batches and more minibatch steps; with the ``cpu`` preset's 8 steps of 256 samples per
+    iteration 3e-4 underfits the labels (measured, Franka: behaviour loss 0.057 vs 0.032
+    with 1e-3 at iteration 50, and an MLP fitted offline to the same aggregated data
+    reached 0.009, so the gap was optimisation, not information)."""
     iterations: int = 600
     """Iterations (each: ``num_steps_per_env`` steps of every environment, then
     ``updates_per_iteration`` minibatch steps)."""
@@ -272,7 +276,12 @@ PRESETS: dict[str, dict[str, Any]] = {
         },
         "belief": {"num_particles": 200},
         "network": {"point_widths": (64, 128, 256), "head_widths": (256, 128)},
-        "dagger": {"buffer_size": 65536, "batch_size": 1024, "updates_per_iteration": 16},
+        "dagger": {
+            "buffer_size": 65536,
+            "batch_size": 1024,
+            "updates_per_iteration": 16,
+            "learning_rate": 3e-4,
+        },
         "device": "cuda",
     },
 }
