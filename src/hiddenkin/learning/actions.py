@@ -7,8 +7,9 @@ units of ``max_rotation``, and ``a[6]`` the gripper (``+1`` fully open, ``-1`` c
 fingers alike; by default executed as a decision at 0,
 ``DeltaActionConfig.binary_gripper``). :func:`delta_to_absolute` turns it into the
 environment's absolute target (``pos (3), quat wxyz (4), fingers (2)``) relative to the
-*measured* current pose, and :func:`absolute_to_delta` does the inverse for a teacher's absolute label, clipping it to
-the same box, so the student regresses exactly what it could have sent.
+*measured* current pose, and :func:`absolute_to_delta` does the inverse for a teacher's
+absolute label, clipping it to the same box, so the student regresses exactly what it
+could have sent.
 
 Each component is clipped on its own (a box, not a ball): the box is what a ``tanh`` or a
 clipped Gaussian policy can reach, and a component at its bound means "as fast as allowed
