@@ -10,7 +10,8 @@ import torch
 from hiddenkin.articulation.joints import JointType, apply_joint_motion
 from hiddenkin.envs.config import RandomizationConfig
 from hiddenkin.envs.task import PRIVILEGED_NAMES, OpenPartEnv
-from hiddenkin.sim.scene import build_scene, default_placement
+from hiddenkin.sim.placement import default_placement
+from hiddenkin.sim.scene import build_scene
 from hiddenkin.sim.tracking import TrackerConfig
 
 SMALL = dict(

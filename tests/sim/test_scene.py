@@ -4,7 +4,8 @@ import pytest
 
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.sim.demo_objects import simple_cabinet
-from hiddenkin.sim.scene import Placement, build_scene
+from hiddenkin.sim.placement import Placement
+from hiddenkin.sim.scene import build_scene
 from hiddenkin.sim.transforms import quat_angle
 
 

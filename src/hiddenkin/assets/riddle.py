@@ -34,6 +34,7 @@ from hiddenkin.assets.procedural import (
     sample_params,
 )
 from hiddenkin.assets.spec import ArticulatedObject
+from hiddenkin.assets.split_table import procedural_entries
 
 __all__ = [
     "RiddleEntry",
@@ -380,9 +381,7 @@ def riddle_entries() -> list[RiddleEntry]:
     global _ENTRIES
     if _ENTRIES is not None:
         return list(_ENTRIES)
-    from hiddenkin.assets.splits import split_entries
-
-    pool = [e for s in _POOL_SPLITS for e in split_entries(s)]
+    pool = [e for s in _POOL_SPLITS for e in procedural_entries(s)]
     order = np.random.default_rng(_POOL_SEED).permutation(len(pool))
     pool = [pool[i] for i in order]
     used: set[tuple[int, str, int]] = set()

@@ -8,9 +8,12 @@ training split ever uses (neither the door nor the drawer training split). Entri
 from __future__ import annotations
 
 from hiddenkin.assets.procedural import generate_object
+from hiddenkin.assets.riddle import articuriddle, riddle_entries
 from hiddenkin.assets.spec import ArticulatedObject
+from hiddenkin.assets.split_table import SPLIT_FAMILIES, SPLIT_SIZES, SPLITS, procedural_entries
 
 __all__ = [
+    "SPLITS",
     "SPLIT_SIZES",
     "SPLIT_FAMILIES",
     "split_names",
@@ -19,34 +22,10 @@ __all__ = [
     "load_entry",
 ]
 
-SPLIT_SIZES = {
-    "train_door": 363,
-    "val_door": 63,
-    "train_drawer": 200,
-    "val_drawer": 40,
-    "riddle": 100,
-}
-"""Number of objects per split (the paper's PartManip sizes and ArticuRiddle)."""
-
-SPLIT_FAMILIES: dict[str, tuple[int, ...]] = {
-    "train_door": tuple(range(0, 40)),
-    "val_door": tuple(range(40, 50)),
-    "train_drawer": tuple(range(50, 70)),
-    "val_drawer": tuple(range(70, 80)),
-}
-"""Shape families of each procedural split (pairwise disjoint)."""
-
-_SPLIT_SEED_BASE = {
-    "train_door": 0,
-    "val_door": 100_000,
-    "train_drawer": 200_000,
-    "val_drawer": 300_000,
-}
-
 
 def split_names() -> list[str]:
     """Names accepted by ``split_entries`` and ``load_split``."""
-    return list(SPLIT_SIZES)
+    return list(SPLITS)
 
 
 def _check(name: str) -> None:
@@ -70,13 +49,8 @@ def split_entries(name: str) -> list[tuple[int, str, int]]:
     """
     _check(name)
     if name == "riddle":
-        from hiddenkin.assets.riddle import riddle_entries
-
         return [e.original for e in riddle_entries()]
-    kind = name.split("_")[1]
-    fams = SPLIT_FAMILIES[name]
-    base = _SPLIT_SEED_BASE[name]
-    return [(base + i, kind, fams[i % len(fams)]) for i in range(SPLIT_SIZES[name])]
+    return procedural_entries(name)
 
 
 def load_entry(entry: tuple[int, str, int]) -> ArticulatedObject:
@@ -99,8 +73,6 @@ def load_split(name: str, limit: int | None = None) -> list[ArticulatedObject]:
     if limit is not None and limit < 0:
         raise ValueError(f"limit must be >= 0, got {limit}")
     if name == "riddle":
-        from hiddenkin.assets.riddle import articuriddle
-
         return articuriddle(limit)
     entries = split_entries(name)
     if limit is not None:

@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from hiddenkin.assets.spec import ArticulatedObject
+from hiddenkin.assets.split_table import SPLITS
 from hiddenkin.sim.tracking import TrackerConfig
 
 __all__ = ["RandomizationConfig", "RewardConfig", "OpenPartConfig", "ROBOTS", "OBS_MODES"]
 
 ROBOTS = ("franka", "gripper")
 OBS_MODES = ("state", "pointcloud")
-SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
 
 
 def _check_nonneg(name: str, value: float) -> None:

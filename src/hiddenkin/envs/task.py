@@ -31,8 +31,9 @@ from hiddenkin.sim.cameras import (
     randomize_cameras,
     render_point_cloud,
 )
+from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import FINGER_MAX
-from hiddenkin.sim.scene import Placement, Scene, build_scene, default_placement
+from hiddenkin.sim.scene import Scene, build_scene
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = [

@@ -23,6 +23,8 @@ import torch
 
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.assets.spec import ArticulatedObject
+from hiddenkin.assets.split_table import SPLITS
+from hiddenkin.assets.splits import load_split
 from hiddenkin.priors.base import PartObservation
 
 __all__ = [
@@ -37,8 +39,6 @@ __all__ = [
     "edit_kind",
     "SPLITS",
 ]
-
-SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
 
 
 @dataclass(frozen=True)
@@ -301,30 +301,13 @@ def observe_objects(
 
 
 def load_objects(split: str, limit: int | None = None) -> list[ArticulatedObject]:
-    """Objects of a benchmark split (``SPLITS``), the first ``limit`` of them.
-
-    Uses ``hiddenkin.assets.load_split`` when it exists; otherwise draws procedural
-    objects (seeds 0.. for train, 10000.. for val) so the priors work before splits do.
-    """
+    """Objects of a benchmark split (``SPLITS``), the first ``limit`` of them
+    (``hiddenkin.assets.load_split``)."""
     if split not in SPLITS:
         raise ValueError(f"unknown split {split!r}; choose from {', '.join(SPLITS)}")
     if limit is not None and limit < 1:
         raise ValueError(f"limit must be >= 1, got {limit}")
-    try:
-        from hiddenkin.assets import load_split  # type: ignore[attr-defined]
-    except ImportError:
-        load_split = None
-    if load_split is not None:
-        return list(load_split(split, limit))
-    if split == "riddle":
-        raise ValueError("the riddle split needs hiddenkin.assets.load_split")
-    from hiddenkin.assets import generate_object
-
-    sizes = {"train_door": 363, "val_door": 63, "train_drawer": 200, "val_drawer": 40}
-    kind = "door" if split.endswith("door") else "drawer"
-    base = 0 if split.startswith("train") else 10000
-    n = sizes[split] if limit is None else min(limit, sizes[split])
-    return [generate_object(base + i, kind) for i in range(n)]
+    return list(load_split(split, limit))
 
 
 def edit_group(obj: ArticulatedObject) -> str:

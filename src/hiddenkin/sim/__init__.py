@@ -19,6 +19,7 @@ from hiddenkin.sim.cameras import (
     randomize_cameras,
     render_point_cloud,
 )
+from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import (
     FINGER_MAX,
     FloatingGripper,
@@ -27,7 +28,7 @@ from hiddenkin.sim.robots import (
     GripperConfig,
     Robot,
 )
-from hiddenkin.sim.scene import Placement, Scene, SceneConfig, build_scene, default_placement
+from hiddenkin.sim.scene import Scene, SceneConfig, build_scene
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = [

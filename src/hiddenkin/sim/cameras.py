@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from hiddenkin.sim.placement import default_placement
 from hiddenkin.sim.transforms import mat_to_quat, quat_from_axis_angle, quat_to_mat
 
 __all__ = [
@@ -135,8 +136,6 @@ def default_cameras(placement=None, size: int = 48, fovy: float = 45.0) -> list[
         fovy: vertical field of view (degrees).
     """
     if placement is None:
-        from hiddenkin.sim.scene import default_placement
-
         placement = default_placement()
     # object-frame anchors: the object front is at +x, the workspace in front of it
     target = placement.point_to_world(np.array([0.45, 0.0, 0.55]))

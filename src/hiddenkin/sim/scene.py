@@ -21,58 +21,19 @@ import mujoco
 import numpy as np
 
 from hiddenkin.assets.spec import ArticulatedObject, JointSpec
-from hiddenkin.sim.cameras import CameraSpec, add_cameras_to_spec
+from hiddenkin.sim.cameras import CameraSpec, add_cameras_to_spec, default_cameras
+from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import Robot, add_robot, make_robot
-from hiddenkin.sim.transforms import quat_conj, quat_mul, rotate, yaw_quat
+from hiddenkin.sim.transforms import quat_conj, quat_mul, rotate
 
 __all__ = [
-    "Placement",
     "Scene",
     "SceneConfig",
     "build_scene",
-    "default_placement",
     "OBJ_PREFIX",
 ]
 
 OBJ_PREFIX = "obj/"
-
-
-@dataclass(frozen=True)
-class Placement:
-    """Pose of the object's root body in the world.
-
-    Attributes:
-        pos: ``(3,)`` position of the object frame origin (m).
-        yaw: rotation about world z (rad).
-    """
-
-    pos: tuple[float, float, float] | np.ndarray = (0.55, 0.0, 0.0)
-    yaw: float = float(np.pi)
-
-    def __post_init__(self) -> None:
-        p = np.asarray(self.pos, dtype=float)
-        if p.shape != (3,) or not np.isfinite(p).all() or not np.isfinite(self.yaw):
-            raise ValueError(f"Placement needs a finite pos (3,) and yaw, got {self.pos}")
-        object.__setattr__(self, "pos", p)
-        object.__setattr__(self, "yaw", float(self.yaw))
-
-    @property
-    def quat(self) -> np.ndarray:
-        """``(4,)`` wxyz orientation of the object frame."""
-        return yaw_quat(self.yaw)
-
-    def point_to_world(self, p: np.ndarray) -> np.ndarray:
-        """Object-frame points ``(..., 3)`` to world."""
-        return rotate(self.quat, p) + self.pos
-
-    def dir_to_world(self, v: np.ndarray) -> np.ndarray:
-        """Object-frame directions ``(..., 3)`` to world."""
-        return rotate(self.quat, v)
-
-
-def default_placement() -> Placement:
-    """The object 0.55 m in front of the origin, its front facing the robot (-x)."""
-    return Placement((0.55, 0.0, 0.0), float(np.pi))
 
 
 @dataclass(frozen=True)
@@ -274,8 +235,6 @@ def build_scene(
     Returns:
         The scene, reset to the closed object and the robot at home.
     """
-    from hiddenkin.sim.cameras import default_cameras
-
     placement = placement or default_placement()
     config = config or SceneConfig(timestep=timestep)
     cams = list(cameras) if cameras is not None else default_cameras(placement)
