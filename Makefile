@@ -39,8 +39,11 @@ slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q --run-slow tests
 
+# ruff (lint and format) and the layers contract of pyproject.toml (import-linter).
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/lint-imports
 
 bench: $(STAMP)
 	$(BIN)/hiddenkin bench belief

@@ -13,7 +13,6 @@ import pytest
 import torch
 
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
-from hiddenkin.articulation.estimate import estimate_from_tracks
 from hiddenkin.articulation.evidence import assess_motion
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.synthetic import (
@@ -26,6 +25,7 @@ from hiddenkin.articulation.synthetic import (
 )
 from hiddenkin.articulation.tracks import Tracks, TracksError, load_tracks
 from hiddenkin.cli import main
+from hiddenkin.estimate import estimate_from_tracks
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 
@@ -183,7 +183,7 @@ def test_bad_plot_path_fails_before_the_run(rev, tmp_path, capsys):
 
 
 def test_json_is_printed_before_a_failing_plot(rev, tmp_path, capsys, monkeypatch):
-    import hiddenkin.articulation.estimate as est
+    import hiddenkin.estimate as est
 
     def broken(result, path):
         raise OSError("disk full")
@@ -392,7 +392,8 @@ def test_help_imports_no_heavy_library():
 
 
 def test_particle_cap_is_one_number():
-    from hiddenkin.articulation import commands, estimate
+    from hiddenkin import estimate
+    from hiddenkin.commands import articulation as commands
 
     assert commands._MAX_PARTICLES == estimate.MAX_PARTICLES
 

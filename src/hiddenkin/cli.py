@@ -1,8 +1,9 @@
 """The ``hiddenkin`` command line: one entry point, thin over importable functions.
 
-Each sub-package that offers commands has a ``commands`` module with a
-``register(subparsers)`` function; sub-commands set ``func`` on their parser. Modules are
-imported only when present, so the articulation core works without the simulator.
+The command modules live in :mod:`hiddenkin.commands` (the application layer, one module
+per library package), except ``hiddenkin.learning.commands``; each has a
+``register(subparsers)`` function, and sub-commands set ``func`` on their parser. Modules
+are imported only when present, so the articulation core works without the simulator.
 
 ``COMMANDS`` lists the sub-commands of those modules with their one-line help, so that
 ``hiddenkin --help`` (and a mistyped command) answers without importing any of them (they
@@ -19,41 +20,41 @@ import importlib
 import sys
 
 COMMAND_MODULES = (
-    "hiddenkin.articulation.commands",
-    "hiddenkin.assets.commands",
-    "hiddenkin.envs.commands",
-    "hiddenkin.experts.commands",
-    "hiddenkin.priors.commands",
-    "hiddenkin.eval.commands",
-    "hiddenkin.perception.commands",
+    "hiddenkin.commands.articulation",
+    "hiddenkin.commands.assets",
+    "hiddenkin.commands.envs",
+    "hiddenkin.commands.experts",
+    "hiddenkin.commands.priors",
+    "hiddenkin.commands.eval",
+    "hiddenkin.commands.perception",
     "hiddenkin.learning.commands",
 )
 
 COMMANDS = {
     "estimate": (
-        "hiddenkin.articulation.commands",
+        "hiddenkin.commands.articulation",
         "estimate the joint of a part from recorded point tracks (TRACKS.npz)",
     ),
-    "synth-tracks": ("hiddenkin.articulation.commands", "write synthetic tracks of a moving panel"),
-    "assets": ("hiddenkin.assets.commands", "benchmark objects: generate, show, list"),
+    "synth-tracks": ("hiddenkin.commands.articulation", "write synthetic tracks of a moving panel"),
+    "assets": ("hiddenkin.commands.assets", "benchmark objects: generate, show, list"),
     "demo": (
-        "hiddenkin.envs.commands",
+        "hiddenkin.commands.envs",
         "open an ArticuRiddle joint-edit pair with the expert; write a report folder",
     ),
-    "env": ("hiddenkin.envs.commands", "environment utilities"),
-    "expert-eval": ("hiddenkin.experts.commands", "scripted expert success rate on a split"),
-    "prior": ("hiddenkin.priors.commands", "articulation priors: train, evaluate"),
-    "eval": ("hiddenkin.eval.commands", "evaluation: the estimation table and its baselines"),
+    "env": ("hiddenkin.commands.envs", "environment utilities"),
+    "expert-eval": ("hiddenkin.commands.experts", "scripted expert success rate on a split"),
+    "prior": ("hiddenkin.commands.priors", "articulation priors: train, evaluate"),
+    "eval": ("hiddenkin.commands.eval", "evaluation: the estimation table and its baselines"),
     "train": (
         "hiddenkin.learning.commands",
         "train the point-cloud student (DAgger from the teacher)",
     ),
     "track": (
-        "hiddenkin.perception.commands",
+        "hiddenkin.commands.perception",
         "point tracks of the target part from an RGB-D sequence (folder or ROS bag)",
     ),
     "record": (
-        "hiddenkin.perception.commands",
+        "hiddenkin.commands.perception",
         "record simulated RGB-D sequences (scripted expert)",
     ),
 }
@@ -64,9 +65,9 @@ BENCH_TARGETS = {
     "accuracy": "hiddenkin.benchmarks.accuracy:run",
     "adequacy": "hiddenkin.benchmarks.adequacy:run",
     "env": "hiddenkin.benchmarks.env:run",
-    "sim": "hiddenkin.sim.bench:bench_target",
+    "sim": "hiddenkin.benchmarks.sim:bench_target",
     "train": "hiddenkin.benchmarks.train:run",
-    "perception": "hiddenkin.perception.bench:run",
+    "perception": "hiddenkin.benchmarks.perception:run",
 }
 
 

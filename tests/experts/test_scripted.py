@@ -114,7 +114,7 @@ def test_expert_success_rate(robot, split, threshold):
 def test_cli_command_registration(tmp_path):
     import argparse
 
-    from hiddenkin.experts import commands
+    from hiddenkin.commands import experts as commands
 
     parser = argparse.ArgumentParser()
     commands.register(parser.add_subparsers(dest="command"))

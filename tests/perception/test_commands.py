@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from hiddenkin.cli import main
-from hiddenkin.perception.bag import open_bag, write_bag
-from hiddenkin.perception.commands import DEFAULT_TOPICS
+from hiddenkin.perception.bag import DEFAULT_TOPICS, open_bag, write_bag
 from hiddenkin.perception.sequence import SequenceError, open_sequence
 
 

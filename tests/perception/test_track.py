@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from hiddenkin.articulation.estimate import Tracks, estimate_from_tracks, load_tracks
 from hiddenkin.articulation.synthetic import random_panel
-from hiddenkin.perception.bench import _truth_points, track_errors
+from hiddenkin.articulation.tracks import Tracks, load_tracks
+from hiddenkin.benchmarks.perception import _truth_points, track_errors
+from hiddenkin.estimate import estimate_from_tracks
 from hiddenkin.perception.segment import MaskFile
 from hiddenkin.perception.sequence import open_sequence
 from hiddenkin.perception.synthetic import synthetic_sequence

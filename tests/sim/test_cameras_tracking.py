@@ -166,7 +166,7 @@ def test_franka_is_seen_through_proxies(door_franka):
 
 
 def test_bench_smoke():
-    from hiddenkin.sim.bench import main, run
+    from hiddenkin.benchmarks.sim import main, run
 
     res = run(repeats=3, robots=("gripper",))
     r = res["gripper"]

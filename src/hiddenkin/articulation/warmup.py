@@ -5,7 +5,9 @@ a minute on a laptop core for all of them) and cached on disk next to their sour
 the first process pays. ``make`` runs this once when it builds the virtualenv, so that
 ``make demo``, the tests and a user's first ``hiddenkin estimate`` start at full speed.
 It runs the public entry points on a tiny synthetic motion in float32 and float64, which
-compiles exactly the signatures those paths use.
+compiles exactly the signatures those paths use. The particles are spread by
+:func:`_spread` (types in thirds, random axes, pivots on the part), so this module needs
+nothing above the articulation package (no prior).
 """
 
 from __future__ import annotations
@@ -15,20 +17,29 @@ import time
 import numpy as np
 import torch
 
+from hiddenkin.articulation.belief import BeliefConfig, init_belief, update_belief
+from hiddenkin.articulation.entropy import belief_entropy
+from hiddenkin.articulation.fit import fused_available, trimmed_stats
+from hiddenkin.articulation.flow import belief_flow
+from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+
 __all__ = ["compile_kernels"]
+
+
+def _spread(points: torch.Tensor, k: int, gen: torch.Generator) -> Hypotheses:
+    """``k`` particles per batch row of ``points`` ``(N, P, 3)``: every type, random axes,
+    pivots on the part (the shapes and dtypes a prior gives, not its distribution)."""
+    n, dt = points.shape[0], points.dtype
+    types = (torch.arange(k) % 3).expand(n, k).clone()
+    axis = torch.randn(n, k, 3, generator=gen, dtype=dt)
+    pick = torch.randint(points.shape[1], (n, k), generator=gen)
+    pivot = torch.gather(points, 1, pick[..., None].expand(n, k, 3))
+    return Hypotheses.create(types, axis, pivot, points.mean(1))
 
 
 def compile_kernels(verbose: bool = True) -> float:
     """Run every fused path once per dtype; returns the seconds it took (0 without Numba)."""
-    from hiddenkin.articulation.belief import BeliefConfig, init_belief, update_belief
-    from hiddenkin.articulation.entropy import belief_entropy
-    from hiddenkin.articulation.fit import fused_available, trimmed_stats
-    from hiddenkin.articulation.flow import belief_flow
-    from hiddenkin.articulation.joints import JointType
-    from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
-    from hiddenkin.priors.base import PartObservation
-    from hiddenkin.priors.uniform import UniformPrior
-
     if not fused_available():
         if verbose:
             print("numba is not installed: the belief runs on its torch path")
@@ -39,22 +50,22 @@ def compile_kernels(verbose: bool = True) -> float:
     joint = random_joint(rng, pts, frame, JointType.REVOLUTE)
     tracks = make_tracks(pts, joint, np.linspace(0, 0.3, 4), TrackNoise(sigma=0.002), rng)
     for dtype in (torch.float32, torch.float64):
-        obs = PartObservation(torch.tensor(pts[None], dtype=dtype))
+        part = torch.tensor(pts[None], dtype=dtype)
         gen = torch.Generator().manual_seed(0)
-        state = init_belief(UniformPrior().sample(obs, 16, gen).to(dtype=dtype))
+        state = init_belief(_spread(part, 16, gen))
         for f in tracks:
             state, _ = update_belief(state, torch.tensor(f[None], dtype=dtype), BeliefConfig(), gen)
         h = state.hypotheses
         belief_entropy(h)
-        belief_flow(h, obs.part_points, None)
+        belief_flow(h, part, None)
         x = torch.tensor(tracks[0][None], dtype=dtype)
         y = torch.tensor(tracks[-1][None], dtype=dtype)
         trimmed_stats(x, y)
         trimmed_stats(x, y, torch.ones(x.shape[:2], dtype=torch.float64))
     # The threaded update (BeliefConfig.threads > 1), float32 as the environments run it.
-    obs = PartObservation(torch.tensor(np.stack([pts, pts]), dtype=torch.float32))
+    part = torch.tensor(np.stack([pts, pts]), dtype=torch.float32)
     gen = torch.Generator().manual_seed(0)
-    state = init_belief(UniformPrior().sample(obs, 16, gen))
+    state = init_belief(_spread(part, 16, gen))
     for f in tracks:
         f2 = torch.tensor(np.stack([f, f]), dtype=torch.float32)
         state, _ = update_belief(state, f2, BeliefConfig(threads=2), gen)

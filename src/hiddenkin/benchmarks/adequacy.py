@@ -23,7 +23,6 @@ from collections import Counter
 import numpy as np
 import torch
 
-from hiddenkin.articulation.estimate import estimate_from_tracks
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.synthetic import (
     TrackNoise,
@@ -34,6 +33,7 @@ from hiddenkin.articulation.synthetic import (
     two_part_tracks,
 )
 from hiddenkin.articulation.tracks import Tracks, TracksError
+from hiddenkin.estimate import estimate_from_tracks
 
 __all__ = ["run", "CASES"]
 

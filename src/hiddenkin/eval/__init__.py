@@ -7,5 +7,5 @@ estimation table (Markdown and LaTeX, mean +- std over seeds) and per-run plots.
   in a folder;
 - :func:`hiddenkin.eval.plots.plot_run`: entropy and axis error against the step (median
   and interquartile band over episodes);
-- ``hiddenkin eval estimation`` (:mod:`hiddenkin.eval.commands`): the grid, with progress.
+- ``hiddenkin eval estimation`` (:mod:`hiddenkin.commands.eval`): the grid, with progress.
 """

@@ -2,7 +2,7 @@
 
 A RealSense recording holds colour, depth aligned to colour and the colour camera info
 (topics default to the RealSense ROS wrapper's, see
-:data:`hiddenkin.perception.commands.DEFAULT_TOPICS`). Depth in ``16UC1`` / ``mono16`` is
+:data:`DEFAULT_TOPICS`). Depth in ``16UC1`` / ``mono16`` is
 read as millimetres (``depth_scale = 0.001``), ``32FC1`` as metres. Each depth frame is
 paired with the colour frame nearest in time. Optional topics written by
 :func:`write_bag`: ``/hiddenkin/mask`` (``mono8``, the frame-0 target mask) and
@@ -17,7 +17,14 @@ import numpy as np
 
 from hiddenkin.perception.sequence import Intrinsics, RGBDSequence, SequenceError
 
-__all__ = ["open_bag", "write_bag", "MASK_TOPIC", "POSE_TOPIC"]
+__all__ = ["open_bag", "write_bag", "DEFAULT_TOPICS", "MASK_TOPIC", "POSE_TOPIC"]
+
+DEFAULT_TOPICS = (
+    "/camera/color/image_raw",
+    "/camera/aligned_depth_to_color/image_raw",
+    "/camera/color/camera_info",
+)
+"""RealSense ROS wrapper topics: colour, depth aligned to colour, colour camera info."""
 
 MASK_TOPIC = "/hiddenkin/mask"
 POSE_TOPIC = "/hiddenkin/camera_pose"
@@ -176,8 +183,6 @@ def write_bag(
         topics: colour, depth and camera-info topics (default: RealSense's).
     """
     from rosbags.rosbag1 import Writer
-
-    from hiddenkin.perception.commands import DEFAULT_TOPICS
 
     ct, dt, it = topics or DEFAULT_TOPICS
     ts = _typestore(True)

@@ -45,8 +45,8 @@ def score(est, truth: dict) -> dict:
 
 def evaluate_folder(folder: Path) -> dict:
     """Track, estimate and score one recorded sequence."""
-    from hiddenkin.articulation.estimate import estimate_from_tracks
     from hiddenkin.articulation.tracks import Tracks, load_tracks
+    from hiddenkin.estimate import estimate_from_tracks
     from hiddenkin.perception.segment import MaskFile
     from hiddenkin.perception.sequence import open_sequence
     from hiddenkin.perception.track import track_sequence

@@ -178,7 +178,7 @@ def record_episode(
     Returns:
         The ``truth.json`` content.
     """
-    from hiddenkin.articulation.estimate import save_tracks
+    from hiddenkin.articulation.tracks import save_tracks
     from hiddenkin.envs.config import OpenPartConfig
     from hiddenkin.envs.task import OpenPartEnv
     from hiddenkin.experts.scripted import ScriptedExpert

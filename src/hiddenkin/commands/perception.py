@@ -7,14 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-__all__ = ["register", "tracks_from_sequence", "is_sequence", "DEFAULT_TOPICS"]
+__all__ = ["register", "tracks_from_sequence", "is_sequence"]
 
-DEFAULT_TOPICS = (
-    "/camera/color/image_raw",
-    "/camera/aligned_depth_to_color/image_raw",
-    "/camera/color/camera_info",
-)
-"""RealSense ROS wrapper topics: colour, depth aligned to colour, colour camera info."""
+_TOPIC_FLAGS = ("color_topic", "depth_topic", "info_topic")
+"""The bag-topic flags; unset (None) means :data:`hiddenkin.perception.bag.DEFAULT_TOPICS`
+(read when a bag is opened, so that registering these commands imports nothing heavy)."""
 
 
 def is_sequence(path: str | Path) -> bool:
@@ -53,14 +50,11 @@ def _segmenter(args: argparse.Namespace):
 def _open(args: argparse.Namespace, path: str):
     p = Path(path)
     if p.suffix in (".bag", ".mcap", ".db3") or (p.is_dir() and (p / "metadata.yaml").exists()):
-        from hiddenkin.perception.bag import open_bag
+        from hiddenkin.perception.bag import DEFAULT_TOPICS, open_bag
 
-        return open_bag(
-            p,
-            color_topic=getattr(args, "color_topic", DEFAULT_TOPICS[0]),
-            depth_topic=getattr(args, "depth_topic", DEFAULT_TOPICS[1]),
-            info_topic=getattr(args, "info_topic", DEFAULT_TOPICS[2]),
-        )
+        given = (getattr(args, k, None) for k in _TOPIC_FLAGS)
+        topics = [t or d for t, d in zip(given, DEFAULT_TOPICS, strict=True)]
+        return open_bag(p, *topics)
     from hiddenkin.perception.sequence import open_sequence
 
     return open_sequence(p)
@@ -141,11 +135,9 @@ def add_input_flags(p: argparse.ArgumentParser) -> None:
         choices=("icp", "plane", "gicp", "vgicp", "open3d-gicp", "open3d-plane", "naive"),
         help="registration backend (default: small_gicp point-to-point ICP)",
     )
-    g.add_argument("--color-topic", default=DEFAULT_TOPICS[0], help="bag colour topic")
-    g.add_argument(
-        "--depth-topic", default=DEFAULT_TOPICS[1], help="bag depth topic (aligned to colour)"
-    )
-    g.add_argument("--info-topic", default=DEFAULT_TOPICS[2], help="bag camera-info topic")
+    g.add_argument("--color-topic", default=None, help="bag colour topic")
+    g.add_argument("--depth-topic", default=None, help="bag depth topic (aligned to colour)")
+    g.add_argument("--info-topic", default=None, help="bag camera-info topic")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

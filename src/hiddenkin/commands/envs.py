@@ -9,7 +9,7 @@ __all__ = ["register", "check_all"]
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from hiddenkin.envs.demo import run_demo
+    from hiddenkin.commands.demo import run_demo
 
     summary = run_demo(
         out=args.out,
@@ -30,7 +30,7 @@ def _demo(args: argparse.Namespace) -> int:
             f"success={o['success']}, final q={o['final_q']:.3f} {o['final_q_unit']}{extra}"
         )
     if args.policy != "none":
-        from hiddenkin.envs.demo import joint_edit_pair
+        from hiddenkin.commands.demo import joint_edit_pair
         from hiddenkin.learning.demo import run_policy_demo
 
         original, edited, _ = joint_edit_pair(args.seed)

@@ -1,14 +1,17 @@
-"""Offline articulation estimation from recorded tracks (a real robot's first use).
+"""Offline articulation estimation from recorded tracks (a real robot's first use): what
+``hiddenkin estimate`` runs.
 
-The tracks file format and its loading live in :mod:`hiddenkin.articulation.tracks`
-(re-exported here). :func:`estimate_from_tracks` runs the belief over every frame and
+It combines a prior (:mod:`hiddenkin.priors`) with the belief
+(:mod:`hiddenkin.articulation`), so it sits in the layer above both. The tracks file
+format and its loading live in :mod:`hiddenkin.articulation.tracks`.
+:func:`estimate_from_tracks` runs the belief over every frame and
 reports, beside the estimate, whether the data could support one
 (:mod:`hiddenkin.articulation.evidence`): ``status`` is ``"ok"``, ``"no_motion_observed"``,
 ``"insufficient_points"`` (``type`` is then None: nothing was observed) or ``"poor_fit"``
 (``cause`` names why), with the frames and points used, the noise estimate and the inlier
 fraction.
 
-This module imports neither MuJoCo nor a learning library.
+Nothing here imports MuJoCo or a learning library.
 """
 
 from __future__ import annotations
@@ -26,19 +29,11 @@ import torch
 from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.evidence import Evidence, EvidenceConfig
 from hiddenkin.articulation.joints import JointType
-from hiddenkin.articulation.tracks import (
-    Tracks,
-    TracksError,
-    check_units,
-    load_tracks,
-    save_tracks,
-)
+from hiddenkin.articulation.metrics import point_estimate
+from hiddenkin.articulation.tracks import Tracks, check_units
+from hiddenkin.priors import PartObservation, get_prior
 
 __all__ = [
-    "Tracks",
-    "TracksError",
-    "load_tracks",
-    "save_tracks",
     "EstimateResult",
     "estimate_from_tracks",
     "MAX_PARTICLES",
@@ -94,21 +89,6 @@ class EstimateResult:
         return json.dumps(d)
 
 
-def make_prior(name: str, **kw):
-    """The prior named ``name`` (``uniform`` always; others when their package provides)."""
-    try:
-        from hiddenkin.priors import get_prior
-    except ImportError:
-        get_prior = None
-    if get_prior is not None:
-        return get_prior(name, **kw)
-    if name != "uniform":
-        raise ValueError(f"unknown prior {name!r}; available: uniform")
-    from hiddenkin.priors.uniform import UniformPrior
-
-    return UniformPrior(**kw)
-
-
 def _check_run(particles: int, seed: int, sigma: float | None) -> None:
     if isinstance(particles, bool) or not isinstance(particles, int | np.integer):
         raise TypeError(f"particles must be an int, got {type(particles).__name__}")
@@ -152,12 +132,10 @@ def estimate_from_tracks(
         The final point estimate, the per-step entropy and the evidence outcome.
 
     Raises:
-        TracksError: coordinates implausible for metres (the message names ``--units``).
+        hiddenkin.articulation.tracks.TracksError: coordinates implausible for metres (the
+            message names ``--units``).
         ValueError: ``particles``, ``seed`` or ``sigma`` out of range.
     """
-    from hiddenkin.articulation.metrics import point_estimate
-    from hiddenkin.priors.base import PartObservation
-
     _check_run(particles, seed, sigma)
     check_units(tracks)
     cfg = config or BeliefConfig()
@@ -176,7 +154,7 @@ def estimate_from_tracks(
         batch(tracks.handle_pos),
         batch(tracks.handle_dir),
     )
-    hyps = make_prior(prior).sample(obs, particles, gen)
+    hyps = get_prior(prior).sample(obs, particles, gen)
     belief = ArticulationBelief(hyps, cfg, generator=gen)
     entropy = [float(belief.entropy()[0])]
     history = [belief.type_probs()[0].tolist()]

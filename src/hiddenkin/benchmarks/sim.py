@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m hiddenkin.sim.bench [--repeats 200] [--json]
+    python -m hiddenkin.benchmarks.sim [--repeats 200] [--json]
 
 For each robot, on a procedural door held by the scripted expert mid-opening (contacts
 active), it times (median over repeats, ``time.perf_counter``):
@@ -115,7 +115,7 @@ def bench_target(args) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m hiddenkin.sim.bench",
+        prog="python -m hiddenkin.benchmarks.sim",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

@@ -349,7 +349,7 @@ def _manipulation(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``eval`` command group."""
-    from hiddenkin.argtypes import int_range
+    from hiddenkin.commands.argtypes import int_range
 
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
     sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")

@@ -7,12 +7,12 @@ import os
 import sys
 from pathlib import Path
 
-from hiddenkin.argtypes import SEED_MAX, float_range, int_range
+from hiddenkin.commands.argtypes import SEED_MAX, float_range, int_range
 
 # Exit status of ``hiddenkin estimate`` when the data cannot support an estimate
 # (status insufficient_points or poor_fit); 2 is a usage or input error.
 EXIT_NO_ESTIMATE = 3
-_MAX_PARTICLES = 20_000  # hiddenkin.articulation.estimate.MAX_PARTICLES (checked there too)
+_MAX_PARTICLES = 20_000  # hiddenkin.estimate.MAX_PARTICLES (checked there too)
 
 
 def _plot_path(path: str | None) -> Path | None:
@@ -63,8 +63,8 @@ def _estimate(args: argparse.Namespace) -> int:
     check_units(tracks, args.units)
     plot = _plot_path(args.plot)
     from hiddenkin.articulation.belief import BeliefConfig
-    from hiddenkin.articulation.estimate import estimate_from_tracks, plot_estimate
     from hiddenkin.articulation.evidence import HARD_STATUSES
+    from hiddenkin.estimate import estimate_from_tracks, plot_estimate
 
     kw = {} if args.temperature is None else {"temperature": args.temperature}
     cfg = BeliefConfig(mode=args.mode, opening_only=not args.both_directions, **kw)
@@ -92,10 +92,10 @@ def _estimate(args: argparse.Namespace) -> int:
 
 def _load_input(args: argparse.Namespace):
     """Tracks from a ``TRACKS.npz``, or tracked from an RGB-D sequence folder / ROS bag."""
-    from hiddenkin.articulation.estimate import Tracks, load_tracks
+    from hiddenkin.articulation.tracks import Tracks, load_tracks
 
     try:
-        from hiddenkin.perception.commands import is_sequence, tracks_from_sequence
+        from hiddenkin.commands.perception import is_sequence, tracks_from_sequence
     except ImportError:
         return load_tracks(args.tracks, units=args.units)
     if not is_sequence(args.tracks):
