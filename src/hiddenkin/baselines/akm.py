@@ -38,9 +38,9 @@ from typing import Any, Protocol
 import numpy as np
 
 from hiddenkin.articulation.metrics import JointEstimate
-from hiddenkin.baselines.hsaur import _box, candidate_directions
+from hiddenkin.baselines.hsaur import candidate_directions, oriented_box
 from hiddenkin.baselines.wang import fit_joint
-from hiddenkin.experts.flow_following import MotionFollower, MotionLoopConfig
+from hiddenkin.controllers.motion import MotionFollower, MotionLoopConfig, initial_part_observation
 
 __all__ = ["AKMConfig", "AKM", "FeatureExtractor", "GeometricFeatures", "affordance_scores"]
 
@@ -57,7 +57,7 @@ class GeometricFeatures:
     """Hand-crafted geometric features in the part's box frame (module docstring)."""
 
     def __call__(self, points: np.ndarray, handle: np.ndarray) -> np.ndarray:
-        centre, rot, half = _box(points)
+        centre, rot, half = oriented_box(points)
         loc = (points - centre) @ rot  # columns of rot sorted by extent: width, height, depth
         h = (handle - centre) @ rot
         size = float(np.linalg.norm(half[:2]))
@@ -127,8 +127,6 @@ class AKM(MotionFollower):
 
     def start(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
         c = self.config
-        from hiddenkin.experts.flow_following import initial_part_observation
-
         pts = initial_part_observation(obs, self.grasp).part_points[0].numpy()
         if len(pts) > c.num_contacts:
             pts = pts[rng.choice(len(pts), c.num_contacts, replace=False)]

@@ -8,7 +8,7 @@ every method through this interface with the same objects, robot, masks, budget 
 metrics.
 
 Privileged access: a method may read the environment only through the grasp primitive
-(:class:`hiddenkin.experts.flow_following.GraspPrimitive`: the handle pose and the front
+(:class:`hiddenkin.controllers.grasp.GraspPrimitive`: the handle pose and the front
 normal, the same grasp every method gets). It never reads the true joint.
 """
 
@@ -73,7 +73,10 @@ def make_method(name: str, **kw: Any) -> EstimationMethod:
         ValueError: for an unknown name (the message lists the choices).
     """
     if name == "ours":
-        from hiddenkin.experts.flow_following import FlowFollowingConfig, FlowFollowingController
+        from hiddenkin.controllers.flow_following import (
+            FlowFollowingConfig,
+            FlowFollowingController,
+        )
 
         return FlowFollowingController(FlowFollowingConfig(**kw))
     if name == "prior-only":

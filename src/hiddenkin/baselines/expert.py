@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from hiddenkin.articulation.metrics import JointEstimate
+from hiddenkin.experts.scripted import ScriptedExpert
 
 __all__ = ["PrivilegedExpert"]
 
@@ -23,8 +24,6 @@ class PrivilegedExpert:
     name = "expert"
 
     def reset(self, env: Any, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
-        from hiddenkin.experts.scripted import ScriptedExpert
-
         self.expert = ScriptedExpert(env.scene)
         jw = env.scene.joint_world()
         onehot = torch.zeros(1, 3, dtype=torch.float64)

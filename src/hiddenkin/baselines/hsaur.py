@@ -36,15 +36,17 @@ import mujoco
 import numpy as np
 import torch
 
+from hiddenkin.articulation.entropy import belief_entropy
 from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.articulation.metrics import JointEstimate, point_estimate
-from hiddenkin.experts.flow_following import (
+from hiddenkin.controllers.motion import (
     MotionFollower,
     MotionLoopConfig,
     initial_part_observation,
 )
+from hiddenkin.priors import get_prior
 
-__all__ = ["HSaurConfig", "HSaur", "candidate_directions", "simulate_pushes"]
+__all__ = ["HSaurConfig", "HSaur", "candidate_directions", "oriented_box", "simulate_pushes"]
 
 _DT = torch.float64
 
@@ -120,7 +122,7 @@ def candidate_directions(normal: np.ndarray) -> np.ndarray:
     return np.stack(dirs)
 
 
-def _box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def oriented_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Oriented bounding box of ``(P, 3)`` points: centre, rotation (columns), half sizes."""
     c = points.mean(0)
     _, _, vt = np.linalg.svd(points - c, full_matrices=False)
@@ -196,7 +198,7 @@ def simulate_pushes(
     Returns:
         ``(D, K, 3)`` displacements (m).
     """
-    centre, rot, half = _box(part_points)
+    centre, rot, half = oriented_box(part_points)
     model = mujoco.MjModel.from_xml_string(_model_xml(h, centre, rot, half, cfg))
     data = mujoco.MjData(model)
     k = h.num_particles
@@ -233,8 +235,6 @@ class HSaur(MotionFollower):
         super().__init__(config or HSaurConfig())
 
     def start(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
-        from hiddenkin.priors import get_prior
-
         c = self.config
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         po = initial_part_observation(obs, self.grasp)
@@ -282,8 +282,6 @@ class HSaur(MotionFollower):
         return self._readouts["estimate"]
 
     def readout(self) -> dict[str, Any]:
-        from hiddenkin.articulation.entropy import belief_entropy
-
         if "entropy" not in self._readouts:
             self._readouts["entropy"] = float(belief_entropy(self.h)[0])
         return {"entropy": self._readouts["entropy"], "phase": self.phase}

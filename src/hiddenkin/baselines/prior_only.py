@@ -3,7 +3,7 @@
 The paper's ablation samples particles from the prior and freezes their hypotheses and
 weights, deriving the flow from the same estimate throughout the episode. Here: the same
 prior, grasp, normal probe and flow following as ``ours``
-(:class:`hiddenkin.experts.flow_following.FlowFollowingController`), with
+(:class:`hiddenkin.controllers.flow_following.FlowFollowingController`), with
 ``update_belief=False`` (only the anchor frame is folded in, which moves no particle).
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from hiddenkin.experts.flow_following import FlowFollowingConfig, FlowFollowingController
+from hiddenkin.controllers.flow_following import FlowFollowingConfig, FlowFollowingController
 
 __all__ = ["PriorOnly"]
 

@@ -24,7 +24,7 @@ import torch
 from hiddenkin.articulation.fit import rigid_fit_numpy, screw_from_rigid
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import JointEstimate
-from hiddenkin.experts.flow_following import MotionFollower, MotionLoopConfig
+from hiddenkin.controllers.motion import MotionFollower, MotionLoopConfig
 
 __all__ = ["WangConfig", "fit_joint", "WangOnline"]
 

@@ -356,7 +356,7 @@ class OpenPartEnv(gym.Env):
         rot = d.xmat[bid].reshape(3, 3)
         return d.xpos[bid] + rot @ self._handle_local, rot @ self._normal_local
 
-    def _reward_inputs(self) -> tuple:
+    def reward_inputs(self) -> tuple:
         """``(approach, front normal, grasp centre, handle centre, q, bonus threshold,
         bonus paid)`` of the current state: the arguments of ``task_reward``."""
         d, s = self.scene.data, self.scene
@@ -376,7 +376,7 @@ class OpenPartEnv(gym.Env):
         """The paper's task reward of the current state (pays the bonus at most once).
 
         ``step`` computes the same terms for a batch of environments (``step_envs``)."""
-        a, n, g, h, q, thr, paid = self._reward_inputs()
+        a, n, g, h, q, thr, paid = self.reward_inputs()
         terms = task_reward(
             a, n, g, h, np.float64(q), np.float64(thr), np.bool_(paid), self.config.reward
         )
@@ -428,8 +428,9 @@ class OpenPartEnv(gym.Env):
         cloud[:, 3:] = pc.rgb[idx]
         mask[:] = self._target_lut[pc.body_id[idx]]
 
-    def _pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """A fresh ``(P, 6)`` cloud and ``(P,)`` target mask of the current state."""
+    def render_pointcloud(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A fresh ``(P, 6)`` cloud and ``(P,)`` target mask of the current state, whatever
+        ``obs_mode`` is (the evaluation harness gives every method the first one)."""
         p = self.config.num_points
         cloud, mask = np.empty((p, 6), np.float32), np.empty(p, np.int8)
         self._pointcloud_into(cloud, mask, rng)
@@ -493,6 +494,54 @@ class OpenPartEnv(gym.Env):
             raise ValueError("action quaternion (entries 3..6) must not be zero")
         return a[:3], a[3:7] / n, a[7:9]
 
+    # -- the step, in the parts that step_envs runs for a batch --------------------------
+    def use_observation_buffer(self, rows: dict[str, np.ndarray]) -> None:
+        """Write observations into ``rows`` (one array per group, e.g. a vector env's row
+        views) from now on, instead of this environment's own buffer."""
+        self._obs_buf = rows
+
+    def begin_step(self, action) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The checked action (position, unit quaternion, fingers) of a step.
+
+        Raises:
+            RuntimeError: the episode has ended (or was never reset).
+            ValueError: a malformed action.
+        """
+        if self._needs_reset:
+            raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
+        return self._check_action(action)
+
+    def advance(self, checked: tuple[np.ndarray, np.ndarray, np.ndarray]) -> bool:
+        """Set the robot's targets and run one control step of physics; returns whether
+        the physics faulted (the episode then needs a reset)."""
+        s = self.scene
+        s.robot.set_targets(s.data, *checked)  # checked by begin_step: finite, unit, in bounds
+        self._t += 1
+        if s.step(self.config.control_substeps):
+            self._needs_reset = True
+            return True
+        return False
+
+    @property
+    def out_of_time(self) -> bool:
+        """Whether the episode has run ``episode_length`` control steps."""
+        return self._t >= self.config.episode_length
+
+    @property
+    def success_threshold(self) -> float:
+        """Opening (rad or m) past which the episode counts as a success."""
+        return self._success_threshold
+
+    def write_observation(self) -> None:
+        """Observe the current state into the observation buffer."""
+        self._observe_into(self._obs_buf)
+
+    def end_step(self, bonus_paid: bool, ended: bool) -> None:
+        """Record the step's reward bookkeeping; ``ended``: the episode needs a reset."""
+        self._bonus_paid = bool(bonus_paid)
+        if ended:
+            self._needs_reset = True
+
     def step(self, action):
         r = step_envs([self], [action])
         obs = {k: v.copy() for k, v in self._obs_buf.items()}
@@ -551,10 +600,11 @@ _STEP_FLAGS = ("fault", "success", "terminated", "truncated", "bonus_paid")
 def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.ndarray]:
     """Step environments in lock step: every action is checked first, then each robot
     acts and its physics runs, then one batched reward call covers them all, and each
-    environment writes its observation into its ``_obs_buf`` in place.
+    environment writes its observation into its buffer in place (the parts are the
+    environment's ``begin_step``, ``advance``, ``write_observation`` and ``end_step``).
 
     The environments must share one reward configuration (a vector env's do). A physics
-    fault leaves that environment's ``_obs_buf`` at its last observation.
+    fault leaves that environment's buffer at its last observation.
 
     Returns:
         ``(N,)`` arrays: ``reward``, ``q``, ``dq`` (NaN on a fault), ``reward_rot``,
@@ -565,31 +615,22 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
         (``hiddenkin.envs.rewards.weighted_sum``).
     """
     n = len(envs)
-    checked = []
-    for i, e in enumerate(envs):
-        if e._needs_reset:
-            raise RuntimeError("step() on an ended episode (or before reset()); call reset()")
-        checked.append(e._check_action(actions[i]))
+    checked = [e.begin_step(actions[i]) for i, e in enumerate(envs)]
     floats, flags = np.zeros((len(_STEP_FLOATS), n)), np.zeros((len(_STEP_FLAGS), n), bool)
     out = dict(zip(_STEP_FLOATS, floats, strict=True)) | dict(zip(_STEP_FLAGS, flags, strict=True))
     vecs, extra = np.zeros((4, n, 3)), np.zeros((2, n))
     inputs = [*vecs, out["q"], extra[0], extra[1].astype(bool)]
     for i, e in enumerate(envs):
-        s = e.scene
-        d = s.data
-        s.robot.set_targets(d, *checked[i])  # checked above: finite, unit, in bounds
-        e._t += 1
-        if s.step(e.config.control_substeps):
-            e._needs_reset = True
+        if e.advance(checked[i]):
             out["fault"][i] = out["terminated"][i] = True
             out["q"][i] = out["dq"][i] = math.nan
             continue
-        out["truncated"][i] = e._t >= e.config.episode_length
-        for arr, v in zip(inputs, e._reward_inputs(), strict=True):
+        out["truncated"][i] = e.out_of_time
+        for arr, v in zip(inputs, e.reward_inputs(), strict=True):
             arr[i] = v
-        out["dq"][i] = d.qvel[s.target_dof_adr]
-        out["success"][i] = out["q"][i] > e._success_threshold
-        e._observe_into(e._obs_buf)
+        out["dq"][i] = e.scene.data.qvel[e.scene.target_dof_adr]
+        out["success"][i] = out["q"][i] > e.success_threshold
+        e.write_observation()
     live = ~out["fault"]
     terms = task_reward(*inputs, envs[0].config.reward)
     for k, v in (
@@ -602,9 +643,6 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
     out["bonus_paid"] = live & terms.bonus_paid
     out["terms"] = {k: np.where(live, v, 0.0) for k, v in terms.named().items()}
     for i in np.flatnonzero(live):
-        e = envs[i]
-        e._bonus_paid = bool(terms.bonus_paid[i])
-        out["terminated"][i] = out["success"][i] and e.config.terminate_on_success
-        if out["terminated"][i] or out["truncated"][i]:
-            e._needs_reset = True
+        out["terminated"][i] = out["success"][i] and envs[i].config.terminate_on_success
+        envs[i].end_step(terms.bonus_paid[i], out["terminated"][i] or out["truncated"][i])
     return out

@@ -91,7 +91,7 @@ class HiddenkinVecEnv:
             for k, sp in self.single_observation_space.spaces.items()
         }
         for i, e in enumerate(self.envs):
-            e._obs_buf = {k: v[i] for k, v in self._buf.items()}
+            e.use_observation_buffer({k: v[i] for k, v in self._buf.items()})
         self._started = False
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, torch.Tensor], dict]:

@@ -230,7 +230,7 @@ def _make_env(objs: list, cfg: HarnessConfig):
 
 def _first_cloud(env, obs: dict) -> dict:
     """Add the first observation's cloud and target mask (rendered once per episode)."""
-    cloud, mask = env._pointcloud(env.np_random)
+    cloud, mask = env.render_pointcloud(env.np_random)
     return {**obs, "pointcloud": cloud, "pointcloud_mask": mask}
 
 

@@ -353,7 +353,7 @@ class ScriptedExpert:
         self.t_phase += 1
         if self.phase != "done" and sc.target_q() >= self._goal():
             self.hold = (cur_p, cur_q)  # open enough (whatever the phase): stop here
-            self._goto("done")
+            self.goto("done")
         if self.phase in ("pregrasp", "approach"):
             gp, gq = self.grasp_pose()
             a = rotate(gq, np.array([0.0, 0.0, 1.0]))
@@ -370,7 +370,7 @@ class ScriptedExpert:
             err = np.linalg.norm(goal - cur_p)
             aerr = quat_angle(gq, cur_q)
             if (err < tol and aerr < c.ang_tol) or self.t_phase > c.reach_timeout:
-                self._goto("approach" if self.phase == "pregrasp" else "close")
+                self.goto("approach" if self.phase == "pregrasp" else "close")
             return p, q, opened
         if self.phase == "close":
             gp, gq = self.grasp_pose()
@@ -380,7 +380,7 @@ class ScriptedExpert:
                 self.grasp_offset = (rotate(inv, cur_p - hp), quat_mul(inv, cur_q))
                 self.grasp_q = (sc.target_q(), cur_q)
                 self.q_cmd = None
-                self._goto("open")
+                self.goto("open")
             return gp, gq, closed
         if self.phase == "open":
             return self._open_step(cur_p, cur_q)
@@ -388,7 +388,8 @@ class ScriptedExpert:
         p, q = self.hold if self.hold is not None else (cur_p, cur_q)
         return p, q, closed
 
-    def _goto(self, phase: str) -> None:
+    def goto(self, phase: str) -> None:
+        """Enter ``phase`` now (the grasp primitive restarts at ``"pregrasp"`` to regrasp)."""
         self.phase = phase
         self.t_phase = 0
 
@@ -408,13 +409,13 @@ class ScriptedExpert:
         if np.linalg.norm(want_p - cur_p) > c.lost_dist:
             if self.retries < c.max_retries:
                 self.retries += 1
-                self._goto("pregrasp")
+                self.goto("pregrasp")
                 return cur_p, cur_q, np.full(2, FINGER_MAX)
-            self._goto("done")
+            self.goto("done")
         q_now = sc.target_q()
         if q_now >= self._goal():
             self.hold = (cur_p, cur_q)
-            self._goto("done")
+            self.goto("done")
             return cur_p, cur_q, closed
         j = sc.joint_world()
         rev = j.type == JointType.REVOLUTE

@@ -7,12 +7,9 @@ import pytest
 
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.assets import load_split
+from hiddenkin.controllers.flow_following import FlowFollowingConfig, FlowFollowingController
+from hiddenkin.controllers.motion import part_motion
 from hiddenkin.eval.harness import HarnessConfig, _make_env, run_episode
-from hiddenkin.experts.flow_following import (
-    FlowFollowingConfig,
-    FlowFollowingController,
-    part_motion,
-)
 
 
 @pytest.mark.parametrize(

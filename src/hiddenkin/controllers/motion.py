@@ -1,109 +1,42 @@
-"""A belief-driven controller without learning (FlowBot3D-style): follow the posterior flow.
+"""The motion loop that every acting method shares: grasp, probe, follow a direction, stop.
 
-Episode, per step:
-
-1. ``grasp``: the grasp primitive (:class:`GraspPrimitive`, the scripted expert's
-   pre-grasp / approach / close phases) takes the handle. It reads the handle pose and
-   the front normal (the same privileged grasp every method gets), never the joint.
-2. ``probe``: until the tracks show motion, the grasp point is pulled straight out along
-   the outward front normal (a small, safe motion that opens both doors and drawers
-   from closed); if that moves nothing within ``probe_steps``, the pull tries the front's
-   in-plane directions in turn (sideways both ways, up, down: a sliding door).
-3. ``follow``: the grasp point moves by ``step`` along the normalised belief flow
-   evaluated at the grasp point (re-evaluated every step); the hand turns with the part
-   (the rotation of a robust rigid fit of the tracks since the first frame).
-4. ``done``: the part is open (rigid-fit angle or slide past the goal), or it stalled.
-
-The belief folds in the env's ``tracks`` at every step once the hand holds the handle
-(the first observation is the anchor; while the hand reaches, no force acts on the part and
-its frames are skipped, see ``FlowFollowingConfig.update_while_reaching``).
-The prior is ``get_prior(config.prior)`` sampled from the first observation: the target
-part's points of the first cloud (world frame) and the handle cue of the grasp.
-
-If the hand loses the handle (it is farther than ``lost_dist`` from where the tracks say
-the grasp point is), the grasp primitive takes the handle again (``max_retries`` times).
+:class:`MotionFollower` runs the episode (see :mod:`hiddenkin.controllers.flow_following`
+for the phases); a method subclasses it and gives the direction to follow, how to fold in
+a frame and its joint estimate. Wang et al., AKM and H-SAUR (``hiddenkin.baselines``) and
+the belief-driven controller all run this loop with their own :class:`MotionLoopConfig`
+subclass.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.fit import rigid_fit_numpy
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import JointEstimate
-from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
+from hiddenkin.controllers.grasp import FAST_GRASP, GraspPrimitive
+from hiddenkin.experts.scripted import ExpertConfig
+from hiddenkin.priors import PartObservation
 from hiddenkin.sim.robots import FINGER_MAX
-from hiddenkin.sim.transforms import mat_to_quat, quat_mul, rotate
+from hiddenkin.sim.transforms import mat_to_quat, quat_mul
 
 __all__ = [
-    "FAST_GRASP",
-    "GraspPrimitive",
     "PartMotion",
     "part_motion",
+    "rigid_motion",
     "initial_part_observation",
     "follow_action",
     "probe_directions",
-    "MotionFollower",
     "MotionLoopConfig",
-    "FlowFollowingConfig",
-    "FlowFollowingController",
+    "MotionFollower",
 ]
 
 _DT = torch.float64
-
-FAST_GRASP = ExpertConfig(
-    pregrasp_dist=0.08,
-    max_lin_step=0.08,
-    approach_step=0.03,
-    pos_tol=0.015,
-    close_steps=6,
-    reach_timeout=25,
-)
-"""Grasp primitive settings shared by every method (a quicker reach than the expert's)."""
-
-
-class GraspPrimitive:
-    """Take the handle with the scripted expert's reach phases; report when it holds it.
-
-    Only the expert's ``pregrasp``, ``approach`` and ``close`` phases run; they read the
-    handle pose and the front normal from the scene. The joint is never read.
-
-    Args:
-        scene: the episode's scene (``env.scene``).
-        config: reach settings.
-    """
-
-    def __init__(self, scene: Any, config: ExpertConfig = FAST_GRASP):
-        self.expert = ScriptedExpert(scene, config)
-        self.scene = scene
-        self.normal0 = np.asarray(scene.front_normal_world(), float)
-        hp, hq = scene.handle_world()
-        self.handle_pos0 = np.asarray(hp, float)
-        self.handle_dir0 = np.asarray(rotate(hq, np.array([0.0, 0.0, 1.0])), float)
-
-    @property
-    def holding(self) -> bool:
-        """Whether the fingers have closed on the handle (the expert reached ``open``)."""
-        return self.expert.phase not in ("pregrasp", "approach", "close")
-
-    def act(self) -> np.ndarray:
-        """The reach action ``(9,)``."""
-        p, q, f = self.expert.act()
-        return np.concatenate([p, q, f])
-
-    def regrasp(self) -> None:
-        """Let go and take the handle again from its current pose."""
-        self.expert._goto("pregrasp")
-
-    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Current ``ee`` position ``(3,)`` and quaternion ``(4,)``."""
-        return self.scene.robot.ee_pose(self.scene.data)
 
 
 @dataclass(frozen=True)
@@ -131,10 +64,11 @@ def part_motion(initial: np.ndarray, current: np.ndarray, min_points: int = 6) -
     if ok.sum() < min_points:
         return PartMotion(np.eye(3), np.zeros(3), 0.0, False)
     r, t, _, _ = rigid_fit_numpy(initial, current)
-    return _motion(r, t)
+    return rigid_motion(r, t)
 
 
-def _motion(r: np.ndarray, t: np.ndarray) -> PartMotion:
+def rigid_motion(r: np.ndarray, t: np.ndarray) -> PartMotion:
+    """The :class:`PartMotion` of a rigid fit ``y = r x + t`` (its angle from the trace)."""
     ang = float(np.arccos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0)))
     return PartMotion(r, t, ang, True)
 
@@ -147,8 +81,6 @@ def initial_part_observation(obs: dict[str, np.ndarray], grasp: GraspPrimitive):
     Returns:
         ``hiddenkin.priors.PartObservation`` with ``N = 1``.
     """
-    from hiddenkin.priors import PartObservation
-
     if "pointcloud" in obs:
         part = obs["pointcloud"][:, :3][obs["pointcloud_mask"].astype(bool)]
     else:
@@ -255,33 +187,6 @@ class MotionLoopConfig:
             raise ValueError(f"{name}.probe_confidence must be <= 1, got {self.probe_confidence}")
 
 
-@dataclass(frozen=True)
-class FlowFollowingConfig(MotionLoopConfig):
-    """Settings of the flow-following controller (the loop's fields in
-    :class:`MotionLoopConfig`)."""
-
-    prior: str = "geometric"
-    """Prior name (``hiddenkin.priors.get_prior``)."""
-    num_particles: int = 200
-    """``K``, belief particles."""
-    update_belief: bool = True
-    """Fold in the tracks every step; ``False`` freezes the belief at the prior."""
-    update_while_reaching: bool = False
-    """Also fold in the frames while the grasp primitive reaches for the handle. Off by
-    default: no force acts on the part then, so its standing still says nothing about the
-    joint, yet the likelihood's Occam term reads it as evidence for ``fixed`` (the type
-    mass collapses onto fixed within a few frames and must be won back after the grasp)."""
-    belief: BeliefConfig = field(default_factory=BeliefConfig)
-    """Particle-filter settings."""
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        if int(self.num_particles) < 1:
-            raise ValueError("FlowFollowingConfig.num_particles must be >= 1")
-        if not isinstance(self.belief, BeliefConfig):
-            raise ValueError("FlowFollowingConfig.belief must be a BeliefConfig")
-
-
 def probe_directions(normal: np.ndarray) -> np.ndarray:
     """``(5, 3)`` probe pulls: the outward ``normal``, then sideways both ways, up, down."""
     n = normal / np.linalg.norm(normal)
@@ -300,8 +205,8 @@ class MotionFollower:
     the probe pull), :meth:`observe` (fold in a frame) and :meth:`estimate`.
 
     Args:
-        config: any config with the fields of :class:`FlowFollowingConfig` that concern
-            motion (``step``, ``probe_*``, goals, stall, lost, retries, ``grasp``).
+        config: a :class:`MotionLoopConfig` (or a subclass: every method extends it) with the
+            loop's fields (``step``, ``probe_*``, goals, stall, lost, retries, ``grasp``).
     """
 
     name = "follower"
@@ -462,75 +367,3 @@ class MotionFollower:
         self.phase = "done"
         self.hold = np.concatenate([ee_p, ee_q, np.zeros(2)])
         return self.hold
-
-
-class FlowFollowingController(MotionFollower):
-    """Follow the articulation belief's flow at the grasp point (module docstring).
-
-    Args:
-        config: settings.
-    """
-
-    name = "ours"
-
-    def __init__(self, config: FlowFollowingConfig | None = None):
-        super().__init__(config or FlowFollowingConfig())
-
-    def start(self, obs: dict[str, np.ndarray], rng: np.random.Generator) -> None:
-        from hiddenkin.priors import get_prior
-
-        c = self.config
-        seed = int(rng.integers(2**62))
-        gen = torch.Generator().manual_seed(seed)
-        hyp = get_prior(c.prior).sample(
-            initial_part_observation(obs, self.grasp), c.num_particles, gen
-        )
-        self.belief = ArticulationBelief(hyp.to(dtype=_DT), c.belief, generator=gen)
-        self._anchored = False
-        self._anchor_is_first = False
-        self._fit = None
-
-    def observe(self, obs: dict[str, np.ndarray]) -> None:
-        self._fit = None
-        if self._anchored and not self.config.update_belief:
-            return
-        tr = torch.as_tensor(np.asarray(obs["tracks"]), dtype=_DT)[None]
-        if int(torch.isfinite(tr).all(-1).sum()) < self.belief.config.min_points:
-            return
-        if not self._anchored:
-            self.belief.update(tr)  # the anchor frame
-            self._anchored = True
-            self._anchor_is_first = np.array_equal(
-                np.asarray(obs["tracks"]), self.initial_tracks, equal_nan=True
-            )
-            return
-        if self.phase == "grasp" and not self.config.update_while_reaching:
-            return
-        info = self.belief.update(tr)
-        if (
-            self._anchor_is_first
-            and self.belief.config.mode == "anchored"
-            and not bool(info.skipped[0])
-        ):
-            self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
-
-    def part_motion(self, obs: dict[str, np.ndarray]) -> PartMotion:
-        """Reuses the belief's trimmed rigid fit of this frame when it made one."""
-        f = self._fit
-        if f is None or int(f.inliers[0].sum()) < 6:
-            return super().part_motion(obs)
-        return _motion(f.rotation[0].numpy(), f.translation[0].numpy())
-
-    def direction(self, grasp_point: np.ndarray, obs: dict[str, np.ndarray]) -> np.ndarray:
-        tr = np.asarray(obs["tracks"], float)
-        pts = np.concatenate([tr[np.isfinite(tr).all(1)], grasp_point[None]], 0)
-        f = self.belief.flow(
-            torch.as_tensor(pts, dtype=_DT)[None], torch.ones(1, len(pts), dtype=torch.bool)
-        )
-        return f[0, -1].numpy()
-
-    def estimate(self) -> JointEstimate:
-        return self.belief.estimate()
-
-    def readout(self) -> dict[str, Any]:
-        return {"entropy": float(self.belief.entropy()[0]), "phase": self.phase}

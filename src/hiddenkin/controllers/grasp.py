@@ -1,0 +1,65 @@
+"""The grasp primitive every acting method shares: take the handle, report when held.
+
+It runs the scripted expert's ``pregrasp``, ``approach`` and ``close`` phases
+(:class:`hiddenkin.experts.scripted.ScriptedExpert`), which read the handle pose and the
+front normal (the same privileged grasp every method gets), never the joint.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
+from hiddenkin.sim.transforms import rotate
+
+__all__ = ["FAST_GRASP", "GraspPrimitive"]
+
+FAST_GRASP = ExpertConfig(
+    pregrasp_dist=0.08,
+    max_lin_step=0.08,
+    approach_step=0.03,
+    pos_tol=0.015,
+    close_steps=6,
+    reach_timeout=25,
+)
+"""Grasp primitive settings shared by every method (a quicker reach than the expert's)."""
+
+
+class GraspPrimitive:
+    """Take the handle with the scripted expert's reach phases; report when it holds it.
+
+    Only the expert's ``pregrasp``, ``approach`` and ``close`` phases run; they read the
+    handle pose and the front normal from the scene. The joint is never read.
+
+    Args:
+        scene: the episode's scene (``env.scene``).
+        config: reach settings.
+    """
+
+    def __init__(self, scene: Any, config: ExpertConfig = FAST_GRASP):
+        self.expert = ScriptedExpert(scene, config)
+        self.scene = scene
+        self.normal0 = np.asarray(scene.front_normal_world(), float)
+        hp, hq = scene.handle_world()
+        self.handle_pos0 = np.asarray(hp, float)
+        self.handle_dir0 = np.asarray(rotate(hq, np.array([0.0, 0.0, 1.0])), float)
+
+    @property
+    def holding(self) -> bool:
+        """Whether the fingers have closed on the handle (the expert reached ``open``)."""
+        return self.expert.phase not in ("pregrasp", "approach", "close")
+
+    def act(self) -> np.ndarray:
+        """The reach action ``(9,)``."""
+        p, q, f = self.expert.act()
+        return np.concatenate([p, q, f])
+
+    def regrasp(self) -> None:
+        """Let go and take the handle again from its current pose."""
+        self.expert.goto("pregrasp")
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current ``ee`` position ``(3,)`` and quaternion ``(4,)``."""
+        return self.scene.robot.ee_pose(self.scene.data)
