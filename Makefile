@@ -11,7 +11,7 @@ export MUJOCO_GL ?= egl
 TORCH_INDEX_URL ?=
 TORCH_INDEX := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: demo test test-all slow lint bench clean venv constraints
+.PHONY: demo test test-all slow lint bench bench-test clean venv constraints
 
 venv: $(STAMP)
 
@@ -48,6 +48,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/hiddenkin bench belief
 	$(BIN)/hiddenkin bench env
+
+# The speed checks (tests marked bench): ratios measured side by side, on a quiet machine.
+bench-test: $(STAMP)
+	$(BIN)/python -m pytest -q --run-bench -m bench tests
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from hiddenkin.cli import build_parser, main
 
 COMMANDS = {
@@ -81,8 +83,13 @@ def test_bench_belief_quick():
         "batched_torch_per_env_ms",
     ):
         assert res[key] > 0
-    assert res["speedup"] > 10
     assert res["backend"] == "fused"
+
+
+@pytest.mark.bench
+def test_bench_belief_speed():
+    res = bench_json("belief")
+    assert res["speedup"] > 10
     # The compiled kernels must beat the batched torch path they replace on a CPU.
     assert res["fused_over_torch_update"] > 2
 

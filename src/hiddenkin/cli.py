@@ -19,6 +19,8 @@ import argparse
 import importlib
 import sys
 
+from hiddenkin import log_to_console
+
 COMMAND_MODULES = (
     "hiddenkin.commands.articulation",
     "hiddenkin.commands.assets",
@@ -131,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    log_to_console()  # the library's progress records, as the plain lines they always were
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as e:

@@ -221,7 +221,7 @@ def test_unobserved_frames_leave_the_belief_unchanged():
     b, pts = _fresh()
     b.update(torch.tensor(pts[None], dtype=torch.float32))
     before = b.hypotheses
-    h0 = b.entropy() if _has("entropy") else None
+    h0 = b.entropy()
     nan = torch.full((1, 50, 3), math.nan)
     info = b.update(nan)
     assert bool(info.skipped.all()) and "fewer than" in info.reason
@@ -233,8 +233,7 @@ def test_unobserved_frames_leave_the_belief_unchanged():
     inf = torch.tensor(pts[None], dtype=torch.float32)
     inf[0, :] = math.inf
     assert bool(b.update(inf).skipped.all())
-    if h0 is not None:
-        assert float(b.entropy() - h0) == 0.0
+    assert float(b.entropy() - h0) == 0.0
 
 
 def test_coincident_points_are_skipped():
@@ -297,12 +296,6 @@ def test_state_api_is_pure():
     f = torch.tensor(pts[None], dtype=torch.float32)
     s1, _ = update_belief(s0, f, BeliefConfig(), torch.Generator().manual_seed(0))
     assert s0.anchor is None and s1.anchor is not None
-
-
-def _has(mod):
-    import importlib.util
-
-    return importlib.util.find_spec(f"hiddenkin.articulation.{mod}") is not None
 
 
 @pytest.mark.parametrize("glitch", [0.0, 0.1])

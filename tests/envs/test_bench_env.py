@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from hiddenkin.cli import main
 
 
@@ -22,10 +24,19 @@ def test_bench_env_quick_json(capsys):
         for n in res["num_envs"]:
             assert res[f"{robot}_n{n}_state_raw_physics_ms"] > 0
         expert = f"{robot}_n1_state_expert"
-        assert res[f"{expert}_step_ms"] > res[f"{expert}_raw_physics_ms"] > 0
+        assert res[f"{expert}_step_ms"] > 0 and res[f"{expert}_raw_physics_ms"] > 0
         assert res[f"{robot}_tracker_full_cast_ms"] > 0
     assert res["franka_ik_reference_ms"] > 0
     assert abs(res["state_over_physics"] - res["state_step_ms"] / res["raw_physics_ms"]) < 1e-9
+
+
+@pytest.mark.bench
+def test_bench_env_expert_step_costs_more_than_its_physics(capsys):
+    assert main(["bench", "env", "--quick", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    for robot in ("gripper", "franka"):
+        expert = f"{robot}_n1_state_expert"
+        assert res[f"{expert}_step_ms"] > res[f"{expert}_raw_physics_ms"] > 0
 
 
 def test_bench_env_table(capsys):

@@ -106,11 +106,7 @@ class BeliefConfig:
             ``None`` or 0: independent errors only (point trackers).
         temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior
             (finite particle sets and a few MH moves per step under-disperse an exact
-            posterior). Measured with ``hiddenkin bench accuracy`` (150 synthetic joints per
-            setting, noise 1.5 mm, with and without 10% glitches, 3 / 6 / 12 steps), each
-            environment filtered on its own as a robot runs it, the 90% credible region
-            holds the truth 83-95% of the time (mean 0.89 over two problem seeds) at the
-            default 0.8 with ``mh_sweeps_resampled = 5``.
+            posterior). The default's calibration: ``docs/measurements.md``.
         occam: how the free displacement is integrated out ("laplace", "bic", "none").
         dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
         opening_only: the first observation is the least-open state, so the displacement
@@ -121,9 +117,8 @@ class BeliefConfig:
         ess_threshold: resample when ESS < ess_threshold * K.
         min_type_fraction: share of K every surviving type keeps through resampling.
         mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
-        mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies.
-            With 3 the coverage above was 73-91% (mean 0.83): the duplicates resampling
-            makes did not spread out again.
+        mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies
+            (the default's calibration: ``docs/measurements.md``).
         max_tempering_levels: anchored mode: an update whose likelihood would collapse the
             weights (ESS below ``tempering_ess * K``) is split into up to this many tempered
             steps ``pi_t^(1-b) pi_{t+1}^b``, each taken as far as that ESS allows, with

@@ -2,9 +2,9 @@
 
 Given correspondences ``x_j -> y_j`` (j = 1..M, optional weights), every hypothesis's
 optimal displacement ``dq`` and residual follow in O(1) per particle from a handful of
-weighted sums (see DESIGN.md, "Closed-form least squares per particle"). The sums are taken
-about an origin near the points and in float64, so the residual -- a small difference of
-large sums -- keeps its precision whatever the dtype of the inputs.
+weighted sums (``docs/design.md``, "Closed-form least squares per particle"). The sums
+are taken about an origin near the points and in float64, so the residual -- a small
+difference of large sums -- keeps its precision whatever the dtype of the inputs.
 
 This module also holds the robust rigid (Kabsch) fit used for trimming outlier tracks and
 for data-driven proposals, and the marginal likelihood of a hypothesis with ``dq``

@@ -1,8 +1,9 @@
 """Estimation metrics: axis and pivot errors, point estimates, ASR, credible-set coverage.
 
-Conventions (DESIGN.md): the axis error is the angle between LINES (``min`` over ``+-u``),
-in ``[0, 90]`` degrees, reported beside a separate opening-direction check; the pivot error
-of a revolute joint is the distance between the two axis lines (parallel lines handled).
+Conventions (``docs/design.md``, "Conventions"): the axis error is the angle between
+LINES (``min`` over ``+-u``), in ``[0, 90]`` degrees, reported beside a separate
+opening-direction check; the pivot error of a revolute joint is the distance between the
+two axis lines (parallel lines handled).
 ``ASR_x`` counts a revolute estimate right when the type is right, the axis error is below
 ``x`` degrees and the pivot error below ``x`` centimetres; a prismatic one when the type is
 right and the axis error is below ``x`` degrees; a fixed truth when the type is right; a

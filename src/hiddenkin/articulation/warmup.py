@@ -12,6 +12,7 @@ nothing above the articulation package (no prior).
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -25,6 +26,8 @@ from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
 
 __all__ = ["compile_kernels"]
+
+_log = logging.getLogger(__name__)
 
 
 def _spread(points: torch.Tensor, k: int, gen: torch.Generator) -> Hypotheses:
@@ -42,7 +45,7 @@ def compile_kernels(verbose: bool = True) -> float:
     """Run every fused path once per dtype; returns the seconds it took (0 without Numba)."""
     if not fused_available():
         if verbose:
-            print("numba is not installed: the belief runs on its torch path")
+            _log.info("numba is not installed: the belief runs on its torch path")
         return 0.0
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
@@ -71,9 +74,12 @@ def compile_kernels(verbose: bool = True) -> float:
         state, _ = update_belief(state, f2, BeliefConfig(threads=2), gen)
     seconds = time.perf_counter() - t0
     if verbose:
-        print(f"belief kernels ready ({seconds:.1f} s)")
+        _log.info(f"belief kernels ready ({seconds:.1f} s)")
     return seconds
 
 
 if __name__ == "__main__":
+    from hiddenkin import log_to_console
+
+    log_to_console()
     compile_kernels()

@@ -18,15 +18,19 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from hiddenkin import log_to_console
 from hiddenkin.articulation.joints import JointType
 
 __all__ = ["evaluate", "compare_teacher", "main"]
+
+_log = logging.getLogger(__name__)
 
 
 def evaluate(
@@ -59,11 +63,10 @@ def evaluate(
         rows.append(res)
         if verbose:
             ok = sum(r["success"] for r in rows)
-            print(
+            _log.info(
                 f"[{i + 1}/{len(objs)}] {obj.name:28s} {obj.handle.kind:5s} "
                 f"{'ok  ' if res['success'] else 'FAIL'} q={res['q']:.3f} "
-                f"steps={res['steps']:3d} | {ok}/{i + 1} | {time.perf_counter() - t0:.0f}s",
-                flush=True,
+                f"steps={res['steps']:3d} | {ok}/{i + 1} | {time.perf_counter() - t0:.0f}s"
             )
     n = len(rows)
     succ = sum(r["success"] for r in rows)
@@ -134,7 +137,7 @@ def compare_teacher(
         starts: ``"own"`` and/or perturbation names (default: all of them).
         max_steps: control steps per episode.
         seed: base seed of the perturbations.
-        verbose: print one line per object and start.
+        verbose: log one line per object and start (INFO, ``hiddenkin.experts.evaluate``).
 
     Returns:
         ``dict(split, robot, n, max_steps, seconds, summary, episodes)``: ``summary[start]
@@ -180,11 +183,10 @@ def compare_teacher(
                 episodes.append(res)
                 line.append(f"{'ok  ' if res['success'] else 'FAIL'} {res['steps']:3d}")
             if verbose:
-                print(
+                _log.info(
                     f"[{i + 1}/{len(objs)}] {obj.name:28s} {obj.handle.kind:5s} {start:19s} "
                     + " | ".join(line)
-                    + f" | {time.perf_counter() - t0:.0f}s",
-                    flush=True,
+                    + f" | {time.perf_counter() - t0:.0f}s"
                 )
     summary: dict = {}
     for start in starts:
@@ -278,6 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--seed", type=int, default=0, help="with --teacher: perturbation seed")
     a = p.parse_args(argv)
+    log_to_console()
     if a.teacher:
         return _main_teacher(a)
     try:

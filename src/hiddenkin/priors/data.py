@@ -14,6 +14,7 @@ Sizes: ``B`` objects (views), ``P`` part points, ``Q`` object points.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -39,6 +40,8 @@ __all__ = [
     "edit_kind",
     "SPLITS",
 ]
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -283,7 +286,7 @@ def observe_objects(
         views: views per object.
         seed: base seed.
         config: view settings.
-        progress: print a progress line every 100 views.
+        progress: log a progress line every 100 views (INFO).
 
     Returns:
         The stacked batch (B = len(objects) * views).
@@ -296,7 +299,7 @@ def observe_objects(
         for v in range(views):
             out.append(observe_object(obj, seed=(seed, i, v), config=config))
             if progress and len(out) % 100 == 0:
-                print(f"  observed {len(out)}/{len(objs) * views} views", flush=True)
+                _log.info(f"  observed {len(out)}/{len(objs) * views} views")
     return stack_samples(out)
 
 

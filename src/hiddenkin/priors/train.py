@@ -13,6 +13,7 @@ guess; the targets follow that guess, and sampling hedges over both sides.)
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -33,6 +34,8 @@ from hiddenkin.priors.learned import (
 from hiddenkin.priors.panel import fit_panel
 
 __all__ = ["TrainConfig", "TrainResult", "train_learned_prior", "featurise", "plot_history"]
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -151,9 +154,7 @@ def _rows(
     if not objs:
         return None
     if progress:
-        print(
-            f"observing {len(objs)} objects x {views} views ({', '.join(split_names)})", flush=True
-        )
+        _log.info(f"observing {len(objs)} objects x {views} views ({', '.join(split_names)})")
     batch = observe_objects(objs, views=views, seed=seed, config=cfg.view, progress=progress)
     parts = [featurise(batch.obs, batch.types, batch.axis, batch.pivot)]
     if dropout:
@@ -184,7 +185,7 @@ def train_learned_prior(cfg: TrainConfig, progress: bool = True) -> TrainResult:
 
     Args:
         cfg: the run's settings.
-        progress: print progress lines.
+        progress: log progress lines (INFO, ``hiddenkin.priors.train``).
 
     Returns:
         The trained prior and its history.
@@ -245,10 +246,9 @@ def train_learned_prior(cfg: TrainConfig, progress: bool = True) -> TrainResult:
             }
         )
         if progress and (epoch % every == 0 or epoch == cfg.epochs):
-            print(
+            _log.info(
                 f"epoch {epoch:4d}/{cfg.epochs}  train nll {total / b:8.3f}  "
-                f"val nll {val_nll:8.3f}  ({time.perf_counter() - t0:5.1f} s)",
-                flush=True,
+                f"val nll {val_nll:8.3f}  ({time.perf_counter() - t0:5.1f} s)"
             )
     meta = {
         "train": {k: v for k, v in asdict(cfg).items() if k not in ("model", "view")},

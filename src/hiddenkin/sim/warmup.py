@@ -11,12 +11,15 @@ compiles exactly the signatures the environments use.
 
 from __future__ import annotations
 
+import logging
 import time
 
 import mujoco
 import numpy as np
 
 __all__ = ["compile_kernels"]
+
+_log = logging.getLogger(__name__)
 
 
 def compile_kernels(verbose: bool = True) -> float:
@@ -51,9 +54,12 @@ def compile_kernels(verbose: bool = True) -> float:
             caster.cast(sc.model, sc.data)
     seconds = time.perf_counter() - t0
     if verbose:
-        print(f"simulation kernels ready ({seconds:.1f} s)")
+        _log.info(f"simulation kernels ready ({seconds:.1f} s)")
     return seconds
 
 
 if __name__ == "__main__":
+    from hiddenkin import log_to_console
+
+    log_to_console()
     compile_kernels()
