@@ -30,6 +30,7 @@ from hiddenkin.articulation.fit import (
 )
 from hiddenkin.articulation.flow import belief_flow, particle_flow
 from hiddenkin.articulation.joints import Hypotheses, JointType, rodrigues
+from hiddenkin.articulation.layout import OCCAM_CODES
 from hiddenkin.articulation.metrics import axis_angle_error
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
 from hiddenkin.priors.base import PartObservation
@@ -117,7 +118,7 @@ def test_likelihood_kernel_equals_the_tensor_path(occam, opening):
         pivot.numpy(),
         sigma.numpy(),
         0.8,
-        F.OCCAM_CODES[occam],
+        OCCAM_CODES[occam],
         math.log(math.pi),
         math.log(0.6),
         opening,
@@ -395,3 +396,11 @@ def test_kernel_random_numbers_have_their_distributions():
     assert tail == pytest.approx(4.65e-4, rel=0.15)
     assert 0 <= u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 0.005
     assert not np.array_equal(draw(10, 8)[0], draw(10, 7)[0][:10])
+
+
+def test_fused_backend_refuses_what_it_does_not_compile():
+    # The compiled update runs the anchored mode only: asking for it by name with the
+    # pairs recursion is an error (it used to run torch silently); "auto" runs torch.
+    with pytest.raises(ValueError, match="anchored update only"):
+        BeliefConfig(backend="fused", mode="pairs")
+    BeliefConfig(backend="auto", mode="pairs")

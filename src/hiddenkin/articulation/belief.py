@@ -51,21 +51,27 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.fit import (
+from hiddenkin.articulation import layout as L
+from hiddenkin.articulation.backend import (
+    BACKENDS,
     Backend,
+    check_update,
+    to_numpy,
+    use_fused_update,
+)
+from hiddenkin.articulation.fit import (
     MotionStats,
     OccamMode,
     RigidFit,
     log_likelihood,
     pack_stats,
     screw_from_rigid,
-    to_numpy,
     trimmed_stats,
     unpack_stats,
-    use_fused,
 )
 from hiddenkin.articulation.inputs import as_real_tensor
 from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
+from hiddenkin.articulation.layout import OCCAM_CODES, PARAMS_WIDTH, STATS_WIDTH, TRIM_CHI2
 
 __all__ = [
     "BeliefConfig",
@@ -140,8 +146,9 @@ class BeliefConfig:
         backend: ``"auto"`` runs the trimming and the anchored update in compiled CPU
             kernels (:mod:`hiddenkin.articulation.fused`) for CPU tensors when Numba is
             installed, and in batched torch operations otherwise (CUDA); ``"torch"`` and
-            ``"fused"`` force one. Both compute the same posterior; their random streams
-            differ.
+            ``"fused"`` force one (:mod:`hiddenkin.articulation.backend`; ``"fused"`` with
+            ``mode="pairs"`` is refused: the kernels run the anchored mode). Both compute
+            the same posterior; their random streams differ.
         threads: with the fused backend, update the environments of a batch on this many
             threads (Numba's, capped at its ``NUMBA_NUM_THREADS``); the result does not
             depend on it. 1 keeps the update on the calling thread.
@@ -156,7 +163,7 @@ class BeliefConfig:
     dq_range: tuple[float, float] = (math.pi, 0.6)
     opening_only: bool = True
     trim: bool = True
-    trim_chi2: float = 16.27
+    trim_chi2: float = TRIM_CHI2
     trim_iterations: int = 1
     ess_threshold: float = 0.5
     min_type_fraction: float = 0.05
@@ -177,10 +184,11 @@ class BeliefConfig:
     def __post_init__(self) -> None:
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
-        if self.backend not in ("auto", "torch", "fused"):
+        if self.backend not in BACKENDS:
             raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {self.backend!r}")
         if self.mode not in ("anchored", "pairs"):
             raise ValueError(f"mode must be 'anchored' or 'pairs', got {self.mode!r}")
+        check_update(self.backend, self.mode)
         if self.sigma is not None and not (self.sigma > 0 and math.isfinite(self.sigma)):
             raise ValueError(f"sigma must be finite and > 0, or None, got {self.sigma}")
         if not self.sigma_min > 0:
@@ -774,11 +782,7 @@ def _update(
             zeros,
         )
         return replace(state, anchor=points, previous=points), info
-    if (
-        config.mode == "anchored"
-        and scorer is ClosedFormScorer
-        and use_fused(config.backend, points, h.axis)
-    ):
+    if use_fused_update(config.backend, config.mode, scorer is ClosedFormScorer, points, h.axis):
         return _update_fused(state, points, config, generator)
 
     x = state.anchor if config.mode == "anchored" else state.previous
@@ -995,24 +999,19 @@ def _anchored_update(
 @functools.lru_cache(maxsize=64)
 def _fused_params(cfg: BeliefConfig):
     """The kernel's numeric parameters of a configuration (cached: configs are frozen)."""
-    from hiddenkin.articulation.fused import OCCAM_CODES
-
-    fparams = np.array(
-        [
-            cfg.temperature,
-            OCCAM_CODES[cfg.occam],
-            math.log(cfg.dq_range[0]),
-            math.log(cfg.dq_range[1]),
-            float(cfg.opening_only),
-            cfg.ess_threshold,
-            cfg.tempering_ess,
-            cfg.min_type_fraction,
-            math.radians(cfg.rw_axis_deg),
-            cfg.rw_pivot,
-            cfg.proposal_wide,
-            cfg.proposal_wide_pivot,
-        ]
-    )
+    fparams = np.empty(PARAMS_WIDTH)
+    fparams[L.P_TEMPERATURE] = cfg.temperature
+    fparams[L.P_OCCAM] = OCCAM_CODES[cfg.occam]
+    fparams[L.P_LOG_DQ_REV] = math.log(cfg.dq_range[0])
+    fparams[L.P_LOG_DQ_PRI] = math.log(cfg.dq_range[1])
+    fparams[L.P_OPENING_ONLY] = float(cfg.opening_only)
+    fparams[L.P_ESS_THRESHOLD] = cfg.ess_threshold
+    fparams[L.P_TEMPERING_ESS] = cfg.tempering_ess
+    fparams[L.P_MIN_TYPE_FRACTION] = cfg.min_type_fraction
+    fparams[L.P_RW_AXIS] = math.radians(cfg.rw_axis_deg)
+    fparams[L.P_RW_PIVOT] = cfg.rw_pivot
+    fparams[L.P_WIDE] = cfg.proposal_wide
+    fparams[L.P_WIDE_PIVOT] = cfg.proposal_wide_pivot
     kap = np.array([_kappa(d) for d in cfg.proposal_axis_deg])
     spread = np.array(cfg.proposal_pivot, dtype=np.float64)
     for a in (fparams, kap, spread):
@@ -1036,9 +1035,9 @@ def _update_fused(
         xn = xn.astype(f64)
     if state.scored is not None:
         p_stats, p_sigma, _ = state.scored
-        st_prev, sig_prev, has_prev = to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True
+        prev = (to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True)
     else:
-        st_prev, sig_prev, has_prev = np.zeros((n, 24)), np.ones(n), False
+        prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
     fparams, kap, spread = _fused_params(cfg)
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
     kernel = update_kernel
@@ -1053,8 +1052,7 @@ def _update_fused(
         to_numpy(points, xn.dtype),
         (cfg.trim_chi2 if cfg.trim else math.inf, cfg.sigma_min / 4, cfg.trim_iterations),
         cfg.min_points,
-        cfg.sigma if cfg.sigma is not None else -1.0,
-        (cfg.sigma_min, cfg.shared_sigma or 0.0),
+        (cfg.sigma if cfg.sigma is not None else -1.0, cfg.sigma_min, cfg.shared_sigma or 0.0),
         (
             to_numpy(h.types),
             to_numpy(h.axis, f64),
@@ -1063,40 +1061,43 @@ def _update_fused(
             to_numpy(h.log_weights, f64),
             to_numpy(state.loglik, f64),
         ),
-        (st_prev, sig_prev),
-        has_prev,
+        prev,
         fparams,
-        kap,
-        spread,
+        (kap, spread),
         (cfg.max_tempering_levels, cfg.mh_sweeps, cfg.mh_sweeps_resampled),
         seed,
     )
-    packed, rot, trans, res, keep, scale, count, usable_np, sigma_np, frac = out[:10]
-    types, axis, pivot, lw, ll, ess, resampled, acc_rw, acc_dd = out[10:]
+    usable_np = out[L.O_USABLE]
     dt = h.axis.numpy().dtype
     t = torch.from_numpy
     h_out = Hypotheses(
-        t(types),
-        t(axis.astype(dt, copy=False)),
-        t(pivot.astype(dt, copy=False)),
-        t(lw.astype(h.log_weights.numpy().dtype, copy=False)),
+        t(out[L.O_TYPES]),
+        t(out[L.O_AXIS].astype(dt, copy=False)),
+        t(out[L.O_PIVOT].astype(dt, copy=False)),
+        t(out[L.O_LOG_WEIGHTS].astype(h.log_weights.numpy().dtype, copy=False)),
         h.reference,
     )
-    stats = unpack_stats(t(packed), t(count))
-    inliers, sigma, usable = t(keep), t(sigma_np), t(usable_np)
-    rf = RigidFit(t(rot), t(trans), t(res), inliers, t(scale))
+    stats = unpack_stats(t(out[L.O_STATS]), t(out[L.O_COUNT]))
+    inliers, sigma, usable = t(out[L.O_INLIERS]), t(out[L.O_SIGMA]), t(usable_np)
+    rf = RigidFit(
+        t(out[L.O_ROTATION]),
+        t(out[L.O_TRANSLATION]),
+        t(out[L.O_RESIDUAL]),
+        inliers,
+        t(out[L.O_SCALE]),
+    )
     new_state, reason = _next_state(
-        state, points, usable, h_out, t(ll), (stats, sigma, inliers), cfg
+        state, points, usable, h_out, t(out[L.O_LOGLIK]), (stats, sigma, inliers), cfg
     )
     info = UpdateInfo(
         t(~usable_np),
         reason,
-        t(ess),
-        t(resampled & usable_np),
+        t(out[L.O_FIRST_ESS]),
+        t(out[L.O_RESAMPLED] & usable_np),
         sigma,
-        t(frac),
-        t(acc_rw),
-        t(acc_dd),
+        t(out[L.O_INLIER_FRACTION]),
+        t(out[L.O_ACCEPT_RW]),
+        t(out[L.O_ACCEPT_DATA]),
         rf,
     )
     return new_state, info

@@ -50,7 +50,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.fit import Backend, to_numpy, use_fused
+from hiddenkin.articulation.backend import Backend, to_numpy, use_fused
 from hiddenkin.articulation.joints import Hypotheses, JointType
 
 __all__ = [

@@ -32,7 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiddenkin.articulation.fit import CHI2_3_MEDIAN, rigid_fit_numpy
+from hiddenkin.articulation.fit import rigid_fit_numpy
+from hiddenkin.articulation.layout import CHI2_3_MEDIAN, TRIM_CHI2
 from hiddenkin.articulation.tracks import MAX_EXTENT_M
 
 __all__ = [
@@ -146,7 +147,7 @@ def _second_motion(
     need = max(cfg.second_motion_min_points, int(math.ceil(cfg.second_motion_fraction * n_valid)))
     if int(rest.sum()) < need:
         return 0
-    _, _, keep2, scale2 = _rigid(x[rest], y[rest], 16.27, 1e-4, 1)
+    _, _, keep2, scale2 = _rigid(x[rest], y[rest], TRIM_CHI2, 1e-4, 1)
     if keep2.sum() >= need and scale2 <= max(cfg.second_motion_sigma, 3 * scale):
         return int(keep2.sum())
     return 0
@@ -172,13 +173,15 @@ def _lts_split(
             best, best_cost = r2, cost
     # The best half's own median understates the noise: reweight from it (fit the points
     # under the cut, rescale from their median, cut again) until the set settles.
-    keep = best <= 16.27 * max(math.sqrt(np.median(np.sort(best)[:h]) / CHI2_3_MEDIAN), 1e-4) ** 2
+    keep = (
+        best <= TRIM_CHI2 * max(math.sqrt(np.median(np.sort(best)[:h]) / CHI2_3_MEDIAN), 1e-4) ** 2
+    )
     scale = 0.0
     for _ in range(4):
         r, t = _kabsch(xs[keep], ys[keep])
         r2 = ((ys - xs @ r.T - t) ** 2).sum(1)
         scale = math.sqrt(float(np.median(r2[keep])) / CHI2_3_MEDIAN)
-        new = r2 <= 16.27 * max(scale, 1e-4) ** 2
+        new = r2 <= TRIM_CHI2 * max(scale, 1e-4) ** 2
         if new.sum() < 4 or np.array_equal(new, keep):
             break
         keep = new
@@ -226,7 +229,7 @@ def assess_motion(
     *,
     sigma: float | None = None,
     sigma_min: float = 1e-3,
-    trim_chi2: float = 16.27,
+    trim_chi2: float = TRIM_CHI2,
     trim_iterations: int = 1,
     min_points: int = 3,
     config: EvidenceConfig | None = None,

@@ -23,7 +23,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from hiddenkin.articulation.backend import Backend, to_numpy, use_fused
 from hiddenkin.articulation.joints import JointType, dot3
+from hiddenkin.articulation.layout import CHI2_3_MEDIAN, TRIM_CHI2
 
 __all__ = [
     "MotionStats",
@@ -38,14 +40,8 @@ __all__ = [
     "screw_from_rigid",
     "pack_stats",
     "unpack_stats",
-    "to_numpy",
-    "fused_available",
-    "CHI2_3_MEDIAN",
 ]
 
-# Median of the chi-square distribution with 3 degrees of freedom: for isotropic Gaussian
-# residuals of std s per coordinate, median(|r|^2) = 2.366 s^2.
-CHI2_3_MEDIAN = 2.365974
 _F64 = torch.float64
 # Plain ints (not the enum) so that torch.compile traces the type comparisons.
 _REV, _PRI, _FIX = int(JointType.REVOLUTE), int(JointType.PRISMATIC), int(JointType.FIXED)
@@ -442,49 +438,6 @@ def kabsch(x: Tensor, y: Tensor, weights: Tensor) -> tuple[Tensor, Tensor]:
     return r, _to_world(r, t, st.origin)
 
 
-def fused_available() -> bool:
-    """Whether the compiled CPU kernels (:mod:`hiddenkin.articulation.fused`) can be used."""
-    global _FUSED_OK
-    if _FUSED_OK is None:
-        try:
-            import hiddenkin.articulation.fused  # noqa: F401
-        except ImportError:
-            _FUSED_OK = False
-        else:
-            _FUSED_OK = True
-    return _FUSED_OK
-
-
-_FUSED_OK: bool | None = None
-Backend = Literal["auto", "torch", "fused"]
-
-
-def use_fused(backend: str, *tensors: Tensor) -> bool:
-    """Resolve a backend choice: ``"auto"`` takes the compiled kernels for CPU tensors that
-    need no gradient when Numba is installed; ``"fused"`` insists on them."""
-    if backend not in ("auto", "torch", "fused"):
-        raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {backend!r}")
-    if backend == "torch":
-        return False
-    cpu = all(t.device.type == "cpu" and not t.requires_grad for t in tensors)
-    if backend == "fused":
-        if not cpu:
-            raise ValueError("the fused backend runs on CPU tensors without gradients only")
-        if not fused_available():
-            raise ValueError("the fused backend needs numba (pip install numba)")
-        return True
-    return cpu and fused_available()
-
-
-def to_numpy(t: Tensor, dtype=None) -> np.ndarray:
-    """A contiguous NumPy view of a CPU tensor for the kernels (a converted copy when
-    ``dtype`` differs from its own)."""
-    a = t.detach().numpy()
-    if dtype is not None and a.dtype != dtype:
-        return np.ascontiguousarray(a, dtype=dtype)
-    return np.ascontiguousarray(a)
-
-
 def pack_stats(st: MotionStats) -> Tensor:
     """``(N, 24)`` float64 row per environment: m, sx, sy, sxy (row-major), wxy, sxx, syy,
     origin (the layout of :mod:`hiddenkin.articulation.fused`)."""
@@ -565,7 +518,7 @@ def trimmed_stats(
     y: Tensor,
     weights: Tensor | None = None,
     *,
-    chi2_cut: float = 16.27,
+    chi2_cut: float = TRIM_CHI2,
     min_scale: float = 2e-4,
     iterations: int = 1,
     backend: Backend = "auto",
@@ -632,7 +585,7 @@ def robust_rigid_fit(
     y: Tensor,
     weights: Tensor | None = None,
     *,
-    chi2_cut: float = 16.27,
+    chi2_cut: float = TRIM_CHI2,
     min_scale: float = 2e-4,
     iterations: int = 1,
 ) -> RigidFit:
@@ -646,7 +599,7 @@ def rigid_fit_numpy(
     x: np.ndarray,
     y: np.ndarray,
     *,
-    chi2_cut: float = 16.27,
+    chi2_cut: float = TRIM_CHI2,
     min_scale: float = 2e-4,
     iterations: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.fit import Backend, to_numpy, use_fused
+from hiddenkin.articulation.backend import Backend, to_numpy, use_fused
 from hiddenkin.articulation.inputs import InputTypeError, as_mask_tensor, as_real_tensor
 from hiddenkin.articulation.joints import Hypotheses, JointType
 

@@ -42,9 +42,46 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from hiddenkin.articulation.layout import (
+    CHI2_3_MEDIAN,
+    LOG_2PI,
+    O_ACCEPT_DATA,
+    O_ACCEPT_RW,
+    O_AXIS,
+    O_FIRST_ESS,
+    O_INLIER_FRACTION,
+    O_LOG_WEIGHTS,
+    O_LOGLIK,
+    O_PIVOT,
+    O_RESAMPLED,
+    O_SIGMA,
+    O_TYPES,
+    O_USABLE,
+    P_ESS_THRESHOLD,
+    P_LOG_DQ_PRI,
+    P_LOG_DQ_REV,
+    P_MIN_TYPE_FRACTION,
+    P_OCCAM,
+    P_OPENING_ONLY,
+    P_RW_AXIS,
+    P_RW_PIVOT,
+    P_TEMPERATURE,
+    P_TEMPERING_ESS,
+    P_WIDE,
+    P_WIDE_PIVOT,
+    ST_M,
+    ST_ORIGIN,
+    ST_SX,
+    ST_SXX,
+    ST_SXY,
+    ST_SY,
+    ST_SYY,
+    ST_WXY,
+    STATS_WIDTH,
+    TRIM_OUTPUTS,
+)
+
 __all__ = [
-    "STATS_WIDTH",
-    "OCCAM_CODES",
     "trimmed_stats_kernel",
     "update_kernel_parallel",
     "log_likelihood_kernel",
@@ -57,14 +94,7 @@ __all__ = [
     "proposal_log_density_kernel",
 ]
 
-# Layout of a packed row of sufficient statistics (float64):
-# m, sx(3), sy(3), sxy(9, row-major), wxy(3), sxx, syy, origin(3).
-_M, _SX, _SY, _SXY, _WXY, _SXX, _SYY, _ORG = 0, 1, 4, 7, 16, 19, 20, 21
-STATS_WIDTH = 24
-OCCAM_CODES = {"none": 0, "laplace": 1, "bic": 2}
-_REV, _PRI, _FIX = 0, 1, 2
-_CHI2_3_MEDIAN = 2.365974
-_LOG_2PI = math.log(2 * math.pi)
+_REV, _PRI, _FIX = 0, 1, 2  # hiddenkin.articulation.joints.JointType (no torch import here)
 
 
 # --- statistics and the rigid fit ---------------------------------------------------------
@@ -103,20 +133,20 @@ def _accumulate(xc, yc, w, origin, out):
         a22 += wx2 * y2
         sxx += wx0 * x0 + wx1 * x1 + wx2 * x2
         syy += wj * (y0 * y0 + y1 * y1 + y2 * y2)
-    out[_M] = m
-    out[_SX], out[_SX + 1], out[_SX + 2] = s0, s1, s2
-    out[_SY], out[_SY + 1], out[_SY + 2] = t0, t1, t2
-    out[_SXY], out[_SXY + 1], out[_SXY + 2] = a00, a01, a02
-    out[_SXY + 3], out[_SXY + 4], out[_SXY + 5] = a10, a11, a12
-    out[_SXY + 6], out[_SXY + 7], out[_SXY + 8] = a20, a21, a22
-    out[_WXY] = a12 - a21
-    out[_WXY + 1] = a20 - a02
-    out[_WXY + 2] = a01 - a10
-    out[_SXX] = sxx
-    out[_SYY] = syy
-    out[_ORG] = origin[0]
-    out[_ORG + 1] = origin[1]
-    out[_ORG + 2] = origin[2]
+    out[ST_M] = m
+    out[ST_SX], out[ST_SX + 1], out[ST_SX + 2] = s0, s1, s2
+    out[ST_SY], out[ST_SY + 1], out[ST_SY + 2] = t0, t1, t2
+    out[ST_SXY], out[ST_SXY + 1], out[ST_SXY + 2] = a00, a01, a02
+    out[ST_SXY + 3], out[ST_SXY + 4], out[ST_SXY + 5] = a10, a11, a12
+    out[ST_SXY + 6], out[ST_SXY + 7], out[ST_SXY + 8] = a20, a21, a22
+    out[ST_WXY] = a12 - a21
+    out[ST_WXY + 1] = a20 - a02
+    out[ST_WXY + 2] = a01 - a10
+    out[ST_SXX] = sxx
+    out[ST_SYY] = syy
+    out[ST_ORIGIN] = origin[0]
+    out[ST_ORIGIN + 1] = origin[1]
+    out[ST_ORIGIN + 2] = origin[2]
 
 
 @njit(cache=True, error_model="numpy", fastmath=_FAST)
@@ -184,13 +214,13 @@ def _kabsch_row(st, r, t):
     of ``H``. The optimum is the same proper rotation as Kabsch's SVD with its reflection
     correction.
     """
-    m = max(st[_M], 1e-300)
-    cx0, cx1, cx2 = st[_SX] / m, st[_SX + 1] / m, st[_SX + 2] / m
-    cy0, cy1, cy2 = st[_SY] / m, st[_SY + 1] / m, st[_SY + 2] / m
+    m = max(st[ST_M], 1e-300)
+    cx0, cx1, cx2 = st[ST_SX] / m, st[ST_SX + 1] / m, st[ST_SX + 2] / m
+    cy0, cy1, cy2 = st[ST_SY] / m, st[ST_SY + 1] / m, st[ST_SY + 2] / m
     h = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
-            h[i, j] = st[_SXY + 3 * i + j] - st[_SX + i] * st[_SY + j] / m
+            h[i, j] = st[ST_SXY + 3 * i + j] - st[ST_SX + i] * st[ST_SY + j] / m
     sxx, sxy, sxz = h[0, 0], h[0, 1], h[0, 2]
     syx, syy, syz = h[1, 0], h[1, 1], h[1, 2]
     szx, szy, szz = h[2, 0], h[2, 1], h[2, 2]
@@ -297,7 +327,7 @@ def _trim_env(
         if nb > 0:
             kth = (nb - 1) // 2  # the lower median, as torch.nanmedian
             med = np.partition(buf[:nb], kth)[kth]
-        scale = max(math.sqrt(med / _CHI2_3_MEDIAN), min_scale)
+        scale = max(math.sqrt(med / CHI2_3_MEDIAN), min_scale)
         if math.isinf(chi2_cut):
             converged = True
             break
@@ -381,23 +411,23 @@ def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterat
 @njit(cache=True, error_model="numpy")
 def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_pri, opening):
     """Tempered log-likelihood of one hypothesis (``fit.log_likelihood`` for one particle)."""
-    m = st[_M]
-    tr_sxy = st[_SXY] + st[_SXY + 4] + st[_SXY + 8]
-    sdd = max(st[_SYY] - 2 * tr_sxy + st[_SXX], 0.0)
+    m = st[ST_M]
+    tr_sxy = st[ST_SXY] + st[ST_SXY + 4] + st[ST_SXY + 8]
+    sdd = max(st[ST_SYY] - 2 * tr_sxy + st[ST_SXX], 0.0)
     if tp == _FIX:
         return -temp * sdd / (2 * sig2)
     nu = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     u0, u1, u2 = u0 / nu, u1 / nu, u2 / nu
-    usx = u0 * st[_SX] + u1 * st[_SX + 1] + u2 * st[_SX + 2]
-    usy = u0 * st[_SY] + u1 * st[_SY + 1] + u2 * st[_SY + 2]
+    usx = u0 * st[ST_SX] + u1 * st[ST_SX + 1] + u2 * st[ST_SX + 2]
+    usy = u0 * st[ST_SY] + u1 * st[ST_SY + 1] + u2 * st[ST_SY + 2]
     if tp == _REV:
-        c0, c1, c2 = p0 - st[_ORG], p1 - st[_ORG + 1], p2 - st[_ORG + 2]
-        uwx = u0 * st[_WXY] + u1 * st[_WXY + 1] + u2 * st[_WXY + 2]
-        csx = c0 * st[_SX] + c1 * st[_SX + 1] + c2 * st[_SX + 2]
-        csy = c0 * st[_SY] + c1 * st[_SY + 1] + c2 * st[_SY + 2]
+        c0, c1, c2 = p0 - st[ST_ORIGIN], p1 - st[ST_ORIGIN + 1], p2 - st[ST_ORIGIN + 2]
+        uwx = u0 * st[ST_WXY] + u1 * st[ST_WXY + 1] + u2 * st[ST_WXY + 2]
+        csx = c0 * st[ST_SX] + c1 * st[ST_SX + 1] + c2 * st[ST_SX + 2]
+        csy = c0 * st[ST_SY] + c1 * st[ST_SY + 1] + c2 * st[ST_SY + 2]
         uc = u0 * c0 + u1 * c1 + u2 * c2
         cc = c0 * c0 + c1 * c1 + c2 * c2
-        s = st[_SXY : _SXY + 9]
+        s = st[ST_SXY : ST_SXY + 9]
         v0 = u0 * s[0] + u1 * s[3] + u2 * s[6]
         v1 = u0 * s[1] + u1 * s[4] + u2 * s[7]
         v2 = u0 * s[2] + u1 * s[5] + u2 * s[8]
@@ -406,16 +436,16 @@ def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_
         x1 = u2 * c0 - u0 * c2
         x2 = u0 * c1 - u1 * c0
         v_sd = (
-            x0 * (st[_SY] - st[_SX])
-            + x1 * (st[_SY + 1] - st[_SX + 1])
-            + x2 * (st[_SY + 2] - st[_SX + 2])
+            x0 * (st[ST_SY] - st[ST_SX])
+            + x1 * (st[ST_SY + 1] - st[ST_SX + 1])
+            + x2 * (st[ST_SY + 2] - st[ST_SX + 2])
         )
         mcc = m * cc
         tr_s = tr_sxy - csx - csy + mcc
         usu = u_sxy_u - uc * (usx + usy) + m * uc * uc
         a = tr_s - usu
         b = uwx - v_sd
-        const_r = st[_SXX] + st[_SYY] - 2 * (csx + csy) + 2 * mcc - 2 * usu
+        const_r = st[ST_SXX] + st[ST_SYY] - 2 * (csx + csy) + 2 * mcc - 2 * usu
         # At th* = atan2(b, a), a cos th* + b sin th* = sqrt(a^2 + b^2); when the opening
         # constraint cuts th* < 0 (b < 0) the optimum is th = 0 (a > 0) or pi: |a|.
         if opening and b < 0:
@@ -436,7 +466,7 @@ def _loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_
     ll = -temp * sse / (2 * sig2)
     if occam == 1:
         lam = max(temp * curv / (2 * sig2), 1e-300)
-        ll += min(0.5 * (_LOG_2PI - math.log(lam)) - log_width, 0.0)
+        ll += min(0.5 * (LOG_2PI - math.log(lam)) - log_width, 0.0)
     elif occam == 2:
         ll -= 0.5 * math.log(max(3 * m, 1.0))
     return ll
@@ -897,61 +927,46 @@ def _proposal_constants(kap, sp, wide, wide_pivot):
 
 @njit(cache=True, error_model="numpy")
 def _anchored_env(
-    i,
-    active,
-    types_in,
-    axis_in,
-    pivot_in,
-    ref,
-    lw_in,
-    loglik_in,
-    st_new,
-    sig_new,
-    st_prev,
-    sig_prev,
-    has_prev,
-    rot,
-    trans,
-    fparams,
-    qa_rev,
-    qa_pri,
-    qb,
-    qc,
-    kap,
-    sp,
-    max_levels,
-    sweeps_plain,
-    sweeps_resampled,
-    seed,
-    types_out,
-    axis_out,
-    pivot_out,
-    lw_out,
-    ll_out,
-    first_ess,
-    resampled,
-    acc_rw_out,
-    acc_dd_out,
+    i, active, belief, scored, prev, motion, fparams, consts, proposal, levels, seed, out
 ):
     """Re-weight, temper, resample and move the particles of environment ``i`` (if active),
     writing row ``i`` of the outputs; its random numbers come from stream ``i`` of ``seed``.
 
-    ``fparams`` holds, in order: temperature, occam code, log dq_range (revolute),
-    log dq_range (prismatic), opening_only, ess_threshold, tempering_ess, min_type_fraction,
-    random-walk axis step (rad), random-walk pivot step (m), proposal_wide,
-    proposal_wide_pivot. ``qa_rev`` .. ``qc``: :func:`_proposal_constants`.
-
-    Outputs: types, axis, pivot, log-weights, log-likelihood of the new frame (per
-    particle), the ESS of the untempered re-weighting, whether the environment resampled,
-    and the random-walk and data-driven acceptance rates of its last level.
+    Args (tuples are unpacked below, in the order given):
+        i: the environment's row.
+        active: ``(N,)`` bool, environments with usable data (the others pass through).
+        belief: ``(types, axis, pivot, reference, log_weights, loglik)`` inputs.
+        scored: ``(stats, sigma)`` of the new frame (packed rows, ``layout.ST_*``).
+        prev: ``(stats, sigma, has_prev)`` of the frame ``loglik`` refers to.
+        motion: ``(rotation, translation)`` of the trimmed rigid fit, anchor to now.
+        fparams: ``(PARAMS_WIDTH,)`` numeric settings, indexed by ``layout.P_*``.
+        consts: ``(qa_rev, qa_pri, qb, qc)``, :func:`_proposal_constants`.
+        proposal: ``(kap, sp)``, the data-driven proposal's concentrations and spreads.
+        levels: ``(max_levels, sweeps_plain, sweeps_resampled)``.
+        seed: the random stream's seed (this environment draws from stream ``i``).
+        out: the update kernel's outputs (``layout.O_*``); row ``i`` of types, axis, pivot,
+            log-weights, the new frame's log-likelihood per particle, the ESS of the
+            untempered re-weighting, whether the environment resampled, and the
+            random-walk and data-driven acceptance rates of its last level is written.
     """
+    types_in, axis_in, pivot_in, ref, lw_in, loglik_in = belief
+    st_new, sig_new = scored
+    st_prev, sig_prev, has_prev = prev
+    rot, trans = motion
+    qa_rev, qa_pri, qb, qc = consts
+    kap, sp = proposal
+    max_levels, sweeps_plain, sweeps_resampled = levels
+    types_out, axis_out, pivot_out = out[O_TYPES], out[O_AXIS], out[O_PIVOT]
+    lw_out, ll_out, first_ess = out[O_LOG_WEIGHTS], out[O_LOGLIK], out[O_FIRST_ESS]
+    resampled, acc_rw_out, acc_dd_out = out[O_RESAMPLED], out[O_ACCEPT_RW], out[O_ACCEPT_DATA]
     k = types_in.shape[1]
-    temp, occam = fparams[0], int(fparams[1])
-    lw_rev, lw_pri = fparams[2], fparams[3]
-    opening = fparams[4] != 0.0
-    ess_threshold, tempering_ess, min_frac = fparams[5], fparams[6], fparams[7]
-    rw_axis, rw_pivot = fparams[8], fparams[9]
-    wide, wide_pivot = fparams[10], fparams[11]
+    temp, occam = fparams[P_TEMPERATURE], int(fparams[P_OCCAM])
+    lw_rev, lw_pri = fparams[P_LOG_DQ_REV], fparams[P_LOG_DQ_PRI]
+    opening = fparams[P_OPENING_ONLY] != 0.0
+    ess_threshold, tempering_ess = fparams[P_ESS_THRESHOLD], fparams[P_TEMPERING_ESS]
+    min_frac = fparams[P_MIN_TYPE_FRACTION]
+    rw_axis, rw_pivot = fparams[P_RW_AXIS], fparams[P_RW_PIVOT]
+    wide, wide_pivot = fparams[P_WIDE], fparams[P_WIDE_PIVOT]
     n_comp = qb.shape[0] - (1 if wide > 0 else 0)
 
     tp = np.empty(k, dtype=np.int64)
@@ -1019,9 +1034,9 @@ def _anchored_env(
     first_ess[i] = _ess_shifted(lw, incr, 1.0)
     # Proposal centres: the screw axis of the rigid fit, the mean displacement.
     _screw(rot[i], trans[i], r_i, rev_axis, rev_pivot)
-    sd0 = sn[_SY] - sn[_SX]
-    sd1 = sn[_SY + 1] - sn[_SX + 1]
-    sd2 = sn[_SY + 2] - sn[_SX + 2]
+    sd0 = sn[ST_SY] - sn[ST_SX]
+    sd1 = sn[ST_SY + 1] - sn[ST_SX + 1]
+    sd2 = sn[ST_SY + 2] - sn[ST_SX + 2]
     sdn = math.sqrt(sd0 * sd0 + sd1 * sd1 + sd2 * sd2)
     if sdn > 1e-12:
         pri_axis[0], pri_axis[1], pri_axis[2] = sd0 / sdn, sd1 / sdn, sd2 / sdn
@@ -1346,7 +1361,7 @@ def _branch_entropy(types, lw, axis, pivot, branch, dim, intrinsic, min_bw, coun
     n_eff = 1.0 / s2 if count_ess else float(max(n_pos, 1))
     factor = n_eff ** (-1.0 / (intrinsic + 4))
     z = np.empty((dim, nv))
-    log_norm = 0.5 * dim * _LOG_2PI
+    log_norm = 0.5 * dim * LOG_2PI
     for c in range(dim):
         mean = 0.0
         for a in range(nv):
@@ -1545,33 +1560,15 @@ def _update_outputs(n, m, k):
 
 @njit(cache=True, error_model="numpy")
 def _update_env(
-    i,
-    x,
-    y,
-    trim,
-    min_points,
-    sigma_fixed,
-    sigma_min,
-    belief,
-    prev,
-    has_prev,
-    fparams,
-    consts,
-    kap,
-    sp,
-    levels,
-    seed,
-    out,
+    i, tracks, trim, min_points, noise, belief, prev, fparams, consts, proposal, levels, seed, out
 ):
     """Environment ``i`` of :func:`update_kernel`: trimming and statistics, the usability
     test and sigma, then the anchored update."""
     chi2_cut, min_scale, iterations = trim
-    types, axis, pivot, ref, lw, loglik = belief
-    st_prev, sig_prev = prev
-    qa_rev, qa_pri, qb, qc = consts
-    max_levels, sweeps_plain, sweeps_resampled = levels
-    stats, rot, trans, residual, inliers, scale, count = out[:7]
-    usable, sigma, frac = out[7], out[8], out[9]
+    x, y = tracks
+    sigma_fixed, floor, shared = noise
+    stats, rot, trans, residual, inliers, scale, count = out[:TRIM_OUTPUTS]
+    usable, sigma, frac = out[O_USABLE], out[O_SIGMA], out[O_INLIER_FRACTION]
     scale[i], count[i], n_valid = _trim_env(
         x[i],
         y[i],
@@ -1586,72 +1583,23 @@ def _update_env(
         residual[i],
         inliers[i],
     )
-    w = max(stats[i, _M], 1e-300)
-    spread2 = stats[i, _SXX] / w - (
-        stats[i, _SX] ** 2 + stats[i, _SX + 1] ** 2 + stats[i, _SX + 2] ** 2
+    w = max(stats[i, ST_M], 1e-300)
+    spread2 = stats[i, ST_SXX] / w - (
+        stats[i, ST_SX] ** 2 + stats[i, ST_SX + 1] ** 2 + stats[i, ST_SX + 2] ** 2
     ) / (w * w)
     usable[i] = count[i] >= min_points and spread2 > 1e-12
-    floor, shared = sigma_min
     sigma[i] = sigma_fixed if sigma_fixed > 0 else max(scale[i], floor)
     if shared > 0:  # an error shared by every point (BeliefConfig.shared_sigma)
-        sigma[i] = np.sqrt(sigma[i] * sigma[i] + stats[i, _M] * shared * shared)
+        sigma[i] = np.sqrt(sigma[i] * sigma[i] + stats[i, ST_M] * shared * shared)
     frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
-        i,
-        usable,
-        types,
-        axis,
-        pivot,
-        ref,
-        lw,
-        loglik,
-        stats,
-        sigma,
-        st_prev,
-        sig_prev,
-        has_prev,
-        rot,
-        trans,
-        fparams,
-        qa_rev,
-        qa_pri,
-        qb,
-        qc,
-        kap,
-        sp,
-        max_levels,
-        sweeps_plain,
-        sweeps_resampled,
-        seed,
-        out[10],
-        out[11],
-        out[12],
-        out[13],
-        out[14],
-        out[15],
-        out[16],
-        out[17],
-        out[18],
-    )
+        i, usable, belief, (stats, sigma), prev, (rot, trans), fparams, consts, proposal, levels,
+        seed, out,
+    )  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
-def update_kernel(
-    x,
-    y,
-    trim,
-    min_points,
-    sigma_fixed,
-    sigma_min,
-    belief,
-    prev,
-    has_prev,
-    fparams,
-    kap,
-    sp,
-    levels,
-    seed,
-):
+def update_kernel(x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed):
     """One anchored update of every environment: :func:`trimmed_stats_kernel`, then the
     re-weighting, tempering, resampling and moves of :func:`_anchored_env`.
 
@@ -1660,90 +1608,50 @@ def update_kernel(
         trim: ``(chi2_cut, min_scale, iterations)``.
         min_points: an environment is usable with at least this many kept correspondences
             that are not all at one point; the others pass through unchanged.
-        sigma_fixed: the noise std, or ``<= 0`` to estimate it.
-        sigma_min: ``(floor, shared)``: the floor of the estimated std, and the std of an
-            error shared by every point (``BeliefConfig.shared_sigma``, 0 for none).
+        noise: ``(sigma_fixed, floor, shared)``: the noise std (``<= 0``: estimate it), the
+            floor of the estimated std, and the std of an error shared by every point
+            (``BeliefConfig.shared_sigma``, 0 for none).
         belief: ``(types, axis, pivot, reference, log_weights, loglik)`` float64 arrays.
-        prev: packed statistics ``(N, 24)`` and sigma ``(N,)`` of the frame ``loglik``
-            refers to; ``has_prev`` False when no frame was scored yet.
-        fparams, kap, sp: see :func:`_anchored_env` and :func:`_proposal_constants`.
+        prev: packed statistics ``(N, STATS_WIDTH)``, sigma ``(N,)`` and ``has_prev`` of the
+            frame ``loglik`` refers to (``has_prev`` False when no frame was scored yet).
+        fparams: ``(PARAMS_WIDTH,)`` numeric settings, indexed by ``layout.P_*``.
+        proposal: ``(kap, sp)``, see :func:`_proposal_constants`.
         levels: ``(max_levels, sweeps, sweeps_resampled)``.
         seed: environment ``i`` draws from stream ``i`` of this seed.
 
     Returns:
-        The outputs of :func:`trimmed_stats_kernel`, then ``usable``, ``sigma`` and the
-        inlier fraction of the valid tracks, then types, axis, pivot, log-weights and the
-        new frame's log-likelihood per particle, the ESS of the untempered re-weighting,
-        ``resampled`` and the two acceptance rates.
+        A tuple indexed by ``layout.O_*``: the outputs of :func:`trimmed_stats_kernel`,
+        then ``usable``, ``sigma`` and the inlier fraction of the valid tracks, then
+        types, axis, pivot, log-weights and the new frame's log-likelihood per particle,
+        the ESS of the untempered re-weighting, ``resampled`` and the two acceptance rates.
     """
     n, m, k = x.shape[0], x.shape[1], belief[0].shape[1]
     out = _update_outputs(n, m, k)
-    consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
+    kap, sp = proposal
+    consts = _proposal_constants(kap, sp, fparams[P_WIDE], fparams[P_WIDE_PIVOT])
     for i in range(n):
         _update_env(
-            i,
-            x,
-            y,
-            trim,
-            min_points,
-            sigma_fixed,
-            sigma_min,
-            belief,
-            prev,
-            has_prev,
-            fparams,
-            consts,
-            kap,
-            sp,
-            levels,
-            seed,
-            out,
-        )
+            i, (x, y), trim, min_points, noise, belief, prev, fparams, consts, proposal, levels,
+            seed, out,
+        )  # fmt: skip
     return out
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def update_kernel_parallel(
-    x,
-    y,
-    trim,
-    min_points,
-    sigma_fixed,
-    sigma_min,
-    belief,
-    prev,
-    has_prev,
-    fparams,
-    kap,
-    sp,
-    levels,
-    seed,
+    x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed
 ):
     """:func:`update_kernel` with the environments spread over Numba's threads (the same
     result: every environment has its own scratch space and random stream)."""
     n, m, k = x.shape[0], x.shape[1], belief[0].shape[1]
     out = _update_outputs(n, m, k)
-    consts = _proposal_constants(kap, sp, fparams[10], fparams[11])
+    kap, sp = proposal
+    consts = _proposal_constants(kap, sp, fparams[P_WIDE], fparams[P_WIDE_PIVOT])
     for i in prange(n):
         _update_env(
-            i,
-            x,
-            y,
-            trim,
-            min_points,
-            sigma_fixed,
-            sigma_min,
-            belief,
-            prev,
-            has_prev,
-            fparams,
-            consts,
-            kap,
-            sp,
-            levels,
-            seed,
-            out,
-        )
+            i, (x, y), trim, min_points, noise, belief, prev, fparams, consts, proposal, levels,
+            seed, out,
+        )  # fmt: skip
     return out
 
 

@@ -18,9 +18,10 @@ import time
 import numpy as np
 import torch
 
+from hiddenkin.articulation.backend import fused_available
 from hiddenkin.articulation.belief import BeliefConfig, init_belief, update_belief
 from hiddenkin.articulation.entropy import belief_entropy
-from hiddenkin.articulation.fit import fused_available, trimmed_stats
+from hiddenkin.articulation.fit import trimmed_stats
 from hiddenkin.articulation.flow import belief_flow
 from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel

@@ -42,9 +42,9 @@ import time
 import numpy as np
 import torch
 
+from hiddenkin.articulation.backend import use_fused
 from hiddenkin.articulation.belief import BeliefConfig, BeliefState, init_belief, update_belief
 from hiddenkin.articulation.entropy import belief_entropy
-from hiddenkin.articulation.fit import use_fused
 from hiddenkin.articulation.flow import belief_flow
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.reference import ReferenceScorer
