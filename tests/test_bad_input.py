@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.evidence import assess_motion
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.synthetic import (

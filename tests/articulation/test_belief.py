@@ -8,16 +8,13 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hiddenkin.articulation.belief import (
-    ArticulationBelief,
-    BeliefConfig,
-    effective_sample_size,
-    init_belief,
-    stratified_resample,
-    update_belief,
-)
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.resampling import effective_sample_size, stratified_resample
+from hiddenkin.articulation.state import init_belief
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.articulation.update import update_belief
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 

@@ -239,9 +239,10 @@ def test_bad_shapes_raise():
 
 
 def test_reference_scorer_agrees_with_closed_form():
-    from hiddenkin.articulation.belief import BeliefConfig, ClosedFormScorer
+    from hiddenkin.articulation.config import BeliefConfig
     from hiddenkin.articulation.fit import trimmed_stats
     from hiddenkin.articulation.reference import ReferenceScorer
+    from hiddenkin.articulation.scoring import ClosedFormScorer
 
     g, x, u, p = _scene(12, 80)
     y = apply_joint_motion(torch.tensor([0]), u, p, torch.tensor([0.3], dtype=F64), x)

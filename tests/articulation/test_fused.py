@@ -10,16 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hiddenkin.articulation import fused as F
-from hiddenkin.articulation.belief import (
-    ArticulationBelief,
-    BeliefConfig,
-    _data_log_q,
-    _kappa,
-    _Proposal,
-    init_belief,
-    stratified_resample,
-    update_belief,
-)
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.entropy import belief_entropy, belief_entropy_terms
 from hiddenkin.articulation.fit import (
     log_likelihood,
@@ -32,7 +24,11 @@ from hiddenkin.articulation.flow import belief_flow, particle_flow
 from hiddenkin.articulation.joints import Hypotheses, JointType, rodrigues
 from hiddenkin.articulation.layout import OCCAM_CODES
 from hiddenkin.articulation.metrics import axis_angle_error
+from hiddenkin.articulation.moves import Proposal, data_log_q, kappa
+from hiddenkin.articulation.resampling import stratified_resample
+from hiddenkin.articulation.state import init_belief
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.articulation.update import update_belief
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 
@@ -179,9 +175,9 @@ def test_proposal_density_kernel_equals_the_tensor_path(opening_only):
     axis = axis / axis.norm(dim=-1, keepdim=True)
     ref = torch.randn(n, 3, generator=g, dtype=F64) * 0.1
     pivot = ref[:, None] + 0.02 * torch.randn(n, k, 3, generator=g, dtype=F64)
-    prop = _Proposal(centre, ref + 0.01, -centre)
+    prop = Proposal(centre, ref + 0.01, -centre)
     cfg = BeliefConfig(opening_only=opening_only)
-    ref_lq = _data_log_q(types, axis, pivot, prop, ref[:, None], cfg)
+    ref_lq = data_log_q(types, axis, pivot, prop, ref[:, None], cfg)
     out = F.proposal_log_density_kernel(
         types.numpy(),
         axis.numpy(),
@@ -190,7 +186,7 @@ def test_proposal_density_kernel_equals_the_tensor_path(opening_only):
         prop.rev_pivot.numpy(),
         prop.pri_axis.numpy(),
         ref.numpy(),
-        np.array([_kappa(d) for d in cfg.proposal_axis_deg]),
+        np.array([kappa(d) for d in cfg.proposal_axis_deg]),
         np.array(cfg.proposal_pivot),
         cfg.proposal_wide,
         cfg.proposal_wide_pivot,
@@ -377,12 +373,12 @@ def test_kernel_random_numbers_have_their_distributions():
     @njit
     def draw(n, seed):
         rs = np.empty(4, dtype=np.uint64)
-        F._rng_seed(rs, seed, 0)
+        F.rng.rng_seed(rs, seed, 0)
         z = np.empty(n)
         u = np.empty(n)
         for i in range(n):
-            z[i] = F._normal(rs)
-            u[i] = F._uniform(rs)
+            z[i] = F.rng.normal(rs)
+            u[i] = F.rng.uniform(rs)
         return z, u
 
     z, u = draw(400_000, 7)
@@ -404,3 +400,9 @@ def test_fused_backend_refuses_what_it_does_not_compile():
     with pytest.raises(ValueError, match="anchored update only"):
         BeliefConfig(backend="fused", mode="pairs")
     BeliefConfig(backend="auto", mode="pairs")
+
+
+def test_kernel_joint_codes_are_the_joint_types():
+    from hiddenkin.articulation.fused.common import FIX, PRI, REV
+
+    assert (REV, PRI, FIX) == (JointType.REVOLUTE, JointType.PRISMATIC, JointType.FIXED)

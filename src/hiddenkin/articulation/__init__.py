@@ -11,11 +11,11 @@ import importlib
 
 _EXPORTS = {
     "ArticulationBelief": "belief",
-    "BeliefConfig": "belief",
-    "BeliefState": "belief",
-    "UpdateInfo": "belief",
-    "init_belief": "belief",
-    "update_belief": "belief",
+    "BeliefConfig": "config",
+    "BeliefState": "state",
+    "UpdateInfo": "state",
+    "init_belief": "state",
+    "update_belief": "update",
     "belief_entropy": "entropy",
     "belief_kl": "entropy",
     "info_gain": "entropy",

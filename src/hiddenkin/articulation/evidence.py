@@ -318,7 +318,7 @@ def assess_batch(
         anchor: ``(N, M, 3)`` first observations, or None before any.
         last: ``(N, M, 3)`` last used observations, or None.
         frames_used: ``(N,)`` updates that changed each environment's belief.
-        belief_config: the belief's :class:`~hiddenkin.articulation.belief.BeliefConfig`.
+        belief_config: the belief's :class:`~hiddenkin.articulation.config.BeliefConfig`.
         config: thresholds.
 
     Returns:

@@ -88,7 +88,7 @@ def naive_log_likelihood(
 
 
 class ReferenceScorer:
-    """Drop-in for :class:`hiddenkin.articulation.belief.ClosedFormScorer` (same interface),
+    """Drop-in for :class:`hiddenkin.articulation.scoring.ClosedFormScorer` (same interface),
     computing every particle's likelihood with :func:`naive_log_likelihood`."""
 
     def __init__(self, x: Tensor, y: Tensor, inliers: Tensor, stats, sigma: Tensor, cfg) -> None:

@@ -19,12 +19,14 @@ import numpy as np
 import torch
 
 from hiddenkin.articulation.backend import fused_available
-from hiddenkin.articulation.belief import BeliefConfig, init_belief, update_belief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.entropy import belief_entropy
 from hiddenkin.articulation.fit import trimmed_stats
 from hiddenkin.articulation.flow import belief_flow
 from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.state import init_belief
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.articulation.update import update_belief
 
 __all__ = ["compile_kernels"]
 

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.metrics import (
     asr,

@@ -43,12 +43,14 @@ import numpy as np
 import torch
 
 from hiddenkin.articulation.backend import use_fused
-from hiddenkin.articulation.belief import BeliefConfig, BeliefState, init_belief, update_belief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.entropy import belief_entropy
 from hiddenkin.articulation.flow import belief_flow
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.articulation.reference import ReferenceScorer
+from hiddenkin.articulation.state import BeliefState, init_belief
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.articulation.update import update_belief
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 

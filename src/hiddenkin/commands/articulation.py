@@ -62,7 +62,7 @@ def _estimate(args: argparse.Namespace) -> int:
     tracks = _load_input(args)
     check_units(tracks, args.units)
     plot = _plot_path(args.plot)
-    from hiddenkin.articulation.belief import BeliefConfig
+    from hiddenkin.articulation.config import BeliefConfig
     from hiddenkin.articulation.evidence import HARD_STATUSES
     from hiddenkin.estimate import estimate_from_tracks, plot_estimate
 

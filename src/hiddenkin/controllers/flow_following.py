@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.controllers.motion import (
     MotionFollower,

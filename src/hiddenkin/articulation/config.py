@@ -1,0 +1,168 @@
+"""Settings of the articulation belief's particle filter (:class:`BeliefConfig`).
+
+What each field means is in its docstring; why a default has its value is in
+``docs/measurements.md``. The algorithm is described in :mod:`hiddenkin.articulation.belief`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from hiddenkin.articulation.backend import (
+    BACKENDS,
+    Backend,
+    check_update,
+)
+from hiddenkin.articulation.fit import (
+    OccamMode,
+)
+from hiddenkin.articulation.layout import TRIM_CHI2
+
+__all__ = ["BeliefConfig"]
+
+
+@dataclass(frozen=True)
+class BeliefConfig:
+    """Settings of the particle filter.
+
+    Attributes:
+        mode: ``"anchored"`` (motion from the first observation) or ``"pairs"``
+            (consecutive frames, as the paper writes the recursion).
+        sigma: residual noise std per coordinate in metres; ``None`` estimates it robustly
+            at every update from the rigid-fit residuals (floored at ``sigma_min``).
+        sigma_min: floor of the estimated sigma (m): keeps noise-free data from making the
+            likelihood infinitely sharp.
+        shared_sigma: std (m, per coordinate) of an error shared by every point of a
+            frame, as tracks from a registration carry it (one rigid transform moves them
+            all, so its error moves them all). Residuals of the M scored points about the
+            best rigid motion are independent; the part of a hypothesis' residual that a
+            rigid motion explains is one error seen M times. To first order in the small
+            rigid error, the hypotheses' sums of squares differ only in that part, so the
+            likelihood is scored with ``sigma^2 + M shared_sigma^2``: motion smaller than
+            what the registration vouches for is no evidence of a joint (a still part
+            whose registrations carry a steady sub-millimetre bias stays ``fixed``).
+            ``None`` or 0: independent errors only (point trackers).
+        temperature: likelihood exponent tau in (0, 1]; below 1 it widens the posterior
+            (finite particle sets and a few MH moves per step under-disperse an exact
+            posterior). The default's calibration: ``docs/measurements.md``.
+        occam: how the free displacement is integrated out ("laplace", "bic", "none").
+        dq_range: widths (revolute rad, prismatic m) of the uniform displacement priors.
+        opening_only: the first observation is the least-open state, so the displacement
+            since then is >= 0 (revolute in [0, pi]); makes the axis sign identifiable.
+        trim: drop tracks beyond a chi-square cut of a robust rigid fit before scoring.
+        trim_chi2: the cut, in units of the robust scale squared (99.9% of chi2_3 = 16.27).
+        trim_iterations: rigid refits on the kept points before the final cut.
+        ess_threshold: resample when ESS < ess_threshold * K.
+        min_type_fraction: share of K every surviving type keeps through resampling.
+        mh_sweeps: Metropolis-Hastings sweeps per update (each: random walk + data-driven).
+        mh_sweeps_resampled: sweeps in an update that resampled, to rejuvenate the copies
+            (the default's calibration: ``docs/measurements.md``).
+        max_tempering_levels: anchored mode: an update whose likelihood would collapse the
+            weights (ESS below ``tempering_ess * K``) is split into up to this many tempered
+            steps ``pi_t^(1-b) pi_{t+1}^b``, each taken as far as that ESS allows, with
+            resampling and moves in between (adaptive tempering); 1 applies every update in
+            one step.
+        tempering_ess: the ESS fraction that triggers (and bounds) a tempering level.
+        rw_axis_deg: random-walk axis step (deg); a second kernel uses 5x this.
+        rw_pivot: random-walk pivot step (m); a second kernel uses 5x this.
+        proposal_axis_deg: spreads (deg) of the data-driven axis proposal mixture.
+        proposal_pivot: spreads (m) of the data-driven pivot proposal mixture.
+        proposal_wide: share of the data-driven proposal mixture given to a wide component
+            (axis uniform on the sphere, pivot spread ``proposal_wide_pivot``). An
+            independence sampler accepts a jump in proportion to the proposal density of
+            the particle it leaves; without this component a particle where the narrow
+            components have no density (an axis of the wrong sign, a hinge on the other
+            edge) could never be moved to the fitted screw axis.
+        proposal_wide_pivot: pivot spread of the wide component (m).
+        min_points: fewest valid correspondences an update needs.
+        backend: ``"auto"`` runs the trimming and the anchored update in compiled CPU
+            kernels (:mod:`hiddenkin.articulation.fused`) for CPU tensors when Numba is
+            installed, and in batched torch operations otherwise (CUDA); ``"torch"`` and
+            ``"fused"`` force one (:mod:`hiddenkin.articulation.backend`; ``"fused"`` with
+            ``mode="pairs"`` is refused: the kernels run the anchored mode). Both compute
+            the same posterior; their random streams differ.
+        threads: with the fused backend, update the environments of a batch on this many
+            threads (Numba's, capped at its ``NUMBA_NUM_THREADS``); the result does not
+            depend on it. 1 keeps the update on the calling thread.
+    """
+
+    mode: Literal["anchored", "pairs"] = "anchored"
+    sigma: float | None = None
+    sigma_min: float = 1e-3
+    shared_sigma: float | None = None
+    temperature: float = 0.8
+    occam: OccamMode = "laplace"
+    dq_range: tuple[float, float] = (math.pi, 0.6)
+    opening_only: bool = True
+    trim: bool = True
+    trim_chi2: float = TRIM_CHI2
+    trim_iterations: int = 1
+    ess_threshold: float = 0.5
+    min_type_fraction: float = 0.05
+    mh_sweeps: int = 1
+    mh_sweeps_resampled: int = 5
+    max_tempering_levels: int = 8
+    tempering_ess: float = 0.2
+    rw_axis_deg: float = 0.5
+    rw_pivot: float = 0.002
+    proposal_axis_deg: tuple[float, ...] = (1.0, 4.0)
+    proposal_pivot: tuple[float, ...] = (0.005, 0.02)
+    proposal_wide: float = 0.1
+    proposal_wide_pivot: float = 0.2
+    min_points: int = 3
+    backend: Backend = "auto"
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.threads < 1:
+            raise ValueError(f"threads must be >= 1, got {self.threads}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be 'auto', 'torch' or 'fused', got {self.backend!r}")
+        if self.mode not in ("anchored", "pairs"):
+            raise ValueError(f"mode must be 'anchored' or 'pairs', got {self.mode!r}")
+        check_update(self.backend, self.mode)
+        if self.sigma is not None and not (self.sigma > 0 and math.isfinite(self.sigma)):
+            raise ValueError(f"sigma must be finite and > 0, or None, got {self.sigma}")
+        if not self.sigma_min > 0:
+            raise ValueError(f"sigma_min must be > 0, got {self.sigma_min}")
+        if self.shared_sigma is not None and not (
+            math.isfinite(self.shared_sigma) and self.shared_sigma >= 0
+        ):
+            raise ValueError(f"shared_sigma must be >= 0 or None, got {self.shared_sigma}")
+        if not 0 < self.temperature <= 1:
+            raise ValueError(f"temperature must be in (0, 1], got {self.temperature}")
+        if self.occam not in ("laplace", "bic", "none"):
+            raise ValueError(f"occam must be laplace|bic|none, got {self.occam!r}")
+        if not (self.dq_range[0] > 0 and self.dq_range[1] > 0):
+            raise ValueError(f"dq_range must be positive, got {self.dq_range}")
+        if not 0 <= self.ess_threshold <= 1:
+            raise ValueError(f"ess_threshold must be in [0, 1], got {self.ess_threshold}")
+        if not 0 <= self.min_type_fraction <= 1 / 3:
+            raise ValueError(f"min_type_fraction must be in [0, 1/3], got {self.min_type_fraction}")
+        if self.mh_sweeps < 0 or self.mh_sweeps_resampled < 0:
+            raise ValueError("mh_sweeps and mh_sweeps_resampled must be >= 0")
+        if len(self.proposal_axis_deg) != len(self.proposal_pivot) or not self.proposal_pivot:
+            raise ValueError("proposal_axis_deg and proposal_pivot need the same non-zero length")
+        if min(self.proposal_axis_deg) <= 0 or min(self.proposal_pivot) <= 0:
+            raise ValueError("proposal spreads must be positive")
+        if not 0 <= self.proposal_wide < 1 or not self.proposal_wide_pivot > 0:
+            raise ValueError("proposal_wide must be in [0, 1) and proposal_wide_pivot > 0")
+        if not (self.rw_axis_deg > 0 and self.rw_pivot > 0):
+            raise ValueError("random-walk steps must be positive")
+        if not 0 < self.tempering_ess <= 1:
+            raise ValueError(f"tempering_ess must be in (0, 1], got {self.tempering_ess}")
+        if self.max_tempering_levels < 1:
+            raise ValueError(f"max_tempering_levels must be >= 1, got {self.max_tempering_levels}")
+        if self.trim_iterations < 0:
+            raise ValueError(f"trim_iterations must be >= 0, got {self.trim_iterations}")
+        if self.min_points < 3:
+            raise ValueError(f"min_points must be >= 3, got {self.min_points}")
+
+    @property
+    def limits(self) -> tuple[tuple[float, float], tuple[float, float]] | tuple[None, None]:
+        """``(lower, upper)`` per-type displacement limits used by the fit."""
+        if self.opening_only:
+            return (0.0, 0.0), (math.pi, math.inf)
+        return None, None

@@ -1,0 +1,71 @@
+"""Likelihood scorers of the update: the closed form (:class:`ClosedFormScorer`) and the
+two-frame view the Metropolis-Hastings test reads (:class:`TwoFrameScorer`).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from hiddenkin.articulation.config import BeliefConfig
+from hiddenkin.articulation.fit import (
+    MotionStats,
+    log_likelihood,
+)
+
+__all__ = ["ClosedFormScorer", "TwoFrameScorer"]
+
+
+class ClosedFormScorer:
+    """Evaluates the MH target (tempered log-likelihood) of candidate particles from the
+    sufficient statistics of one update, O(1) per particle.
+
+    A scorer is built once per update as ``Scorer(x, y, inliers, stats, sigma, config)``
+    and called as ``scorer(types, axis, pivot) -> (N, K)`` float64; a reference scorer with
+    the same interface (explicit per-point residuals) lives in
+    :mod:`hiddenkin.articulation.reference`.
+    """
+
+    def __init__(
+        self,
+        x: Tensor,
+        y: Tensor,
+        inliers: Tensor,
+        stats: MotionStats,
+        sigma: Tensor,
+        cfg: BeliefConfig,
+    ) -> None:
+        self.stats, self.sigma, self.cfg = stats, sigma, cfg
+        self.lower, self.upper = cfg.limits
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ll, _ = log_likelihood(
+            self.stats,
+            types,
+            axis,
+            pivot,
+            self.sigma,
+            temperature=self.cfg.temperature,
+            occam=self.cfg.occam,
+            dq_range=self.cfg.dq_range,
+            lower=self.lower,
+            upper=self.upper,
+        )
+        return ll
+
+
+class TwoFrameScorer:
+    """Scores particles against the previous scored frame and the new one: ``(N, K, 2)``.
+
+    The previous frame's likelihood is only needed while an update is tempered
+    (``beta < 1`` somewhere); otherwise its column is left at 0.
+    """
+
+    def __init__(self, prev, new) -> None:
+        self.prev, self.new = prev, new
+        self.need_prev = True
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ln = self.new(types, axis, pivot)
+        lp = self.prev(types, axis, pivot) if self.need_prev else torch.zeros_like(ln)
+        return torch.stack([lp, ln], -1)
