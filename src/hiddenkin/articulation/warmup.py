@@ -30,7 +30,7 @@ from hiddenkin.articulation.update import update_belief
 
 __all__ = ["compile_kernels"]
 
-_log = logging.getLogger(__name__)
+_log = logging.getLogger("hiddenkin.articulation.warmup")  # also as __main__ (python -m)
 
 
 def _spread(points: torch.Tensor, k: int, gen: torch.Generator) -> Hypotheses:

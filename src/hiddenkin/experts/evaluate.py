@@ -30,7 +30,7 @@ from hiddenkin.articulation.joints import JointType
 
 __all__ = ["evaluate", "compare_teacher", "main"]
 
-_log = logging.getLogger(__name__)
+_log = logging.getLogger("hiddenkin.experts.evaluate")  # also as __main__ (python -m)
 
 
 def evaluate(

@@ -19,7 +19,7 @@ import numpy as np
 
 __all__ = ["compile_kernels"]
 
-_log = logging.getLogger(__name__)
+_log = logging.getLogger("hiddenkin.sim.warmup")  # also as __main__ (python -m)
 
 
 def compile_kernels(verbose: bool = True) -> float:

@@ -342,8 +342,14 @@ def trimmed_stats_kernel(x, y, weights, use_weights, chi2_cut, min_scale, iterat
 
 
 @njit(cache=True, error_model="numpy")
-def loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_pri, opening):
-    """Tempered log-likelihood of one hypothesis (``fit.log_likelihood`` for one particle)."""
+def loglik(st, tp, u, p, sig2, lik):
+    """Tempered log-likelihood of one hypothesis (``fit.log_likelihood`` for one particle).
+
+    ``u = (u0, u1, u2)`` axis, ``p = (p0, p1, p2)`` pivot, ``lik = (temperature, occam code,
+    log dq_range revolute, log dq_range prismatic, opening_only)``."""
+    u0, u1, u2 = u
+    p0, p1, p2 = p
+    temp, occam, log_w_rev, log_w_pri, opening = lik
     m = st[ST_M]
     tr_sxy = st[ST_SXY] + st[ST_SXY + 4] + st[ST_SXY + 8]
     sdd = max(st[ST_SYY] - 2 * tr_sxy + st[ST_SXX], 0.0)
@@ -406,48 +412,31 @@ def loglik(st, tp, u0, u1, u2, p0, p1, p2, sig2, temp, occam, log_w_rev, log_w_p
 
 
 @njit(cache=True, error_model="numpy")
-def score(
-    st_new,
-    st_prev,
-    with_prev,
-    beta,
-    tp,
-    u0,
-    u1,
-    u2,
-    p0,
-    p1,
-    p2,
-    sig2_new,
-    sig2_prev,
-    temp,
-    occam,
-    log_w_rev,
-    log_w_pri,
-    opening,
-):
+def score(frames, beta, tp, u, p, sig2, lik):
     """A candidate's log-likelihoods of the previous and the new frame, and the tempered
-    target ``(1 - beta) ll_prev + beta ll_new`` (``ll_prev = 0`` without ``with_prev``)."""
+    target ``(1 - beta) ll_prev + beta ll_new`` (``ll_prev = 0`` without ``with_prev``).
+
+    ``frames = (st_new, st_prev, with_prev)``, ``sig2 = (new, prev)``; ``u``, ``p`` and
+    ``lik`` as in :func:`loglik`."""
+    st_new, st_prev, with_prev = frames
+    sig2_new, sig2_prev = sig2
     ln = loglik(
-        st_new, tp, u0, u1, u2, p0, p1, p2, sig2_new, temp, occam, log_w_rev, log_w_pri, opening
+        st_new,
+        tp,
+        u,
+        p,
+        sig2_new,
+        lik,
     )
     lp = 0.0
     if with_prev:
         lp = loglik(
             st_prev,
             tp,
-            u0,
-            u1,
-            u2,
-            p0,
-            p1,
-            p2,
+            u,
+            p,
             sig2_prev,
-            temp,
-            occam,
-            log_w_rev,
-            log_w_pri,
-            opening,
+            lik,
         )
     return lp, ln, (1 - beta) * lp + beta * ln
 
@@ -465,18 +454,10 @@ def log_likelihood_kernel(
             out[i, j] = loglik(
                 stats[i],
                 types[i, j],
-                axis[i, j, 0],
-                axis[i, j, 1],
-                axis[i, j, 2],
-                pivot[i, j, 0],
-                pivot[i, j, 1],
-                pivot[i, j, 2],
+                (axis[i, j, 0], axis[i, j, 1], axis[i, j, 2]),
+                (pivot[i, j, 0], pivot[i, j, 1], pivot[i, j, 2]),
                 sig2,
-                temp,
-                occam,
-                log_w_rev,
-                log_w_pri,
-                opening,
+                (temp, occam, log_w_rev, log_w_pri, opening),
             )
     return out
 

@@ -17,30 +17,19 @@ __all__ = ["log_q", "proposal_constants", "proposal_log_density_kernel"]
 
 
 @njit(cache=True, error_model="numpy")
-def log_q(
-    tp,
-    a0,
-    a1,
-    a2,
-    q0,
-    q1,
-    q2,
-    rev_axis,
-    rev_pivot,
-    pri_axis,
-    ref,
-    qa_rev,
-    qa_pri,
-    qb,
-    qc,
-    opening_only,
-):
+def log_q(tp, a, q, centre, consts, opening_only):
     """log density of the data-driven independence proposal at one particle.
 
     Component ``c`` contributes ``qa + qb[c] (u . mu) - qc[c] |p - centre|^2`` (revolute:
     ``qa = qa_rev[c]``, with the pivot term; otherwise ``qa_pri[c]``); see
-    :func:`proposal_constants`.
+    :func:`proposal_constants`. ``a``, ``q``: the particle's axis and pivot (3-tuples);
+    ``centre = (rev_axis, rev_pivot, pri_axis, reference)``, the fitted screw axis;
+    ``consts = (qa_rev, qa_pri, qb, qc)``.
     """
+    a0, a1, a2 = a
+    q0, q1, q2 = q
+    rev_axis, rev_pivot, pri_axis, ref = centre
+    qa_rev, qa_pri, qb, qc = consts
     rev = tp == REV
     if rev:
         m0, m1, m2 = rev_axis[0], rev_axis[1], rev_axis[2]
@@ -113,20 +102,10 @@ def proposal_log_density_kernel(
         for j in range(k):
             out[i, j] = log_q(
                 types[i, j],
-                axis[i, j, 0],
-                axis[i, j, 1],
-                axis[i, j, 2],
-                pivot[i, j, 0],
-                pivot[i, j, 1],
-                pivot[i, j, 2],
-                rev_axis[i],
-                rev_pivot[i],
-                pri_axis[i],
-                ref[i],
-                qa_rev,
-                qa_pri,
-                qb,
-                qc,
+                (axis[i, j, 0], axis[i, j, 1], axis[i, j, 2]),
+                (pivot[i, j, 0], pivot[i, j, 1], pivot[i, j, 2]),
+                (rev_axis[i], rev_pivot[i], pri_axis[i], ref[i]),
+                (qa_rev, qa_pri, qb, qc),
                 opening_only,
             )
     return out
