@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hiddenkin.sim.kinematics import chain_site_jacobian, chain_site_pose, site_chain
+from hiddenkin.sim.reference import FrankaReferenceIK, gripper_joint_targets
 
 
 def _random_config(scene, rng):
@@ -52,7 +53,9 @@ def test_ik_matches_reference(door_franka, seed, far):
     pos = pos + rng.normal(0, 0.3 if far else 0.02, 3)
     quat = quat + rng.normal(0, 0.5 if far else 0.05, 4)
     quat /= np.linalg.norm(quat)
-    np.testing.assert_allclose(robot.ik(d, pos, quat), robot.ik_reference(d, pos, quat), atol=1e-9)
+    np.testing.assert_allclose(
+        robot.ik(d, pos, quat), FrankaReferenceIK(robot)(d, pos, quat), atol=1e-9
+    )
 
 
 def test_chain_rejects_addresses_off_the_chain(door_franka):
@@ -75,5 +78,5 @@ def test_gripper_targets_match_reference(door_gripper, seed):
     quat = rng.normal(size=4)
     quat /= np.linalg.norm(quat)
     np.testing.assert_allclose(
-        robot.joint_targets(d, pos, quat), robot.joint_targets_reference(d, pos, quat), atol=1e-9
+        robot.joint_targets(d, pos, quat), gripper_joint_targets(robot, d, pos, quat), atol=1e-9
     )

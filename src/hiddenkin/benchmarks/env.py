@@ -44,6 +44,8 @@ import mujoco
 import numpy as np
 import torch
 
+from hiddenkin.sim.reference import FrankaReferenceIK
+from hiddenkin.sim.robots import Franka
 from hiddenkin.sim.tracking import TrackerConfig
 
 __all__ = ["run", "measure"]
@@ -229,8 +231,9 @@ def _breakdown(env, steps: int) -> dict[str, float]:
             env.compute_dense_reward(),
         ),
     }
-    if hasattr(s.robot, "ik_reference"):  # the Franka: the MuJoCo / NumPy IK beside it
-        parts["ik_reference_ms"] = lambda: s.robot.ik_reference(s.data, pos, quat)
+    if isinstance(s.robot, Franka):  # the MuJoCo / NumPy IK beside the compiled one
+        reference_ik = FrankaReferenceIK(s.robot)
+        parts["ik_reference_ms"] = lambda: reference_ik(s.data, pos, quat)
     out = {}
     for k, fn in parts.items():
         fn()

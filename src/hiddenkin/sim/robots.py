@@ -38,7 +38,6 @@ bounded, so no action can blow the simulation up.
 
 from __future__ import annotations
 
-import math
 import os
 import re
 from dataclasses import dataclass
@@ -58,26 +57,19 @@ __all__ = [
     "add_robot",
     "PREFIX",
     "FINGER_MAX",
+    "HAND_R0",
+    "site_quat",
 ]
 
 PREFIX = "robot/"
 FINGER_MAX = 0.04  # metres of travel per finger
 
 
-def _site_quat(xmat: np.ndarray) -> np.ndarray:
-    """``(4,)`` wxyz quaternion (``w >= 0``) of a flat ``(9,)`` rotation matrix."""
+def site_quat(xmat: np.ndarray) -> np.ndarray:
+    """``(4,)`` wxyz quaternion (``w >= 0``) of a site's flat ``(9,)`` rotation matrix."""
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, xmat)
     return -q if q[0] < 0 else q
-
-
-def _world_rot_error(q_target: np.ndarray, q_current: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector taking ``q_current`` to ``q_target``."""
-    local = np.empty(3)
-    mujoco.mju_subQuat(local, q_target, q_current)  # q_current * exp(local) = q_target
-    out = np.empty(3)
-    mujoco.mju_rotVecQuat(out, local, q_current)
-    return out
 
 
 def _sanitize(
@@ -148,7 +140,7 @@ class Robot:
     def ee_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """World pose of the ``ee`` site: ``pos (3,)``, ``quat (4,)`` wxyz."""
         pos = data.site_xpos[self.ee_site_id].copy()
-        return pos, _site_quat(data.site_xmat[self.ee_site_id])
+        return pos, site_quat(data.site_xmat[self.ee_site_id])
 
     def finger_opening(self, data: mujoco.MjData) -> np.ndarray:
         """``(2,)`` opening of finger 0 (+y side) and finger 1 (-y side) in metres."""
@@ -181,7 +173,7 @@ class Robot:
         out[j : 2 * j] = data.qvel[self.dof_adr]
         out[2 * j : 2 * j + 3] = data.xpos[self.base_body_id]
         out[2 * j + 3 : 2 * j + 6] = data.site_xpos[sid]
-        out[2 * j + 6 : 2 * j + 10] = _site_quat(data.site_xmat[sid])
+        out[2 * j + 6 : 2 * j + 10] = site_quat(data.site_xmat[sid])
 
     @property
     def proprio_dim(self) -> int:
@@ -276,7 +268,8 @@ class GripperConfig:
 
 # hand frame relative to the carriage after yaw/pitch/roll: hand z = carriage x (approach),
 # hand y = carriage y (closing), hand x = -carriage z.  R0 = Ry(+90 deg).
-_R0 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+HAND_R0 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+"""The gripper hand's fixed rotation in its roll frame (approach axis along the roll's x)."""
 _R0_QUAT = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
 
 
@@ -354,18 +347,6 @@ def _gripper_xml(cfg: GripperConfig) -> str:
 </mujoco>"""
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-def _zyx_from_mat(r: np.ndarray) -> np.ndarray:
-    """Intrinsic z-y-x angles ``(yaw, pitch, roll)`` of ``R = Rz Ry Rx``."""
-    yaw = math.atan2(r[1, 0], r[0, 0])
-    pitch = math.atan2(-r[2, 0], math.hypot(r[2, 1], r[2, 2]))
-    roll = math.atan2(r[2, 1], r[2, 2])
-    return np.array([yaw, pitch, roll])
-
-
 class FloatingGripper(Robot):
     """Floating parallel-jaw gripper on six actuated joints (see module docstring).
 
@@ -395,36 +376,19 @@ class FloatingGripper(Robot):
 
     def joint_targets(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
         """``(6,)`` slide and hinge targets reaching ``(pos, quat)`` in closed form (one
-        compiled call; :meth:`joint_targets_reference` is the same in NumPy)."""
+        compiled call; :func:`hiddenkin.sim.reference.gripper_joint_targets` is the same in
+        NumPy)."""
         out = np.empty(6)
         zyx_targets(
             np.asarray(pos, np.float64),
             np.asarray(quat, np.float64),
             self._ws_lo,
             self._ws_hi,
-            _R0,
+            HAND_R0,
             data.qpos[self.qpos_adr[3:6]],
             out,
         )
         return out
-
-    def joint_targets_reference(
-        self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray
-    ) -> np.ndarray:
-        """:meth:`joint_targets` with MuJoCo's ``mju_quat2Mat`` and NumPy."""
-        w = self.config.workspace
-        p = np.clip(pos, [w[0], w[2], w[4]], [w[1], w[3], w[5]])
-        rm = np.empty(9)
-        mujoco.mju_quat2Mat(rm, quat)
-        r = rm.reshape(3, 3) @ _R0.T
-        ang = _zyx_from_mat(r)
-        cur = data.qpos[self.qpos_adr[3:6]]
-        # both Euler solutions; keep the one nearer the current angles, unwrapped
-        alt = np.array([ang[0] + np.pi, np.pi - ang[1], ang[2] + np.pi])
-        c1 = cur + _wrap(ang - cur)
-        c2 = cur + _wrap(alt - cur)
-        ang = c1 if np.abs(c1 - cur).sum() <= np.abs(c2 - cur).sum() else c2
-        return np.concatenate([p, ang])
 
     def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.act_ids[:6]] = self.joint_targets(data, pos, quat)
@@ -629,9 +593,6 @@ class Franka(Robot):
         w = np.ones(9)
         w[:2] = self.config.base_weight
         self.w = w
-        self._scratch = mujoco.MjData(model)
-        self._jacp = np.zeros((3, model.nv))
-        self._jacr = np.zeros((3, model.nv))
         self.chain = site_chain(model, self.ee_site_id)
         self._ik_index = self.chain.index_of(self.ik_qpos)
         c = self.config
@@ -678,8 +639,9 @@ class Franka(Robot):
         Weighted damped least squares from the current configuration, ``ik_iters``
         iterations, errors clipped per control step, a null-space pull to the ready
         posture (not on the base), and joint limits enforced. One compiled call on the
-        chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`); :meth:`ik_reference`
-        is the same computation on MuJoCo's kinematics.
+        chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`);
+        :class:`hiddenkin.sim.reference.FrankaReferenceIK` is the same computation on
+        MuJoCo's kinematics.
         """
         return dls_ik(
             self.chain,
@@ -693,49 +655,6 @@ class Franka(Robot):
             self.hi,
             self._ik_params,
         )
-
-    def ik_reference(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """:meth:`ik` on MuJoCo's ``mj_kinematics`` / ``mj_jacSite`` of a scratch copy of
-        the whole scene, in NumPy (the reference path of tests and ``bench env``)."""
-        cfg = self.config
-        m, s = self.model, self._scratch
-        s.qpos[:] = data.qpos
-        q = data.qpos[self.ik_qpos].copy()
-        lam2 = cfg.damping**2
-        for it in range(cfg.ik_iters):
-            if it > 0:
-                s.qpos[self.ik_qpos] = q
-            mujoco.mj_kinematics(m, s)
-            mujoco.mj_comPos(m, s)
-            cur_p = s.site_xpos[self.ee_site_id]
-            cur_q = _site_quat(s.site_xmat[self.ee_site_id])
-            ep = pos - cur_p
-            n = np.linalg.norm(ep)
-            if n > cfg.max_pos_step:
-                ep *= cfg.max_pos_step / n
-            er = _world_rot_error(quat, cur_q)
-            n = np.linalg.norm(er)
-            if n > cfg.max_rot_step:
-                er *= cfg.max_rot_step / n
-            mujoco.mj_jacSite(m, s, self._jacp, self._jacr, self.ee_site_id)
-            jac = np.concatenate([self._jacp[:, self.ik_dof], self._jacr[:, self.ik_dof]])
-            e = np.concatenate([ep, er])
-            w = self.w.copy()
-            for _ in range(2):  # a joint pushed into its limit is frozen and IK re-solved
-                jw = jac * w  # J W
-                a = jw @ jac.T + lam2 * np.eye(6)
-                sol = np.linalg.solve(a, np.concatenate([e[:, None], jac], 1))
-                dq = jw.T @ sol[:, 0]
-                pinv_j = jw.T @ sol[:, 1:]  # (9, 9) = W J^T (J W J^T + l^2)^-1 J
-                dn = cfg.nullspace_gain * (self.rest - q) * (w > 0)
-                dn[:2] = 0.0
-                dq += dn - pinv_j @ dn
-                stuck = ((q + dq > self.hi) & (dq > 0)) | ((q + dq < self.lo) & (dq < 0))
-                if not stuck.any():
-                    break
-                w = np.where(stuck, 0.0, w)
-            q = np.clip(q + dq, self.lo, self.hi)
-        return q
 
     def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.arm_act] = self.ik(data, pos, quat)
