@@ -8,8 +8,8 @@ live here once.
 
 Numba freezes these module-level values into a kernel when it compiles it, and its on-disk
 cache is keyed on the kernel's own source file: after changing a value here, delete the
-``__pycache__`` of ``hiddenkin/articulation`` (or touch ``fused.py``) so the kernels
-recompile.
+``__pycache__`` folders of ``hiddenkin/articulation/fused`` (or touch its modules) so the
+kernels recompile.
 """
 
 from __future__ import annotations
