@@ -11,6 +11,10 @@ for data-driven proposals, and the marginal likelihood of a hypothesis with ``dq
 integrated out (the Occam factor that lets the fixed type win when nothing moves).
 
 Sizes: ``N`` environments, ``K`` particles, ``M`` points.
+
+Length (about 700 lines): the sufficient statistics, the closed-form fits, the likelihood
+and the trimmed rigid fit all read :class:`MotionStats` and its float64 centring; they are
+split, if at all, together with their compiled twin ``fused/fit.py``.
 """
 
 from __future__ import annotations

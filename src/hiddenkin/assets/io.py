@@ -11,6 +11,9 @@ the geom whose name contains ``"handle"`` or, failing that, a guess on the part'
 User assets are taken in their URDF root frame; like generated objects they should stand
 on z = 0 with their front facing +x. A joint whose range lies mostly below zero is flipped
 so that a positive displacement opens the part (in the MuJoCo model and in the metadata).
+
+Length (about 650 lines): URDF reading and writing share one element mapping (links, joints,
+limits, meshes) with the MJCF writer.
 """
 
 from __future__ import annotations

@@ -20,6 +20,10 @@ out by well over 90 degrees without sweeping through its neighbours. Gravity: a 
 joint gravity would load (a flap on a horizontal hinge, a front sliding up) is
 counterbalanced (MuJoCo ``gravcomp=1``, a gas strut), so every part stays put when closed
 and opens against its dry friction and damping only, a few newtons at the handle.
+
+Length (about 800 lines): one deterministic pipeline from a seed to an object (parameter
+sampling, then the geometry of every family); the splits' seeds depend on its order of
+draws, so it is kept in one place.
 """
 
 from __future__ import annotations

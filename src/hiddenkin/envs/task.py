@@ -2,6 +2,9 @@
 
 One task per file with fixed hooks (``_load_scene``, ``_initialize_episode``, ``evaluate``,
 ``compute_dense_reward``) and ``default_config()`` beside it.
+
+Length (about 650 lines): the task hooks of one gymnasium environment and :func:`step_envs`,
+which runs its step parts for a batch; they share the environment's state.
 """
 
 from __future__ import annotations

@@ -34,6 +34,10 @@ above its base; the expert tilts the approach down for low handles. Non-finite a
 parts are replaced by the current state (``apply_action`` returns ``False``); finite
 targets are clipped (workspace box, joint and finger ranges) and actuator forces are
 bounded, so no action can blow the simulation up.
+
+Length (about 700 lines): two robots, each with its MJCF, its config dataclass and its
+binding to the compiled model; what they share (the action, the ee frame, :class:`Robot`) is
+at the top. A third robot would be the moment to give each its own module.
 """
 
 from __future__ import annotations

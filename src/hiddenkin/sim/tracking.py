@@ -7,6 +7,9 @@ the first one would keep them. :meth:`PointTracker.observe` returns their curren
 positions with Gaussian noise, occasional large glitches, and ``NaN`` where a point is
 missing this frame or not visible from any camera (a ray from each camera towards the
 point must reach it). Point ``j`` is the same material point throughout the episode.
+
+Length (about 650 lines): the point tracker and the compiled visibility kernels it alone
+uses.
 """
 
 from __future__ import annotations
