@@ -73,3 +73,12 @@ def test_eval_unknown_split_is_a_clear_error(capsys):
 def test_prior_without_action_prints_help(capsys):
     assert main(["prior"]) == 2
     assert "train" in capsys.readouterr().out
+
+
+def test_train_flags_take_the_config_defaults():
+    from hiddenkin.cli import build_parser
+    from hiddenkin.priors.train import TrainConfig
+
+    args = build_parser(["prior", "train"]).parse_args(["prior", "train"])
+    d = TrainConfig()
+    assert (args.epochs, args.seed, args.views, args.limit) == (d.epochs, d.seed, d.views, d.limit)

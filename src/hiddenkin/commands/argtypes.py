@@ -8,10 +8,14 @@ the range, instead of an overflow deep inside a library.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
-from collections.abc import Callable
+import types
+import typing
+from collections.abc import Callable, Mapping
+from typing import Any
 
-__all__ = ["int_range", "float_range", "SEED_MAX"]
+__all__ = ["int_range", "float_range", "SEED_MAX", "add_config_flags", "config_from_flags"]
 
 SEED_MAX = 2**32 - 1
 """Largest seed every random generator used here accepts."""
@@ -57,3 +61,46 @@ def float_range(
 
     parse.__name__ = "number"
     return parse
+
+
+def _scalar_type(annotation: Any) -> type:
+    """``int`` of ``int``, ``int | None`` and their string forms (``from __future__``)."""
+    if isinstance(annotation, str):
+        names = {n.strip() for n in annotation.split("|")} - {"None"}
+        if len(names) == 1 and (name := names.pop()) in ("int", "float", "str"):
+            return {"int": int, "float": float, "str": str}[name]
+        raise TypeError(f"no command-line type for {annotation!r}")
+    if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is typing.Union:
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1:
+            return _scalar_type(args[0])
+    if annotation in (int, float, str):
+        return annotation
+    raise TypeError(f"no command-line type for {annotation!r}")
+
+
+def add_config_flags(
+    parser: argparse.ArgumentParser, config: type, flags: Mapping[str, Mapping[str, Any]]
+) -> None:
+    """Add ``--field-name`` for each field of the dataclass ``config`` named in ``flags``,
+    its default taken from ``config`` (the one place it is written) and its type from the
+    field's annotation (``int``, ``float``, ``str``, or one of them ``| None``).
+
+    Args:
+        parser: where the flags go.
+        config: a dataclass whose fields have plain defaults.
+        flags: field name -> extra ``add_argument`` keywords (``help``, a checked ``type``).
+    """
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    for name, extra in flags.items():
+        f = fields[name]
+        if f.default is dataclasses.MISSING:
+            raise TypeError(f"{config.__name__}.{name} has no plain default")
+        kw = {"type": _scalar_type(f.type), "default": f.default, **extra}
+        parser.add_argument("--" + name.replace("_", "-"), **kw)
+
+
+def config_from_flags(config: type, args: argparse.Namespace, flags: Mapping[str, Any], **kw):
+    """``config(**{field: args.field for field in flags}, **kw)``: the dataclass the flags of
+    :func:`add_config_flags` describe, other fields at their defaults."""
+    return config(**{name: getattr(args, name) for name in flags}, **kw)

@@ -6,17 +6,28 @@ import argparse
 import json
 from pathlib import Path
 
+from hiddenkin.commands.argtypes import add_config_flags, config_from_flags
+from hiddenkin.priors.train import TrainConfig
+
 __all__ = ["register"]
+
+_TRAIN_FLAGS = {
+    "epochs": {},
+    "seed": {},
+    "views": {"help": "views per training object"},
+    "limit": {"help": "objects per split (smoke runs)"},
+}
+"""The ``prior train`` flags: fields of :class:`TrainConfig`, whose defaults they take."""
 
 
 def _train(args: argparse.Namespace) -> int:
     import torch
 
     from hiddenkin.priors.learned import default_checkpoint
-    from hiddenkin.priors.train import TrainConfig, plot_history, train_learned_prior
+    from hiddenkin.priors.train import plot_history, train_learned_prior
 
     torch.set_num_threads(max(1, args.threads))
-    cfg = TrainConfig(epochs=args.epochs, seed=args.seed, views=args.views, limit=args.limit)
+    cfg = config_from_flags(TrainConfig, args, _TRAIN_FLAGS)
     result = train_learned_prior(cfg, progress=True)
     out = Path(args.out) if args.out else default_checkpoint()
     path = result.prior.save(out)
@@ -113,10 +124,7 @@ def register(subparsers) -> None:
     t.add_argument(
         "--out", default=None, help="checkpoint .npz (default: the package's shipped checkpoint)"
     )
-    t.add_argument("--epochs", type=int, default=200)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--views", type=int, default=8, help="views per training object")
-    t.add_argument("--limit", type=int, default=None, help="objects per split (smoke runs)")
+    add_config_flags(t, TrainConfig, _TRAIN_FLAGS)
     t.add_argument(
         "--threads", type=int, default=1, help="torch CPU threads (1 is fastest for this small net)"
     )
