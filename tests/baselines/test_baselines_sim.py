@@ -8,8 +8,9 @@ import torch
 
 from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.baselines.akm import GeometricFeatures, affordance_scores
-from hiddenkin.baselines.base import METHODS, EstimationMethod, make_method
+from hiddenkin.baselines.base import EstimationMethod
 from hiddenkin.baselines.hsaur import HSaurConfig, candidate_directions, simulate_pushes
+from hiddenkin.baselines.registry import METHODS, make_method
 
 
 def _panel():

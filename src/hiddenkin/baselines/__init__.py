@@ -8,6 +8,7 @@ stand in for DIFT, a handle prior for RAM retrieval). All of them use the same g
 primitive and are run by :mod:`hiddenkin.eval.harness`.
 """
 
-from hiddenkin.baselines.base import METHODS, EstimationMethod, make_method
+from hiddenkin.baselines.base import EstimationMethod
+from hiddenkin.baselines.registry import METHODS, PRIVILEGED, make_method
 
-__all__ = ["METHODS", "EstimationMethod", "make_method"]
+__all__ = ["METHODS", "PRIVILEGED", "EstimationMethod", "make_method"]

@@ -1,4 +1,5 @@
-"""The one interface every estimation method implements, and a factory by name.
+"""The one interface every estimation method implements (the factory by name is
+:mod:`hiddenkin.baselines.registry`).
 
 A method acts in one :class:`~hiddenkin.envs.task.OpenPartEnv` episode: ``reset`` sees
 the environment and the first observation, ``act`` turns each observation into the
@@ -20,7 +21,7 @@ import numpy as np
 
 from hiddenkin.articulation.metrics import JointEstimate
 
-__all__ = ["EstimationMethod", "METHODS", "PRIVILEGED", "make_method"]
+__all__ = ["EstimationMethod"]
 
 
 @runtime_checkable
@@ -53,50 +54,3 @@ class EstimationMethod(Protocol):
     def done(self) -> bool:
         """Whether the method has finished (holds from now on; the harness may stop)."""
         ...
-
-
-METHODS = ("ours", "prior-only", "wang", "hsaur", "akm")
-"""Registered method names (the rows of the estimation table)."""
-
-PRIVILEGED = ("expert",)
-"""Methods that read the true joint (rows of the manipulation table only)."""
-
-
-def make_method(name: str, **kw: Any) -> EstimationMethod:
-    """The method registered as ``name``.
-
-    Args:
-        name: one of ``METHODS``.
-        **kw: fields of that method's config dataclass.
-
-    Raises:
-        ValueError: for an unknown name (the message lists the choices).
-    """
-    if name == "ours":
-        from hiddenkin.controllers.flow_following import (
-            FlowFollowingConfig,
-            FlowFollowingController,
-        )
-
-        return FlowFollowingController(FlowFollowingConfig(**kw))
-    if name == "prior-only":
-        from hiddenkin.baselines.prior_only import PriorOnly
-
-        return PriorOnly(**kw)
-    if name == "wang":
-        from hiddenkin.baselines.wang import WangConfig, WangOnline
-
-        return WangOnline(WangConfig(**kw))
-    if name == "hsaur":
-        from hiddenkin.baselines.hsaur import HSaur, HSaurConfig
-
-        return HSaur(HSaurConfig(**kw))
-    if name == "akm":
-        from hiddenkin.baselines.akm import AKM, AKMConfig
-
-        return AKM(AKMConfig(**kw))
-    if name in PRIVILEGED:
-        from hiddenkin.baselines.expert import PrivilegedExpert
-
-        return PrivilegedExpert(**kw)
-    raise ValueError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")

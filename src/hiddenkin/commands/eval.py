@@ -77,7 +77,7 @@ def run_table(
     stream = stream if stream is not None else sys.stdout
     from pathlib import Path
 
-    from hiddenkin.baselines.base import METHODS
+    from hiddenkin.baselines.registry import METHODS
     from hiddenkin.eval.harness import SPLITS, jsonl_path, read_jsonl, run_estimation, split_objects
     from hiddenkin.eval.plots import plot_run
     from hiddenkin.eval.table import write_tables

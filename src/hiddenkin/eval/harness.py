@@ -356,7 +356,7 @@ def run_estimation(
     Returns:
         The JSONL path (``<method>_<split>_<kind>_s<seed>.jsonl``).
     """
-    from hiddenkin.baselines.base import make_method
+    from hiddenkin.baselines.registry import make_method
 
     cfg = HarnessConfig(steps=steps, robot=robot)
     method = make_method(method_name, **(method_kw or {}))

@@ -22,6 +22,8 @@ from typing import Literal
 
 import numpy as np
 
+from hiddenkin.perception.geometry import voxel_downsample
+
 __all__ = ["RegistrationConfig", "RegistrationResult", "Registrar", "make_registrar"]
 
 Method = Literal["vgicp", "gicp", "plane", "icp", "open3d-gicp", "open3d-plane", "naive"]
@@ -224,8 +226,6 @@ class _Naive(Registrar):
     """Point-to-point ICP, brute-force nearest neighbours (the speed reference)."""
 
     def prepare(self, target):
-        from hiddenkin.perception.geometry import voxel_downsample
-
         return voxel_downsample(np.asarray(target, np.float64), self.config.voxel)
 
     def _nn(self, tgt: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
