@@ -226,8 +226,8 @@ def _breakdown(env, steps: int) -> dict[str, float]:
             s.model, s.data, env.tracker.true_positions(s.data)
         ),
         "proprio_privileged_reward_ms": lambda: (
-            env._proprio(),
-            env._privileged(),
+            env.proprioception(),
+            env.privileged_state(),
             env.compute_dense_reward(),
         ),
     }

@@ -404,12 +404,14 @@ class OpenPartEnv(gym.Env):
         out[11:14] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
         out[14:18] = -hq if hq[0] < 0 else hq
 
-    def _proprio(self) -> np.ndarray:
+    def proprioception(self) -> np.ndarray:
+        """A fresh ``proprio`` observation group of the current state."""
         out = np.empty(len(self._proprio_names), np.float32)
         self._proprio_into(out)
         return out
 
-    def _privileged(self) -> np.ndarray:
+    def privileged_state(self) -> np.ndarray:
+        """A fresh ``privileged`` observation group of the current state."""
         out = np.empty(len(PRIVILEGED_NAMES), np.float32)
         self._privileged_into(out)
         return out

@@ -133,24 +133,12 @@ def _qrot(q, v, out):
 
 
 @njit(cache=True)
-def _forward(
-    q,
-    body_pos,
-    body_quat,
-    body_jnt,
-    jnt_type,
-    jnt_pos,
-    jnt_axis,
-    jnt_qpos0,
-    site_pos,
-    site_quat,
-    anchor,
-    axis,
-    site_x,
-    site_q,
-):
+def _forward(q, chain, anchor, axis, site_x, site_q):
     """Chain FK at joint values ``q`` (J,): each joint's world anchor and axis (before its
     own motion, as MuJoCo records them), the site's position and unit quaternion."""
+    body_pos, body_quat, body_jnt, jnt_type, jnt_pos, jnt_axis, jnt_qpos0, site_pos, site_quat = (
+        chain
+    )
     xpos = np.zeros(3)
     xquat = np.array([1.0, 0.0, 0.0, 0.0])
     tmp3 = np.empty(3)
@@ -266,26 +254,9 @@ def _chol_solve(a, b):
 
 
 @njit(cache=True)
-def _dls_ik(
-    q_chain,
-    ik_idx,
-    target_pos,
-    target_quat,
-    body_pos,
-    body_quat,
-    body_jnt,
-    jnt_type,
-    jnt_pos,
-    jnt_axis,
-    jnt_qpos0,
-    site_pos,
-    site_quat,
-    w0,
-    rest,
-    lo,
-    hi,
-    params,
-):
+def _dls_ik(q_chain, ik_idx, target_pos, target_quat, chain, w0, rest, lo, hi, params):
+    """Damped-least-squares IK on the site chain; ``chain``: :func:`_chain_args`."""
+    jnt_type = chain[_CHAIN_JNT_TYPE]
     nj = q_chain.shape[0]
     ni = ik_idx.shape[0]
     damping, max_pos, max_rot, gain = params[0], params[1], params[2], params[3]
@@ -312,15 +283,7 @@ def _dls_ik(
             qc[ik_idx[i]] = q[i]
         _forward(
             qc,
-            body_pos,
-            body_quat,
-            body_jnt,
-            jnt_type,
-            jnt_pos,
-            jnt_axis,
-            jnt_qpos0,
-            site_pos,
-            site_quat,
+            chain,
             anchor,
             axis,
             site_x,
@@ -384,7 +347,12 @@ def _dls_ik(
     return q
 
 
+_CHAIN_JNT_TYPE = 3  # position of jnt_type in _chain_args
+
+
 def _chain_args(chain: SiteChain) -> tuple:
+    """The chain's arrays as the kernels take them (one tuple): body_pos, body_quat,
+    body_jnt, jnt_type, jnt_pos, jnt_axis, jnt_qpos0, site_pos, site_quat."""
     return (
         chain.body_pos,
         chain.body_quat,
@@ -404,7 +372,7 @@ def chain_site_pose(chain: SiteChain, qpos: np.ndarray) -> tuple[np.ndarray, np.
     q = np.ascontiguousarray(qpos[chain.jnt_qposadr], dtype=np.float64)
     nj = q.shape[0]
     x, quat = np.empty(3), np.empty(4)
-    _forward(q, *_chain_args(chain), np.empty((nj, 3)), np.empty((nj, 3)), x, quat)
+    _forward(q, _chain_args(chain), np.empty((nj, 3)), np.empty((nj, 3)), x, quat)
     return x, quat
 
 
@@ -413,7 +381,7 @@ def chain_site_jacobian(chain: SiteChain, qpos: np.ndarray) -> np.ndarray:
     q = np.ascontiguousarray(qpos[chain.jnt_qposadr], dtype=np.float64)
     nj = q.shape[0]
     anchor, axis, x = np.empty((nj, 3)), np.empty((nj, 3)), np.empty(3)
-    _forward(q, *_chain_args(chain), anchor, axis, x, np.empty(4))
+    _forward(q, _chain_args(chain), anchor, axis, x, np.empty(4))
     jac = np.empty((6, nj))
     _jacobian(chain.jnt_type, anchor, axis, x, jac)
     return jac
@@ -453,7 +421,7 @@ def dls_ik(
         ik_index,
         np.asarray(target_pos, np.float64),
         np.asarray(target_quat, np.float64),
-        *_chain_args(chain),
+        _chain_args(chain),
         weights,
         rest,
         lower,

@@ -202,27 +202,16 @@ def _blocks(kind, origin, u, reach, centre, mat, size) -> bool:
 
 
 @njit(cache=True)
-def _cast_kernel(
-    origin,
-    points,
-    idx,
-    xpos,
-    xmat,
-    size,
-    rbound,
-    kind,
-    geoms,
-    vis_tol,
-    u_out,
-    seen_out,
-    blocker_out,
-):
+def _cast_kernel(origin, points, idx, geom, vis_tol, out):
     """:func:`_cast_towards` for scenes whose ray-tested geoms are all boxes, cylinders and
     spheres:
     the rays towards ``points[idx]``, each tested against ``geoms`` (bounding sphere of
     the segment first, then the exact shape); a ray is stopped short when some geom meets
     it before ``distance - vis_tol``. ``blocker_out`` holds such a geom (not always the
-    nearest one: any occluder settles the answer)."""
+    nearest one: any occluder settles the answer). ``geom = (xpos, xmat, size, rbound,
+    kind, geoms)``, ``out = (u_out, seen_out, blocker_out)``."""
+    xpos, xmat, size, rbound, kind, geoms = geom
+    u_out, seen_out, blocker_out = out
     for ii in range(idx.shape[0]):
         j = idx[ii]
         d0 = points[j, 0] - origin[0]
@@ -251,30 +240,16 @@ def _cast_kernel(
 
 
 @njit(cache=True)
-def _invalidate_kernel(
-    xpos,
-    xmat,
-    pose,
-    rbound,
-    vis_geom,
-    moving,
-    exact,
-    size,
-    cam_pos,
-    points,
-    valid,
-    seen,
-    blocker,
-    ray,
-    at,
-    tol,
-    vis_tol,
-) -> bool:
+def _invalidate_kernel(geom, cam_pos, points, cache, vis_tol) -> bool:
     """Bring the cached answers to the current state (see :class:`VisibilityCache`):
     drop those the scene's changes can have altered, settle exactly the ones a moved box,
     cylinder or sphere now hides (``exact``: 1, 2, 3; 0 no exact test), update ``pose``
     of the moved geoms (:func:`~hiddenkin.sim.cameras.moved_geoms`); all in place.
-    Returns ``True`` when scenery moved (the caller forgets everything)."""
+    Returns ``True`` when scenery moved (the caller forgets everything).
+    ``geom = (xpos, xmat, pose, rbound, vis_geom, moving, exact, size)``,
+    ``cache = (valid, seen, blocker, ray, at, tol)``."""
+    xpos, xmat, pose, rbound, vis_geom, moving, exact, size = geom
+    valid, seen, blocker, ray, at, tol = cache
     moved = np.zeros(xpos.shape[0], dtype=np.bool_)
     if moved_geoms(xpos, xmat, pose, rbound, vis_geom, moving, tol, moved):
         return True
@@ -440,22 +415,19 @@ class VisibilityCache:
             self._cam_pos = np.array([c.pos for c in cameras], dtype=np.float64)
         cam_pos = self._cam_pos
         if _invalidate_kernel(
-            data.geom_xpos,
-            data.geom_xmat,
-            self._pose,
-            model.geom_rbound,
-            self._vis_geom,
-            self._moving,
-            self._exact,
-            model.geom_size,
+            (
+                data.geom_xpos,
+                data.geom_xmat,
+                self._pose,
+                model.geom_rbound,
+                self._vis_geom,
+                self._moving,
+                self._exact,
+                model.geom_size,
+            ),
             cam_pos,
             points,
-            self.valid,
-            self.seen,
-            self.blocker,
-            self.ray,
-            self.at,
-            self.tol,
+            (self.valid, self.seen, self.blocker, self.ray, self.at, self.tol),
             vis_tol,
         ):
             self._forget(model, np.concatenate([data.geom_xpos, data.geom_xmat], axis=1))
@@ -493,16 +465,16 @@ class VisibilityCache:
                     cameras[c].pos,
                     points,
                     cast,
-                    data.geom_xpos,
-                    data.geom_xmat,
-                    model.geom_size,
-                    model.geom_rbound,
-                    self._kind,
-                    self._cast_geoms,
+                    (
+                        data.geom_xpos,
+                        data.geom_xmat,
+                        model.geom_size,
+                        model.geom_rbound,
+                        self._kind,
+                        self._cast_geoms,
+                    ),
                     vis_tol,
-                    u,
-                    seen,
-                    blocker,
+                    (u, seen, blocker),
                 )
             else:
                 u, seen, blocker = _cast_towards(model, data, cameras[c].pos, points[cast], vis_tol)
