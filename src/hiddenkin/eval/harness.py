@@ -1,6 +1,6 @@
 """Estimation harness: method x split x kind x seed -> one JSONL line per episode.
 
-Every method (``hiddenkin.baselines.base.METHODS``) runs through the same loop: the same
+Every method (``hiddenkin.baselines.registry.METHODS``) runs through the same loop: the same
 objects, robot, target-part masks, tracker, step budget and metrics. Each episode writes
 one JSON line (flushed and fsynced), and a rerun skips the episodes already written, so an
 interrupted run loses at most the episode in progress.
@@ -340,7 +340,7 @@ def run_estimation(
     """Run every object of a split through the env with one method; resume if possible.
 
     Args:
-        method_name: one of ``hiddenkin.baselines.base.METHODS``.
+        method_name: one of ``hiddenkin.baselines.registry.METHODS``.
         split: ``"train"``, ``"val"`` or ``"riddle"``.
         kind: ``"door"`` or ``"drawer"``.
         seed: evaluation seed (episode randomisation and the method's randomness).
