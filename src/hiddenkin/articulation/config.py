@@ -10,14 +10,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from hiddenkin.articulation.backend import (
-    BACKENDS,
-    Backend,
-    check_update,
-)
-from hiddenkin.articulation.fit import (
-    OccamMode,
-)
+from hiddenkin.articulation.backend import BACKENDS, Backend, check_update
+from hiddenkin.articulation.fit import OccamMode
 from hiddenkin.articulation.layout import TRIM_CHI2
 
 __all__ = ["BeliefConfig"]

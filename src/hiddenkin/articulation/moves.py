@@ -14,11 +14,7 @@ import torch
 from torch import Tensor
 
 from hiddenkin.articulation.config import BeliefConfig
-from hiddenkin.articulation.fit import (
-    MotionStats,
-    RigidFit,
-    screw_from_rigid,
-)
+from hiddenkin.articulation.fit import MotionStats, RigidFit, screw_from_rigid
 from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
 from hiddenkin.articulation.scoring import TwoFrameScorer
 

@@ -8,10 +8,7 @@ import torch
 from torch import Tensor
 
 from hiddenkin.articulation.config import BeliefConfig
-from hiddenkin.articulation.fit import (
-    MotionStats,
-    log_likelihood,
-)
+from hiddenkin.articulation.fit import MotionStats, log_likelihood
 
 __all__ = ["ClosedFormScorer", "TwoFrameScorer"]
 

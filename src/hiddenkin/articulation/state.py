@@ -14,10 +14,7 @@ import torch
 from torch import Tensor
 
 from hiddenkin.articulation.config import BeliefConfig
-from hiddenkin.articulation.fit import (
-    MotionStats,
-    RigidFit,
-)
+from hiddenkin.articulation.fit import MotionStats, RigidFit
 from hiddenkin.articulation.joints import Hypotheses
 
 __all__ = ["BeliefState", "UpdateInfo", "init_belief", "next_state", "reset_rows", "where_env"]

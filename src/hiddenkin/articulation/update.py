@@ -14,15 +14,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.backend import (
-    use_fused_update,
-)
+from hiddenkin.articulation.backend import use_fused_update
 from hiddenkin.articulation.config import BeliefConfig
-from hiddenkin.articulation.fit import (
-    MotionStats,
-    RigidFit,
-    trimmed_stats,
-)
+from hiddenkin.articulation.fit import MotionStats, RigidFit, trimmed_stats
 from hiddenkin.articulation.inputs import as_real_tensor
 from hiddenkin.articulation.moves import data_proposal, jitter, mh_moves
 from hiddenkin.articulation.resampling import (

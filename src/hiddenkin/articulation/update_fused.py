@@ -14,15 +14,9 @@ import torch
 from torch import Tensor
 
 from hiddenkin.articulation import layout as L
-from hiddenkin.articulation.backend import (
-    to_numpy,
-)
+from hiddenkin.articulation.backend import to_numpy
 from hiddenkin.articulation.config import BeliefConfig
-from hiddenkin.articulation.fit import (
-    RigidFit,
-    pack_stats,
-    unpack_stats,
-)
+from hiddenkin.articulation.fit import RigidFit, pack_stats, unpack_stats
 from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.layout import OCCAM_CODES, PARAMS_WIDTH, STATS_WIDTH
 from hiddenkin.articulation.moves import kappa

@@ -12,9 +12,7 @@ import numpy as np
 from numba import njit
 
 from hiddenkin.articulation.fused.common import FASTMATH, REV
-from hiddenkin.articulation.layout import (
-    LOG_2PI,
-)
+from hiddenkin.articulation.layout import LOG_2PI
 
 __all__ = ["entropy_kernel"]
 

@@ -12,13 +12,7 @@ import numpy as np
 from numba import njit, prange
 
 from hiddenkin.articulation.fused.common import FIX, REV
-from hiddenkin.articulation.fused.fit import (
-    loglik,
-    score,
-    screw,
-    trim_env,
-    trim_outputs,
-)
+from hiddenkin.articulation.fused.fit import loglik, score, screw, trim_env, trim_outputs
 from hiddenkin.articulation.fused.moves import log_q, proposal_constants
 from hiddenkin.articulation.fused.resampling import (
     ess_shifted,
