@@ -1,6 +1,6 @@
 # Local hooks: they run the tools of the project's virtualenv (`make venv`, then
-# `.venv/bin/pre-commit install`, or `pip install pre-commit` into it first), so the
-# versions are those of constraints.txt and no hook is downloaded.
+# `.venv/bin/pre-commit install`; commit with `.venv/bin` on PATH), so the versions are
+# those of constraints.txt and no hook is downloaded.
 repos:
   - repo: local
     hooks:
