@@ -11,7 +11,7 @@ export MUJOCO_GL ?= egl
 TORCH_INDEX_URL ?=
 TORCH_INDEX := $(if $(TORCH_INDEX_URL),--index-url $(TORCH_INDEX_URL),)
 
-.PHONY: demo test test-all slow lint bench clean venv constraints
+.PHONY: demo test test-all slow lint bench bench-test clean venv constraints
 
 venv: $(STAMP)
 
@@ -39,12 +39,19 @@ slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q --run-slow tests
 
+# ruff (lint and format) and the layers contract of pyproject.toml (import-linter).
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/lint-imports
 
 bench: $(STAMP)
 	$(BIN)/hiddenkin bench belief
 	$(BIN)/hiddenkin bench env
+
+# The speed checks (tests marked bench): ratios measured side by side, on a quiet machine.
+bench-test: $(STAMP)
+	$(BIN)/python -m pytest -q --run-bench -m bench tests
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -8,16 +8,13 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hiddenkin.articulation.belief import (
-    ArticulationBelief,
-    BeliefConfig,
-    effective_sample_size,
-    init_belief,
-    stratified_resample,
-    update_belief,
-)
+from hiddenkin.articulation.belief import ArticulationBelief
+from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.joints import Hypotheses, JointType
+from hiddenkin.articulation.resampling import effective_sample_size, stratified_resample
+from hiddenkin.articulation.state import init_belief
 from hiddenkin.articulation.synthetic import TrackNoise, make_tracks, random_joint, random_panel
+from hiddenkin.articulation.update import update_belief
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 
@@ -221,7 +218,7 @@ def test_unobserved_frames_leave_the_belief_unchanged():
     b, pts = _fresh()
     b.update(torch.tensor(pts[None], dtype=torch.float32))
     before = b.hypotheses
-    h0 = b.entropy() if _has("entropy") else None
+    h0 = b.entropy()
     nan = torch.full((1, 50, 3), math.nan)
     info = b.update(nan)
     assert bool(info.skipped.all()) and "fewer than" in info.reason
@@ -233,8 +230,7 @@ def test_unobserved_frames_leave_the_belief_unchanged():
     inf = torch.tensor(pts[None], dtype=torch.float32)
     inf[0, :] = math.inf
     assert bool(b.update(inf).skipped.all())
-    if h0 is not None:
-        assert float(b.entropy() - h0) == 0.0
+    assert float(b.entropy() - h0) == 0.0
 
 
 def test_coincident_points_are_skipped():
@@ -297,12 +293,6 @@ def test_state_api_is_pure():
     f = torch.tensor(pts[None], dtype=torch.float32)
     s1, _ = update_belief(s0, f, BeliefConfig(), torch.Generator().manual_seed(0))
     assert s0.anchor is None and s1.anchor is not None
-
-
-def _has(mod):
-    import importlib.util
-
-    return importlib.util.find_spec(f"hiddenkin.articulation.{mod}") is not None
 
 
 @pytest.mark.parametrize("glitch", [0.0, 0.1])

@@ -77,7 +77,7 @@ def run_table(
     stream = stream if stream is not None else sys.stdout
     from pathlib import Path
 
-    from hiddenkin.baselines.base import METHODS
+    from hiddenkin.baselines.registry import METHODS
     from hiddenkin.eval.harness import SPLITS, jsonl_path, read_jsonl, run_estimation, split_objects
     from hiddenkin.eval.plots import plot_run
     from hiddenkin.eval.table import write_tables
@@ -360,7 +360,7 @@ def _manipulation(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     """Add the ``eval`` command group."""
-    from hiddenkin.argtypes import int_range
+    from hiddenkin.commands.argtypes import int_range
 
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
     sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")

@@ -1,0 +1,106 @@
+"""Checked argument types for the command line: numbers with ranges, one-line errors.
+
+``parser.add_argument("--seed", type=int_range(0, 2**32 - 1))`` rejects ``1e23``,
+``-1`` and ``99999999999999999999999`` with argparse's usual one-line usage error naming
+the range, instead of an overflow deep inside a library.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Callable, Mapping
+from typing import Any
+
+__all__ = ["int_range", "float_range", "SEED_MAX", "add_config_flags", "config_from_flags"]
+
+SEED_MAX = 2**32 - 1
+"""Largest seed every random generator used here accepts."""
+
+
+def int_range(lo: int, hi: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type`` for integers in ``[lo, hi]`` (``hi = None``: no upper bound)."""
+    where = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text, 10)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"expected an integer {where}, got {text}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def float_range(
+    lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, hi_open: bool = False
+) -> Callable[[str], float]:
+    """An argparse ``type`` for finite floats in the interval from ``lo`` to ``hi``."""
+    where = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            msg = f"expected a number in {where}, got {text!r}"
+            raise argparse.ArgumentTypeError(msg) from None
+        ok = (
+            math.isfinite(v)
+            and (v > lo if lo_open else v >= lo)
+            and (v < hi if hi_open else v <= hi)
+        )
+        if not ok:
+            raise argparse.ArgumentTypeError(f"expected a finite number in {where}, got {text}")
+        return v
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _scalar_type(annotation: Any) -> type:
+    """``int`` of ``int``, ``int | None`` and their string forms (``from __future__``)."""
+    if isinstance(annotation, str):
+        names = {n.strip() for n in annotation.split("|")} - {"None"}
+        if len(names) == 1 and (name := names.pop()) in ("int", "float", "str"):
+            return {"int": int, "float": float, "str": str}[name]
+        raise TypeError(f"no command-line type for {annotation!r}")
+    if isinstance(annotation, types.UnionType) or typing.get_origin(annotation) is typing.Union:
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1:
+            return _scalar_type(args[0])
+    if annotation in (int, float, str):
+        return annotation
+    raise TypeError(f"no command-line type for {annotation!r}")
+
+
+def add_config_flags(
+    parser: argparse.ArgumentParser, config: type, flags: Mapping[str, Mapping[str, Any]]
+) -> None:
+    """Add ``--field-name`` for each field of the dataclass ``config`` named in ``flags``,
+    its default taken from ``config`` (the one place it is written) and its type from the
+    field's annotation (``int``, ``float``, ``str``, or one of them ``| None``).
+
+    Args:
+        parser: where the flags go.
+        config: a dataclass whose fields have plain defaults.
+        flags: field name -> extra ``add_argument`` keywords (``help``, a checked ``type``).
+    """
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    for name, extra in flags.items():
+        f = fields[name]
+        if f.default is dataclasses.MISSING:
+            raise TypeError(f"{config.__name__}.{name} has no plain default")
+        kw = {"type": _scalar_type(f.type), "default": f.default, **extra}
+        parser.add_argument("--" + name.replace("_", "-"), **kw)
+
+
+def config_from_flags(config: type, args: argparse.Namespace, flags: Mapping[str, Any], **kw):
+    """``config(**{field: args.field for field in flags}, **kw)``: the dataclass the flags of
+    :func:`add_config_flags` describe, other fields at their defaults."""
+    return config(**{name: getattr(args, name) for name in flags}, **kw)
