@@ -115,6 +115,12 @@ class TeacherParams:
     """Distance to the grasp pose at which open fingers start closing (m)."""
     close_still_tol: float = 0.011
     """The same for a hand at rest (the approach cannot get closer) (m)."""
+    close_ang_tol: float = float(np.deg2rad(6.0))
+    """Orientation error within which open fingers start closing (rad; twice that keeps
+    closing fingers closing), the scripted expert's. A sharp label for a student: early
+    in DAgger it kept its fingers open (command +0.59 on average) on the states labelled
+    "close". Looser settings (1.5 cm, 0.2 rad) pass the perturbed-start tests too
+    (``tests/experts/test_teacher.py --run-slow``); the trained students used these."""
     hand_still: float = 0.02
     """A hand slower than this relative to the handle counts as at rest (m/s)."""
     close_keep_tol: float = 0.025
@@ -153,6 +159,7 @@ class TeacherParams:
             "close_still_tol",
             "hand_still",
             "close_keep_tol",
+            "close_ang_tol",
             "lat_tol",
             "approach_ang_tol",
             "clearance",
@@ -424,11 +431,11 @@ class StateTeacher:
         v = self._hand_speed(sc, hp)
         if fingers_open:
             start = dist < tp.close_start_tol or (dist < tp.close_still_tol and v < tp.hand_still)
-            if start and aerr < c.ang_tol:
+            if start and aerr < tp.close_ang_tol:
                 return "closing", gp, gq, closed
         elif (
             dist < tp.close_keep_tol
-            and aerr < 2 * c.ang_tol
+            and aerr < 2 * tp.close_ang_tol
             and (fing.sum() > tp.grip_min or touch[0] or touch[1])
         ):  # fingers closed all the way, touching nothing, hold nothing
             return "closing", gp, gq, closed
