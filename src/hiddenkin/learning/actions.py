@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.transforms import quat_mul
 
 __all__ = ["ACTION_DIM", "DeltaActionConfig", "delta_to_absolute", "absolute_to_delta"]
 
@@ -53,21 +54,6 @@ class DeltaActionConfig:
             v = getattr(self, f)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"DeltaActionConfig.{f} must be finite and > 0, got {v!r}")
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched Hamilton product of ``(..., 4)`` wxyz quaternions."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        -1,
-    )
 
 
 def _exp(v: np.ndarray) -> np.ndarray:
@@ -117,7 +103,7 @@ def delta_to_absolute(
     q = _check("ee_quat", ee_quat, 4)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     pos = p + d[:, 0:3] * cfg.max_translation
-    quat = _quat_mul(_exp(d[:, 3:6] * cfg.max_rotation), q)
+    quat = quat_mul(_exp(d[:, 3:6] * cfg.max_rotation), q)
     quat = np.where(quat[:, :1] < 0, -quat, quat)
     g = np.where(d[:, 6:7] >= 0.0, 1.0, -1.0) if cfg.binary_gripper else d[:, 6:7]
     fingers = np.repeat(0.5 * (g + 1.0) * FINGER_MAX, 2, axis=1)
@@ -145,7 +131,7 @@ def absolute_to_delta(
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     tq = a[:, 3:7] / np.maximum(np.linalg.norm(a[:, 3:7], axis=-1, keepdims=True), 1e-12)
     conj = q * np.array([1.0, -1.0, -1.0, -1.0])
-    rot = _log(_quat_mul(tq, conj))
+    rot = _log(quat_mul(tq, conj))
     out = np.empty((len(a), ACTION_DIM))
     out[:, 0:3] = (a[:, 0:3] - p) / cfg.max_translation
     out[:, 3:6] = rot / cfg.max_rotation
