@@ -120,7 +120,8 @@ class TeacherParams:
     closing fingers closing), the scripted expert's. A sharp label for a student: early
     in DAgger it kept its fingers open (command +0.59 on average) on the states labelled
     "close". Looser settings (1.5 cm, 0.2 rad) pass the perturbed-start tests too
-    (``tests/experts/test_teacher.py --run-slow``); the trained students used these."""
+    (``tests/experts/test_teacher.py --run-slow``); the shipped student was trained with
+    these defaults."""
     hand_still: float = 0.02
     """A hand slower than this relative to the handle counts as at rest (m/s)."""
     close_keep_tol: float = 0.025
@@ -345,9 +346,14 @@ class StateTeacher:
         """
         _, cur_q = scene.robot.ee_pose(scene.data)
         gp, gq = grasp_pose(scene, self.config, self.front_depth(scene), cur_q)
-        if canonical and float(quat_to_mat(gq)[:, 1] @ self.geometry(scene).closing_ref) < 0:
-            gq = quat_mul(gq, np.array([0.0, 0.0, 0.0, 1.0]))  # half turn about the hand's z
-        return gp, gq
+        return gp, (self._canonical(scene, gq) if canonical else gq)
+
+    def _canonical(self, scene: Scene, gq: np.ndarray) -> np.ndarray:
+        """Of ``gq`` and its fingers-swapped twin, the one closing along ``closing_ref``
+        (the twin is a half turn about the hand's z: same position and approach axis)."""
+        if float(quat_to_mat(gq)[:, 1] @ self.geometry(scene).closing_ref) < 0:
+            return quat_mul(gq, np.array([0.0, 0.0, 0.0, 1.0]))
+        return gq
 
     def finger_contacts(self, scene: Scene) -> tuple[bool, bool]:
         """Whether finger 0 and finger 1 touch the handle now."""
@@ -420,11 +426,8 @@ class StateTeacher:
                 return "holding", p, q, closed
 
         # before the grasp: one of the two grasps for every state (grasp_pose)
-        if self.params.canonical_grasp:
-            gp, gq = self.grasp_pose(sc, canonical=True)
-            a = rotate(gq, np.array([0.0, 0.0, 1.0]))
-            err = cur_p - gp
-            dist = float(np.linalg.norm(err))
+        if self.params.canonical_grasp:  # same point and approach axis: only the roll
+            gq = self._canonical(sc, gq)
             aerr = float(quat_angle(gq, cur_q))
 
         # closing: at the grasp pose with open fingers, or fingers still closing there
@@ -506,12 +509,11 @@ class StateTeacher:
         height = float((cur_p - hp) @ n)
         if height < tp.clearance and not fingers_open:  # near the part: open before moving
             return "retreat", cur_p, cur_q, opened
+        depth = float((gp - cur_p) @ a)
         if (touch[0] or touch[1]) and height < tp.clearance:
-            depth = float((gp - cur_p) @ a)
             back = gp - a * (max(depth, 0.0) + c.max_lin_step)
             p, q = limit_step(cur_p, cur_q, back, gq, c.max_lin_step, c.max_ang_step)
             return "retreat", p, q, opened
-        depth = float((gp - cur_p) @ a)
         lat = float(np.linalg.norm((gp - cur_p) - a * depth))
         aerr = float(quat_angle(gq, cur_q))
         m = max(lat / (tp.lat_tol + tp.lat_slope * max(depth, 0.0)), aerr / tp.approach_ang_tol)

@@ -227,7 +227,9 @@ class BeliefVecEnv(_RslVecEnv):
         self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
-        self._cue = np.zeros((self.num_envs, 7), np.float64)  # handle pose at the reset
+        # the handle cue of each episode's first frame: position (world) and frame axes
+        self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
+        self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
         self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
@@ -374,7 +376,9 @@ class BeliefVecEnv(_RslVecEnv):
             self._start_belief(raw, idx)
         self._t[idx] = 0
         self._moved[idx] = False
-        self._cue[idx] = raw["privileged"][idx, 11:18]
+        self._cue_pos[idx] = raw["privileged"][idx, 11:14]
+        r = quat_to_mat(raw["privileged"][idx, 14:18].astype(np.float64))
+        self._cue_axes[idx] = np.concatenate([r[:, :, 0], r[:, :, 2]], 1)
         for i in idx:
             self._q_trace[i] = []
             self._names[i] = self.venv.envs[i].scene.obj.name
@@ -518,15 +522,12 @@ class BeliefVecEnv(_RslVecEnv):
         """``CUE_DIM`` features of the handle cue (module docstring), float32."""
         j = self._J
         base = proprio[:, 2 * j : 2 * j + 3].astype(np.float64)
-        ee = proprio[:, 2 * j + 3 : 2 * j + 6].astype(np.float64)
-        ee_q = proprio[:, 2 * j + 6 : 2 * j + 10].astype(np.float64)
-        cue_p, cue_q = self._cue[:, :3], self._cue[:, 3:]
-        r_cue, r_ee = quat_to_mat(cue_q), quat_to_mat(ee_q)
+        ee, ee_q = self._ee_pose(proprio)
+        r_ee = quat_to_mat(ee_q)
         feats = [
-            cue_p - base,
-            cue_p - ee,
-            r_cue[:, :, 0],
-            r_cue[:, :, 2],
+            self._cue_pos - base,
+            self._cue_pos - ee,
+            self._cue_axes,
             r_ee[:, :, 0],
             r_ee[:, :, 2],
         ]
