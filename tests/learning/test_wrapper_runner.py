@@ -199,3 +199,30 @@ def test_checkpoint_errors(tmp_path):
         DaggerRunner(tiny(), tmp_path / "run", resume=True)
     with pytest.raises(ValueError, match="already holds a run"):
         DaggerRunner(tiny(), tmp_path / "run")
+
+
+def test_training_episodes_run_their_length_past_success_unless_configured():
+    long = {**TINY["env"], "episode_length": 120, "num_envs": 1, "max_objects": 1}
+    ends = {}
+    for term in (False, True):
+        cfg = tiny(env={**long, "terminate_on_success": term})
+        env = BeliefVecEnv(cfg, seed=0, teacher="scripted")
+        td = env.get_observations()
+        for _ in range(120):
+            td, _, done, extras = env.step(td["teacher"])
+            if extras["episodes"]:
+                ends[term] = extras["episodes"][0]
+                break
+        env.close()
+    assert ends[False].steps == 120 and ends[False].success  # held open to the end
+    assert ends[True].success and ends[True].steps < 120  # ended at the success line
+
+
+def test_configs_written_before_terminate_on_success_keep_their_episodes():
+    from hiddenkin.learning.config import config_from_dict, config_to_dict
+
+    d = config_to_dict(tiny())
+    assert config_from_dict(d).env.terminate_on_success is False
+    del d["env"]["terminate_on_success"]
+    assert config_from_dict(d).env.terminate_on_success is False  # an override dict
+    assert config_from_dict(d, stored=True).env.terminate_on_success is True

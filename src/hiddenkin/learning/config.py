@@ -100,6 +100,13 @@ class EnvSettings:
     it the student must find the handle in the ``P`` points alone; measured at P = 256 it
     then stopped about 14 cm short of the handle (its actions averaged over where the handle
     might be)."""
+    terminate_on_success: bool = False
+    """End a training episode once the part is past the success line (30 deg / 0.2 m).
+    ``False`` (default) runs every episode its full length, as the manipulation table
+    scores it (open at the *end*). With ``True`` the student never sees a part opened past
+    the line, nor the teacher's hold there: measured on three students trained that way,
+    15% of their evaluation episodes opened the part past the line and then pushed it back
+    below it (docs/measurements.md)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.part_fraction < 1:
@@ -321,14 +328,24 @@ def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
-def config_from_dict(d: dict[str, Any]) -> TrainConfig:
+def config_from_dict(d: dict[str, Any], *, stored: bool = False) -> TrainConfig:
     """Rebuild a configuration from :func:`config_to_dict` output (unknown keys are an
-    error naming them)."""
+    error naming them).
+
+    Args:
+        d: the fields; missing ones take their defaults.
+        stored: ``d`` was written by a run (a checkpoint's configuration): a field added
+            since then takes the value those runs used, not the new default
+            (``env.terminate_on_success``: ``True``).
+    """
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     bad = sorted(set(d) - names)
     if bad:
         raise ValueError(f"unknown TrainConfig field(s) {bad}")
     kw: dict[str, Any] = {}
+    if stored and isinstance(d.get("env"), dict) and "terminate_on_success" not in d["env"]:
+        # written before the field existed: those runs ended episodes at success
+        d = {**d, "env": {**d["env"], "terminate_on_success": True}}
     for k, v in d.items():
         cls = _NESTED.get(k)
         if cls is not None and isinstance(v, dict):

@@ -50,7 +50,7 @@ class StudentPolicy:
         from hiddenkin.learning.networks import PointNetModel
 
         ck = load_checkpoint(path, POLICY_FORMAT)
-        cfg = config_from_dict(json.loads(ck["config"]))
+        cfg = config_from_dict(json.loads(ck["config"]), stored=True)
         shapes = ck.get("obs_shapes") or {
             "points": [cfg.env.num_points, int(ck["channels"])],
             "proprio": [2 * JOINTS[cfg.env.robot] + 13],

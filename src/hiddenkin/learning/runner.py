@@ -175,7 +175,7 @@ class DaggerRunner:
             if not ck_path.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {ck_path}")
             self.checkpoint = load_checkpoint(ck_path, RESUME_FORMAT)
-            stored = config_from_dict(json.loads(self.checkpoint["config"]))
+            stored = config_from_dict(json.loads(self.checkpoint["config"]), stored=True)
             # a resumed run keeps its configuration; only the iteration budget may grow
             if stored.dagger.iterations != config.dagger.iterations:
                 from dataclasses import replace

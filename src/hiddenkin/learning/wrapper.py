@@ -166,7 +166,8 @@ class BeliefVecEnv(_RslVecEnv):
         config: the run's configuration (environments, belief, action box, method).
         seed: environment ``i``'s first episode is seeded with ``seed + i``.
         objects: explicit objects instead of the configured splits (evaluation, tests).
-        terminate_on_success: end an episode once the part is open.
+        terminate_on_success: end an episode once the part is open (``None``: the
+            configuration's ``env.terminate_on_success``).
         teacher: ``"config"`` (the configuration's), ``"state"``, ``"scripted"`` or
             ``None`` (no labels: evaluation).
         belief: keep a belief; ``False`` runs the same wrapper without one (no prior
@@ -180,7 +181,7 @@ class BeliefVecEnv(_RslVecEnv):
         *,
         seed: int = 0,
         objects: list | None = None,
-        terminate_on_success: bool = True,
+        terminate_on_success: bool | None = None,
         teacher: str | None = "config",
         belief: bool = True,
     ) -> None:
@@ -195,7 +196,9 @@ class BeliefVecEnv(_RslVecEnv):
             camera_size=e.camera_size,
             tracker=TrackerConfig(num_points=e.num_tracks, visibility_tol=e.visibility_tol),
             episode_length=e.episode_length,
-            terminate_on_success=terminate_on_success,
+            terminate_on_success=(
+                e.terminate_on_success if terminate_on_success is None else terminate_on_success
+            ),
         )
         if objects is not None:
             kw["objects"] = tuple(objects)
