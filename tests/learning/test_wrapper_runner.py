@@ -201,28 +201,32 @@ def test_checkpoint_errors(tmp_path):
         DaggerRunner(tiny(), tmp_path / "run")
 
 
-def test_training_episodes_run_their_length_past_success_unless_configured():
+def test_training_episodes_end_after_the_part_has_stayed_open_for_success_hold_steps():
     long = {**TINY["env"], "episode_length": 120, "num_envs": 1, "max_objects": 1}
     ends = {}
-    for term in (False, True):
-        cfg = tiny(env={**long, "terminate_on_success": term})
+    for term, hold in ((False, 1), (True, 1), (True, 12)):
+        cfg = tiny(env={**long, "terminate_on_success": term, "success_hold": hold})
         env = BeliefVecEnv(cfg, seed=0, teacher="scripted")
         td = env.get_observations()
         for _ in range(120):
             td, _, done, extras = env.step(td["teacher"])
             if extras["episodes"]:
-                ends[term] = extras["episodes"][0]
+                ends[term, hold] = extras["episodes"][0]
                 break
         env.close()
-    assert ends[False].steps == 120 and ends[False].success  # held open to the end
-    assert ends[True].success and ends[True].steps < 120  # ended at the success line
+    assert ends[False, 1].steps == 120 and ends[False, 1].success  # held open to the end
+    first = ends[True, 1]
+    assert first.success and first.steps < 120  # ended at the success line
+    assert ends[True, 12].success and ends[True, 12].steps == first.steps + 11
+    assert bool(np.all(np.asarray(ends[True, 12].q_trace[first.steps - 1 :]) > 0))
 
 
 def test_configs_written_before_terminate_on_success_keep_their_episodes():
     from hiddenkin.learning.config import config_from_dict, config_to_dict
 
-    d = config_to_dict(tiny())
-    assert config_from_dict(d).env.terminate_on_success is False
-    del d["env"]["terminate_on_success"]
-    assert config_from_dict(d).env.terminate_on_success is False  # an override dict
-    assert config_from_dict(d, stored=True).env.terminate_on_success is True
+    d = config_to_dict(tiny(env={**TINY["env"], "success_hold": 7}))
+    assert config_from_dict(d, stored=True).env.success_hold == 7
+    del d["env"]["terminate_on_success"], d["env"]["success_hold"]
+    assert config_from_dict(d).env.success_hold == 30  # an override dict: the defaults
+    old = config_from_dict(d, stored=True).env  # a run written before the fields
+    assert old.terminate_on_success is True and old.success_hold == 1

@@ -138,7 +138,11 @@ class OpenPartConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights and thresholds."""
     terminate_on_success: bool = False
-    """End the episode as soon as the success condition holds."""
+    """End the episode once the success condition has held for ``success_hold``
+    consecutive control steps."""
+    success_hold: int = 1
+    """Consecutive successful steps that end the episode with ``terminate_on_success``
+    (1: the first one)."""
     render_size: tuple[int, int] = (240, 320)
     """``(height, width)`` of ``render()`` images (``render_mode="rgb_array"``)."""
     camera_size: int | None = None
@@ -166,7 +170,13 @@ class OpenPartConfig:
             raise ValueError("objects must not be empty")
         if self.max_objects is not None and self.max_objects < 1:
             raise ValueError(f"max_objects must be >= 1, got {self.max_objects}")
-        for name in ("num_points", "num_tracks", "episode_length", "control_substeps"):
+        for name in (
+            "num_points",
+            "num_tracks",
+            "episode_length",
+            "control_substeps",
+            "success_hold",
+        ):
             v = getattr(self, name)
             if not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")

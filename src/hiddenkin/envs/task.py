@@ -97,7 +97,8 @@ class OpenPartEnv(gym.Env):
 
     **Success Conditions.** The joint coordinate exceeds ``success_door`` (30 deg) for a
     revolute target or ``success_drawer`` (0.2 m) for a prismatic one; thresholds follow
-    the true joint, not the part's look. ``terminate_on_success`` ends the episode then.
+    the true joint, not the part's look. ``terminate_on_success`` ends the episode once the
+    condition has held for ``success_hold`` consecutive steps (by default at once).
     A physics fault (non-finite state, instability warning, speed blow-up) ends the episode
     with ``terminated=True`` and ``info["fault"]=True``.
 
@@ -199,6 +200,7 @@ class OpenPartEnv(gym.Env):
         self.action_space = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._needs_reset = True
+        self._success_run = 0
         # the current observation, written in place every step (a vector env points these
         # at rows of its stacked buffers); the API returns copies
         self._obs_buf = self._alloc_obs()
@@ -474,6 +476,7 @@ class OpenPartEnv(gym.Env):
         super().reset(seed=seed)
         self._initialize_episode(self.np_random, dict(options or {}))
         self._t = 0
+        self._success_run = 0
         self._needs_reset = False
         self._observe_into(self._obs_buf)
         ev = self.evaluate()
@@ -648,6 +651,10 @@ def step_envs(envs: Sequence[OpenPartEnv], actions: Sequence) -> dict[str, np.nd
     out["bonus_paid"] = live & terms.bonus_paid
     out["terms"] = {k: np.where(live, v, 0.0) for k, v in terms.named().items()}
     for i in np.flatnonzero(live):
-        out["terminated"][i] = out["success"][i] and envs[i].config.terminate_on_success
+        e = envs[i]
+        e._success_run = e._success_run + 1 if out["success"][i] else 0
+        out["terminated"][i] = (
+            e.config.terminate_on_success and e._success_run >= e.config.success_hold
+        )
         envs[i].end_step(terms.bonus_paid[i], out["terminated"][i] or out["truncated"][i])
     return out

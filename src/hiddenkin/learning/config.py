@@ -100,13 +100,18 @@ class EnvSettings:
     it the student must find the handle in the ``P`` points alone; measured at P = 256 it
     then stopped about 14 cm short of the handle (its actions averaged over where the handle
     might be)."""
-    terminate_on_success: bool = False
-    """End a training episode once the part is past the success line (30 deg / 0.2 m).
-    ``False`` (default) runs every episode its full length, as the manipulation table
-    scores it (open at the *end*). With ``True`` the student never sees a part opened past
-    the line, nor the teacher's hold there: measured on three students trained that way,
-    15% of their evaluation episodes opened the part past the line and then pushed it back
-    below it (docs/measurements.md)."""
+    terminate_on_success: bool = True
+    """End a training episode once the part has stayed past the success line (30 deg /
+    0.2 m) for ``success_hold`` consecutive steps; ``False`` runs every episode its full
+    length."""
+    success_hold: int = 30
+    """Steps past the success line that end a training episode. The table scores the
+    opening at the *end* of 200 steps, so the student must see parts opened past the line
+    and the teacher's hold there (``done``: keep the pose, fingers closed). Measured
+    (docs/measurements.md): ending at the line itself (1), 15% of the students' evaluation
+    episodes opened the part past it and then pushed it back below it; running every
+    episode its full length, half of the samples were holds and the student never moved the
+    part in 23% of its evaluation episodes (8% before)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.part_fraction < 1:
@@ -116,7 +121,7 @@ class EnvSettings:
         _count("EnvSettings.oversample", self.oversample)
         if self.robot not in ("franka", "gripper"):
             raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
-        for f in ("num_envs", "num_points", "num_tracks", "episode_length"):
+        for f in ("num_envs", "num_points", "num_tracks", "episode_length", "success_hold"):
             _count(f"EnvSettings.{f}", getattr(self, f))
         if self.camera_size is not None:
             _count("EnvSettings.camera_size", self.camera_size)
@@ -328,6 +333,10 @@ def config_to_dict(cfg: TrainConfig) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+_BEFORE: dict[str, dict[str, Any]] = {"env": {"terminate_on_success": True, "success_hold": 1}}
+"""Values of fields added to the configuration, for the runs written before them."""
+
+
 def config_from_dict(d: dict[str, Any], *, stored: bool = False) -> TrainConfig:
     """Rebuild a configuration from :func:`config_to_dict` output (unknown keys are an
     error naming them).
@@ -336,16 +345,16 @@ def config_from_dict(d: dict[str, Any], *, stored: bool = False) -> TrainConfig:
         d: the fields; missing ones take their defaults.
         stored: ``d`` was written by a run (a checkpoint's configuration): a field added
             since then takes the value those runs used, not the new default
-            (``env.terminate_on_success``: ``True``).
+            (``_BEFORE``: the episodes ended at the success line).
     """
     names = {f.name for f in dataclasses.fields(TrainConfig)}
     bad = sorted(set(d) - names)
     if bad:
         raise ValueError(f"unknown TrainConfig field(s) {bad}")
     kw: dict[str, Any] = {}
-    if stored and isinstance(d.get("env"), dict) and "terminate_on_success" not in d["env"]:
-        # written before the field existed: those runs ended episodes at success
-        d = {**d, "env": {**d["env"], "terminate_on_success": True}}
+    if stored and isinstance(d.get("env"), dict):
+        # fields added since: the values the runs written before them used
+        d = {**d, "env": {**_BEFORE["env"], **d["env"]}}
     for k, v in d.items():
         cls = _NESTED.get(k)
         if cls is not None and isinstance(v, dict):

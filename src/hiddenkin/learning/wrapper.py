@@ -166,8 +166,9 @@ class BeliefVecEnv(_RslVecEnv):
         config: the run's configuration (environments, belief, action box, method).
         seed: environment ``i``'s first episode is seeded with ``seed + i``.
         objects: explicit objects instead of the configured splits (evaluation, tests).
-        terminate_on_success: end an episode once the part is open (``None``: the
-            configuration's ``env.terminate_on_success``).
+        terminate_on_success: end an episode once the part has stayed open for
+            ``env.success_hold`` steps (``None``: the configuration's
+            ``env.terminate_on_success``).
         teacher: ``"config"`` (the configuration's), ``"state"``, ``"scripted"`` or
             ``None`` (no labels: evaluation).
         belief: keep a belief; ``False`` runs the same wrapper without one (no prior
@@ -199,6 +200,7 @@ class BeliefVecEnv(_RslVecEnv):
             terminate_on_success=(
                 e.terminate_on_success if terminate_on_success is None else terminate_on_success
             ),
+            success_hold=e.success_hold,
         )
         if objects is not None:
             kw["objects"] = tuple(objects)
