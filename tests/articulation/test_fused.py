@@ -84,7 +84,8 @@ def test_horn_rotation_handles_half_turns_and_pure_translation():
 
 @pytest.mark.parametrize("occam", ["laplace", "bic", "none"])
 @pytest.mark.parametrize("opening", [True, False])
-def test_likelihood_kernel_equals_the_tensor_path(occam, opening):
+@pytest.mark.parametrize("reach", [0.0, 0.05])
+def test_likelihood_kernel_equals_the_tensor_path(occam, opening, reach):
     x, y = _motion(4, glitch=0.0)
     stats, _ = trimmed_stats(x, y, backend="torch")
     g = torch.Generator().manual_seed(5)
@@ -106,6 +107,7 @@ def test_likelihood_kernel_equals_the_tensor_path(occam, opening):
         dq_range=(math.pi, 0.6),
         lower=lims[0],
         upper=lims[1],
+        pivot_reach=reach,
     )
     out = F.log_likelihood_kernel(
         pack_stats(stats).numpy(),
@@ -118,6 +120,7 @@ def test_likelihood_kernel_equals_the_tensor_path(occam, opening):
         math.log(math.pi),
         math.log(0.6),
         opening,
+        reach,
     )
     np.testing.assert_allclose(out, ref.numpy(), rtol=1e-9, atol=1e-6)
 

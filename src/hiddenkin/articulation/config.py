@@ -70,6 +70,19 @@ class BeliefConfig:
             components have no density (an axis of the wrong sign, a hinge on the other
             edge) could never be moved to the fitted screw axis.
         proposal_wide_pivot: pivot spread of the wide component (m).
+        pivot_reach: scale (m) of the far-pivot prior on revolute hypotheses
+            (:func:`hiddenkin.articulation.fit.far_pivot_log_prior`): flat while the axis
+            line passes within the scored points' extent of their centroid, falling as
+            ``-0.5 (excess / pivot_reach)^2`` beyond it. A hinge far beyond the part that
+            turns it a little moves it almost as a translation, so without it an in-plane
+            slide whose registration carries a degree of twist reads as a revolute joint
+            pivoting metres away; with it the simpler prismatic joint wins. The anchored
+            mode scores it as a prior (once); ``"pairs"`` does not apply it (its recursion
+            would count it once per step). ``None`` or 0 disables it. Measured on 81
+            synthetic 50 cm panels sliding 20 cm in their plane with a 2-5 deg twist
+            (K = 200 / 2000, uniform and geometric priors): 19 called revolute without
+            the prior, 0 at 0.1 m, 13 at 0.3 m, 18 at 1 m; ``hiddenkin bench accuracy``
+            (hinges on the panels' edges) unchanged at 0.1 m.
         min_points: fewest valid correspondences an update needs.
         backend: ``"auto"`` runs the trimming and the anchored update in compiled CPU
             kernels (:mod:`hiddenkin.articulation.fused`) for CPU tensors when Numba is
@@ -105,6 +118,7 @@ class BeliefConfig:
     proposal_pivot: tuple[float, ...] = (0.005, 0.02)
     proposal_wide: float = 0.1
     proposal_wide_pivot: float = 0.2
+    pivot_reach: float | None = 0.1
     min_points: int = 3
     backend: Backend = "auto"
     threads: int = 1
@@ -151,6 +165,10 @@ class BeliefConfig:
             raise ValueError(f"max_tempering_levels must be >= 1, got {self.max_tempering_levels}")
         if self.trim_iterations < 0:
             raise ValueError(f"trim_iterations must be >= 0, got {self.trim_iterations}")
+        if self.pivot_reach is not None and not (
+            math.isfinite(self.pivot_reach) and self.pivot_reach >= 0
+        ):
+            raise ValueError(f"pivot_reach must be >= 0 or None (m), got {self.pivot_reach}")
         if self.min_points < 3:
             raise ValueError(f"min_points must be >= 3, got {self.min_points}")
 

@@ -36,6 +36,7 @@ __all__ = [
     "motion_stats",
     "fit_displacement",
     "log_likelihood",
+    "far_pivot_log_prior",
     "RigidFit",
     "kabsch",
     "robust_rigid_fit",
@@ -343,8 +344,10 @@ def log_likelihood(
     dq_range: tuple[float, float] = (math.pi, 0.6),
     lower: tuple[float, float] | None = None,
     upper: tuple[float, float] | None = None,
+    pivot_reach: float | None = None,
 ) -> tuple[Tensor, Tensor]:
-    """Tempered log-likelihood of each hypothesis with its free displacement accounted for.
+    """Tempered log-likelihood of each hypothesis with its free displacement accounted for
+    (and, with ``pivot_reach``, the far-pivot prior added: :func:`far_pivot_log_prior`).
 
     The Gaussian likelihood of the paper (Eq. likelihood) at the least-squares ``dq*`` is
     ``-tau * sse / (2 sigma^2)``. With ``dq`` maximised, a moving hypothesis at ``dq = 0``
@@ -365,6 +368,7 @@ def log_likelihood(
         occam: treatment of the free displacement.
         dq_range: widths of the uniform displacement priors (revolute rad, prismatic m).
         lower, upper: optional displacement limits passed to :func:`fit_displacement`.
+        pivot_reach: the far-pivot prior's length (m); None or 0 adds nothing.
 
     Returns:
         ``(N, K)`` float64 log-likelihoods and the ``(N, K)`` fitted displacements.
@@ -384,7 +388,47 @@ def log_likelihood(
         ll = ll - torch.where(moving, pen.expand_as(ll), torch.zeros_like(ll))
     elif occam != "none":
         raise ValueError(f"occam must be 'laplace', 'bic' or 'none', got {occam!r}")
+    if pivot_reach:
+        ll = ll + far_pivot_log_prior(stats, types, axis, pivot, pivot_reach)
     return ll, dq
+
+
+def far_pivot_log_prior(
+    stats: MotionStats, types: Tensor, axis: Tensor, pivot: Tensor, reach: float
+) -> Tensor:
+    """Log prior of a revolute hypothesis' axis line given the extent of the scored points.
+
+    A hinge lies on or near the part it carries. A revolute joint whose line passes at a
+    distance ``R`` from the part and turns it by a small angle ``th`` moves it almost as a
+    translation by ``R th``: far beyond the part the revolute fits any slide plus whatever
+    spurious rotation the tracks carry (an in-plane slide registered with a fraction of a
+    degree of twist), and the likelihood alone prefers it. The prior is flat while the
+    line passes within the part's extent ``e`` of the points' centroid and falls as a
+    half-Gaussian of scale ``reach`` beyond it:
+    ``log p = -0.5 (max(0, d - e) / reach)^2``, with ``d`` the distance of the line from
+    the centroid of the scored points (``stats.sx / stats.m``, the first frame's points
+    in the anchored mode) and ``e = sqrt(3) * r_rms`` their RMS radius scaled to a
+    rectangle's half-diagonal (exact for points spread uniformly over a rectangle or a
+    box). Prismatic and fixed hypotheses get 0.
+
+    Args:
+        stats: sufficient statistics (only ``m``, ``sx``, ``sxx`` and ``origin`` are read).
+        types, axis, pivot: the hypotheses, ``(N, K)``, ``(N, K, 3)``, ``(N, K, 3)``.
+        reach: the half-Gaussian's scale (m), > 0.
+
+    Returns:
+        ``(N, K)`` float64 log prior (unnormalised: 0 inside the extent).
+    """
+    m = stats.m.clamp_min(1e-300)
+    cen = stats.sx / m[:, None]  # relative to stats.origin
+    ext = torch.sqrt((3 * (stats.sxx / m - (cen * cen).sum(-1))).clamp_min(0.0))
+    u = axis.to(_F64)
+    u = u / dot3(u, u).sqrt().clamp_min(1e-300)[..., None]
+    c = (cen + stats.origin)[:, None] - pivot.to(_F64)
+    off = c - dot3(c, u)[..., None] * u
+    d = dot3(off, off).sqrt()
+    excess = (d - ext[:, None]).clamp_min(0.0) / reach
+    return torch.where(types == _REV, -0.5 * excess * excess, 0.0)
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,8 @@ P_RW_AXIS = 8  # random-walk axis step (rad)
 P_RW_PIVOT = 9  # random-walk pivot step (m)
 P_WIDE = 10  # proposal_wide
 P_WIDE_PIVOT = 11  # proposal_wide_pivot (m)
-PARAMS_WIDTH = 12
+P_PIVOT_REACH = 12  # pivot_reach (m); 0 = no far-pivot prior
+PARAMS_WIDTH = 13
 
 # --- the update kernel's outputs (a tuple) ------------------------------------------------
 # the trimmed fit (as trimmed_stats_kernel returns it), the usability test, then the belief

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from hiddenkin.articulation.fit import far_pivot_log_prior
 from hiddenkin.articulation.joints import JointType
 
 __all__ = ["ReferenceScorer", "naive_log_likelihood", "golden_section"]
@@ -97,6 +98,8 @@ class ReferenceScorer:
         self.w = inliers.double().numpy()
         self.sigma = sigma.double().numpy()
         self.cfg = cfg
+        self.stats = stats
+        self.reach = cfg.pivot_reach if cfg.mode == "anchored" else None
         lower, upper = cfg.limits
         if lower is None:
             self.bounds = ((-math.pi, math.pi), (-1.0, 1.0))
@@ -122,4 +125,7 @@ class ReferenceScorer:
                     dq_range=self.cfg.dq_range,
                     bounds=self.bounds,
                 )
-        return torch.from_numpy(out)
+        out = torch.from_numpy(out)
+        if self.reach:
+            out = out + far_pivot_log_prior(self.stats, types, axis, pivot, self.reach)
+        return out

@@ -14,7 +14,8 @@ __all__ = ["ClosedFormScorer", "TwoFrameScorer"]
 
 
 class ClosedFormScorer:
-    """Evaluates the MH target (tempered log-likelihood) of candidate particles from the
+    """Evaluates the MH target (tempered log-likelihood, plus the far-pivot prior in the
+    anchored mode: ``BeliefConfig.pivot_reach``) of candidate particles from the
     sufficient statistics of one update, O(1) per particle.
 
     A scorer is built once per update as ``Scorer(x, y, inliers, stats, sigma, config)``
@@ -34,6 +35,7 @@ class ClosedFormScorer:
     ) -> None:
         self.stats, self.sigma, self.cfg = stats, sigma, cfg
         self.lower, self.upper = cfg.limits
+        self.reach = cfg.pivot_reach if cfg.mode == "anchored" else None
 
     def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
         ll, _ = log_likelihood(
@@ -47,6 +49,7 @@ class ClosedFormScorer:
             dq_range=self.cfg.dq_range,
             lower=self.lower,
             upper=self.upper,
+            pivot_reach=self.reach,
         )
         return ll
 

@@ -41,6 +41,7 @@ def _fused_params(cfg: BeliefConfig):
     fparams[L.P_RW_PIVOT] = cfg.rw_pivot
     fparams[L.P_WIDE] = cfg.proposal_wide
     fparams[L.P_WIDE_PIVOT] = cfg.proposal_wide_pivot
+    fparams[L.P_PIVOT_REACH] = cfg.pivot_reach or 0.0
     kap = np.array([kappa(d) for d in cfg.proposal_axis_deg])
     spread = np.array(cfg.proposal_pivot, dtype=np.float64)
     for a in (fparams, kap, spread):

@@ -67,6 +67,8 @@ def _estimate(args: argparse.Namespace) -> int:
     from hiddenkin.estimate import estimate_from_tracks, plot_estimate
 
     kw = {} if args.temperature is None else {"temperature": args.temperature}
+    if args.pivot_reach is not None:
+        kw["pivot_reach"] = args.pivot_reach
     cfg = BeliefConfig(mode=args.mode, opening_only=not args.both_directions, **kw)
     result = estimate_from_tracks(
         tracks,
@@ -182,6 +184,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float_range(0.0, 1.0, lo_open=True),
         default=None,
         help="likelihood exponent in (0, 1] (calibration; default: BeliefConfig's)",
+    )
+    p.add_argument(
+        "--pivot-reach",
+        type=float_range(0.0, 100.0),
+        default=None,
+        help="scale in metres of the prior against a hinge beyond the tracked part "
+        "(BeliefConfig.pivot_reach; 0 disables it; default: BeliefConfig's)",
     )
     p.add_argument(
         "--both-directions",

@@ -32,6 +32,7 @@ __all__ = [
     "trim_outputs",
     "trimmed_stats_kernel",
     "loglik",
+    "far_pivot_log_prior",
     "score",
     "log_likelihood_kernel",
     "screw",
@@ -346,10 +347,12 @@ def loglik(st, tp, u, p, sig2, lik):
     """Tempered log-likelihood of one hypothesis (``fit.log_likelihood`` for one particle).
 
     ``u = (u0, u1, u2)`` axis, ``p = (p0, p1, p2)`` pivot, ``lik = (temperature, occam code,
-    log dq_range revolute, log dq_range prismatic, opening_only)``."""
+    log dq_range revolute, log dq_range prismatic, opening_only, pivot_reach)``; a
+    revolute hypothesis gets the far-pivot prior (:func:`far_pivot_log_prior`) added when
+    ``pivot_reach > 0``."""
     u0, u1, u2 = u
     p0, p1, p2 = p
-    temp, occam, log_w_rev, log_w_pri, opening = lik
+    temp, occam, log_w_rev, log_w_pri, opening, reach = lik
     m = st[ST_M]
     tr_sxy = st[ST_SXY] + st[ST_SXY + 4] + st[ST_SXY + 8]
     sdd = max(st[ST_SYY] - 2 * tr_sxy + st[ST_SXX], 0.0)
@@ -408,7 +411,25 @@ def loglik(st, tp, u, p, sig2, lik):
         ll += min(0.5 * (LOG_2PI - math.log(lam)) - log_width, 0.0)
     elif occam == 2:
         ll -= 0.5 * math.log(max(3 * m, 1.0))
+    if tp == REV and reach > 0:
+        ll += far_pivot_log_prior(st, (u0, u1, u2), p, reach)
     return ll
+
+
+@njit(cache=True, error_model="numpy")
+def far_pivot_log_prior(st, u, p, reach):
+    """``fit.far_pivot_log_prior`` of one revolute hypothesis (unit axis ``u``)."""
+    u0, u1, u2 = u
+    m = max(st[ST_M], 1e-300)
+    g0, g1, g2 = st[ST_SX] / m, st[ST_SX + 1] / m, st[ST_SX + 2] / m
+    ext = math.sqrt(max(3 * (st[ST_SXX] / m - (g0 * g0 + g1 * g1 + g2 * g2)), 0.0))
+    c0 = g0 + st[ST_ORIGIN] - p[0]
+    c1 = g1 + st[ST_ORIGIN + 1] - p[1]
+    c2 = g2 + st[ST_ORIGIN + 2] - p[2]
+    uc = u0 * c0 + u1 * c1 + u2 * c2
+    o0, o1, o2 = c0 - uc * u0, c1 - uc * u1, c2 - uc * u2
+    excess = max(math.sqrt(o0 * o0 + o1 * o1 + o2 * o2) - ext, 0.0) / reach
+    return -0.5 * excess * excess
 
 
 @njit(cache=True, error_model="numpy")
@@ -443,9 +464,10 @@ def score(frames, beta, tp, u, p, sig2, lik):
 
 @njit(cache=True, error_model="numpy")
 def log_likelihood_kernel(
-    stats, types, axis, pivot, sigma, temp, occam, log_w_rev, log_w_pri, opening
+    stats, types, axis, pivot, sigma, temp, occam, log_w_rev, log_w_pri, opening, reach
 ):
-    """``(N, K)`` log-likelihoods of every particle (for tests against the tensor path)."""
+    """``(N, K)`` log-likelihoods of every particle (for tests against the tensor path;
+    ``reach`` > 0 adds the far-pivot prior)."""
     n, k = types.shape
     out = np.empty((n, k))
     for i in range(n):
@@ -457,7 +479,7 @@ def log_likelihood_kernel(
                 (axis[i, j, 0], axis[i, j, 1], axis[i, j, 2]),
                 (pivot[i, j, 0], pivot[i, j, 1], pivot[i, j, 2]),
                 sig2,
-                (temp, occam, log_w_rev, log_w_pri, opening),
+                (temp, occam, log_w_rev, log_w_pri, opening, reach),
             )
     return out
 

@@ -40,6 +40,7 @@ from hiddenkin.articulation.layout import (
     P_MIN_TYPE_FRACTION,
     P_OCCAM,
     P_OPENING_ONLY,
+    P_PIVOT_REACH,
     P_RW_AXIS,
     P_RW_PIVOT,
     P_TEMPERATURE,
@@ -94,6 +95,7 @@ def _anchored_env(
     temp, occam = fparams[P_TEMPERATURE], int(fparams[P_OCCAM])
     lw_rev, lw_pri = fparams[P_LOG_DQ_REV], fparams[P_LOG_DQ_PRI]
     opening = fparams[P_OPENING_ONLY] != 0.0
+    reach = fparams[P_PIVOT_REACH]
     ess_threshold, tempering_ess = fparams[P_ESS_THRESHOLD], fparams[P_TEMPERING_ESS]
     min_frac = fparams[P_MIN_TYPE_FRACTION]
     rw_axis, rw_pivot = fparams[P_RW_AXIS], fparams[P_RW_PIVOT]
@@ -151,7 +153,7 @@ def _anchored_env(
             (ax[j, 0], ax[j, 1], ax[j, 2]),
             (pv[j, 0], pv[j, 1], pv[j, 2]),
             sgn2,
-            (temp, occam, lw_rev, lw_pri, opening),
+            (temp, occam, lw_rev, lw_pri, opening, reach),
         )
         incr[j] = c1[j] - c0[j]
     first_ess[i] = ess_shifted(lw, incr, 1.0)
@@ -269,7 +271,7 @@ def _anchored_env(
                     (b0, b1, b2),
                     (r0, r1, r2_),
                     (sgn2, sgp2),
-                    (temp, occam, lw_rev, lw_pri, opening),
+                    (temp, occam, lw_rev, lw_pri, opening, reach),
                 )
                 if math.log(uniform(rs)) < ll_new - ll + log_ratio:
                     a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
@@ -331,7 +333,7 @@ def _anchored_env(
                     (b0, b1, b2),
                     (r0, r1, r2_),
                     (sgn2, sgp2),
-                    (temp, occam, lw_rev, lw_pri, opening),
+                    (temp, occam, lw_rev, lw_pri, opening, reach),
                 )
                 lq_new = log_q(
                     t_j,
