@@ -116,6 +116,7 @@ def estimate_from_tracks(
     config: BeliefConfig | None = None,
     evidence: EvidenceConfig | None = None,
     progress: Callable[[int, int, float], None] | None = None,
+    on_step: Callable[[int, ArticulationBelief, float], None] | None = None,
 ) -> EstimateResult:
     """Run the belief over every frame of ``tracks``.
 
@@ -128,6 +129,8 @@ def estimate_from_tracks(
         config: filter settings (``sigma`` overrides its ``sigma`` when given).
         evidence: thresholds of the adequacy check.
         progress: called after every frame with ``(frames done, frames, seconds)``.
+        on_step: called after every frame's update with ``(frame index, the belief, its
+            entropy)`` (a recording reads the belief there; it must not change it).
 
     Returns:
         The final point estimate, the per-step entropy and the evidence outcome.
@@ -165,9 +168,13 @@ def estimate_from_tracks(
         if progress is not None:
             progress(i + 1, len(tracks.points), time.perf_counter() - t0)
         if info.reason.startswith("first"):
+            if on_step is not None:
+                on_step(i, belief, entropy[0])
             continue
         entropy.append(float(belief.entropy()[0]))
         history.append(belief.type_probs()[0].tolist())
+        if on_step is not None:
+            on_step(i, belief, entropy[-1])
     ev = belief.evidence(evidence)[0]
     return _result(point_estimate(belief.hypotheses), ev, entropy, history, len(tracks.points) - 1)
 

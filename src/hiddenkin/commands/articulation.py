@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from hiddenkin.commands.argtypes import SEED_MAX, float_range, int_range
+from hiddenkin.commands.perception import add_rerun_flag, open_rerun
 
 # Exit status of ``hiddenkin estimate`` when the data cannot support an estimate
 # (status insufficient_points or poor_fit); 2 is a usage or input error.
@@ -57,9 +58,18 @@ def _progress(particles: int):
 
 
 def _estimate(args: argparse.Namespace) -> int:
+    rec = open_rerun(args)
+    try:
+        return _run_estimate(args, rec)
+    finally:
+        if rec is not None:
+            rec.close()
+
+
+def _run_estimate(args: argparse.Namespace, rec) -> int:
     from hiddenkin.articulation.tracks import check_units
 
-    tracks = _load_input(args)
+    tracks = _load_input(args, rec)
     check_units(tracks, args.units)
     plot = _plot_path(args.plot)
     from hiddenkin.articulation.config import BeliefConfig
@@ -78,8 +88,11 @@ def _estimate(args: argparse.Namespace) -> int:
         seed=args.seed,
         config=cfg,
         progress=_progress(args.particles),
+        on_step=None if rec is None else _log_step(rec, tracks.points),
     )
     print(result.to_json(), flush=True)
+    if rec is not None:
+        print(f"hiddenkin estimate: wrote {rec.path}", file=sys.stderr)
     if plot is not None:
         try:
             plot_estimate(result, plot)
@@ -92,17 +105,28 @@ def _estimate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_input(args: argparse.Namespace):
-    """Tracks from a ``TRACKS.npz``, or tracked from an RGB-D sequence folder / ROS bag."""
-    from hiddenkin.articulation.tracks import Tracks, load_tracks
+def _log_step(rec, points):
+    """The ``on_step`` of a recording: the frame's tracks and the belief after it."""
 
-    try:
-        from hiddenkin.commands.perception import is_sequence, tracks_from_sequence
-    except ImportError:
-        return load_tracks(args.tracks, units=args.units)
+    def log(i: int, belief, entropy: float) -> None:
+        rec.log_tracks(i, points[i])
+        rec.log_belief(i, belief, points[i], entropy)
+
+    return log
+
+
+def _load_input(args: argparse.Namespace, rec=None):
+    """Tracks from a ``TRACKS.npz``, or tracked from an RGB-D sequence folder / ROS bag;
+    a recording ``rec`` gets the sequence's clouds, or the file's part points."""
+    from hiddenkin.articulation.tracks import Tracks, load_tracks
+    from hiddenkin.commands.perception import is_sequence, tracks_from_sequence
+
     if not is_sequence(args.tracks):
-        return load_tracks(args.tracks, units=args.units)
-    res = tracks_from_sequence(args, args.tracks)
+        tracks = load_tracks(args.tracks, units=args.units)
+        if rec is not None and tracks.part_points is not None:
+            rec.log_part(tracks.part_points)
+        return tracks
+    res = tracks_from_sequence(args, args.tracks, recording=rec, with_tracks=False)
     return Tracks(
         **{k: v for k, v in res.arrays().items() if k != "registration_sigma"},
         registration_sigma=res.registration_sigma,
@@ -200,6 +224,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--plot", default=None, help="write entropy / type probabilities here (after the JSON)"
     )
+    add_rerun_flag(p)
     p.set_defaults(func=_estimate)
 
     s = sub.add_parser("synth-tracks", help="write synthetic tracks of a moving panel")

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-__all__ = ["register", "tracks_from_sequence", "is_sequence"]
+__all__ = ["register", "tracks_from_sequence", "is_sequence", "open_rerun", "add_rerun_flag"]
 
 _TOPIC_FLAGS = ("color_topic", "depth_topic", "info_topic")
 """The bag-topic flags; unset (None) means :data:`hiddenkin.perception.bag.DEFAULT_TOPICS`
@@ -60,8 +60,13 @@ def _open(args: argparse.Namespace, path: str):
     return open_sequence(p)
 
 
-def tracks_from_sequence(args: argparse.Namespace, path: str, log=None):
-    """Segment and track an RGB-D input; returns the :class:`TrackResult`."""
+def tracks_from_sequence(
+    args: argparse.Namespace, path: str, log=None, recording=None, with_tracks: bool = True
+):
+    """Segment and track an RGB-D input; returns the :class:`TrackResult`.
+
+    ``recording`` (a :class:`hiddenkin.perception.viz.RerunRecording`) receives every
+    frame's coloured cloud, and its tracked points when ``with_tracks``."""
     from hiddenkin.perception.register import RegistrationConfig
     from hiddenkin.perception.track import TrackConfig, track_sequence
 
@@ -72,14 +77,47 @@ def tracks_from_sequence(args: argparse.Namespace, path: str, log=None):
         points=getattr(args, "points", 4000),
         registration=RegistrationConfig(method=getattr(args, "registration", "icp")),
     )
-    return track_sequence(seq, mask, cfg, handle_pixel=px, on_frame=log)
+    res = track_sequence(seq, mask, cfg, handle_pixel=px, on_frame=log)
+    if recording is not None:
+        recording.log_sequence(seq, res.points if with_tracks else None)
+    return res
+
+
+def open_rerun(args: argparse.Namespace):
+    """The recording ``--rerun FILE.rrd`` names, or None (opened before any work, so that
+    a missing rerun-sdk or a bad path fails at once)."""
+    path = getattr(args, "rerun", None)
+    if not path:
+        return None
+    from hiddenkin.perception.viz import open_recording
+
+    return open_recording(path)
+
+
+def add_rerun_flag(p: argparse.ArgumentParser) -> None:
+    """``--rerun FILE.rrd`` (the ``viz`` extra)."""
+    p.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording: clouds, tracks, the belief's hypotheses and "
+        "flow, entropy and type probabilities per frame (needs pip install "
+        "'hiddenkin[viz]'; view with `rerun FILE.rrd`)",
+    )
 
 
 def _track(args: argparse.Namespace) -> int:
-    res = tracks_from_sequence(args, args.seq, log=lambda r: print(r.line()))
+    rec = open_rerun(args)
+    try:
+        res = tracks_from_sequence(args, args.seq, log=lambda r: print(r.line()), recording=rec)
+    finally:
+        if rec is not None:
+            rec.close()
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     res.save(out)
+    if rec is not None:
+        print(f"wrote {rec.path}")
     lost = sum(r.lost for r in res.reports)
     vouched = float((~__import__("numpy").isnan(res.points[1:, :, 0])).mean())
     print(
@@ -151,6 +189,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("seq", help="sequence folder (see README) or ROS bag")
     p.add_argument("--out", required=True, help="TRACKS.npz to write")
     p.add_argument("--plot", default=None, help="PNG of the tracks and per-frame fitness")
+    add_rerun_flag(p)
     add_input_flags(p)
     p.set_defaults(func=_track)
 
