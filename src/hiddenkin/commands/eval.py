@@ -33,16 +33,45 @@ def _run_one(job: tuple, queue) -> str:
     torch.set_num_threads(1)
     from hiddenkin.eval.harness import run_estimation
 
-    m, s, k, seed, limit, out, robot, steps = job
+    m, s, k, seed, limit, out, robot, steps, tracker = job
 
     def cb(done: int, n: int, rec: dict | None) -> None:
         queue.put((job[:4], done, None if rec is None else _brief(rec)))
 
     return str(
         run_estimation(
-            m, s, k, seed, limit=limit, out_dir=out, robot=robot, steps=steps, progress=cb
+            m,
+            s,
+            k,
+            seed,
+            limit=limit,
+            out_dir=out,
+            robot=robot,
+            steps=steps,
+            progress=cb,
+            **_tracker_kw(tracker),
         )
     )
+
+
+def _tracker_kw(tracker: tuple) -> dict:
+    """``run_estimation``'s tracker arguments from ``(name, (width, height), points)``:
+    ``"icp"`` tracks the rendered depth with :mod:`hiddenkin.perception.live`."""
+    name, size, points = tracker
+    if name == "sim":
+        return {}
+    if name != "icp":
+        raise ValueError(f"--tracker must be sim or icp, got {name!r}")
+
+    def source():
+        from hiddenkin.perception.live import LiveTrackConfig, RenderedTracks
+        from hiddenkin.perception.record import RecordConfig
+        from hiddenkin.perception.track import TrackConfig
+
+        camera = RecordConfig(width=size[0], height=size[1])
+        return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
+
+    return {"tracker": name, "track_source": source}
 
 
 def _brief(rec: dict) -> dict:
@@ -66,12 +95,20 @@ def run_table(
     robot: str = "gripper",
     stream=None,
     workers: int = 1,
+    tracker: str = "sim",
+    icp_size: tuple[int, int] = (320, 240),
+    icp_points: int = 500,
 ) -> dict:
     """Run the grid, then build the tables and plots; returns paths and timing.
 
     With ``workers > 1`` the runs (one per method, split, kind and seed: each its own JSONL)
     go to that many worker processes, longest first; the episodes and their results are the
     same as in one process, since every episode is seeded by its object and seed alone.
+
+    ``tracker="icp"`` gives every method the tracks of the RGB-D path instead of the
+    simulated point tracker's: a camera renders ``icp_size`` (width, height) colour and
+    depth each step, and ``icp_points`` points of the part are registered to every frame
+    (:class:`hiddenkin.perception.live.RenderedTracks`).
     """
     # Looked up at call time: a default bound at import would outlive a replaced stdout.
     stream = stream if stream is not None else sys.stdout
@@ -92,6 +129,15 @@ def run_table(
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    from hiddenkin.eval.harness import TRACKERS
+
+    if tracker not in TRACKERS:
+        raise ValueError(f"--tracker must be one of {', '.join(TRACKERS)}, got {tracker!r}")
+    if min(icp_size) < 16:
+        raise ValueError(f"--icp-size must be at least 16x16, got {icp_size[0]}x{icp_size[1]}")
+    if icp_points < 3:
+        raise ValueError(f"--icp-points must be >= 3, got {icp_points}")
+    track = (tracker, tuple(icp_size), int(icp_points))
     runs = [
         (m, s, k, seed) for seed in range(seeds) for s in splits for k in kinds for m in methods
     ]
@@ -130,8 +176,11 @@ def run_table(
         return cb
 
     def plot(path, m, s, k, seed) -> None:
+        tag = "" if tracker == "sim" else f"  ({tracker} tracks)"
         plot_run(
-            read_jsonl(path), Path(path).with_suffix(".png"), title=f"{m}  {s} {k}  seed {seed}"
+            read_jsonl(path),
+            Path(path).with_suffix(".png"),
+            title=f"{m}  {s} {k}  seed {seed}{tag}",
         )
 
     workers = min(workers, len(runs))
@@ -151,11 +200,13 @@ def run_table(
                 robot=robot,
                 steps=steps,
                 progress=progress(base),
+                **_tracker_kw(track),
             )
             base += sizes[(s, k)]
             plot(path, m, s, k, seed)
     else:
-        _run_parallel(runs, sizes, workers, (limit, out, robot, steps), progress, plot, stream)
+        rest = (limit, out, robot, steps, track)
+        _run_parallel(runs, sizes, workers, rest, progress, plot, stream)
     md, tex = write_tables(out)
     from hiddenkin.eval.convergence import write_convergence
 
@@ -173,7 +224,7 @@ def run_table(
         "convergence": str(conv),
         "wall_s": wall,
         "episodes_run": state["ran"],
-        "jsonl": [str(jsonl_path(out, *r)) for r in runs],
+        "jsonl": [str(jsonl_path(out, *r, tracker)) for r in runs],
     }
 
 
@@ -231,8 +282,22 @@ def _estimation(args: argparse.Namespace) -> int:
         steps=args.steps,
         robot=args.robot,
         workers=args.workers or default_workers(),
+        tracker=args.tracker,
+        icp_size=args.icp_size,
+        icp_points=args.icp_points,
     )
     return 0
+
+
+def _size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` for ``--icp-size``."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w < 16 or h < 16:
+        raise argparse.ArgumentTypeError(f"expected at least 16x16, got {text!r}")
+    return w, h
 
 
 def _manip_job(job: tuple) -> str:
@@ -391,6 +456,26 @@ def register(subparsers) -> None:
         type=int_range(1, 1024),
         default=None,
         help="worker processes running the runs in parallel (default: one per CPU core)",
+    )
+    e.add_argument(
+        "--tracker",
+        choices=("sim", "icp"),
+        default="sim",
+        help="tracks the methods see: the simulated point tracker (default), or the RGB-D "
+        "path on rendered depth (a camera before the object, registration to frame 0)",
+    )
+    e.add_argument(
+        "--icp-size",
+        type=_size,
+        default=(320, 240),
+        metavar="WxH",
+        help="--tracker icp: image size (default 320x240)",
+    )
+    e.add_argument(
+        "--icp-points",
+        type=int_range(3, 100_000),
+        default=500,
+        help="--tracker icp: part points registered to every frame, the tracks' M (default 500)",
     )
     e.set_defaults(func=_estimation)
     m = sub.add_parser("manipulation", help="manipulation success (paper Table: success rate)")

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from hiddenkin.articulation.joints import JointType
+from hiddenkin.eval.harness import row_name
 
 __all__ = ["step_correct", "steps_to_asr", "convergence_table", "write_convergence"]
 
@@ -50,7 +51,7 @@ def convergence_table(records: list[dict], x: float = 10.0) -> str:
     """Markdown: per kind, method and split, median (IQR) steps to ASR_x and its rate."""
     cells: dict[tuple[str, str, str], list[int | None]] = defaultdict(list)
     for r in records:
-        cells[(r["kind"], r["method"], r["split"])].append(steps_to_asr(r, x))
+        cells[(r["kind"], row_name(r), r["split"])].append(steps_to_asr(r, x))
     lines = [
         f"| Category | Method | Split | episodes | reached ASR_{x:g} | median steps "
         f"(IQR) from motion onset |",

@@ -13,6 +13,13 @@ Observation: the environment runs in ``obs_mode="state"`` (proprio, privileged, 
 and the target-part cloud of the *first* observation is rendered once per episode (what
 every method's prior / contact map sees); the methods never read ``privileged``.
 
+Tracks (``HarnessConfig.tracker``): ``"sim"``, the environment's simulated point tracker;
+``"icp"``, a :class:`TrackSource` replaces ``obs["tracks"]`` after the reset and after
+every step (``hiddenkin eval estimation --tracker icp`` gives the RGB-D path of
+:mod:`hiddenkin.perception.live`: rendered depth, registration to the first frame). Such
+runs go to their own JSONL (``..._icp.jsonl``), their records carry ``tracker`` and the
+table shows them as their own rows (:func:`row_name`).
+
 Episode record (JSON keys): ``object``, ``index``, ``split``, ``kind``, ``seed``,
 ``method``, ``true`` (``type`` name, ``axis``, ``pivot``), ``estimate`` (``type``,
 ``type_probs``, ``axis``, ``pivot``), ``type_correct``, ``asr10``, ``asr20``,
@@ -21,7 +28,7 @@ joint coordinate), ``moved`` (the part moved at all: :func:`part_moved`), ``stat
 evidence status of a method's articulation belief, ``null`` for methods without one),
 ``success``
 (paper: > 30 deg or > 0.2 m), ``fault``, ``phase``,
-``steps``, ``wall_s`` and per-step arrays ``per_step`` = ``{"type_probs" (T, 3),
+``steps``, ``wall_s``, ``tracker`` and per-step arrays ``per_step`` = ``{"type_probs" (T, 3),
 "entropy" (T,) or null, "axis_err_deg" (T,), "pivot_err_cm" (T,) or null, "q" (T,)}``.
 
 Seeding: an episode's randomisation and its method's randomness come from the object's
@@ -39,7 +46,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -62,11 +69,33 @@ __all__ = [
     "episode_metrics",
     "episode_seed",
     "part_moved",
+    "row_name",
+    "TRACKERS",
+    "TrackSource",
     "run_estimation",
 ]
 
 SPLITS = ("train", "val", "riddle")
 KINDS = ("door", "drawer")
+TRACKERS = ("sim", "icp")
+"""Where an episode's tracks come from: the simulated point tracker, or the RGB-D path."""
+
+
+class TrackSource(Protocol):
+    """Tracks of the target part that replace the simulated tracker's (``(M, 3)`` world
+    points, NaN where not vouched for, the same ``M`` every frame of an episode)."""
+
+    def start(self, env, rng: np.random.Generator) -> np.ndarray:
+        """The first frame's tracks, right after the environment's reset."""
+        ...
+
+    def step(self, env) -> np.ndarray:
+        """The tracks after an environment step."""
+        ...
+
+    def close(self) -> None:
+        """Free what the source holds (a renderer)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -86,6 +115,8 @@ class HarnessConfig:
     on several objects (their visibility rays stop 1-6 cm before the tracked surface
     point), so episodes would see 5-10 of 128 tracks; 0.06 m keeps occlusion by other
     bodies and leaves the tracker's noise, glitches and misses as they are."""
+    tracker: str = "sim"
+    """:data:`TRACKERS`: ``"sim"`` or ``"icp"`` (a :class:`TrackSource` gives the tracks)."""
 
     def __post_init__(self) -> None:
         if self.steps < 1 or self.num_tracks < 3 or self.num_points < 3:
@@ -94,6 +125,10 @@ class HarnessConfig:
             raise ValueError(f"robot must be 'gripper' or 'franka', got {self.robot!r}")
         if not self.visibility_tol > 0:
             raise ValueError("visibility_tol must be > 0")
+        if self.tracker not in TRACKERS:
+            raise ValueError(
+                f"--tracker must be one of {', '.join(TRACKERS)}, got {self.tracker!r}"
+            )
 
 
 def split_objects(split: str, kind: str, limit: int | None = None) -> list:
@@ -138,9 +173,20 @@ def _riddle() -> list:
     return _RIDDLE
 
 
-def jsonl_path(out_dir: str | Path, method: str, split: str, kind: str, seed: int) -> Path:
-    """Where the episodes of one run go."""
-    return Path(out_dir) / f"{method}_{split}_{kind}_s{seed}.jsonl"
+def jsonl_path(
+    out_dir: str | Path, method: str, split: str, kind: str, seed: int, tracker: str = "sim"
+) -> Path:
+    """Where the episodes of one run go (``..._<tracker>.jsonl`` for a tracker but the
+    simulated one)."""
+    tail = "" if tracker == "sim" else f"_{tracker}"
+    return Path(out_dir) / f"{method}_{split}_{kind}_s{seed}{tail}.jsonl"
+
+
+def row_name(record: dict) -> str:
+    """The table row of an episode record: its method, and its tracker where that is not
+    the simulated one (``"ours (icp tracks)"``)."""
+    tracker = record.get("tracker", "sim")
+    return record["method"] if tracker == "sim" else f"{record['method']} ({tracker} tracks)"
 
 
 def read_jsonl(path: str | Path) -> list[dict]:
@@ -261,12 +307,19 @@ def _status(method) -> str | None:
     return evidence()[0].status if callable(evidence) else None
 
 
-def run_episode(env, method, index: int, seed: int) -> dict:
-    """One episode of ``method`` on pool object ``index``; returns its record (no I/O)."""
+def run_episode(
+    env, method, index: int, seed: int, tracks: TrackSource | None = None, tracker: str = "sim"
+) -> dict:
+    """One episode of ``method`` on pool object ``index``; returns its record (no I/O).
+
+    ``tracks`` replaces the simulated tracker's ``obs["tracks"]`` (``tracker`` names it
+    in the record)."""
     t0 = time.perf_counter()
     ep_seed = episode_seed(env.pool[index].name, seed)
     obs, info = env.reset(seed=ep_seed, options={"object_index": index})
     obs = _first_cloud(env, obs)
+    if tracks is not None:
+        obs = {**obs, "tracks": tracks.start(env, np.random.default_rng([ep_seed, 2]))}
     info_q = float(info["q"])
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
@@ -281,6 +334,8 @@ def run_episode(env, method, index: int, seed: int) -> dict:
         action = method.act(obs)
         obs, _, term, trunc, info = env.step(action)
         fault = bool(info["fault"])
+        if tracks is not None and not fault:
+            obs = {**obs, "tracks": tracks.step(env)}
         est = method.estimate()
         if ta is None:
             ta = torch.as_tensor(ja[None], dtype=est.axis.dtype)
@@ -320,6 +375,7 @@ def run_episode(env, method, index: int, seed: int) -> dict:
         "retries": int(getattr(method, "retries", 0)),
         "steps": t,
         "wall_s": round(time.perf_counter() - t0, 3),
+        "tracker": tracker,
         "per_step": per,
     }
 
@@ -336,6 +392,8 @@ def run_estimation(
     method_kw: dict[str, Any] | None = None,
     progress: Callable[[int, int, dict | None], None] | None = None,
     objects: list | None = None,
+    tracker: str = "sim",
+    track_source: Callable[[], TrackSource] | None = None,
 ) -> Path:
     """Run every object of a split through the env with one method; resume if possible.
 
@@ -352,18 +410,28 @@ def run_estimation(
         progress: called after each episode with ``(done, total, record or None)``
             (``None`` for the episodes found already written).
         objects: explicit objects instead of the split's (tests).
+        tracker: :data:`TRACKERS`; ``"sim"`` keeps the simulated point tracker.
+        track_source: makes the :class:`TrackSource` of a tracker but ``"sim"`` (one per
+            run, reused across its episodes).
 
     Returns:
-        The JSONL path (``<method>_<split>_<kind>_s<seed>.jsonl``).
+        The JSONL path (``<method>_<split>_<kind>_s<seed>.jsonl``, ``..._icp.jsonl``).
+
+    Raises:
+        ValueError: an unknown ``tracker``, or one but ``"sim"`` without ``track_source``.
     """
     from hiddenkin.baselines.registry import make_method
 
-    cfg = HarnessConfig(steps=steps, robot=robot)
+    cfg = HarnessConfig(steps=steps, robot=robot, tracker=tracker)
+    if tracker != "sim" and track_source is None:
+        raise ValueError(
+            f"--tracker {tracker} needs a track source (run_estimation(track_source=...))"
+        )
     method = make_method(method_name, **(method_kw or {}))
     objs = objects if objects is not None else split_objects(split, kind, limit)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    path = jsonl_path(out, method_name, split, kind, seed)
+    path = jsonl_path(out, method_name, split, kind, seed, tracker)
     _repair(path)
     done = {r["object"] for r in read_jsonl(path)}
     todo = [i for i, o in enumerate(objs) if o.name not in done]
@@ -374,14 +442,17 @@ def run_estimation(
     if not todo:
         return path
     env = _make_env(objs, cfg)
+    source = track_source() if tracker != "sim" else None
     try:
         for i in todo:
-            rec = run_episode(env, method, i, seed)
+            rec = run_episode(env, method, i, seed, source, tracker)
             rec.update(split=split, kind=kind, method=method_name, robot=robot)
             _append(path, rec)
             finished += 1
             if progress is not None:
                 progress(finished, total, rec)
     finally:
+        if source is not None:
+            source.close()
         env.close()
     return path

@@ -16,7 +16,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
-from hiddenkin.eval.harness import KINDS, SPLITS, part_moved, read_jsonl
+from hiddenkin.eval.harness import KINDS, SPLITS, part_moved, read_jsonl, row_name
 
 __all__ = [
     "Cell",
@@ -87,7 +87,7 @@ def aggregate(records: list[dict]) -> dict[tuple[str, str, str, str], Cell]:
     per_seed: dict[tuple, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in records:
         for key, _ in METRICS:
-            per_seed[(r["kind"], r["method"], r["split"], key)][int(r["seed"])].append(
+            per_seed[(r["kind"], row_name(r), r["split"], key)][int(r["seed"])].append(
                 100.0 * float(bool(r[key]))
             )
     return seed_cells(per_seed)
@@ -110,7 +110,7 @@ def moved_rates(records: list[dict]) -> dict[tuple[str, str, str], Cell]:
     for r in records:
         m = _moved(r)
         if m is not None:
-            per_seed[(r["kind"], r["method"], r["split"])][int(r["seed"])].append(100.0 * m)
+            per_seed[(r["kind"], row_name(r), r["split"])][int(r["seed"])].append(100.0 * m)
     return seed_cells(per_seed)
 
 
@@ -125,7 +125,7 @@ def _moved_lines(moved: dict, cells: dict) -> list[str]:
                 if (kind, m, s) in moved
             ]
             if parts:
-                lines.append(f"{kind.capitalize()}, {METHOD_LABELS.get(m, m)}: " + ", ".join(parts))
+                lines.append(f"{kind.capitalize()}, {_label(m)}: " + ", ".join(parts))
     return lines
 
 
@@ -135,9 +135,20 @@ MOVED_NOTE = (
 )
 
 
+def _label(row: str) -> str:
+    """A row's label: the method's, with a tracker's note kept (``Ours (icp tracks)``)."""
+    method, sep, rest = row.partition(" (")
+    return METHOD_LABELS.get(method, method) + sep + rest
+
+
 def _methods(cells: dict) -> list[str]:
+    """The rows present: the methods in table order, each followed by its runs on other
+    trackers, then any other row."""
     present = {k[1] for k in cells}
-    return [m for m in METHOD_ORDER if m in present] + sorted(present - set(METHOD_ORDER))
+    order = []
+    for m in METHOD_ORDER:
+        order += sorted(r for r in present if r == m or r.startswith(f"{m} ("))
+    return order + sorted(present - set(order))
 
 
 def _best(cells: dict, kind: str, split: str, metric: str, methods: list[str]) -> float | None:
@@ -159,7 +170,7 @@ def to_markdown(cells: dict, moved: dict | None = None) -> str:
         for m in methods:
             if not any(k[0] == kind and k[1] == m for k in cells):
                 continue
-            row = [kind.capitalize(), METHOD_LABELS.get(m, m)]
+            row = [kind.capitalize(), _label(m)]
             for s in SPLITS:
                 for key, _ in METRICS:
                     c = cells.get((kind, m, s, key))
@@ -213,7 +224,7 @@ def to_latex(cells: dict, moved: dict | None = None) -> str:
         out.append(r"\midrule")
         for j, m in enumerate(rows):
             first = rf"\multirow{{{len(rows)}}}{{*}}{{{kind.capitalize()}}}" if j == 0 else ""
-            label = METHOD_LABELS.get(m, m).replace("*", r"$^*$")
+            label = _label(m).replace("*", r"$^*$")
             vals = []
             for s in SPLITS:
                 for key, _ in METRICS:

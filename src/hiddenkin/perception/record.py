@@ -23,7 +23,16 @@ import numpy as np
 
 from hiddenkin.perception.sequence import Intrinsics, write_frame, write_meta
 
-__all__ = ["RecordConfig", "record_episode", "record_split", "recording_objects"]
+__all__ = [
+    "RecordConfig",
+    "Camera",
+    "place_camera",
+    "believed_pose",
+    "target_mask",
+    "record_episode",
+    "record_split",
+    "recording_objects",
+]
 
 
 @dataclass(frozen=True)
@@ -108,13 +117,14 @@ def _rotvec(v: np.ndarray) -> np.ndarray:
     return np.eye(3) + np.sin(a) * kx + (1 - np.cos(a)) * kx @ kx
 
 
-class _Camera:
-    """A MuJoCo renderer at a fixed pose with OpenCV intrinsics."""
+class Camera:
+    """A MuJoCo renderer at a fixed pose with OpenCV intrinsics (:func:`place_camera`)."""
 
     def __init__(self, model, pose: np.ndarray, cfg: RecordConfig) -> None:
         import mujoco
 
         self._mj = mujoco
+        self.cfg = cfg
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, cfg.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, cfg.height)
         self.renderer = mujoco.Renderer(model, cfg.height, cfg.width)
@@ -156,11 +166,50 @@ class _Camera:
         r.disable_segmentation_rendering()
         return rgb, depth, seg
 
+    def capture(self, data, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One frame as a depth sensor gives it: ``(H, W, 3)`` uint8 colour, ``(H, W)``
+        uint16 depth in ``depth_scale`` units with the configured noise (0 beyond
+        ``max_depth`` or without a surface), and MuJoCo's segmentation image."""
+        cfg = self.cfg
+        rgb, depth, seg = self.render(data)
+        noisy = depth + rng.normal(0, 1, depth.shape) * cfg.depth_noise * depth**2
+        raw = np.rint(noisy / self.intrinsics.depth_scale)
+        raw[(depth <= 0) | (depth > cfg.max_depth)] = 0
+        return rgb, np.clip(raw, 0, 65535).astype(np.uint16), seg
+
     def close(self) -> None:
         self.renderer.close()
 
 
-def _target_mask(seg: np.ndarray, model, target_bodies: np.ndarray) -> np.ndarray:
+def place_camera(scene, cfg: RecordConfig, rng: np.random.Generator) -> Camera:
+    """The recording camera of a scene: in front of and above the target part at
+    ``cfg.camera_offset`` (backed off for a large part), jittered by ``cfg.pose_jitter``."""
+    centre = scene.part_center_world()
+    m = scene.model
+    geoms = np.isin(m.geom_bodyid, scene.target_body_ids)
+    span = 2 * float(m.geom_rbound[geoms].max()) if geoms.any() else cfg.part_span
+    off = scene.placement.dir_to_world(np.asarray(cfg.camera_offset, float))
+    off = off * max(1.0, span / cfg.part_span)
+    pos = centre + off + rng.normal(0, cfg.pose_jitter[0], 3)
+    look = centre + rng.normal(0, cfg.pose_jitter[1] * np.linalg.norm(off), 3)
+    return Camera(scene.model, _look_at_pose(pos, look), cfg)
+
+
+def believed_pose(true_pose: np.ndarray, cfg: RecordConfig, rng: np.random.Generator):
+    """The camera pose a calibration believes: ``true_pose`` with a random bias
+    (``cfg.calib_bias``: translation std in m, rotation std in rad)."""
+    bias = np.eye(4)
+    bias[:3, :3] = _rotvec(rng.normal(0, cfg.calib_bias[1], 3))
+    bias[:3, 3] = rng.normal(0, cfg.calib_bias[0], 3)
+    believed = true_pose.copy()
+    believed[:3, :3] = bias[:3, :3] @ true_pose[:3, :3]
+    believed[:3, 3] = true_pose[:3, 3] + bias[:3, 3]
+    return believed
+
+
+def target_mask(seg: np.ndarray, model, target_bodies: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: the pixels of MuJoCo's segmentation image ``seg`` that show a geom
+    of ``target_bodies``."""
     import mujoco
 
     geom = seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)
@@ -200,15 +249,7 @@ def record_episode(
     rng = np.random.default_rng([seed, 7])
     scene = env.scene
     expert = ScriptedExpert(scene)
-    centre = scene.part_center_world()
-    m = scene.model
-    geoms = np.isin(m.geom_bodyid, scene.target_body_ids)
-    span = 2 * float(m.geom_rbound[geoms].max()) if geoms.any() else cfg.part_span
-    off = scene.placement.dir_to_world(np.asarray(cfg.camera_offset, float))
-    off = off * max(1.0, span / cfg.part_span)
-    pos = centre + off + rng.normal(0, cfg.pose_jitter[0], 3)
-    look = centre + rng.normal(0, cfg.pose_jitter[1] * np.linalg.norm(off), 3)
-    cam = _Camera(scene.model, _look_at_pose(pos, look), cfg)
+    cam = place_camera(scene, cfg, rng)
     out.mkdir(parents=True, exist_ok=True)
     qs, tracks, true_pose = [], [], None
     frame, since, done_at = 0, 0, None
@@ -227,26 +268,18 @@ def record_episode(
                     break
                 if since == 0 or since % cfg.every:
                     continue
-            rgb, depth, seg = cam.render(scene.data)
+            rgb, raw, seg = cam.capture(scene.data, rng)
             if true_pose is None:
                 true_pose = cam.pose()
-            noisy = depth + rng.normal(0, 1, depth.shape) * cfg.depth_noise * depth**2
-            raw = np.rint(noisy / cam.intrinsics.depth_scale)
-            raw[(depth <= 0) | (depth > cfg.max_depth)] = 0
-            mask = _target_mask(seg, scene.model, scene.target_body_ids) if frame == 0 else None
-            write_frame(out, frame, rgb, np.clip(raw, 0, 65535).astype(np.uint16), mask)
+            mask = target_mask(seg, scene.model, scene.target_body_ids) if frame == 0 else None
+            write_frame(out, frame, rgb, raw, mask)
             qs.append(float(info["q"]))
             tracks.append(np.asarray(obs["tracks"], np.float32))
             frame += 1
     finally:
         cam.close()
         env.close()
-    bias = np.eye(4)
-    bias[:3, :3] = _rotvec(rng.normal(0, cfg.calib_bias[1], 3))
-    bias[:3, 3] = rng.normal(0, cfg.calib_bias[0], 3)
-    believed = true_pose.copy()
-    believed[:3, :3] = bias[:3, :3] @ true_pose[:3, :3]
-    believed[:3, 3] = true_pose[:3, 3] + bias[:3, 3]
+    believed = believed_pose(true_pose, cfg, rng)
     jw = scene.joint_world()
     from hiddenkin.articulation.joints import JointType
 

@@ -44,7 +44,14 @@ from hiddenkin.perception.register import (
 )
 from hiddenkin.perception.sequence import RGBDSequence, SequenceError
 
-__all__ = ["TrackConfig", "FrameReport", "TrackResult", "track_sequence", "part_cloud"]
+__all__ = [
+    "TrackConfig",
+    "FrameReport",
+    "TrackResult",
+    "PartTracker",
+    "track_sequence",
+    "part_cloud",
+]
 
 
 @dataclass(frozen=True)
@@ -348,38 +355,37 @@ def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarra
     return best
 
 
-def track_sequence(
-    seq: RGBDSequence,
-    mask: np.ndarray,
-    config: TrackConfig | None = None,
-    handle_pixel: tuple[int, int] | None = None,
-    on_frame=None,
-) -> TrackResult:
-    """Track the masked part through the sequence.
+class PartTracker:
+    """Frame-by-frame tracking of the masked part, what :func:`track_sequence` runs; a
+    closed loop (the estimation harness with ``--tracker icp``) steps it as frames arrive.
 
-    Args:
-        seq: the RGB-D sequence.
-        mask: ``(H, W)`` bool target-part mask of frame 0.
-        config: tracker settings.
-        handle_pixel: ``(x, y)`` pixel on the handle (recorded as ``handle_pos``).
-        on_frame: called with each :class:`FrameReport` as it is made.
-
-    Returns:
-        The tracks and per-frame diagnostics.
+    ``PartTracker(seq, mask, config)`` reads frame 0 (the part cloud, its colours);
+    :meth:`step` registers frame ``t`` of ``seq`` (which must hold it by then) and returns
+    its :class:`FrameReport`; :meth:`world_points` are the tracks of a frame in the world
+    frame and :meth:`result` the whole :class:`TrackResult`.
     """
-    cfg = config or TrackConfig()
-    intr = seq.intrinsics
-    src, src_n, rest = part_cloud(seq, mask, cfg)
-    rows, cols, _ = project(src, intr)
-    src_c = seq.color(0)[rows, cols].astype(np.float64) / 255.0
-    reg = make_registrar(src, cfg.registration)
-    n = len(seq)
-    transforms = np.repeat(np.eye(4)[None], n, 0)
-    pts_cam = np.full((n, len(src), 3), np.nan)
-    pts_cam[0] = src
-    reports: list[FrameReport] = []
-    last_good, prev_good = np.eye(4), np.eye(4)
-    for t in range(1, n):
+
+    def __init__(self, seq: RGBDSequence, mask: np.ndarray, config: TrackConfig | None = None):
+        cfg = config or TrackConfig()
+        self.seq, self.cfg = seq, cfg
+        intr = seq.intrinsics
+        self.src, self.src_n, self.rest = part_cloud(seq, mask, cfg)
+        rows, cols, _ = project(self.src, intr)
+        self.src_c = seq.color(0)[rows, cols].astype(np.float64) / 255.0
+        self.reg = make_registrar(self.src, cfg.registration)
+        self.transforms: list[np.ndarray] = [np.eye(4)]
+        self.points_cam: list[np.ndarray] = [self.src]
+        self.reports: list[FrameReport] = []
+        self.last_good, self.prev_good = np.eye(4), np.eye(4)
+
+    def step(self, t: int) -> FrameReport:
+        """Register frame ``t`` (the next one: ``t`` = frames tracked so far)."""
+        if t != len(self.points_cam):
+            raise ValueError(f"PartTracker.step: expected frame {len(self.points_cam)}, got {t}")
+        cfg, seq, src, src_n = self.cfg, self.seq, self.src, self.src_n
+        intr = seq.intrinsics
+        last_good, prev_good = self.last_good, self.prev_good
+        pts = np.full((len(src), 3), np.nan)
         depth, colour = seq.depth_m(t), seq.color(t)
         t0 = time.perf_counter()
         init = last_good
@@ -390,19 +396,16 @@ def track_sequence(
         target = _Target(depth, intr, lo, hi, cfg.pixel_stride)
         if len(target.points) < 10:
             rep = FrameReport(t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0))
-            reports.append(rep)
-            if on_frame:
-                on_frame(rep)
-            continue
-        handle = reg.prepare(target.points)
-        cost = _Cost(src, src_n, src_c, depth, colour, intr, cfg)
+            return self._record(rep, np.eye(4), pts)
+        handle = self.reg.prepare(target.points)
+        cost = _Cost(src, src_n, self.src_c, depth, colour, intr, cfg)
         cands = [last_good]
         for start in [init, last_good] if cfg.extrapolate else [last_good]:
             pr = _apply(start, src)
             seen = _visible(pr, depth, intr, 4 * _tolerance(pr, cfg, cfg.occlusion_tol))
             seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
             subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
-            cands.append(reg.align(handle, start, subset).transform)
+            cands.append(self.reg.align(handle, start, subset).transform)
         best = min(cands, key=cost)
         best = _refine(best, cost, src_n, cfg.search_steps)
         res = RegistrationResult(best)
@@ -415,31 +418,78 @@ def track_sequence(
         fitness = float(vis.mean())
         rmse = float(np.sqrt(np.mean(resid[vis] ** 2))) if vis.any() else float("inf")
         lost = fitness < cfg.min_fitness or vis.sum() < 3
+        transform = np.eye(4)
         if not lost:
-            prev_good, last_good = last_good, res.transform
-            transforms[t] = res.transform
-            pts_cam[t][vis] = moved[vis]
+            self.prev_good, self.last_good = last_good, res.transform
+            transform = res.transform
+            pts[vis] = moved[vis]
         rep = FrameReport(t, fitness, rmse, lost, 1000 * (time.perf_counter() - t0))
-        reports.append(rep)
+        return self._record(rep, transform, pts)
+
+    def _record(self, rep: FrameReport, transform: np.ndarray, pts: np.ndarray) -> FrameReport:
+        self.reports.append(rep)
+        self.transforms.append(transform)
+        self.points_cam.append(pts)
+        return rep
+
+    def world_points(self, t: int) -> np.ndarray:
+        """``(M, 3)`` tracks of frame ``t`` in the world frame (NaN where not vouched)."""
+        return to_world(self.points_cam[t], self.seq.camera_pose)
+
+    @property
+    def registration_sigma(self) -> float:
+        """Median inlier RMSE of the registrations so far (m; 0 before any)."""
+        rmses = [r.rmse for r in self.reports if not r.lost and np.isfinite(r.rmse)]
+        return float(np.median(rmses)) if rmses else 0.0
+
+    def result(self, handle_pixel: tuple[int, int] | None = None) -> TrackResult:
+        """The tracks of every frame stepped so far."""
+        seq, intr, pose = self.seq, self.seq.intrinsics, self.seq.camera_pose
+        hp = None
+        if handle_pixel is not None:
+            d0 = seq.depth_m(0)
+            x, y = handle_pixel
+            if np.isfinite(d0[y, x]):
+                hp = to_world(
+                    backproject_pixels(d0, intr, np.array([y]), np.array([x]))[0].astype(
+                        np.float64
+                    ),
+                    pose,
+                )
+        rest = self.rest
+        return TrackResult(
+            points=to_world(np.stack(self.points_cam), pose),
+            part_points=to_world(self.src, pose),
+            object_points=to_world(rest, pose) if len(rest) else np.zeros((0, 3)),
+            handle_pos=hp,
+            transforms=np.stack(self.transforms),
+            registration_sigma=self.registration_sigma,
+            reports=list(self.reports),
+        )
+
+
+def track_sequence(
+    seq: RGBDSequence,
+    mask: np.ndarray,
+    config: TrackConfig | None = None,
+    handle_pixel: tuple[int, int] | None = None,
+    on_frame=None,
+) -> TrackResult:
+    """Track the masked part through the sequence (:class:`PartTracker` over its frames).
+
+    Args:
+        seq: the RGB-D sequence.
+        mask: ``(H, W)`` bool target-part mask of frame 0.
+        config: tracker settings.
+        handle_pixel: ``(x, y)`` pixel on the handle (recorded as ``handle_pos``).
+        on_frame: called with each :class:`FrameReport` as it is made.
+
+    Returns:
+        The tracks and per-frame diagnostics.
+    """
+    tracker = PartTracker(seq, mask, config)
+    for t in range(1, len(seq)):
+        rep = tracker.step(t)
         if on_frame:
             on_frame(rep)
-    pose = seq.camera_pose
-    rmses = [r.rmse for r in reports if not r.lost and np.isfinite(r.rmse)]
-    hp = None
-    if handle_pixel is not None:
-        d0 = seq.depth_m(0)
-        x, y = handle_pixel
-        if np.isfinite(d0[y, x]):
-            hp = to_world(
-                backproject_pixels(d0, intr, np.array([y]), np.array([x]))[0].astype(np.float64),
-                pose,
-            )
-    return TrackResult(
-        points=to_world(pts_cam, pose),
-        part_points=to_world(src, pose),
-        object_points=to_world(rest, pose) if len(rest) else np.zeros((0, 3)),
-        handle_pos=hp,
-        transforms=transforms,
-        registration_sigma=float(np.median(rmses)) if rmses else 0.0,
-        reports=reports,
-    )
+    return tracker.result(handle_pixel)
