@@ -111,17 +111,17 @@ class TeacherParams:
     hold_twist: float = 0.15
     """Largest rotation of the hand from the grasp orientation kept while opening; a larger
     one is turned back to this (rad)."""
-    close_start_tol: float = 0.008
+    close_start_tol: float = 0.015
     """Distance to the grasp pose at which open fingers start closing (m)."""
-    close_still_tol: float = 0.011
+    close_still_tol: float = 0.02
     """The same for a hand at rest (the approach cannot get closer) (m)."""
-    close_ang_tol: float = float(np.deg2rad(6.0))
+    close_ang_tol: float = 0.2
     """Orientation error within which open fingers start closing (rad; twice that keeps
-    closing fingers closing), the scripted expert's. A sharp label for a student: early
-    in DAgger it kept its fingers open (command +0.59 on average) on the states labelled
-    "close". Looser settings (1.5 cm, 0.2 rad) pass the perturbed-start tests too
-    (``tests/experts/test_teacher.py --run-slow``); the shipped student was trained with
-    these defaults."""
+    closing fingers closing). The scripted expert closes within 8 mm and 6 deg; labels that
+    sharp left students stuck a centimetre off the grasp with open fingers, the label
+    flipping between "close" and "slide in" as the blocked hand jittered about the
+    at-rest speed (docs/measurements.md). The looser box still opens every perturbed start
+    (``tests/experts/test_teacher.py --run-slow``)."""
     hand_still: float = 0.02
     """A hand slower than this relative to the handle counts as at rest (m/s)."""
     close_keep_tol: float = 0.025
