@@ -131,7 +131,8 @@ def _moved_lines(moved: dict, cells: dict) -> list[str]:
 
 MOVED_NOTE = (
     "Part moved at all (percent of the cell's episodes, mean over seeds; where it "
-    "did not, the accuracy is the prior's):"
+    "did not, a frozen belief keeps the prior's type, and an updated one has seen only "
+    "a part standing still):"
 )
 
 
