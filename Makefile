@@ -27,7 +27,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/hiddenkin demo --out runs/demo
+	$(BIN)/hiddenkin demo --policy shipped --out runs/demo
 
 # Slow tests are reported as skipped (with the reason) unless --run-slow is given.
 test: $(STAMP)

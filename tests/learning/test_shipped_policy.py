@@ -20,6 +20,8 @@ def test_shipped_policy_loads_and_acts():
     cfg = pol.config
     assert (cfg.method, cfg.preset, cfg.env.robot) == ("ours", "cpu", "franka")
     assert cfg.env.handle_cue and cfg.actions.binary_gripper and pol.iteration >= 100
+    # trained on episodes that run past the success line (the current recipe)
+    assert cfg.env.terminate_on_success and cfg.env.success_hold == 30
     small = dataclasses.replace(
         cfg,
         env=dataclasses.replace(cfg.env, num_envs=1, max_objects=1, episode_length=4),
