@@ -7,7 +7,9 @@ belief each step, the flow rendered at the cloud's points) and the same wrapper 
 belief (``belief=False``: no prior, update or flow). Neither computes teacher labels (a
 DAgger rollout adds them to both alike). The actions are the state teacher's along one
 episode, recorded once and replayed in both: the hands reach, grasp and pull, so the belief
-is updated in the steps where a robot touches its part, as in training.
+is updated in the steps where a robot touches its part, as in training. The episodes are
+not ended at success, so that each of the ``steps`` is one episode's (and the update count
+is that episode's).
 
 Times are wall clock per environment step, the best of several chunks (a shared machine
 inflates every chunk; the best one is the least disturbed). Headline keys:
@@ -31,7 +33,7 @@ def _teacher_actions(cfg, steps: int, seed: int) -> list[torch.Tensor]:
     """The state teacher's labels along ``steps`` steps of every environment."""
     from hiddenkin.learning.wrapper import BeliefVecEnv
 
-    env = BeliefVecEnv(cfg, seed=seed, teacher="state", belief=False)
+    env = BeliefVecEnv(cfg, seed=seed, teacher="state", belief=False, terminate_on_success=False)
     td = env.reset(seed=seed)
     out = []
     for _ in range(steps):
@@ -61,7 +63,7 @@ def measure(
         "num_particles": cfg.belief.num_particles,
     }
     envs = {
-        name: BeliefVecEnv(cfg, seed=seed, teacher=None, belief=b)
+        name: BeliefVecEnv(cfg, seed=seed, teacher=None, belief=b, terminate_on_success=False)
         for name, b in (("belief", True), ("no_belief", False))
     }
     best = {name: np.inf for name in envs}
