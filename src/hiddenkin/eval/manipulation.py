@@ -284,15 +284,19 @@ def to_markdown(cells: dict) -> str:
             if cell is None:
                 vals.append("-")
                 continue
-            txt = f"{cell[0]:.1f} ± {cell[1]:.1f}"
+            # one seed has no spread to show
+            txt = f"{cell[0]:.1f}" if cell[2] == 1 else f"{cell[0]:.1f} ± {cell[1]:.1f}"
             vals.append(f"**{txt}**" if r != "expert" and cell[0] == best[c] else txt)
         lines.append(f"| {LABELS.get(r, r)} | " + " | ".join(vals) + " |")
-    seeds = sorted({c[2] for c in cells.values()})
     eps = sorted({c[3] for c in cells.values()})
+    per_row = []
+    for r in rows:
+        n = sorted({cells[(r, c)][2] for c in COLUMNS if (r, c) in cells})
+        per_row.append(f"{LABELS.get(r, r)} {'/'.join(map(str, n))}")
     lines += [
         "",
         f"Success rate (%, door > 30 deg, drawer > 0.2 m at the end of the episode), "
-        f"mean ± std over seeds (seeds per cell: {seeds}; episodes per cell: {eps}). "
+        f"mean ± std over seeds (seeds: {', '.join(per_row)}; episodes per cell: {eps}). "
         "The expert reads the true joint.",
         "",
     ]
