@@ -51,3 +51,35 @@ def test_config_validation():
         FlowFollowingConfig(probe_step=float("nan"))
     with pytest.raises(ValueError, match="probe_confidence"):
         FlowFollowingConfig(probe_confidence=1.5)
+
+
+@pytest.mark.parametrize("sigma,expected", [(0.001, "fixed"), (None, "prismatic")])
+def test_online_belief_scores_registered_tracks_with_their_shared_error(sigma, expected):
+    """Registered tracks of a still part carrying a steady 0.77 mm offset (one transform
+    shared by every point): with the registration's error in the observation
+    (``obs["registration_sigma"]``, what the harness passes for ICP tracks) the online
+    belief keeps the part fixed; scored as independent points it turns prismatic."""
+    import torch
+
+    from hiddenkin.articulation.belief import ArticulationBelief
+    from hiddenkin.articulation.synthetic import random_panel
+    from hiddenkin.priors.base import PartObservation
+    from hiddenkin.priors.uniform import UniformPrior
+
+    rng = np.random.default_rng(0)
+    part, _ = random_panel(rng, 400)
+    ctl = FlowFollowingController(FlowFollowingConfig(num_particles=150))
+    gen = torch.Generator().manual_seed(0)
+    hyp = UniformPrior().sample(PartObservation(torch.as_tensor(part)[None]), 150, gen)
+    ctl.belief = ArticulationBelief(hyp.to(dtype=torch.float64), ctl.config.belief, generator=gen)
+    ctl._anchored, ctl._anchor_is_first, ctl.phase = False, False, "follow"
+    ctl.initial_tracks = part
+    off = rng.normal(size=3)
+    off *= 0.00077 / np.linalg.norm(off)
+    for t in range(12):
+        obs = {"tracks": part + (off if t else 0.0)}
+        if sigma is not None:
+            obs["registration_sigma"] = sigma
+        ctl.observe(obs)
+    assert ctl.belief.config.shared_sigma == sigma
+    assert JointType(int(ctl.estimate().type[0])).name.lower() == expected

@@ -79,3 +79,47 @@ def test_bench_train_measures_both_wrappers():
     r = measure(num_envs=2, steps=6, chunks=1)
     assert r["belief_step_ms"] > 0 and r["no_belief_step_ms"] > 0
     assert "belief_overhead" in r
+
+
+def test_eval_manipulation_trains_its_students(tmp_path, capsys):
+    """``--train DIR``: the learned rows are trained first (one run per seed), reused on a
+    rerun, and a folder holding another method's run is refused."""
+    out, runs = tmp_path / "manip", tmp_path / "runs"
+    argv = [
+        "eval",
+        "manipulation",
+        "--methods",
+        "partmanip",
+        "--split",
+        "val_drawer",
+        "--seeds",
+        "1",
+        "--limit",
+        "1",
+        "--robot",
+        "gripper",
+        "--steps",
+        "4",
+        "--out",
+        str(out),
+        "--train",
+        str(runs),
+        "--train-iterations",
+        "1",
+        "--train-workers",
+        "1",
+    ]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "1/1 trained" in text and "trainings" in text
+    assert (runs / "partmanip_s0" / "policy.pt").is_file()
+    assert (runs / "partmanip_s0" / "train.log").read_text().count("it 1/1") == 1
+    recs = [json.loads(x) for f in out.rglob("*.jsonl") for x in f.read_text().splitlines()]
+    assert recs and {r["method"] for r in recs} == {"partmanip"}
+    assert main(argv) == 0
+    assert "1/1 reused" in capsys.readouterr().out
+    # a folder that holds another method's run is not silently reused for this one
+    (runs / "partmanip_s0").rename(runs / "ours_s0")
+    argv[argv.index("partmanip")] = "ours"
+    assert main(argv) == 2
+    assert "holds a run with method='partmanip'" in capsys.readouterr().err

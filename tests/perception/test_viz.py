@@ -98,3 +98,31 @@ def test_rerun_flag_errors(door_folder, tmp_path, capsys, monkeypatch):
         assert len(err.splitlines()) == 1 and "pip install 'hiddenkin[viz]'" in err
         assert not (tmp_path / "x.rrd").exists()
     assert not (tmp_path / "o.npz").exists()  # failed before any tracking
+
+
+def test_demo_writes_a_recording_of_both_episodes(tmp_path, capsys):
+    """``hiddenkin demo --rerun``: both episodes of the riddle pair, each under its role,
+    with every step's cloud and tracks and the belief after each update."""
+    pytest.importorskip("rerun")
+    from hiddenkin.perception.viz import read_recording
+
+    out = tmp_path / "demo"
+    rrd = out / "demo.rrd"
+    argv = ["demo", "--out", str(out), "--steps", "6", "--points", "256"]
+    assert main([*argv, "--particles", "12", "--belief-every", "3", "--rerun", str(rrd)]) == 0
+    assert "Rerun recording" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert "demo.rrd" in summary["files"]
+    rec = read_recording(rrd)
+    for role in ("original", "edited"):
+        steps = len(summary["objects"][role]["q_curve"])
+        cloud = rec[f"/{role}/world/cloud"]
+        assert _frames(cloud) == list(range(steps))
+        assert len(cloud[0]["Points3D:positions"]) == 256
+        assert _frames(rec[f"/{role}/world/tracks"]) == list(range(steps))
+        # the belief after the prior and after each update (every 3rd frame and the last)
+        assert _frames(rec[f"/{role}/belief/entropy"]) == [0, 3, 6]
+        ent = [r["Scalars:scalars"][0] for r in rec[f"/{role}/belief/entropy"]]
+        want = summary["objects"][role]["belief"]["entropy"]
+        assert ent == pytest.approx([want[0], want[3], want[6]], rel=1e-6)
+        assert f"/{role}/world/hypotheses" in rec and f"/{role}/world/flow" in rec

@@ -169,6 +169,7 @@ def track_belief(
     num_particles: int = 200,
     seed: int = 0,
     every: int = 1,
+    on_frame: Any = None,
 ) -> dict[str, Any] | None:
     """Run the articulation belief over an episode's tracks.
 
@@ -182,6 +183,8 @@ def track_belief(
         num_particles: ``K``.
         seed: belief randomness.
         every: update on every ``every``-th frame (the readouts are repeated in between).
+        on_frame: ``on_frame(t, belief)`` after the prior (``t = 0``) and after every
+            update (a Rerun recording logs the belief there).
 
     Returns:
         ``{"entropy": (T + 1,), "type_probs": (T + 1, 3), "estimate": {...}, "prior": name}``
@@ -218,12 +221,16 @@ def track_belief(
     ent, tp = [float(belief.entropy()[0])], [belief.type_probs()[0].tolist()]
     if every < 1:
         raise ValueError(f"every must be >= 1, got {every}")
+    if on_frame is not None:
+        on_frame(0, belief)
     last = len(rec.tracks) - 1
     for t, frame in enumerate(rec.tracks[1:], start=1):
         if t % every == 0 or t == last:
             belief.update(torch.as_tensor(frame, dtype=dt)[None])
             ent.append(float(belief.entropy()[0]))
             tp.append(belief.type_probs()[0].tolist())
+            if on_frame is not None:
+                on_frame(t, belief)
         else:
             ent.append(ent[-1])
             tp.append(tp[-1])
@@ -343,6 +350,7 @@ def run_demo(
     use_belief: bool = True,
     belief_every: int = 1,
     progress: bool = True,
+    rerun: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run the demo and write its report folder.
 
@@ -356,6 +364,9 @@ def run_demo(
         use_belief: run the articulation belief on the tracks.
         belief_every: update the belief on every this many frames (1: every frame).
         progress: print one line per stage.
+        rerun: also write a Rerun recording (``FILE.rrd``) of both episodes: every step's
+            cloud, the tracks, the belief's hypotheses, flow, entropy and type
+            probabilities (:mod:`hiddenkin.perception.viz`, the ``viz`` extra).
 
     Returns:
         The summary (also written to ``summary.json``).
@@ -368,6 +379,11 @@ def run_demo(
         if progress:
             print(f"[demo {time.perf_counter() - t0:5.1f}s] {msg}", flush=True)
 
+    recording = None
+    if rerun is not None:  # opened first: a missing rerun-sdk or a bad path fails at once
+        from hiddenkin.perception.viz import open_recording
+
+        recording = open_recording(rerun, name="hiddenkin demo")
     original, edited, edit = joint_edit_pair(seed)
     say(f"riddle pair: {original.name} vs {edited.name} (edit: {edit})")
     config = OpenPartConfig(
@@ -379,14 +395,27 @@ def run_demo(
     )
     recs = []
     for role, obj in (("original", original), ("edited", edited)):
-        rec = run_expert_episode(obj, role, config, seed, snapshot_every=None)
+        rec = run_expert_episode(
+            obj, role, config, seed, snapshot_every=1 if recording is not None else None
+        )
         say(
             f"{role}: {JointType(rec.joint_type).name.lower()} joint, final q = {rec.q[-1]:.3f},"
             f" success = {bool(rec.success[-1])}"
         )
+        on_frame = None
+        if recording is not None:
+            recording.prefix = f"{role}/"
+            for t, (cloud, mask) in sorted(rec.clouds.items()):
+                recording.log_env_cloud(t, cloud, mask)
+            for t, frame in enumerate(rec.tracks):
+                recording.log_tracks(t, frame)
+
+            def on_frame(t: int, belief, rec=rec) -> None:
+                recording.log_belief(t, belief, rec.tracks[t], float(belief.entropy()[0]))
+
         if use_belief:
             rec.belief = track_belief(
-                rec, num_particles=num_particles, seed=seed, every=belief_every
+                rec, num_particles=num_particles, seed=seed, every=belief_every, on_frame=on_frame
             )
             if rec.belief is not None:
                 say(
@@ -398,6 +427,10 @@ def run_demo(
     files.append(str(_plot_opening(recs, config, out / "opening.png")))
     if any(r.belief is not None for r in recs):
         files.append(str(_plot_belief(recs, out / "belief.png")))
+    if recording is not None:
+        recording.close()
+        files.append(str(recording.path))
+        say(f"Rerun recording: {recording.path} (view with `rerun {recording.path}`)")
     summary: dict[str, Any] = {
         "robot": robot,
         "seed": seed,

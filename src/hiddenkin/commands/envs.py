@@ -20,6 +20,7 @@ def _demo(args: argparse.Namespace) -> int:
         num_particles=args.particles,
         use_belief=not args.no_belief,
         belief_every=args.belief_every,
+        rerun=args.rerun,
     )
     for role, o in summary["objects"].items():
         extra = ""
@@ -151,6 +152,14 @@ def register(subparsers) -> None:
         type=int,
         default=1,
         help="update the belief on every this many frames (default 1)",
+    )
+    demo.add_argument(
+        "--rerun",
+        default=None,
+        metavar="FILE.rrd",
+        help="also write a Rerun recording of both episodes: clouds, tracks, the belief's "
+        "hypotheses and flow, entropy and type probabilities per step (needs pip install "
+        "'hiddenkin[viz]'; view with `rerun FILE.rrd`)",
     )
     demo.set_defaults(func=_demo)
 

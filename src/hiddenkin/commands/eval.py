@@ -313,6 +313,76 @@ def _manip_job(job: tuple) -> str:
     return str(mt.run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps))
 
 
+def _train_job(job: tuple) -> tuple[str, str, float]:
+    """Worker process: train (or resume, or reuse) one student run for the table."""
+    import torch
+
+    torch.set_num_threads(1)
+    from hiddenkin.learning.config import preset
+    from hiddenkin.learning.runner import train_run
+
+    method, seed, run, robot, preset_name, overrides = job
+    over = {k: dict(v) if isinstance(v, dict) else v for k, v in overrides.items()}
+    over["env"] = {**over.get("env", {}), "robot": robot}
+    cfg = preset(preset_name, method=method, seed=seed, stage="dagger", **over)
+    os.makedirs(run, exist_ok=True)
+    t0 = time.perf_counter()
+    with open(os.path.join(run, "train.log"), "a") as log:
+        path, what = train_run(cfg, run, stream=log)
+    return str(path), what, time.perf_counter() - t0
+
+
+def train_students(
+    todo: list[tuple[str, int]],
+    train_dir: str,
+    robot: str,
+    preset_name: str = "cpu",
+    overrides: dict | None = None,
+    workers: int = 1,
+    stream=None,
+) -> dict[tuple[str, int], str]:
+    """Train every ``(method, seed)`` of ``todo`` into ``train_dir/METHOD_sSEED`` (finished
+    runs reused, killed ones resumed; ``workers`` at a time, each logging to its
+    ``train.log``) and return their ``policy.pt`` paths."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    stream = stream if stream is not None else sys.stdout
+    jobs = [
+        (m, s, os.path.join(train_dir, f"{m}_s{s}"), robot, preset_name, dict(overrides or {}))
+        for m, s in todo
+    ]
+    paths: dict[tuple[str, int], str] = {}
+    if not jobs:
+        return paths
+    t0 = time.perf_counter()
+    print(
+        f"[train] {len(jobs)} student run(s) into {train_dir} ({preset_name} preset, {robot}) "
+        f"on {workers} worker(s); progress in each run's train.log",
+        file=stream,
+        flush=True,
+    )
+
+    def note(i: int, job: tuple, res: tuple) -> None:
+        paths[(job[0], job[1])] = res[0]
+        print(
+            f"[train {_fmt_s(time.perf_counter() - t0)}] {i}/{len(jobs)} {res[1]}: {job[2]} "
+            f"({_fmt_s(res[2])})",
+            file=stream,
+            flush=True,
+        )
+
+    if workers <= 1:
+        for i, job in enumerate(jobs, 1):
+            note(i, job, _train_job(job))
+    else:
+        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+            futs = {pool.submit(_train_job, j): j for j in jobs}
+            for i, f in enumerate(as_completed(futs), 1):
+                note(i, futs[f], f.result())
+    return paths
+
+
 def run_manipulation(
     rows: list[str],
     splits: list[str],
@@ -324,8 +394,17 @@ def run_manipulation(
     checkpoints: dict[str, str] | None = None,
     workers: int = 1,
     stream=None,
+    train_dir: str | None = None,
+    train_preset: str = "cpu",
+    train_overrides: dict | None = None,
+    train_workers: int = 1,
 ) -> dict:
-    """Run the manipulation grid (resumable), then write its tables and plot."""
+    """Run the manipulation grid (resumable), then write its tables and plot.
+
+    With ``train_dir``, every learned row without a checkpoint is first trained, one run
+    per evaluation seed (:func:`train_students`), so that the whole table, trainings
+    included, is one call; evaluation seed ``s`` runs training seed ``s``.
+    """
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from multiprocessing import get_context
 
@@ -336,19 +415,37 @@ def run_manipulation(
     for r in rows:
         if r not in mt.ROWS:
             raise ValueError(f"unknown method {r!r}; choose from {', '.join(mt.ROWS)}")
+    if seeds < 1:
+        raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    t_train = 0.0
+    if train_dir is not None:
+        todo = [
+            (r, s) for r in rows if r in mt.LEARNED and r not in checkpoints for s in range(seeds)
+        ]
+        t0 = time.perf_counter()
+        trained = train_students(
+            todo, train_dir, robot, train_preset, train_overrides, train_workers, stream
+        )
+        t_train = time.perf_counter() - t0
+        for r in {m for m, _ in todo}:
+            checkpoints[r] = ",".join(trained[(r, s)] for s in range(seeds))
+    for r in rows:
         if r in mt.LEARNED and r not in checkpoints:
             if r != "ours":
                 raise ValueError(f"--checkpoint {r}=PATH is needed for the learned row {r!r}")
             from hiddenkin.learning.policy import shipped_policy_path
 
             checkpoints[r] = str(shipped_policy_path())
-    if seeds < 1:
-        raise ValueError(f"--seeds must be >= 1, got {seeds}")
     # a learned row may have one checkpoint per training seed: evaluation seed s runs
-    # checkpoint s (comma-separated), so that "3 seeds" are 3 trainings
+    # checkpoint s (comma-separated), so that "3 seeds" are 3 trainings; "shipped" names
+    # the package's policy
     per_seed: dict[str, list[str]] = {}
     for r, spec in checkpoints.items():
         paths = [p.strip() for p in str(spec).split(",") if p.strip()]
+        if "shipped" in paths:
+            from hiddenkin.learning.policy import shipped_policy_path
+
+            paths = [str(shipped_policy_path()) if p == "shipped" else p for p in paths]
         if len(paths) not in (1, seeds):
             raise ValueError(
                 f"--checkpoint {r}= names {len(paths)} checkpoints; give one, or one per "
@@ -394,7 +491,12 @@ def run_manipulation(
     wall = time.perf_counter() - t0
     print(open(files["table_md"]).read(), file=stream)
     print(f"[manip] {', '.join(files.values())}; wall {wall:.1f} s", file=stream)
-    return {**files, "wall_s": wall}
+    if train_dir is not None:
+        print(
+            f"[manip] trainings {t_train:.1f} s + evaluation {wall:.1f} s = {t_train + wall:.1f} s",
+            file=stream,
+        )
+    return {**files, "wall_s": wall, "train_s": t_train}
 
 
 def _manipulation(args: argparse.Namespace) -> int:
@@ -419,6 +521,12 @@ def _manipulation(args: argparse.Namespace) -> int:
         steps=args.steps,
         checkpoints=ck,
         workers=args.workers or 1,
+        train_dir=args.train,
+        train_preset=args.train_preset,
+        train_overrides=(
+            {"dagger": {"iterations": args.train_iterations}} if args.train_iterations else None
+        ),
+        train_workers=args.train_workers or default_workers(),
     )
     return 0
 
@@ -505,5 +613,28 @@ def register(subparsers) -> None:
     )
     m.add_argument("--out", default="runs/manip", help="output folder")
     m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")
+    m.add_argument(
+        "--train",
+        default=None,
+        metavar="DIR",
+        help="first train every learned row without --checkpoint, one run per seed, into "
+        "DIR/METHOD_sSEED (finished runs are reused, killed ones resumed): the whole "
+        "table in one command",
+    )
+    m.add_argument("--train-preset", dest="train_preset", default="cpu", choices=["cpu", "paper"])
+    m.add_argument(
+        "--train-iterations",
+        dest="train_iterations",
+        type=int_range(1),
+        default=None,
+        help="--train: DAgger iterations (the preset's otherwise)",
+    )
+    m.add_argument(
+        "--train-workers",
+        dest="train_workers",
+        type=int_range(1, 64),
+        default=None,
+        help="--train: trainings at a time (default: one per CPU core)",
+    )
     m.set_defaults(func=_manipulation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

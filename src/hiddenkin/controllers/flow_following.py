@@ -31,7 +31,8 @@ the grasp point is), the grasp primitive takes the handle again (``max_retries``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -109,6 +110,7 @@ class FlowFollowingController(MotionFollower):
         self._fit = None
         if self._anchored and not self.config.update_belief:
             return
+        self._shared_error(obs)
         tr = torch.as_tensor(np.asarray(obs["tracks"]), dtype=_DT)[None]
         if int(torch.isfinite(tr).all(-1).sum()) < self.belief.config.min_points:
             return
@@ -128,6 +130,17 @@ class FlowFollowingController(MotionFollower):
             and not bool(info.skipped[0])
         ):
             self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
+
+    def _shared_error(self, obs: dict[str, np.ndarray]) -> None:
+        """Registered tracks (``obs["registration_sigma"]``, the registrations' inlier RMSE
+        so far) carry one error shared by every point of a frame: score them with it as
+        ``BeliefConfig.shared_sigma`` unless the configuration sets its own."""
+        sigma = obs.get("registration_sigma")
+        if sigma is None or self.config.belief.shared_sigma is not None:
+            return
+        sigma = float(sigma)
+        if math.isfinite(sigma) and sigma > 0 and sigma != self.belief.config.shared_sigma:
+            self.belief.config = replace(self.belief.config, shared_sigma=sigma)
 
     def part_motion(self, obs: dict[str, np.ndarray]) -> PartMotion:
         """Reuses the belief's trimmed rigid fit of this frame when it made one."""

@@ -97,6 +97,12 @@ class TrackSource(Protocol):
         """Free what the source holds (a renderer)."""
         ...
 
+    @property
+    def registration_sigma(self) -> float:
+        """The size (m) of the error every point of a frame shares (a registration's
+        inlier RMSE so far); 0 for tracks whose errors are independent per point."""
+        ...
+
 
 @dataclass(frozen=True)
 class HarnessConfig:
@@ -307,6 +313,17 @@ def _status(method) -> str | None:
     return evidence()[0].status if callable(evidence) else None
 
 
+def _with_tracks(obs: dict, source: TrackSource, tracks: np.ndarray) -> dict:
+    """``obs`` with a track source's tracks and, where its errors are shared by every point
+    of a frame, their size (``obs["registration_sigma"]``, read by the belief methods as
+    ``BeliefConfig.shared_sigma``)."""
+    out = {**obs, "tracks": tracks}
+    sigma = float(getattr(source, "registration_sigma", 0.0) or 0.0)
+    if sigma > 0:
+        out["registration_sigma"] = sigma
+    return out
+
+
 def run_episode(
     env, method, index: int, seed: int, tracks: TrackSource | None = None, tracker: str = "sim"
 ) -> dict:
@@ -319,7 +336,7 @@ def run_episode(
     obs, info = env.reset(seed=ep_seed, options={"object_index": index})
     obs = _first_cloud(env, obs)
     if tracks is not None:
-        obs = {**obs, "tracks": tracks.start(env, np.random.default_rng([ep_seed, 2]))}
+        obs = _with_tracks(obs, tracks, tracks.start(env, np.random.default_rng([ep_seed, 2])))
     info_q = float(info["q"])
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
@@ -335,7 +352,7 @@ def run_episode(
         obs, _, term, trunc, info = env.step(action)
         fault = bool(info["fault"])
         if tracks is not None and not fault:
-            obs = {**obs, "tracks": tracks.step(env)}
+            obs = _with_tracks(obs, tracks, tracks.step(env))
         est = method.estimate()
         if ta is None:
             ta = torch.as_tensor(ja[None], dtype=est.axis.dtype)

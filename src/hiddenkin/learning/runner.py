@@ -39,6 +39,7 @@ from hiddenkin.learning.config import TrainConfig, config_from_dict, config_to_d
 
 __all__ = [
     "DaggerRunner",
+    "train_run",
     "algorithm_cfg",
     "save_atomic",
     "load_checkpoint",
@@ -349,3 +350,44 @@ class DaggerRunner:
 
     def close(self) -> None:
         self.env.close()
+
+
+def train_run(config: TrainConfig, out: str | Path, *, stream=None) -> tuple[Path, str]:
+    """Bring the run in ``out`` to ``config``'s iteration budget, whatever state it is in.
+
+    A finished run (its ``policy.pt`` at the budget) is reused as it is, a killed one
+    resumed from its checkpoint, an empty folder started. An existing run of another
+    method, seed, robot or preset is refused rather than reused.
+
+    Returns:
+        ``(policy path, what was done)``, the latter ``"reused"``, ``"resumed"`` or
+        ``"trained"``.
+    """
+    out = Path(out)
+    policy, ck = out / "policy.pt", out / "checkpoints" / "last.pt"
+    if ck.exists():
+        stored = config_from_dict(
+            json.loads(load_checkpoint(ck, RESUME_FORMAT)["config"]), stored=True
+        )
+        for field in ("method", "seed", "preset"):
+            if getattr(stored, field) != getattr(config, field):
+                raise ValueError(
+                    f"{out} holds a run with {field}={getattr(stored, field)!r}, not "
+                    f"{getattr(config, field)!r}; use another folder"
+                )
+        if stored.env.robot != config.env.robot:
+            raise ValueError(
+                f"{out} holds a run with robot={stored.env.robot!r}, not "
+                f"{config.env.robot!r}; use another folder"
+            )
+        if policy.exists():
+            done = int(load_checkpoint(policy, POLICY_FORMAT).get("iteration", 0))
+            if done >= config.dagger.iterations:
+                return policy, "reused"
+    runner = DaggerRunner(config, out, resume=ck.exists(), stream=stream)
+    what = "resumed" if ck.exists() else "trained"
+    try:
+        runner.learn()
+    finally:
+        runner.close()
+    return policy, what

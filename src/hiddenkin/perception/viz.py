@@ -20,6 +20,9 @@ tracks file), in the world frame of the tracks:
 ``belief/p_revolute`` ...   type probabilities (``p_revolute``, ``p_prismatic``,
                             ``p_fixed``)
 =========================== ===============================================================
+
+A recording of several episodes (``hiddenkin demo --rerun``: the riddle pair) puts each
+under its own prefix (``RerunRecording.prefix``: ``original/world/cloud``, ...).
 """
 
 from __future__ import annotations
@@ -117,15 +120,39 @@ class RerunRecording:
         self.stream.flush()
         self.stream.disconnect()
 
+    prefix: str = ""
+    """Put before every entity path (``"edited/"``: ``edited/world/cloud``, ...), so that
+    several episodes share one recording."""
+
+    def _e(self, path: str) -> str:
+        return f"{self.prefix}{path}"
+
     def _at(self, t: int) -> None:
         self.stream.set_time("frame", sequence=int(t))
+
+    def log_env_cloud(self, t: int, cloud: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """An environment's point cloud at step ``t``: ``(P, 6)`` xyz and rgb in [0, 1],
+        the target part's points (``mask``) tinted red."""
+        self._at(t)
+        cloud = np.asarray(cloud, dtype=np.float32)
+        ok = np.isfinite(cloud[:, :3]).all(-1)
+        rgb = np.clip(cloud[:, 3:6], 0.0, 1.0)
+        if mask is not None:
+            m = np.asarray(mask).astype(bool)
+            rgb[m] = 0.5 * rgb[m] + 0.5 * np.array([1.0, 0.1, 0.1], dtype=np.float32)
+        colors = (rgb[ok] * 255).round().astype(np.uint8)
+        self.stream.log(
+            self._e("world/cloud"), self.rr.Points3D(cloud[ok, :3], colors=colors, radii=0.002)
+        )
 
     def log_part(self, part_points: np.ndarray) -> None:
         """The part's points at frame 0, static."""
         pts = np.asarray(part_points, dtype=np.float32)
         pts = pts[np.isfinite(pts).all(-1)]
         self.stream.log(
-            "world/part", self.rr.Points3D(pts, colors=(200, 200, 200), radii=0.002), static=True
+            self._e("world/part"),
+            self.rr.Points3D(pts, colors=(200, 200, 200), radii=0.002),
+            static=True,
         )
 
     def log_tracks(self, t: int, points: np.ndarray) -> None:
@@ -133,7 +160,9 @@ class RerunRecording:
         self._at(t)
         pts = np.asarray(points, dtype=np.float32)
         pts = pts[np.isfinite(pts).all(-1)]
-        self.stream.log("world/tracks", self.rr.Points3D(pts, colors=(250, 200, 0), radii=0.003))
+        self.stream.log(
+            self._e("world/tracks"), self.rr.Points3D(pts, colors=(250, 200, 0), radii=0.003)
+        )
 
     def log_cloud(self, t: int, seq) -> None:
         """Frame ``t`` of an :class:`~hiddenkin.perception.sequence.RGBDSequence` as a
@@ -144,7 +173,7 @@ class RerunRecording:
         rgb = np.asarray(seq.color(t))[::s, ::s].reshape(-1, 3)
         ok = np.isfinite(xyz).all(-1)
         pts = to_world(xyz[ok], seq.camera_pose)
-        self.stream.log("world/cloud", self.rr.Points3D(pts, colors=rgb[ok], radii=0.002))
+        self.stream.log(self._e("world/cloud"), self.rr.Points3D(pts, colors=rgb[ok], radii=0.002))
 
     def log_sequence(self, seq, tracks: np.ndarray | None = None) -> None:
         """Every frame's cloud, and its tracked points when ``tracks`` ``(T+1, M, 3)`` is
@@ -177,11 +206,11 @@ class RerunRecording:
             rgb = np.array([_TYPE_RGB[int(tp)] for tp in types[sel]], dtype=np.float64)
             rgba = np.column_stack([rgb, 40 + 215 * rel]).round().astype(np.uint8)
             self.stream.log(
-                "world/hypotheses",
+                self._e("world/hypotheses"),
                 rr.Arrows3D(origins=origin, vectors=axis[sel] * length[:, None], colors=rgba),
             )
         else:
-            self.stream.log("world/hypotheses", rr.Clear(recursive=False))
+            self.stream.log(self._e("world/hypotheses"), rr.Clear(recursive=False))
         pts = np.asarray(points, dtype=np.float64)
         pts = pts[np.isfinite(pts).all(-1)]
         if len(pts):
@@ -189,12 +218,12 @@ class RerunRecording:
             pts = pts[::step]
             flow = belief.flow(pts[None].astype(np.float32))[0].double().cpu().numpy()
             self.stream.log(
-                "world/flow",
+                self._e("world/flow"),
                 rr.Arrows3D(origins=pts, vectors=flow * c.flow_length, colors=(40, 200, 90)),
             )
-        self.stream.log("belief/entropy", rr.Scalars(float(entropy)))
+        self.stream.log(self._e("belief/entropy"), rr.Scalars(float(entropy)))
         for name, p in zip(_TYPE_NAMES, belief.type_probs()[0].tolist(), strict=True):
-            self.stream.log(f"belief/p_{name}", rr.Scalars(float(p)))
+            self.stream.log(self._e(f"belief/p_{name}"), rr.Scalars(float(p)))
 
 
 def read_recording(path: str | Path) -> dict[str, list[dict[str, Any]]]:
