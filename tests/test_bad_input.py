@@ -473,3 +473,17 @@ def test_moved_footnote(tmp_path):
     assert "Train 75.0" in to_latex(cells, moved)
     write_tables(tmp_path)
     assert "Part moved" in (tmp_path / "table.md").read_text()
+
+
+def test_icp_tracker_without_gl_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    """``--tracker icp`` renders a camera: with neither a display nor MUJOCO_GL it says so
+    instead of MuJoCo's fatal GL error."""
+    pytest.importorskip("mujoco")
+    pytest.importorskip("small_gicp")
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    argv = ["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1"]
+    argv += ["--methods", "ours", "--limit", "1", "--steps", "2", "--workers", "1"]
+    assert main([*argv, "--tracker", "icp", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "MUJOCO_GL=egl" in err and "Traceback" not in err

@@ -71,8 +71,8 @@ def project(points_cam: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.nd
         u = intr.fx * points_cam[:, 0] / z + intr.cx
         v = intr.fy * points_cam[:, 1] / z + intr.cy
     inside = (z > 1e-6) & (u > -0.5) & (u < intr.width - 0.5) & (v > -0.5) & (v < intr.height - 0.5)
-    cols = np.where(inside, np.rint(np.nan_to_num(u)), 0).astype(np.int64)
-    rows = np.where(inside, np.rint(np.nan_to_num(v)), 0).astype(np.int64)
+    cols = np.rint(np.where(inside, u, 0.0)).astype(np.int64)
+    rows = np.rint(np.where(inside, v, 0.0)).astype(np.int64)
     return rows, cols, inside
 
 

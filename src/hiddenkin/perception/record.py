@@ -123,6 +123,13 @@ class Camera:
     def __init__(self, model, pose: np.ndarray, cfg: RecordConfig) -> None:
         import mujoco
 
+        from hiddenkin.envs.task import rendering_available
+
+        if not rendering_available():
+            raise ValueError(
+                "rendering the RGB-D camera needs a display or headless GL: set "
+                "MUJOCO_GL=egl (or osmesa)"
+            )
         self._mj = mujoco
         self.cfg = cfg
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, cfg.width)

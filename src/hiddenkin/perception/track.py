@@ -86,6 +86,11 @@ class TrackConfig:
             (degrees) is not vouched for and not registered: the face is seen edge-on or
             from behind (a door opened past the view), and the surface the camera sees
             there is another one (its edge, its inner side).
+        register_points: the registration aligns the first this many of the ``M`` points
+            (0: all); farthest-point order makes any prefix an even spread over the part,
+            and one rigid transform needs far fewer than the tracks' ``M``.
+        cost_points: the projective cost that picks and refines the candidate poses reads
+            the first this many points (0: all), the same prefix.
     """
 
     points: int = 4000
@@ -102,10 +107,16 @@ class TrackConfig:
     colour_tol: float = 0.15
     search_steps: tuple[float, ...] = (0.02, 0.01, 0.005)
     max_view_angle: float = 75.0
+    register_points: int = 1000
+    cost_points: int = 1000
 
     def __post_init__(self) -> None:
         if self.points < 3:
             raise ValueError(f"--points must be >= 3, got {self.points}")
+        for f in ("register_points", "cost_points"):
+            v = getattr(self, f)
+            if v != 0 and v < 10:
+                raise ValueError(f"TrackConfig.{f} must be 0 (all points) or >= 10, got {v}")
         for f in ("crop_margin", "face_band", "occlusion_tol", "vouch_dist"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TrackConfig.{f} must be > 0")
@@ -287,7 +298,8 @@ def _facing(points: np.ndarray, normals: np.ndarray, max_angle_deg: float) -> np
 def _tolerance(points: np.ndarray, cfg: TrackConfig, base: float | None = None) -> np.ndarray:
     """``(M,)`` tolerance ``base`` (default ``vouch_dist``) raised to three times the depth
     noise at each point's depth (m)."""
-    z = np.nan_to_num(points[:, 2], nan=1.0)
+    z = points[:, 2]
+    z = np.where(np.isnan(z), 1.0, z)
     return np.maximum(cfg.vouch_dist if base is None else base, 3 * cfg.depth_noise * z * z)
 
 
@@ -302,6 +314,7 @@ class _Cost:
     def __init__(self, src, normals, colours, depth, colour, intr, cfg: TrackConfig) -> None:
         self.src, self.normals, self.colours = src, normals, colours
         self.depth, self.colour, self.intr, self.cfg = depth, colour, intr, cfg
+        self._n0 = np.where(np.isfinite(normals), normals, 0.0)  # no normal: no plane term
 
     def __call__(self, t: np.ndarray) -> float:
         return sum(self.parts(t))
@@ -310,14 +323,14 @@ class _Cost:
         """The geometric and the photometric mean cost of pose ``t``."""
         cfg = self.cfg
         p = _apply(t, self.src)
-        n = self.normals @ t[:3, :3].T
+        n = self._n0 @ t[:3, :3].T
         rows, cols, inside = project(p, self.intr)
         z = self.depth[rows, cols]
         has = inside & np.isfinite(z)
         occluded = has & (z < p[:, 2] - _tolerance(p, cfg, cfg.occlusion_tol))
         obs = backproject_pixels(self.depth, self.intr, rows, cols).astype(np.float64)
-        rg = np.abs(np.einsum("ij,ij->i", obs - p, np.nan_to_num(n)))
-        rg = np.minimum(np.nan_to_num(rg, nan=1.0) / _tolerance(p, cfg), 1.0) ** 2
+        rg = np.abs(np.einsum("ij,ij->i", obs - p, n))
+        rg = np.minimum(np.where(np.isnan(rg), 1.0, rg) / _tolerance(p, cfg), 1.0) ** 2
         rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
         far = occluded | ~inside
@@ -372,7 +385,10 @@ class PartTracker:
         self.src, self.src_n, self.rest = part_cloud(seq, mask, cfg)
         rows, cols, _ = project(self.src, intr)
         self.src_c = seq.color(0)[rows, cols].astype(np.float64) / 255.0
-        self.reg = make_registrar(self.src, cfg.registration)
+        m = len(self.src)
+        self._nr = min(cfg.register_points or m, m)
+        self._nc = min(cfg.cost_points or m, m)
+        self.reg = make_registrar(self.src[: self._nr], cfg.registration)
         self.transforms: list[np.ndarray] = [np.eye(4)]
         self.points_cam: list[np.ndarray] = [self.src]
         self.reports: list[FrameReport] = []
@@ -398,16 +414,18 @@ class PartTracker:
             rep = FrameReport(t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0))
             return self._record(rep, np.eye(4), pts)
         handle = self.reg.prepare(target.points)
-        cost = _Cost(src, src_n, self.src_c, depth, colour, intr, cfg)
+        nc, nr = self._nc, self._nr
+        cost = _Cost(src[:nc], src_n[:nc], self.src_c[:nc], depth, colour, intr, cfg)
         cands = [last_good]
+        rs, rs_n = src[:nr], src_n[:nr]
         for start in [init, last_good] if cfg.extrapolate else [last_good]:
-            pr = _apply(start, src)
+            pr = _apply(start, rs)
             seen = _visible(pr, depth, intr, 4 * _tolerance(pr, cfg, cfg.occlusion_tol))
-            seen &= _facing(pr, src_n @ start[:3, :3].T, cfg.max_view_angle)
-            subset = seen if seen.sum() >= max(10, 0.2 * len(src)) else None
+            seen &= _facing(pr, rs_n @ start[:3, :3].T, cfg.max_view_angle)
+            subset = seen if seen.sum() >= max(10, 0.2 * len(rs)) else None
             cands.append(self.reg.align(handle, start, subset).transform)
         best = min(cands, key=cost)
-        best = _refine(best, cost, src_n, cfg.search_steps)
+        best = _refine(best, cost, src_n[:nc], cfg.search_steps)
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)
         normals = src_n @ res.transform[:3, :3].T
