@@ -4,10 +4,13 @@ On a synthetic RGB-D sequence (:mod:`hiddenkin.perception.synthetic`: a door swi
 open, a hand box holding its handle, depth noise), or on a recorded sequence folder
 (``--out`` is not used for input; set ``HIDDENKIN_BENCH_SEQ``), every registration backend
 tracks the same frames. Per backend: the median time per frame of the tracker (crop,
-registration, candidate choice, refinement and checks; image decoding excluded), the
+registration, candidate choice, refinement and checks; image decoding excluded), in wall
+time and in the process's CPU time (the tracker is single-threaded: its CPU time is
+what it takes on a quiet core, whatever else runs), the
 median over frames of the mean distance between the tracked points and their true
 positions (synthetic truth), and the share of points vouched for. The reference is a naive
-point-to-point ICP with brute-force nearest neighbours in NumPy, in the same pipeline.
+point-to-point ICP with brute-force nearest neighbours in NumPy, in the same pipeline;
+``icp-all-points`` is the default with the registration and the cost on all ``M`` points.
 """
 
 from __future__ import annotations
@@ -60,11 +63,18 @@ def run(args: argparse.Namespace) -> dict:
         methods += ["open3d-plane", "open3d-gicp"]
     except ImportError:
         pass
-    methods.append("naive")
+    methods += ["icp-all-points", "naive"]
     rows = {}
     for m in methods:
-        reg = RegistrationConfig(method=m, max_iterations=10 if m == "naive" else 20)
+        # icp-all-points: the default registration, but it and the projective cost read
+        # all M points (TrackConfig.register_points / cost_points = 0), not a prefix
+        everything = m == "icp-all-points"
+        reg = RegistrationConfig(
+            method="icp" if everything else m, max_iterations=10 if m == "naive" else 20
+        )
         cfg = TrackConfig(points=4000, registration=reg)
+        if everything:
+            cfg = TrackConfig(points=4000, registration=reg, register_points=0, cost_points=0)
         t0 = time.perf_counter()
         res = track_sequence(seq, mask, cfg)
         wall = time.perf_counter() - t0
@@ -72,6 +82,7 @@ def run(args: argparse.Namespace) -> dict:
         ms = [r.ms for r in res.reports]
         rows[m] = {
             "ms_per_frame": float(np.median(ms)),
+            "cpu_ms_per_frame": float(np.median([r.cpu_ms for r in res.reports])),
             "track_err_mm": float(np.nanmedian(err) * 1000),
             "final_err_mm": float(err[-1] * 1000),
             "vouched": float(np.isfinite(res.points[1:, :, 0]).mean()),
@@ -80,7 +91,8 @@ def run(args: argparse.Namespace) -> dict:
         if not getattr(args, "json", False):
             r = rows[m]
             print(
-                f"{m:13s} {r['ms_per_frame']:8.1f} ms/frame  track error {r['track_err_mm']:6.2f}"
+                f"{m:14s} {r['ms_per_frame']:8.1f} ms/frame ({r['cpu_ms_per_frame']:7.1f} ms CPU)"
+                f"  track error {r['track_err_mm']:6.2f}"
                 f" mm (final {r['final_err_mm']:6.2f})  vouched {r['vouched']:.2f}",
                 flush=True,
             )
@@ -91,10 +103,16 @@ def run(args: argparse.Namespace) -> dict:
         "frames": frames,
         "methods": rows,
         "ratio_naive_over_icp": ref / rows["icp"]["ms_per_frame"],
+        "ratio_all_points_over_icp": rows["icp-all-points"]["ms_per_frame"]
+        / rows["icp"]["ms_per_frame"],
         "cpu_threads": os.cpu_count(),
     }
     if not getattr(args, "json", False):
         print(f"default (icp) vs naive NN-ICP reference: {result['ratio_naive_over_icp']:.1f}x")
+        print(
+            "default (icp, the first 1000 points) vs the same on all 4000: "
+            f"{result['ratio_all_points_over_icp']:.2f}x"
+        )
     out = getattr(args, "out", None)
     if out:
         Path(out).mkdir(parents=True, exist_ok=True)

@@ -139,6 +139,9 @@ class FrameReport:
     lost: bool
     ms: float
     """Time of the frame's tracking (crop, registration, checks), image decoding excluded."""
+    cpu_ms: float = float("nan")
+    """The same in this process's CPU time: what the single-threaded tracker costs a core,
+    whatever else the machine is running."""
 
     def line(self) -> str:
         """One printable line."""
@@ -328,8 +331,10 @@ class _Cost:
         z = self.depth[rows, cols]
         has = inside & np.isfinite(z)
         occluded = has & (z < p[:, 2] - _tolerance(p, cfg, cfg.occlusion_tol))
-        obs = backproject_pixels(self.depth, self.intr, rows, cols).astype(np.float64)
-        rg = np.abs(np.einsum("ij,ij->i", obs - p, n))
+        intr = self.intr  # the observed point at the pixel, minus the point, along n
+        dx = (cols - intr.cx) * (z / intr.fx) - p[:, 0]
+        dy = (rows - intr.cy) * (z / intr.fy) - p[:, 1]
+        rg = np.abs(dx * n[:, 0] + dy * n[:, 1] + (z - p[:, 2]) * n[:, 2])
         rg = np.minimum(np.where(np.isnan(rg), 1.0, rg) / _tolerance(p, cfg), 1.0) ** 2
         rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
@@ -345,7 +350,7 @@ def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarra
     down, the registration is trusted; colour decides only where it does not."""
     if not steps:
         return t
-    nf = np.nanmedian(normals, 0)
+    nf = normals if normals.ndim == 1 else np.nanmedian(normals, 0)
     nf = t[:3, :3] @ (nf / np.linalg.norm(nf))
     a = np.cross(nf, [0.0, 0.0, 1.0] if abs(nf[2]) < 0.9 else [1.0, 0.0, 0.0])
     a /= np.linalg.norm(a)
@@ -389,6 +394,7 @@ class PartTracker:
         self._nr = min(cfg.register_points or m, m)
         self._nc = min(cfg.cost_points or m, m)
         self.reg = make_registrar(self.src[: self._nr], cfg.registration)
+        self._face_normal = np.nanmedian(self.src_n[: self._nc], 0)
         self.transforms: list[np.ndarray] = [np.eye(4)]
         self.points_cam: list[np.ndarray] = [self.src]
         self.reports: list[FrameReport] = []
@@ -403,7 +409,7 @@ class PartTracker:
         last_good, prev_good = self.last_good, self.prev_good
         pts = np.full((len(src), 3), np.nan)
         depth, colour = seq.depth_m(t), seq.color(t)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         init = last_good
         if cfg.extrapolate:
             init = last_good @ np.linalg.inv(prev_good) @ last_good
@@ -411,7 +417,9 @@ class PartTracker:
         lo, hi = pred.min(0) - cfg.crop_margin, pred.max(0) + cfg.crop_margin
         target = _Target(depth, intr, lo, hi, cfg.pixel_stride)
         if len(target.points) < 10:
-            rep = FrameReport(t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0))
+            rep = FrameReport(
+                t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0), self._cpu(c0)
+            )
             return self._record(rep, np.eye(4), pts)
         handle = self.reg.prepare(target.points)
         nc, nr = self._nc, self._nr
@@ -425,7 +433,7 @@ class PartTracker:
             subset = seen if seen.sum() >= max(10, 0.2 * len(rs)) else None
             cands.append(self.reg.align(handle, start, subset).transform)
         best = min(cands, key=cost)
-        best = _refine(best, cost, src_n[:nc], cfg.search_steps)
+        best = _refine(best, cost, self._face_normal, cfg.search_steps)
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)
         normals = src_n @ res.transform[:3, :3].T
@@ -441,8 +449,12 @@ class PartTracker:
             self.prev_good, self.last_good = last_good, res.transform
             transform = res.transform
             pts[vis] = moved[vis]
-        rep = FrameReport(t, fitness, rmse, lost, 1000 * (time.perf_counter() - t0))
+        rep = FrameReport(t, fitness, rmse, lost, 1000 * (time.perf_counter() - t0), self._cpu(c0))
         return self._record(rep, transform, pts)
+
+    @staticmethod
+    def _cpu(c0: float) -> float:
+        return 1000 * (time.process_time() - c0)
 
     def _record(self, rep: FrameReport, transform: np.ndarray, pts: np.ndarray) -> FrameReport:
         self.reports.append(rep)
