@@ -1,6 +1,6 @@
 """The tracker's speed goal (``make bench-test``): a 640x480 frame at M = 4000 points in
-at most 30 ms (median), side by side with the same tracker reading all 4000 points for its
-registration and cost. Timed in CPU time (the tracker is single-threaded), which is its
+at most 30 ms (median), side by side with the same tracker registering all 4000 points
+registration. Timed in CPU time (the tracker is single-threaded), which is its
 wall time on a quiet core and stays so on a loaded machine."""
 
 import time
@@ -29,7 +29,7 @@ def test_tracking_speed_at_4000_points():
     for t in range(len(seq)):  # decode once: the goal times the tracker, not PNG reading
         seq.depth_m(t), seq.color(t)
     default = min(_median_ms(seq, mask, TrackConfig(points=4000))[0] for _ in range(3))
-    everything = TrackConfig(points=4000, register_points=0, cost_points=0)
+    everything = TrackConfig(points=4000, register_points=0)
     slow = min(_median_ms(seq, mask, everything)[0] for _ in range(3))
     assert default <= 30.0, f"{default:.1f} ms per frame"
     assert slow / default > 1.4, f"all points {slow:.1f} ms, the default {default:.1f} ms"

@@ -10,7 +10,7 @@ what it takes on a quiet core, whatever else runs), the
 median over frames of the mean distance between the tracked points and their true
 positions (synthetic truth), and the share of points vouched for. The reference is a naive
 point-to-point ICP with brute-force nearest neighbours in NumPy, in the same pipeline;
-``icp-all-points`` is the default with the registration and the cost on all ``M`` points.
+``icp-all-points`` is the default with the registration on all ``M`` points.
 """
 
 from __future__ import annotations
@@ -66,15 +66,15 @@ def run(args: argparse.Namespace) -> dict:
     methods += ["icp-all-points", "naive"]
     rows = {}
     for m in methods:
-        # icp-all-points: the default registration, but it and the projective cost read
-        # all M points (TrackConfig.register_points / cost_points = 0), not a prefix
+        # icp-all-points: the default registration on all M points
+        # (TrackConfig.register_points = 0), not a prefix
         everything = m == "icp-all-points"
         reg = RegistrationConfig(
             method="icp" if everything else m, max_iterations=10 if m == "naive" else 20
         )
         cfg = TrackConfig(points=4000, registration=reg)
         if everything:
-            cfg = TrackConfig(points=4000, registration=reg, register_points=0, cost_points=0)
+            cfg = TrackConfig(points=4000, registration=reg, register_points=0)
         t0 = time.perf_counter()
         res = track_sequence(seq, mask, cfg)
         wall = time.perf_counter() - t0
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> dict:
     if not getattr(args, "json", False):
         print(f"default (icp) vs naive NN-ICP reference: {result['ratio_naive_over_icp']:.1f}x")
         print(
-            "default (icp, the first 1000 points) vs the same on all 4000: "
+            "default (icp, registering the first 1000 points) vs registering all 4000: "
             f"{result['ratio_all_points_over_icp']:.2f}x"
         )
     out = getattr(args, "out", None)

@@ -90,7 +90,9 @@ class TrackConfig:
             (0: all); farthest-point order makes any prefix an even spread over the part,
             and one rigid transform needs far fewer than the tracks' ``M``.
         cost_points: the projective cost that picks and refines the candidate poses reads
-            the first this many points (0: all), the same prefix.
+            the first this many points (0, the default: all). On 12 recorded sequences a
+            1000-point cost halved the time again but turned one door's axis 77 deg off
+            and typed another prismatic; the registration's prefix changed nothing.
     """
 
     points: int = 4000
@@ -108,7 +110,7 @@ class TrackConfig:
     search_steps: tuple[float, ...] = (0.02, 0.01, 0.005)
     max_view_angle: float = 75.0
     register_points: int = 1000
-    cost_points: int = 1000
+    cost_points: int = 0
 
     def __post_init__(self) -> None:
         if self.points < 3:
