@@ -35,3 +35,32 @@ def test_shipped_policy_loads_and_acts():
         assert a.shape == (1, 7) and bool(torch.isfinite(a).all()) and float(a.abs().max()) <= 1
         td, *_ = env.step(a)
     env.close()
+
+
+RESULTS = SHIPPED_POLICY.parents[4] / "results" / "manipulation_cpu"
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "ours_s1",
+        "ours_s2",
+        "partmanip_s0",
+        "partmanip_s1",
+        "partmanip_s2",
+        "nap-wo-post_s0",
+        "obs-flow_s0",
+    ],
+)
+def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
+    """``results/manipulation_cpu/METHOD_sSEED.pt``: the cpu-preset Franka student of that
+    method and seed, fully trained, with the recipe of the shipped one."""
+    path = RESULTS / f"{name}.pt"
+    if not path.parent.is_dir():
+        pytest.skip("not a source checkout")
+    pol = StudentPolicy.load(path)
+    method, seed = name.rsplit("_s", 1)
+    cfg = pol.config
+    assert (cfg.method, cfg.seed, cfg.preset, cfg.env.robot) == (method, int(seed), "cpu", "franka")
+    assert pol.iteration == cfg.dagger.iterations == 600
+    assert cfg.env.success_hold == 30
