@@ -99,3 +99,27 @@ def test_table_keeps_tracker_rows_apart(tmp_path):
     assert cells[("door", "ours (icp tracks)", "val", "type_correct")].mean == 0.0
     md = to_markdown(cells)
     assert md.index("| Door | Ours |") < md.index("| Door | Ours (icp tracks) |")
+
+
+def test_a_camera_that_does_not_see_the_part_gives_nan_tracks(monkeypatch):
+    """A placed camera that sees none of the target part in the first frame: the episode's
+    tracks are all NaN (no evidence) instead of the run stopping."""
+    _needs_rendering()
+    import hiddenkin.perception.live as live
+    from hiddenkin.eval.harness import HarnessConfig, _make_env, split_objects
+    from hiddenkin.perception.record import RecordConfig
+    from hiddenkin.perception.track import TrackConfig
+
+    monkeypatch.setattr(live, "render_mask", lambda seg, model, ids: np.zeros(seg.shape[:2], bool))
+    env = _make_env(split_objects("train", "drawer", 1), HarnessConfig(steps=3))
+    src = live.RenderedTracks(
+        live.LiveTrackConfig(RecordConfig(width=160, height=120), TrackConfig(50))
+    )
+    try:
+        env.reset(seed=0, options={"object_index": 0})
+        first = src.start(env, np.random.default_rng(0))
+        assert src.blind and first.shape == (50, 3) and np.isnan(first).all()
+        assert np.isnan(src.step(env)).all() and src.registration_sigma == 0.0
+    finally:
+        src.close()
+        env.close()

@@ -66,7 +66,10 @@ class RenderedTracks:
     """Tracks of the target part from a camera rendering the environment each step.
 
     Call :meth:`start` after the environment's reset and :meth:`step` after each of its
-    steps; both return ``(M, 3)`` world tracks. :meth:`close` frees the renderer.
+    steps; both return ``(M, 3)`` world tracks. :meth:`close` frees the renderer. Where
+    the placed camera does not see the target part in the first frame (``blind``), every
+    track of the episode is NaN: the methods get no motion evidence, as a real camera
+    pointed past the part would give them, instead of the run stopping.
     """
 
     def __init__(self, config: LiveTrackConfig | None = None) -> None:
@@ -74,6 +77,7 @@ class RenderedTracks:
         self.camera: Camera | None = None
         self.tracker: PartTracker | None = None
         self.seq: LiveSequence | None = None
+        self.blind = False
 
     def start(self, env, rng: np.random.Generator) -> np.ndarray:
         """A new episode: place the camera, render frame 0, segment and sample the part."""
@@ -87,15 +91,21 @@ class RenderedTracks:
         self.seq = LiveSequence(self.camera.intrinsics, pose, f"live:{scene.obj.name}")
         mask = render_mask(seg, scene.model, scene.target_body_ids)
         self.seq.append(rgb, raw, mask)
-        if not mask.any():
-            raise SequenceError(f"{self.seq.source}: the target part is not in view")
+        self.blind = not mask.any()
+        if self.blind:  # the camera does not see the part: no track is vouched for
+            return self._nan()
         self.tracker = PartTracker(self.seq, mask, cfg.track)
         return self.tracker.world_points(0)
 
+    def _nan(self) -> np.ndarray:
+        return np.full((self.config.track.points, 3), np.nan)
+
     def step(self, env) -> np.ndarray:
         """Render and register the environment's current frame."""
-        if self.tracker is None or self.camera is None or self.seq is None:
+        if self.camera is None or self.seq is None:
             raise RuntimeError("RenderedTracks.step before start")
+        if self.tracker is None:  # blind episode (start found no part in view)
+            return self._nan()
         rgb, raw, _ = self.camera.capture(env.scene.data, self.rng)
         t = self.seq.append(rgb, raw)
         self.tracker.step(t)
