@@ -72,9 +72,9 @@ def run(args: argparse.Namespace) -> dict:
         reg = RegistrationConfig(
             method="icp" if everything else m, max_iterations=10 if m == "naive" else 20
         )
-        cfg = TrackConfig(points=4000, registration=reg)
-        if everything:
-            cfg = TrackConfig(points=4000, registration=reg, register_points=0)
+        cfg = TrackConfig(
+            points=4000, registration=reg, **({"register_points": 0} if everything else {})
+        )
         t0 = time.perf_counter()
         res = track_sequence(seq, mask, cfg)
         wall = time.perf_counter() - t0

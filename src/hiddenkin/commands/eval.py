@@ -313,6 +313,22 @@ def _manip_job(job: tuple) -> str:
     return str(mt.run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps))
 
 
+def _run_jobs(fn, jobs: list[tuple], workers: int, note) -> None:
+    """``fn(job)`` for every job, in this process (``workers <= 1``) or in ``workers``
+    spawned processes; ``note(i, job, result)`` after the ``i``-th to finish."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing import get_context
+
+    if workers <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs, 1):
+            note(i, job, fn(job))
+        return
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+        futs = {pool.submit(fn, j): j for j in jobs}
+        for i, f in enumerate(as_completed(futs), 1):
+            note(i, futs[f], f.result())
+
+
 def _train_job(job: tuple) -> tuple[str, str, float]:
     """Worker process: train (or resume, or reuse) one student run for the table."""
     import torch
@@ -344,9 +360,6 @@ def train_students(
     """Train every ``(method, seed)`` of ``todo`` into ``train_dir/METHOD_sSEED`` (finished
     runs reused, killed ones resumed; ``workers`` at a time, each logging to its
     ``train.log``) and return their ``policy.pt`` paths."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
-
     stream = stream if stream is not None else sys.stdout
     jobs = [
         (m, s, os.path.join(train_dir, f"{m}_s{s}"), robot, preset_name, dict(overrides or {}))
@@ -372,14 +385,7 @@ def train_students(
             flush=True,
         )
 
-    if workers <= 1:
-        for i, job in enumerate(jobs, 1):
-            note(i, job, _train_job(job))
-    else:
-        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
-            futs = {pool.submit(_train_job, j): j for j in jobs}
-            for i, f in enumerate(as_completed(futs), 1):
-                note(i, futs[f], f.result())
+    _run_jobs(_train_job, jobs, workers, note)
     return paths
 
 
@@ -405,9 +411,6 @@ def run_manipulation(
     per evaluation seed (:func:`train_students`), so that the whole table, trainings
     included, is one call; evaluation seed ``s`` runs training seed ``s``.
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
-
     from hiddenkin.eval import manipulation as mt
 
     stream = stream if stream is not None else sys.stdout
@@ -467,7 +470,7 @@ def run_manipulation(
         flush=True,
     )
 
-    def note(i: int, job: tuple) -> None:
+    def note(i: int, job: tuple, _result=None) -> None:
         el = time.perf_counter() - t0
         eta = el / i * (len(jobs) - i)
         print(
@@ -477,16 +480,7 @@ def run_manipulation(
             flush=True,
         )
 
-    if workers <= 1:
-        for i, job in enumerate(jobs, 1):
-            _manip_job(job)
-            note(i, job)
-    else:
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            futs = {pool.submit(_manip_job, j): j for j in jobs}
-            for i, f in enumerate(as_completed(futs), 1):
-                f.result()
-                note(i, futs[f])
+    _run_jobs(_manip_job, jobs, workers, note)
     files = mt.write_outputs(out)
     wall = time.perf_counter() - t0
     print(open(files["table_md"]).read(), file=stream)

@@ -369,25 +369,24 @@ def train_run(config: TrainConfig, out: str | Path, *, stream=None) -> tuple[Pat
         stored = config_from_dict(
             json.loads(load_checkpoint(ck, RESUME_FORMAT)["config"]), stored=True
         )
-        for field in ("method", "seed", "preset"):
-            if getattr(stored, field) != getattr(config, field):
+        for field, have, want in (
+            ("method", stored.method, config.method),
+            ("seed", stored.seed, config.seed),
+            ("preset", stored.preset, config.preset),
+            ("robot", stored.env.robot, config.env.robot),
+        ):
+            if have != want:
                 raise ValueError(
-                    f"{out} holds a run with {field}={getattr(stored, field)!r}, not "
-                    f"{getattr(config, field)!r}; use another folder"
+                    f"{out} holds a run with {field}={have!r}, not {want!r}; use another folder"
                 )
-        if stored.env.robot != config.env.robot:
-            raise ValueError(
-                f"{out} holds a run with robot={stored.env.robot!r}, not "
-                f"{config.env.robot!r}; use another folder"
-            )
         if policy.exists():
             done = int(load_checkpoint(policy, POLICY_FORMAT).get("iteration", 0))
             if done >= config.dagger.iterations:
                 return policy, "reused"
-    runner = DaggerRunner(config, out, resume=ck.exists(), stream=stream)
-    what = "resumed" if ck.exists() else "trained"
+    resume = ck.exists()
+    runner = DaggerRunner(config, out, resume=resume, stream=stream)
     try:
         runner.learn()
     finally:
         runner.close()
-    return policy, what
+    return policy, "resumed" if resume else "trained"

@@ -317,7 +317,7 @@ class _Cost:
     which is what the nearest-neighbour registration cannot see."""
 
     def __init__(self, src, normals, colours, depth, colour, intr, cfg: TrackConfig) -> None:
-        self.src, self.normals, self.colours = src, normals, colours
+        self.src, self.colours = src, colours
         self.depth, self.colour, self.intr, self.cfg = depth, colour, intr, cfg
         self._n0 = np.where(np.isfinite(normals), normals, 0.0)  # no normal: no plane term
 
@@ -346,14 +346,14 @@ class _Cost:
         return float(geo.mean()), float(col.mean())
 
 
-def _refine(t: np.ndarray, cost: _Cost, normals: np.ndarray, steps) -> np.ndarray:
+def _refine(t: np.ndarray, cost: _Cost, face_normal: np.ndarray, steps) -> np.ndarray:
     """Coordinate descent of ``cost`` over translations in the part's front plane, taking
     only steps that leave the geometric cost as it was: along directions the geometry pins
-    down, the registration is trusted; colour decides only where it does not."""
+    down, the registration is trusted; colour decides only where it does not.
+    ``face_normal`` is the part's median normal at frame 0 (camera frame)."""
     if not steps:
         return t
-    nf = normals if normals.ndim == 1 else np.nanmedian(normals, 0)
-    nf = t[:3, :3] @ (nf / np.linalg.norm(nf))
+    nf = t[:3, :3] @ (face_normal / np.linalg.norm(face_normal))
     a = np.cross(nf, [0.0, 0.0, 1.0] if abs(nf[2]) < 0.9 else [1.0, 0.0, 0.0])
     a /= np.linalg.norm(a)
     dirs = [a, np.cross(nf, a)]
