@@ -83,3 +83,17 @@ def test_tracks_file_roundtrip(door_folder, tmp_path):
     tr = load_tracks(tmp_path / "t.npz")
     assert tr.registration_sigma == pytest.approx(res.registration_sigma, rel=1e-5)
     assert tr.points.shape == res.points.shape and tr.object_points is not None
+
+
+@pytest.mark.parametrize("motion,bound_mm", [("slide", 20.0), ("prismatic", 12.0)])
+def test_an_occluder_that_reaches_in_does_not_pull_the_registration(motion, bound_mm):
+    """A still box that hides half the panel from frame 1 on (an arm that reached in):
+    candidate poses are compared on the points neither hides, so none wins by sliding the
+    hidden points out from under it. Pricing a hidden point at a fixed 0.5 instead tracked
+    the sliding panel 118 mm off and the drawer 16 mm off."""
+    seq, truth = synthetic_sequence(motion, frames=8, size=(160, 120), occluder=True)
+    res = track_sequence(seq, MaskFile().segment(seq), CFG)
+    err = track_errors(res.points, _truth_points(truth, res.points[0]))
+    assert np.nanmax(err) * 1000 < bound_mm
+    assert np.isfinite(res.points[1:, :, 0]).mean() > 0.1  # still tracked, not all NaN
+    assert _estimate(res).type == "prismatic"

@@ -49,14 +49,15 @@ def _run_one(job: tuple, queue) -> str:
             robot=robot,
             steps=steps,
             progress=cb,
-            **_tracker_kw(tracker),
+            **_tracker_kw(tracker, robot),
         )
     )
 
 
-def _tracker_kw(tracker: tuple) -> dict:
+def _tracker_kw(tracker: tuple, robot: str = "gripper") -> dict:
     """``run_estimation``'s tracker arguments from ``(name, (width, height), points)``:
-    ``"icp"`` tracks the rendered depth with :mod:`hiddenkin.perception.live`."""
+    ``"icp"`` tracks the rendered depth with :mod:`hiddenkin.perception.live`, from the
+    robot's default camera placement (``perception.record.CAMERA_OFFSETS``)."""
     name, size, points = tracker
     if name == "sim":
         return {}
@@ -68,7 +69,7 @@ def _tracker_kw(tracker: tuple) -> dict:
         from hiddenkin.perception.record import RecordConfig
         from hiddenkin.perception.track import TrackConfig
 
-        camera = RecordConfig(width=size[0], height=size[1])
+        camera = RecordConfig(width=size[0], height=size[1], robot=robot)
         return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
 
     return {"tracker": name, "track_source": source}
@@ -200,7 +201,7 @@ def run_table(
                 robot=robot,
                 steps=steps,
                 progress=progress(base),
-                **_tracker_kw(track),
+                **_tracker_kw(track, robot),
             )
             base += sizes[(s, k)]
             plot(path, m, s, k, seed)

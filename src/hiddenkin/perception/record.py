@@ -35,6 +35,16 @@ __all__ = [
 ]
 
 
+CAMERA_OFFSETS: dict[str, tuple[float, float, float]] = {
+    "gripper": (1.0, 0.0, 0.65),
+    "franka": (0.8, 0.7, 0.6),
+}
+"""The default camera position per robot, relative to the part centre (object frame, m).
+Straight in front of a door the Franka's arm hid 55-75% of the face once it reached the
+handle (riddle_010: 26-46% of the tracks vouched for before the door moved, the door
+typed prismatic); from 0.7 m to the side 67-91% stayed in view and it came out revolute."""
+
+
 @dataclass(frozen=True)
 class RecordConfig:
     """What a recording holds.
@@ -52,7 +62,9 @@ class RecordConfig:
         camera_offset: camera position relative to the part centre, object frame (m;
             the object front faces +x), for a part up to ``part_span`` across; the camera
             backs off in proportion for larger parts, so that the part and its motion stay
-            in view.
+            in view. Default (``None``): :data:`CAMERA_OFFSETS` of the robot: straight in
+            front for the floating gripper; for the Franka, off to the side, where its arm
+            (which reaches the handle from straight in front) hides little of the part.
         part_span: see ``camera_offset`` (m).
         pose_jitter: per-episode camera position jitter (m) and look-at jitter (rad).
         calib_bias: per-episode calibration bias std: translation (m), rotation (rad).
@@ -67,7 +79,7 @@ class RecordConfig:
     hold: int = 6
     robot: str = "gripper"
     depth_noise: float = 0.002
-    camera_offset: tuple[float, float, float] = (1.0, 0.0, 0.65)
+    camera_offset: tuple[float, float, float] | None = None
     part_span: float = 0.5
     pose_jitter: tuple[float, float] = (0.02, 0.02)
     calib_bias: tuple[float, float] = (0.003, 0.003)
@@ -80,6 +92,8 @@ class RecordConfig:
             raise ValueError("--steps and --every must be >= 1")
         if self.robot not in ("gripper", "franka"):
             raise ValueError(f"--robot must be gripper or franka, got {self.robot!r}")
+        if self.camera_offset is None:
+            object.__setattr__(self, "camera_offset", CAMERA_OFFSETS[self.robot])
 
 
 def recording_objects(split: str, limit: int | None) -> list:

@@ -116,6 +116,7 @@ def synthetic_sequence(
     hand: bool = True,
     bias: float = 0.0,
     seed: int = 0,
+    occluder: bool = False,
 ) -> tuple[RGBDSequence, dict]:
     """An in-memory RGB-D sequence of the part moving by ``motion``.
 
@@ -130,6 +131,8 @@ def synthetic_sequence(
         bias: a steady offset (m) of the rendered part from frame 1 on, along x and y
             (what a biased registration reports for a still part).
         seed: noise seed.
+        occluder: from frame 1 on, a still grey box 20 cm before the panel hides its
+            left half and the handle's left end (an arm that reached in after frame 0).
 
     Returns:
         The sequence (frame-0 mask included) and its truth ``{"type", "axis", "pivot",
@@ -147,7 +150,11 @@ def synthetic_sequence(
         off = np.eye(4)
         if i > 0 and bias:
             off[:3, 3] = [bias / np.sqrt(2), bias / np.sqrt(2), 0.0]
-        z, rgb, part = _render(scene, scene.transform(q), intr, off)
+        shown = scene
+        if occluder and i > 0:
+            arm = Box((-0.3, -0.3, 0.95), (0.0, 0.3, 1.0), (0.35, 0.35, 0.35))
+            shown = SyntheticScene([*scene.boxes, arm], scene.motion, scene.axis, scene.pivot)
+        z, rgb, part = _render(shown, scene.transform(q), intr, off)
         noisy = z + rng.normal(0, 1, z.shape) * depth_noise * z * z
         raw = np.where(z > 0, np.clip(np.rint(noisy / intr.depth_scale), 0, 65535), 0)
         depths.append(raw.astype(np.uint16))

@@ -311,21 +311,26 @@ def _tolerance(points: np.ndarray, cfg: TrackConfig, base: float | None = None) 
 class _Cost:
     """Projective cost of a pose of the part in one frame: per point, the truncated
     point-to-surface distance plus the truncated colour difference at its pixel, and the
-    full cost where the pose puts it where no surface is seen; points behind a nearer
-    surface (occluded) or off the image cost half. A pose that slides a flat part along its
-    own plane keeps the geometric cost but changes the colours at the edges and the handle,
-    which is what the nearest-neighbour registration cannot see."""
+    full cost where the pose puts it where no surface is seen. A pose that slides a flat
+    part along its own plane keeps the geometric cost but changes the colours at the edges
+    and the handle, which is what the nearest-neighbour registration cannot see.
+
+    Two poses are compared on the points that neither puts behind a nearer surface
+    (occluded: the hand, the arm) or off the image (:meth:`better`): such a point says
+    nothing about the pose, and any fixed price for it biases the comparison. At 0.5 (the
+    price it once had) a pose that slid the part's occluded points out from under the
+    Franka's arm onto more of a plain face looked cheaper than the true one, and a door
+    standing still was tracked 11 cm away within 35 frames."""
 
     def __init__(self, src, normals, colours, depth, colour, intr, cfg: TrackConfig) -> None:
         self.src, self.colours = src, colours
         self.depth, self.colour, self.intr, self.cfg = depth, colour, intr, cfg
         self._n0 = np.where(np.isfinite(normals), normals, 0.0)  # no normal: no plane term
+        self._memo: tuple[bytes, tuple] | None = None  # the last pose compared against
 
-    def __call__(self, t: np.ndarray) -> float:
-        return sum(self.parts(t))
-
-    def parts(self, t: np.ndarray) -> tuple[float, float]:
-        """The geometric and the photometric mean cost of pose ``t``."""
+    def points(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per point: geometric cost, photometric cost, and whether it is uninformative
+        (occluded or off the image) at pose ``t``."""
         cfg = self.cfg
         p = _apply(t, self.src)
         n = self._n0 @ t[:3, :3].T
@@ -340,10 +345,36 @@ class _Cost:
         rg = np.minimum(np.where(np.isnan(rg), 1.0, rg) / _tolerance(p, cfg), 1.0) ** 2
         rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
-        far = occluded | ~inside
-        geo = np.where(far, 0.5, np.where(has, rg, 1.0))
-        col = np.where(far, 0.5, np.where(has, rc, 1.0))
-        return float(geo.mean()), float(col.mean())
+        geo = np.where(has, rg, 1.0)
+        col = np.where(has, rc, 1.0)
+        return geo, col, occluded | ~inside
+
+    def better(self, a: np.ndarray, b: np.ndarray, margin: float = 0.0, geo_slack=None):
+        """Whether pose ``a`` explains the frame better than pose ``b`` by more than
+        ``margin`` (mean geometric + photometric cost over the points informative at
+        both); with ``geo_slack``, also only if its geometric cost is at most that much
+        above ``b``'s."""
+        ga, ca, fa = self.points(a)
+        key = b.tobytes()
+        if self._memo is None or self._memo[0] != key:
+            self._memo = (key, self.points(b))
+        gb, cb, fb = self._memo[1]
+        both = ~(fa | fb)
+        if not both.any():
+            return False
+        ga, ca, gb, cb = ga[both].mean(), ca[both].mean(), gb[both].mean(), cb[both].mean()
+        if geo_slack is not None and ga > gb + geo_slack:
+            return False
+        return bool(ga + ca < gb + cb - margin)
+
+
+def _best(cands: list[np.ndarray], cost: _Cost) -> np.ndarray:
+    """The candidate pose that beats every one before it (:meth:`_Cost.better`)."""
+    best = cands[0]
+    for c in cands[1:]:
+        if cost.better(c, best):
+            best = c
+    return best
 
 
 def _refine(t: np.ndarray, cost: _Cost, face_normal: np.ndarray, steps) -> np.ndarray:
@@ -358,8 +389,6 @@ def _refine(t: np.ndarray, cost: _Cost, face_normal: np.ndarray, steps) -> np.nd
     a /= np.linalg.norm(a)
     dirs = [a, np.cross(nf, a)]
     best = t
-    gb, cb = cost.parts(t)
-    cb += gb
     for s in steps:
         for _ in range(3):
             improved = False
@@ -367,9 +396,8 @@ def _refine(t: np.ndarray, cost: _Cost, face_normal: np.ndarray, steps) -> np.nd
                 for sign in (1.0, -1.0):
                     c = best.copy()
                     c[:3, 3] += sign * s * d
-                    g, v = cost.parts(c)
-                    if g + v < cb - 0.005 and g < gb + 0.002:
-                        best, cb, gb, improved = c, g + v, g, True
+                    if cost.better(c, best, margin=0.005, geo_slack=0.002):
+                        best, improved = c, True
             if not improved:
                 break
     return best
@@ -434,7 +462,7 @@ class PartTracker:
             seen &= _facing(pr, rs_n @ start[:3, :3].T, cfg.max_view_angle)
             subset = seen if seen.sum() >= max(10, 0.2 * len(rs)) else None
             cands.append(self.reg.align(handle, start, subset).transform)
-        best = min(cands, key=cost)
+        best = _best(cands, cost)
         best = _refine(best, cost, self._face_normal, cfg.search_steps)
         res = RegistrationResult(best)
         moved = _apply(res.transform, src)
