@@ -73,6 +73,28 @@ def test_train_resume_and_policy_demo(tmp_path, capsys):
     assert s["objects"]["original"]["name"] != s["objects"]["edited"]["name"]
 
 
+def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
+    """``--stage ppo --init``: the fine-tuned policy, the reward terms in its progress, a
+    resume; ``--init`` without ``--stage ppo`` and a student of another method refused."""
+    dag = tmp_path / "dagger"
+    assert main(["train", "--out", str(dag), "--iterations", "1", *TINY]) == 0
+    ppo = tmp_path / "ppo"
+    args = ["train", "--stage", "ppo", "--init", str(dag / "policy.pt"), "--out", str(ppo)]
+    assert main([*args, "--iterations", "1", *TINY]) == 0
+    assert main([*args, "--iterations", "2", "--resume", *TINY]) == 0
+    assert "trained 2 iterations" in capsys.readouterr().out
+    rows = [json.loads(r) for r in (ppo / "progress.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and {"reward", "Reward/info_gain", "value"} <= set(rows[-1])
+    meta = json.loads((ppo / "meta.json").read_text())
+    assert meta["init"]["path"].endswith("policy.pt")
+    assert json.loads((ppo / "config.json").read_text())["stage"] == "ppo"
+    assert main(["train", "--out", str(tmp_path / "x"), "--init", "shipped", *TINY]) == 2
+    assert "for --stage ppo" in capsys.readouterr().err
+    bad = ["train", "--stage", "ppo", "--method", "partmanip", "--init", str(dag / "policy.pt")]
+    assert main([*bad, "--out", str(tmp_path / "y"), "--iterations", "1", *TINY]) == 2
+    assert "method='ours'" in capsys.readouterr().err
+
+
 def test_bench_train_measures_both_wrappers():
     from hiddenkin.benchmarks.train import measure
 

@@ -1,4 +1,6 @@
-"""``hiddenkin train``: distil the privileged teacher into the point-cloud student."""
+"""``hiddenkin train``: distil the privileged teacher into the point-cloud student
+(``--stage dagger``), or fine-tune a distilled student with PPO and the information
+reward (``--stage ppo --init RUN/policy.pt``)."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ def train(args: argparse.Namespace) -> int:
     import torch
 
     from hiddenkin.learning.config import preset
-    from hiddenkin.learning.runner import DaggerRunner
+    from hiddenkin.learning.runner import make_runner
 
     torch.set_num_threads(max(1, int(args.threads)))
     over: dict = {"method": args.method, "seed": args.seed, "stage": args.stage}
@@ -39,6 +41,29 @@ def train(args: argparse.Namespace) -> int:
         v = getattr(args, flag)
         if v is not None:
             dag[key] = v
+    if args.stage == "ppo":
+        ppo = {
+            k: v
+            for k, v in dag.items()
+            if k in ("iterations", "num_steps_per_env", "save_interval")
+        }
+        if args.lr is not None:
+            ppo["actor_lr"] = args.lr
+        for flag, key in (
+            ("init", "init"),
+            ("info_signal", "info_signal"),
+            ("info_weight", "info_weight"),
+            ("da_weight", "da_weight"),
+        ):
+            v = getattr(args, flag)
+            if v is not None:
+                ppo[key] = v
+        dag = {}
+        over["ppo"] = ppo
+    elif any(
+        getattr(args, f) is not None for f in ("init", "info_signal", "info_weight", "da_weight")
+    ):
+        raise ValueError("--init, --info-signal, --info-weight and --da-weight are for --stage ppo")
     if dag:
         over["dagger"] = dag
     if args.particles is not None:
@@ -48,24 +73,56 @@ def train(args: argparse.Namespace) -> int:
     if args.device is not None:
         over["device"] = args.device
     cfg = preset(args.preset, **over)
-    runner = DaggerRunner(cfg, args.out, resume=args.resume)
+    runner = make_runner(cfg, args.out, resume=args.resume)
     try:
         last = runner.learn()
     finally:
         runner.close()
-    print(
-        f"trained {runner.iteration} iterations: {args.out}/policy.pt "
-        f"(loss {last.get('behavior', float('nan')):.4f})"
+    what = (
+        f"reward {last.get('reward', float('nan')):.3f}"
+        if cfg.stage == "ppo"
+        else f"loss {last.get('behavior', float('nan')):.4f}"
     )
+    print(f"trained {runner.iteration} iterations: {args.out}/policy.pt ({what})")
     return 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("train", help="train the point-cloud student (DAgger from the teacher)")
+    p = sub.add_parser(
+        "train", help="train the point-cloud student (DAgger from the teacher, then PPO)"
+    )
     p.add_argument(
         "--method", default="ours", choices=["ours", "partmanip", "obs-flow", "nap-wo-post"]
     )
-    p.add_argument("--stage", default="dagger", choices=["dagger"])
+    p.add_argument(
+        "--stage",
+        default="dagger",
+        choices=["dagger", "ppo"],
+        help="dagger: distil the teacher; ppo: fine-tune a distilled student (--init) with RL",
+    )
+    p.add_argument(
+        "--init",
+        default=None,
+        help="--stage ppo: the distilled student to start from (a policy.pt, or 'shipped')",
+    )
+    p.add_argument(
+        "--info-signal",
+        dest="info_signal",
+        default=None,
+        choices=["info_gain", "kl", "dq", "none"],
+        help="--stage ppo: the interaction term of the reward (default: info_gain, the "
+        "belief's entropy drop)",
+    )
+    p.add_argument(
+        "--info-weight", dest="info_weight", type=float, default=None, help="lambda_i (0.1)"
+    )
+    p.add_argument(
+        "--da-weight",
+        dest="da_weight",
+        type=float,
+        default=None,
+        help="--stage ppo: weight of the teacher regulariser lambda_DA (1.0; 0: pure PPO)",
+    )
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     p.add_argument("--robot", default="franka", choices=["franka", "gripper"])
     p.add_argument("--seed", type=int, default=0)

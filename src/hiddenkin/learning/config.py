@@ -33,6 +33,8 @@ __all__ = [
     "BeliefSettings",
     "NetworkConfig",
     "DaggerConfig",
+    "PPOConfig",
+    "INFO_SIGNALS",
     "TrainConfig",
     "PRESETS",
     "preset",
@@ -238,6 +240,84 @@ class DaggerConfig:
         _positive("DaggerConfig.max_grad_norm", self.max_grad_norm)
 
 
+INFO_SIGNALS = ("info_gain", "kl", "dq", "none")
+"""The interaction term of the RL reward (the paper's reward ablation): the belief's
+entropy drop ``Delta H`` (``info_gain``, ours), the KL between consecutive beliefs, the
+joint displacement ``delta q``, or none (the task reward alone)."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """RL fine-tuning of a distilled student (the paper's Eq. objective): PPO on
+    ``R_task + info_weight * R_info``, with the teacher kept as a regulariser
+    (``da_weight``: the DAgger regression on the labels of the states PPO reaches)."""
+
+    init: str = "shipped"
+    """The distilled student the actor starts from: a ``policy.pt`` of a DAgger run, or
+    ``"shipped"`` (the packaged ``ours`` student). Its method, network and environment
+    settings must be this run's."""
+    iterations: int = 100
+    """Iterations (each: ``num_steps_per_env`` steps of every environment, then the
+    PPO epochs and the regulariser's steps)."""
+    num_steps_per_env: int = 32
+    """Steps each environment takes per iteration (the rollout length of GAE)."""
+    actor_lr: float = 1e-4
+    """Adam learning rate of the actor (the paper's 1e-4)."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the critic (the paper's 3e-4)."""
+    num_learning_epochs: int = 4
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    entropy_coef: float = 0.0
+    """0: the student's Gaussian starts narrow (``NetworkConfig.init_std``) and an entropy
+    bonus would only widen it into missing the handle."""
+    max_grad_norm: float = 1.0
+    info_signal: str = "info_gain"
+    """:data:`INFO_SIGNALS`."""
+    info_weight: float = 0.1
+    """``lambda_i`` (the paper's 0.1)."""
+    standardize_info: bool = True
+    """Divide the interaction term by its running standard deviation before weighting
+    (the paper standardises both information rewards). It is scaled, not centred: a
+    centred entropy drop would pay standing still once the belief has converged."""
+    da_weight: float = 1.0
+    """``lambda_DA``: weight of the teacher-regression loss, minimised in
+    ``da_updates`` minibatch steps after each PPO update (0: pure PPO)."""
+    da_updates: int = 4
+    critic_warmup: int = 5
+    """Iterations at the start in which only the critic learns (the actor's learning rate
+    is 0): a fresh critic's advantages are noise, and the distilled actor would follow it."""
+    save_interval: int = 10
+    """Iterations between checkpoints (the environments are reseeded at each)."""
+
+    def __post_init__(self) -> None:
+        for f in ("actor_lr", "critic_lr", "clip_param", "max_grad_norm"):
+            _positive(f"PPOConfig.{f}", getattr(self, f))
+        for f in ("iterations", "num_steps_per_env", "num_learning_epochs", "num_mini_batches"):
+            _count(f"PPOConfig.{f}", getattr(self, f))
+        _count("PPOConfig.save_interval", self.save_interval)
+        for f in ("da_updates", "critic_warmup"):
+            _count(f"PPOConfig.{f}", getattr(self, f), 0)
+        for f in ("gamma", "lam"):
+            if not 0 <= getattr(self, f) <= 1:
+                raise ValueError(f"PPOConfig.{f} must be in [0, 1]")
+        for f in ("value_loss_coef", "entropy_coef", "info_weight", "da_weight"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"PPOConfig.{f} must be finite and >= 0, got {v}")
+        if self.info_signal not in INFO_SIGNALS:
+            raise ValueError(
+                f"info_signal must be one of {', '.join(INFO_SIGNALS)}, got {self.info_signal!r}"
+            )
+        if not self.init:
+            raise ValueError(
+                "PPOConfig.init: name the distilled student (a policy.pt or 'shipped')"
+            )
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run."""
@@ -245,7 +325,8 @@ class TrainConfig:
     method: str = "ours"
     """One of :data:`METHODS`."""
     stage: str = "dagger"
-    """Training stage (``"dagger"``)."""
+    """Training stage: ``"dagger"`` (distil the teacher) or ``"ppo"`` (fine-tune a
+    distilled student with RL, :class:`PPOConfig`)."""
     preset: str = "cpu"
     """The preset this configuration came from (for the record)."""
     seed: int = 0
@@ -254,6 +335,7 @@ class TrainConfig:
     belief: BeliefSettings = field(default_factory=BeliefSettings)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
     actions: DeltaActionConfig = field(default_factory=DeltaActionConfig)
     device: str = "cpu"
     """Device of the networks (and of the belief on CUDA)."""
@@ -266,9 +348,14 @@ class TrainConfig:
             raise ValueError(f"teacher must be 'state' or 'scripted', got {self.teacher!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.stage != "dagger":
-            raise ValueError(f"stage must be 'dagger', got {self.stage!r}")
+        if self.stage not in ("dagger", "ppo"):
+            raise ValueError(f"stage must be 'dagger' or 'ppo', got {self.stage!r}")
         _count("TrainConfig.seed", self.seed, 0)
+
+    @property
+    def iterations(self) -> int:
+        """The iteration budget of the run's stage."""
+        return self.ppo.iterations if self.stage == "ppo" else self.dagger.iterations
 
     @property
     def flow_source(self) -> str:
@@ -324,6 +411,7 @@ _NESTED = {
     "belief": BeliefSettings,
     "network": NetworkConfig,
     "dagger": DaggerConfig,
+    "ppo": PPOConfig,
     "actions": DeltaActionConfig,
 }
 

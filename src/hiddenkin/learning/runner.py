@@ -39,6 +39,9 @@ from hiddenkin.learning.config import TrainConfig, config_from_dict, config_to_d
 
 __all__ = [
     "DaggerRunner",
+    "PPORunner",
+    "ppo_algorithm_cfg",
+    "make_runner",
     "train_run",
     "algorithm_cfg",
     "save_atomic",
@@ -51,6 +54,7 @@ log = logging.getLogger(__name__)
 
 POLICY_FORMAT = "hiddenkin-policy-1"
 RESUME_FORMAT = "hiddenkin-dagger-1"
+PPO_RESUME_FORMAT = "hiddenkin-ppo-1"
 
 
 JOINTS = {"franka": 11, "gripper": 8}
@@ -125,7 +129,7 @@ def load_checkpoint(path: str | Path, expect: str | None = None) -> dict:
             f"checkpoint): {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
         ) from None
     fmt = ck.get("format") if isinstance(ck, dict) else None
-    ok = {POLICY_FORMAT, RESUME_FORMAT} if expect == POLICY_FORMAT else {expect}
+    ok = {POLICY_FORMAT, RESUME_FORMAT, PPO_RESUME_FORMAT} if expect == POLICY_FORMAT else {expect}
     if fmt is None or (expect is not None and fmt not in ok):
         raise ValueError(f"checkpoint {path} has format {fmt!r}, expected {expect!r}")
     return ck
@@ -165,9 +169,17 @@ class DaggerRunner:
         stream: where the progress line goes (``sys.stderr`` by default).
     """
 
+    resume_format = RESUME_FORMAT
+    stage_field = "dagger"
+    stage = "dagger"
+
     def __init__(
         self, config: TrainConfig, out: str | Path, *, resume: bool = False, stream=None
     ) -> None:
+        if config.stage != self.stage:
+            raise ValueError(
+                f"{type(self).__name__} trains stage {self.stage!r}, not {config.stage!r}"
+            )
         self.out = Path(out)
         self.stream = stream if stream is not None else sys.stderr
         ck_path = self.out / "checkpoints" / "last.pt"
@@ -175,14 +187,16 @@ class DaggerRunner:
         if resume:
             if not ck_path.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {ck_path}")
-            self.checkpoint = load_checkpoint(ck_path, RESUME_FORMAT)
+            self.checkpoint = load_checkpoint(ck_path, self.resume_format)
             stored = config_from_dict(json.loads(self.checkpoint["config"]), stored=True)
             # a resumed run keeps its configuration; only the iteration budget may grow
-            if stored.dagger.iterations != config.dagger.iterations:
+            if stored.iterations != config.iterations:
                 from dataclasses import replace
 
+                part = self.stage_field
                 stored = replace(
-                    stored, dagger=replace(stored.dagger, iterations=config.dagger.iterations)
+                    stored,
+                    **{part: replace(getattr(stored, part), iterations=config.iterations)},
                 )
             config = stored
         elif ck_path.exists():
@@ -275,7 +289,7 @@ class DaggerRunner:
         from torch.utils.tensorboard import SummaryWriter
 
         d = self.config.dagger
-        stop = d.iterations if iterations is None else self.iteration + int(iterations)
+        stop = self.config.iterations if iterations is None else self.iteration + int(iterations)
         writer = SummaryWriter(str(self.out / "tb"), purge_step=self.iteration)
         alg, env = self.alg, self.env
         t_start, it_start = time.perf_counter(), self.iteration
@@ -352,6 +366,207 @@ class DaggerRunner:
         self.env.close()
 
 
+def ppo_algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
+    """The ``rsl_rl`` configuration dict of an RL fine-tuning run: the student's network as
+    the actor, the same network without a distribution as the critic, which also reads the
+    privileged group (an asymmetric critic: the true joint and handle; never the actor)."""
+    p = cfg.ppo
+    actor = algorithm_cfg(cfg, channels)["student"]
+    critic = {k: v for k, v in actor.items() if k != "distribution_cfg"}
+    return {
+        "algorithm": {
+            "class_name": "hiddenkin.learning.ppo:InfoPPO",
+            "actor_lr": p.actor_lr,
+            "critic_lr": p.critic_lr,
+            "num_learning_epochs": p.num_learning_epochs,
+            "num_mini_batches": p.num_mini_batches,
+            "clip_param": p.clip_param,
+            "gamma": p.gamma,
+            "lam": p.lam,
+            "value_loss_coef": p.value_loss_coef,
+            "entropy_coef": p.entropy_coef,
+            "max_grad_norm": p.max_grad_norm,
+            "da_weight": p.da_weight,
+            "da_updates": p.da_updates,
+            "critic_warmup": p.critic_warmup,
+        },
+        "actor": actor,
+        "critic": critic,
+        "obs_groups": {
+            "actor": ["points", "proprio"],
+            "critic": ["points", "proprio", "privileged"],
+        },
+        "num_steps_per_env": p.num_steps_per_env,
+        "multi_gpu": None,
+        "channels": channels,
+    }
+
+
+def _init_policy(cfg: TrainConfig) -> tuple[Path, dict]:
+    """The distilled student a fine-tuning run starts from, checked against the run."""
+    path = Path(cfg.ppo.init)
+    if cfg.ppo.init == "shipped":
+        from hiddenkin.learning.policy import shipped_policy_path
+
+        path = shipped_policy_path()
+    ck = load_checkpoint(path, POLICY_FORMAT)
+    init = config_from_dict(json.loads(ck["config"]), stored=True)
+    for field, have, want in (
+        ("method", init.method, cfg.method),
+        ("network", init.network, cfg.network),
+        ("robot", init.env.robot, cfg.env.robot),
+        ("num_points", init.env.num_points, cfg.env.num_points),
+        ("handle_cue", init.env.handle_cue, cfg.env.handle_cue),
+    ):
+        if have != want:
+            raise ValueError(f"--init {path}: its student has {field}={have!r}, this run {want!r}")
+    return path, ck
+
+
+class PPORunner(DaggerRunner):
+    """Fine-tune a distilled student with PPO and the information reward, in a run folder
+    laid out as :class:`DaggerRunner`'s (``meta.json`` also names the initial student).
+
+    The actor starts from ``config.ppo.init``; the critic is new. Each iteration: every
+    environment takes ``num_steps_per_env`` steps of the stochastic actor, GAE returns,
+    the PPO epochs and the teacher regression (:class:`~hiddenkin.learning.ppo.InfoPPO`).
+    Checkpoints hold the actor, the critic, the optimizer, the reward's running scale and
+    the RNG; resumption reseeds the environments as DAgger's does, so it is exact too.
+    """
+
+    resume_format = PPO_RESUME_FORMAT
+    stage_field = "ppo"
+    stage = "ppo"
+
+    def _build(self) -> None:
+        from hiddenkin.learning.ppo import InfoPPO
+        from hiddenkin.learning.wrapper import BeliefVecEnv
+
+        cfg = self.config
+        torch.manual_seed(cfg.seed)
+        self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
+        obs = self.env.get_observations()
+        self._obs_example = {g: obs[g] for g in ("points", "proprio")}
+        self.rsl_cfg = ppo_algorithm_cfg(cfg, self.env.channels)
+        self.alg: InfoPPO = InfoPPO.construct_algorithm(obs, self.env, self.rsl_cfg, cfg.device)
+        self.iteration = 0
+        if self.checkpoint is not None:
+            ck = self.checkpoint
+            self.alg.load(ck, None, True)
+            if self.env.info_scale is not None and ck.get("info_scale"):
+                self.env.info_scale.load_state_dict(ck["info_scale"])
+            self.iteration = int(ck["iteration"])
+            torch.set_rng_state(ck["torch_rng"])
+            self._truncate_progress(self.iteration)
+            self.env.reset(seed=self._env_seed(self.iteration))
+            return
+        path, init = _init_policy(cfg)
+        try:
+            self.alg.get_policy().load_state_dict(init["student_state_dict"])
+        except RuntimeError as e:
+            raise ValueError(f"--init {path} does not fit this run's actor: {e}") from None
+        meta = json.loads((self.out / "meta.json").read_text())
+        meta["init"] = {"path": str(path), "iteration": int(init.get("iteration", 0))}
+        (self.out / "meta.json").write_text(json.dumps(meta, indent=2))
+
+    def save(self) -> None:
+        ck = self._policy_dict()
+        save_atomic(ck, self.out / "policy.pt")
+        scale = self.env.info_scale
+        ck = {
+            **ck,
+            **self.alg.save(),
+            "format": PPO_RESUME_FORMAT,
+            "info_scale": scale.state_dict() if scale is not None else {},
+            "torch_rng": torch.get_rng_state(),
+        }
+        save_atomic(ck, self.out / "checkpoints" / "last.pt")
+
+    def learn(self, iterations: int | None = None) -> dict:
+        """Run until ``config.ppo.iterations`` (or ``iterations`` more) are done.
+
+        Returns:
+            The last iteration's metrics.
+        """
+        from torch.utils.tensorboard import SummaryWriter
+
+        p = self.config.ppo
+        stop = self.config.iterations if iterations is None else self.iteration + int(iterations)
+        writer = SummaryWriter(str(self.out / "tb"), purge_step=self.iteration)
+        alg, env = self.alg, self.env
+        t_start, it_start = time.perf_counter(), self.iteration
+        last: dict = {}
+        episodes: list = []
+        try:
+            while self.iteration < stop:
+                if self.iteration % p.save_interval == 0:
+                    if self.iteration > it_start or self.checkpoint is None:
+                        env.reset(seed=self._env_seed(self.iteration))
+                    self.save()
+                obs = env.get_observations()
+                alg.train_mode()
+                t0 = time.perf_counter()
+                its_eps: list = []
+                reward_sum = 0.0
+                terms: dict[str, float] = {}
+                with torch.inference_mode():
+                    for _ in range(p.num_steps_per_env):
+                        actions = alg.act(obs)
+                        obs, rewards, dones, extras = env.step(actions)
+                        alg.process_env_step(obs, rewards, dones, extras)
+                        its_eps += extras["episodes"]
+                        reward_sum += float(rewards.mean())
+                        for k, v in extras["terms"].items():
+                            terms[k] = terms.get(k, 0.0) + float(np.mean(v))
+                    alg.compute_returns(obs)
+                t1 = time.perf_counter()
+                loss, stats = alg.update()
+                t2 = time.perf_counter()
+                self.iteration += 1
+                episodes = (episodes + its_eps)[-100:]
+                n = p.num_steps_per_env
+                last = {
+                    "iteration": self.iteration,
+                    **{k: float(v) for k, v in loss.items()},
+                    **stats,
+                    "reward": reward_sum / n,
+                    **{f"Reward/{k}": v / n for k, v in terms.items()},
+                    "episodes": len(its_eps),
+                    "success_recent": float(np.mean([e.success for e in episodes]))
+                    if episodes
+                    else None,
+                    "collect_s": round(t1 - t0, 3),
+                    "learn_s": round(t2 - t1, 3),
+                }
+                self._log(writer, last, its_eps)
+                self._progress(last, t_start, it_start, stop)
+            self.save()
+        finally:
+            writer.close()
+            print(file=self.stream)
+        return last
+
+    def _progress(self, row: dict, t0: float, it0: int, stop: int) -> None:
+        done = self.iteration - it0
+        el = time.perf_counter() - t0
+        eta = el / max(done, 1) * (stop - self.iteration)
+        succ = row["success_recent"]
+        warm = " (critic warm-up)" if row.get("Optimizer/actor_lr", 1.0) == 0 else ""
+        line = (
+            f"[{self.config.method}/ppo] it {self.iteration}/{stop} {_fmt(el)}<{_fmt(eta)} "
+            f"reward {row['reward']:.3f} info {row.get('Reward/info_gain', 0.0):+.3f} "
+            f"value {row.get('value', row.get('value_function', float('nan'))):.3f} "
+            f"success(100 eps) {'-' if succ is None else f'{succ:.2f}'}{warm}"
+        )
+        end = "\r" if getattr(self.stream, "isatty", lambda: False)() else "\n"
+        print(line, end=end, file=self.stream, flush=True)
+
+
+def make_runner(config: TrainConfig, out: str | Path, **kw) -> DaggerRunner:
+    """The runner of the configuration's stage."""
+    return (PPORunner if config.stage == "ppo" else DaggerRunner)(config, out, **kw)
+
+
 def train_run(config: TrainConfig, out: str | Path, *, stream=None) -> tuple[Path, str]:
     """Bring the run in ``out`` to ``config``'s iteration budget, whatever state it is in.
 
@@ -366,10 +581,9 @@ def train_run(config: TrainConfig, out: str | Path, *, stream=None) -> tuple[Pat
     out = Path(out)
     policy, ck = out / "policy.pt", out / "checkpoints" / "last.pt"
     if ck.exists():
-        stored = config_from_dict(
-            json.loads(load_checkpoint(ck, RESUME_FORMAT)["config"]), stored=True
-        )
+        stored = config_from_dict(json.loads(load_checkpoint(ck)["config"]), stored=True)
         for field, have, want in (
+            ("stage", stored.stage, config.stage),
             ("method", stored.method, config.method),
             ("seed", stored.seed, config.seed),
             ("preset", stored.preset, config.preset),
@@ -381,10 +595,10 @@ def train_run(config: TrainConfig, out: str | Path, *, stream=None) -> tuple[Pat
                 )
         if policy.exists():
             done = int(load_checkpoint(policy, POLICY_FORMAT).get("iteration", 0))
-            if done >= config.dagger.iterations:
+            if done >= config.iterations:
                 return policy, "reused"
     resume = ck.exists()
-    runner = DaggerRunner(config, out, resume=resume, stream=stream)
+    runner = make_runner(config, out, resume=resume, stream=stream)
     try:
         runner.learn()
     finally:

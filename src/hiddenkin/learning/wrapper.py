@@ -71,7 +71,15 @@ try:  # rsl-rl is optional (extra "rl")
 except ImportError:  # pragma: no cover - exercised only without rsl-rl
     _RslVecEnv = object
 
-__all__ = ["BeliefVecEnv", "OBSERVED_FLOW_SCALE", "CUE_DIM", "EpisodeRecord", "make_teacher"]
+__all__ = [
+    "BeliefVecEnv",
+    "RunningScale",
+    "reward_weights",
+    "OBSERVED_FLOW_SCALE",
+    "CUE_DIM",
+    "EpisodeRecord",
+    "make_teacher",
+]
 
 CUE_DIM = 18
 """Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
@@ -116,6 +124,53 @@ class EpisodeRecord:
     @property
     def estimate_type(self) -> int:
         return -1 if self.estimate is None else int(self.estimate.type[0])
+
+
+class RunningScale:
+    """Running standard deviation of a stream of values (Welford), with a floor."""
+
+    def __init__(self, floor: float = 1e-3) -> None:
+        self.floor = float(floor)
+        self.count, self.mean, self.m2 = 0, 0.0, 0.0
+
+    def update(self, values: np.ndarray) -> None:
+        for v in np.asarray(values, np.float64).ravel():
+            if not math.isfinite(v):
+                continue
+            self.count += 1
+            d = v - self.mean
+            self.mean += d / self.count
+            self.m2 += d * (v - self.mean)
+
+    @property
+    def std(self) -> float:
+        var = self.m2 / (self.count - 1) if self.count > 1 else 1.0
+        return max(math.sqrt(max(var, 0.0)), self.floor)
+
+    def state_dict(self) -> dict:
+        return {"count": int(self.count), "mean": float(self.mean), "m2": float(self.m2)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.count = int(state["count"])
+        self.mean, self.m2 = float(state["mean"]), float(state["m2"])
+
+
+def reward_weights(
+    config: TrainConfig, task_reward
+) -> tuple[dict[str, float], RunningScale | None]:
+    """The reward a run pays: the task terms (``lambda_r, lambda_d, lambda_s``) and, for
+    the ``ppo`` stage, its interaction term weighted by ``lambda_i`` (with the running
+    scale that standardises an information term; ``None`` when it is paid as it is). A
+    ``dagger`` run pays (and logs) ``R_task + 0.1 Delta H``, which it does not optimise.
+    ``task_reward`` is the environment's ``RewardConfig``."""
+    task = term_weights(task_reward)
+    if config.stage != "ppo":
+        return {**task, "info_gain": 0.1}, None
+    p = config.ppo
+    if p.info_signal == "none" or p.info_weight == 0:
+        return task, None
+    scale = RunningScale() if p.standardize_info and p.info_signal != "dq" else None
+    return {**task, p.info_signal: p.info_weight}, scale
 
 
 def make_teacher(kind: str = "state"):
@@ -235,7 +290,7 @@ class BeliefVecEnv(_RslVecEnv):
         # the handle cue of each episode's first frame: position (world) and frame axes
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
-        self.reward_weights = {**term_weights(self.venv.config.reward), "info_gain": 0.1}
+        self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
     @property
@@ -314,7 +369,7 @@ class BeliefVecEnv(_RslVecEnv):
         episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
         terms = {k: v.numpy() for k, v in info["reward_terms"].items()}
         terms.update(info_gain=gain, kl=kl, dq=dq)
-        reward = weighted_sum(terms, self.reward_weights)
+        reward = weighted_sum(self._paid(terms), self.reward_weights)
         self._entropy = ent
         # the same P points as the returned groups (the env casts oversample * P), and
         # the ended episodes' own handle cue: before the ended rows start over
@@ -341,6 +396,15 @@ class BeliefVecEnv(_RslVecEnv):
             torch.as_tensor(done, dtype=torch.long, device=self.device),
             extras,
         )
+
+    def _paid(self, terms: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The terms as the reward pays them: the information term divided by its running
+        standard deviation where the configuration standardises it."""
+        if self.info_scale is None:
+            return terms
+        name = self.config.ppo.info_signal
+        self.info_scale.update(terms[name])
+        return {**terms, name: terms[name] / self.info_scale.std}
 
     def close(self) -> None:
         self.venv.close()

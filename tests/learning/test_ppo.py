@@ -1,0 +1,155 @@
+"""RL fine-tuning of a distilled student (tiny budgets): the reward it pays, the critic
+warm-up, the teacher regulariser, exact resumption and the checks on ``--init``."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+pytest.importorskip("rsl_rl")
+
+from hiddenkin.learning.config import PPOConfig, preset  # noqa: E402
+from hiddenkin.learning.wrapper import RunningScale, reward_weights  # noqa: E402
+
+from .test_wrapper_runner import TINY, tiny  # noqa: E402
+
+TINY_PPO = {
+    "iterations": 4,
+    "num_steps_per_env": 6,
+    "num_learning_epochs": 2,
+    "num_mini_batches": 2,
+    "save_interval": 2,
+    "critic_warmup": 1,
+    "da_updates": 2,
+}
+
+
+@pytest.fixture(scope="module")
+def student(tmp_path_factory):
+    """A distilled tiny ``ours`` student (2 DAgger iterations)."""
+    from hiddenkin.learning.runner import DaggerRunner
+
+    out = tmp_path_factory.mktemp("dagger")
+    r = DaggerRunner(tiny(dagger={**TINY["dagger"], "iterations": 2}), out)
+    r.learn()
+    r.close()
+    return out / "policy.pt"
+
+
+def ppo_cfg(init, method="ours", **ppo):
+    return tiny(method=method, stage="ppo", ppo={**TINY_PPO, "init": str(init), **ppo})
+
+
+def _state(path, key):
+    from hiddenkin.learning.runner import load_checkpoint
+
+    return load_checkpoint(path)[key]
+
+
+def test_reward_pays_the_configured_interaction_term():
+    from hiddenkin.envs.config import RewardConfig
+
+    task = RewardConfig()
+    w, scale = reward_weights(preset("cpu"), task)
+    assert w["info_gain"] == 0.1 and scale is None  # dagger: logged, not optimised
+    for signal, standardised in (("info_gain", True), ("kl", True), ("dq", False)):
+        cfg = preset("cpu", stage="ppo", ppo={"info_signal": signal, "info_weight": 0.2})
+        w, scale = reward_weights(cfg, task)
+        assert w[signal] == 0.2 and (scale is not None) == standardised
+        assert {"rot", "dist", "succ"} <= set(w)
+    w, scale = reward_weights(preset("cpu", stage="ppo", ppo={"info_signal": "none"}), task)
+    assert set(w) == {"rot", "dist", "succ"} and scale is None
+
+
+def test_running_scale_is_the_sample_standard_deviation():
+    rng = np.random.default_rng(0)
+    x = rng.normal(2.0, 3.0, 500)
+    s = RunningScale()
+    for chunk in np.array_split(x, 7):
+        s.update(np.append(chunk, np.nan))  # non-finite values are skipped
+    assert math.isclose(s.std, float(np.std(x, ddof=1)), rel_tol=1e-9)
+    t = RunningScale()
+    t.load_state_dict(s.state_dict())
+    assert t.std == s.std
+    assert RunningScale().std == 1.0  # nothing seen yet: paid as it is
+
+
+def test_ppo_config_is_checked():
+    with pytest.raises(ValueError, match="info_signal"):
+        PPOConfig(info_signal="surprise")
+    with pytest.raises(ValueError, match="info_weight"):
+        PPOConfig(info_weight=float("nan"))
+    with pytest.raises(ValueError, match="stage"):
+        preset("cpu", stage="rl")
+
+
+def test_warm_up_trains_the_critic_only_then_the_actor_moves(student, tmp_path):
+    from hiddenkin.learning.runner import PPORunner
+
+    r = PPORunner(ppo_cfg(student, iterations=2, save_interval=1), tmp_path / "run")
+    params = dict(r.alg.get_policy().named_parameters())
+    init = {k: v.detach().clone() for k, v in params.items()}
+    loaded = _state(student, "student_state_dict")
+    assert all(torch.equal(loaded[k], v) for k, v in init.items())  # the actor is the student
+    r.learn(iterations=1)
+    for k, v in init.items():  # warm-up: its weights stay (its input statistics run on)
+        assert torch.equal(params[k].detach(), v), k
+    critic0 = {k: v.clone() for k, v in r.alg._raw_critic.state_dict().items()}
+    r.learn(iterations=1)
+    assert any(not torch.equal(params[k].detach(), v) for k, v in init.items())
+    assert any(not torch.equal(v, r.alg._raw_critic.state_dict()[k]) for k, v in critic0.items())
+    r.close()
+
+
+def test_ppo_resume_after_a_kill_continues_exactly(student, tmp_path):
+    """4 iterations straight == 2, the process gone, then resumed to 4 (actor, critic)."""
+    from hiddenkin.learning.runner import PPORunner
+
+    straight = PPORunner(ppo_cfg(student), tmp_path / "a")
+    straight.learn()
+    straight.close()
+    first = PPORunner(ppo_cfg(student), tmp_path / "b")
+    first.learn(iterations=2)
+    first.close()
+    del first
+    resumed = PPORunner(ppo_cfg(student), tmp_path / "b", resume=True)
+    assert resumed.iteration == 2
+    resumed.learn()
+    resumed.close()
+    for key in ("actor_state_dict", "critic_state_dict"):
+        a = _state(tmp_path / "a" / "checkpoints" / "last.pt", key)
+        b = _state(tmp_path / "b" / "checkpoints" / "last.pt", key)
+        for k in a:
+            assert torch.equal(a[k], b[k]), (key, k)
+    rows = (tmp_path / "b" / "progress.jsonl").read_text().splitlines()
+    assert len(rows) == 4
+    import json
+
+    last = json.loads(rows[-1])
+    assert math.isfinite(last["reward"]) and math.isfinite(last["teacher_regression"])
+    assert "Reward/info_gain" in last
+
+
+def test_the_fine_tuned_policy_loads_as_a_student(student, tmp_path):
+    from hiddenkin.learning.policy import StudentPolicy
+    from hiddenkin.learning.runner import PPORunner
+
+    r = PPORunner(ppo_cfg(student, iterations=1), tmp_path / "run")
+    r.learn()
+    r.close()
+    pol = StudentPolicy.load(tmp_path / "run" / "policy.pt")
+    assert pol.config.stage == "ppo" and pol.iteration == 1
+
+
+def test_init_must_be_a_student_of_this_run(student, tmp_path):
+    from hiddenkin.learning.runner import PPORunner
+
+    with pytest.raises(ValueError, match="method='ours', this run 'partmanip'"):
+        PPORunner(ppo_cfg(student, method="partmanip"), tmp_path / "a")
+    with pytest.raises(FileNotFoundError):
+        PPORunner(ppo_cfg(tmp_path / "missing.pt"), tmp_path / "b")
+    with pytest.raises(ValueError, match="trains stage 'ppo'"):
+        PPORunner(tiny(), tmp_path / "c")
