@@ -97,3 +97,22 @@ def test_an_occluder_that_reaches_in_does_not_pull_the_registration(motion, boun
     assert np.nanmax(err) * 1000 < bound_mm
     assert np.isfinite(res.points[1:, :, 0]).mean() > 0.1  # still tracked, not all NaN
     assert _estimate(res).type == "prismatic"
+
+
+def test_registration_sigma_is_the_fits_standard_error_floored():
+    """The shared error the tracks file reports is the rigid fit's standard error (inlier
+    RMSE over the root of the inlier count), not the RMSE, which is per-point depth noise;
+    floored at ``TrackConfig.shared_floor``."""
+    from dataclasses import replace
+
+    seq, _ = synthetic_sequence("revolute", total=0.5, frames=5, size=(160, 120))
+    res = track_sequence(seq, MaskFile().segment(seq), CFG)
+    rmse = np.median([r.rmse for r in res.reports if not r.lost])
+    assert res.registration_sigma == pytest.approx(CFG.shared_floor)
+    assert res.registration_sigma < rmse
+    low = replace(CFG, shared_floor=1e-6)
+    res = track_sequence(seq, MaskFile().segment(seq), low)
+    se = np.median([r.rmse / np.sqrt(r.fitness * 600) for r in res.reports if not r.lost])
+    assert res.registration_sigma == pytest.approx(se, rel=1e-6)
+    with pytest.raises(ValueError, match="shared_floor"):
+        TrackConfig(shared_floor=0.0)

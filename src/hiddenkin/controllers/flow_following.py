@@ -132,7 +132,7 @@ class FlowFollowingController(MotionFollower):
             self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
 
     def _shared_error(self, obs: dict[str, np.ndarray]) -> None:
-        """Registered tracks (``obs["registration_sigma"]``, the registrations' inlier RMSE
+        """Registered tracks (``obs["registration_sigma"]``, the registrations' shared error
         so far) carry one error shared by every point of a frame: score them with it as
         ``BeliefConfig.shared_sigma`` unless the configuration sets its own."""
         sigma = obs.get("registration_sigma")

@@ -93,6 +93,12 @@ class TrackConfig:
             the first this many points (0, the default: all). On 12 recorded sequences a
             1000-point cost halved the time again but turned one door's axis 77 deg off
             and typed another prismatic; the registration's prefix changed nothing.
+        shared_floor: the least error shared by a frame's tracks that the tracks file
+            reports (m; :attr:`PartTracker.registration_sigma`): below it the errors
+            that do not average out over the points (depth quantisation, the surface bias
+            of a slanted view, the refinement's steps) dominate the fit's standard error.
+            The sensor's noise at 1 m; it keeps a still part whose registrations carry a
+            sub-millimetre bias ``fixed``.
     """
 
     points: int = 4000
@@ -111,6 +117,7 @@ class TrackConfig:
     max_view_angle: float = 75.0
     register_points: int = 1000
     cost_points: int = 0
+    shared_floor: float = 0.002
 
     def __post_init__(self) -> None:
         if self.points < 3:
@@ -119,7 +126,7 @@ class TrackConfig:
             v = getattr(self, f)
             if v != 0 and v < 10:
                 raise ValueError(f"TrackConfig.{f} must be 0 (all points) or >= 10, got {v}")
-        for f in ("crop_margin", "face_band", "occlusion_tol", "vouch_dist"):
+        for f in ("crop_margin", "face_band", "occlusion_tol", "vouch_dist", "shared_floor"):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TrackConfig.{f} must be > 0")
         if self.pixel_stride < 1:
@@ -164,7 +171,8 @@ class TrackResult:
         object_points: ``(Q, 3)`` the rest of the workspace crop at frame 0 (world).
         handle_pos: ``(3,)`` handle point (world) when a handle pixel was given.
         transforms: ``(T+1, 4, 4)`` camera-frame registrations (frame t from frame 0).
-        registration_sigma: median inlier RMSE of the registrations (m).
+        registration_sigma: the error a frame's tracks share (m;
+            :attr:`PartTracker.registration_sigma`).
         reports: per-frame diagnostics (frames 1..T).
     """
 
@@ -498,9 +506,24 @@ class PartTracker:
 
     @property
     def registration_sigma(self) -> float:
-        """Median inlier RMSE of the registrations so far (m; 0 before any)."""
-        rmses = [r.rmse for r in self.reports if not r.lost and np.isfinite(r.rmse)]
-        return float(np.median(rmses)) if rmses else 0.0
+        """The size of the error every track of a frame shares (m; 0 before any frame):
+        the median over the registered frames of the rigid fit's standard error,
+        ``inlier RMSE / sqrt(inliers)``, floored at ``TrackConfig.shared_floor``.
+
+        The inlier RMSE itself (3-13 mm on recorded doors, mostly depth noise, which is
+        independent per point) overstates it by the square root of the inlier count: the
+        belief scores the shared part of a residual against ``M * shared_sigma^2``, and
+        with the RMSE there a 44 deg door's revolute fit beat a prismatic one by a few nats
+        only and lost to it on 6 of 54 recorded doors."""
+        m = len(self.src)
+        errs = [
+            r.rmse / np.sqrt(max(r.fitness * m, 1.0))
+            for r in self.reports
+            if not r.lost and np.isfinite(r.rmse)
+        ]
+        if not errs:
+            return 0.0
+        return float(max(np.median(errs), self.cfg.shared_floor))
 
     def result(self, handle_pixel: tuple[int, int] | None = None) -> TrackResult:
         """The tracks of every frame stepped so far."""
