@@ -49,7 +49,11 @@ RESULTS = SHIPPED_POLICY.parents[4] / "results" / "manipulation_cpu"
         "partmanip_s1",
         "partmanip_s2",
         "nap-wo-post_s0",
+        "nap-wo-post_s1",
+        "nap-wo-post_s2",
         "obs-flow_s0",
+        "obs-flow_s1",
+        "obs-flow_s2",
     ],
 )
 def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
@@ -64,3 +68,22 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
     assert (cfg.method, cfg.seed, cfg.preset, cfg.env.robot) == (method, int(seed), "cpu", "franka")
     assert pol.iteration == cfg.dagger.iterations == 600
     assert cfg.env.success_hold == 30
+
+
+def test_the_fine_tuned_checkpoint_is_the_ppo_run_it_is_named_after():
+    """``results/manipulation_cpu/ours-ppo_s0.pt``: 200 PPO iterations on the information
+    reward from the shipped student."""
+    path = RESULTS / "ours-ppo_s0.pt"
+    if not path.parent.is_dir():
+        pytest.skip("not a source checkout")
+    pol = StudentPolicy.load(path)
+    cfg = pol.config
+    assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
+        "ours",
+        "ppo",
+        0,
+        "cpu",
+        "franka",
+    )
+    assert pol.iteration == cfg.ppo.iterations == 200
+    assert (cfg.ppo.init, cfg.ppo.info_signal, cfg.ppo.info_weight) == ("shipped", "info_gain", 0.1)

@@ -1,4 +1,4 @@
-"""The learned policy: belief in the loop, the point-cloud student, DAgger, runs.
+"""The learned policy: belief in the loop, the point-cloud student, DAgger, PPO, runs.
 
 - :mod:`~hiddenkin.learning.actions`: the bounded end-effector delta the policy outputs.
 - :mod:`~hiddenkin.learning.config`: typed run configuration and the ``cpu`` / ``paper``
@@ -7,6 +7,9 @@
   policy's observation O'_t (cloud + flow), as an ``rsl_rl`` ``VecEnv``.
 - :mod:`~hiddenkin.learning.networks`: the PointNet student (Gaussian actor) and critic.
 - :mod:`~hiddenkin.learning.dagger`: DAgger on ``rsl_rl``'s distillation algorithm.
-- :mod:`~hiddenkin.learning.runner`: the training loop, atomic resumable checkpoints.
+- :mod:`~hiddenkin.learning.ppo`: RL fine-tuning on ``rsl_rl``'s PPO with the information
+  reward and the teacher as a regulariser.
+- :mod:`~hiddenkin.learning.runner`: the training loops (DAgger, PPO), atomic resumable
+  checkpoints.
 - :mod:`~hiddenkin.learning.policy`: a trained student as a controller.
 """
