@@ -49,7 +49,7 @@ COMMANDS = {
     "eval": ("hiddenkin.commands.eval", "evaluation: the estimation table and its baselines"),
     "train": (
         "hiddenkin.learning.commands",
-        "train the point-cloud student (DAgger from the teacher)",
+        "train the point-cloud student (DAgger from the teacher, then PPO)",
     ),
     "track": (
         "hiddenkin.commands.perception",
