@@ -70,10 +70,11 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
     assert cfg.env.success_hold == 30
 
 
-def test_the_fine_tuned_checkpoint_is_the_ppo_run_it_is_named_after():
-    """``results/manipulation_cpu/ours-ppo_s0.pt``: 200 PPO iterations on the information
-    reward from the shipped student."""
-    path = RESULTS / "ours-ppo_s0.pt"
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(seed):
+    """``results/manipulation_cpu/ours-ppo_sSEED.pt``: 200 PPO iterations on the
+    information reward from ours' student of the same seed (seed 0: the shipped one)."""
+    path = RESULTS / f"ours-ppo_s{seed}.pt"
     if not path.parent.is_dir():
         pytest.skip("not a source checkout")
     pol = StudentPolicy.load(path)
@@ -81,9 +82,11 @@ def test_the_fine_tuned_checkpoint_is_the_ppo_run_it_is_named_after():
     assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
         "ours",
         "ppo",
-        0,
+        seed,
         "cpu",
         "franka",
     )
     assert pol.iteration == cfg.ppo.iterations == 200
-    assert (cfg.ppo.init, cfg.ppo.info_signal, cfg.ppo.info_weight) == ("shipped", "info_gain", 0.1)
+    assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+    init = "shipped" if seed == 0 else f"ours_s{seed}/policy.pt"
+    assert cfg.ppo.init.endswith(init)
