@@ -9,6 +9,13 @@ import argparse
 __all__ = ["register", "train"]
 
 
+def _given(args: argparse.Namespace, **keys: str) -> dict:
+    """``{config field: value}`` of the flags (``flag_dest=field``) that were given."""
+    return {
+        key: getattr(args, flag) for flag, key in keys.items() if getattr(args, flag) is not None
+    }
+
+
 def train(args: argparse.Namespace) -> int:
     import torch
 
@@ -17,55 +24,46 @@ def train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, int(args.threads)))
     over: dict = {"method": args.method, "seed": args.seed, "stage": args.stage}
-    env: dict = {"robot": args.robot}
-    for flag, key in (
-        ("envs", "num_envs"),
-        ("points", "num_points"),
-        ("max_objects", "max_objects"),
-        ("episode_length", "episode_length"),
-    ):
-        v = getattr(args, flag)
-        if v is not None:
-            env[key] = v
-    over["env"] = env
-    dag: dict = {}
-    for flag, key in (
-        ("iterations", "iterations"),
-        ("steps_per_env", "num_steps_per_env"),
-        ("save_interval", "save_interval"),
-        ("updates", "updates_per_iteration"),
-        ("beta_decay", "beta_decay"),
-        ("buffer", "buffer_size"),
-        ("lr", "learning_rate"),
-    ):
-        v = getattr(args, flag)
-        if v is not None:
-            dag[key] = v
+    over["env"] = {
+        "robot": args.robot,
+        **_given(
+            args,
+            envs="num_envs",
+            points="num_points",
+            max_objects="max_objects",
+            episode_length="episode_length",
+        ),
+    }
+    loop = _given(
+        args,
+        iterations="iterations",
+        steps_per_env="num_steps_per_env",
+        save_interval="save_interval",
+    )
+    ppo_only = _given(
+        args,
+        init="init",
+        info_signal="info_signal",
+        info_weight="info_weight",
+        da_weight="da_weight",
+    )
     if args.stage == "ppo":
-        ppo = {
-            k: v
-            for k, v in dag.items()
-            if k in ("iterations", "num_steps_per_env", "save_interval")
-        }
-        if args.lr is not None:
-            ppo["actor_lr"] = args.lr
-        for flag, key in (
-            ("init", "init"),
-            ("info_signal", "info_signal"),
-            ("info_weight", "info_weight"),
-            ("da_weight", "da_weight"),
-        ):
-            v = getattr(args, flag)
-            if v is not None:
-                ppo[key] = v
-        dag = {}
-        over["ppo"] = ppo
-    elif any(
-        getattr(args, f) is not None for f in ("init", "info_signal", "info_weight", "da_weight")
-    ):
+        over["ppo"] = {**loop, **_given(args, lr="actor_lr"), **ppo_only}
+    elif ppo_only:
         raise ValueError("--init, --info-signal, --info-weight and --da-weight are for --stage ppo")
-    if dag:
-        over["dagger"] = dag
+    else:
+        dag = {
+            **loop,
+            **_given(
+                args,
+                updates="updates_per_iteration",
+                beta_decay="beta_decay",
+                buffer="buffer_size",
+                lr="learning_rate",
+            ),
+        }
+        if dag:
+            over["dagger"] = dag
     if args.particles is not None:
         over["belief"] = {"num_particles": args.particles}
     if args.teacher is not None:

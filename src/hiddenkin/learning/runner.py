@@ -154,6 +154,11 @@ def _git_revision() -> str:
         return "unknown"
 
 
+def _timing(t0: float, t1: float) -> dict[str, float]:
+    """Seconds of an iteration's rollout (``t0`` to ``t1``) and update (``t1`` to now)."""
+    return {"collect_s": round(t1 - t0, 3), "learn_s": round(time.perf_counter() - t1, 3)}
+
+
 def _fmt(s: float) -> str:
     s = int(max(s, 0))
     return f"{s // 3600:d}:{s % 3600 // 60:02d}:{s % 60:02d}"
@@ -219,7 +224,6 @@ class DaggerRunner:
         self._build()
 
     def _build(self) -> None:
-        from hiddenkin.learning.dagger import DAgger
         from hiddenkin.learning.wrapper import BeliefVecEnv
 
         cfg = self.config
@@ -227,17 +231,59 @@ class DaggerRunner:
         self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
         obs = self.env.get_observations()
         self._obs_example = {g: obs[g] for g in ("points", "proprio")}
-        self.rsl_cfg = algorithm_cfg(cfg, self.env.channels)
-        self.alg: DAgger = DAgger.construct_algorithm(obs, self.env, self.rsl_cfg, cfg.device)
+        self.alg = self._make_algorithm(obs)
         self.iteration = 0
-        if self.checkpoint is not None:
-            ck = self.checkpoint
-            self.alg.load(ck)
-            self.alg.buffer.load_state_dict(ck["buffer"])
-            self.iteration = int(ck["iteration"])
-            torch.set_rng_state(ck["torch_rng"])
-            self._truncate_progress(self.iteration)
-            self.env.reset(seed=self._env_seed(self.iteration))
+        if self.checkpoint is None:
+            self._start()
+            return
+        ck = self.checkpoint
+        self._restore(ck)
+        self.iteration = int(ck["iteration"])
+        torch.set_rng_state(ck["torch_rng"])
+        self._truncate_progress(self.iteration)
+        self.env.reset(seed=self._env_seed(self.iteration))
+
+    # -- what a stage changes ----------------------------------------------------------------
+    def _make_algorithm(self, obs):
+        """The stage's ``rsl_rl`` algorithm (``self.rsl_cfg`` is its configuration)."""
+        from hiddenkin.learning.dagger import DAgger
+
+        self.rsl_cfg = algorithm_cfg(self.config, self.env.channels)
+        return DAgger.construct_algorithm(obs, self.env, self.rsl_cfg, self.config.device)
+
+    def _start(self) -> None:
+        """A new run's first state beyond a fresh algorithm (none for DAgger)."""
+
+    def _restore(self, ck: dict) -> None:
+        """The algorithm's state from a resumable checkpoint."""
+        self.alg.load(ck)
+        self.alg.buffer.load_state_dict(ck["buffer"])
+
+    def _resume_state(self) -> dict:
+        """What a resumable checkpoint holds beyond the algorithm's own ``save()``."""
+        return {"buffer": self.alg.buffer.state_dict()}
+
+    def _iterate(self, obs) -> tuple[dict, list]:
+        """One iteration's rollout and update: its metrics and the episodes that ended."""
+        alg, env = self.alg, self.env
+        its_eps: list = []
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            for _ in range(self.config.dagger.num_steps_per_env):
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = env.step(actions)
+                alg.process_env_step(obs, rewards, dones, extras)
+                its_eps += extras["episodes"]
+        t1 = time.perf_counter()
+        loss, stats = alg.update()
+        return {**loss, **stats, **_timing(t0, t1)}, its_eps
+
+    def _status(self, row: dict) -> str:
+        """The stage's part of the progress line."""
+        return (
+            f"loss {row['behavior']:.4f} agree {row['DAgger/teacher_agreement']:.2f} "
+            f"beta {row['DAgger/beta']:.2f}"
+        )
 
     def _truncate_progress(self, iteration: int) -> None:
         """Drop the progress rows of iterations after the checkpoint (a killed run logged
@@ -273,59 +319,48 @@ class DaggerRunner:
         ck = {
             **ck,
             **self.alg.save(),
-            "format": RESUME_FORMAT,
-            "buffer": self.alg.buffer.state_dict(),
+            "format": self.resume_format,
+            **self._resume_state(),
             "torch_rng": torch.get_rng_state(),
         }
         save_atomic(ck, self.out / "checkpoints" / "last.pt")
 
     # -- the loop --------------------------------------------------------------------------
     def learn(self, iterations: int | None = None) -> dict:
-        """Run until ``config.dagger.iterations`` (or ``iterations`` more) are done.
+        """Run until the stage's iteration budget (or ``iterations`` more) is done.
 
         Returns:
             The last iteration's metrics.
         """
         from torch.utils.tensorboard import SummaryWriter
 
-        d = self.config.dagger
+        save_interval = getattr(self.config, self.stage_field).save_interval
         stop = self.config.iterations if iterations is None else self.iteration + int(iterations)
         writer = SummaryWriter(str(self.out / "tb"), purge_step=self.iteration)
-        alg, env = self.alg, self.env
+        env = self.env
         t_start, it_start = time.perf_counter(), self.iteration
         last: dict = {}
         episodes: list = []
         try:
             while self.iteration < stop:
-                if self.iteration % d.save_interval == 0:
+                if self.iteration % save_interval == 0:
                     if self.iteration > it_start or self.checkpoint is None:
                         env.reset(seed=self._env_seed(self.iteration))
                     self.save()
                 obs = env.get_observations()
-                alg.train_mode()
-                t0 = time.perf_counter()
-                its_eps: list = []
-                with torch.inference_mode():
-                    for _ in range(d.num_steps_per_env):
-                        actions = alg.act(obs)
-                        obs, rewards, dones, extras = env.step(actions)
-                        alg.process_env_step(obs, rewards, dones, extras)
-                        its_eps += extras["episodes"]
-                t1 = time.perf_counter()
-                loss, stats = alg.update()
-                t2 = time.perf_counter()
+                self.alg.train_mode()
+                metrics, its_eps = self._iterate(obs)
                 self.iteration += 1
                 episodes = (episodes + its_eps)[-100:]
+                timing = {k: metrics.pop(k) for k in ("collect_s", "learn_s")}
                 last = {
                     "iteration": self.iteration,
-                    **loss,
-                    **stats,
+                    **metrics,
                     "episodes": len(its_eps),
                     "success_recent": float(np.mean([e.success for e in episodes]))
                     if episodes
                     else None,
-                    "collect_s": round(t1 - t0, 3),
-                    "learn_s": round(t2 - t1, 3),
+                    **timing,
                 }
                 self._log(writer, last, its_eps)
                 self._progress(last, t_start, it_start, stop)
@@ -353,12 +388,13 @@ class DaggerRunner:
         el = time.perf_counter() - t0
         eta = el / max(done, 1) * (stop - self.iteration)
         succ = row["success_recent"]
+        label = self.config.method + ("" if self.stage == "dagger" else f"/{self.stage}")
         line = (
-            f"[{self.config.method}] it {self.iteration}/{stop} {_fmt(el)}<{_fmt(eta)} "
-            f"loss {row['behavior']:.4f} agree {row['DAgger/teacher_agreement']:.2f} "
-            f"beta {row['DAgger/beta']:.2f} success(100 eps) "
-            f"{'-' if succ is None else f'{succ:.2f}'}"
+            f"[{label}] it {self.iteration}/{stop} {_fmt(el)}<{_fmt(eta)} "
+            f"{self._status(row)} success(100 eps) {'-' if succ is None else f'{succ:.2f}'}"
         )
+        if row.get("Optimizer/actor_lr", 1.0) == 0:
+            line += " (critic warm-up)"
         end = "\r" if getattr(self.stream, "isatty", lambda: False)() else "\n"
         print(line, end=end, file=self.stream, flush=True)
 
@@ -438,29 +474,14 @@ class PPORunner(DaggerRunner):
     stage_field = "ppo"
     stage = "ppo"
 
-    def _build(self) -> None:
+    def _make_algorithm(self, obs):
         from hiddenkin.learning.ppo import InfoPPO
-        from hiddenkin.learning.wrapper import BeliefVecEnv
 
-        cfg = self.config
-        torch.manual_seed(cfg.seed)
-        self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
-        obs = self.env.get_observations()
-        self._obs_example = {g: obs[g] for g in ("points", "proprio")}
-        self.rsl_cfg = ppo_algorithm_cfg(cfg, self.env.channels)
-        self.alg: InfoPPO = InfoPPO.construct_algorithm(obs, self.env, self.rsl_cfg, cfg.device)
-        self.iteration = 0
-        if self.checkpoint is not None:
-            ck = self.checkpoint
-            self.alg.load(ck, None, True)
-            if self.env.info_scale is not None and ck.get("info_scale"):
-                self.env.info_scale.load_state_dict(ck["info_scale"])
-            self.iteration = int(ck["iteration"])
-            torch.set_rng_state(ck["torch_rng"])
-            self._truncate_progress(self.iteration)
-            self.env.reset(seed=self._env_seed(self.iteration))
-            return
-        path, init = _init_policy(cfg)
+        self.rsl_cfg = ppo_algorithm_cfg(self.config, self.env.channels)
+        return InfoPPO.construct_algorithm(obs, self.env, self.rsl_cfg, self.config.device)
+
+    def _start(self) -> None:
+        path, init = _init_policy(self.config)
         try:
             self.alg.get_policy().load_state_dict(init["student_state_dict"])
         except RuntimeError as e:
@@ -469,97 +490,47 @@ class PPORunner(DaggerRunner):
         meta["init"] = {"path": str(path), "iteration": int(init.get("iteration", 0))}
         (self.out / "meta.json").write_text(json.dumps(meta, indent=2))
 
-    def save(self) -> None:
-        ck = self._policy_dict()
-        save_atomic(ck, self.out / "policy.pt")
+    def _restore(self, ck: dict) -> None:
+        self.alg.load(ck, None, True)
+        if self.env.info_scale is not None and ck.get("info_scale"):
+            self.env.info_scale.load_state_dict(ck["info_scale"])
+
+    def _resume_state(self) -> dict:
         scale = self.env.info_scale
-        ck = {
-            **ck,
-            **self.alg.save(),
-            "format": PPO_RESUME_FORMAT,
-            "info_scale": scale.state_dict() if scale is not None else {},
-            "torch_rng": torch.get_rng_state(),
-        }
-        save_atomic(ck, self.out / "checkpoints" / "last.pt")
+        return {"info_scale": scale.state_dict() if scale is not None else {}}
 
-    def learn(self, iterations: int | None = None) -> dict:
-        """Run until ``config.ppo.iterations`` (or ``iterations`` more) are done.
-
-        Returns:
-            The last iteration's metrics.
-        """
-        from torch.utils.tensorboard import SummaryWriter
-
-        p = self.config.ppo
-        stop = self.config.iterations if iterations is None else self.iteration + int(iterations)
-        writer = SummaryWriter(str(self.out / "tb"), purge_step=self.iteration)
+    def _iterate(self, obs) -> tuple[dict, list]:
         alg, env = self.alg, self.env
-        t_start, it_start = time.perf_counter(), self.iteration
-        last: dict = {}
-        episodes: list = []
-        try:
-            while self.iteration < stop:
-                if self.iteration % p.save_interval == 0:
-                    if self.iteration > it_start or self.checkpoint is None:
-                        env.reset(seed=self._env_seed(self.iteration))
-                    self.save()
-                obs = env.get_observations()
-                alg.train_mode()
-                t0 = time.perf_counter()
-                its_eps: list = []
-                reward_sum = 0.0
-                terms: dict[str, float] = {}
-                with torch.inference_mode():
-                    for _ in range(p.num_steps_per_env):
-                        actions = alg.act(obs)
-                        obs, rewards, dones, extras = env.step(actions)
-                        alg.process_env_step(obs, rewards, dones, extras)
-                        its_eps += extras["episodes"]
-                        reward_sum += float(rewards.mean())
-                        for k, v in extras["terms"].items():
-                            terms[k] = terms.get(k, 0.0) + float(np.mean(v))
-                    alg.compute_returns(obs)
-                t1 = time.perf_counter()
-                loss, stats = alg.update()
-                t2 = time.perf_counter()
-                self.iteration += 1
-                episodes = (episodes + its_eps)[-100:]
-                n = p.num_steps_per_env
-                last = {
-                    "iteration": self.iteration,
-                    **{k: float(v) for k, v in loss.items()},
-                    **stats,
-                    "reward": reward_sum / n,
-                    **{f"Reward/{k}": v / n for k, v in terms.items()},
-                    "episodes": len(its_eps),
-                    "success_recent": float(np.mean([e.success for e in episodes]))
-                    if episodes
-                    else None,
-                    "collect_s": round(t1 - t0, 3),
-                    "learn_s": round(t2 - t1, 3),
-                }
-                self._log(writer, last, its_eps)
-                self._progress(last, t_start, it_start, stop)
-            self.save()
-        finally:
-            writer.close()
-            print(file=self.stream)
-        return last
+        n = self.config.ppo.num_steps_per_env
+        its_eps: list = []
+        reward_sum = 0.0
+        terms: dict[str, float] = {}
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            for _ in range(n):
+                actions = alg.act(obs)
+                obs, rewards, dones, extras = env.step(actions)
+                alg.process_env_step(obs, rewards, dones, extras)
+                its_eps += extras["episodes"]
+                reward_sum += float(rewards.mean())
+                for k, v in extras["terms"].items():
+                    terms[k] = terms.get(k, 0.0) + float(np.mean(v))
+            alg.compute_returns(obs)
+        t1 = time.perf_counter()
+        loss, stats = alg.update()
+        return {
+            **{k: float(v) for k, v in loss.items()},
+            **stats,
+            "reward": reward_sum / n,
+            **{f"Reward/{k}": v / n for k, v in terms.items()},
+            **_timing(t0, t1),
+        }, its_eps
 
-    def _progress(self, row: dict, t0: float, it0: int, stop: int) -> None:
-        done = self.iteration - it0
-        el = time.perf_counter() - t0
-        eta = el / max(done, 1) * (stop - self.iteration)
-        succ = row["success_recent"]
-        warm = " (critic warm-up)" if row.get("Optimizer/actor_lr", 1.0) == 0 else ""
-        line = (
-            f"[{self.config.method}/ppo] it {self.iteration}/{stop} {_fmt(el)}<{_fmt(eta)} "
+    def _status(self, row: dict) -> str:
+        return (
             f"reward {row['reward']:.3f} info {row.get('Reward/info_gain', 0.0):+.3f} "
-            f"value {row.get('value', row.get('value_function', float('nan'))):.3f} "
-            f"success(100 eps) {'-' if succ is None else f'{succ:.2f}'}{warm}"
+            f"value {row.get('value', float('nan')):.3f}"
         )
-        end = "\r" if getattr(self.stream, "isatty", lambda: False)() else "\n"
-        print(line, end=end, file=self.stream, flush=True)
 
 
 def make_runner(config: TrainConfig, out: str | Path, **kw) -> DaggerRunner:

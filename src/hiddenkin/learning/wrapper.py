@@ -127,20 +127,24 @@ class EpisodeRecord:
 
 
 class RunningScale:
-    """Running standard deviation of a stream of values (Welford), with a floor."""
+    """Running standard deviation of a stream of values, with a floor."""
 
     def __init__(self, floor: float = 1e-3) -> None:
         self.floor = float(floor)
         self.count, self.mean, self.m2 = 0, 0.0, 0.0
 
     def update(self, values: np.ndarray) -> None:
-        for v in np.asarray(values, np.float64).ravel():
-            if not math.isfinite(v):
-                continue
-            self.count += 1
-            d = v - self.mean
-            self.mean += d / self.count
-            self.m2 += d * (v - self.mean)
+        """Fold a batch in (the finite values; Chan et al.'s merge of two moments)."""
+        v = np.asarray(values, np.float64).ravel()
+        v = v[np.isfinite(v)]
+        if not len(v):
+            return
+        n, m = len(v), float(v.mean())
+        total = self.count + n
+        d = m - self.mean
+        self.m2 += float(((v - m) ** 2).sum()) + d * d * self.count * n / total
+        self.mean += d * n / total
+        self.count = total
 
     @property
     def std(self) -> float:
@@ -165,7 +169,7 @@ def reward_weights(
     ``task_reward`` is the environment's ``RewardConfig``."""
     task = term_weights(task_reward)
     if config.stage != "ppo":
-        return {**task, "info_gain": 0.1}, None
+        return {**task, "info_gain": config.ppo.info_weight}, None
     p = config.ppo
     if p.info_signal == "none" or p.info_weight == 0:
         return task, None
