@@ -153,3 +153,23 @@ def test_init_must_be_a_student_of_this_run(student, tmp_path):
         PPORunner(ppo_cfg(tmp_path / "missing.pt"), tmp_path / "b")
     with pytest.raises(ValueError, match="trains stage 'ppo'"):
         PPORunner(tiny(), tmp_path / "c")
+
+
+def test_a_run_that_pays_the_kl_computes_it():
+    """``--info-signal kl`` pays the KL between consecutive beliefs even though the
+    belief settings leave its (costly) report off; a run that does not pay it skips it."""
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    long = {"env": {**TINY["env"], "episode_length": 120}}  # the hand reaches the part
+    kl_cfg = tiny(stage="ppo", ppo={**TINY_PPO, "info_signal": "kl"}, **long)
+    assert not kl_cfg.belief.report_kl
+    env = BeliefVecEnv(kl_cfg, seed=1, teacher="scripted")
+    assert BeliefVecEnv(tiny(stage="ppo", ppo=TINY_PPO), seed=1)._wants_kl is False
+    td, paid = env.get_observations(), 0.0
+    for _ in range(120):
+        td, rew, _, extras = env.step(td["teacher"])
+        kl = np.asarray(extras["terms"]["kl"])
+        assert np.all(np.isfinite(kl)) and torch.isfinite(rew).all()
+        paid += float(np.abs(kl).sum())
+    assert paid > 0
+    env.close()

@@ -155,7 +155,8 @@ class BeliefSettings:
     """Also compute the KL between consecutive beliefs every step (the ``kl`` term of the
     reward ablation). Off by default: on particle sets it costs about 2.4 ms per
     environment and step (K = 100), as much as the environment step, and DAgger does not
-    use it."""
+    use it. A PPO run that pays it (``PPOConfig.info_signal = "kl"``) computes it
+    whatever this says."""
 
     def __post_init__(self) -> None:
         _count("BeliefSettings.num_particles", self.num_particles, 2)

@@ -295,6 +295,9 @@ class BeliefVecEnv(_RslVecEnv):
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
+        # the KL between consecutive beliefs costs as much as the env step: computed when
+        # asked for or when the reward pays it
+        self._wants_kl = bool(config.belief.report_kl or self.reward_weights.get("kl", 0.0) > 0)
 
     # -- rsl-rl VecEnv -----------------------------------------------------------------
     @property
@@ -360,7 +363,7 @@ class BeliefVecEnv(_RslVecEnv):
             h_after = self.belief.hypotheses
             ent = self.belief.entropy()
             gain = (h_prev_entropy - ent).numpy()
-            if self.config.belief.report_kl and h_after is not h_before:
+            if self._wants_kl and h_after is not h_before:
                 kl = belief_kl(h_before, h_after).numpy()
         else:
             ent = torch.zeros(self.num_envs, dtype=_DT)
