@@ -141,3 +141,57 @@ def test_one_checkpoint_per_seed(tmp_path, tiny_policy, capsys):
     bad = base + ["--seeds", "2", "--checkpoint", f"ours={tiny_policy},{tiny_policy},{tiny_policy}"]
     assert main(bad) == 2
     assert "names 3 checkpoints" in capsys.readouterr().err
+
+
+def test_a_variant_row_is_another_training_of_a_learned_row(tmp_path, tiny_policy, capsys):
+    out = tmp_path / "manip"
+    base = ["eval", "manipulation", "--split", "train_drawer", "--seeds", "1", "--limit", "1"]
+    base += ["--robot", "gripper", "--steps", "6", "--out", str(out)]
+    args = base + ["--methods", "ours,ours@ppo-dq"]
+    args += ["--checkpoint", f"ours={tiny_policy}", "--checkpoint", f"ours@ppo-dq={tiny_policy}"]
+    assert main(args) == 0
+    recs = mt.collect_rows(out)
+    assert {r["row"] for r in recs} == {"ours", "ours@ppo-dq"}
+    for r in recs:  # each episode's summed signals, the KL included
+        assert set(r["returns"]) == {"info_gain", "kl", "dq"}
+        assert all(isinstance(v, float) for v in r["returns"].values())
+    md = (out / "table.md").read_text()
+    assert "| Ours |" in md and "| Ours [ppo-dq] |" in md
+    assert md.index("| Ours |") < md.index("| Ours [ppo-dq] |")
+    # a variant needs its own checkpoint; a variant of a scripted row, or a bad name, is refused
+    assert main(base + ["--methods", "ours@x"]) == 2
+    assert "--checkpoint ours@x=PATH" in capsys.readouterr().err
+    for bad in ("wang@x", "ours@a b", "ours@"):
+        with pytest.raises(ValueError, match="bad row"):
+            mt.check_row(bad)
+    with pytest.raises(ValueError, match="unknown method"):
+        mt.check_row("nope@x")
+    assert mt.label("nap-wo-post@long") == "NAP w/o post. [long]"
+
+
+def _door(score: dict, err: float) -> dict:
+    return {"true": {"type": "revolute"}, "returns": score, "estimate": {}, "axis_err_deg": err}
+
+
+def test_reward_alignment_ranks_episodes_by_each_signal():
+    """40 door episodes: a high summed entropy drop goes with a good axis, the KL the
+    other way round, the opening not at all (it is constant)."""
+    recs = []
+    for i in range(40):
+        good = i >= 20
+        score = {"info_gain": float(i), "kl": float(-i), "dq": 0.0}
+        recs.append(_door(score, 2.0 if good else 40.0))
+    recs.append({**_door({"info_gain": 99.0}, 1.0), "true": {"type": "prismatic"}})  # not a door
+    al = mt.reward_alignment(recs)
+    assert set(al) == {"info_gain", "kl"}  # a signal that is never nonzero says nothing
+    assert al["info_gain"]["episodes"] == 40
+    assert al["info_gain"]["low"] == 1.0 and al["info_gain"]["high"] == 0.0
+    assert al["kl"]["low"] == 0.0 and al["kl"]["high"] == 1.0
+    lo, hi = al["info_gain"]["low_ci"]
+    assert lo <= 1.0 <= hi
+    # a missing estimate (NaN axis error) counts as a bad one
+    recs = [_door({"info_gain": float(i)}, float("nan") if i > 30 else 1.0) for i in range(40)]
+    assert mt.reward_alignment(recs)["info_gain"]["high"] > 0.8
+    assert mt.reward_alignment(recs[:7]) == {}  # too few episodes
+    md = mt.alignment_markdown(mt.reward_alignment(recs))
+    assert "sum Delta H" in md and "| 40 |" in md

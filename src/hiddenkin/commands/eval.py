@@ -417,8 +417,9 @@ def run_manipulation(
     stream = stream if stream is not None else sys.stdout
     checkpoints = dict(checkpoints or {})
     for r in rows:
-        if r not in mt.ROWS:
-            raise ValueError(f"unknown method {r!r}; choose from {', '.join(mt.ROWS)}")
+        mt.check_row(r)
+        if "@" in r and r not in checkpoints:
+            raise ValueError(f"--checkpoint {r}=PATH is needed for the variant row {r!r}")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     t_train = 0.0
@@ -586,7 +587,8 @@ def register(subparsers) -> None:
         "--methods",
         default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours",
         help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
-        "nap-wo-post, obs-flow, ours",
+        "nap-wo-post, obs-flow, ours; a learned row's other training as METHOD@NAME "
+        "(e.g. ours@ppo-dq, with --checkpoint ours@ppo-dq=PATH[,PATH...])",
     )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
     m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")

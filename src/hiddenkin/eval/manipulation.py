@@ -6,7 +6,10 @@ Rows (paper Table "Manipulation success rate", plus an upper bound):
 - ``flow-following``: the belief-driven flow-following controller (no learning);
 - ``wang``, ``hsaur``, ``akm``: the baselines, each with its own controller;
 - ``partmanip``, ``nap-wo-post``, ``obs-flow``, ``ours``: the point-cloud student of each
-  flow variant, from checkpoints (``ours`` defaults to the shipped one).
+  flow variant, from checkpoints (``ours`` defaults to the shipped one);
+- ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
+  student fine-tuned with the ``dq`` reward), always from ``--checkpoint METHOD@NAME=...``;
+  the reward ablation is a table of such rows.
 
 Every row runs on the same objects, robot and step budget. Columns: door train / val,
 drawer train / val, ArticuRiddle (its doors and drawers together); success is the paper's
@@ -20,14 +23,16 @@ episode is seeded by its object's name and the evaluation seed alone.
 Outputs in ``OUT``: ``table.md`` / ``table.tex`` (success, mean +- std over seeds),
 ``estimation.md`` (the belief's final estimate on the same episodes: type accuracy,
 ASR_10, ASR_20), ``failures.md`` (why episodes failed: fault, never moved, moved but
-short) and ``opening.png`` (median opening against the step over the objects,
-bootstrap 95% bands).
+short), ``opening.png`` (median opening against the step over the objects,
+bootstrap 95% bands) and, where the ``ours`` rows' episodes recorded their summed
+interaction signals, ``alignment.md`` / ``alignment.png`` (:func:`reward_alignment`).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -41,15 +46,19 @@ __all__ = [
     "LEARNED",
     "SCRIPTED",
     "episode_seed",
+    "base_method",
+    "label",
     "manip_parts",
     "run_learned",
     "run_scripted",
+    "check_row",
     "collect_rows",
     "success_cells",
     "to_markdown",
     "to_latex",
     "plot_opening",
     "failure_breakdown",
+    "reward_alignment",
     "write_outputs",
 ]
 
@@ -83,6 +92,31 @@ COLUMNS = (
     ("riddle", "riddle"),
 )
 COLUMN_LABELS = ("Door train", "Door val", "Drawer train", "Drawer val", "ArticuRiddle")
+
+
+def base_method(row: str) -> str:
+    """The method of a row: ``ours@ppo-dq`` is an ``ours`` student (``ours`` itself)."""
+    return row.split("@", 1)[0]
+
+
+def label(row: str) -> str:
+    """A row's name in the tables: ``Ours``, ``Ours [ppo-dq]``."""
+    base, _, variant = row.partition("@")
+    name = LABELS.get(base, base)
+    return f"{name} [{variant}]" if variant else name
+
+
+def check_row(row: str) -> None:
+    """Raise ``ValueError`` unless ``row`` is a row of the table or a learned row's
+    variant (``METHOD@NAME``, ``NAME`` of letters, digits, ``-``, ``_``, ``.``)."""
+    base, at, variant = row.partition("@")
+    if base not in ROWS:
+        raise ValueError(f"unknown method {row!r}; choose from {', '.join(ROWS)}")
+    if at and (base not in LEARNED or not re.fullmatch(r"[A-Za-z0-9._-]+", variant)):
+        raise ValueError(
+            f"bad row {row!r}: a variant is LEARNED@NAME (NAME of letters, digits, '-', '_', "
+            f"'.'), LEARNED one of {', '.join(LEARNED)}"
+        )
 
 
 def episode_seed(name: str, seed: int) -> int:
@@ -160,8 +194,10 @@ def run_learned(
 
     policy = StudentPolicy.load(checkpoint)
     cfg = policy.config
-    if cfg.method != row:
-        raise ValueError(f"checkpoint {checkpoint} is a {cfg.method!r} policy, not {row!r}")
+    if cfg.method != base_method(row):
+        raise ValueError(
+            f"checkpoint {checkpoint} is a {cfg.method!r} policy, not {base_method(row)!r}"
+        )
     if cfg.env.robot != robot:
         raise ValueError(
             f"checkpoint {checkpoint} was trained with the {cfg.env.robot}, not the {robot}"
@@ -178,7 +214,9 @@ def run_learned(
     env_cfg = dataclasses.replace(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
-    cfg = dataclasses.replace(cfg, env=env_cfg, device="cpu")
+    # the KL between consecutive beliefs too: each episode's summed signals are recorded
+    belief = dataclasses.replace(cfg.belief, report_kl=True)
+    cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
     try:
         for start in range(0, len(todo), n):
@@ -229,6 +267,7 @@ def run_learned(
                         "checkpoint": str(checkpoint),
                         "iteration": policy.iteration,
                         "wall_s": round(wall, 3),
+                        "returns": r.returns,
                         "per_step": {"q": r.q_trace},
                     },
                 )
@@ -266,7 +305,8 @@ def success_cells(recs: list[dict]) -> dict[tuple[str, tuple[str, str]], tuple]:
 
 def _rows(cells: dict) -> list[str]:
     present = {k[0] for k in cells}
-    return [r for r in ROWS if r in present] + sorted(present - set(ROWS))
+    order = {r: i for i, r in enumerate(ROWS)}
+    return sorted(present, key=lambda r: (order.get(base_method(r), len(order)), r))
 
 
 def to_markdown(cells: dict) -> str:
@@ -287,12 +327,12 @@ def to_markdown(cells: dict) -> str:
             # one seed has no spread to show
             txt = f"{cell[0]:.1f}" if cell[2] == 1 else f"{cell[0]:.1f} ± {cell[1]:.1f}"
             vals.append(f"**{txt}**" if r != "expert" and cell[0] == best[c] else txt)
-        lines.append(f"| {LABELS.get(r, r)} | " + " | ".join(vals) + " |")
+        lines.append(f"| {label(r)} | " + " | ".join(vals) + " |")
     eps = sorted({c[3] for c in cells.values()})
     per_row = []
     for r in rows:
         n = sorted({cells[(r, c)][2] for c in COLUMNS if (r, c) in cells})
-        per_row.append(f"{LABELS.get(r, r)} {'/'.join(map(str, n))}")
+        per_row.append(f"{label(r)} {'/'.join(map(str, n))}")
     lines += [
         "",
         f"Success rate (%, door > 30 deg, drawer > 0.2 m at the end of the episode), "
@@ -327,7 +367,7 @@ def to_latex(cells: dict) -> str:
         for c in COLUMNS:
             cell = cells.get((r, c))
             vals.append("--" if cell is None else rf"{cell[0]:.1f}$\pm${cell[1]:.1f}")
-        out.append(LABELS.get(r, r).replace("*", r"$^*$") + " & " + " & ".join(vals) + r" \\")
+        out.append(label(r).replace("*", r"$^*$") + " & " + " & ".join(vals) + r" \\")
     out += [r"\bottomrule", r"\end{tabular*}", r"\end{table}"]
     return "\n".join(out) + "\n"
 
@@ -371,7 +411,7 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
                 x[i, len(q) :] = q[-1] if q else np.nan  # an episode that stopped holds
             med, lo, hi = _bootstrap_median(x * scale, rng)
             steps = np.arange(1, t + 1)
-            ax.plot(steps, med, label=LABELS.get(row, row))
+            ax.plot(steps, med, label=label(row))
             ax.fill_between(steps, lo, hi, alpha=0.2)
             drew = True
         ax.axhline(thr, ls="--", c="k", lw=1)
@@ -388,6 +428,111 @@ def plot_opening(recs: list[dict], path: str | Path) -> Path | None:
     for ax in axes:
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+ALIGNMENT_SIGNALS = {"info_gain": "sum Delta H", "kl": "sum KL", "dq": "sum delta q"}
+"""The summed signals the reward-alignment check ranks episodes by, with their names."""
+
+
+def reward_alignment(
+    recs: list[dict], jtype: str = "revolute", threshold_deg: float = 10.0, n_boot: int = 1000
+) -> dict[str, dict[str, Any]]:
+    """How well each interaction signal's episode return predicts the final estimate
+    (paper Fig. "Reward alignment", top): the episodes of ``jtype`` parts that carry
+    summed signals (``returns``) and a final estimate are ranked by each signal's
+    return, and the fraction whose final axis error exceeds ``threshold_deg`` is taken
+    in the lowest- and in the highest-scoring quarter, with bootstrap 95% intervals
+    over the episodes. None of the signals reads the axis error, so a signal whose
+    high-return quarter holds fewer bad estimates rewards what the belief is for.
+
+    Returns:
+        ``{signal: {"episodes", "low", "low_ci", "high", "high_ci"}}`` (fractions in
+        [0, 1]); a signal with fewer than 8 episodes, or never nonzero, is left out.
+    """
+    eps = [
+        r
+        for r in recs
+        if r["true"]["type"] == jtype and r.get("returns") and r.get("estimate") is not None
+    ]
+    out: dict[str, dict[str, Any]] = {}
+    rng = np.random.default_rng(0)
+    for sig in ALIGNMENT_SIGNALS:
+        score = np.array([float(r["returns"].get(sig, np.nan)) for r in eps])
+        err = np.array(
+            [np.nan if r.get("axis_err_deg") is None else float(r["axis_err_deg"]) for r in eps]
+        )
+        ok = np.isfinite(score)
+        score, bad = score[ok], ~(err[ok] <= threshold_deg)  # no estimate counts as bad
+        if len(score) < 8 or not np.any(score != 0):
+            continue
+        order = np.argsort(score, kind="stable")
+        q = len(order) // 4
+        res: dict[str, Any] = {"episodes": int(len(score))}
+        for name, idx in (("low", order[:q]), ("high", order[-q:])):
+            b = bad[idx].astype(float)
+            boots = b[rng.integers(0, len(b), (n_boot, len(b)))].mean(1)
+            res[name] = float(b.mean())
+            res[f"{name}_ci"] = (
+                float(np.percentile(boots, 2.5)),
+                float(np.percentile(boots, 97.5)),
+            )
+        out[sig] = res
+    return out
+
+
+def alignment_markdown(al: dict[str, dict[str, Any]], threshold_deg: float = 10.0) -> str:
+    """The reward-alignment figures as a table."""
+    lines = [
+        f"Fraction of door episodes whose final axis error exceeds {threshold_deg:g} deg, in "
+        "the quarter of episodes each signal's return ranks lowest and highest (bootstrap "
+        "95% intervals over episodes).",
+        "",
+        "| Signal | episodes | lowest quarter | highest quarter |",
+        "|---|---|---|---|",
+    ]
+    for sig, r in al.items():
+        lo, hi = r["low_ci"], r["high_ci"]
+        lines.append(
+            f"| {ALIGNMENT_SIGNALS[sig]} | {r['episodes']} | {r['low']:.2f} [{lo[0]:.2f}, "
+            f"{lo[1]:.2f}] | {r['high']:.2f} [{hi[0]:.2f}, {hi[1]:.2f}] |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def plot_alignment(al: dict[str, dict[str, Any]], path: str | Path, threshold_deg: float = 10.0):
+    """Bars of :func:`reward_alignment`: lowest quarter hatched, highest solid."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not al:
+        return None
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    x = np.arange(len(al))
+    for dx, part, kw in ((-0.2, "low", {"hatch": "//", "fill": False}), (0.2, "high", {})):
+        vals = np.array([al[s][part] for s in al])
+        ci = np.array([al[s][f"{part}_ci"] for s in al]).T
+        ax.bar(
+            x + dx,
+            vals,
+            0.4,
+            yerr=[vals - ci[0], ci[1] - vals],
+            capsize=3,
+            label=f"{'lowest' if part == 'low' else 'highest'}-scoring quarter",
+            edgecolor="C0",
+            color="C0",
+            **kw,
+        )
+    ax.set_xticks(x, [ALIGNMENT_SIGNALS[s] for s in al])
+    ax.set_ylim(0, 1)
+    ax.set_ylabel(f"fraction with axis error > {threshold_deg:g} deg")
+    ax.set_title("doors: episode return against the final estimate")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -420,7 +565,7 @@ def failure_breakdown(recs: list[dict]) -> str:
         )
         short = n - ok - fault - never
         cells = " | ".join(f"{100.0 * k / max(n, 1):.0f}%" for k in (ok, fault, never, short))
-        lines.append(f"| {LABELS.get(row, row)} | {n} | {cells} |")
+        lines.append(f"| {label(row)} | {n} | {cells} |")
     return "\n".join(lines) + "\n"
 
 
@@ -438,8 +583,7 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     est = [
         {
             **r,
-            "method": LABELS.get(r["row"], r["row"])
-            + (" (student)" if r["row"] in LEARNED else ""),
+            "method": label(r["row"]) + (" (student)" if base_method(r["row"]) in LEARNED else ""),
         }
         for r in recs
         if r["row"] != "expert"
@@ -450,6 +594,12 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     )
     png = plot_opening(recs, out / "opening.png")
     (out / "failures.md").write_text("Why episodes failed.\n\n" + failure_breakdown(recs))
+    # the reward-alignment check on the learned ``ours`` rows' episodes (those that
+    # recorded their summed signals)
+    al = reward_alignment([r for r in recs if base_method(r["row"]) == "ours"])
+    if al:
+        (out / "alignment.md").write_text(alignment_markdown(al))
+        plot_alignment(al, out / "alignment.png")
     files = {
         "table_md": str(out / "table.md"),
         "table_tex": str(out / "table.tex"),
@@ -458,6 +608,9 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     }
     if png is not None:
         files["opening_png"] = str(png)
+    if al:
+        files["alignment_md"] = str(out / "alignment.md")
+        files["alignment_png"] = str(out / "alignment.png")
     (out / "summary.json").write_text(
         json.dumps({f"{r}|{c[0]}_{c[1]}": v for (r, c), v in cells.items()}, indent=1)
     )

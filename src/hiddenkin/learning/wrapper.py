@@ -48,7 +48,7 @@ of the episodes that ended (success, opening, the belief's final estimate).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -77,6 +77,7 @@ __all__ = [
     "reward_weights",
     "OBSERVED_FLOW_SCALE",
     "CUE_DIM",
+    "RETURN_SIGNALS",
     "EpisodeRecord",
     "make_teacher",
 ]
@@ -86,6 +87,9 @@ CUE_DIM = 18
 
 OBSERVED_FLOW_SCALE = 0.01
 """Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
+
+RETURN_SIGNALS = ("info_gain", "kl", "dq")
+"""The interaction signals an :class:`EpisodeRecord` sums over its episode."""
 
 _DT = torch.float64
 
@@ -106,6 +110,9 @@ class EpisodeRecord:
         true_axis, true_pivot: the true joint (world).
         fault: the episode ended on a physics fault.
         q_trace: the joint coordinate after every step.
+        returns: the episode's undiscounted sum of each interaction signal,
+            ``{"info_gain": sum Delta H, "kl": sum KL, "dq": sum delta q}`` (the KL is 0
+            where it was not computed: ``BeliefSettings.report_kl``).
     """
 
     env: int
@@ -120,6 +127,7 @@ class EpisodeRecord:
     true_pivot: list[float]
     fault: bool
     q_trace: list[float]
+    returns: dict[str, float] = field(default_factory=dict)
 
     @property
     def estimate_type(self) -> int:
@@ -289,6 +297,7 @@ class BeliefVecEnv(_RslVecEnv):
         self._entropy: torch.Tensor | None = None
         self._t = np.zeros(self.num_envs, np.int64)
         self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
+        self._returns = np.zeros((self.num_envs, len(RETURN_SIGNALS)))  # summed signals
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
         # the handle cue of each episode's first frame: position (world) and frame axes
@@ -371,6 +380,7 @@ class BeliefVecEnv(_RslVecEnv):
         q_prev = prev["privileged"][:, 9].astype(np.float64)
         dq = np.nan_to_num(last["privileged"][:, 9] - q_prev)
         self._t += 1
+        self._returns += np.stack([gain, kl, dq], 1)
         for i, qi in enumerate(last["privileged"][:, 9]):
             self._q_trace[i].append(round(float(qi), 5))
         episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
@@ -451,6 +461,7 @@ class BeliefVecEnv(_RslVecEnv):
         if self.use_belief:
             self._start_belief(raw, idx)
         self._t[idx] = 0
+        self._returns[idx] = 0.0
         self._moved[idx] = False
         self._cue_pos[idx] = raw["privileged"][idx, 11:14]
         r = quat_to_mat(raw["privileged"][idx, 14:18].astype(np.float64))
@@ -643,6 +654,7 @@ class BeliefVecEnv(_RslVecEnv):
             true_pivot=[float(v) for v in last["privileged"][i, 6:9]],
             fault=fault,
             q_trace=list(self._q_trace[i]),
+            returns={k: float(v) for k, v in zip(RETURN_SIGNALS, self._returns[i], strict=True)},
         )
 
 
