@@ -423,3 +423,42 @@ def test_reset_rows_checks_its_input():
         b.reset_rows(torch.tensor([True, False]), h)
     with pytest.raises(ValueError, match="anchor must be"):
         b.reset_rows(torch.tensor([True, False]), h, torch.rand(2, 31, 3))
+
+
+@pytest.mark.parametrize("backend", ["torch", "fused"])
+@pytest.mark.parametrize("jt", [JointType.REVOLUTE, JointType.PRISMATIC])
+def test_a_part_that_moves_back_keeps_the_evidence_of_its_excursion(backend, jt):
+    """Opened, then closed again (a door that swings back): the last frames alone look like
+    no motion at all, but the excursion is still evidence. The belief must not end
+    ``fixed``; frames back below half the largest motion leave it as it was."""
+    pytest.importorskip("numba") if backend == "fused" else None
+    rng = np.random.default_rng(4)
+    pts, frame = random_panel(rng, 200)
+    joint = random_joint(rng, pts, frame, jt)
+    top = 0.6 if jt == JointType.REVOLUTE else 0.15
+    dq = np.concatenate([np.linspace(0, top, 13), np.linspace(top, 0, 13)[1:], np.zeros(10)])
+    tracks = make_tracks(pts, joint, dq, TrackNoise(sigma=0.0015), rng)
+    obs = PartObservation(torch.tensor(pts[None], dtype=torch.float32))
+    gen = torch.Generator().manual_seed(0)
+    belief = ArticulationBelief(
+        UniformPrior().sample(obs, 200, gen), BeliefConfig(backend=backend), generator=gen
+    )
+    infos = [belief.update(torch.tensor(f[None], dtype=torch.float32)) for f in tracks]
+    t, u, _ = map_estimate(belief.hypotheses)
+    assert t == jt
+    assert line_angle_deg(u, joint.axis) < 3.0
+    held = [bool(i.skipped[0]) for i in infos]
+    # frame 0 is the anchor; the peak is frame 12; from frame 19 on the part is back below
+    # half its largest motion (frame 18 sits on the line)
+    assert not any(held[1:18]) and all(held[19:])
+    assert "moved back" in infos[-1].reason
+    # held off, the last frames decide: the old behaviour, for the record
+    gen = torch.Generator().manual_seed(0)
+    off = ArticulationBelief(
+        UniformPrior().sample(obs, 200, gen),
+        BeliefConfig(backend=backend, hold_fraction=0.0),
+        generator=gen,
+    )
+    for f in tracks:
+        off.update(torch.tensor(f[None], dtype=torch.float32))
+    assert map_estimate(off.hypotheses)[0] == JointType.FIXED

@@ -84,6 +84,17 @@ class BeliefConfig:
             the prior, 0 at 0.1 m, 13 at 0.3 m, 18 at 1 m; ``hiddenkin bench accuracy``
             (hinges on the panels' edges) unchanged at 0.1 m.
         min_points: fewest valid correspondences an update needs.
+        hold_fraction: anchored mode: once the part has moved at least ``hold_min`` (median
+            point displacement from the anchor), a frame whose motion is below this fraction
+            of the largest motion seen so far leaves the belief unchanged (reported as
+            skipped). The anchored posterior scores the latest frame alone; a part that
+            moved and came back (a door that swung shut, a drawer pushed in) would
+            otherwise be scored on frames that look like no motion at all, and ``fixed``
+            would win them outright. Its largest excursion holds the evidence instead.
+            Measured: a riddle door opened to 0.77 rad by the student and swung shut ended
+            ``fixed`` with probability 1.0 without it. 0 disables it.
+        hold_min: motion (m) the part must have made before ``hold_fraction`` applies (well
+            above tracker noise, so a still part's frames are all scored).
         backend: ``"auto"`` runs the trimming and the anchored update in compiled CPU
             kernels (:mod:`hiddenkin.articulation.fused`) for CPU tensors when Numba is
             installed, and in batched torch operations otherwise (CUDA); ``"torch"`` and
@@ -120,6 +131,8 @@ class BeliefConfig:
     proposal_wide_pivot: float = 0.2
     pivot_reach: float | None = 0.1
     min_points: int = 3
+    hold_fraction: float = 0.5
+    hold_min: float = 0.01
     backend: Backend = "auto"
     threads: int = 1
 
@@ -169,6 +182,10 @@ class BeliefConfig:
             math.isfinite(self.pivot_reach) and self.pivot_reach >= 0
         ):
             raise ValueError(f"pivot_reach must be >= 0 or None (m), got {self.pivot_reach}")
+        if not 0 <= self.hold_fraction < 1:
+            raise ValueError(f"hold_fraction must be in [0, 1), got {self.hold_fraction}")
+        if not (math.isfinite(self.hold_min) and self.hold_min > 0):
+            raise ValueError(f"hold_min must be finite and > 0 (m), got {self.hold_min}")
         if self.min_points < 3:
             raise ValueError(f"min_points must be >= 3, got {self.min_points}")
 

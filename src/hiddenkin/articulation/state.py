@@ -17,7 +17,15 @@ from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, RigidFit
 from hiddenkin.articulation.joints import Hypotheses
 
-__all__ = ["BeliefState", "UpdateInfo", "init_belief", "next_state", "reset_rows", "where_env"]
+__all__ = [
+    "BeliefState",
+    "UpdateInfo",
+    "init_belief",
+    "next_state",
+    "reset_rows",
+    "where_env",
+    "hold_frames",
+]
 
 _F64 = torch.float64
 
@@ -36,6 +44,8 @@ class BeliefState:
         scored: ``(stats, sigma, inliers)`` of the frame ``loglik`` refers to (anchored
             mode), so that particles moved later can be scored against it; None before
             the first motion (``loglik`` is then 0 everywhere).
+        peak: ``(N,)`` float64 largest motion from the anchor of a frame the belief has
+            used (median point displacement, m; ``BeliefConfig.hold_fraction``).
     """
 
     hypotheses: Hypotheses
@@ -44,6 +54,7 @@ class BeliefState:
     previous: Tensor | None = None
     steps: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.int64))
     scored: tuple[MotionStats, Tensor, Tensor] | None = None
+    peak: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=_F64))
 
 
 @dataclass(frozen=True)
@@ -87,6 +98,7 @@ def init_belief(hypotheses: Hypotheses) -> BeliefState:
         hypotheses=hypotheses,
         loglik=torch.zeros(n, k, dtype=_F64, device=dev),
         steps=torch.zeros(n, dtype=torch.int64, device=dev),
+        peak=torch.zeros(n, dtype=_F64, device=dev),
     )
 
 
@@ -125,6 +137,7 @@ def next_state(
         previous=prev,
         steps=state.steps + usable.to(torch.int64),
         scored=scored,
+        peak=state.peak,
     )
     reason = ""
     if not bool(usable.any()):
@@ -216,8 +229,11 @@ def reset_rows(
     steps = state.steps
     if steps.numel() == n:
         steps = torch.where(rows, torch.zeros_like(steps), steps)
+    peak = state.peak
+    if peak.numel() == n:
+        peak = torch.where(rows, torch.zeros_like(peak), peak)
     if state.anchor is None:
-        return replace(state, hypotheses=new_h, loglik=loglik, steps=steps)
+        return replace(state, hypotheses=new_h, loglik=loglik, steps=steps, peak=peak)
     if anchor.shape != state.anchor.shape:
         raise ValueError(
             f"anchor must be {tuple(state.anchor.shape)} like the first observation, "
@@ -236,7 +252,7 @@ def reset_rows(
             torch.where(rows, z_sigma, sigma),
             torch.where(sel, z_in, inliers),
         )
-    return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored)
+    return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored, peak)
 
 
 def where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
@@ -252,3 +268,76 @@ def where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
         log_weights=torch.where(sel, a.log_weights, b.log_weights),
         reference=b.reference,
     )
+
+
+def _where_state(sel: Tensor, a: BeliefState, b: BeliefState) -> BeliefState:
+    """Per-environment choice between two states of the same belief; ``sel`` is ``(N,)``."""
+    ha, hb = a.hypotheses, b.hypotheses
+    s1 = sel[:, None]
+    h = Hypotheses(
+        types=torch.where(s1, ha.types, hb.types),
+        axis=torch.where(s1[..., None], ha.axis, hb.axis),
+        pivot=torch.where(s1[..., None], ha.pivot, hb.pivot),
+        log_weights=torch.where(s1, ha.log_weights, hb.log_weights),
+        reference=torch.where(s1, ha.reference, hb.reference),
+    )
+    scored = b.scored
+    if a.scored is not None and b.scored is not None:
+        scored = (
+            _where_stats(sel, a.scored[0], b.scored[0]),
+            torch.where(sel, a.scored[1], b.scored[1]),
+            torch.where(s1, a.scored[2], b.scored[2]),
+        )
+    elif a.scored is not None or b.scored is not None:
+        anchor = a.anchor if a.anchor is not None else b.anchor
+        sa = a.scored or _no_motion(anchor)
+        sb = b.scored or _no_motion(anchor)
+        scored = (
+            _where_stats(sel, sa[0], sb[0]),
+            torch.where(sel, sa[1], sb[1]),
+            torch.where(s1, sa[2], sb[2]),
+        )
+    return BeliefState(
+        hypotheses=h,
+        loglik=torch.where(s1, a.loglik, b.loglik),
+        anchor=b.anchor,
+        previous=torch.where(sel[:, None, None], a.previous, b.previous),
+        steps=torch.where(sel, a.steps, b.steps),
+        scored=scored,
+        peak=torch.where(sel, a.peak, b.peak),
+    )
+
+
+def hold_frames(
+    old: BeliefState, new: BeliefState, info: UpdateInfo, points: Tensor, cfg: BeliefConfig
+) -> tuple[BeliefState, UpdateInfo]:
+    """Apply ``BeliefConfig.hold_fraction`` to an anchored update: where the part has moved
+    back below that fraction of its largest motion so far, the environment keeps its old
+    state (and the update reports it as skipped); elsewhere the largest motion is updated."""
+    n = old.hypotheses.num_envs
+    dev = old.hypotheses.types.device
+    if cfg.mode != "anchored" or old.anchor is None:
+        return new, info
+    peak = old.peak if old.peak.numel() == n else torch.zeros(n, dtype=_F64, device=dev)
+    d = torch.linalg.vector_norm(points.to(_F64) - old.anchor.to(_F64), dim=-1)
+    motion = torch.nanmedian(torch.where(torch.isfinite(d), d, torch.nan), dim=-1).values
+    seen = torch.isfinite(motion)
+    held = torch.zeros(n, dtype=torch.bool, device=dev)
+    if cfg.hold_fraction > 0:
+        held = seen & (peak >= cfg.hold_min) & (motion < cfg.hold_fraction * peak)
+    used = seen & ~info.skipped & ~held
+    new = replace(new, peak=torch.where(used, torch.maximum(peak, motion), peak))
+    if not bool(held.any()):
+        return new, info
+    old = replace(old, peak=peak)
+    new = _where_state(held, old, new)
+    skipped = info.skipped | held
+    reason = info.reason
+    if bool(skipped.all()):
+        reason = (
+            f"the part moved back below {cfg.hold_fraction:g} of its largest motion "
+            "(the belief keeps the evidence of that excursion)"
+            if bool(held.all())
+            else reason or "no usable data"
+        )
+    return new, replace(info, skipped=skipped, reason=reason)

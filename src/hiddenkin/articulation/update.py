@@ -25,7 +25,13 @@ from hiddenkin.articulation.resampling import (
     tempering_step,
 )
 from hiddenkin.articulation.scoring import ClosedFormScorer, TwoFrameScorer
-from hiddenkin.articulation.state import BeliefState, UpdateInfo, next_state, where_env
+from hiddenkin.articulation.state import (
+    BeliefState,
+    UpdateInfo,
+    hold_frames,
+    next_state,
+    where_env,
+)
 from hiddenkin.articulation.update_fused import fused_anchored_update
 
 __all__ = ["update_belief"]
@@ -80,6 +86,7 @@ def update_belief(
     """
     points = _check_points(points, state)
     new_state, info = _update(state, points, config, generator, scorer)
+    new_state, info = hold_frames(state, new_state, info, points, config)
     used = ~info.skipped
     if info.rigid is not None:
         kept = torch.where(used, info.rigid.inliers.sum(-1), 0)
