@@ -93,17 +93,6 @@ class TrackConfig:
             the first this many points (0, the default: all). On 12 recorded sequences a
             1000-point cost halved the time again but turned one door's axis 77 deg off
             and typed another prismatic; the registration's prefix changed nothing.
-        static_background: leave out of every frame's registration target the pixels
-            outside the frame-0 mask (dilated by ``background_margin`` pixels) whose depth
-            is what it was in frame 0 (within the vouching tolerance): the static scene
-            around the part. A part's face is often coplanar with its cabinet's, and once
-            the part turns out of that plane the nearest-neighbour registration can slide
-            the frame-0 face onto the still cabinet face beside it (measured: a flap
-            hinged at its bottom edge, turned 0.75 rad, was tracked 33 cm down the cabinet
-            face and read as a slide). Pixels the moving part comes to cover change depth
-            and stay in the target; the pose's projective cost reads the whole image.
-        background_margin: dilation of the frame-0 mask (pixels) before it delimits the
-            static background, so that the part's own rim is not taken for it.
         shared_floor: the least error shared by a frame's tracks that the tracks file
             reports (m; :attr:`PartTracker.registration_sigma`): below it the errors
             that do not average out over the points (depth quantisation, the surface bias
@@ -128,8 +117,6 @@ class TrackConfig:
     max_view_angle: float = 75.0
     register_points: int = 1000
     cost_points: int = 0
-    static_background: bool = True
-    background_margin: int = 3
     shared_floor: float = 0.002
 
     def __post_init__(self) -> None:
@@ -144,8 +131,6 @@ class TrackConfig:
                 raise ValueError(f"TrackConfig.{f} must be > 0")
         if self.pixel_stride < 1:
             raise ValueError("TrackConfig.pixel_stride must be >= 1")
-        if self.background_margin < 0:
-            raise ValueError("TrackConfig.background_margin must be >= 0")
         if not 0 <= self.min_fitness <= 1:
             raise ValueError("TrackConfig.min_fitness must be in [0, 1]")
 
@@ -272,45 +257,16 @@ def _crop_pixels(intr, lo: np.ndarray, hi: np.ndarray) -> tuple[slice, slice]:
     return slice(r0, max(r1, r0)), slice(c0, max(c1, c0))
 
 
-def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
-    """``mask`` grown by ``r`` pixels (a square structuring element)."""
-    out = mask.copy()
-    for _ in range(r):
-        grown = out.copy()
-        grown[1:] |= out[:-1]
-        grown[:-1] |= out[1:]
-        grown[:, 1:] |= out[:, :-1]
-        grown[:, :-1] |= out[:, 1:]
-        out = grown
-    return out
-
-
-def static_background(depth0: np.ndarray, mask: np.ndarray, margin: int) -> np.ndarray:
-    """Frame 0's depth outside the part's mask grown by ``margin`` pixels (NaN inside it
-    and where there is no reading): what a pixel of the still scene reads."""
-    return np.where(_dilate(np.asarray(mask, bool), margin), np.nan, depth0)
-
-
 class _Target:
-    """One frame's cropped cloud and the depth image for the visibility test; with a
-    ``background`` (:func:`static_background`), without the pixels that still read it
-    within ``tol`` (a function of the points)."""
+    """One frame's cropped cloud and the depth image for the visibility test."""
 
-    def __init__(
-        self, depth: np.ndarray, intr, lo, hi, stride: int, background=None, tol=None
-    ) -> None:
+    def __init__(self, depth: np.ndarray, intr, lo, hi, stride: int) -> None:
         rs, cs = _crop_pixels(intr, lo, hi)
         sub = depth[rs, cs][::stride, ::stride]
         ok = np.isfinite(sub)
         rows, cols = np.nonzero(ok)
-        rows, cols = rows * stride + rs.start, cols * stride + cs.start
-        pts = backproject_pixels(depth, intr, rows, cols)
+        pts = backproject_pixels(depth, intr, rows * stride + rs.start, cols * stride + cs.start)
         inside = ((pts > lo) & (pts < hi)).all(1)
-        if background is not None and inside.any():
-            bg = background[rows, cols]
-            with np.errstate(invalid="ignore"):
-                still = np.abs(depth[rows, cols] - bg) < tol(pts.astype(np.float64))
-            inside &= ~still
         self.points = pts[inside].astype(np.float64)
         self.depth = depth
 
@@ -477,11 +433,6 @@ class PartTracker:
         self._nc = min(cfg.cost_points or m, m)
         self.reg = make_registrar(self.src[: self._nr], cfg.registration)
         self._face_normal = np.nanmedian(self.src_n[: self._nc], 0)
-        self._background = (
-            static_background(seq.depth_m(0), mask, cfg.background_margin)
-            if cfg.static_background
-            else None
-        )
         self.transforms: list[np.ndarray] = [np.eye(4)]
         self.points_cam: list[np.ndarray] = [self.src]
         self.reports: list[FrameReport] = []
@@ -502,15 +453,7 @@ class PartTracker:
             init = last_good @ np.linalg.inv(prev_good) @ last_good
         pred = _apply(init, src)
         lo, hi = pred.min(0) - cfg.crop_margin, pred.max(0) + cfg.crop_margin
-        target = _Target(
-            depth,
-            intr,
-            lo,
-            hi,
-            cfg.pixel_stride,
-            self._background,
-            lambda p: _tolerance(p, cfg),
-        )
+        target = _Target(depth, intr, lo, hi, cfg.pixel_stride)
         if len(target.points) < 10:
             rep = FrameReport(
                 t, 0.0, float("inf"), True, 1000 * (time.perf_counter() - t0), self._cpu(c0)
