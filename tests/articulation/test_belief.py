@@ -462,3 +462,7 @@ def test_a_part_that_moves_back_keeps_the_evidence_of_its_excursion(backend, jt)
     for f in tracks:
         off.update(torch.tensor(f[None], dtype=torch.float32))
     assert map_estimate(off.hypotheses)[0] == JointType.FIXED
+    with pytest.raises(ValueError, match="hold_fraction"):
+        BeliefConfig(hold_fraction=1.0)
+    with pytest.raises(ValueError, match="hold_min"):
+        BeliefConfig(hold_min=0.0)

@@ -22,7 +22,9 @@ Two observation modes:
   ``pi_t^(1-b) pi_{t+1}^b`` with resampling and moves between them, so that a joint type
   whose particles start far from the truth is not written off before its particles have
   been moved to where the data are (without this, a 6-degree hinge swing from the uniform
-  prior was sometimes called a slide for good).
+  prior was sometimes called a slide for good). A part that moved and came back (a door
+  that swung shut) is not scored on its return: frames below ``hold_fraction`` of the
+  largest motion so far leave the belief as it was, so its excursion keeps the evidence.
 * ``"pairs"``: the paper's recursion over consecutive frames, ``w_k <- w_k L(D_t | theta_k)``,
   with regularising jitter after resampling (the posterior then has no closed form to
   anchor an acceptance test to).
