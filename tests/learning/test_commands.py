@@ -80,6 +80,7 @@ def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     assert main(["train", "--out", str(dag), "--iterations", "1", *TINY]) == 0
     ppo = tmp_path / "ppo"
     args = ["train", "--stage", "ppo", "--init", str(dag / "policy.pt"), "--out", str(ppo)]
+    args += ["--reward-scale", "0.01"]
     assert main([*args, "--iterations", "1", *TINY]) == 0
     assert main([*args, "--iterations", "2", "--resume", *TINY]) == 0
     assert "trained 2 iterations" in capsys.readouterr().out
@@ -87,7 +88,8 @@ def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     assert len(rows) == 2 and {"reward", "Reward/info_gain", "value"} <= set(rows[-1])
     meta = json.loads((ppo / "meta.json").read_text())
     assert meta["init"]["path"].endswith("policy.pt")
-    assert json.loads((ppo / "config.json").read_text())["stage"] == "ppo"
+    saved = json.loads((ppo / "config.json").read_text())
+    assert saved["stage"] == "ppo" and saved["ppo"]["reward_scale"] == 0.01
     assert main(["train", "--out", str(tmp_path / "x"), "--init", "shipped", *TINY]) == 2
     assert "for --stage ppo" in capsys.readouterr().err
     bad = ["train", "--stage", "ppo", "--method", "partmanip", "--init", str(dag / "policy.pt")]

@@ -173,3 +173,38 @@ def test_a_run_that_pays_the_kl_computes_it():
         paid += float(np.abs(kl).sum())
     assert paid > 0
     env.close()
+
+
+def test_reward_scale_scales_what_ppo_learns_from(student, tmp_path, monkeypatch):
+    """``reward_scale`` multiplies the rewards the library stores (the critic's targets);
+    the environment's reward, which the logs report, is unchanged."""
+    from rsl_rl.algorithms import PPO
+
+    from hiddenkin.learning.runner import PPORunner
+
+    stored, raw = [], []
+    orig = PPO.process_env_step
+
+    def spy(self, obs, rewards, dones, extras):
+        stored.append(rewards.clone())
+        return orig(self, obs, rewards, dones, extras)
+
+    monkeypatch.setattr(PPO, "process_env_step", spy)
+    r = PPORunner(ppo_cfg(student, iterations=1, reward_scale=0.25), tmp_path / "run")
+    assert r.alg.reward_scale == 0.25
+    step = r.env.step
+
+    def env_step(actions):
+        out = step(actions)
+        raw.append(out[1].clone())
+        return out
+
+    r.env.step = env_step
+    r.learn(iterations=1)
+    r.close()
+    assert len(stored) == len(raw) == TINY_PPO["num_steps_per_env"]
+    for s, w in zip(stored, raw, strict=True):
+        assert torch.allclose(s, 0.25 * w)
+    assert any(float(w.abs().max()) > 0 for w in raw)
+    with pytest.raises(ValueError, match="reward_scale"):
+        PPOConfig(reward_scale=0.0)

@@ -46,11 +46,15 @@ def train(args: argparse.Namespace) -> int:
         info_signal="info_signal",
         info_weight="info_weight",
         da_weight="da_weight",
+        reward_scale="reward_scale",
     )
     if args.stage == "ppo":
         over["ppo"] = {**loop, **_given(args, lr="actor_lr"), **ppo_only}
     elif ppo_only:
-        raise ValueError("--init, --info-signal, --info-weight and --da-weight are for --stage ppo")
+        raise ValueError(
+            "--init, --info-signal, --info-weight, --da-weight and --reward-scale are for "
+            "--stage ppo"
+        )
     else:
         dag = {
             **loop,
@@ -120,6 +124,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="--stage ppo: weight of the teacher regulariser lambda_DA (1.0; 0: pure PPO)",
+    )
+    p.add_argument(
+        "--reward-scale",
+        dest="reward_scale",
+        type=float,
+        default=None,
+        help="--stage ppo: factor on the reward the critic learns (1.0)",
     )
     p.add_argument("--preset", default="cpu", choices=["cpu", "paper"])
     p.add_argument("--robot", default="franka", choices=["franka", "gripper"])

@@ -276,6 +276,11 @@ class PPOConfig:
     """0: the student's Gaussian starts narrow (``NetworkConfig.init_std``) and an entropy
     bonus would only widen it into missing the handle."""
     max_grad_norm: float = 1.0
+    reward_scale: float = 1.0
+    """Factor on the reward PPO learns from (the logs report it unscaled). Advantages are
+    normalised per batch, so it changes only the critic's targets: with the success bonus
+    of 100 they reach about 100, while the clipped value loss moves a value by at most
+    ``clip_param`` per iteration."""
     info_signal: str = "info_gain"
     """:data:`INFO_SIGNALS`."""
     info_weight: float = 0.1
@@ -295,7 +300,7 @@ class PPOConfig:
     """Iterations between checkpoints (the environments are reseeded at each)."""
 
     def __post_init__(self) -> None:
-        for f in ("actor_lr", "critic_lr", "clip_param", "max_grad_norm"):
+        for f in ("actor_lr", "critic_lr", "clip_param", "max_grad_norm", "reward_scale"):
             _positive(f"PPOConfig.{f}", getattr(self, f))
         for f in ("iterations", "num_steps_per_env", "num_learning_epochs", "num_mini_batches"):
             _count(f"PPOConfig.{f}", getattr(self, f))

@@ -12,7 +12,10 @@ from plain PPO:
   objective; alternating the two steps on the same rollout is the same descent in
   expectation and leaves the library's update as it is;
 - **critic warm-up**: for the first iterations only the critic learns (the actor's rate is
-  0), since a fresh critic's advantages would pull the distilled actor anywhere.
+  0), since a fresh critic's advantages would pull the distilled actor anywhere;
+- **reward scale**: the rewards the library stores are multiplied by ``reward_scale``, so
+  that the critic's targets fit the clipped value loss (which moves a value by at most
+  ``clip_param`` per iteration) when the success bonus is 100.
 
 The reward itself (task terms plus ``lambda_i`` times the interaction term) comes from the
 environment (:func:`hiddenkin.learning.wrapper.reward_weights`).
@@ -35,6 +38,7 @@ class InfoPPO(PPO):
         da_weight: ``lambda_DA`` (0: no regulariser).
         da_updates: regulariser minibatch steps per update.
         critic_warmup: updates in which the actor's learning rate is 0.
+        reward_scale: factor on the rewards stored for learning.
         **kwargs: ``PPO`` settings.
     """
 
@@ -49,6 +53,7 @@ class InfoPPO(PPO):
         da_weight: float = 1.0,
         da_updates: int = 4,
         critic_warmup: int = 0,
+        reward_scale: float = 1.0,
         **kwargs,
     ) -> None:
         kwargs["schedule"] = "fixed"
@@ -64,7 +69,12 @@ class InfoPPO(PPO):
         self.da_weight = float(da_weight)
         self.da_updates = int(da_updates)
         self.critic_warmup = int(critic_warmup)
+        self.reward_scale = float(reward_scale)
         self.num_updates = 0
+
+    def process_env_step(self, obs, rewards, dones, extras):
+        """The library's step record, with the rewards scaled by ``reward_scale``."""
+        return super().process_env_step(obs, rewards * self.reward_scale, dones, extras)
 
     @property
     def warming_up(self) -> bool:

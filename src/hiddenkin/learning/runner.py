@@ -425,6 +425,7 @@ def ppo_algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "da_weight": p.da_weight,
             "da_updates": p.da_updates,
             "critic_warmup": p.critic_warmup,
+            "reward_scale": p.reward_scale,
         },
         "actor": actor,
         "critic": critic,
