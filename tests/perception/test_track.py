@@ -116,3 +116,24 @@ def test_registration_sigma_is_the_fits_standard_error_floored():
     assert res.registration_sigma == pytest.approx(se, rel=1e-6)
     with pytest.raises(ValueError, match="shared_floor"):
         TrackConfig(shared_floor=0.0)
+
+
+def test_the_photometric_cost_ignores_a_change_of_the_parts_brightness():
+    """A face that turns changes its shading, not its alignment: with the part 60% darker
+    in the last frame, the true pose's colour cost stays at the noise floor (one offset per
+    channel is lighting); compared colour for colour it saturates, and on recorded flaps
+    at 2.4 m that made a pose 8 cm down the face look better than the true one."""
+    from hiddenkin.perception.synthetic import _scene
+    from hiddenkin.perception.track import PartTracker, _Cost
+
+    seq, truth = synthetic_sequence("revolute", frames=6, size=(160, 120), shading=0.6, seed=1)
+    t = len(seq) - 1
+    true_pose = _scene("revolute", True).transform(truth["q"][t])
+    cols = {}
+    for offset in (True, False):
+        cfg = TrackConfig(points=600, colour_offset=offset)
+        tr = PartTracker(seq, seq.mask(0), cfg)
+        cost = _Cost(tr.src, tr.src_n, tr.src_c, seq.depth_m(t), seq.color(t), seq.intrinsics, cfg)
+        _, col, uninformative = cost.points(true_pose)
+        cols[offset] = float(col[~uninformative].mean())
+    assert cols[True] < 0.2 and cols[False] > 0.5, cols

@@ -79,7 +79,11 @@ def _scene(motion: str, hand: bool) -> SyntheticScene:
 
 
 def _render(
-    scene: SyntheticScene, pose: np.ndarray, intr: Intrinsics, bias: np.ndarray
+    scene: SyntheticScene,
+    pose: np.ndarray,
+    intr: Intrinsics,
+    bias: np.ndarray,
+    shade: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     h, w = intr.height, intr.width
     v, u = np.mgrid[0:h, 0:w]
@@ -101,7 +105,7 @@ def _render(
         tf = np.nanmin(np.maximum(t1, t2), 1)
         hit = (tn <= tf) & (tn > 0) & (tn < best)
         best[hit] = tn[hit]
-        rgb[hit] = b.rgb
+        rgb[hit] = np.asarray(b.rgb) * (shade if b.moving else 1.0)
         part[hit] = b.part
     z = np.where(np.isfinite(best), best, 0.0)  # d has unit z: the ray parameter is z
     return z.reshape(h, w), rgb.reshape(h, w, 3), part.reshape(h, w)
@@ -117,6 +121,7 @@ def synthetic_sequence(
     bias: float = 0.0,
     seed: int = 0,
     occluder: bool = False,
+    shading: float = 0.0,
 ) -> tuple[RGBDSequence, dict]:
     """An in-memory RGB-D sequence of the part moving by ``motion``.
 
@@ -133,6 +138,9 @@ def synthetic_sequence(
         seed: noise seed.
         occluder: from frame 1 on, a still grey box 20 cm before the panel hides its
             left half and the handle's left end (an arm that reached in after frame 0).
+        shading: the moving part's colours darken by this fraction over the motion (a
+            face that turns away from the light: its brightness changes, its alignment
+            does not).
 
     Returns:
         The sequence (frame-0 mask included) and its truth ``{"type", "axis", "pivot",
@@ -154,7 +162,8 @@ def synthetic_sequence(
         if occluder and i > 0:
             arm = Box((-0.3, -0.3, 0.95), (0.0, 0.3, 1.0), (0.35, 0.35, 0.35))
             shown = SyntheticScene([*scene.boxes, arm], scene.motion, scene.axis, scene.pivot)
-        z, rgb, part = _render(shown, scene.transform(q), intr, off)
+        shade = 1.0 - shading * (i / max(frames - 1, 1))
+        z, rgb, part = _render(shown, scene.transform(q), intr, off, shade)
         noisy = z + rng.normal(0, 1, z.shape) * depth_noise * z * z
         raw = np.where(z > 0, np.clip(np.rint(noisy / intr.depth_scale), 0, 65535), 0)
         depths.append(raw.astype(np.uint16))

@@ -93,6 +93,13 @@ class TrackConfig:
             the first this many points (0, the default: all). On 12 recorded sequences a
             1000-point cost halved the time again but turned one door's axis 77 deg off
             and typed another prismatic; the registration's prefix changed nothing.
+        colour_offset: the photometric cost compares colours after removing one offset
+            per channel, the median difference over the points the pose sees: a face that
+            turns changes its shading as a whole, which says nothing about where it is.
+            Compared colour for colour, on a recorded door hinged along a horizontal edge
+            (``val_door_008``, 0.29 rad open) the true pose's colour cost was 0.74 and
+            that of a pose 17 cm down the face 0.18, and the tracker kept the wrong one;
+            such parts were most of the recorded sequences it misestimated.
         shared_floor: the least error shared by a frame's tracks that the tracks file
             reports (m; :attr:`PartTracker.registration_sigma`): below it the errors
             that do not average out over the points (depth quantisation, the surface bias
@@ -117,6 +124,7 @@ class TrackConfig:
     max_view_angle: float = 75.0
     register_points: int = 1000
     cost_points: int = 0
+    colour_offset: bool = True
     shared_floor: float = 0.002
 
     def __post_init__(self) -> None:
@@ -351,7 +359,12 @@ class _Cost:
         dy = (rows - intr.cy) * (z / intr.fy) - p[:, 1]
         rg = np.abs(dx * n[:, 0] + dy * n[:, 1] + (z - p[:, 2]) * n[:, 2])
         rg = np.minimum(np.where(np.isnan(rg), 1.0, rg) / _tolerance(p, cfg), 1.0) ** 2
-        rc = np.abs(self.colour[rows, cols] / 255.0 - self.colours).mean(1)
+        dc = self.colour[rows, cols] / 255.0 - self.colours
+        if self.cfg.colour_offset and has.sum() >= 10:
+            # the face's shading changes as it turns: one offset per channel, the median
+            # over the points seen, is lighting, not misalignment
+            dc = dc - np.median(dc[has & ~occluded], 0)
+        rc = np.abs(dc).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
         geo = np.where(has, rg, 1.0)
         col = np.where(has, rc, 1.0)
