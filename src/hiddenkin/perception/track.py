@@ -360,10 +360,13 @@ class _Cost:
         rg = np.abs(dx * n[:, 0] + dy * n[:, 1] + (z - p[:, 2]) * n[:, 2])
         rg = np.minimum(np.where(np.isnan(rg), 1.0, rg) / _tolerance(p, cfg), 1.0) ** 2
         dc = self.colour[rows, cols] / 255.0 - self.colours
-        if self.cfg.colour_offset and has.sum() >= 10:
+        if self.cfg.colour_offset:
             # the face's shading changes as it turns: one offset per channel, the median
-            # over the points seen, is lighting, not misalignment
-            dc = dc - np.median(dc[has & ~occluded], 0)
+            # over the points seen (the first 256: farthest-point order spreads them over
+            # the part), is lighting, not misalignment
+            seen = (has & ~occluded)[:256]
+            if seen.sum() >= 10:
+                dc = dc - np.median(dc[:256][seen], 0)
         rc = np.abs(dc).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
         geo = np.where(has, rg, 1.0)
