@@ -319,6 +319,8 @@ def hold_frames(
     if cfg.mode != "anchored" or old.anchor is None:
         return new, info
     peak = old.peak if old.peak.numel() == n else torch.zeros(n, dtype=_F64, device=dev)
+    if points.shape[1] == 0:  # no points: nothing moved that anyone saw
+        return new, info
     d = torch.linalg.vector_norm(points.to(_F64) - old.anchor.to(_F64), dim=-1)
     motion = torch.nanmedian(torch.where(torch.isfinite(d), d, torch.nan), dim=-1).values
     seen = torch.isfinite(motion)
