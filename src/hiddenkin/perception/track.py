@@ -362,11 +362,11 @@ class _Cost:
         dc = self.colour[rows, cols] / 255.0 - self.colours
         if self.cfg.colour_offset:
             # the face's shading changes as it turns: one offset per channel, the median
-            # over the points seen (the first 256: farthest-point order spreads them over
-            # the part), is lighting, not misalignment
-            seen = (has & ~occluded)[:256]
+            # over the points seen (every fourth: the first 256 alone, farthest-point
+            # order's extremes, misread two recorded doors), is lighting, not misalignment
+            seen = (has & ~occluded)[::4]
             if seen.sum() >= 10:
-                dc = dc - np.median(dc[:256][seen], 0)
+                dc = dc - np.median(dc[::4][seen], 0)
         rc = np.abs(dc).mean(1)
         rc = np.minimum(rc / cfg.colour_tol, 1.0)
         geo = np.where(has, rg, 1.0)
