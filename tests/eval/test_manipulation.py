@@ -170,7 +170,7 @@ def test_a_variant_row_is_another_training_of_a_learned_row(tmp_path, tiny_polic
 
 
 def _door(score: dict, err: float) -> dict:
-    return {"true": {"type": "revolute"}, "returns": score, "estimate": {}, "axis_err_deg": err}
+    return {"kind": "door", "returns": score, "estimate": {}, "axis_err_deg": err}
 
 
 def test_reward_alignment_ranks_episodes_by_each_signal():
@@ -181,7 +181,7 @@ def test_reward_alignment_ranks_episodes_by_each_signal():
         good = i >= 20
         score = {"info_gain": float(i), "kl": float(-i), "dq": 0.0}
         recs.append(_door(score, 2.0 if good else 40.0))
-    recs.append({**_door({"info_gain": 99.0}, 1.0), "true": {"type": "prismatic"}})  # not a door
+    recs.append({**_door({"info_gain": 99.0}, 1.0), "kind": "drawer"})  # not a door
     al = mt.reward_alignment(recs)
     assert set(al) == {"info_gain", "kl"}  # a signal that is never nonzero says nothing
     assert al["info_gain"]["episodes"] == 40

@@ -439,10 +439,11 @@ ALIGNMENT_SIGNALS = {"info_gain": "sum Delta H", "kl": "sum KL", "dq": "sum delt
 
 
 def reward_alignment(
-    recs: list[dict], jtype: str = "revolute", threshold_deg: float = 10.0, n_boot: int = 1000
+    recs: list[dict], kind: str = "door", threshold_deg: float = 10.0, n_boot: int = 1000
 ) -> dict[str, dict[str, Any]]:
     """How well each interaction signal's episode return predicts the final estimate
-    (paper Fig. "Reward alignment", top): the episodes of ``jtype`` parts that carry
+    (paper Fig. "Reward alignment", top): the episodes of ``kind`` parts (``"door"``:
+    what looks like a door, ArticuRiddle's sliding doors included) that carry
     summed signals (``returns``) and a final estimate are ranked by each signal's
     return, and the fraction whose final axis error exceeds ``threshold_deg`` is taken
     in the lowest- and in the highest-scoring quarter, with bootstrap 95% intervals
@@ -456,7 +457,7 @@ def reward_alignment(
     eps = [
         r
         for r in recs
-        if r["true"]["type"] == jtype and r.get("returns") and r.get("estimate") is not None
+        if r.get("kind") == kind and r.get("returns") and r.get("estimate") is not None
     ]
     out: dict[str, dict[str, Any]] = {}
     rng = np.random.default_rng(0)
