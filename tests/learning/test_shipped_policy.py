@@ -71,10 +71,17 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(seed):
-    """``results/manipulation_cpu/ours-ppo_sSEED.pt``: 200 PPO iterations on the
-    information reward from ours' student of the same seed (seed 0: the shipped one)."""
-    path = RESULTS / f"ours-ppo_s{seed}.pt"
+@pytest.mark.parametrize(
+    "name, signal, weight",
+    [("ours-ppo", "info_gain", 0.1), ("ours-ppo-kl", "kl", 0.1), ("ours-ppo-dq", "dq", 2.0)],
+)
+def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
+    name, signal, weight, seed
+):
+    """``results/manipulation_cpu/NAME_sSEED.pt``: 200 PPO iterations on the reward with
+    that interaction term (the reward ablation) from ours' student of the same seed
+    (seed 0: the shipped one)."""
+    path = RESULTS / f"{name}_s{seed}.pt"
     if not path.parent.is_dir():
         pytest.skip("not a source checkout")
     pol = StudentPolicy.load(path)
@@ -87,6 +94,6 @@ def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(seed):
         "franka",
     )
     assert pol.iteration == cfg.ppo.iterations == 200
-    assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+    assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == (signal, weight)
     init = "shipped" if seed == 0 else f"ours_s{seed}/policy.pt"
     assert cfg.ppo.init.endswith(init)

@@ -94,7 +94,9 @@ def _subset(state: BeliefState, k: int) -> BeliefState:
     sub = type(h).create(
         h.types[:, :k], h.axis[:, :k], h.pivot[:, :k], h.reference, h.log_weights[:, :k]
     )
-    return BeliefState(sub, state.loglik[:, :k], state.anchor, state.previous, state.steps)
+    return BeliefState(
+        sub, state.loglik[:, :k], state.anchor, state.previous, state.steps, peak=state.peak
+    )
 
 
 def measure(quick: bool = False, k: int = 200, m: int = 4000) -> dict:
