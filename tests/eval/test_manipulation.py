@@ -12,12 +12,10 @@ from hiddenkin.cli import main  # noqa: E402
 from hiddenkin.eval import manipulation as mt  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def tiny_policy(tmp_path_factory):
+def _tiny_cfg(iterations=1):
     from hiddenkin.learning.config import preset
-    from hiddenkin.learning.runner import DaggerRunner
 
-    cfg = preset(
+    return preset(
         "cpu",
         teacher="scripted",
         env={
@@ -32,7 +30,7 @@ def tiny_policy(tmp_path_factory):
         belief={"num_particles": 20},
         network={"point_widths": (16, 32), "proprio_widths": (16,), "head_widths": (32,)},
         dagger={
-            "iterations": 1,
+            "iterations": iterations,
             "num_steps_per_env": 4,
             "buffer_size": 64,
             "batch_size": 8,
@@ -40,11 +38,29 @@ def tiny_policy(tmp_path_factory):
             "save_interval": 1,
         },
     )
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(tmp_path_factory):
+    from hiddenkin.learning.runner import DaggerRunner
+
     out = tmp_path_factory.mktemp("run")
-    r = DaggerRunner(cfg, out)
+    r = DaggerRunner(_tiny_cfg(), out)
     r.learn()
     r.close()
     return out / "policy.pt"
+
+
+def test_an_unfinished_runs_policy_is_evaluated_with_a_warning(tmp_path):
+    from hiddenkin.learning.runner import DaggerRunner
+
+    r = DaggerRunner(_tiny_cfg(iterations=3), tmp_path / "run")
+    r.learn(iterations=1)  # the run goes on: its policy.pt is iteration 1 of 3
+    r.close()
+    with pytest.warns(UserWarning, match="iteration 1 of a 3-iteration dagger run"):
+        mt.run_learned(
+            "ours", tmp_path / "run" / "policy.pt", "train", "drawer", 0, 1, tmp_path, "gripper", 4
+        )
 
 
 def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):

@@ -34,6 +34,7 @@ import json
 import math
 import re
 import time
+import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -194,6 +195,12 @@ def run_learned(
 
     policy = StudentPolicy.load(checkpoint)
     cfg = policy.config
+    if policy.iteration < cfg.iterations:  # a run's policy.pt follows its checkpoints
+        warnings.warn(
+            f"{checkpoint} is iteration {policy.iteration} of a {cfg.iterations}-iteration "
+            f"{cfg.stage} run: the run has not finished (the records keep the iteration)",
+            stacklevel=2,
+        )
     if cfg.method != base_method(row):
         raise ValueError(
             f"checkpoint {checkpoint} is a {cfg.method!r} policy, not {base_method(row)!r}"
