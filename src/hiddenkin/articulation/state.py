@@ -281,17 +281,10 @@ def _where_state(sel: Tensor, a: BeliefState, b: BeliefState) -> BeliefState:
         log_weights=torch.where(s1, ha.log_weights, hb.log_weights),
         reference=torch.where(s1, ha.reference, hb.reference),
     )
-    scored = b.scored
-    if a.scored is not None and b.scored is not None:
-        scored = (
-            _where_stats(sel, a.scored[0], b.scored[0]),
-            torch.where(sel, a.scored[1], b.scored[1]),
-            torch.where(s1, a.scored[2], b.scored[2]),
-        )
-    elif a.scored is not None or b.scored is not None:
-        anchor = a.anchor if a.anchor is not None else b.anchor
-        sa = a.scored or _no_motion(anchor)
-        sb = b.scored or _no_motion(anchor)
+    scored = None
+    if a.scored is not None or b.scored is not None:  # a frame scored on one side at least
+        sa = a.scored or _no_motion(b.anchor)
+        sb = b.scored or _no_motion(b.anchor)
         scored = (
             _where_stats(sel, sa[0], sb[0]),
             torch.where(sel, sa[1], sb[1]),
