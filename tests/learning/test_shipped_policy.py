@@ -72,11 +72,16 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize(
-    "name, signal, weight",
-    [("ours-ppo", "info_gain", 0.1), ("ours-ppo-kl", "kl", 0.1), ("ours-ppo-dq", "dq", 2.0)],
+    "name, signal, weight, scale",
+    [
+        ("ours-ppo", "info_gain", 0.1, 1.0),
+        ("ours-ppo-kl", "kl", 0.1, 1.0),
+        ("ours-ppo-dq", "dq", 2.0, 1.0),
+        ("ours-ppo-rs", "info_gain", 0.1, 0.01),
+    ],
 )
 def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
-    name, signal, weight, seed
+    name, signal, weight, scale, seed
 ):
     """``results/manipulation_cpu/NAME_sSEED.pt``: 200 PPO iterations on the reward with
     that interaction term (the reward ablation) from ours' student of the same seed
@@ -95,5 +100,6 @@ def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
     )
     assert pol.iteration == cfg.ppo.iterations == 200
     assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == (signal, weight)
+    assert cfg.ppo.reward_scale == scale
     init = "shipped" if seed == 0 else f"ours_s{seed}/policy.pt"
     assert cfg.ppo.init.endswith(init)
