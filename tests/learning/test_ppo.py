@@ -164,7 +164,9 @@ def test_a_run_that_pays_the_kl_computes_it():
     kl_cfg = tiny(stage="ppo", ppo={**TINY_PPO, "info_signal": "kl"}, **long)
     assert not kl_cfg.belief.report_kl
     env = BeliefVecEnv(kl_cfg, seed=1, teacher="scripted")
-    assert BeliefVecEnv(tiny(stage="ppo", ppo=TINY_PPO), seed=1)._wants_kl is False
+    plain = BeliefVecEnv(tiny(stage="ppo", ppo=TINY_PPO), seed=1)
+    assert plain._wants_kl is False
+    plain.close()
     td, paid = env.get_observations(), 0.0
     for _ in range(120):
         td, rew, _, extras = env.step(td["teacher"])

@@ -123,13 +123,7 @@ def next_state(
     if cfg.mode != "anchored":
         scored = state.scored
     elif not bool(usable.all()):
-        stats, sigma, inliers = scored
-        old_stats, old_sigma, old_in = state.scored or _no_motion(state.anchor)
-        scored = (
-            _where_stats(usable, stats, old_stats),
-            torch.where(usable, sigma, old_sigma),
-            torch.where(usable[:, None], inliers, old_in),
-        )
+        scored = _where_scored(usable, scored, state.scored or _no_motion(state.anchor))
     new_state = BeliefState(
         hypotheses=hypotheses,
         loglik=loglik,
@@ -166,6 +160,16 @@ def _no_motion(anchor: Tensor) -> tuple[MotionStats, Tensor, Tensor]:
         stats,
         torch.ones(n, dtype=_F64, device=dev),
         torch.zeros(n, m, dtype=torch.bool, device=dev),
+    )
+
+
+def _where_scored(sel: Tensor, a: tuple, b: tuple) -> tuple[MotionStats, Tensor, Tensor]:
+    """Per-environment choice between two scored-frame contexts ``(stats, sigma,
+    inliers)``; ``sel`` is ``(N,)``."""
+    return (
+        _where_stats(sel, a[0], b[0]),
+        torch.where(sel, a[1], b[1]),
+        torch.where(sel[:, None], a[2], b[2]),
     )
 
 
@@ -245,13 +249,7 @@ def reset_rows(
     new_prev = torch.where(sel3, anchor, state.previous)
     scored = state.scored
     if scored is not None:
-        stats, sigma, inliers = scored
-        z_stats, z_sigma, z_in = _no_motion(new_anchor)
-        scored = (
-            _where_stats(rows, z_stats, stats),
-            torch.where(rows, z_sigma, sigma),
-            torch.where(sel, z_in, inliers),
-        )
+        scored = _where_scored(rows, _no_motion(new_anchor), scored)
     return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored, peak)
 
 
@@ -271,27 +269,15 @@ def where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
 
 
 def _where_state(sel: Tensor, a: BeliefState, b: BeliefState) -> BeliefState:
-    """Per-environment choice between two states of the same belief; ``sel`` is ``(N,)``."""
-    ha, hb = a.hypotheses, b.hypotheses
+    """Per-environment choice between two states of the same belief (same anchor and
+    reference points: an update changes neither); ``sel`` is ``(N,)``."""
     s1 = sel[:, None]
-    h = Hypotheses(
-        types=torch.where(s1, ha.types, hb.types),
-        axis=torch.where(s1[..., None], ha.axis, hb.axis),
-        pivot=torch.where(s1[..., None], ha.pivot, hb.pivot),
-        log_weights=torch.where(s1, ha.log_weights, hb.log_weights),
-        reference=torch.where(s1, ha.reference, hb.reference),
-    )
     scored = None
     if a.scored is not None or b.scored is not None:  # a frame scored on one side at least
-        sa = a.scored or _no_motion(b.anchor)
-        sb = b.scored or _no_motion(b.anchor)
-        scored = (
-            _where_stats(sel, sa[0], sb[0]),
-            torch.where(sel, sa[1], sb[1]),
-            torch.where(s1, sa[2], sb[2]),
-        )
+        no = _no_motion(b.anchor)
+        scored = _where_scored(sel, a.scored or no, b.scored or no)
     return BeliefState(
-        hypotheses=h,
+        hypotheses=where_env(s1, a.hypotheses, b.hypotheses),
         loglik=torch.where(s1, a.loglik, b.loglik),
         anchor=b.anchor,
         previous=torch.where(sel[:, None, None], a.previous, b.previous),
@@ -307,19 +293,16 @@ def hold_frames(
     """Apply ``BeliefConfig.hold_fraction`` to an anchored update: where the part has moved
     back below that fraction of its largest motion so far, the environment keeps its old
     state (and the update reports it as skipped); elsewhere the largest motion is updated."""
+    # no points: nothing moved that anyone saw
+    if cfg.mode != "anchored" or old.anchor is None or points.shape[1] == 0:
+        return new, info
     n = old.hypotheses.num_envs
-    dev = old.hypotheses.types.device
-    if cfg.mode != "anchored" or old.anchor is None:
-        return new, info
-    peak = old.peak if old.peak.numel() == n else torch.zeros(n, dtype=_F64, device=dev)
-    if points.shape[1] == 0:  # no points: nothing moved that anyone saw
-        return new, info
+    peak = old.peak if old.peak.numel() == n else torch.zeros(n, dtype=_F64, device=points.device)
     d = torch.linalg.vector_norm(points.to(_F64) - old.anchor.to(_F64), dim=-1)
     motion = torch.nanmedian(torch.where(torch.isfinite(d), d, torch.nan), dim=-1).values
     seen = torch.isfinite(motion)
-    held = torch.zeros(n, dtype=torch.bool, device=dev)
-    if cfg.hold_fraction > 0:
-        held = seen & (peak >= cfg.hold_min) & (motion < cfg.hold_fraction * peak)
+    # hold_fraction = 0: no motion is below 0, nothing is held
+    held = seen & (peak >= cfg.hold_min) & (motion < cfg.hold_fraction * peak)
     used = seen & ~info.skipped & ~held
     new = replace(new, peak=torch.where(used, torch.maximum(peak, motion), peak))
     if not bool(held.any()):
