@@ -185,6 +185,25 @@ def test_a_variant_row_is_another_training_of_a_learned_row(tmp_path, tiny_polic
     assert mt.label("nap-wo-post@long") == "NAP w/o post. [long]"
 
 
+def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
+    tmp_path, tiny_policy, capsys
+):
+    out = tmp_path / "manip"
+    base = ["eval", "manipulation", "--split", "train_drawer", "--seeds", "1", "--limit", "1"]
+    base += ["--robot", "gripper", "--steps", "6", "--out", str(out)]
+    base += ["--methods", "ours,ours@true-joint", "--checkpoint", f"ours={tiny_policy}"]
+    base += ["--checkpoint", f"ours@true-joint={tiny_policy}"]
+    assert main(base + ["--prior", "ours@true-joint=oracle"]) == 0
+    recs = {r["row"]: r for r in mt.collect_rows(out)}
+    assert recs["ours"]["prior"] == "learned" and recs["ours@true-joint"]["prior"] == "oracle"
+    t = recs["ours@true-joint"]
+    assert t["type_correct"] and t["axis_err_deg"] < 1e-3  # its belief is the true joint
+    assert main(base + ["--prior", "wang=oracle"]) == 2
+    assert "not a learned row of --methods" in capsys.readouterr().err
+    assert main(base + ["--prior", "ours=nap"]) == 2
+    assert "choose from uniform, geometric, learned, oracle" in capsys.readouterr().err
+
+
 def _door(score: dict, err: float) -> dict:
     return {"kind": "door", "returns": score, "estimate": {}, "axis_err_deg": err}
 

@@ -111,6 +111,27 @@ def test_frozen_prior_is_never_updated_and_posterior_is():
     assert int(env_o.belief.state.steps.max()) > 0
 
 
+def test_the_oracle_diagnostic_starts_every_belief_at_the_true_joint():
+    env = BeliefVecEnv(tiny("ours", belief={"num_particles": 20, "prior": "oracle"}), seed=2)
+    td = env.get_observations()
+    for _ in range(14):  # every row resets once: the new episodes start at their joint too
+        priv = env._raw["privileged"]
+        est = env.belief.estimate()
+        np.testing.assert_array_equal(est.type.numpy(), priv[:, :3].argmax(1))
+        for i in range(env.num_envs):
+            if est.type[i] == 2:
+                continue
+            cos = float(np.dot(est.axis[i].numpy(), priv[i, 3:6]))
+            assert cos > 1 - 1e-6  # signed: the opening direction
+        flow = td["points"][..., 6:].numpy()
+        mask = env._raw["pointcloud_mask"].astype(bool)
+        assert np.all(flow[~mask] == 0)
+        td, *_ = env.step(td["teacher"])
+    env.close()
+    with pytest.raises(ValueError, match="BeliefSettings.prior must be one of"):
+        tiny("ours", belief={"prior": "nap"})
+
+
 def test_actions_are_checked():
     env = BeliefVecEnv(tiny(), seed=0, teacher=None)
     env.get_observations()

@@ -308,10 +308,10 @@ def _manip_job(job: tuple) -> str:
     torch.set_num_threads(1)
     from hiddenkin.eval import manipulation as mt
 
-    row, split, kind, seed, limit, out, robot, steps, ckpt = job
+    row, split, kind, seed, limit, out, robot, steps, ckpt, prior = job
     if row in mt.SCRIPTED:
         return str(mt.run_scripted(row, split, kind, seed, limit, out, robot, steps))
-    return str(mt.run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps))
+    return str(mt.run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps, prior=prior))
 
 
 def _run_jobs(fn, jobs: list[tuple], workers: int, note) -> None:
@@ -405,8 +405,12 @@ def run_manipulation(
     train_preset: str = "cpu",
     train_overrides: dict | None = None,
     train_workers: int = 1,
+    priors: dict[str, str] | None = None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot.
+
+    ``priors`` maps a learned row to the belief prior it is evaluated with instead of its
+    checkpoint's (``"oracle"``: every particle the true joint, a diagnostic).
 
     With ``train_dir``, every learned row without a checkpoint is first trained, one run
     per evaluation seed (:func:`train_students`), so that the whole table, trainings
@@ -422,6 +426,17 @@ def run_manipulation(
             raise ValueError(f"--checkpoint {r}=PATH is needed for the variant row {r!r}")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
+    priors = dict(priors or {})
+    for r, name in priors.items():
+        from hiddenkin.learning.config import ORACLE_PRIOR
+        from hiddenkin.priors import PRIORS
+
+        if r not in rows or mt.base_method(r) not in mt.LEARNED:
+            raise ValueError(f"--prior {r}=...: {r!r} is not a learned row of --methods")
+        if name not in (*PRIORS, ORACLE_PRIOR):
+            raise ValueError(
+                f"--prior {r}={name}: choose from {', '.join((*PRIORS, ORACLE_PRIOR))}"
+            )
     t_train = 0.0
     if train_dir is not None:
         todo = [
@@ -459,7 +474,18 @@ def run_manipulation(
         per_seed[r] = paths if len(paths) == seeds else paths * seeds
     parts = [p for s in splits for p in mt.manip_parts(s)]
     jobs = [
-        (r, s, k, seed, limit, out, robot, steps, per_seed[r][seed] if r in per_seed else None)
+        (
+            r,
+            s,
+            k,
+            seed,
+            limit,
+            out,
+            robot,
+            steps,
+            per_seed[r][seed] if r in per_seed else None,
+            priors.get(r),
+        )
         for seed in range(seeds)
         for s, k in parts
         for r in rows
@@ -499,12 +525,17 @@ def _manipulation(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
-    ck = {}
+    ck, priors = {}, {}
     for item in args.checkpoint or []:
         if "=" not in item:
             raise ValueError(f"--checkpoint takes METHOD=PATH, got {item!r}")
         k, v = item.split("=", 1)
         ck[k.strip()] = v.strip()
+    for item in args.prior or []:
+        if "=" not in item:
+            raise ValueError(f"--prior takes METHOD=PRIOR, got {item!r}")
+        k, v = item.split("=", 1)
+        priors[k.strip()] = v.strip()
     rows = [m.strip() for m in args.methods.split(",") if m.strip()]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     run_manipulation(
@@ -523,6 +554,7 @@ def _manipulation(args: argparse.Namespace) -> int:
             {"dagger": {"iterations": args.train_iterations}} if args.train_iterations else None
         ),
         train_workers=args.train_workers or default_workers(),
+        priors=priors,
     )
     return 0
 
@@ -607,6 +639,15 @@ def register(subparsers) -> None:
         help="policy of a learned row (repeatable; ours defaults to the shipped one); "
         "one path per seed (comma-separated) evaluates one training per seed: seed s runs "
         "the s-th",
+    )
+    m.add_argument(
+        "--prior",
+        action="append",
+        metavar="METHOD=PRIOR",
+        help="evaluate a learned row with another belief prior than its checkpoint's "
+        "(repeatable): uniform, geometric, learned, or oracle, a diagnostic whose every "
+        "particle is the true joint (e.g. --methods ours,ours@true-joint --checkpoint "
+        "ours@true-joint=shipped --prior ours@true-joint=oracle)",
     )
     m.add_argument("--out", default="runs/manip", help="output folder")
     m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")

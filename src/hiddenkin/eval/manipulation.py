@@ -174,11 +174,14 @@ def run_learned(
     robot: str,
     steps: int | None = None,
     objects: list | None = None,
+    prior: str | None = None,
 ) -> Path:
     """One learned row on one (split, kind, seed): ``N`` episodes at a time.
 
     The policy acts deterministically (its Gaussian's mean); its own wrapper carries the
-    belief, so the estimation fields are the belief's final estimate.
+    belief, so the estimation fields are the belief's final estimate. ``prior`` replaces
+    the checkpoint's ``BeliefSettings.prior`` (``"oracle"``: the true-joint diagnostic);
+    the records keep the one used.
     """
     import dataclasses
 
@@ -222,7 +225,7 @@ def run_learned(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
     # the KL between consecutive beliefs too: each episode's summed signals are recorded
-    belief = dataclasses.replace(cfg.belief, report_kl=True)
+    belief = dataclasses.replace(cfg.belief, report_kl=True, prior=prior or cfg.belief.prior)
     cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
     try:
@@ -273,6 +276,7 @@ def run_learned(
                         "steps": r.steps,
                         "checkpoint": str(checkpoint),
                         "iteration": policy.iteration,
+                        "prior": belief.prior,
                         "wall_s": round(wall, 3),
                         "returns": r.returns,
                         "per_step": {"q": r.q_trace},

@@ -31,6 +31,7 @@ __all__ = [
     "FLOW_SOURCES",
     "EnvSettings",
     "BeliefSettings",
+    "ORACLE_PRIOR",
     "NetworkConfig",
     "DaggerConfig",
     "PPOConfig",
@@ -54,6 +55,9 @@ FLOW_SOURCES = {
 """What each variant appends to the cloud: the belief's flow (``posterior``), the frozen
 prior's flow (``prior``), the raw displacement of the tracked points between consecutive
 observations (``observed``), or nothing (``none``: 6 channels)."""
+
+ORACLE_PRIOR = "oracle"
+"""``BeliefSettings.prior`` of the true-joint diagnostic (every particle the true joint)."""
 
 
 def _positive(name: str, v: float) -> None:
@@ -138,7 +142,10 @@ class BeliefSettings:
 
     prior: str = "learned"
     """Prior sampled at every reset (``hiddenkin.priors.get_prior``): the learned
-    generative prior stands in for NAP."""
+    generative prior stands in for NAP. ``"oracle"`` is a diagnostic, not a prior: every
+    particle is the true joint (read from the privileged state), so the flow is the true
+    joint's from the first frame; evaluated with it, a policy's failures are its own and
+    not its belief's (``hiddenkin eval manipulation --prior ROW=oracle``)."""
     num_particles: int = 100
     """``K``."""
     motion_threshold: float = 0.005
@@ -159,6 +166,13 @@ class BeliefSettings:
     whatever this says."""
 
     def __post_init__(self) -> None:
+        from hiddenkin.priors import PRIORS
+
+        if self.prior not in (*PRIORS, ORACLE_PRIOR):
+            raise ValueError(
+                f"BeliefSettings.prior must be one of {', '.join((*PRIORS, ORACLE_PRIOR))}, "
+                f"got {self.prior!r}"
+            )
         _count("BeliefSettings.num_particles", self.num_particles, 2)
         _count("BeliefSettings.threads", self.threads)
         _positive("BeliefSettings.motion_threshold", self.motion_threshold)

@@ -61,7 +61,7 @@ from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.envs.rewards import term_weights, weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
-from hiddenkin.learning.config import TrainConfig
+from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.priors import PartObservation, get_prior
 from hiddenkin.sim.tracking import TrackerConfig
 from hiddenkin.sim.transforms import quat_to_mat, rotate
@@ -282,7 +282,8 @@ class BeliefVecEnv(_RslVecEnv):
         self.cfg = config_dict(self.venv.config)
         self.flow_source = config.flow_source
         self.channels = 6 if self.flow_source == "none" else 9
-        self.prior = get_prior(config.belief.prior)
+        self.oracle = config.belief.prior == ORACLE_PRIOR
+        self.prior = None if self.oracle else get_prior(config.belief.prior)
         self.belief_config = BeliefConfig(threads=config.belief.threads)
         if teacher == "config":
             teacher = config.teacher
@@ -439,6 +440,8 @@ class BeliefVecEnv(_RslVecEnv):
                 part = raw["proprio"][i, None, 2 * self._J + 10 : 2 * self._J + 13].repeat(3, 0)
                 part = part + np.eye(3) * 1e-3
             parts.append(part)
+            if self.oracle:
+                continue
             scene = self.venv.envs[i].scene
             p, q = scene.handle_world()
             hp.append(p)
@@ -447,12 +450,29 @@ class BeliefVecEnv(_RslVecEnv):
         pts = np.full((len(rows), p_max, 3), np.nan)
         for j, p in enumerate(parts):
             pts[j, : len(p)] = p
+        if self.oracle:
+            return self._true_joint(raw, rows, pts)
         obs = PartObservation(
             torch.as_tensor(pts, dtype=_DT),
             handle_pos=torch.as_tensor(np.array(hp), dtype=_DT),
             handle_dir=torch.as_tensor(np.array(hd), dtype=_DT),
         )
         return self.prior.sample(obs, self.config.belief.num_particles, self.generator)
+
+    def _true_joint(self, raw: dict[str, np.ndarray], rows: np.ndarray, pts: np.ndarray):
+        """The oracle diagnostic's particles: ``K`` copies of each row's true joint (the
+        privileged type, signed axis and pivot), the canonical pivot's reference the
+        centroid of the part points, as a prior's."""
+        k = self.config.belief.num_particles
+        priv = torch.as_tensor(raw["privileged"][rows].astype(np.float64))
+        types = priv[:, :3].argmax(1)[:, None].expand(-1, k)
+        ref = torch.as_tensor(np.nanmean(pts, 1), dtype=_DT)
+        return Hypotheses.create(
+            types.contiguous(),
+            priv[:, None, 3:6].expand(-1, k, -1).contiguous(),
+            priv[:, None, 6:9].expand(-1, k, -1).contiguous(),
+            ref,
+        )
 
     def _start(self, obs: dict[str, torch.Tensor], rows: np.ndarray) -> Any:
         """New episodes in ``rows``: prior samples, anchors, teacher restarts."""
