@@ -95,7 +95,9 @@ def test_config_errors_name_the_field():
     with pytest.raises(ValueError, match="unknown preset"):
         preset("gpu")
     with pytest.raises(ValueError, match="method must be one of"):
-        TrainConfig(method="latent")
+        TrainConfig(method="nap")
+    with pytest.raises(ValueError, match="LatentConfig.history must be an integer >= 5"):
+        preset("cpu", latent={"history": 4})  # two convolutions of kernel 3 need 5 steps
     with pytest.raises(ValueError, match=r"unknown EnvSettings field\(s\) \['nope'\]"):
         config_from_dict({"env": {"nope": 1}})
     with pytest.raises(ValueError, match="num_envs"):

@@ -1,5 +1,6 @@
 """Belief in the loop, the student network, and DAgger runs (tiny budgets)."""
 
+import math
 import os
 
 import numpy as np
@@ -132,6 +133,57 @@ def test_the_oracle_diagnostic_starts_every_belief_at_the_true_joint():
         tiny("ours", belief={"prior": "nap"})
 
 
+def test_the_latent_variant_reads_its_history_and_acts_without_the_joint(tmp_path):
+    from hiddenkin.learning.policy import StudentPolicy
+    from hiddenkin.learning.runner import DaggerRunner
+
+    cfg = tiny("latent")
+    env = BeliefVecEnv(cfg, seed=4, teacher="scripted")
+    td = env.get_observations()
+    steps = cfg.latent.history
+    assert td["points"].shape == (2, 64, 6) and td["joint"].shape == (2, 9)
+    d = td["proprio"].shape[1] + 7 + 9
+    assert td["history"].shape == (2, steps, d)
+    h = td["history"].numpy()
+    np.testing.assert_array_equal(h, np.repeat(h[:, -1:], steps, 1))  # the first frame
+    assert np.all(h[:, :, td["proprio"].shape[1] : -9] == 0)  # no action yet
+    priv = env._raw["privileged"]
+    np.testing.assert_allclose(td["joint"][:, 3:6].numpy(), priv[:, 3:6])  # the true axis
+    for _ in range(14):  # every row resets once (episode length 12)
+        act = td["teacher"]
+        prev = td["history"].numpy()
+        td, _, done, _ = env.step(act)
+        h = td["history"].numpy()
+        p = td["proprio"].shape[1]
+        np.testing.assert_allclose(h[:, -1, :p], td["proprio"].numpy(), atol=1e-6)
+        est = env.belief.estimate()
+        np.testing.assert_allclose(h[:, -1, -9:-6], est.type_probs.numpy(), atol=1e-6)
+        for i in range(2):
+            if done[i]:  # a new episode: its first frame repeated, no previous action
+                np.testing.assert_array_equal(h[i], np.repeat(h[i, -1:], steps, 0))
+                assert np.all(h[i, :, p : p + 7] == 0)
+            else:  # the window moved by one, the last action is the one sent
+                np.testing.assert_array_equal(h[i, :-1], prev[i, 1:])
+                np.testing.assert_allclose(h[i, -1, p : p + 7], act[i].numpy(), atol=1e-6)
+    env.close()
+    run = DaggerRunner(cfg, tmp_path / "run")
+    row = run.learn()
+    run.close()
+    assert math.isfinite(row["latent_matching"]) and row["latent_matching"] > 0
+    pol = StudentPolicy.load(tmp_path / "run" / "policy.pt")
+    assert pol.model.use_true_latent is False  # evaluation: the history's latent
+    env = BeliefVecEnv(cfg, seed=4, teacher=None)
+    td = env.get_observations()
+    a = pol.act(td)
+    td["joint"] = torch.full_like(td["joint"], 1e3)
+    assert torch.equal(pol.act(td), a)  # the actor never reads the privileged joint
+    td["history"] = td["history"] + 1.0
+    assert not torch.equal(pol.act(td), a)
+    env.close()
+    with pytest.raises(ValueError, match="distilled only"):
+        tiny("latent", stage="ppo")
+
+
 def test_actions_are_checked():
     env = BeliefVecEnv(tiny(), seed=0, teacher=None)
     env.get_observations()
@@ -175,20 +227,21 @@ def _weights(path):
     return load_checkpoint(path)["student_state_dict"]
 
 
-def test_resume_after_a_kill_continues_exactly(tmp_path):
+@pytest.mark.parametrize("method", ["ours", "latent"])
+def test_resume_after_a_kill_continues_exactly(tmp_path, method):
     """4 iterations straight == 2 iterations, the process gone, then resumed to 4."""
     from hiddenkin.learning.runner import DaggerRunner
 
-    straight = DaggerRunner(tiny(), tmp_path / "a")
+    straight = DaggerRunner(tiny(method), tmp_path / "a")
     straight.learn()
     straight.close()
-    first = DaggerRunner(tiny(), tmp_path / "b")
+    first = DaggerRunner(tiny(method), tmp_path / "b")
     first.learn(iterations=2)  # saves at iteration 2 (save_interval) before stopping
     first.close()
     del first
     with open(tmp_path / "b" / "progress.jsonl", "a") as f:  # a row logged after the save
         f.write('{"iteration": 3, "behavior": 1.0}\n')
-    resumed = DaggerRunner(tiny(), tmp_path / "b", resume=True)
+    resumed = DaggerRunner(tiny(method), tmp_path / "b", resume=True)
     assert resumed.iteration == 2
     resumed.learn()
     resumed.close()

@@ -619,7 +619,7 @@ def register(subparsers) -> None:
         "--methods",
         default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours",
         help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
-        "nap-wo-post, obs-flow, ours; a learned row's other training as METHOD@NAME "
+        "nap-wo-post, obs-flow, latent, ours; a learned row's other training as METHOD@NAME "
         "(e.g. ours@ppo-dq, with --checkpoint ours@ppo-dq=PATH[,PATH...])",
     )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")

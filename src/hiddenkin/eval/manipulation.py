@@ -5,8 +5,8 @@ Rows (paper Table "Manipulation success rate", plus an upper bound):
 - ``expert``: the privileged scripted expert (reads the true joint: an upper bound);
 - ``flow-following``: the belief-driven flow-following controller (no learning);
 - ``wang``, ``hsaur``, ``akm``: the baselines, each with its own controller;
-- ``partmanip``, ``nap-wo-post``, ``obs-flow``, ``ours``: the point-cloud student of each
-  flow variant, from checkpoints (``ours`` defaults to the shipped one);
+- ``partmanip``, ``nap-wo-post``, ``obs-flow``, ``latent``, ``ours``: the point-cloud
+  student of each variant, from checkpoints (``ours`` defaults to the shipped one);
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
   student fine-tuned with the ``dq`` reward), always from ``--checkpoint METHOD@NAME=...``;
   the reward ablation is a table of such rows.
@@ -72,7 +72,7 @@ SCRIPTED = {
     "akm": "akm",
 }
 """Non-learned rows and their estimation-harness method names."""
-LEARNED = ("partmanip", "nap-wo-post", "obs-flow", "ours")
+LEARNED = ("partmanip", "nap-wo-post", "obs-flow", "latent", "ours")
 ROWS = (*SCRIPTED, *LEARNED)
 LABELS = {
     "expert": "Privileged expert (upper bound)",
@@ -83,6 +83,7 @@ LABELS = {
     "partmanip": "PartManip",
     "nap-wo-post": "NAP w/o post.",
     "obs-flow": "Obs-flow",
+    "latent": "Latent",
     "ours": "Ours",
 }
 COLUMNS = (

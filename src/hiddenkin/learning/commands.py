@@ -94,7 +94,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "train", help="train the point-cloud student (DAgger from the teacher, then PPO)"
     )
     p.add_argument(
-        "--method", default="ours", choices=["ours", "partmanip", "obs-flow", "nap-wo-post"]
+        "--method",
+        default="ours",
+        choices=["ours", "partmanip", "obs-flow", "nap-wo-post", "latent"],
     )
     p.add_argument(
         "--stage",

@@ -33,6 +33,7 @@ __all__ = [
     "BeliefSettings",
     "ORACLE_PRIOR",
     "NetworkConfig",
+    "LatentConfig",
     "DaggerConfig",
     "PPOConfig",
     "INFO_SIGNALS",
@@ -43,18 +44,21 @@ __all__ = [
     "config_from_dict",
 ]
 
-METHODS = ("ours", "nap-wo-post", "obs-flow", "partmanip")
-"""The learned variants: one network, four flow channels."""
+METHODS = ("ours", "nap-wo-post", "obs-flow", "partmanip", "latent")
+"""The learned variants: one network, four flow channels, and the latent variant (no flow;
+a learned latent of the joint instead, :class:`LatentConfig`)."""
 
 FLOW_SOURCES = {
     "ours": "posterior",
     "nap-wo-post": "prior",
     "obs-flow": "observed",
     "partmanip": "none",
+    "latent": "none",
 }
 """What each variant appends to the cloud: the belief's flow (``posterior``), the frozen
 prior's flow (``prior``), the raw displacement of the tracked points between consecutive
-observations (``observed``), or nothing (``none``: 6 channels)."""
+observations (``observed``), or nothing (``none``: 6 channels; ``latent`` appends its
+joint latent to the fused features instead)."""
 
 ORACLE_PRIOR = "oracle"
 """``BeliefSettings.prior`` of the true-joint diagnostic (every particle the true joint)."""
@@ -202,6 +206,44 @@ class NetworkConfig:
             if not v or any(not isinstance(w, int) or w < 1 for w in v):
                 raise ValueError(f"NetworkConfig.{f} must be non-empty positive integers")
         _positive("NetworkConfig.init_std", self.init_std)
+
+
+@dataclass(frozen=True)
+class LatentConfig:
+    """The ``latent`` variant (the paper's "Latent" row, after Watch-Less-style adaptation):
+    no flow channels; instead a 16-d latent ``z`` of the joint is fused with the cloud and
+    proprioception features. During training ``z`` comes from a privileged encoder (an MLP
+    over pivot (3), axis (3), joint position and velocity (2) and a door / drawer bit (1),
+    then a LayerNorm without affine parameters, which fixes ``|z|`` and keeps it from
+    collapsing); at evaluation a temporal 1-D CNN predicts ``z~`` from the last
+    ``history`` steps of proprioception, previous action and the belief's point estimate
+    (type probabilities, axis, pivot: the same noisy estimate the particle filter gives
+    ``ours``). Encoder, adaptation module and policy are trained together: DAgger's
+    behaviour loss through ``z`` plus ``weight * ||z~ - z||^2``."""
+
+    dim: int = 16
+    """Size of ``z``."""
+    history: int = 10
+    """Steps of history the adaptation module reads."""
+    encoder_widths: tuple[int, ...] = (64,)
+    """Hidden widths of the privileged encoder."""
+    adapter_channels: tuple[int, ...] = (32, 32)
+    """Channels of the adaptation module's 1-D convolutions (kernel ``kernel``, stride 1)."""
+    kernel: int = 3
+    """Temporal kernel size."""
+    weight: float = 1.0
+    """Weight of the latent-matching term."""
+
+    def __post_init__(self) -> None:
+        _count("LatentConfig.dim", self.dim)
+        _count("LatentConfig.kernel", self.kernel)
+        for f in ("encoder_widths", "adapter_channels"):
+            v = getattr(self, f)
+            if not v or any(not isinstance(w, int) or w < 1 for w in v):
+                raise ValueError(f"LatentConfig.{f} must be non-empty positive integers")
+        need = len(self.adapter_channels) * (self.kernel - 1) + 1
+        _count("LatentConfig.history", self.history, need)
+        _positive("LatentConfig.weight", self.weight)
 
 
 @dataclass(frozen=True)
@@ -354,6 +396,8 @@ class TrainConfig:
     env: EnvSettings = field(default_factory=EnvSettings)
     belief: BeliefSettings = field(default_factory=BeliefSettings)
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    latent: LatentConfig = field(default_factory=LatentConfig)
+    """The ``latent`` variant's modules (unused by the other methods)."""
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     actions: DeltaActionConfig = field(default_factory=DeltaActionConfig)
@@ -370,6 +414,11 @@ class TrainConfig:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.stage not in ("dagger", "ppo"):
             raise ValueError(f"stage must be 'dagger' or 'ppo', got {self.stage!r}")
+        if self.stage == "ppo" and self.method == "latent":
+            raise ValueError(
+                "the latent variant is distilled only (--stage dagger): its PPO fine-tuning "
+                "would need the adaptation module in the rollout, which is not built"
+            )
         _count("TrainConfig.seed", self.seed, 0)
 
     @property
@@ -430,6 +479,7 @@ _NESTED = {
     "env": EnvSettings,
     "belief": BeliefSettings,
     "network": NetworkConfig,
+    "latent": LatentConfig,
     "dagger": DaggerConfig,
     "ppo": PPOConfig,
     "actions": DeltaActionConfig,

@@ -13,6 +13,9 @@ extends it where DAgger proper differs:
   from the last rollout only. Points are kept in float16 (half the memory; the cloud's
   coordinates are millimetre-exact at that precision within a few metres).
 
+For the ``latent`` variant (a student with ``latent_matching``), each minibatch step also
+minimises the latent-matching term, logged beside the behaviour loss.
+
 It logs the behaviour loss and the teacher agreement: the share of samples whose every
 action component is within 0.1 (of the [-1, 1] box) of the label, and the share whose
 gripper command has the label's sign.
@@ -137,18 +140,23 @@ class DAgger(Distillation):
         groups = {g: st.observations[g].flatten(0, 1) for g in self.student.obs_groups}
         labels = st.privileged_actions.flatten(0, 1)
         self.buffer.add(groups, labels)
-        total, agree, grip = 0.0, 0.0, 0.0
+        total, agree, grip, matching = 0.0, 0.0, 0.0, 0.0
+        latent = hasattr(self.student, "latent_matching")  # the latent variant
         for _ in range(self.updates_per_iteration):
             obs, target = self.buffer.sample(self.batch_size, self.device)
             actions = self.student(obs)
             loss = self.loss_fn(actions, target)
+            if latent:
+                match = self.student.latent_matching(obs)
+                matching += float(match.detach())
+                loss = loss + match
             self.optimizer.zero_grad()
             loss.backward()
             if self.max_grad_norm:
                 torch.nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
             self.optimizer.step()
             with torch.no_grad():
-                total += float(loss)
+                total += float(loss) - (float(match.detach()) if latent else 0.0)
                 agree += float(((actions - target).abs() <= 0.1).all(-1).float().mean())
                 grip += float(((actions[:, -1] > 0) == (target[:, -1] > 0)).float().mean())
         n = self.updates_per_iteration
@@ -164,7 +172,10 @@ class DAgger(Distillation):
         if self.student.distribution is not None:
             stats["Model/mean_policy_std"] = float(self.student.output_std.mean())
         self.beta *= self.beta_decay
-        return {"behavior": total / n}, stats
+        losses = {"behavior": total / n}
+        if latent:
+            losses["latent_matching"] = matching / n
+        return losses, stats
 
     def save(self) -> dict:
         out = super().save()

@@ -7,6 +7,11 @@ an MLP over the (normalised) proprioception. The library's MLP head and its Gaus
 distribution sit on top, so the same class is the actor (with ``distribution_cfg``) and
 the critic (without) and plugs into ``rsl_rl``'s ``Distillation`` and ``PPO`` as they are.
 
+:class:`LatentModel` is the ``latent`` variant's student: the same encoders, and a joint
+latent fused with them, from a privileged encoder while training and from an adaptation
+module over the recent history at evaluation (:class:`hiddenkin.learning.config.
+LatentConfig`).
+
 :class:`TeacherLabelModel` is the distillation's teacher: the environment already labels
 every state the student reaches (the ``"teacher"`` group), so the model returns it.
 """
@@ -18,7 +23,7 @@ import torch.nn as nn
 from rsl_rl.models import MLPModel
 from rsl_rl.modules import EmpiricalNormalization
 
-__all__ = ["PointNetEncoder", "PointNetModel", "TeacherLabelModel"]
+__all__ = ["PointNetEncoder", "PointNetModel", "LatentModel", "TeacherLabelModel"]
 
 
 class PointNetEncoder(nn.Module):
@@ -158,6 +163,134 @@ class PointNetModel(MLPModel):
 
     def as_onnx(self) -> nn.Module:  # pragma: no cover
         raise NotImplementedError("PointNetModel is not exported to ONNX")
+
+
+def _mlp(c: int, widths: tuple[int, ...], out: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Linear(c, w), nn.ELU()]
+        c = w
+    return nn.Sequential(*layers, nn.Linear(c, out))
+
+
+class LatentModel(PointNetModel):
+    """:class:`PointNetModel` with a joint latent ``z`` fused beside its features.
+
+    ``z = LN(MLP(joint))`` (the privileged encoder over the ``joint_group``), or
+    ``z~ = LN(CNN(history))`` (the adaptation module over the ``history_group``,
+    ``(N, H, D)``: one row per step, oldest first); ``LN`` is a LayerNorm without affine
+    parameters. Which one the head sees is :attr:`use_true_latent`: ``True`` while training
+    (the policy receives ``z``), ``False`` for evaluation (:class:`~hiddenkin.learning.
+    policy.StudentPolicy` sets it). :meth:`latent_matching` is the regulariser that ties
+    the two.
+
+    Args:
+        obs, obs_groups, obs_set, output_dim: as for :class:`PointNetModel`; the set holds
+            the point group, the flat groups, the ``joint_group`` and the ``history_group``.
+        latent_dim: size of ``z``.
+        encoder_widths: hidden widths of the privileged encoder.
+        adapter_channels: channels of the adaptation module's convolutions.
+        kernel: their temporal kernel size.
+        latent_weight: weight of :meth:`latent_matching`.
+        joint_group, history_group: the two groups' names.
+        **kw: :class:`PointNetModel` settings.
+    """
+
+    def __init__(
+        self,
+        obs,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        latent_dim: int = 16,
+        encoder_widths: tuple[int, ...] | list[int] = (64,),
+        adapter_channels: tuple[int, ...] | list[int] = (32, 32),
+        kernel: int = 3,
+        latent_weight: float = 1.0,
+        joint_group: str = "joint",
+        history_group: str = "history",
+        **kw,
+    ) -> None:
+        self.joint_group, self.history_group = joint_group, history_group
+        self.latent_dim = int(latent_dim)
+        self._encoder_widths = tuple(encoder_widths)
+        self._adapter_channels = tuple(adapter_channels)
+        self._kernel = int(kernel)
+        self.latent_weight = float(latent_weight)
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kw)
+        self.use_true_latent = True
+
+    def _get_obs_dim(self, obs, obs_groups, obs_set):
+        groups = list(obs_groups[obs_set])
+        for g in (self.joint_group, self.history_group):
+            if g not in groups:
+                raise ValueError(f"LatentModel needs the {g!r} group in {obs_set!r}")
+        rest = [g for g in groups if g not in (self.joint_group, self.history_group)]
+        _, dim = super()._get_obs_dim(obs, {obs_set: rest}, obs_set)
+        joint, hist = obs[self.joint_group], obs[self.history_group]
+        if joint.ndim != 2 or hist.ndim != 3:
+            raise ValueError(
+                f"the {self.joint_group!r} group must be (N, D) and {self.history_group!r} "
+                f"(N, H, D), got {tuple(joint.shape)} and {tuple(hist.shape)}"
+            )
+        j_dim, (h_len, h_dim) = int(joint.shape[-1]), (int(hist.shape[1]), int(hist.shape[2]))
+        self.joint_normalizer = EmpiricalNormalization(j_dim)
+        self.history_normalizer = EmpiricalNormalization(h_dim)
+        self.encoder = nn.Sequential(
+            _mlp(j_dim, self._encoder_widths, self.latent_dim),
+            nn.LayerNorm(self.latent_dim, elementwise_affine=False),
+        )
+        convs: list[nn.Module] = []
+        c, length = h_dim, h_len
+        for w in self._adapter_channels:
+            convs += [nn.Conv1d(c, w, self._kernel), nn.ELU()]
+            c, length = w, length - self._kernel + 1
+        if length < 1:
+            raise ValueError(f"a history of {h_len} steps is too short for the adapter")
+        self.adapter = nn.Sequential(
+            *convs,
+            nn.Flatten(),
+            nn.Linear(c * length, self.latent_dim),
+            nn.LayerNorm(self.latent_dim, elementwise_affine=False),
+        )
+        # the point and flat groups first (as PointNetModel reads them), then the two
+        self.point_groups = [g for g in rest if obs[g].ndim == 3]
+        self.flat_groups = [g for g in rest if obs[g].ndim == 2]
+        return groups, dim + self.latent_dim
+
+    def _get_latent_dim(self) -> int:
+        return super()._get_latent_dim() + self.latent_dim
+
+    def true_latent(self, obs) -> torch.Tensor:
+        """``z`` from the privileged joint group."""
+        return self.encoder(self.joint_normalizer(obs[self.joint_group]))
+
+    def estimated_latent(self, obs) -> torch.Tensor:
+        """``z~`` from the history group."""
+        h = obs[self.history_group]
+        n, t, d = h.shape
+        h = self.history_normalizer(h.reshape(n * t, d)).reshape(n, t, d)
+        return self.adapter(h.transpose(1, 2))
+
+    def get_latent(self, obs, masks=None, hidden_state=None) -> torch.Tensor:
+        z = self.true_latent(obs) if self.use_true_latent else self.estimated_latent(obs)
+        return torch.cat([super().get_latent(obs, masks, hidden_state), z], dim=-1)
+
+    def latent_matching(self, obs) -> torch.Tensor:
+        """``latent_weight * mean ||z~ - z||^2``: it trains the adaptation module to
+        predict ``z`` and keeps ``z`` predictable from what the policy can observe."""
+        return (
+            self.latent_weight
+            * (self.estimated_latent(obs) - self.true_latent(obs)).pow(2).sum(-1).mean()
+        )
+
+    def update_normalization(self, obs) -> None:
+        super().update_normalization(obs)
+        if self.obs_normalization:
+            j = obs[self.joint_group]
+            self.joint_normalizer.update(j.reshape(-1, j.shape[-1]))
+            h = obs[self.history_group]
+            self.history_normalizer.update(h.reshape(-1, h.shape[-1]))
 
 
 class TeacherLabelModel(nn.Module):

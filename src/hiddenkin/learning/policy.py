@@ -13,7 +13,13 @@ from pathlib import Path
 import torch
 
 from hiddenkin.learning.config import TrainConfig, config_from_dict
-from hiddenkin.learning.runner import JOINTS, POLICY_FORMAT, algorithm_cfg, load_checkpoint
+from hiddenkin.learning.runner import (
+    JOINTS,
+    POLICY_FORMAT,
+    load_checkpoint,
+    student_cfg,
+    student_groups,
+)
 
 __all__ = ["StudentPolicy", "SHIPPED_POLICY", "shipped_policy_path"]
 
@@ -45,9 +51,8 @@ class StudentPolicy:
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu") -> StudentPolicy:
         """Rebuild the student of a policy (or resumable) checkpoint."""
+        from rsl_rl.utils import resolve_class
         from tensordict import TensorDict
-
-        from hiddenkin.learning.networks import PointNetModel
 
         ck = load_checkpoint(path, POLICY_FORMAT)
         cfg = config_from_dict(json.loads(ck["config"]), stored=True)
@@ -56,13 +61,14 @@ class StudentPolicy:
             "proprio": [2 * JOINTS[cfg.env.robot] + 13],
         }
         obs = TensorDict({k: torch.zeros(1, *v) for k, v in shapes.items()}, batch_size=[1])
-        st = algorithm_cfg(cfg, int(ck["channels"]))["student"]
-        st.pop("class_name")
-        model = PointNetModel(obs, {"student": ["points", "proprio"]}, "student", 7, **st)
+        model_class, st = resolve_class(student_cfg(cfg))
+        model = model_class(obs, {"student": student_groups(cfg)}, "student", 7, **st)
         try:
             model.load_state_dict(ck["student_state_dict"])
         except RuntimeError as e:
             raise ValueError(f"checkpoint {path} does not match its configuration: {e}") from None
+        if hasattr(model, "use_true_latent"):
+            model.use_true_latent = False  # evaluation: the latent the history predicts
         return cls(model.to(device), cfg, int(ck.get("iteration", 0)))
 
     @torch.no_grad()

@@ -44,6 +44,8 @@ __all__ = [
     "make_runner",
     "train_run",
     "algorithm_cfg",
+    "student_cfg",
+    "student_groups",
     "save_atomic",
     "load_checkpoint",
     "POLICY_FORMAT",
@@ -61,11 +63,44 @@ JOINTS = {"franka": 11, "gripper": 8}
 """Robot joints ``J``: the proprioception is ``2 J`` joint values, then base, ee, part centre."""
 
 
-def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
-    """The ``rsl_rl`` configuration dict of a run (algorithm, student, teacher, groups)."""
-    n, d = cfg.network, cfg.dagger
+def student_groups(cfg: TrainConfig) -> list[str]:
+    """The observation groups the student reads (the ``latent`` variant: also the joint
+    group its privileged encoder reads while training and the history its adaptation
+    module reads)."""
+    if cfg.method == "latent":
+        return ["points", "proprio", "joint", "history"]
+    return ["points", "proprio"]
+
+
+def student_cfg(cfg: TrainConfig) -> dict[str, Any]:
+    """The student network's ``rsl_rl`` model configuration."""
+    n = cfg.network
     # the ee position relative to the base sits after the joints and the base position
     rel = 2 * JOINTS[cfg.env.robot] + 3 if n.hand_relative else None
+    out: dict[str, Any] = {
+        "class_name": "hiddenkin.learning.networks:PointNetModel",
+        "hidden_dims": list(n.head_widths),
+        "point_widths": list(n.point_widths),
+        "proprio_widths": list(n.proprio_widths),
+        "relative_to": rel,
+        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": n.init_std},
+    }
+    if cfg.method == "latent":
+        lat = cfg.latent
+        out.update(
+            class_name="hiddenkin.learning.networks:LatentModel",
+            latent_dim=lat.dim,
+            encoder_widths=list(lat.encoder_widths),
+            adapter_channels=list(lat.adapter_channels),
+            kernel=lat.kernel,
+            latent_weight=lat.weight,
+        )
+    return out
+
+
+def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
+    """The ``rsl_rl`` configuration dict of a run (algorithm, student, teacher, groups)."""
+    d = cfg.dagger
     return {
         "algorithm": {
             "class_name": "hiddenkin.learning.dagger:DAgger",
@@ -78,16 +113,9 @@ def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "beta_decay": d.beta_decay,
             "loss_type": "mse",
         },
-        "student": {
-            "class_name": "hiddenkin.learning.networks:PointNetModel",
-            "hidden_dims": list(n.head_widths),
-            "point_widths": list(n.point_widths),
-            "proprio_widths": list(n.proprio_widths),
-            "relative_to": rel,
-            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": n.init_std},
-        },
+        "student": student_cfg(cfg),
         "teacher": {"class_name": "hiddenkin.learning.networks:TeacherLabelModel"},
-        "obs_groups": {"student": ["points", "proprio"], "teacher": ["teacher"]},
+        "obs_groups": {"student": student_groups(cfg), "teacher": ["teacher"]},
         "num_steps_per_env": d.num_steps_per_env,
         "multi_gpu": None,
         "channels": channels,
@@ -230,7 +258,7 @@ class DaggerRunner:
         torch.manual_seed(cfg.seed)
         self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
         obs = self.env.get_observations()
-        self._obs_example = {g: obs[g] for g in ("points", "proprio")}
+        self._obs_example = {g: obs[g] for g in student_groups(cfg)}
         self.alg = self._make_algorithm(obs)
         self.iteration = 0
         if self.checkpoint is None:

@@ -24,6 +24,12 @@ points. It is an ``rsl_rl.env.VecEnv``.
 - ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
   (:func:`hiddenkin.learning.actions.absolute_to_delta`).
 - ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
+- ``latent`` variant only: ``"joint"`` ``(N, 9)``, its privileged encoder's input (pivot
+  relative to the base, signed axis, ``q``, ``dq``, 1 for a revolute joint), read while
+  training only; ``"history"`` ``(N, H, D)``, its adaptation module's input: for each of
+  the last ``H = LatentConfig.history`` steps (oldest first; a new episode repeats its first
+  frame) the ``proprio`` group, the previous action (zero at the first frame) and the
+  belief's point estimate (type probabilities, axis, pivot relative to the base).
 
 **Flow channels** (zero off the target part, by the cloud's part mask):
 
@@ -301,6 +307,12 @@ class BeliefVecEnv(_RslVecEnv):
         self._returns = np.zeros((self.num_envs, len(RETURN_SIGNALS)))  # summed signals
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
+        # the latent variant's groups: the history of what it observes (oldest first), the
+        # previous action, and which rows start an episode (their history is the first frame)
+        self.latent = config.method == "latent"
+        self._history: np.ndarray | None = None
+        self._last_action = np.zeros((self.num_envs, ACTION_DIM), np.float32)
+        self._fresh = np.ones(self.num_envs, bool)
         # the handle cue of each episode's first frame: position (world) and frame axes
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
@@ -359,6 +371,7 @@ class BeliefVecEnv(_RslVecEnv):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (the policy produced NaN or inf)")
         prev = self._raw
+        self._last_action = np.clip(a, -1.0, 1.0).astype(np.float32)
         target = delta_to_absolute(a, *self._ee_pose(prev["proprio"]), self.config.actions)
         obs, _, term, trunc, info = self.venv.step(target)
         done = (term | trunc).numpy()
@@ -393,7 +406,11 @@ class BeliefVecEnv(_RslVecEnv):
         # the ended episodes' own handle cue: before the ended rows start over
         final_groups = None
         if final is not None:
-            final_groups = self._groups(self._observation(self._subsample(last), flow=None))
+            sub = self._subsample(last)
+            fo = self._observation(sub, flow=None)
+            if self.latent:
+                fo.update(self._latent_groups(fo, sub, commit=False))
+            final_groups = self._groups(fo)
         # the ended rows start over: a new prior sample anchored at their first frame
         groups = self._start(obs, done) if done.any() else self._advance(obs)
         log = {f"/reward/{k}": float(np.mean(v)) for k, v in terms.items()}
@@ -481,6 +498,8 @@ class BeliefVecEnv(_RslVecEnv):
         if self.use_belief:
             self._start_belief(raw, idx)
         self._t[idx] = 0
+        self._fresh[idx] = True
+        self._last_action[idx] = 0.0
         self._returns[idx] = 0.0
         self._moved[idx] = False
         self._cue_pos[idx] = raw["privileged"][idx, 11:14]
@@ -544,6 +563,8 @@ class BeliefVecEnv(_RslVecEnv):
         self._prev_tracks = raw["tracks"].copy()
         self._raw = raw
         self._obs = self._observation(raw, flow)
+        if self.latent:
+            self._obs.update(self._latent_groups(self._obs, raw, commit=True))
         if self.teacher is not None:
             self._obs["teacher"] = torch.as_tensor(self._labels(raw), dtype=torch.float32)
         return self._groups(self._obs)
@@ -624,6 +645,39 @@ class BeliefVecEnv(_RslVecEnv):
         if self.teacher is not None and "teacher" not in out:
             out["teacher"] = torch.zeros(self.num_envs, ACTION_DIM)
         return out
+
+    def _latent_groups(
+        self, out: dict[str, torch.Tensor], raw: dict[str, np.ndarray], commit: bool
+    ) -> dict[str, torch.Tensor]:
+        """The latent variant's ``joint`` and ``history`` groups (module docstring); with
+        ``commit``, the history advances by this frame."""
+        j, n = self._J, self.num_envs
+        base = raw["proprio"][:, 2 * j : 2 * j + 3].astype(np.float32)
+        priv = raw["privileged"].astype(np.float32)
+        joint = np.concatenate([priv[:, 6:9] - base, priv[:, 3:6], priv[:, 9:11], priv[:, :1]], 1)
+        if self.use_belief and self.belief is not None:
+            est = self.belief.estimate()
+            belief = np.concatenate(
+                [est.type_probs.numpy(), est.axis.numpy(), est.pivot.numpy() - base], 1
+            )
+        else:
+            belief = np.zeros((n, 9))
+        feats = np.concatenate([out["proprio"].numpy(), self._last_action, belief], 1)
+        feats = np.nan_to_num(feats).astype(np.float32)
+        steps = self.config.latent.history
+        h = self._history
+        fresh = self._fresh.copy()
+        if h is None:
+            h, fresh = np.repeat(feats[:, None], steps, 1), np.ones(n, bool)
+        new = np.concatenate([h[:, 1:], feats[:, None]], 1)
+        new[fresh] = feats[fresh, None]
+        if commit:
+            self._history = new
+            self._fresh[:] = False
+        return {
+            "joint": torch.as_tensor(np.nan_to_num(joint)),
+            "history": torch.as_tensor(new.copy()),
+        }
 
     def _cue_features(self, proprio: np.ndarray) -> np.ndarray:
         """``CUE_DIM`` features of the handle cue (module docstring), float32."""
