@@ -54,6 +54,9 @@ RESULTS = SHIPPED_POLICY.parents[4] / "results" / "manipulation_cpu"
         "obs-flow_s0",
         "obs-flow_s1",
         "obs-flow_s2",
+        "latent_s0",
+        "latent_s1",
+        "latent_s2",
     ],
 )
 def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
