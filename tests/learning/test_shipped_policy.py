@@ -81,6 +81,8 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
         ("ours-ppo-kl", "kl", 0.1, 1.0),
         ("ours-ppo-dq", "dq", 2.0, 1.0),
         ("ours-ppo-rs", "info_gain", 0.1, 0.01),
+        ("ours-ppo-l0.05", "info_gain", 0.05, 1.0),
+        ("ours-ppo-kl-l0.05", "kl", 0.05, 1.0),
     ],
 )
 def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
