@@ -427,16 +427,13 @@ def run_manipulation(
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     priors = dict(priors or {})
-    for r, name in priors.items():
-        from hiddenkin.learning.config import ORACLE_PRIOR
-        from hiddenkin.priors import PRIORS
+    from hiddenkin.learning.config import prior_names
 
+    for r, name in priors.items():
         if r not in rows or mt.base_method(r) not in mt.LEARNED:
             raise ValueError(f"--prior {r}=...: {r!r} is not a learned row of --methods")
-        if name not in (*PRIORS, ORACLE_PRIOR):
-            raise ValueError(
-                f"--prior {r}={name}: choose from {', '.join((*PRIORS, ORACLE_PRIOR))}"
-            )
+        if name not in prior_names():
+            raise ValueError(f"--prior {r}={name}: choose from {', '.join(prior_names())}")
     t_train = 0.0
     if train_dir is not None:
         todo = [
@@ -521,21 +518,23 @@ def run_manipulation(
     return {**files, "wall_s": wall, "train_s": t_train}
 
 
+def _assignments(items: list[str] | None, flag: str, value: str) -> dict[str, str]:
+    """``METHOD=VALUE`` options (repeatable) as a dict."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"{flag} takes METHOD={value}, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
 def _manipulation(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)
-    ck, priors = {}, {}
-    for item in args.checkpoint or []:
-        if "=" not in item:
-            raise ValueError(f"--checkpoint takes METHOD=PATH, got {item!r}")
-        k, v = item.split("=", 1)
-        ck[k.strip()] = v.strip()
-    for item in args.prior or []:
-        if "=" not in item:
-            raise ValueError(f"--prior takes METHOD=PRIOR, got {item!r}")
-        k, v = item.split("=", 1)
-        priors[k.strip()] = v.strip()
+    ck = _assignments(args.checkpoint, "--checkpoint", "PATH")
+    priors = _assignments(args.prior, "--prior", "PRIOR")
     rows = [m.strip() for m in args.methods.split(",") if m.strip()]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     run_manipulation(

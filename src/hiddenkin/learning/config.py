@@ -32,6 +32,7 @@ __all__ = [
     "EnvSettings",
     "BeliefSettings",
     "ORACLE_PRIOR",
+    "prior_names",
     "NetworkConfig",
     "LatentConfig",
     "DaggerConfig",
@@ -62,6 +63,13 @@ joint latent to the fused features instead)."""
 
 ORACLE_PRIOR = "oracle"
 """``BeliefSettings.prior`` of the true-joint diagnostic (every particle the true joint)."""
+
+
+def prior_names() -> tuple[str, ...]:
+    """What ``BeliefSettings.prior`` may name: the registered priors and ``ORACLE_PRIOR``."""
+    from hiddenkin.priors import PRIORS
+
+    return (*PRIORS, ORACLE_PRIOR)
 
 
 def _positive(name: str, v: float) -> None:
@@ -170,11 +178,9 @@ class BeliefSettings:
     whatever this says."""
 
     def __post_init__(self) -> None:
-        from hiddenkin.priors import PRIORS
-
-        if self.prior not in (*PRIORS, ORACLE_PRIOR):
+        if self.prior not in prior_names():
             raise ValueError(
-                f"BeliefSettings.prior must be one of {', '.join((*PRIORS, ORACLE_PRIOR))}, "
+                f"BeliefSettings.prior must be one of {', '.join(prior_names())}, "
                 f"got {self.prior!r}"
             )
         _count("BeliefSettings.num_particles", self.num_particles, 2)

@@ -145,18 +145,19 @@ class DAgger(Distillation):
         for _ in range(self.updates_per_iteration):
             obs, target = self.buffer.sample(self.batch_size, self.device)
             actions = self.student(obs)
-            loss = self.loss_fn(actions, target)
+            behaviour = self.loss_fn(actions, target)
+            loss = behaviour
             if latent:
                 match = self.student.latent_matching(obs)
                 matching += float(match.detach())
-                loss = loss + match
+                loss = behaviour + match
             self.optimizer.zero_grad()
             loss.backward()
             if self.max_grad_norm:
                 torch.nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
             self.optimizer.step()
             with torch.no_grad():
-                total += float(loss) - (float(match.detach()) if latent else 0.0)
+                total += float(behaviour)
                 agree += float(((actions - target).abs() <= 0.1).all(-1).float().mean())
                 grip += float(((actions[:, -1] > 0) == (target[:, -1] > 0)).float().mean())
         n = self.updates_per_iteration

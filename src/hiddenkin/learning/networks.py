@@ -50,6 +50,15 @@ class PointNetEncoder(nn.Module):
         return self.mlp(points).amax(dim=-2)
 
 
+def _elu_layers(c: int, widths: tuple[int, ...]) -> tuple[list[nn.Module], int]:
+    """``Linear, ELU`` per width from ``c`` inputs, and the last width."""
+    layers: list[nn.Module] = []
+    for w in widths:
+        layers += [nn.Linear(c, w), nn.ELU()]
+        c = w
+    return layers, c
+
+
 class PointNetModel(MLPModel):
     """PointNet + proprioception latent under ``rsl_rl``'s MLP head (module docstring).
 
@@ -127,11 +136,7 @@ class PointNetModel(MLPModel):
             channels += 3
         self.point_encoder = PointNetEncoder(channels, self._point_widths)
         if self.flat_dim:
-            layers: list[nn.Module] = []
-            c = self.flat_dim
-            for w in self._proprio_widths:
-                layers += [nn.Linear(c, w), nn.ELU()]
-                c = w
+            layers, c = _elu_layers(self.flat_dim, self._proprio_widths)
             self.flat_encoder: nn.Module = nn.Sequential(*layers)
             self._flat_out = c
         else:
@@ -163,14 +168,6 @@ class PointNetModel(MLPModel):
 
     def as_onnx(self) -> nn.Module:  # pragma: no cover
         raise NotImplementedError("PointNetModel is not exported to ONNX")
-
-
-def _mlp(c: int, widths: tuple[int, ...], out: int) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for w in widths:
-        layers += [nn.Linear(c, w), nn.ELU()]
-        c = w
-    return nn.Sequential(*layers, nn.Linear(c, out))
 
 
 class LatentModel(PointNetModel):
@@ -236,8 +233,9 @@ class LatentModel(PointNetModel):
         j_dim, (h_len, h_dim) = int(joint.shape[-1]), (int(hist.shape[1]), int(hist.shape[2]))
         self.joint_normalizer = EmpiricalNormalization(j_dim)
         self.history_normalizer = EmpiricalNormalization(h_dim)
+        layers, c = _elu_layers(j_dim, self._encoder_widths)
         self.encoder = nn.Sequential(
-            _mlp(j_dim, self._encoder_widths, self.latent_dim),
+            nn.Sequential(*layers, nn.Linear(c, self.latent_dim)),
             nn.LayerNorm(self.latent_dim, elementwise_affine=False),
         )
         convs: list[nn.Module] = []
@@ -253,9 +251,6 @@ class LatentModel(PointNetModel):
             nn.Linear(c * length, self.latent_dim),
             nn.LayerNorm(self.latent_dim, elementwise_affine=False),
         )
-        # the point and flat groups first (as PointNetModel reads them), then the two
-        self.point_groups = [g for g in rest if obs[g].ndim == 3]
-        self.flat_groups = [g for g in rest if obs[g].ndim == 2]
         return groups, dim + self.latent_dim
 
     def _get_latent_dim(self) -> int:
