@@ -62,6 +62,23 @@ def test_all_split_metadata_ranges() -> None:
         for o in objs:
             _check_object_ranges(o)
             names.add(o.name)
-            if name != "riddle":
+            if name not in ("riddle", "train_slider"):
                 assert o.kind == name.split("_")[1]
     assert len(names) == sum(SPLIT_SIZES.values()), "object names must be unique"
+
+
+def test_train_slider_doors_slide_sideways_and_are_no_riddle() -> None:
+    from hiddenkin.assets.riddle import riddle_entries
+
+    entries = split_entries("train_slider")
+    originals = {e.original for e in riddle_entries()}
+    train = set(split_entries("train_door"))
+    assert entries and all(e in train and e not in originals for e in entries)
+    objs = load_split("train_slider")
+    for e, o in zip(entries, objs, strict=True):
+        assert o.kind == "door" and o.params["seed"] == e[0]
+        assert o.joint.type == JointType.PRISMATIC, o.name
+        # in the front's plane (the front faces +x), not pulled out like a drawer
+        assert abs(abs(o.joint.axis[1]) - 1.0) < 1e-9 and o.joint.axis[0] == 0.0, o.name
+        assert o.params["edit"]["kind"] == "door_slides"
+    assert load_split("train_slider", limit=2)[1].mjcf == objs[1].mjcf

@@ -73,6 +73,17 @@ def test_train_resume_and_policy_demo(tmp_path, capsys):
     assert s["objects"]["original"]["name"] != s["objects"]["edited"]["name"]
 
 
+def test_train_splits_flag(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--out", str(run), "--iterations", "1", *TINY]
+    assert main([*args, "--splits", "train_slider,train_drawer"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["env"]["splits"] == ["train_slider", "train_drawer"]
+    with pytest.raises(SystemExit):
+        main([*args, "--splits", "train_door,test_door"])
+    assert "unknown split(s) ['test_door']" in capsys.readouterr().err
+
+
 def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     """``--stage ppo --init``: the fine-tuned policy, the reward terms in its progress, a
     resume; ``--init`` without ``--stage ppo`` and a student of another method refused."""

@@ -45,6 +45,9 @@ __all__ = [
     "riddle_object",
     "riddle_pairs",
     "apply_edit",
+    "SLIDER_SOURCE_SPLIT",
+    "slider_entries",
+    "training_sliders",
 ]
 
 _POOL_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer")
@@ -445,3 +448,50 @@ def riddle_pairs(limit: int | None = None) -> list[tuple[ArticulatedObject, Arti
     """
     entries = riddle_entries()[:limit] if limit is not None else riddle_entries()
     return [_build(e) for e in entries]
+
+
+SLIDER_SOURCE_SPLIT = "train_door"
+"""The split whose doors ``training_sliders`` turns into sideways sliders."""
+
+
+def slider_entries(n: int) -> list[tuple[int, str, int]]:
+    """The first ``n`` doors of ``SLIDER_SOURCE_SPLIT`` that are no ArticuRiddle object's
+    original and that the ``door_slides`` edit makes slide sideways (not pull out).
+
+    Raises:
+        ValueError: fewer than ``n`` doors qualify.
+    """
+    used = {e.original for e in riddle_entries()}
+    out: list[tuple[int, str, int]] = []
+    for e in procedural_entries(SLIDER_SOURCE_SPLIT):
+        if len(out) == n:
+            break
+        if e in used:
+            continue
+        p = apply_edit(sample_params(*e), "door_slides", "probe")
+        if p is not None and abs(_target(p)["motion"]["dir"][1]) > 0.5:
+            out.append(e)
+    if len(out) < n:
+        raise ValueError(f"only {len(out)} training doors can slide sideways, {n} asked")
+    return out
+
+
+def training_sliders(n: int, limit: int | None = None) -> list[ArticulatedObject]:
+    """Training doors that slide sideways in their own plane: ``slider_entries(n)`` with
+    the ``door_slides`` edit, named ``train_slider_<seed>``.
+
+    Not in the paper's protocol: these are ArticuRiddle's ``door_slides`` joint edit made
+    on training shapes, so a policy trained on them has seen the kind of surprise that
+    riddle family tests (never the riddle objects or their originals themselves).
+
+    Args:
+        n: size of the split.
+        limit: build only the first ``limit`` objects.
+    """
+    entries = slider_entries(n)[:limit] if limit is not None else slider_entries(n)
+    out = []
+    for e in entries:
+        p = apply_edit(sample_params(*e), "door_slides", f"train_slider_{e[0]}")
+        assert p is not None
+        out.append(build_object(p))
+    return out

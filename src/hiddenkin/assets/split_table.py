@@ -12,6 +12,7 @@ __all__ = [
     "SPLITS",
     "SPLIT_SIZES",
     "SPLIT_FAMILIES",
+    "DERIVED_SPLITS",
     "procedural_entries",
 ]
 
@@ -21,8 +22,15 @@ SPLIT_SIZES = {
     "train_drawer": 200,
     "val_drawer": 40,
     "riddle": 100,
+    "train_slider": 60,
 }
-"""Number of objects per split (the paper's PartManip sizes and ArticuRiddle)."""
+"""Number of objects per split (the paper's PartManip sizes and ArticuRiddle, then
+``train_slider``: training doors that slide sideways, an opt-in training split outside
+the paper's protocol; see :func:`hiddenkin.assets.riddle.training_sliders`)."""
+
+DERIVED_SPLITS: tuple[str, ...] = ("riddle", "train_slider")
+"""Splits whose objects are edits of procedural objects (built by ``load_split``, not
+from their entries)."""
 
 SPLITS: tuple[str, ...] = tuple(SPLIT_SIZES)
 """Every split name, in the order of ``SPLIT_SIZES``."""

@@ -8,7 +8,7 @@ training split ever uses (neither the door nor the drawer training split). Entri
 from __future__ import annotations
 
 from hiddenkin.assets.procedural import generate_object
-from hiddenkin.assets.riddle import articuriddle, riddle_entries
+from hiddenkin.assets.riddle import articuriddle, riddle_entries, slider_entries, training_sliders
 from hiddenkin.assets.spec import ArticulatedObject
 from hiddenkin.assets.split_table import SPLIT_FAMILIES, SPLIT_SIZES, SPLITS, procedural_entries
 
@@ -36,10 +36,10 @@ def _check(name: str) -> None:
 def split_entries(name: str) -> list[tuple[int, str, int]]:
     """The ``(seed, kind, family)`` of every object of a split, without building any.
 
-    For ``"riddle"`` the triples are those of the benchmark objects each riddle derives
-    from: ``load_entry`` on them builds the *unedited* original. Build riddles with
-    ``load_split("riddle")`` or ``hiddenkin.assets.riddle.riddle_object(i)`` (the edits are
-    listed by ``riddle_entries``).
+    For ``"riddle"`` and ``"train_slider"`` the triples are those of the benchmark objects
+    each object derives from: ``load_entry`` on them builds the *unedited* original. Build
+    them with ``load_split`` (or ``hiddenkin.assets.riddle.riddle_object(i)``; the riddle
+    edits are listed by ``riddle_entries``).
 
     Args:
         name: split name.
@@ -50,6 +50,8 @@ def split_entries(name: str) -> list[tuple[int, str, int]]:
     _check(name)
     if name == "riddle":
         return [e.original for e in riddle_entries()]
+    if name == "train_slider":
+        return slider_entries(SPLIT_SIZES[name])
     return procedural_entries(name)
 
 
@@ -74,6 +76,8 @@ def load_split(name: str, limit: int | None = None) -> list[ArticulatedObject]:
         raise ValueError(f"limit must be >= 0, got {limit}")
     if name == "riddle":
         return articuriddle(limit)
+    if name == "train_slider":
+        return training_sliders(SPLIT_SIZES[name], limit)
     entries = split_entries(name)
     if limit is not None:
         entries = entries[:limit]

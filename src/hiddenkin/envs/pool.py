@@ -67,13 +67,14 @@ def _entry_loader(entry: tuple[int, str, int]):
 
 @lru_cache(maxsize=16)
 def _split_pool(splits: tuple[str, ...], max_objects: int | None) -> ObjectPool:
+    from hiddenkin.assets.split_table import DERIVED_SPLITS
     from hiddenkin.assets.splits import load_split, split_entries
 
     loaders: list = []
     names: list[str] = []
     for s in splits:
-        if s == "riddle":
-            objs = load_split("riddle", limit=max_objects)
+        if s in DERIVED_SPLITS:
+            objs = load_split(s, limit=max_objects)
             loaders += objs
             names += [o.name for o in objs]
         else:

@@ -16,6 +16,19 @@ def _given(args: argparse.Namespace, **keys: str) -> dict:
     }
 
 
+def _split_list(text: str) -> tuple[str, ...]:
+    """``--splits``: comma-separated training split names, each a known split."""
+    from hiddenkin.assets.split_table import SPLITS
+
+    names = tuple(t.strip() for t in text.split(",") if t.strip())
+    bad = [n for n in names if n not in SPLITS]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown split(s) {bad or [text]}; choose from {', '.join(SPLITS)}"
+        )
+    return names
+
+
 def train(args: argparse.Namespace) -> int:
     import torch
 
@@ -32,6 +45,7 @@ def train(args: argparse.Namespace) -> int:
             points="num_points",
             max_objects="max_objects",
             episode_length="episode_length",
+            splits="splits",
         ),
     }
     loop = _given(
@@ -143,6 +157,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--envs", type=int, default=None, help="environments (preset's otherwise)")
     p.add_argument("--points", type=int, default=None, help="cloud points P")
     p.add_argument("--particles", type=int, default=None, help="belief particles K")
+    p.add_argument(
+        "--splits",
+        type=_split_list,
+        default=None,
+        help="training splits, comma-separated (default train_door,train_drawer, the "
+        "paper's; train_slider adds doors that slide sideways, outside its protocol)",
+    )
     p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
     p.add_argument("--episode-length", dest="episode_length", type=int, default=None)
     p.add_argument("--steps-per-env", dest="steps_per_env", type=int, default=None)
