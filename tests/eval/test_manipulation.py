@@ -108,6 +108,7 @@ def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
     )
     assert (out / "opening.png").stat().st_size > 0
     assert "never moved" in (out / "failures.md").read_text()
+    assert not (out / "riddle_edits.md").exists()  # no riddle episodes here
     json.loads((out / "summary.json").read_text())
     # a rerun finds everything written and runs nothing again
     n = len(recs)
@@ -230,3 +231,39 @@ def test_reward_alignment_ranks_episodes_by_each_signal():
     assert mt.reward_alignment(recs[:7]) == {}  # too few episodes
     md = mt.alignment_markdown(mt.reward_alignment(recs))
     assert "sum Delta H" in md and "| 40 |" in md
+
+
+def test_riddle_edit_breakdown_counts_per_edit():
+    from hiddenkin.assets.riddle import riddle_entries
+
+    es = riddle_entries()
+    slide = [e for e in es if e.edit == "door_slides"][:2]
+    hinge = next(e for e in es if e.edit == "drawer_hinges")
+
+    def rec(row, e, seed, ok, typed):
+        return {
+            "row": row,
+            "split": "riddle",
+            "object": f"riddle_{e.index:03d}",
+            "seed": seed,
+            "success": ok,
+            "type_correct": typed,
+        }
+
+    recs = [
+        rec("ours", slide[0], 0, True, True),
+        rec("ours", slide[1], 0, False, True),
+        rec("ours", slide[0], 1, False, False),
+        rec("ours", slide[1], 1, False, False),
+        rec("ours", hinge, 0, True, True),
+        rec("partmanip", hinge, 0, False, True),
+        {"row": "ours", "split": "train", "object": "x", "seed": 0, "success": False},
+    ]
+    md = mt.riddle_edit_breakdown(recs)
+    lines = {ln.split(" |")[0].lstrip("| "): ln for ln in md.splitlines()}
+    # columns in table order (PartManip, then ours); door_slides: two objects, four
+    # episodes, one succeeded, two typed right, no PartManip episode
+    assert lines["door_slides (joint)"].endswith("| 2 | - | 25 / 50 |")
+    assert lines["drawer_hinges (joint)"].endswith("| 1 | 0 / 100 | 100 / 100 |")
+    assert "handle" not in md.split("\n", 2)[2]  # edits without episodes are left out
+    assert mt.riddle_edit_breakdown([r for r in recs if r["split"] == "train"]) is None

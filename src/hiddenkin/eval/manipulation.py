@@ -23,8 +23,9 @@ episode is seeded by its object's name and the evaluation seed alone.
 Outputs in ``OUT``: ``table.md`` / ``table.tex`` (success, mean +- std over seeds),
 ``estimation.md`` (the belief's final estimate on the same episodes: type accuracy,
 ASR_10, ASR_20), ``failures.md`` (why episodes failed: fault, never moved, moved but
-short), ``opening.png`` (median opening against the step over the objects,
-bootstrap 95% bands) and, where the ``ours`` rows' episodes recorded their summed
+short), ``riddle_edits.md`` (ArticuRiddle success and type accuracy per edit, where
+riddle episodes exist), ``opening.png`` (median opening against the step over the
+objects, bootstrap 95% bands) and, where the ``ours`` rows' episodes recorded their summed
 interaction signals, ``alignment.md`` / ``alignment.png`` (:func:`reward_alignment`).
 """
 
@@ -582,6 +583,41 @@ def failure_breakdown(recs: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def riddle_edit_breakdown(recs: list[dict]) -> str | None:
+    """ArticuRiddle per edit (Markdown): for each row, the percentage of the edit's
+    episodes that succeeded and whose final estimate has the right joint type (``None``
+    without riddle episodes). Edits are in ``riddle_entries`` order (handle edits, then
+    joint edits); ``n`` counts objects, the percentages are over objects and seeds."""
+    from hiddenkin.assets.riddle import riddle_entries
+
+    edit = {f"riddle_{e.index:03d}": (e.group, e.edit) for e in riddle_entries()}
+    rr = [r for r in recs if r["split"] == "riddle" and r["object"] in edit]
+    if not rr:
+        return None
+    rows = _rows({(r["row"], None): 0 for r in rr})
+    order = list(dict.fromkeys(edit.values()))
+    lines = [
+        "| Edit | n | " + " | ".join(label(r) for r in rows) + " |",
+        "|---|---|" + "---|" * len(rows),
+    ]
+    for group, name in order:
+        cell = [r for r in rr if edit[r["object"]] == (group, name)]
+        if not cell:
+            continue
+        n = len({r["object"] for r in cell})
+        vals = []
+        for row in rows:
+            rs = [r for r in cell if r["row"] == row]
+            if not rs:
+                vals.append("-")
+                continue
+            ok = 100.0 * sum(bool(r["success"]) for r in rs) / len(rs)
+            typed = 100.0 * sum(bool(r["type_correct"]) for r in rs) / len(rs)
+            vals.append(f"{ok:.0f} / {typed:.0f}")
+        lines.append(f"| {name} ({group}) | {n} | " + " | ".join(vals) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write_outputs(out: str | Path) -> dict[str, str]:
     """``table.md``, ``table.tex``, ``estimation.md`` and ``opening.png`` from the records."""
     from hiddenkin.eval import table as est_table
@@ -607,6 +643,12 @@ def write_outputs(out: str | Path) -> dict[str, str]:
     )
     png = plot_opening(recs, out / "opening.png")
     (out / "failures.md").write_text("Why episodes failed.\n\n" + failure_breakdown(recs))
+    edits = riddle_edit_breakdown(recs)
+    if edits is not None:
+        (out / "riddle_edits.md").write_text(
+            "ArticuRiddle per edit: success / joint type right, % of the edit's episodes.\n\n"
+            + edits
+        )
     # the reward-alignment check on the learned ``ours`` rows' episodes (those that
     # recorded their summed signals)
     al = reward_alignment([r for r in recs if base_method(r["row"]) == "ours"])
@@ -619,6 +661,8 @@ def write_outputs(out: str | Path) -> dict[str, str]:
         "estimation_md": str(out / "estimation.md"),
         "failures_md": str(out / "failures.md"),
     }
+    if edits is not None:
+        files["riddle_edits_md"] = str(out / "riddle_edits.md")
     if png is not None:
         files["opening_png"] = str(png)
     if al:
