@@ -7,6 +7,7 @@ import math
 import pytest
 
 from hiddenkin.articulation.joints import JointType
+from hiddenkin.assets.split_table import DERIVED_SPLITS
 from hiddenkin.assets.splits import SPLIT_SIZES, load_split, split_entries
 
 
@@ -62,9 +63,15 @@ def test_all_split_metadata_ranges() -> None:
         for o in objs:
             _check_object_ranges(o)
             names.add(o.name)
-            if name not in ("riddle", "train_slider"):
+            if name not in DERIVED_SPLITS:
                 assert o.kind == name.split("_")[1]
     assert len(names) == sum(SPLIT_SIZES.values()), "object names must be unique"
+
+
+def test_every_derived_split_has_its_builder() -> None:
+    from hiddenkin.assets import splits
+
+    assert set(splits._DERIVED) == set(DERIVED_SPLITS)
 
 
 def test_train_slider_doors_slide_sideways_and_are_no_riddle() -> None:

@@ -22,6 +22,7 @@ import copy
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -349,6 +350,12 @@ class RiddleEntry:
     edit: str
     original: tuple[int, str, int]
 
+    @property
+    def name(self) -> str:
+        """The built object's name. Neutral: the edit is in its params, not in anything a
+        scene exposes."""
+        return f"riddle_{self.index:03d}"
+
 
 def apply_edit(params: dict, edit: str, name: str) -> dict | None:
     """Edited copy of an object description, or None when the edit does not apply.
@@ -368,12 +375,6 @@ def apply_edit(params: dict, edit: str, name: str) -> dict | None:
     out["edit"] = {"group": group, "kind": edit, "original": params["name"]}
     out["name"] = name
     return out
-
-
-def _riddle_name(i: int, edit: str) -> str:
-    # Neutral names: the edit is in params, not in anything a scene exposes.
-    del edit
-    return f"riddle_{i:03d}"
 
 
 _ENTRIES: list[RiddleEntry] | None = None
@@ -417,7 +418,7 @@ def riddle_entries() -> list[RiddleEntry]:
 
 def _build(entry: RiddleEntry) -> tuple[ArticulatedObject, ArticulatedObject]:
     orig = sample_params(*entry.original)
-    edited = apply_edit(orig, entry.edit, _riddle_name(entry.index, entry.edit))
+    edited = apply_edit(orig, entry.edit, entry.name)
     assert edited is not None
     return build_object(orig), build_object(edited)
 
@@ -461,6 +462,11 @@ def slider_entries(n: int) -> list[tuple[int, str, int]]:
     Raises:
         ValueError: fewer than ``n`` doors qualify.
     """
+    return list(_slider_entries(n))
+
+
+@lru_cache(maxsize=4)
+def _slider_entries(n: int) -> tuple[tuple[int, str, int], ...]:
     used = {e.original for e in riddle_entries()}
     out: list[tuple[int, str, int]] = []
     for e in procedural_entries(SLIDER_SOURCE_SPLIT):
@@ -473,7 +479,7 @@ def slider_entries(n: int) -> list[tuple[int, str, int]]:
             out.append(e)
     if len(out) < n:
         raise ValueError(f"only {len(out)} training doors can slide sideways, {n} asked")
-    return out
+    return tuple(out)
 
 
 def training_sliders(n: int, limit: int | None = None) -> list[ArticulatedObject]:
@@ -488,7 +494,7 @@ def training_sliders(n: int, limit: int | None = None) -> list[ArticulatedObject
         n: size of the split.
         limit: build only the first ``limit`` objects.
     """
-    entries = slider_entries(n)[:limit] if limit is not None else slider_entries(n)
+    entries = slider_entries(n)[:limit]
     out = []
     for e in entries:
         p = apply_edit(sample_params(*e), "door_slides", f"train_slider_{e[0]}")

@@ -10,7 +10,12 @@ from __future__ import annotations
 from hiddenkin.assets.procedural import generate_object
 from hiddenkin.assets.riddle import articuriddle, riddle_entries, slider_entries, training_sliders
 from hiddenkin.assets.spec import ArticulatedObject
-from hiddenkin.assets.split_table import SPLIT_FAMILIES, SPLIT_SIZES, SPLITS, procedural_entries
+from hiddenkin.assets.split_table import (
+    SPLIT_FAMILIES,
+    SPLIT_SIZES,
+    SPLITS,
+    procedural_entries,
+)
 
 __all__ = [
     "SPLITS",
@@ -21,6 +26,17 @@ __all__ = [
     "load_split",
     "load_entry",
 ]
+
+
+_DERIVED = {
+    "riddle": (lambda: [e.original for e in riddle_entries()], articuriddle),
+    "train_slider": (
+        lambda: slider_entries(SPLIT_SIZES["train_slider"]),
+        lambda limit: training_sliders(SPLIT_SIZES["train_slider"], limit),
+    ),
+}
+"""Per derived split (``DERIVED_SPLITS``, tested to match): the originals' entries, and
+the builder (``limit``: the first ``limit`` objects)."""
 
 
 def split_names() -> list[str]:
@@ -48,10 +64,8 @@ def split_entries(name: str) -> list[tuple[int, str, int]]:
         One triple per object, in split order.
     """
     _check(name)
-    if name == "riddle":
-        return [e.original for e in riddle_entries()]
-    if name == "train_slider":
-        return slider_entries(SPLIT_SIZES[name])
+    if name in _DERIVED:
+        return _DERIVED[name][0]()
     return procedural_entries(name)
 
 
@@ -74,10 +88,8 @@ def load_split(name: str, limit: int | None = None) -> list[ArticulatedObject]:
     _check(name)
     if limit is not None and limit < 0:
         raise ValueError(f"limit must be >= 0, got {limit}")
-    if name == "riddle":
-        return articuriddle(limit)
-    if name == "train_slider":
-        return training_sliders(SPLIT_SIZES[name], limit)
+    if name in _DERIVED:
+        return _DERIVED[name][1](limit)
     entries = split_entries(name)
     if limit is not None:
         entries = entries[:limit]

@@ -91,7 +91,7 @@ def joint_edit_pair(seed: int = 0) -> tuple[ArticulatedObject, ArticulatedObject
     entry = joint[seed % len(joint)]
     # build this one pair only (riddle_pairs builds every pair up to the index)
     params = sample_params(*entry.original)
-    edited = apply_edit(params, entry.edit, f"riddle_{entry.index:03d}")
+    edited = apply_edit(params, entry.edit, entry.name)
     if edited is None:
         raise ValueError(f"riddle edit {entry.edit!r} does not apply to {entry.original}")
     return build_object(params), build_object(edited), entry.edit

@@ -590,7 +590,7 @@ def riddle_edit_breakdown(recs: list[dict]) -> str | None:
     joint edits); ``n`` counts objects, the percentages are over objects and seeds."""
     from hiddenkin.assets.riddle import riddle_entries
 
-    edit = {f"riddle_{e.index:03d}": (e.group, e.edit) for e in riddle_entries()}
+    edit = {e.name: (e.group, e.edit) for e in riddle_entries()}
     rr = [r for r in recs if r["split"] == "riddle" and r["object"] in edit]
     if not rr:
         return None
