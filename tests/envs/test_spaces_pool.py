@@ -54,3 +54,11 @@ def test_make_pool_limits_each_split():
     assert len(pool) == 6
     assert [pool[i].kind for i in range(6)] == ["door"] * 3 + ["drawer"] * 3
     assert make_pool(("train_door",), None, 3) is make_pool(("train_door",), None, 3)
+
+
+def test_a_split_named_twice_is_drawn_twice_as_often():
+    once = make_pool(("train_door", "train_drawer"), None, 2)
+    twice = make_pool(("train_door", "train_drawer", "train_drawer"), None, 2)
+    assert len(twice) == len(once) + 2
+    assert twice[4].mjcf == twice[2].mjcf
+    assert sum(twice[i].kind == "drawer" for i in range(len(twice))) == 4

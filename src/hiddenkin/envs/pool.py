@@ -93,6 +93,9 @@ def make_pool(
 ) -> ObjectPool:
     """The pool of a configuration: explicit objects, else the concatenated splits.
 
+    Episodes draw uniformly over the pool, so a split named twice is drawn from twice as
+    often (how a small split is weighted up in training).
+
     Args:
         splits: split names (``hiddenkin.assets.splits.split_names()``).
         objects: explicit objects (take precedence over ``splits``).

@@ -162,7 +162,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=_split_list,
         default=None,
         help="training splits, comma-separated (default train_door,train_drawer, the "
-        "paper's; train_slider adds doors that slide sideways, outside its protocol)",
+        "paper's; train_slider adds doors that slide sideways, outside its protocol); a "
+        "split named n times is drawn from n times as often",
     )
     p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
     p.add_argument("--episode-length", dest="episode_length", type=int, default=None)
