@@ -1,7 +1,8 @@
 """Every ArticuRiddle door of the ``door_slides`` edit (nine slide sideways, one pulls
 out), ours' three students against those trained with ``train_slider`` (named once,
 about 10% of the pool: ``ours@sliders``; named three times, about 24%:
-``ours@sliders24``); writes
+``ours@sliders24``; those fine-tuned with PPO and the information reward on the same pool:
+``ours@sliders24-ppo``); writes
 ``focus.md`` beside this file. Run from the repository root:
 ``MUJOCO_GL=egl python results/manipulation_cpu/sliders/focus.py [OUT]``
 (episodes go to OUT, default ``runs/slider_focus``; finished ones are reused)."""
@@ -19,6 +20,7 @@ ROWS = {
     "ours": ["shipped", R / "ours_s1.pt", R / "ours_s2.pt"],
     "ours@sliders": [HERE / f"ours-sliders_s{s}.pt" for s in range(3)],
     "ours@sliders24": [HERE / f"ours-sliders24_s{s}.pt" for s in range(3)],
+    "ours@sliders24-ppo": [HERE / f"ours-sliders24-ppo_s{s}.pt" for s in range(3)],
 }
 
 
