@@ -244,7 +244,7 @@ def test_riddle_edit_breakdown_counts_per_edit():
         return {
             "row": row,
             "split": "riddle",
-            "object": f"riddle_{e.index:03d}",
+            "object": e.name,
             "seed": seed,
             "success": ok,
             "type_correct": typed,
