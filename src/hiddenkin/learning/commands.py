@@ -46,6 +46,7 @@ def train(args: argparse.Namespace) -> int:
             max_objects="max_objects",
             episode_length="episode_length",
             splits="splits",
+            stall_memory="stall_memory",
         ),
     }
     loop = _given(
@@ -164,6 +165,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="training splits, comma-separated (default train_door,train_drawer, the "
         "paper's; train_slider adds doors that slide sideways, outside its protocol); a "
         "split named n times is drawn from n times as often",
+    )
+    p.add_argument(
+        "--stall-memory",
+        dest="stall_memory",
+        type=int,
+        default=None,
+        help="steps of the hand's commanded and achieved motion appended to the "
+        "proprioception (0: off, the preset's default)",
     )
     p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
     p.add_argument("--episode-length", dest="episode_length", type=int, default=None)

@@ -118,6 +118,15 @@ class EnvSettings:
     it the student must find the handle in the ``P`` points alone; measured at P = 256 it
     then stopped about 14 cm short of the handle (its actions averaged over where the handle
     might be)."""
+    stall_memory: int = 0
+    """Append the hand's recent motion to the proprioception: the mean commanded and the
+    mean achieved ``ee`` translation per step over the last ``stall_memory`` steps
+    (:class:`hiddenkin.learning.wrapper.BeliefVecEnv`, ``STALL_DIM`` entries); 0: off. One
+    frame cannot tell a hand that has just closed on a handle from one that has pulled
+    there for twenty steps with nothing moving, which is what the belief-driven
+    controller's stall timer reads before it probes another direction (a door that
+    slides instead of swinging). A part that does not move leaves the belief at its prior,
+    so the flow cannot say it either."""
     terminate_on_success: bool = True
     """End a training episode once the part has stayed past the success line (30 deg /
     0.2 m) for ``success_hold`` consecutive steps; ``False`` runs every episode its full
@@ -141,6 +150,7 @@ class EnvSettings:
             raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
         for f in ("num_envs", "num_points", "num_tracks", "episode_length", "success_hold"):
             _count(f"EnvSettings.{f}", getattr(self, f))
+        _count("EnvSettings.stall_memory", self.stall_memory, 0)
         if self.camera_size is not None:
             _count("EnvSettings.camera_size", self.camera_size)
         if self.max_objects is not None:

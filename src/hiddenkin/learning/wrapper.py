@@ -20,7 +20,12 @@ points. It is an ``rsl_rl.env.VecEnv``.
   cue is what every method of the tables gets at the start of an episode, the same cue
   the prior is conditioned on and the grasp primitive of the controllers reaches for (on
   a robot: the handle pixel a person clicks, lifted to 3D by the depth). It is never
-  updated after the first frame: where the handle went since, the cloud says.
+  updated after the first frame: where the handle went since, the cloud says. With
+  ``EnvSettings.stall_memory = k > 0``, then ``STALL_DIM`` entries of the hand's recent
+  motion: the mean commanded and the mean achieved ``ee`` translation per step over the
+  last ``k`` steps (world axes, in units of ``OBSERVED_FLOW_SCALE``: 1 cm per step reads
+  1; steps before the episode began count as standing still). A hand that pulls and does
+  not move reads as a large commanded and a small achieved mean.
 - ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
   (:func:`hiddenkin.learning.actions.absolute_to_delta`).
 - ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
@@ -83,6 +88,7 @@ __all__ = [
     "reward_weights",
     "OBSERVED_FLOW_SCALE",
     "CUE_DIM",
+    "STALL_DIM",
     "RETURN_SIGNALS",
     "EpisodeRecord",
     "make_teacher",
@@ -90,6 +96,9 @@ __all__ = [
 
 CUE_DIM = 18
 """Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
+
+STALL_DIM = 6
+"""Proprioception entries the hand's motion memory adds (``EnvSettings.stall_memory``)."""
 
 OBSERVED_FLOW_SCALE = 0.01
 """Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
@@ -316,6 +325,9 @@ class BeliefVecEnv(_RslVecEnv):
         # the handle cue of each episode's first frame: position (world) and frame axes
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
+        # the hand's commanded and achieved translations of the last stall_memory steps
+        k = config.env.stall_memory
+        self._motion = np.zeros((self.num_envs, k, 2, 3), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -377,6 +389,12 @@ class BeliefVecEnv(_RslVecEnv):
         done = (term | trunc).numpy()
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
+        if self._motion.shape[1]:
+            ee_before = self._ee_pose(prev["proprio"])[0]
+            step = np.stack(
+                [target[:, :3] - ee_before, self._ee_pose(last["proprio"])[0] - ee_before], 1
+            )
+            self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(step)[:, None]], 1)
         # fold the step into every belief (the ended rows with their last frame)
         kl = np.zeros(self.num_envs)
         if self.use_belief:
@@ -502,6 +520,7 @@ class BeliefVecEnv(_RslVecEnv):
         self._last_action[idx] = 0.0
         self._returns[idx] = 0.0
         self._moved[idx] = False
+        self._motion[idx] = 0.0
         self._cue_pos[idx] = raw["privileged"][idx, 11:14]
         r = quat_to_mat(raw["privileged"][idx, 14:18].astype(np.float64))
         self._cue_axes[idx] = np.concatenate([r[:, :, 0], r[:, :, 2]], 1)
@@ -632,6 +651,9 @@ class BeliefVecEnv(_RslVecEnv):
         prop[:, 2 * j + 10 : 2 * j + 13] -= base
         if self.config.env.handle_cue:
             prop = np.concatenate([prop, self._cue_features(raw["proprio"])], 1)
+        if self._motion.shape[1]:
+            mean = self._motion.mean(1).reshape(self.num_envs, STALL_DIM) / OBSERVED_FLOW_SCALE
+            prop = np.concatenate([prop, mean.astype(np.float32)], 1)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
