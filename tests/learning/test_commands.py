@@ -73,12 +73,13 @@ def test_train_resume_and_policy_demo(tmp_path, capsys):
     assert s["objects"]["original"]["name"] != s["objects"]["edited"]["name"]
 
 
-def test_train_splits_flag(tmp_path, capsys):
+def test_train_splits_and_stall_memory_flags(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--out", str(run), "--iterations", "1", *TINY]
-    assert main([*args, "--splits", "train_slider,train_drawer"]) == 0
+    assert main([*args, "--splits", "train_slider,train_drawer", "--stall-memory", "3"]) == 0
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["env"]["splits"] == ["train_slider", "train_drawer"]
+    assert cfg["env"]["stall_memory"] == 3
     with pytest.raises(SystemExit):
         main([*args, "--splits", "train_door,test_door"])
     assert "unknown split(s) ['test_door']" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """RL fine-tuning of a distilled student (tiny budgets): the reward it pays, the critic
 warm-up, the teacher regulariser, exact resumption and the checks on ``--init``."""
 
+import dataclasses
 import math
 import os
 
@@ -149,6 +150,10 @@ def test_init_must_be_a_student_of_this_run(student, tmp_path):
 
     with pytest.raises(ValueError, match="method='ours', this run 'partmanip'"):
         PPORunner(ppo_cfg(student, method="partmanip"), tmp_path / "a")
+    memory = ppo_cfg(student)
+    memory = dataclasses.replace(memory, env=dataclasses.replace(memory.env, stall_memory=4))
+    with pytest.raises(ValueError, match="stall_memory=0, this run 4"):
+        PPORunner(memory, tmp_path / "d")
     with pytest.raises(FileNotFoundError):
         PPORunner(ppo_cfg(tmp_path / "missing.pt"), tmp_path / "b")
     with pytest.raises(ValueError, match="trains stage 'ppo'"):

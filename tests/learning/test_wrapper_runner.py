@@ -100,6 +100,46 @@ def test_handle_cue_is_the_first_frames_handle_pose_held_for_the_episode():
     off.close()
 
 
+def test_stall_memory_is_the_mean_commanded_and_achieved_hand_motion_of_the_last_k_steps():
+    from collections import deque
+
+    from hiddenkin.learning.actions import delta_to_absolute
+    from hiddenkin.learning.wrapper import OBSERVED_FLOW_SCALE, STALL_DIM
+
+    k, j = 3, 8
+    cfg = tiny("ours", env={**TINY["env"], "stall_memory": k})
+    env = BeliefVecEnv(cfg, seed=5, teacher="scripted")
+    td = env.get_observations()
+    assert td["proprio"].shape == (2, 29 + CUE_DIM + STALL_DIM)
+    assert np.all(td["proprio"][:, -STALL_DIM:].numpy() == 0)  # nothing moved yet
+    window = [deque([np.zeros((2, 3))] * k, maxlen=k) for _ in range(2)]
+    ended = False
+    for t in range(14):  # the episode length is 12: every row resets once
+        ee = env._raw["proprio"][:, 2 * j + 3 : 2 * j + 6].astype(np.float64)
+        quat = env._raw["proprio"][:, 2 * j + 6 : 2 * j + 10].astype(np.float64)
+        a = td["teacher"].numpy().astype(np.float64)
+        a[:, :3] += 0.3 * np.sin(t + np.arange(2))[:, None]  # not only the teacher's motion
+        target = delta_to_absolute(a, ee, quat, cfg.actions)[:, :3]
+        td, _, done, extras = env.step(torch.as_tensor(a, dtype=torch.float32))
+        d = done.numpy().astype(bool)
+        for i in range(2):
+            if d[i]:  # the episode's last frame: its achieved motion is the final obs's
+                fin = extras["final_obs"]["proprio"][i, -STALL_DIM:].numpy()
+                # the final obs carries the ended episode's window, this step included
+                assert np.isfinite(fin).all() and np.abs(fin).max() > 0
+                window[i] = deque([np.zeros((2, 3))] * k, maxlen=k)
+                ended = True
+                continue
+            after = env._raw["proprio"][i, 2 * j + 3 : 2 * j + 6]
+            window[i].append(np.stack([target[i] - ee[i], after - ee[i]]))
+        want = np.stack([np.mean(w, 0).ravel() for w in window]) / OBSERVED_FLOW_SCALE
+        np.testing.assert_allclose(td["proprio"][:, -STALL_DIM:].numpy(), want, atol=1e-3)
+    assert ended
+    env.close()
+    with pytest.raises(ValueError, match="stall_memory"):
+        tiny("ours", env={**TINY["env"], "stall_memory": -1})
+
+
 def test_frozen_prior_is_never_updated_and_posterior_is():
     long = {"env": {**TINY["env"], "episode_length": 150}}
     env_p = BeliefVecEnv(tiny("nap-wo-post", **long), seed=1, teacher="scripted")
