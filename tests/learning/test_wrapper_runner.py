@@ -100,44 +100,68 @@ def test_handle_cue_is_the_first_frames_handle_pose_held_for_the_episode():
     off.close()
 
 
-def test_stall_memory_is_the_mean_commanded_and_achieved_hand_motion_of_the_last_k_steps():
+@pytest.mark.parametrize("source", ["hand", "part"])
+def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
     from collections import deque
 
     from hiddenkin.learning.actions import delta_to_absolute
-    from hiddenkin.learning.wrapper import OBSERVED_FLOW_SCALE, STALL_DIM
+    from hiddenkin.learning.wrapper import OBSERVED_FLOW_SCALE, STALL_DIMS
 
-    k, j = 3, 8
-    cfg = tiny("ours", env={**TINY["env"], "stall_memory": k})
+    k, j, dim = 3, 8, STALL_DIMS[source]
+    cfg = tiny("ours", env={**TINY["env"], "stall_memory": k, "stall_source": source})
     env = BeliefVecEnv(cfg, seed=5, teacher="scripted")
     td = env.get_observations()
-    assert td["proprio"].shape == (2, 29 + CUE_DIM + STALL_DIM)
-    assert np.all(td["proprio"][:, -STALL_DIM:].numpy() == 0)  # nothing moved yet
-    window = [deque([np.zeros((2, 3))] * k, maxlen=k) for _ in range(2)]
-    ended = False
+    assert td["proprio"].shape == (2, 29 + CUE_DIM + dim)
+    assert np.all(td["proprio"][:, -dim:].numpy() == 0)  # nothing moved yet
+    empty = np.zeros(8)
+    window = [deque([empty] * k, maxlen=k) for _ in range(2)]
+    ended, part_moved = False, False
     for t in range(14):  # the episode length is 12: every row resets once
         ee = env._raw["proprio"][:, 2 * j + 3 : 2 * j + 6].astype(np.float64)
         quat = env._raw["proprio"][:, 2 * j + 6 : 2 * j + 10].astype(np.float64)
+        tracks = env._raw["tracks"].astype(np.float64)
         a = td["teacher"].numpy().astype(np.float64)
         a[:, :3] += 0.3 * np.sin(t + np.arange(2))[:, None]  # not only the teacher's motion
         target = delta_to_absolute(a, ee, quat, cfg.actions)[:, :3]
         td, _, done, extras = env.step(torch.as_tensor(a, dtype=torch.float32))
         d = done.numpy().astype(bool)
         for i in range(2):
-            if d[i]:  # the episode's last frame: its achieved motion is the final obs's
-                fin = extras["final_obs"]["proprio"][i, -STALL_DIM:].numpy()
-                # the final obs carries the ended episode's window, this step included
+            if d[i]:  # the final obs carries the ended episode's window, this step included
+                fin = extras["final_obs"]["proprio"][i, -dim:].numpy()
                 assert np.isfinite(fin).all() and np.abs(fin).max() > 0
-                window[i] = deque([np.zeros((2, 3))] * k, maxlen=k)
+                window[i] = deque([empty] * k, maxlen=k)
                 ended = True
                 continue
             after = env._raw["proprio"][i, 2 * j + 3 : 2 * j + 6]
-            window[i].append(np.stack([target[i] - ee[i], after - ee[i]]))
-        want = np.stack([np.mean(w, 0).ravel() for w in window]) / OBSERVED_FLOW_SCALE
-        np.testing.assert_allclose(td["proprio"][:, -STALL_DIM:].numpy(), want, atol=1e-3)
-    assert ended
+            disp = [
+                np.linalg.norm(env._raw["tracks"][i, m] - tracks[i, m])
+                for m in range(tracks.shape[1])
+                if np.isfinite(tracks[i, m]).all() and np.isfinite(env._raw["tracks"][i, m]).all()
+            ]
+            moved = float(np.median(disp)) if disp else 0.0
+            part_moved |= moved > 1e-4
+            window[i].append(
+                np.concatenate([target[i] - ee[i], after - ee[i], [moved], [float(a[i, 6] < 0)]])
+            )
+        mean = np.stack([np.mean(w, 0) for w in window])
+        if source == "hand":
+            want = mean[:, :6] / OBSERVED_FLOW_SCALE
+        else:
+            want = np.concatenate(
+                [
+                    mean[:, :3] / OBSERVED_FLOW_SCALE,
+                    mean[:, 6:7] / OBSERVED_FLOW_SCALE,
+                    mean[:, 7:],
+                ],
+                1,
+            )
+        np.testing.assert_allclose(td["proprio"][:, -dim:].numpy(), want, atol=1e-3)
+    assert ended and part_moved
     env.close()
     with pytest.raises(ValueError, match="stall_memory"):
         tiny("ours", env={**TINY["env"], "stall_memory": -1})
+    with pytest.raises(ValueError, match="stall_source"):
+        tiny("ours", env={**TINY["env"], "stall_memory": 2, "stall_source": "force"})
 
 
 def test_frozen_prior_is_never_updated_and_posterior_is():

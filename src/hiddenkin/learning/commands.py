@@ -47,6 +47,7 @@ def train(args: argparse.Namespace) -> int:
             episode_length="episode_length",
             splits="splits",
             stall_memory="stall_memory",
+            stall_source="stall_source",
         ),
     }
     loop = _given(
@@ -173,6 +174,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="steps of the hand's commanded and achieved motion appended to the "
         "proprioception (0: off, the preset's default)",
+    )
+    p.add_argument(
+        "--stall-source",
+        dest="stall_source",
+        choices=["hand", "part"],
+        default=None,
+        help="what the --stall-memory window remembers: the hand's commanded and achieved "
+        "motion, or the commanded motion, the part's own and the closed-gripper share",
     )
     p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
     p.add_argument("--episode-length", dest="episode_length", type=int, default=None)

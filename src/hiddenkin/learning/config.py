@@ -127,6 +127,13 @@ class EnvSettings:
     controller's stall timer reads before it probes another direction (a door that
     slides instead of swinging). A part that does not move leaves the belief at its prior,
     so the flow cannot say it either."""
+    stall_source: str = "hand"
+    """What the ``stall_memory`` window remembers: ``"hand"``, the commanded and the
+    achieved ``ee`` translation; ``"part"``, the commanded translation, the tracked part's
+    own displacement and how often the gripper was closed (the belief-driven controller's
+    stall test reads the part, not the hand). Measured with ``"hand"`` (docs/measurements.md):
+    the Franka's hand lags its command on every swing, and the students trained with it
+    stopped train doors at 20-27 deg."""
     terminate_on_success: bool = True
     """End a training episode once the part has stayed past the success line (30 deg /
     0.2 m) for ``success_hold`` consecutive steps; ``False`` runs every episode its full
@@ -151,6 +158,10 @@ class EnvSettings:
         for f in ("num_envs", "num_points", "num_tracks", "episode_length", "success_hold"):
             _count(f"EnvSettings.{f}", getattr(self, f))
         _count("EnvSettings.stall_memory", self.stall_memory, 0)
+        if self.stall_source not in ("hand", "part"):
+            raise ValueError(
+                f"EnvSettings.stall_source must be 'hand' or 'part', got {self.stall_source!r}"
+            )
         if self.camera_size is not None:
             _count("EnvSettings.camera_size", self.camera_size)
         if self.max_objects is not None:

@@ -483,6 +483,7 @@ def _init_policy(cfg: TrainConfig) -> tuple[Path, dict]:
         ("num_points", init.env.num_points, cfg.env.num_points),
         ("handle_cue", init.env.handle_cue, cfg.env.handle_cue),
         ("stall_memory", init.env.stall_memory, cfg.env.stall_memory),
+        ("stall_source", init.env.stall_source, cfg.env.stall_source),
     ):
         if have != want:
             raise ValueError(f"--init {path}: its student has {field}={have!r}, this run {want!r}")

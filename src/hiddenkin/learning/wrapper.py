@@ -21,11 +21,15 @@ points. It is an ``rsl_rl.env.VecEnv``.
   the prior is conditioned on and the grasp primitive of the controllers reaches for (on
   a robot: the handle pixel a person clicks, lifted to 3D by the depth). It is never
   updated after the first frame: where the handle went since, the cloud says. With
-  ``EnvSettings.stall_memory = k > 0``, then ``STALL_DIM`` entries of the hand's recent
-  motion: the mean commanded and the mean achieved ``ee`` translation per step over the
-  last ``k`` steps (world axes, in units of ``OBSERVED_FLOW_SCALE``: 1 cm per step reads
-  1; steps before the episode began count as standing still). A hand that pulls and does
-  not move reads as a large commanded and a small achieved mean.
+  ``EnvSettings.stall_memory = k > 0``, then ``STALL_DIMS[stall_source]`` entries of the
+  last ``k`` steps' motion (means per step; translations in world axes and in units of
+  ``OBSERVED_FLOW_SCALE``: 1 cm per step reads 1; steps before the episode began count as
+  standing still): for ``"hand"`` the commanded and the achieved ``ee`` translation (a
+  hand that pulls and does not move reads as a large commanded and a small achieved
+  mean); for ``"part"`` the commanded ``ee`` translation, the median displacement of the
+  part's tracked points and the share of steps with the gripper commanded closed (a hand
+  that holds and pulls on a part that does not move: a large commanded mean, a share
+  near 1, a part displacement near 0).
 - ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
   (:func:`hiddenkin.learning.actions.absolute_to_delta`).
 - ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
@@ -88,7 +92,7 @@ __all__ = [
     "reward_weights",
     "OBSERVED_FLOW_SCALE",
     "CUE_DIM",
-    "STALL_DIM",
+    "STALL_DIMS",
     "RETURN_SIGNALS",
     "EpisodeRecord",
     "make_teacher",
@@ -97,8 +101,9 @@ __all__ = [
 CUE_DIM = 18
 """Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
 
-STALL_DIM = 6
-"""Proprioception entries the hand's motion memory adds (``EnvSettings.stall_memory``)."""
+STALL_DIMS = {"hand": 6, "part": 5}
+"""Proprioception entries the motion memory adds (``EnvSettings.stall_memory``), per
+``EnvSettings.stall_source``."""
 
 OBSERVED_FLOW_SCALE = 0.01
 """Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
@@ -327,7 +332,7 @@ class BeliefVecEnv(_RslVecEnv):
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
         # the hand's commanded and achieved translations of the last stall_memory steps
         k = config.env.stall_memory
-        self._motion = np.zeros((self.num_envs, k, 2, 3), np.float64)
+        self._motion = np.zeros((self.num_envs, k, 8), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -390,11 +395,7 @@ class BeliefVecEnv(_RslVecEnv):
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
         if self._motion.shape[1]:
-            ee_before = self._ee_pose(prev["proprio"])[0]
-            step = np.stack(
-                [target[:, :3] - ee_before, self._ee_pose(last["proprio"])[0] - ee_before], 1
-            )
-            self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(step)[:, None]], 1)
+            self._remember_motion(prev, last, target, a)
         # fold the step into every belief (the ended rows with their last frame)
         kl = np.zeros(self.num_envs)
         if self.use_belief:
@@ -617,6 +618,46 @@ class BeliefVecEnv(_RslVecEnv):
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
         return absolute_to_delta(acts, *self._ee_pose(raw["proprio"]), self.config.actions)
 
+    def _remember_motion(
+        self, prev: dict, last: dict, target: np.ndarray, action: np.ndarray
+    ) -> None:
+        """Push this step's motion into the ``stall_memory`` window: the commanded and the
+        achieved ``ee`` translation, the median displacement of the part's tracked points
+        (points seen in both frames; 0 where none is) and whether the gripper was
+        commanded closed."""
+        ee_before = self._ee_pose(prev["proprio"])[0]
+        moved = np.linalg.norm(last["tracks"].astype(np.float64) - self._prev_tracks, axis=-1)
+        part = np.zeros(self.num_envs)
+        for i, d in enumerate(moved):
+            d = d[np.isfinite(d)]
+            part[i] = float(np.median(d)) if len(d) else 0.0
+        step = np.concatenate(
+            [
+                target[:, :3] - ee_before,
+                self._ee_pose(last["proprio"])[0] - ee_before,
+                part[:, None],
+                (action[:, 6:7] < 0).astype(np.float64),
+            ],
+            1,
+        )
+        self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(step)[:, None]], 1)
+
+    def _stall_features(self) -> np.ndarray:
+        """``stall_dim(source)`` features of the window (module docstring), float32."""
+        mean = self._motion.mean(1)
+        if self.config.env.stall_source == "hand":
+            feats = mean[:, :6] / OBSERVED_FLOW_SCALE
+        else:
+            feats = np.concatenate(
+                [
+                    mean[:, :3] / OBSERVED_FLOW_SCALE,
+                    mean[:, 6:7] / OBSERVED_FLOW_SCALE,
+                    mean[:, 7:8],
+                ],
+                1,
+            )
+        return feats.astype(np.float32)
+
     def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         j = self._J
         return (
@@ -652,8 +693,7 @@ class BeliefVecEnv(_RslVecEnv):
         if self.config.env.handle_cue:
             prop = np.concatenate([prop, self._cue_features(raw["proprio"])], 1)
         if self._motion.shape[1]:
-            mean = self._motion.mean(1).reshape(self.num_envs, STALL_DIM) / OBSERVED_FLOW_SCALE
-            prop = np.concatenate([prop, mean.astype(np.float32)], 1)
+            prop = np.concatenate([prop, self._stall_features()], 1)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
