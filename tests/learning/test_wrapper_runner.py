@@ -106,6 +106,7 @@ def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
 
     from hiddenkin.learning.actions import delta_to_absolute
     from hiddenkin.learning.wrapper import OBSERVED_FLOW_SCALE, STALL_DIMS
+    from hiddenkin.sim.robots import FINGER_MAX
 
     k, j, dim = 3, 8, STALL_DIMS[source]
     cfg = tiny("ours", env={**TINY["env"], "stall_memory": k, "stall_source": source})
@@ -115,13 +116,14 @@ def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
     assert np.all(td["proprio"][:, -dim:].numpy() == 0)  # nothing moved yet
     empty = np.zeros(8)
     window = [deque([empty] * k, maxlen=k) for _ in range(2)]
-    ended, part_moved = False, False
+    ended, part_moved, closed_seen = False, False, False
     for t in range(14):  # the episode length is 12: every row resets once
         ee = env._raw["proprio"][:, 2 * j + 3 : 2 * j + 6].astype(np.float64)
         quat = env._raw["proprio"][:, 2 * j + 6 : 2 * j + 10].astype(np.float64)
         tracks = env._raw["tracks"].astype(np.float64)
         a = td["teacher"].numpy().astype(np.float64)
         a[:, :3] += 0.3 * np.sin(t + np.arange(2))[:, None]  # not only the teacher's motion
+        a[:, 6] = 1.0 if t % 12 < 4 else -1.0  # fingers open, then closed
         target = delta_to_absolute(a, ee, quat, cfg.actions)[:, :3]
         td, _, done, extras = env.step(torch.as_tensor(a, dtype=torch.float32))
         d = done.numpy().astype(bool)
@@ -140,23 +142,16 @@ def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
             ]
             moved = float(np.median(disp)) if disp else 0.0
             part_moved |= moved > 1e-4
-            window[i].append(
-                np.concatenate([target[i] - ee[i], after - ee[i], [moved], [float(a[i, 6] < 0)]])
-            )
+            closed = float(env._raw["proprio"][i, j - 2 : j].min() < 0.75 * FINGER_MAX)
+            closed_seen |= closed > 0
+            window[i].append(np.concatenate([target[i] - ee[i], after - ee[i], [moved], [closed]]))
         mean = np.stack([np.mean(w, 0) for w in window])
         if source == "hand":
             want = mean[:, :6] / OBSERVED_FLOW_SCALE
         else:
-            want = np.concatenate(
-                [
-                    mean[:, :3] / OBSERVED_FLOW_SCALE,
-                    mean[:, 6:7] / OBSERVED_FLOW_SCALE,
-                    mean[:, 7:],
-                ],
-                1,
-            )
+            want = np.concatenate([mean[:, 6:7] / OBSERVED_FLOW_SCALE, mean[:, 7:]], 1)
         np.testing.assert_allclose(td["proprio"][:, -dim:].numpy(), want, atol=1e-3)
-    assert ended and part_moved
+    assert ended and part_moved and closed_seen
     env.close()
     with pytest.raises(ValueError, match="stall_memory"):
         tiny("ours", env={**TINY["env"], "stall_memory": -1})

@@ -181,7 +181,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["hand", "part"],
         default=None,
         help="what the --stall-memory window remembers: the hand's commanded and achieved "
-        "motion, or the commanded motion, the part's own and the closed-gripper share",
+        "motion, or the tracked part's own motion and how long the fingers were closed",
     )
     p.add_argument("--max-objects", dest="max_objects", type=int, default=None)
     p.add_argument("--episode-length", dest="episode_length", type=int, default=None)

@@ -129,11 +129,11 @@ class EnvSettings:
     so the flow cannot say it either."""
     stall_source: str = "hand"
     """What the ``stall_memory`` window remembers: ``"hand"``, the commanded and the
-    achieved ``ee`` translation; ``"part"``, the commanded translation, the tracked part's
-    own displacement and how often the gripper was closed (the belief-driven controller's
-    stall test reads the part, not the hand). Measured with ``"hand"`` (docs/measurements.md):
-    the Franka's hand lags its command on every swing, and the students trained with it
-    stopped train doors at 20-27 deg."""
+    achieved ``ee`` translation; ``"part"``, the tracked part's own displacement and how
+    long the fingers were closed, none of the policy's own commands (the belief-driven
+    controller's stall test reads the part, not the hand). Measured with ``"hand"``
+    (docs/measurements.md): its students typed more ArticuRiddle doors right and lost
+    train doors, repeating their last pull after a lost grasp."""
     terminate_on_success: bool = True
     """End a training episode once the part has stayed past the success line (30 deg /
     0.2 m) for ``success_hold`` consecutive steps; ``False`` runs every episode its full

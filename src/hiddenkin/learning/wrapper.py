@@ -26,10 +26,11 @@ points. It is an ``rsl_rl.env.VecEnv``.
   ``OBSERVED_FLOW_SCALE``: 1 cm per step reads 1; steps before the episode began count as
   standing still): for ``"hand"`` the commanded and the achieved ``ee`` translation (a
   hand that pulls and does not move reads as a large commanded and a small achieved
-  mean); for ``"part"`` the commanded ``ee`` translation, the median displacement of the
-  part's tracked points and the share of steps with the gripper commanded closed (a hand
-  that holds and pulls on a part that does not move: a large commanded mean, a share
-  near 1, a part displacement near 0).
+  mean); for ``"part"`` the median displacement of the part's tracked points and the
+  share of steps with the fingers less than three quarters open (a hand that has held a
+  part that does not move for ``k`` steps: a share of 1, a displacement near 0). ``"part"``
+  holds none of the policy's own commands: a student given its past actions learns to
+  repeat them (measured with ``"hand"``: after a lost grasp it kept its last pull).
 - ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
   (:func:`hiddenkin.learning.actions.absolute_to_delta`).
 - ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
@@ -78,6 +79,7 @@ from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.priors import PartObservation, get_prior
+from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.tracking import TrackerConfig
 from hiddenkin.sim.transforms import quat_to_mat, rotate
 
@@ -101,7 +103,7 @@ __all__ = [
 CUE_DIM = 18
 """Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
 
-STALL_DIMS = {"hand": 6, "part": 5}
+STALL_DIMS = {"hand": 6, "part": 2}
 """Proprioception entries the motion memory adds (``EnvSettings.stall_memory``), per
 ``EnvSettings.stall_source``."""
 
@@ -395,7 +397,7 @@ class BeliefVecEnv(_RslVecEnv):
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
         if self._motion.shape[1]:
-            self._remember_motion(prev, last, target, a)
+            self._remember_motion(prev, last, target)
         # fold the step into every belief (the ended rows with their last frame)
         kl = np.zeros(self.num_envs)
         if self.use_belief:
@@ -618,14 +620,14 @@ class BeliefVecEnv(_RslVecEnv):
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
         return absolute_to_delta(acts, *self._ee_pose(raw["proprio"]), self.config.actions)
 
-    def _remember_motion(
-        self, prev: dict, last: dict, target: np.ndarray, action: np.ndarray
-    ) -> None:
+    def _remember_motion(self, prev: dict, last: dict, target: np.ndarray) -> None:
         """Push this step's motion into the ``stall_memory`` window: the commanded and the
         achieved ``ee`` translation, the median displacement of the part's tracked points
-        (points seen in both frames; 0 where none is) and whether the gripper was
-        commanded closed."""
+        (points seen in both frames; 0 where none is) and whether the fingers are now less
+        than three quarters open (the teacher's ``open_frac``)."""
         ee_before = self._ee_pose(prev["proprio"])[0]
+        j = self._J
+        fingers = last["proprio"][:, j - 2 : j].astype(np.float64)  # the last two joints
         moved = np.linalg.norm(last["tracks"].astype(np.float64) - self._prev_tracks, axis=-1)
         part = np.zeros(self.num_envs)
         for i, d in enumerate(moved):
@@ -636,26 +638,19 @@ class BeliefVecEnv(_RslVecEnv):
                 target[:, :3] - ee_before,
                 self._ee_pose(last["proprio"])[0] - ee_before,
                 part[:, None],
-                (action[:, 6:7] < 0).astype(np.float64),
+                fingers.min(1, keepdims=True) < 0.75 * FINGER_MAX,
             ],
             1,
         )
         self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(step)[:, None]], 1)
 
     def _stall_features(self) -> np.ndarray:
-        """``stall_dim(source)`` features of the window (module docstring), float32."""
+        """``STALL_DIMS[stall_source]`` features of the window (module docstring), float32."""
         mean = self._motion.mean(1)
         if self.config.env.stall_source == "hand":
             feats = mean[:, :6] / OBSERVED_FLOW_SCALE
         else:
-            feats = np.concatenate(
-                [
-                    mean[:, :3] / OBSERVED_FLOW_SCALE,
-                    mean[:, 6:7] / OBSERVED_FLOW_SCALE,
-                    mean[:, 7:8],
-                ],
-                1,
-            )
+            feats = np.concatenate([mean[:, 6:7] / OBSERVED_FLOW_SCALE, mean[:, 7:8]], 1)
         return feats.astype(np.float32)
 
     def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
