@@ -119,9 +119,9 @@ class EnvSettings:
     then stopped about 14 cm short of the handle (its actions averaged over where the handle
     might be)."""
     stall_memory: int = 0
-    """Append the hand's recent motion to the proprioception: the mean commanded and the
-    mean achieved ``ee`` translation per step over the last ``stall_memory`` steps
-    (:class:`hiddenkin.learning.wrapper.BeliefVecEnv`, ``STALL_DIM`` entries); 0: off. One
+    """Append a memory of the last ``stall_memory`` steps' motion to the proprioception
+    (what it holds: ``stall_source``; :class:`hiddenkin.learning.wrapper.BeliefVecEnv`,
+    ``STALL_DIMS`` entries); 0: off. One
     frame cannot tell a hand that has just closed on a handle from one that has pulled
     there for twenty steps with nothing moving, which is what the belief-driven
     controller's stall timer reads before it probes another direction (a door that
