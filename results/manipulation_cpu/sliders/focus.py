@@ -3,7 +3,9 @@ out), ours' three students against those trained with ``train_slider`` (named on
 about 10% of the pool: ``ours@sliders``; named three times, about 24%:
 ``ours@sliders24``; those fine-tuned with PPO and the information reward on the same pool:
 ``ours@sliders24-ppo``; those trained on the 24% pool with eight steps of the hand's
-motion in their proprioception, ``--stall-memory 8``: ``ours@stall8``), and PartManip's students trained without and with the 24% pool
+motion in their proprioception, ``--stall-memory 8``: ``ours@stall8``; with the part's
+motion and the fingers' instead, ``--stall-source part``: ``ours@stallpart``), and
+PartManip's students trained without and with the 24% pool
 (``partmanip``, ``partmanip@sliders24``); writes
 ``focus.md`` beside this file. Run from the repository root:
 ``MUJOCO_GL=egl python results/manipulation_cpu/sliders/focus.py [OUT]``
@@ -24,6 +26,7 @@ ROWS = {
     "ours@sliders24": [HERE / f"ours-sliders24_s{s}.pt" for s in range(3)],
     "ours@sliders24-ppo": [HERE / f"ours-sliders24-ppo_s{s}.pt" for s in range(3)],
     "ours@stall8": [R / "stall" / f"ours-stall8_s{s}.pt" for s in range(3)],
+    "ours@stallpart": [R / "stall" / f"ours-stallpart_s{s}.pt" for s in range(3)],
     "partmanip": [R / f"partmanip_s{s}.pt" for s in range(3)],
     "partmanip@sliders24": [HERE / f"partmanip-sliders24_s{s}.pt" for s in range(3)],
 }
