@@ -172,8 +172,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="stall_memory",
         type=int,
         default=None,
-        help="steps of the hand's commanded and achieved motion appended to the "
-        "proprioception (0: off, the preset's default)",
+        help="steps of motion (what: --stall-source) appended to the proprioception "
+        "(0: off, the preset's default)",
     )
     p.add_argument(
         "--stall-source",

@@ -121,12 +121,11 @@ class EnvSettings:
     stall_memory: int = 0
     """Append a memory of the last ``stall_memory`` steps' motion to the proprioception
     (what it holds: ``stall_source``; :class:`hiddenkin.learning.wrapper.BeliefVecEnv`,
-    ``STALL_DIMS`` entries); 0: off. One
-    frame cannot tell a hand that has just closed on a handle from one that has pulled
-    there for twenty steps with nothing moving, which is what the belief-driven
-    controller's stall timer reads before it probes another direction (a door that
-    slides instead of swinging). A part that does not move leaves the belief at its prior,
-    so the flow cannot say it either."""
+    ``STALL_DIMS`` entries); 0: off. One frame cannot tell a hand that has just closed on
+    a handle from one that has pulled there for twenty steps with nothing moving, which is
+    what the belief-driven controller's stall timer reads before it probes another
+    direction (a door that slides instead of swinging). A part that does not move leaves
+    the belief at its prior, so the flow cannot say it either."""
     stall_source: str = "hand"
     """What the ``stall_memory`` window remembers: ``"hand"``, the commanded and the
     achieved ``ee`` translation; ``"part"``, the tracked part's own displacement and how

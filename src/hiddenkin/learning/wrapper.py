@@ -332,7 +332,8 @@ class BeliefVecEnv(_RslVecEnv):
         # the handle cue of each episode's first frame: position (world) and frame axes
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
-        # the hand's commanded and achieved translations of the last stall_memory steps
+        # the last stall_memory steps, one row each: commanded and achieved ee translation
+        # (3 + 3), the part's median displacement (1), fingers closed (1)
         k = config.env.stall_memory
         self._motion = np.zeros((self.num_envs, k, 8), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
