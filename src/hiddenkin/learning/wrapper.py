@@ -76,6 +76,7 @@ from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.envs.rewards import term_weights, weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
+from hiddenkin.experts.teacher import TeacherParams
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.priors import PartObservation, get_prior
@@ -332,10 +333,9 @@ class BeliefVecEnv(_RslVecEnv):
         # the handle cue of each episode's first frame: position (world) and frame axes
         self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
         self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
-        # the last stall_memory steps, one row each: commanded and achieved ee translation
-        # (3 + 3), the part's median displacement (1), fingers closed (1)
-        k = config.env.stall_memory
-        self._motion = np.zeros((self.num_envs, k, 8), np.float64)
+        # the last stall_memory steps, one row of STALL_DIMS[stall_source] entries each
+        k, source = config.env.stall_memory, config.env.stall_source
+        self._motion = np.zeros((self.num_envs, k, STALL_DIMS[source]), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -570,10 +570,7 @@ class BeliefVecEnv(_RslVecEnv):
         anchor = self.belief.state.anchor
         if anchor is None:
             return
-        d = np.linalg.norm(last["tracks"].astype(np.float64) - anchor.numpy(), axis=-1)
-        d = np.where(np.isfinite(d), d, np.nan)
-        with np.errstate(all="ignore"):
-            med = np.nan_to_num(np.nanmedian(d, axis=1), nan=0.0)
+        med = _median_distance(last["tracks"], anchor.numpy())
         self._moved |= med > self.config.belief.motion_threshold
         if self._moved.any():
             self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
@@ -622,37 +619,22 @@ class BeliefVecEnv(_RslVecEnv):
         return absolute_to_delta(acts, *self._ee_pose(raw["proprio"]), self.config.actions)
 
     def _remember_motion(self, prev: dict, last: dict, target: np.ndarray) -> None:
-        """Push this step's motion into the ``stall_memory`` window: the commanded and the
-        achieved ``ee`` translation, the median displacement of the part's tracked points
-        (points seen in both frames; 0 where none is) and whether the fingers are now less
-        than three quarters open (the teacher's ``open_frac``)."""
-        ee_before = self._ee_pose(prev["proprio"])[0]
-        j = self._J
-        fingers = last["proprio"][:, j - 2 : j].astype(np.float64)  # the last two joints
-        moved = np.linalg.norm(last["tracks"].astype(np.float64) - self._prev_tracks, axis=-1)
-        part = np.zeros(self.num_envs)
-        for i, d in enumerate(moved):
-            d = d[np.isfinite(d)]
-            part[i] = float(np.median(d)) if len(d) else 0.0
-        step = np.concatenate(
-            [
-                target[:, :3] - ee_before,
-                self._ee_pose(last["proprio"])[0] - ee_before,
-                part[:, None],
-                fingers.min(1, keepdims=True) < 0.75 * FINGER_MAX,
-            ],
-            1,
-        )
-        self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(step)[:, None]], 1)
-
-    def _stall_features(self) -> np.ndarray:
-        """``STALL_DIMS[stall_source]`` features of the window (module docstring), float32."""
-        mean = self._motion.mean(1)
+        """Push this step's row into the ``stall_memory`` window (module docstring):
+        ``"hand"``, the commanded and the achieved ``ee`` translation; ``"part"``, the
+        median displacement of the part's tracked points and whether the fingers are now
+        less than ``TeacherParams.open_frac`` open."""
         if self.config.env.stall_source == "hand":
-            feats = mean[:, :6] / OBSERVED_FLOW_SCALE
+            ee_before = self._ee_pose(prev["proprio"])[0]
+            ee_after = self._ee_pose(last["proprio"])[0]
+            row = np.concatenate([target[:, :3] - ee_before, ee_after - ee_before], 1)
+            row /= OBSERVED_FLOW_SCALE
         else:
-            feats = np.concatenate([mean[:, 6:7] / OBSERVED_FLOW_SCALE, mean[:, 7:8]], 1)
-        return feats.astype(np.float32)
+            j = self._J
+            fingers = last["proprio"][:, j - 2 : j]  # the last two joints
+            closed = fingers.min(1) < TeacherParams.open_frac * FINGER_MAX
+            part = _median_distance(last["tracks"], self._prev_tracks) / OBSERVED_FLOW_SCALE
+            row = np.stack([part, closed], 1)
+        self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(row)[:, None]], 1)
 
     def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         j = self._J
@@ -689,7 +671,7 @@ class BeliefVecEnv(_RslVecEnv):
         if self.config.env.handle_cue:
             prop = np.concatenate([prop, self._cue_features(raw["proprio"])], 1)
         if self._motion.shape[1]:
-            prop = np.concatenate([prop, self._stall_features()], 1)
+            prop = np.concatenate([prop, self._motion.mean(1).astype(np.float32)], 1)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
@@ -801,6 +783,15 @@ def _scatter(h: Hypotheses, rows: np.ndarray, sample: Hypotheses) -> Hypotheses:
     lw[r] = sample.log_weights.to(lw.dtype)
     ref[r] = sample.reference.to(ref.dtype)
     return Hypotheses(types, axis, pivot, lw, ref)
+
+
+def _median_distance(tracks: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """``(N,)`` median distance between two ``(N, M, 3)`` sets of tracks over the points
+    seen in both (NaN where unseen); 0 where none is."""
+    d = np.linalg.norm(tracks.astype(np.float64) - ref, axis=-1)
+    d = np.where(np.isfinite(d), d, np.nan)
+    with np.errstate(all="ignore"):
+        return np.nan_to_num(np.nanmedian(d, axis=1), nan=0.0)
 
 
 def _observed_flow(
