@@ -104,3 +104,28 @@ def test_config_errors_name_the_field():
         preset("cpu", env={"num_envs": 0})
     with pytest.raises(ValueError, match="beta0"):
         preset("cpu", dagger={"beta0": 2.0})
+    for bad in ((1.0,) * 6, (1.0,) * 6 + (-1.0,), (0.0,) * 7, (1.0,) * 6 + (float("nan"),)):
+        with pytest.raises(ValueError, match="DaggerConfig.action_weights must be 7"):
+            preset("cpu", dagger={"action_weights": bad})
+
+
+def test_weighted_behaviour_loss_is_the_brute_force_weighted_mean():
+    """All ones: the library's mean squared error, exactly; other weights: the mean over
+    the batch of ``sum_j w_j e_j^2 / 7``, written out element by element."""
+    import torch
+
+    from hiddenkin.learning.dagger import DAgger
+
+    g = torch.Generator().manual_seed(0)
+    a, t = torch.randn(5, 7, generator=g), torch.randn(5, 7, generator=g)
+    plain = DAgger.__new__(DAgger)
+    plain.action_weights, plain.loss_fn = None, torch.nn.functional.mse_loss
+    assert float(plain.behaviour_loss(a, t)) == float(torch.nn.functional.mse_loss(a, t))
+    w = [1.0, 1.0, 1.0, 4.0, 4.0, 4.0, 0.5]
+    weighted = DAgger.__new__(DAgger)
+    weighted.action_weights = torch.tensor(w)
+    ref = sum(w[j] * float(a[i, j] - t[i, j]) ** 2 for i in range(5) for j in range(7)) / 35
+    assert np.isclose(float(weighted.behaviour_loss(a, t)), ref, rtol=1e-6)
+    # stored through the run's config and back
+    cfg = preset("cpu", dagger={"action_weights": tuple(w)})
+    assert config_from_dict(config_to_dict(cfg)).dagger.action_weights == tuple(w)

@@ -85,6 +85,28 @@ def test_train_splits_and_stall_memory_flags(tmp_path, capsys):
     assert "unknown split(s) ['test_door']" in capsys.readouterr().err
 
 
+def test_train_action_weights_flag(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--out", str(run), "--iterations", "1", *TINY]
+    assert main([*args, "--action-weights", "1,1,1,4,4,4,1"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["dagger"]["action_weights"] == [1, 1, 1, 4, 4, 4, 1]
+    with pytest.raises(SystemExit):
+        main([*args, "--action-weights", "1,1,1"])
+    assert "expected 7 comma-separated weights" in capsys.readouterr().err
+    ppo = [
+        "train",
+        "--stage",
+        "ppo",
+        "--init",
+        str(run / "policy.pt"),
+        "--out",
+        str(tmp_path / "p"),
+    ]
+    assert main([*ppo, "--action-weights", "1,1,1,4,4,4,1", *TINY]) == 2
+    assert "--action-weights is for --stage dagger" in capsys.readouterr().err
+
+
 def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     """``--stage ppo --init``: the fine-tuned policy, the reward terms in its progress, a
     resume; ``--init`` without ``--stage ppo`` and a student of another method refused."""

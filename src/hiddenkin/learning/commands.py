@@ -29,6 +29,22 @@ def _split_list(text: str) -> tuple[str, ...]:
     return names
 
 
+def _weights(text: str) -> tuple[float, ...]:
+    """``--action-weights``: seven comma-separated finite weights >= 0."""
+    import math
+
+    try:
+        w = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        w = ()
+    if len(w) != 7 or not all(math.isfinite(x) and x >= 0 for x in w) or sum(w) <= 0:
+        raise argparse.ArgumentTypeError(
+            f"expected 7 comma-separated weights >= 0, not all 0 (translation 3, rotation 3, "
+            f"gripper 1), got {text!r}"
+        )
+    return w
+
+
 def train(args: argparse.Namespace) -> int:
     import torch
 
@@ -64,6 +80,8 @@ def train(args: argparse.Namespace) -> int:
         da_weight="da_weight",
         reward_scale="reward_scale",
     )
+    if args.stage == "ppo" and args.action_weights is not None:
+        raise ValueError("--action-weights is for --stage dagger (the behaviour loss)")
     if args.stage == "ppo":
         over["ppo"] = {**loop, **_given(args, lr="actor_lr"), **ppo_only}
     elif ppo_only:
@@ -80,6 +98,7 @@ def train(args: argparse.Namespace) -> int:
                 beta_decay="beta_decay",
                 buffer="buffer_size",
                 lr="learning_rate",
+                action_weights="action_weights",
             ),
         }
         if dag:
@@ -197,6 +216,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--buffer", type=int, default=None, help="samples in the DAgger buffer")
     p.add_argument("--lr", type=float, default=None, help="learning rate (preset's otherwise)")
+    p.add_argument(
+        "--action-weights",
+        dest="action_weights",
+        type=_weights,
+        default=None,
+        help="--stage dagger: weights of the 7 action components' squared errors in the "
+        "behaviour loss, comma-separated (translation 3, rotation 3, gripper 1; default all 1)",
+    )
     p.add_argument(
         "--teacher",
         default=None,

@@ -306,9 +306,27 @@ class DaggerConfig:
     save_interval: int = 20
     """Iterations between checkpoints (the environments are reseeded at each, so that a
     resumed run continues exactly as an uninterrupted one)."""
+    action_weights: tuple[float, ...] = (1.0,) * 7
+    """Weight of each action component's squared error in the behaviour loss (translation
+    3, rotation 3, gripper 1; the loss is the mean over the batch of
+    ``sum_j w_j (a_j - label_j)^2 / 7``, the library's mean squared error when all are 1).
+    The gripper's +1 / -1 label dominates the plain loss where the fingers close (measured
+    on a student's aggregated buffer: its error there 0.26 against 0.005-0.026 for each
+    rotation component), and a student that turns a held strip a few degrees per step
+    where the teacher holds it still loses it."""
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
+        w = self.action_weights
+        if (
+            len(w) != 7
+            or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in w)
+            or sum(w) <= 0
+        ):
+            raise ValueError(
+                "DaggerConfig.action_weights must be 7 finite weights >= 0, not all 0 "
+                f"(translation 3, rotation 3, gripper 1), got {w!r}"
+            )
         for f in (
             "iterations",
             "num_steps_per_env",

@@ -16,6 +16,10 @@ extends it where DAgger proper differs:
 For the ``latent`` variant (a student with ``latent_matching``), each minibatch step also
 minimises the latent-matching term, logged beside the behaviour loss.
 
+With ``action_weights`` other than all ones, the behaviour loss weighs each action
+component's squared error (``DaggerConfig.action_weights``) instead of the library's mean
+squared error.
+
 It logs the behaviour loss and the teacher agreement: the share of samples whose every
 action component is within 0.1 (of the [-1, 1] box) of the label, and the share whose
 gripper command has the label's sign.
@@ -94,6 +98,8 @@ class DAgger(Distillation):
         updates_per_iteration: minibatch steps per ``update``.
         beta0: teacher-execution probability at the first iteration.
         beta_decay: factor applied to ``beta`` after every update.
+        action_weights: per-component weights of the squared error (None or all ones:
+            the library's loss).
         **kwargs: ``Distillation`` settings (``learning_rate``, ``max_grad_norm``, ...).
     """
 
@@ -108,6 +114,7 @@ class DAgger(Distillation):
         updates_per_iteration: int = 8,
         beta0: float = 1.0,
         beta_decay: float = 0.95,
+        action_weights: list[float] | None = None,
         **kwargs,
     ) -> None:
         kwargs.setdefault("gradient_length", 1)
@@ -118,6 +125,8 @@ class DAgger(Distillation):
         self.updates_per_iteration = int(updates_per_iteration)
         self.beta = float(beta0)
         self.beta_decay = float(beta_decay)
+        w = None if action_weights is None else torch.as_tensor(action_weights, dtype=torch.float32)
+        self.action_weights = None if w is None or bool((w == 1).all()) else w.to(self.device)
 
     def act(self, obs):
         """Sample the student, label with the teacher, execute the beta-mixture."""
@@ -133,6 +142,12 @@ class DAgger(Distillation):
         self.transition.observations = obs
         return executed
 
+    def behaviour_loss(self, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The regression loss of ``(B, 7)`` actions on their labels (module docstring)."""
+        if self.action_weights is None:
+            return self.loss_fn(actions, target)
+        return ((actions - target) ** 2 * self.action_weights).mean()
+
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
         """Aggregate the rollout, then ``updates_per_iteration`` minibatch steps on all of it."""
         self.num_updates += 1
@@ -145,7 +160,7 @@ class DAgger(Distillation):
         for _ in range(self.updates_per_iteration):
             obs, target = self.buffer.sample(self.batch_size, self.device)
             actions = self.student(obs)
-            behaviour = self.loss_fn(actions, target)
+            behaviour = self.behaviour_loss(actions, target)
             loss = behaviour
             if latent:
                 match = self.student.latent_matching(obs)

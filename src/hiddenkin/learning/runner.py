@@ -111,6 +111,7 @@ def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "updates_per_iteration": d.updates_per_iteration,
             "beta0": d.beta0,
             "beta_decay": d.beta_decay,
+            "action_weights": list(d.action_weights),
             "loss_type": "mse",
         },
         "student": student_cfg(cfg),
