@@ -310,10 +310,10 @@ class DaggerConfig:
     """Weight of each action component's squared error in the behaviour loss (translation
     3, rotation 3, gripper 1; the loss is the mean over the batch of
     ``sum_j w_j (a_j - label_j)^2 / 7``, the library's mean squared error when all are 1).
-    The gripper's +1 / -1 label dominates the plain loss where the fingers close (measured
-    on a student's aggregated buffer: its error there 0.26 against 0.005-0.026 for each
-    rotation component), and a student that turns a held strip a few degrees per step
-    where the teacher holds it still loses it."""
+    Where the fingers close, the gripper's +1 / -1 label dominates the plain loss
+    (measured on ours' seed-1 aggregated buffer: its squared error there 0.077 against
+    0.005-0.021 for each rotation component, the worst-fitted outputs), and a student that
+    turns a held strip a few degrees per step where the teacher holds it still loses it."""
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
