@@ -15,18 +15,13 @@ objects left shut (with how many of their three episodes), and appends the lines
 ``holdswap.md`` beside this file.
 """
 
-import collections
-import dataclasses
 import sys
 from pathlib import Path
 
 import torch
+from episodes import edited_episodes
 
-from hiddenkin.assets import load_split
-from hiddenkin.eval.manipulation import episode_seed
 from hiddenkin.experts.teacher import StateTeacher
-from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
-from hiddenkin.learning.wrapper import BeliefVecEnv
 
 HERE = Path(__file__).parent
 PARTS = {"none": [], "trans": [0, 1, 2], "rot": [3, 4, 5], "both": [0, 1, 2, 3, 4, 5]}
@@ -34,42 +29,16 @@ PARTS = {"none": [], "trans": [0, 1, 2], "rot": [3, 4, 5], "both": [0, 1, 2, 3, 
 
 def main() -> None:
     modes = sys.argv[1].split(",") if len(sys.argv) > 1 else list(PARTS)
-    pol = StudentPolicy.load(shipped_policy_path())
-    objs = [
-        o
-        for o in load_split("val_drawer")
-        if o.params["parts"][o.params["target"]]["handle"]["kind"] == "edge"
-    ]
-    n = len(objs)
-    env_cfg = dataclasses.replace(pol.config.env, num_envs=n)
-    cfg = dataclasses.replace(pol.config, env=env_cfg, device="cpu")
     phase = StateTeacher()
     for mode in modes:
-        cols = PARTS[mode]
-        opened, shut = 0, collections.Counter()
-        for seed in (0, 1, 2):
-            env = BeliefVecEnv(
-                cfg, seed=seed, objects=objs, terminate_on_success=False, teacher="state"
-            )
-            td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
-            done = {}
-            for _ in range(cfg.env.episode_length):
-                a = pol.act(td).clone()
-                label = td["teacher"]
-                hold = torch.tensor(
-                    [phase.label(e.scene).phase == "holding" for e in env.venv.envs]
-                )
-                for j in cols:
-                    a[hold, j] = label[hold, j]
-                td, _, _, extras = env.step(a)
-                for r in extras["episodes"]:
-                    done.setdefault(r.env, r)
-            env.close()
-            for r in done.values():
-                opened += r.success
-                shut[r.object] += not r.success
-        shut = {k: v for k, v in shut.items() if v}
-        line = f"{mode}: {opened} of {3 * n} opened; shut {shut}"
+
+        def edit(a, td, env, cols=PARTS[mode]):
+            hold = torch.tensor([phase.label(e.scene).phase == "holding" for e in env.venv.envs])
+            for j in cols:
+                a[hold, j] = td["teacher"][hold, j]
+
+        opened, total, shut = edited_episodes("val_drawer", ["edge"], edit)
+        line = f"{mode}: {opened} of {total} opened; shut {shut}"
         print(line, flush=True)
         with open(HERE / "holdswap.md", "a") as f:
             f.write(line + "\n\n")

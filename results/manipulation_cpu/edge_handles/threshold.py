@@ -12,49 +12,23 @@ opened and the objects left shut (with how many of their three episodes), and ap
 lines to ``threshold.md`` beside this file.
 """
 
-import collections
-import dataclasses
 import sys
 from pathlib import Path
 
-from hiddenkin.assets import load_split
-from hiddenkin.eval.manipulation import episode_seed
-from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
-from hiddenkin.learning.wrapper import BeliefVecEnv
+from episodes import edited_episodes
 
 HERE = Path(__file__).parent
 
 
 def main() -> None:
     split, kinds = sys.argv[1], sys.argv[2].split(",")
-    taus = [float(x) for x in sys.argv[3].split(",")]
-    pol = StudentPolicy.load(shipped_policy_path())
-    objs = [
-        o
-        for o in load_split(split)
-        if o.params["parts"][o.params["target"]]["handle"]["kind"] in kinds
-    ]
-    n = len(objs)
-    env_cfg = dataclasses.replace(pol.config.env, num_envs=n)
-    cfg = dataclasses.replace(pol.config, env=env_cfg, device="cpu")
-    for tau in taus:
-        opened, shut = 0, collections.Counter()
-        for seed in (0, 1, 2):
-            env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False)
-            td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
-            done = {}
-            for _ in range(cfg.env.episode_length):
-                a = pol.act(td).clone()
-                a[:, 6] = a[:, 6] - tau
-                td, _, _, extras = env.step(a)
-                for r in extras["episodes"]:
-                    done.setdefault(r.env, r)
-            env.close()
-            for r in done.values():
-                opened += r.success
-                shut[r.object] += not r.success
-        shut = {k: v for k, v in shut.items() if v}
-        line = f"{split} {kinds} tau={tau}: {opened} of {3 * n}; shut {shut}"
+    for tau in [float(x) for x in sys.argv[3].split(",")]:
+
+        def edit(a, td, env, tau=tau):
+            a[:, 6] = a[:, 6] - tau
+
+        opened, total, shut = edited_episodes(split, kinds, edit)
+        line = f"{split} {kinds} tau={tau}: {opened} of {total}; shut {shut}"
         print(line, flush=True)
         with open(HERE / "threshold.md", "a") as f:
             f.write(line + "\n\n")
