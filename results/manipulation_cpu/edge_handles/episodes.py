@@ -5,6 +5,7 @@ with its action edited at every step."""
 import collections
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 
 from hiddenkin.assets import load_split
 from hiddenkin.eval.manipulation import episode_seed
@@ -42,3 +43,10 @@ def edited_episodes(split: str, kinds: list[str], edit: Callable) -> tuple[int, 
             opened += r.success
             shut[r.object] += not r.success
     return opened, 3 * n, {k: v for k, v in shut.items() if v}
+
+
+def report(line: str, name: str) -> None:
+    """Print ``line`` and append it to the file ``name`` beside this one."""
+    print(line, flush=True)
+    with open(Path(__file__).parent / name, "a") as f:
+        f.write(line + "\n\n")

@@ -16,14 +16,12 @@ objects left shut (with how many of their three episodes), and appends the lines
 """
 
 import sys
-from pathlib import Path
 
 import torch
-from episodes import edited_episodes
+from episodes import edited_episodes, report
 
 from hiddenkin.experts.teacher import StateTeacher
 
-HERE = Path(__file__).parent
 PARTS = {"none": [], "trans": [0, 1, 2], "rot": [3, 4, 5], "both": [0, 1, 2, 3, 4, 5]}
 
 
@@ -39,9 +37,7 @@ def main() -> None:
 
         opened, total, shut = edited_episodes("val_drawer", ["edge"], edit)
         line = f"{mode}: {opened} of {total} opened; shut {shut}"
-        print(line, flush=True)
-        with open(HERE / "holdswap.md", "a") as f:
-            f.write(line + "\n\n")
+        report(line, "holdswap.md")
 
 
 if __name__ == "__main__":

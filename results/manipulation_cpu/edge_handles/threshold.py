@@ -13,11 +13,8 @@ lines to ``threshold.md`` beside this file.
 """
 
 import sys
-from pathlib import Path
 
-from episodes import edited_episodes
-
-HERE = Path(__file__).parent
+from episodes import edited_episodes, report
 
 
 def main() -> None:
@@ -29,9 +26,7 @@ def main() -> None:
 
         opened, total, shut = edited_episodes(split, kinds, edit)
         line = f"{split} {kinds} tau={tau}: {opened} of {total}; shut {shut}"
-        print(line, flush=True)
-        with open(HERE / "threshold.md", "a") as f:
-            f.write(line + "\n\n")
+        report(line, "threshold.md")
 
 
 if __name__ == "__main__":
