@@ -313,7 +313,10 @@ class DaggerConfig:
     Where the fingers close, the gripper's +1 / -1 label dominates the plain loss
     (measured on ours' seed-1 aggregated buffer: its squared error there 0.077 against
     0.005-0.021 for each rotation component, the worst-fitted outputs), and a student that
-    turns a held strip a few degrees per step where the teacher holds it still loses it."""
+    turns a held strip a few degrees per step where the teacher holds it still loses it.
+    Weighting the rotation four times did not fix that and cost every column (measured:
+    81.2 / 77.1 / 93.8 / 87.5 / 65.6 against 83.3 / 89.6 / 95.8 / 91.7 / 70.8), so the
+    default weighs them alike."""
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
