@@ -30,18 +30,17 @@ def _split_list(text: str) -> tuple[str, ...]:
 
 
 def _weights(text: str) -> tuple[float, ...]:
-    """``--action-weights``: seven comma-separated finite weights >= 0."""
-    import math
+    """``--action-weights``: seven comma-separated weights (``check_action_weights``)."""
+    from hiddenkin.learning.config import check_action_weights
 
     try:
         w = tuple(float(t) for t in text.split(","))
+        check_action_weights(w)
     except ValueError:
-        w = ()
-    if len(w) != 7 or not all(math.isfinite(x) and x >= 0 for x in w) or sum(w) <= 0:
         raise argparse.ArgumentTypeError(
             f"expected 7 comma-separated weights >= 0, not all 0 (translation 3, rotation 3, "
             f"gripper 1), got {text!r}"
-        )
+        ) from None
     return w
 
 

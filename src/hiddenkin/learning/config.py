@@ -82,6 +82,19 @@ def _count(name: str, v: int, low: int = 1) -> None:
         raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
 
 
+def check_action_weights(w: tuple[float, ...]) -> None:
+    """``DaggerConfig.action_weights``: 7 finite weights >= 0, not all 0."""
+    if (
+        len(w) != 7
+        or not all(isinstance(x, int | float) and math.isfinite(x) and x >= 0 for x in w)
+        or sum(w) <= 0
+    ):
+        raise ValueError(
+            "DaggerConfig.action_weights must be 7 finite weights >= 0, not all 0 "
+            f"(translation 3, rotation 3, gripper 1), got {w!r}"
+        )
+
+
 @dataclass(frozen=True)
 class EnvSettings:
     """The environments the policy acts in."""
@@ -320,16 +333,7 @@ class DaggerConfig:
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
-        w = self.action_weights
-        if (
-            len(w) != 7
-            or not all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in w)
-            or sum(w) <= 0
-        ):
-            raise ValueError(
-                "DaggerConfig.action_weights must be 7 finite weights >= 0, not all 0 "
-                f"(translation 3, rotation 3, gripper 1), got {w!r}"
-            )
+        check_action_weights(self.action_weights)
         for f in (
             "iterations",
             "num_steps_per_env",
