@@ -352,6 +352,49 @@ def test_holding_moves_along_the_true_joint(kind):
         assert quat_angle(lab.quat, q) < 1e-6
 
 
+@pytest.mark.parametrize("q0", [0.0, 0.05, 0.1, 0.3])
+def test_turn_after_ramps_the_turn_lead(q0):
+    """``turn_after``: the holding label's turn ahead of the door grows linearly from none
+    at the closed door to the full lead at ``turn_after``; the position leads along the
+    same arc either way, and 0 is the default teacher's label exactly."""
+    sc = _scene("gripper", "door")
+    base, ramped = StateTeacher(), StateTeacher(params=TeacherParams(turn_after=0.2))
+    sc.reset(q_object=q0)
+    gp, gq = base.grasp_pose(sc)
+    _place(sc, gp, gq, 0.0, q_object=q0)
+    lb, lr = base.label(sc), ramped.label(sc)
+    assert lb.phase == lr.phase == "holding"
+    np.testing.assert_allclose(lr.pos, lb.pos, atol=1e-12)  # the pull is the same
+    _, cur_q = sc.robot.ee_pose(sc.data)
+    j = sc.joint_world()
+    # the two labels differ by a turn about the true axis: the share of the lead not ramped
+    diff = quat_mul(lb.quat, np.array([1, -1, -1, -1.0]) * lr.quat)
+    share = min(q0 / 0.2, 1.0)
+    assert quat_angle(lb.quat, lr.quat) == pytest.approx(
+        (1 - share) * base.params.lead_angle, abs=1e-6
+    )
+    if share < 1:
+        assert abs(float(diff[1:] @ j.axis)) / np.linalg.norm(diff[1:]) == pytest.approx(
+            1, abs=1e-6
+        )
+    if q0 == 0.0:  # a door that has not moved: the hand keeps its orientation
+        assert quat_angle(lr.quat, cur_q) < quat_angle(lb.quat, cur_q)
+    np.testing.assert_array_equal(
+        StateTeacher(params=TeacherParams(turn_after=0.0)).label(sc).action, lb.action
+    )
+
+
+def test_turn_after_leaves_drawers_alone():
+    sc = _scene("gripper", "drawer")
+    sc.reset(q_object=0.0)
+    t = StateTeacher()
+    gp, gq = t.grasp_pose(sc)
+    _place(sc, gp, gq, 0.0)
+    np.testing.assert_array_equal(
+        StateTeacher(params=TeacherParams(turn_after=0.3)).label(sc).action, t.label(sc).action
+    )
+
+
 def test_clip_action():
     p = np.array([0.1, 0.2, 0.5])
     q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -372,6 +415,9 @@ def test_teacher_params_validation():
         TeacherParams(lead_angle=0.0)
     with pytest.raises(ValueError, match="open_frac"):
         TeacherParams(open_frac=1.5)
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="turn_after"):
+            TeacherParams(turn_after=bad)
 
 
 def test_compare_teacher_cli(tmp_path):

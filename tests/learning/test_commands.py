@@ -107,6 +107,29 @@ def test_train_action_weights_flag(tmp_path, capsys):
     assert "--action-weights is for --stage dagger" in capsys.readouterr().err
 
 
+def test_train_teacher_turn_after_flag(tmp_path, capsys):
+    """``--teacher-turn-after`` reaches the run's config and the teacher that labels."""
+    from hiddenkin.learning.config import config_from_dict
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    run = tmp_path / "run"
+    args = ["train", "--out", str(run), "--iterations", "1", *TINY, "--teacher", "state"]
+    assert main([*args, "--teacher-turn-after", "0.2"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["teacher_turn_after"] == 0.2
+    conf = config_from_dict(cfg)
+    env = BeliefVecEnv(conf, seed=0, teacher="config")
+    try:
+        assert env.teacher.params.turn_after == 0.2
+    finally:
+        env.close()
+    assert main([*args, "--teacher-turn-after", "-1", "--out", str(tmp_path / "b")]) == 2
+    assert "teacher_turn_after must be >= 0" in capsys.readouterr().err
+    bad = [*args, "--teacher", "scripted", "--teacher-turn-after", "0.2"]
+    assert main([*bad, "--out", str(tmp_path / "c")]) == 2
+    assert "parameter of the 'state' teacher" in capsys.readouterr().err
+
+
 def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     """``--stage ppo --init``: the fine-tuned policy, the reward terms in its progress, a
     resume; ``--init`` without ``--stage ppo`` and a student of another method refused."""

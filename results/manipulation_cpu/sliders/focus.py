@@ -29,6 +29,8 @@ ROWS = {
     "ours@stallpart": [R / "stall" / f"ours-stallpart_s{s}.pt" for s in range(3)],
     "ours@stall8-ppo": [R / "stall" / f"ours-stall8-ppo_s{s}.pt" for s in range(3)],
     "ours@stallpart-ppo": [R / "stall" / f"ours-stallpart-ppo_s{s}.pt" for s in range(3)],
+    "ours@stall8-ppo600": [R / "stall" / f"ours-stall8-ppo600_s{s}.pt" for s in range(3)],
+    "ours@stallpart-ppo600": [R / "stall" / f"ours-stallpart-ppo600_s{s}.pt" for s in range(3)],
     "partmanip": [R / f"partmanip_s{s}.pt" for s in range(3)],
     "partmanip@sliders24": [HERE / f"partmanip-sliders24_s{s}.pt" for s in range(3)],
 }

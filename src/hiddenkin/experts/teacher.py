@@ -111,6 +111,14 @@ class TeacherParams:
     hold_twist: float = 0.15
     """Largest rotation of the hand from the grasp orientation kept while opening; a larger
     one is turned back to this (rad)."""
+    turn_after: float = 0.0
+    """Door angle (rad) over which the holding label's lead of the hand's turn grows from
+    none to ``lead_angle``: at a door that has not moved the hand pulls along the door's
+    arc at the current grasp orientation, as the belief-driven controller's probe pulls
+    before the tracks show motion. ``0`` (the default) leads the turn from the first step:
+    ``lead_angle`` of turn at a door that has not moved, which a student, unable to tell a
+    hinged door from a sliding panel of the same look, copies on the panel and loses the
+    grip (``results/manipulation_cpu/sliders/probe.py``)."""
     close_start_tol: float = 0.015
     """Distance to the grasp pose at which open fingers start closing (m)."""
     close_still_tol: float = 0.02
@@ -168,6 +176,8 @@ class TeacherParams:
         ):
             if not getattr(self, f) > 0:
                 raise ValueError(f"TeacherParams.{f} must be > 0")
+        if not (np.isfinite(self.turn_after) and self.turn_after >= 0):
+            raise ValueError(f"TeacherParams.turn_after must be >= 0, got {self.turn_after!r}")
         if not all(v > 0 for v in self.lead_dist_robot.values()):
             raise ValueError("TeacherParams.lead_dist_robot values must be > 0")
         if not 0 < self.open_frac < 1:
@@ -566,7 +576,9 @@ class StateTeacher:
         ``hold_offset``: a slipping grip is pulled back) and its twist from the grasp
         orientation up to ``hold_twist`` (a grip turning between the pads is turned back).
         A round bar turning about its own axis turns the hand by the share ``rot_follow``
-        of the door's angle (counted from the closed door).
+        of the door's angle (counted from the closed door). With ``turn_after`` the hand's
+        turn ahead of the door grows from none at the closed door to the full lead at
+        ``turn_after`` of door angle (the position leads from the start).
         """
         j = sc.joint_world()
         tp, c = self.params, self.config
@@ -593,8 +605,11 @@ class StateTeacher:
             step = min(tp.lead_angle, goal + 0.05 - q_now)
             rq = quat_from_axis_angle(j.axis, step)
             p = j.pivot + rotate(rq, anchor - j.pivot)
-            turn = rq if f >= 1.0 else quat_from_axis_angle(j.axis, f * step)
-            return p, quat_mul(turn, anchor_q)
+            # the turn's lead grows from none at the closed door to all at turn_after
+            ramp = 1.0 if tp.turn_after == 0 else float(np.clip(q_now / tp.turn_after, 0, 1))
+            if f >= 1.0 and ramp == 1.0:
+                return p, quat_mul(rq, anchor_q)
+            return p, quat_mul(quat_from_axis_angle(j.axis, ramp * min(f, 1.0) * step), anchor_q)
         lead = tp.lead_dist_robot.get(sc.robot.name, tp.lead_dist)
         step = min(lead, goal + 0.02 - q_now)
         return anchor + j.axis * step, anchor_q

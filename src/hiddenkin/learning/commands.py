@@ -106,6 +106,8 @@ def train(args: argparse.Namespace) -> int:
         over["belief"] = {"num_particles": args.particles}
     if args.teacher is not None:
         over["teacher"] = args.teacher
+    if args.teacher_turn_after is not None:
+        over["teacher_turn_after"] = args.teacher_turn_after
     if args.device is not None:
         over["device"] = args.device
     cfg = preset(args.preset, **over)
@@ -228,6 +230,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         choices=["state", "scripted"],
         help="labelling teacher (default: state)",
+    )
+    p.add_argument(
+        "--teacher-turn-after",
+        dest="teacher_turn_after",
+        type=float,
+        default=None,
+        metavar="RAD",
+        help="the state teacher's holding label pulls without leading the hand's turn "
+        "until the door has opened this far (rad; default 0: it leads from the start)",
     )
     p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")

@@ -457,10 +457,19 @@ class TrainConfig:
     teacher: str = "state"
     """The labelling teacher: ``"state"`` (a function of the privileged state, labels any
     state) or ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
+    teacher_turn_after: float = 0.0
+    """The ``"state"`` teacher's ``TeacherParams.turn_after`` (rad): below this door angle
+    its holding label pulls without leading the hand's turn. ``0``, the default, is the
+    teacher every shipped student was distilled from."""
 
     def __post_init__(self) -> None:
         if self.teacher not in ("state", "scripted"):
             raise ValueError(f"teacher must be 'state' or 'scripted', got {self.teacher!r}")
+        t = self.teacher_turn_after
+        if not (isinstance(t, int | float) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"TrainConfig.teacher_turn_after must be >= 0 (rad), got {t!r}")
+        if t and self.teacher != "state":
+            raise ValueError("teacher_turn_after is a parameter of the 'state' teacher")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
         if self.stage not in ("dagger", "ppo"):

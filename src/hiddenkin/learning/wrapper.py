@@ -208,17 +208,20 @@ def reward_weights(
     return {**task, p.info_signal: p.info_weight}, scale
 
 
-def make_teacher(kind: str = "state"):
+def make_teacher(kind: str = "state", turn_after: float = 0.0):
     """The teacher that labels the states the student reaches.
 
     ``"state"``: :class:`hiddenkin.experts.teacher.StateTeacher` (its label is a function of
-    the privileged state alone); ``"scripted"``: the scripted expert's phase machine run
-    along the episode (it labels its own trajectory well, the student's less so).
+    the privileged state alone; ``turn_after`` is its ``TeacherParams.turn_after``);
+    ``"scripted"``: the scripted expert's phase machine run along the episode (it labels its
+    own trajectory well, the student's less so).
     """
     if kind == "state":
         from hiddenkin.experts.teacher import StateTeacher
 
-        return StateTeacher()
+        return StateTeacher(params=TeacherParams(turn_after=turn_after))
+    if turn_after:
+        raise ValueError("turn_after is a parameter of the 'state' teacher")
     if kind == "scripted":
         return _ScriptedTeacher()
     raise ValueError(f"unknown teacher {kind!r}; choose 'state' or 'scripted'")
@@ -308,9 +311,10 @@ class BeliefVecEnv(_RslVecEnv):
         self.oracle = config.belief.prior == ORACLE_PRIOR
         self.prior = None if self.oracle else get_prior(config.belief.prior)
         self.belief_config = BeliefConfig(threads=config.belief.threads)
+        turn_after = 0.0
         if teacher == "config":
-            teacher = config.teacher
-        self.teacher = make_teacher(teacher) if teacher is not None else None
+            teacher, turn_after = config.teacher, config.teacher_turn_after
+        self.teacher = make_teacher(teacher, turn_after) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
         self._rng = np.random.default_rng(int(seed))
         self._J = self.venv.envs[0]._J

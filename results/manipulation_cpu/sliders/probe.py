@@ -1,0 +1,140 @@
+"""Diagnostic (not a method): where a student moves the hand while it holds the handle of
+a sideways-sliding ``door_slides`` ArticuRiddle door, split along the door's true slide
+axis (the probe that opens it) and along the panel's outward normal (the pull a hinged
+door of that look would take). One evaluation seed per training (seed s runs training
+s), the harness's episode seeds, 200 steps; the state teacher's phase says when the hand
+holds. Writes ``probe.md`` beside this file.
+
+Run from the repository root: ``MUJOCO_GL=egl python
+results/manipulation_cpu/sliders/probe.py ROW[:EDIT] ...`` (rows of ``focus.py``'s
+``ROWS``; EDIT one of :data:`EDITS`, see :func:`travel`; episodes are kept in
+``runs/slider_probe/ROW_EDIT_sSEED.json`` and reused). Per row: the mean holding steps
+per episode, the mean hand travel while holding along the slide axis (either way), the
+part of it towards closed (against the opening direction, into the stop), the travel
+outward, the hand's mean turn per holding step, the episodes whose holding travel along
+the slide axis exceeds 5 cm, and those opened past 0.2 m. Travel is summed step by step:
+a hand that goes and comes back counts both ways.
+"""
+
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hiddenkin.assets import load_split
+from hiddenkin.eval.manipulation import episode_seed
+from hiddenkin.experts.teacher import StateTeacher
+from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
+from hiddenkin.learning.wrapper import BeliefVecEnv
+
+HERE = Path(__file__).parent
+sys.path.insert(0, str(HERE))
+from focus import ROWS  # noqa: E402
+
+CACHE = Path("runs/slider_probe")
+
+
+def sideways(o) -> bool:
+    """A ``door_slides`` door whose slide axis lies in its front (object x is outward)."""
+    return o.params["edit"]["kind"] == "door_slides" and abs(float(o.joint.axis[0])) < 0.5
+
+
+EDITS = ("none", "teacher-rot", "zero-rot")
+
+
+def travel(checkpoint, objs, seed: int, edit: str = "none") -> list[dict]:
+    """Per episode: holding steps, hand travel while holding along the slide axis and
+    outward (m), the hand's turn while holding (rad), final opening (m). ``edit`` changes
+    the rotation of the student's action at the holding steps: the state teacher's label
+    (``teacher-rot``, which knows the joint) or none at all (``zero-rot``)."""
+    pol = StudentPolicy.load(checkpoint)
+    n = len(objs)
+    cfg = dataclasses.replace(
+        pol.config, env=dataclasses.replace(pol.config.env, num_envs=n), device="cpu"
+    )
+    env = BeliefVecEnv(
+        cfg,
+        seed=seed,
+        objects=objs,
+        terminate_on_success=False,
+        teacher="state" if edit == "teacher-rot" else None,
+    )
+    teacher = StateTeacher()
+    td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
+    scenes = [e.scene for e in env.venv.envs]
+    axes = [s.joint_world().axis for s in scenes]
+    normals = [s.front_normal_world() for s in scenes]
+    out = [{"hold": 0, "slide": 0.0, "back": 0.0, "out": 0.0, "turn": 0.0} for _ in range(n)]
+    for _ in range(cfg.env.episode_length):
+        before = [s.robot.ee_pose(s.data) for s in scenes]
+        holding = [teacher.label(s).phase == "holding" for s in scenes]
+        a = pol.act(td).clone()
+        hold = torch.tensor(holding)
+        if edit == "teacher-rot":
+            a[hold, 3:6] = td["teacher"][hold, 3:6]
+        elif edit == "zero-rot":
+            a[hold, 3:6] = 0.0
+        td, _, _, _ = env.step(a)
+        for i, s in enumerate(scenes):
+            if holding[i]:
+                pos, quat = s.robot.ee_pose(s.data)
+                d = pos - before[i][0]
+                dot = min(abs(float(np.dot(quat, before[i][1]))), 1.0)
+                out[i]["turn"] += 2.0 * math.acos(dot)
+                out[i]["hold"] += 1
+                along = float(d @ axes[i])  # + opens the door
+                out[i]["slide"] += abs(along)
+                out[i]["back"] += max(-along, 0.0)
+                out[i]["out"] += abs(float(d @ normals[i]))
+    for i, s in enumerate(scenes):
+        out[i]["q"] = s.target_q()
+    env.close()
+    return out
+
+
+def main() -> None:
+    objs = [o for o in load_split("riddle") if sideways(o)]
+    lines = [
+        f"Hand travel while holding, on the {len(objs)} sideways `door_slides` ArticuRiddle "
+        "doors, one evaluation seed per training (`probe.py`).",
+        "",
+        "| Row | rotation while holding | episodes | holding steps | travel along slide (cm) "
+        "| of it towards closed (cm) | travel outward (cm) | turn (deg per holding step) "
+        "| slide travel > 5 cm | opened > 0.2 m |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for spec in sys.argv[1:]:
+        row, _, edit = spec.partition(":")
+        edit = edit or "none"
+        if edit not in EDITS:
+            raise SystemExit(f"unknown edit {edit!r} in {spec!r}: one of {EDITS}")
+        eps = []
+        for seed, ck in enumerate(ROWS[row]):
+            cache = CACHE / f"{row}_{edit}_s{seed}.json"
+            if not cache.exists():
+                ck = shipped_policy_path() if ck == "shipped" else ck
+                CACHE.mkdir(parents=True, exist_ok=True)
+                tmp = cache.with_suffix(".tmp")
+                tmp.write_text(json.dumps(travel(ck, objs, seed, edit)))
+                tmp.replace(cache)
+            eps += json.loads(cache.read_text())
+            print(spec, seed, "done", flush=True)
+        held = [e for e in eps if e["hold"]]
+        turn = sum(e.get("turn", math.nan) for e in held) / max(sum(e["hold"] for e in held), 1)
+        lines.append(
+            f"| {row} | {edit} | {len(eps)} | {np.mean([e['hold'] for e in eps]):.0f} | "
+            f"{100 * np.mean([e['slide'] for e in held]):.1f} | "
+            f"{100 * np.mean([e['back'] for e in held]):.1f} | "
+            f"{100 * np.mean([e['out'] for e in held]):.1f} | {math.degrees(turn):.2f} | "
+            f"{sum(e['slide'] > 0.05 for e in eps)} | {sum(e['q'] > 0.2 for e in eps)} |"
+        )
+        print(lines[-1], flush=True)
+    (HERE / "probe.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
