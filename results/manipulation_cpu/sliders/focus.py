@@ -4,7 +4,9 @@ about 10% of the pool: ``ours@sliders``; named three times, about 24%:
 ``ours@sliders24``; those fine-tuned with PPO and the information reward on the same pool:
 ``ours@sliders24-ppo``; those trained on the 24% pool with eight steps of the hand's
 motion in their proprioception, ``--stall-memory 8``: ``ours@stall8``; with the part's
-motion and the fingers' instead, ``--stall-source part``: ``ours@stallpart``), and
+motion and the fingers' instead, ``--stall-source part``: ``ours@stallpart``; each
+fine-tuned with PPO for 200 and 600 iterations: ``ours@stall8-ppo``,
+``ours@stallpart-ppo``, ``ours@stall8-ppo600``, ``ours@stallpart-ppo600``), and
 PartManip's students trained without and with the 24% pool
 (``partmanip``, ``partmanip@sliders24``); writes
 ``focus.md`` beside this file. Run from the repository root:
