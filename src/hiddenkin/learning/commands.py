@@ -237,8 +237,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         metavar="RAD",
-        help="the state teacher's holding label pulls without leading the hand's turn "
-        "until the door has opened this far (rad; default 0: it leads from the start)",
+        help="the state teacher's holding label ramps its lead of the hand's turn in from "
+        "none at the closed door to all of it at this door angle (rad; default 0: it leads "
+        "from the first step)",
     )
     p.add_argument("--device", default=None, help="cpu or cuda (preset's otherwise)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")

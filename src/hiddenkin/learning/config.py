@@ -458,9 +458,10 @@ class TrainConfig:
     """The labelling teacher: ``"state"`` (a function of the privileged state, labels any
     state) or ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
     teacher_turn_after: float = 0.0
-    """The ``"state"`` teacher's ``TeacherParams.turn_after`` (rad): below this door angle
-    its holding label pulls without leading the hand's turn. ``0``, the default, is the
-    teacher every shipped student was distilled from."""
+    """The ``"state"`` teacher's ``TeacherParams.turn_after`` (rad): over this much door
+    angle its holding label's lead of the hand's turn grows from none at the closed door to
+    all of it. ``0``, the default, leads from the first step: the teacher every shipped
+    student was distilled from."""
 
     def __post_init__(self) -> None:
         if self.teacher not in ("state", "scripted"):

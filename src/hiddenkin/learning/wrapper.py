@@ -262,8 +262,9 @@ class BeliefVecEnv(_RslVecEnv):
         terminate_on_success: end an episode once the part has stayed open for
             ``env.success_hold`` steps (``None``: the configuration's
             ``env.terminate_on_success``).
-        teacher: ``"config"`` (the configuration's), ``"state"``, ``"scripted"`` or
-            ``None`` (no labels: evaluation).
+        teacher: ``"config"`` (the configuration's, with its ``teacher_turn_after``),
+            ``"state"`` (the default state teacher), ``"scripted"`` or ``None`` (no
+            labels: evaluation).
         belief: keep a belief; ``False`` runs the same wrapper without one (no prior
             samples, updates or flow; zero information terms; no estimate in the
             episode records): the reference of ``hiddenkin bench train``.
