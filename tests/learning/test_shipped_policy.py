@@ -108,3 +108,35 @@ def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
     assert cfg.ppo.reward_scale == scale
     init = "shipped" if seed == 0 else f"ours_s{seed}/policy.pt"
     assert cfg.ppo.init.endswith(init)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(
+    "name, source, stage, iterations, turn_after",
+    [
+        ("ours-stall8-ppo600", "hand", "ppo", 600, 0.0),
+        ("ours-stallpart-ppo600", "part", "ppo", 600, 0.0),
+        ("ours-stallpart-turn", "part", "dagger", 600, 0.2),
+    ],
+)
+def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
+    name, source, stage, iterations, turn_after, seed
+):
+    """``results/manipulation_cpu/stall/NAME_sSEED.pt``: the 24%-slider pool, an 8-step
+    memory of that source, the stage's iterations and the teacher's ``turn_after``."""
+    path = RESULTS / "stall" / f"{name}_s{seed}.pt"
+    if not path.parent.is_dir():
+        pytest.skip("not a source checkout")
+    pol = StudentPolicy.load(path)
+    cfg = pol.config
+    assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
+        "ours",
+        stage,
+        seed,
+        "cpu",
+        "franka",
+    )
+    assert cfg.env.splits == ("train_door", "train_drawer") + ("train_slider",) * 3
+    assert (cfg.env.stall_memory, cfg.env.stall_source) == (8, source)
+    assert pol.iteration == getattr(cfg, stage).iterations == iterations
+    assert cfg.teacher_turn_after == turn_after
