@@ -73,6 +73,24 @@ def test_the_tables_checkpoints_are_the_runs_they_are_named_after(name):
     assert cfg.env.success_hold == 30
 
 
+def _results_checkpoint(rel: str, stage: str, seed: int) -> StudentPolicy:
+    """The checkpoint ``RESULTS/rel``, checked to be a cpu-preset Franka ``ours`` run of
+    that stage and seed (skips outside a source checkout)."""
+    path = RESULTS / rel
+    if not RESULTS.is_dir():
+        pytest.skip("not a source checkout")
+    pol = StudentPolicy.load(path)
+    cfg = pol.config
+    assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
+        "ours",
+        stage,
+        seed,
+        "cpu",
+        "franka",
+    )
+    return pol
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize(
     "name, signal, weight, scale",
@@ -91,18 +109,8 @@ def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
     """``results/manipulation_cpu/NAME_sSEED.pt``: 200 PPO iterations on the reward with
     that interaction term (the reward ablation) from ours' student of the same seed
     (seed 0: the shipped one)."""
-    path = RESULTS / f"{name}_s{seed}.pt"
-    if not path.parent.is_dir():
-        pytest.skip("not a source checkout")
-    pol = StudentPolicy.load(path)
+    pol = _results_checkpoint(f"{name}_s{seed}.pt", "ppo", seed)
     cfg = pol.config
-    assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
-        "ours",
-        "ppo",
-        seed,
-        "cpu",
-        "franka",
-    )
     assert pol.iteration == cfg.ppo.iterations == 200
     assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == (signal, weight)
     assert cfg.ppo.reward_scale == scale
@@ -124,18 +132,8 @@ def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
 ):
     """``results/manipulation_cpu/stall/NAME_sSEED.pt``: the 24%-slider pool, an 8-step
     memory of that source, the stage's iterations and the teacher's ``turn_after``."""
-    path = RESULTS / "stall" / f"{name}_s{seed}.pt"
-    if not path.parent.is_dir():
-        pytest.skip("not a source checkout")
-    pol = StudentPolicy.load(path)
+    pol = _results_checkpoint(f"stall/{name}_s{seed}.pt", stage, seed)
     cfg = pol.config
-    assert (cfg.method, cfg.stage, cfg.seed, cfg.preset, cfg.env.robot) == (
-        "ours",
-        stage,
-        seed,
-        "cpu",
-        "franka",
-    )
     assert cfg.env.splits == ("train_door", "train_drawer") + ("train_slider",) * 3
     assert (cfg.env.stall_memory, cfg.env.stall_source) == (8, source)
     assert pol.iteration == getattr(cfg, stage).iterations == iterations
