@@ -125,6 +125,7 @@ def test_the_fine_tuned_checkpoints_are_the_ppo_runs_they_are_named_after(
         ("ours-stall8-ppo600", "hand", "ppo", 600, 0.0),
         ("ours-stallpart-ppo600", "part", "ppo", 600, 0.0),
         ("ours-stallpart-turn", "part", "dagger", 600, 0.2),
+        ("ours-stallpart-turn-ppo", "part", "ppo", 200, 0.2),
     ],
 )
 def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
@@ -138,3 +139,7 @@ def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
     assert (cfg.env.stall_memory, cfg.env.stall_source) == (8, source)
     assert pol.iteration == getattr(cfg, stage).iterations == iterations
     assert cfg.teacher_turn_after == turn_after
+    if name == "ours-stallpart-turn-ppo":
+        # fine-tuned from the distilled student of the same seed, on the information reward
+        assert cfg.ppo.init.endswith(f"ours-stallpart-turn_s{seed}.pt")
+        assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)

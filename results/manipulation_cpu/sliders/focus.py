@@ -8,7 +8,7 @@ motion and the fingers' instead, ``--stall-source part``: ``ours@stallpart``; ea
 fine-tuned with PPO for 200 and 600 iterations: ``ours@stall8-ppo``,
 ``ours@stallpart-ppo``, ``ours@stall8-ppo600``, ``ours@stallpart-ppo600``; the ``part``
 students distilled from the teacher with ``--teacher-turn-after 0.2``:
-``ours@stallpart-turn``), and
+``ours@stallpart-turn``; those fine-tuned with PPO: ``ours@stallpart-turn-ppo``), and
 PartManip's students trained without and with the 24% pool
 (``partmanip``, ``partmanip@sliders24``); writes
 ``focus.md`` beside this file. Run from the repository root:
@@ -36,6 +36,9 @@ ROWS = {
     "ours@stall8-ppo600": [R / "stall" / f"ours-stall8-ppo600_s{s}.pt" for s in range(3)],
     "ours@stallpart-ppo600": [R / "stall" / f"ours-stallpart-ppo600_s{s}.pt" for s in range(3)],
     "ours@stallpart-turn": [R / "stall" / f"ours-stallpart-turn_s{s}.pt" for s in range(3)],
+    "ours@stallpart-turn-ppo": [
+        R / "stall" / f"ours-stallpart-turn-ppo_s{s}.pt" for s in range(3)
+    ],
     "partmanip": [R / f"partmanip_s{s}.pt" for s in range(3)],
     "partmanip@sliders24": [HERE / f"partmanip-sliders24_s{s}.pt" for s in range(3)],
 }
