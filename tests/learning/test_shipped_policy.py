@@ -143,3 +143,21 @@ def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
         # fine-tuned from the distilled student of the same seed, on the information reward
         assert cfg.ppo.init.endswith(f"ours-stallpart-turn_s{seed}.pt")
         assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("stage, iterations", [("dagger", 600), ("ppo", 200)])
+def test_the_turn_after_checkpoints_are_the_runs_they_are_named_after(stage, iterations, seed):
+    """``results/manipulation_cpu/turn/ours-turn[-ppo]_sSEED.pt``: the paper's pool and
+    proprioception (no slider split, no memory), the teacher's ``turn_after`` 0.2; the
+    PPO one fine-tuned from the distilled one of the same seed with ``Delta H``."""
+    name = "ours-turn" if stage == "dagger" else "ours-turn-ppo"
+    pol = _results_checkpoint(f"turn/{name}_s{seed}.pt", stage, seed)
+    cfg = pol.config
+    assert cfg.env.splits == ("train_door", "train_drawer")
+    assert cfg.env.stall_memory == 0
+    assert pol.iteration == getattr(cfg, stage).iterations == iterations
+    assert cfg.teacher_turn_after == 0.2
+    if stage == "ppo":
+        assert cfg.ppo.init.endswith(f"ours-turn_s{seed}.pt")
+        assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
