@@ -20,7 +20,13 @@ from hiddenkin.experts.teacher import (  # noqa: E402
 from hiddenkin.sim.demo_objects import simple_cabinet  # noqa: E402
 from hiddenkin.sim.robots import FINGER_MAX  # noqa: E402
 from hiddenkin.sim.scene import build_scene  # noqa: E402
-from hiddenkin.sim.transforms import quat_angle, quat_from_axis_angle, quat_mul, rotate  # noqa: E402
+from hiddenkin.sim.transforms import (  # noqa: E402
+    quat_angle,
+    quat_conj,
+    quat_from_axis_angle,
+    quat_mul,
+    rotate,
+)
 
 _SCENES: dict = {}
 
@@ -368,7 +374,7 @@ def test_turn_after_ramps_the_turn_lead(q0):
     _, cur_q = sc.robot.ee_pose(sc.data)
     j = sc.joint_world()
     # the two labels differ by a turn about the true axis: the share of the lead not ramped
-    diff = quat_mul(lb.quat, np.array([1, -1, -1, -1.0]) * lr.quat)
+    diff = quat_mul(lb.quat, quat_conj(lr.quat))
     share = min(q0 / 0.2, 1.0)
     assert quat_angle(lb.quat, lr.quat) == pytest.approx(
         (1 - share) * base.params.lead_angle, abs=1e-6

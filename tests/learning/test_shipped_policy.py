@@ -91,6 +91,12 @@ def _results_checkpoint(rel: str, stage: str, seed: int) -> StudentPolicy:
     return pol
 
 
+def _assert_fine_tuned_on_delta_h(cfg, init: str) -> None:
+    """A PPO run from the checkpoint ``init`` (a path suffix), on ``Delta H`` at 0.1."""
+    assert cfg.ppo.init.endswith(init)
+    assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 @pytest.mark.parametrize(
     "name, signal, weight, scale",
@@ -141,8 +147,7 @@ def test_the_stall_memory_checkpoints_are_the_runs_they_are_named_after(
     assert cfg.teacher_turn_after == turn_after
     if name == "ours-stallpart-turn-ppo":
         # fine-tuned from the distilled student of the same seed, on the information reward
-        assert cfg.ppo.init.endswith(f"ours-stallpart-turn_s{seed}.pt")
-        assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+        _assert_fine_tuned_on_delta_h(cfg, f"ours-stallpart-turn_s{seed}.pt")
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -159,5 +164,4 @@ def test_the_turn_after_checkpoints_are_the_runs_they_are_named_after(stage, ite
     assert pol.iteration == getattr(cfg, stage).iterations == iterations
     assert cfg.teacher_turn_after == 0.2
     if stage == "ppo":
-        assert cfg.ppo.init.endswith(f"ours-turn_s{seed}.pt")
-        assert (cfg.ppo.info_signal, cfg.ppo.info_weight) == ("info_gain", 0.1)
+        _assert_fine_tuned_on_delta_h(cfg, f"ours-turn_s{seed}.pt")

@@ -30,6 +30,7 @@ from hiddenkin.eval.manipulation import episode_seed
 from hiddenkin.experts.teacher import StateTeacher
 from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
 from hiddenkin.learning.wrapper import BeliefVecEnv
+from hiddenkin.sim.transforms import quat_angle
 
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
@@ -83,8 +84,7 @@ def travel(checkpoint, objs, seed: int, edit: str = "none") -> list[dict]:
             if holding[i]:
                 pos, quat = s.robot.ee_pose(s.data)
                 d = pos - before[i][0]
-                dot = min(abs(float(np.dot(quat, before[i][1]))), 1.0)
-                out[i]["turn"] += 2.0 * math.acos(dot)
+                out[i]["turn"] += float(quat_angle(quat, before[i][1]))
                 out[i]["hold"] += 1
                 along = float(d @ axes[i])  # + opens the door
                 out[i]["slide"] += abs(along)
@@ -124,7 +124,7 @@ def main() -> None:
             eps += json.loads(cache.read_text())
             print(spec, seed, "done", flush=True)
         held = [e for e in eps if e["hold"]]
-        turn = sum(e.get("turn", math.nan) for e in held) / max(sum(e["hold"] for e in held), 1)
+        turn = sum(e["turn"] for e in held) / max(sum(e["hold"] for e in held), 1)
         lines.append(
             f"| {row} | {edit} | {len(eps)} | {np.mean([e['hold'] for e in eps]):.0f} | "
             f"{100 * np.mean([e['slide'] for e in held]):.1f} | "

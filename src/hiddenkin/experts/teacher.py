@@ -607,9 +607,9 @@ class StateTeacher:
             p = j.pivot + rotate(rq, anchor - j.pivot)
             # the turn's lead grows from none at the closed door to all at turn_after
             ramp = 1.0 if tp.turn_after == 0 else float(np.clip(q_now / tp.turn_after, 0, 1))
-            if f >= 1.0 and ramp == 1.0:
-                return p, quat_mul(rq, anchor_q)
-            return p, quat_mul(quat_from_axis_angle(j.axis, ramp * min(f, 1.0) * step), anchor_q)
+            share = ramp * min(f, 1.0)
+            turn = rq if share == 1.0 else quat_from_axis_angle(j.axis, share * step)
+            return p, quat_mul(turn, anchor_q)
         lead = tp.lead_dist_robot.get(sc.robot.name, tp.lead_dist)
         step = min(lead, goal + 0.02 - q_now)
         return anchor + j.axis * step, anchor_q
