@@ -1,7 +1,7 @@
 """The ``hiddenkin`` command line: one entry point, thin over importable functions.
 
 The command modules live in :mod:`hiddenkin.commands` (the application layer, one module
-per library package), except ``hiddenkin.learning.commands``; each has a
+per library package, and ``train`` for the learned policy); each has a
 ``register(subparsers)`` function, and sub-commands set ``func`` on their parser. Modules
 are imported only when present, so the articulation core works without the simulator.
 
@@ -29,7 +29,7 @@ COMMAND_MODULES = (
     "hiddenkin.commands.priors",
     "hiddenkin.commands.eval",
     "hiddenkin.commands.perception",
-    "hiddenkin.learning.commands",
+    "hiddenkin.commands.train",
 )
 
 COMMANDS = {
@@ -48,9 +48,10 @@ COMMANDS = {
     "prior": ("hiddenkin.commands.priors", "articulation priors: train, evaluate"),
     "eval": ("hiddenkin.commands.eval", "evaluation: the estimation table and its baselines"),
     "train": (
-        "hiddenkin.learning.commands",
-        "train the point-cloud student (DAgger from the teacher, then PPO)",
+        "hiddenkin.commands.train",
+        "train the point-cloud student: a named recipe (hiddenkin recipes), or flags",
     ),
+    "recipes": ("hiddenkin.commands.train", "list the training recipes and their checkpoints"),
     "track": (
         "hiddenkin.commands.perception",
         "point tracks of the target part from an RGB-D sequence (folder or ROS bag)",

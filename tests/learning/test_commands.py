@@ -32,6 +32,9 @@ TINY = [
     "--teacher",
     "scripted",
 ]
+_U = TINY.index("--updates")
+TINY_PPO = TINY[:_U] + TINY[_U + 2 :]
+"""``TINY`` without the DAgger-only ``--updates`` (refused with ``--stage ppo``)."""
 
 
 def test_train_resume_and_policy_demo(tmp_path, capsys):
@@ -103,7 +106,7 @@ def test_train_action_weights_flag(tmp_path, capsys):
         "--out",
         str(tmp_path / "p"),
     ]
-    assert main([*ppo, "--action-weights", "1,1,1,4,4,4,1", *TINY]) == 2
+    assert main([*ppo, "--action-weights", "1,1,1,4,4,4,1", *TINY_PPO]) == 2
     assert "--action-weights is for --stage dagger" in capsys.readouterr().err
 
 
@@ -138,8 +141,8 @@ def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     ppo = tmp_path / "ppo"
     args = ["train", "--stage", "ppo", "--init", str(dag / "policy.pt"), "--out", str(ppo)]
     args += ["--reward-scale", "0.01"]
-    assert main([*args, "--iterations", "1", *TINY]) == 0
-    assert main([*args, "--iterations", "2", "--resume", *TINY]) == 0
+    assert main([*args, "--iterations", "1", *TINY_PPO]) == 0
+    assert main([*args, "--iterations", "2", "--resume", *TINY_PPO]) == 0
     assert "trained 2 iterations" in capsys.readouterr().out
     rows = [json.loads(r) for r in (ppo / "progress.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and {"reward", "Reward/info_gain", "value"} <= set(rows[-1])
@@ -150,7 +153,7 @@ def test_train_stage_ppo_fine_tunes_a_distilled_student(tmp_path, capsys):
     assert main(["train", "--out", str(tmp_path / "x"), "--init", "shipped", *TINY]) == 2
     assert "for --stage ppo" in capsys.readouterr().err
     bad = ["train", "--stage", "ppo", "--method", "partmanip", "--init", str(dag / "policy.pt")]
-    assert main([*bad, "--out", str(tmp_path / "y"), "--iterations", "1", *TINY]) == 2
+    assert main([*bad, "--out", str(tmp_path / "y"), "--iterations", "1", *TINY_PPO]) == 2
     assert "method='ours'" in capsys.readouterr().err
 
 

@@ -5,6 +5,7 @@ One module per library package whose functions a command runs (``articulation``:
 ``expert-eval``; ``priors``: ``prior``; ``eval``; ``perception``: ``track``, ``record``),
 plus the demo's report (:mod:`hiddenkin.commands.demo`) and the argument types the
 commands share (:mod:`hiddenkin.commands.argtypes`). They sit above every library package
-(``docs/design.md``, "Layers"): nothing below imports them. The student's ``train``
-command stays in ``hiddenkin.learning.commands``, which imports only ``hiddenkin.learning``.
+(``docs/design.md``, "Layers"): nothing below imports them. ``train`` (and ``recipes``)
+trains the student (:mod:`hiddenkin.commands.train`, flags derived from the
+configuration dataclasses of :mod:`hiddenkin.learning.config`).
 """

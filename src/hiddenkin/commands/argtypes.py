@@ -15,7 +15,16 @@ import typing
 from collections.abc import Callable, Mapping
 from typing import Any
 
-__all__ = ["int_range", "float_range", "SEED_MAX", "add_config_flags", "config_from_flags"]
+__all__ = [
+    "int_range",
+    "float_range",
+    "SEED_MAX",
+    "add_config_flags",
+    "config_from_flags",
+    "field_docs",
+    "add_override_flags",
+    "given_overrides",
+]
 
 SEED_MAX = 2**32 - 1
 """Largest seed every random generator used here accepts."""
@@ -104,3 +113,87 @@ def config_from_flags(config: type, args: argparse.Namespace, flags: Mapping[str
     """``config(**{field: args.field for field in flags}, **kw)``: the dataclass the flags of
     :func:`add_config_flags` describe, other fields at their defaults."""
     return config(**{name: getattr(args, name) for name in flags}, **kw)
+
+
+def field_docs(config: type) -> dict[str, str]:
+    """``{field: first sentence of its docstring}`` of a dataclass: the string literal under
+    each field in its source (the one place a field is documented), ``""`` where none."""
+    import ast
+    import inspect
+    import re
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(config)))
+    except (OSError, TypeError):
+        return {}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs: dict[str, str] = {}
+    for prev, node in zip(body, body[1:], strict=False):
+        if (
+            isinstance(prev, ast.AnnAssign)
+            and isinstance(prev.target, ast.Name)
+            and isinstance(node, ast.Expr)
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)
+        ):
+            text = " ".join(node.value.value.split())
+            first = text.split(". ")[0].rstrip(".")
+            first = re.sub(r":[a-z]+:`~?([^`]+)`", r"\1", first)
+            docs[prev.target.id] = first.replace("``", "").replace("%", "%%")
+    return docs
+
+
+def add_override_flags(
+    parser: argparse.ArgumentParser,
+    config: type,
+    flags: Mapping[str, Mapping[str, Any]],
+    *,
+    dest_prefix: str = "",
+) -> dict[str, str]:
+    """Add one flag per named field of the dataclass ``config`` that overrides the field
+    only when given (its default is ``None``): ``--field-name`` (plus any ``aliases``), its
+    type from the annotation unless ``type`` is given, its help the field's docstring
+    unless ``help`` is given, and the field's default shown.
+
+    Returns:
+        ``{argparse dest: field name}``, for :func:`given_overrides`.
+    """
+    fields = {f.name: f for f in dataclasses.fields(config)}
+    docs = field_docs(config)
+    dests: dict[str, str] = {}
+    for name, extra in flags.items():
+        f = fields[name]
+        extra = dict(extra)
+        aliases = list(extra.pop("aliases", ()))
+        default = f.default if f.default is not dataclasses.MISSING else None
+        if "type" not in extra and "choices" not in extra and "action" not in extra:
+            extra["type"] = _scalar_type(f.type)
+        elif "choices" in extra and "type" not in extra:
+            extra["type"] = _scalar_type(f.type)
+        help_text = extra.pop("help", None) or docs.get(name, "")
+        if default is not None and "default:" not in help_text:
+            shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+            help_text = f"{help_text} (default: {shown})" if help_text else f"default: {shown}"
+        dest = dest_prefix + name
+        if "choices" not in extra:
+            extra.setdefault("metavar", name.upper())
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            *aliases,
+            dest=dest,
+            default=None,
+            help=help_text,
+            **extra,
+        )
+        dests[dest] = name
+    return dests
+
+
+def given_overrides(args: argparse.Namespace, dests: Mapping[str, str]) -> dict[str, Any]:
+    """``{field: value}`` of the flags of :func:`add_override_flags` that were given."""
+    return {
+        field: getattr(args, dest)
+        for dest, field in dests.items()
+        if getattr(args, dest) is not None
+    }

@@ -38,6 +38,10 @@ __all__ = [
     "DaggerConfig",
     "PPOConfig",
     "INFO_SIGNALS",
+    "STAGES",
+    "TEACHERS",
+    "ROBOTS",
+    "STALL_SOURCES",
     "TrainConfig",
     "PRESETS",
     "preset",
@@ -60,6 +64,18 @@ FLOW_SOURCES = {
 prior's flow (``prior``), the raw displacement of the tracked points between consecutive
 observations (``observed``), or nothing (``none``: 6 channels; ``latent`` appends its
 joint latent to the fused features instead)."""
+
+STAGES = ("dagger", "ppo")
+"""Training stages: distil the teacher (DAgger), then fine-tune with RL (PPO)."""
+
+TEACHERS = ("state", "scripted")
+"""The labelling teachers (:attr:`TrainConfig.teacher`)."""
+
+ROBOTS = ("franka", "gripper")
+"""The robots a student is trained for (:attr:`EnvSettings.robot`)."""
+
+STALL_SOURCES = ("hand", "part")
+"""What the stall memory remembers (:attr:`EnvSettings.stall_source`)."""
 
 ORACLE_PRIOR = "oracle"
 """``BeliefSettings.prior`` of the true-joint diagnostic (every particle the true joint)."""
@@ -165,14 +181,15 @@ class EnvSettings:
                 f"EnvSettings.part_fraction must be in [0, 1), got {self.part_fraction!r}"
             )
         _count("EnvSettings.oversample", self.oversample)
-        if self.robot not in ("franka", "gripper"):
-            raise ValueError(f"robot must be 'franka' or 'gripper', got {self.robot!r}")
+        if self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
         for f in ("num_envs", "num_points", "num_tracks", "episode_length", "success_hold"):
             _count(f"EnvSettings.{f}", getattr(self, f))
         _count("EnvSettings.stall_memory", self.stall_memory, 0)
-        if self.stall_source not in ("hand", "part"):
+        if self.stall_source not in STALL_SOURCES:
             raise ValueError(
-                f"EnvSettings.stall_source must be 'hand' or 'part', got {self.stall_source!r}"
+                f"EnvSettings.stall_source must be one of {', '.join(STALL_SOURCES)}, "
+                f"got {self.stall_source!r}"
             )
         if self.camera_size is not None:
             _count("EnvSettings.camera_size", self.camera_size)
@@ -442,6 +459,9 @@ class TrainConfig:
     distilled student with RL, :class:`PPOConfig`)."""
     preset: str = "cpu"
     """The preset this configuration came from (for the record)."""
+    recipe: str = ""
+    """``NAME@VERSION`` of the recipe the run was made from (for the record;
+    :mod:`hiddenkin.learning.recipes`); ``""``: none."""
     seed: int = 0
     """Seed of everything random in the run."""
     env: EnvSettings = field(default_factory=EnvSettings)
@@ -464,8 +484,8 @@ class TrainConfig:
     student was distilled from."""
 
     def __post_init__(self) -> None:
-        if self.teacher not in ("state", "scripted"):
-            raise ValueError(f"teacher must be 'state' or 'scripted', got {self.teacher!r}")
+        if self.teacher not in TEACHERS:
+            raise ValueError(f"teacher must be one of {', '.join(TEACHERS)}, got {self.teacher!r}")
         t = self.teacher_turn_after
         if not (isinstance(t, int | float) and math.isfinite(t) and t >= 0):
             raise ValueError(f"TrainConfig.teacher_turn_after must be >= 0 (rad), got {t!r}")
@@ -473,8 +493,8 @@ class TrainConfig:
             raise ValueError("teacher_turn_after is a parameter of the 'state' teacher")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
-        if self.stage not in ("dagger", "ppo"):
-            raise ValueError(f"stage must be 'dagger' or 'ppo', got {self.stage!r}")
+        if self.stage not in STAGES:
+            raise ValueError(f"stage must be one of {', '.join(STAGES)}, got {self.stage!r}")
         if self.stage == "ppo" and self.method == "latent":
             raise ValueError(
                 "the latent variant is distilled only (--stage dagger): its PPO fine-tuning "
