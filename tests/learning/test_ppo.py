@@ -215,3 +215,20 @@ def test_reward_scale_scales_what_ppo_learns_from(student, tmp_path, monkeypatch
     assert any(float(w.abs().max()) > 0 for w in raw)
     with pytest.raises(ValueError, match="reward_scale"):
         PPOConfig(reward_scale=0.0)
+
+
+def test_da_weight_decays_per_update_after_the_warm_up(student, tmp_path):
+    """``da_decay``: lambda_DA is da_weight * da_decay ** k after k updates past the
+    warm-up, logged each iteration; 1 keeps it constant (the paper's objective)."""
+    import json
+
+    from hiddenkin.learning.runner import PPORunner
+
+    r = PPORunner(ppo_cfg(student, da_weight=2.0, da_decay=0.5), tmp_path / "d")
+    r.learn()
+    r.close()
+    rows = [json.loads(x) for x in (tmp_path / "d" / "progress.jsonl").read_text().splitlines()]
+    # update 1 is the warm-up (no regression); updates 2..4 use 2 * 0.5 ** (update - 2)
+    assert [row["Loss/da_weight"] for row in rows] == [2.0, 2.0, 1.0, 0.5]
+    with pytest.raises(ValueError, match="da_decay"):
+        PPOConfig(da_decay=1.5)

@@ -327,6 +327,7 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
             "info_signal": {"choices": INFO_SIGNALS},
             "info_weight": {},
             "da_weight": {},
+            "da_decay": {},
             "reward_scale": {},
         },
         dest_prefix="ppo.",

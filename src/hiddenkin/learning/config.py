@@ -417,6 +417,12 @@ class PPOConfig:
     """``lambda_DA``: weight of the teacher-regression loss, minimised in
     ``da_updates`` minibatch steps after each PPO update (0: pure PPO)."""
     da_updates: int = 4
+    da_decay: float = 1.0
+    """Factor on ``lambda_DA`` per update after the critic's warm-up: the regulariser's
+    weight is ``da_weight * da_decay ** k`` after ``k`` updates (1: constant, as the paper
+    writes it; 0.999 halves it every 693 updates, 0.9982 takes it to 0.1 in 1280). A
+    regulariser held at full weight pins the fine-tuned actor to the teacher it was
+    distilled from, so that RL can change little."""
     critic_warmup: int = 5
     """Iterations at the start in which only the critic learns (the actor's learning rate
     is 0): a fresh critic's advantages are noise, and the distilled actor would follow it."""
@@ -431,7 +437,7 @@ class PPOConfig:
         _count("PPOConfig.save_interval", self.save_interval)
         for f in ("da_updates", "critic_warmup"):
             _count(f"PPOConfig.{f}", getattr(self, f), 0)
-        for f in ("gamma", "lam"):
+        for f in ("gamma", "lam", "da_decay"):
             if not 0 <= getattr(self, f) <= 1:
                 raise ValueError(f"PPOConfig.{f} must be in [0, 1]")
         for f in ("value_loss_coef", "entropy_coef", "info_weight", "da_weight"):

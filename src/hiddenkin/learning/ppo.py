@@ -37,6 +37,7 @@ class InfoPPO(PPO):
         actor_lr, critic_lr: the two Adam learning rates.
         da_weight: ``lambda_DA`` (0: no regulariser).
         da_updates: regulariser minibatch steps per update.
+        da_decay: factor on ``lambda_DA`` per update after the warm-up (1: constant).
         critic_warmup: updates in which the actor's learning rate is 0.
         reward_scale: factor on the rewards stored for learning.
         **kwargs: ``PPO`` settings.
@@ -52,6 +53,7 @@ class InfoPPO(PPO):
         critic_lr: float = 3e-4,
         da_weight: float = 1.0,
         da_updates: int = 4,
+        da_decay: float = 1.0,
         critic_warmup: int = 0,
         reward_scale: float = 1.0,
         **kwargs,
@@ -68,6 +70,7 @@ class InfoPPO(PPO):
         )
         self.da_weight = float(da_weight)
         self.da_updates = int(da_updates)
+        self.da_decay = float(da_decay)
         self.critic_warmup = int(critic_warmup)
         self.reward_scale = float(reward_scale)
         self.num_updates = 0
@@ -75,6 +78,14 @@ class InfoPPO(PPO):
     def process_env_step(self, obs, rewards, dones, extras):
         """The library's step record, with the rewards scaled by ``reward_scale``."""
         return super().process_env_step(obs, rewards * self.reward_scale, dones, extras)
+
+    @property
+    def da_weight_now(self) -> float:
+        """``lambda_DA`` of the next update: ``da_weight * da_decay ** k`` after ``k``
+        updates past the warm-up (a function of the update count alone, so that a resumed
+        run continues the schedule exactly)."""
+        k = max(0, self.num_updates - self.critic_warmup)
+        return self.da_weight * self.da_decay**k
 
     @property
     def warming_up(self) -> bool:
@@ -90,11 +101,12 @@ class InfoPPO(PPO):
         labels = obs["teacher"].clone() if "teacher" in obs.keys() else None
         sample = obs.clone() if labels is not None and self.da_weight > 0 else None
         loss, stats = super().update()  # clears the storage
-        da = float("nan")
+        da, weight = float("nan"), self.da_weight_now
         if sample is not None and not warm and self.da_updates:
             da = self._regularise(sample, labels)
         self.num_updates += 1
         loss["teacher_regression"] = da
+        stats["Loss/da_weight"] = weight  # the weight this update used
         stats["Optimizer/actor_lr"] = self.optimizer.param_groups[0]["lr"]
         stats["Optimizer/critic_lr"] = self.critic_lr
         stats["Model/mean_policy_std"] = float(self.actor.output_std.detach().mean())
@@ -104,10 +116,11 @@ class InfoPPO(PPO):
         n = int(labels.shape[0])
         batch = max(1, n // max(1, self.num_mini_batches))
         total = 0.0
+        weight = self.da_weight_now
         for _ in range(self.da_updates):
             idx = torch.randint(0, n, (batch,), device=labels.device)
             pred = self.actor(obs[idx])
-            loss = self.da_weight * (pred - labels[idx]).pow(2).mean()
+            loss = weight * (pred - labels[idx]).pow(2).mean()
             self.optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(self._raw_actor.parameters(), self.max_grad_norm)

@@ -452,6 +452,7 @@ def ppo_algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "entropy_coef": p.entropy_coef,
             "max_grad_norm": p.max_grad_norm,
             "da_weight": p.da_weight,
+            "da_decay": p.da_decay,
             "da_updates": p.da_updates,
             "critic_warmup": p.critic_warmup,
             "reward_scale": p.reward_scale,
