@@ -186,6 +186,15 @@ def recipes(args: argparse.Namespace) -> int:
     """List the recipes: name, version, protocol, stage, parent, committed seeds."""
     from hiddenkin.learning.recipes import committed, get_recipe, recipe_names
 
+    if args.check:
+        from hiddenkin.learning.recipes import check_manifest, load_manifest
+
+        problems = check_manifest(args.manifest)
+        for p in problems:
+            print(p)
+        n = len(load_manifest(args.manifest))
+        print(f"{n} committed checkpoint(s), {len(problems)} problem(s)")
+        return 1 if problems else 0
     rows = []
     for name in recipe_names():
         r = get_recipe(name)
@@ -361,6 +370,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     r = sub.add_parser("recipes", help="list the training recipes and their checkpoints")
     r.add_argument("--json", action="store_true", help="one JSON line per recipe")
+    r.add_argument(
+        "--check",
+        action="store_true",
+        help="check the manifest: every file there with its sha256, trained by its recipe",
+    )
     r.add_argument(
         "--manifest", default=None, help="results manifest (default: results/manifest.json)"
     )
