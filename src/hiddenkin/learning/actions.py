@@ -14,6 +14,19 @@ could have sent.
 Each component is clipped on its own (a box, not a ball): the box is what a ``tanh`` or a
 clipped Gaussian policy can reach, and a component at its bound means "as fast as allowed
 along this axis".
+
+**The pull along the belief** (``DeltaActionConfig.pull``). The action then has an eighth
+component ``s``: a displacement of ``s * max_translation`` metres of the grasp point
+along the direction the belief predicts there, with the hand turned as the belief
+predicts for that travel (:func:`hiddenkin.articulation.grasp.grasp_motion`: ``d`` with
+``|d| <= 1``, ``omega`` in rad/m). :func:`pull_to_delta` adds it to the other seven
+(``t + s d``, ``r + s omega max_translation / max_rotation``, then the box), so a policy
+that pulls says only how fast, and the way it pulls is the belief's: on an object whose
+look suggests one joint and whose motion shows another, the pull follows the motion as
+soon as the belief does. :func:`delta_to_pull` splits a teacher's seven-component label
+the same way: while its fingers are closed, ``s`` is the label's translation projected on
+``d`` (ridge-regularised, so that an unsure belief, ``|d|`` small, takes little of it) and
+the first seven components are what remains; before, ``s = 0``.
 """
 
 from __future__ import annotations
@@ -25,10 +38,21 @@ import numpy as np
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.transforms import quat_mul
 
-__all__ = ["ACTION_DIM", "DeltaActionConfig", "delta_to_absolute", "absolute_to_delta"]
+__all__ = [
+    "ACTION_DIM",
+    "PULL_ACTION_DIM",
+    "DeltaActionConfig",
+    "delta_to_absolute",
+    "absolute_to_delta",
+    "pull_to_delta",
+    "delta_to_pull",
+]
 
 ACTION_DIM = 7
 """Translation (3), rotation (3), gripper (1)."""
+
+PULL_ACTION_DIM = 8
+"""With ``DeltaActionConfig.pull``: the seven, then the pull ``s`` along the belief."""
 
 
 @dataclass(frozen=True)
@@ -48,8 +72,25 @@ class DeltaActionConfig:
     labels are fully open or closed, and a student that regresses them is unsure where
     the grasp pose begins: measured, its command there averaged to about +0.5, a
     three-quarter open hand that neither straddles the handle nor holds it."""
+    pull: bool = False
+    """Add the eighth component ``s``, a pull along the belief's predicted motion at the
+    grasp point (module docstring); the policy's observation then also holds that
+    prediction. ``False``: the paper's seven components."""
+    pull_ridge: float = 0.25
+    """Ridge of the label's projection on the belief's direction ``d``:
+    ``s = (t . d) / (|d|^2 + pull_ridge)``; 0.25 leaves 80% of a pull along a certain
+    belief's direction to ``s`` and a third of it along a direction of norm 0.5."""
+
+    @property
+    def dim(self) -> int:
+        """Components of the policy's action."""
+        return PULL_ACTION_DIM if self.pull else ACTION_DIM
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.pull_ridge) and self.pull_ridge > 0):
+            raise ValueError(
+                f"DeltaActionConfig.pull_ridge must be finite and > 0, got {self.pull_ridge!r}"
+            )
         for f in ("max_translation", "max_rotation"):
             v = getattr(self, f)
             if not (np.isfinite(v) and v > 0):
@@ -136,4 +177,70 @@ def absolute_to_delta(
     out[:, 0:3] = (a[:, 0:3] - p) / cfg.max_translation
     out[:, 3:6] = rot / cfg.max_rotation
     out[:, 6] = 2.0 * a[:, 7:9].mean(1) / FINGER_MAX - 1.0
+    return np.clip(out, -1.0, 1.0)
+
+
+def _pull_inputs(direction: np.ndarray, turn: np.ndarray, n: int) -> tuple:
+    d = _check("direction", direction, 3)
+    w = _check("turn", turn, 3)
+    if len(d) != n or len(w) != n:
+        raise ValueError(f"direction and turn must be ({n}, 3), got {d.shape} and {w.shape}")
+    return d, w
+
+
+def pull_to_delta(
+    action: np.ndarray, direction: np.ndarray, turn: np.ndarray, cfg: DeltaActionConfig
+) -> np.ndarray:
+    """The seven-component actions that an eight-component pull action commands.
+
+    Args:
+        action: ``(N, 8)`` policy actions (clipped to ``[-1, 1]`` here).
+        direction: ``(N, 3)`` the belief's direction at the grasp point (``|d| <= 1``).
+        turn: ``(N, 3)`` the belief's turn per metre of grasp-point travel (rad/m).
+        cfg: the action box.
+
+    Returns:
+        ``(N, 7)`` actions in ``[-1, 1]``.
+    """
+    a = np.clip(_check("action", action, PULL_ACTION_DIM), -1.0, 1.0)
+    d, w = _pull_inputs(direction, turn, len(a))
+    s = a[:, 7:8]
+    out = a[:, :ACTION_DIM].copy()
+    out[:, 0:3] += s * d
+    out[:, 3:6] += s * w * (cfg.max_translation / cfg.max_rotation)
+    return np.clip(out, -1.0, 1.0)
+
+
+def delta_to_pull(
+    label: np.ndarray,
+    direction: np.ndarray,
+    turn: np.ndarray,
+    cfg: DeltaActionConfig,
+) -> np.ndarray:
+    """Split seven-component labels into the pull along the belief and the rest.
+
+    While a label's fingers are closed (``label[:, 6] < 0``) its pull is
+    ``s = clip((t . d) / (|d|^2 + pull_ridge), -1, 1)`` and the first seven components are
+    the label less ``s`` times the belief's motion (clipped to the box); otherwise
+    ``s = 0`` and the label is unchanged. A label inside the box maps back to itself
+    through :func:`pull_to_delta` unless the remainder leaves the box.
+
+    Args:
+        label: ``(N, 7)`` actions in ``[-1, 1]`` (e.g. :func:`absolute_to_delta`).
+        direction, turn: as for :func:`pull_to_delta`.
+        cfg: the action box.
+
+    Returns:
+        ``(N, 8)`` actions in ``[-1, 1]``.
+    """
+    a = np.clip(_check("label", label, ACTION_DIM), -1.0, 1.0)
+    d, w = _pull_inputs(direction, turn, len(a))
+    closed = a[:, 6] < 0.0
+    proj = (a[:, 0:3] * d).sum(1) / ((d * d).sum(1) + cfg.pull_ridge)
+    s = np.where(closed, np.clip(proj, -1.0, 1.0), 0.0)[:, None]
+    out = np.empty((len(a), PULL_ACTION_DIM))
+    out[:, :ACTION_DIM] = a
+    out[:, 0:3] -= s * d
+    out[:, 3:6] -= s * w * (cfg.max_translation / cfg.max_rotation)
+    out[:, 7:8] = s
     return np.clip(out, -1.0, 1.0)

@@ -1,0 +1,65 @@
+"""The pull along the belief: an eight-component action commands the seven-component one
+it should, a teacher's label splits into a pull and the rest and back, and a pull follows
+the belief's direction whatever the object looks like."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hiddenkin.learning.actions import DeltaActionConfig, delta_to_pull, pull_to_delta
+
+CFG = DeltaActionConfig(pull=True)
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 10_000), certainty=st.floats(0.0, 1.0))
+def test_a_label_splits_and_recombines(seed, certainty):
+    rng = np.random.default_rng(seed)
+    n = 16
+    label = rng.uniform(-0.4, 0.4, (n, 7))
+    label[:, 6] = rng.choice([-1.0, 1.0], n)
+    d = certainty * _unit(rng.normal(size=(n, 3)))
+    w = 0.5 * rng.normal(size=(n, 3))
+    a8 = delta_to_pull(label, d, w, CFG)
+    assert a8.shape == (n, 8) and np.abs(a8).max() <= 1
+    # open fingers: no pull; closed: the ridge projection of the translation on d
+    opened = label[:, 6] > 0
+    assert np.all(a8[opened, 7] == 0) and np.array_equal(a8[opened, :7], label[opened])
+    proj = (label[:, :3] * d).sum(1) / ((d * d).sum(1) + CFG.pull_ridge)
+    inside = np.abs(a8[:, :7]).max(1) < 1
+    np.testing.assert_allclose(a8[~opened, 7], np.clip(proj[~opened], -1, 1))
+    back = pull_to_delta(a8, d, w, CFG)
+    np.testing.assert_allclose(back[inside], label[inside], atol=1e-12)
+
+
+def test_a_pull_goes_where_the_belief_says():
+    """The same action (pull, nothing else) moves the hand along whichever direction the
+    belief holds: out for a drawer, sideways for a door that slides."""
+    a8 = np.zeros((2, 8))
+    a8[:, 6], a8[:, 7] = -1.0, 0.5
+    d = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    out = pull_to_delta(a8, d, np.zeros((2, 3)), CFG)
+    np.testing.assert_allclose(out[:, :3], 0.5 * d)
+    assert np.all(out[:, 3:6] == 0) and np.all(out[:, 6] == -1)
+    # a hinge's turn rides with the pull: omega (rad/m) times the metres travelled
+    w = np.array([[0.0, 0.0, 2.0], [0.0, 0.0, 0.0]])
+    out = pull_to_delta(a8, d, w, CFG)
+    turn_rad = out[0, 5] * CFG.max_rotation
+    assert np.isclose(turn_rad, 0.5 * CFG.max_translation * 2.0)
+
+
+def test_pull_errors_name_the_problem():
+    with pytest.raises(ValueError, match=r"action must be \(N, 8\)"):
+        pull_to_delta(np.zeros((2, 7)), np.zeros((2, 3)), np.zeros((2, 3)), CFG)
+    with pytest.raises(ValueError, match="direction and turn must be"):
+        delta_to_pull(np.zeros((2, 7)), np.zeros((3, 3)), np.zeros((2, 3)), CFG)
+    with pytest.raises(ValueError, match="turn must be finite"):
+        pull_to_delta(np.zeros((1, 8)), np.zeros((1, 3)), np.full((1, 3), np.nan), CFG)
+    with pytest.raises(ValueError, match="pull_ridge"):
+        DeltaActionConfig(pull=True, pull_ridge=0.0)
+    assert DeltaActionConfig().dim == 7 and CFG.dim == 8
