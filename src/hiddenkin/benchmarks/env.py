@@ -70,15 +70,16 @@ def _best_ms(fn, calls: int) -> float:
     return best
 
 
-def _circle_actions(obs: dict[str, torch.Tensor], num_joints: int, steps: int) -> list:
+def _circle_actions(obs: dict[str, torch.Tensor], robot: str, steps: int) -> list:
     """Targets circling 2 cm around the initial ee pose, fingers open (keeps IK busy).
 
     Computed before timing, so the timed loop is the environment's step alone.
     """
+    from hiddenkin.envs.layout import ProprioLayout
+
     p = obs["proprio"]
-    a0 = torch.cat(
-        [p[:, 2 * num_joints + 3 : 2 * num_joints + 10], torch.full((p.shape[0], 2), 0.04)], 1
-    )
+    ee_pose = p[:, ProprioLayout.for_robot(robot).ee_pose]
+    a0 = torch.cat([ee_pose, torch.full((p.shape[0], 2), 0.04)], 1)
     out = []
     for t in range(steps):
         a = a0.clone()
@@ -141,8 +142,7 @@ def _time_env(
         **overrides,
     )
     obs, _ = venv.reset()
-    j = len(venv.envs[0].scene.robot.joint_names)
-    actions = _circle_actions(obs, j, warmup + steps * _CHUNKS)
+    actions = _circle_actions(obs, robot, warmup + steps * _CHUNKS)
     for t in range(warmup):
         venv.step(actions[t])
     scenes = [e.scene for e in venv.envs]

@@ -22,6 +22,7 @@ from gymnasium import spaces
 
 from hiddenkin.articulation.joints import JointType
 from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardConfig
+from hiddenkin.envs.layout import PRIVILEGED, PRIVILEGED_NAMES, ProprioLayout
 from hiddenkin.envs.pool import ObjectPool, make_pool
 from hiddenkin.envs.rewards import RewardTerms, task_reward
 from hiddenkin.envs.spaces import NanBox
@@ -47,14 +48,6 @@ __all__ = [
     "ACTION_LOW",
     "ACTION_HIGH",
 ]
-
-PRIVILEGED_NAMES = (
-    ["type/revolute", "type/prismatic", "type/fixed"]
-    + ["axis/x", "axis/y", "axis/z", "pivot/x", "pivot/y", "pivot/z", "q", "dq"]
-    + ["handle_pos/x", "handle_pos/y", "handle_pos/z"]
-    + ["handle_quat/w", "handle_quat/x", "handle_quat/y", "handle_quat/z"]
-)
-"""Names of the 18 ``privileged`` dimensions, in order."""
 
 # action bounds: target ee position (world, m), quaternion wxyz, finger openings (m)
 ACTION_LOW = np.array([-1.5, -1.5, 0.0, -1, -1, -1, -1, 0.0, 0.0], dtype=np.float32)
@@ -113,12 +106,14 @@ class OpenPartEnv(gym.Env):
       hinges, two finger slides; Franka, ``J = 11``: ``base_x, base_y``, seven arm joints,
       two finger joints), base position ``(3,)``, ``ee`` position ``(3,)`` and quaternion
       wxyz ``(4,)`` (``w >= 0``), the current target-part centre ``(3,)``. Gripper: 29
-      dims, Franka: 35 dims; names in :attr:`proprio_names`.
+      dims, Franka: 35 dims; names in :attr:`proprio_names`, named slices in
+      :attr:`proprio_layout` (:class:`hiddenkin.envs.layout.ProprioLayout`).
     - ``"privileged"`` ``(18,)``: true joint type one-hot (revolute, prismatic, fixed),
       axis ``(3,)`` (world, signed: positive opens), pivot ``(3,)`` (revolute: point on the
       axis closest to the closed part centre; prismatic: the closed part centre), joint
       state ``q`` and ``dq``, handle position ``(3,)`` and quaternion wxyz ``(4,)``
-      (see :data:`PRIVILEGED_NAMES`).
+      (names in :data:`PRIVILEGED_NAMES`, named slices in
+      :data:`hiddenkin.envs.layout.PRIVILEGED`).
     - ``"tracks"`` ``(M, 3)``: current world positions of ``M`` tracked points on the
       target part (``hiddenkin.sim.tracking.PointTracker``: the same material points all
       episode, with tracker-like noise, glitches and misses), NaN where unobserved;
@@ -191,7 +186,7 @@ class OpenPartEnv(gym.Env):
         self._renderer_model: mujoco.MjModel | None = None
         # the spaces depend only on the robot, P and M: probe them on the first object
         probe = self._load_scene(0)
-        self._J = len(probe.robot.joint_names)
+        self._proprio_layout = ProprioLayout(len(probe.robot.joint_names))
         self._proprio_names = probe.robot.proprio_names() + [
             "part_center/x",
             "part_center/y",
@@ -236,6 +231,11 @@ class OpenPartEnv(gym.Env):
     def proprio_names(self) -> list[str]:
         """Names of the ``proprio`` dimensions, in order."""
         return list(self._proprio_names)
+
+    @property
+    def proprio_layout(self) -> ProprioLayout:
+        """Named slices of the ``proprio`` group (its robot's joint count ``J``)."""
+        return self._proprio_layout
 
     # -- hooks -----------------------------------------------------------------------
     def _load_scene(self, index: int) -> Scene:
@@ -393,18 +393,19 @@ class OpenPartEnv(gym.Env):
         s = self.scene
         d, bid = s.data, s.target_body_id
         s.robot.proprio_into(d, out)  # the robot's 2 J + 10, then the part centre
-        out[2 * self._J + 10 :] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
+        centre = self._proprio_layout.part_center
+        out[centre] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._center_local
 
     def _privileged_into(self, out: np.ndarray) -> None:
         s = self.scene
         d, bid = s.data, s.target_body_id
         hq = np.empty(4)
         mujoco.mju_mulQuat(hq, d.xquat[bid], self._handle_quat_local)
-        out[:9] = self._joint_static
-        out[9] = d.qpos[s.target_qpos_adr]
-        out[10] = d.qvel[s.target_dof_adr]
-        out[11:14] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
-        out[14:18] = -hq if hq[0] < 0 else hq
+        out[PRIVILEGED.joint] = self._joint_static
+        out[PRIVILEGED.q] = d.qpos[s.target_qpos_adr]
+        out[PRIVILEGED.dq] = d.qvel[s.target_dof_adr]
+        out[PRIVILEGED.handle_pos] = d.xpos[bid] + d.xmat[bid].reshape(3, 3) @ self._handle_local
+        out[PRIVILEGED.handle_quat] = -hq if hq[0] < 0 else hq
 
     def proprioception(self) -> np.ndarray:
         """A fresh ``proprio`` observation group of the current state."""

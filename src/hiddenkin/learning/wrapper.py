@@ -80,7 +80,7 @@ from hiddenkin.experts.teacher import TeacherParams
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.priors import PartObservation, get_prior
-from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.robots import FINGER_MAX, num_joints
 from hiddenkin.sim.tracking import TrackerConfig
 from hiddenkin.sim.transforms import quat_to_mat, rotate
 
@@ -318,7 +318,7 @@ class BeliefVecEnv(_RslVecEnv):
         self.teacher = make_teacher(teacher, turn_after) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
         self._rng = np.random.default_rng(int(seed))
-        self._J = self.venv.envs[0]._J
+        self._J = num_joints(e.robot)
         self.belief: ArticulationBelief | None = None
         self._obs: dict[str, torch.Tensor] | None = None
         self._raw: dict[str, np.ndarray] | None = None

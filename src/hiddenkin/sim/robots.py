@@ -59,6 +59,9 @@ __all__ = [
     "FrankaConfig",
     "make_robot",
     "add_robot",
+    "ROBOTS",
+    "joint_names",
+    "num_joints",
     "PREFIX",
     "FINGER_MAX",
     "HAND_R0",
@@ -579,10 +582,11 @@ class Franka(Robot):
     """
 
     name = "franka"
+    JOINTS = ["base_x", "base_y", *_ARM, *_FINGERS]
 
     def __init__(self, model: mujoco.MjModel, config: FrankaConfig | None = None):
         self.config = config or FrankaConfig()
-        super().__init__(model, ["base_x", "base_y", *_ARM, *_FINGERS], "base")
+        super().__init__(model, self.JOINTS, "base")
         self.arm_act = np.array(
             [self._act(n) for n in ["base_x", "base_y"] + [f"panda0_joint{i}" for i in range(1, 8)]]
         )
@@ -676,20 +680,38 @@ class Franka(Robot):
         data.ctrl[self.finger_act] = FINGER_MAX
 
 
+_ROBOTS: dict[str, type[FloatingGripper] | type[Franka]] = {
+    "gripper": FloatingGripper,
+    "franka": Franka,
+}
+
+ROBOTS = tuple(_ROBOTS)
+"""The robot kinds, by name."""
+
+
+def _robot_class(kind: str) -> type[FloatingGripper] | type[Franka]:
+    cls = _ROBOTS.get(kind)
+    if cls is None:
+        raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
+    return cls
+
+
+def joint_names(kind: str) -> tuple[str, ...]:
+    """The joints of robot ``kind`` in proprio order (without building a model)."""
+    return tuple(_robot_class(kind).JOINTS)
+
+
+def num_joints(kind: str) -> int:
+    """``J``, the joint count of robot ``kind`` (gripper 8, Franka 11): its proprio is
+    ``2 J + 10`` values (:meth:`Robot.proprio`)."""
+    return len(_robot_class(kind).JOINTS)
+
+
 def add_robot(spec: mujoco.MjSpec, kind: str, config=None) -> None:
     """Attach robot ``kind`` (``"gripper"`` or ``"franka"``) to ``spec``."""
-    if kind == "gripper":
-        FloatingGripper.add_to_spec(spec, config)
-    elif kind == "franka":
-        Franka.add_to_spec(spec, config)
-    else:
-        raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
+    _robot_class(kind).add_to_spec(spec, config)
 
 
 def make_robot(model: mujoco.MjModel, kind: str, config=None) -> Robot:
     """Bind robot ``kind`` to a compiled model that contains it."""
-    if kind == "gripper":
-        return FloatingGripper(model, config)
-    if kind == "franka":
-        return Franka(model, config)
-    raise ValueError(f"robot must be 'gripper' or 'franka', got {kind!r}")
+    return _robot_class(kind)(model, config)
