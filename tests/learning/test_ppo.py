@@ -45,7 +45,7 @@ def ppo_cfg(init, method="ours", **ppo):
 
 
 def _state(path, key):
-    from hiddenkin.learning.runner import load_checkpoint
+    from hiddenkin.learning.checkpoint import load_checkpoint
 
     return load_checkpoint(path)[key]
 

@@ -1,6 +1,6 @@
 """A trained student as a controller: load a checkpoint, act on O'_t deterministically.
 
-Checkpoints load with ``weights_only=True`` (:func:`hiddenkin.learning.runner.
+Checkpoints load with ``weights_only=True`` (:func:`hiddenkin.learning.checkpoint.
 load_checkpoint`); the network is rebuilt from the configuration stored in the checkpoint.
 The shipped ``cpu``-preset ``ours`` policy is :data:`SHIPPED_POLICY`.
 """
@@ -12,14 +12,14 @@ from pathlib import Path
 
 import torch
 
-from hiddenkin.learning.config import TrainConfig, config_from_dict
-from hiddenkin.learning.runner import (
-    JOINTS,
+from hiddenkin.learning.checkpoint import (
     POLICY_FORMAT,
     load_checkpoint,
+    obs_shapes,
     student_cfg,
     student_groups,
 )
+from hiddenkin.learning.config import TrainConfig, config_from_dict
 
 __all__ = ["StudentPolicy", "SHIPPED_POLICY", "shipped_policy_path"]
 
@@ -56,10 +56,7 @@ class StudentPolicy:
 
         ck = load_checkpoint(path, POLICY_FORMAT)
         cfg = config_from_dict(json.loads(ck["config"]), stored=True)
-        shapes = ck.get("obs_shapes") or {
-            "points": [cfg.env.num_points, int(ck["channels"])],
-            "proprio": [2 * JOINTS[cfg.env.robot] + 13],
-        }
+        shapes = obs_shapes(ck, cfg)
         obs = TensorDict({k: torch.zeros(1, *v) for k, v in shapes.items()}, batch_size=[1])
         model_class, st = resolve_class(student_cfg(cfg))
         model = model_class(obs, {"student": student_groups(cfg)}, "student", 7, **st)

@@ -1,12 +1,12 @@
-"""Training runs: the DAgger loop, a run folder, atomic checkpoints and exact resumption.
+"""Training runs: the DAgger and PPO loops, a run folder, checkpoints and exact resumption.
 
 The algorithm and its optimisation step are ``rsl_rl``'s (:class:`~hiddenkin.learning.dagger.
 DAgger` over ``Distillation``, built by the library's ``construct_algorithm`` from a config
 dict); :class:`DaggerRunner` owns the loop around them, as ``rsl_rl``'s runners do, with
 what a long CPU run needs that the library's runner does not give: a one-line progress bar
-with an ETA, checkpoints written atomically (a temporary file, fsynced, then renamed) that
-hold the optimizer, the aggregated data, ``beta`` and the RNG state and load with
-``weights_only=True``, and resumption that continues *exactly*: at every checkpoint the
+with an ETA, checkpoints written atomically (:mod:`hiddenkin.learning.checkpoint`, the
+format) that hold the optimizer, the aggregated data, ``beta`` and the RNG state and load
+with ``weights_only=True``, and resumption that continues *exactly*: at every checkpoint the
 environments and the belief's generator are reseeded from the run seed and the iteration,
 so a run killed and resumed takes the same steps as one that was never stopped.
 
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import platform
 import subprocess
 import sys
@@ -35,6 +34,16 @@ from typing import Any
 import numpy as np
 import torch
 
+from hiddenkin.learning.checkpoint import (
+    POLICY_FORMAT,
+    PPO_RESUME_FORMAT,
+    RESUME_FORMAT,
+    load_checkpoint,
+    policy_checkpoint,
+    save_atomic,
+    student_cfg,
+    student_groups,
+)
 from hiddenkin.learning.config import TrainConfig, config_from_dict, config_to_dict
 
 __all__ = [
@@ -44,58 +53,9 @@ __all__ = [
     "make_runner",
     "train_run",
     "algorithm_cfg",
-    "student_cfg",
-    "student_groups",
-    "save_atomic",
-    "load_checkpoint",
-    "POLICY_FORMAT",
-    "RESUME_FORMAT",
 ]
 
 log = logging.getLogger(__name__)
-
-POLICY_FORMAT = "hiddenkin-policy-1"
-RESUME_FORMAT = "hiddenkin-dagger-1"
-PPO_RESUME_FORMAT = "hiddenkin-ppo-1"
-
-
-JOINTS = {"franka": 11, "gripper": 8}
-"""Robot joints ``J``: the proprioception is ``2 J`` joint values, then base, ee, part centre."""
-
-
-def student_groups(cfg: TrainConfig) -> list[str]:
-    """The observation groups the student reads (the ``latent`` variant: also the joint
-    group its privileged encoder reads while training and the history its adaptation
-    module reads)."""
-    if cfg.method == "latent":
-        return ["points", "proprio", "joint", "history"]
-    return ["points", "proprio"]
-
-
-def student_cfg(cfg: TrainConfig) -> dict[str, Any]:
-    """The student network's ``rsl_rl`` model configuration."""
-    n = cfg.network
-    # the ee position relative to the base sits after the joints and the base position
-    rel = 2 * JOINTS[cfg.env.robot] + 3 if n.hand_relative else None
-    out: dict[str, Any] = {
-        "class_name": "hiddenkin.learning.networks:PointNetModel",
-        "hidden_dims": list(n.head_widths),
-        "point_widths": list(n.point_widths),
-        "proprio_widths": list(n.proprio_widths),
-        "relative_to": rel,
-        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": n.init_std},
-    }
-    if cfg.method == "latent":
-        lat = cfg.latent
-        out.update(
-            class_name="hiddenkin.learning.networks:LatentModel",
-            latent_dim=lat.dim,
-            encoder_widths=list(lat.encoder_widths),
-            adapter_channels=list(lat.adapter_channels),
-            kernel=lat.kernel,
-            latent_weight=lat.weight,
-        )
-    return out
 
 
 def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
@@ -121,47 +81,6 @@ def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
         "multi_gpu": None,
         "channels": channels,
     }
-
-
-def save_atomic(obj: dict, path: str | Path) -> None:
-    """``torch.save`` to a temporary file beside ``path``, fsync, then rename over it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def load_checkpoint(path: str | Path, expect: str | None = None) -> dict:
-    """Load a checkpoint safely (``weights_only=True``); a clear error when it is not one.
-
-    Args:
-        path: the file.
-        expect: the ``format`` it must have (``POLICY_FORMAT`` / ``RESUME_FORMAT``);
-            a resumable checkpoint is also accepted where a policy is expected.
-
-    Raises:
-        FileNotFoundError: no such file.
-        ValueError: unreadable (truncated, corrupt, not a torch file) or of another format.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        ck = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - every failure of a bad file means the same
-        raise ValueError(
-            f"checkpoint {path} is unreadable (truncated, corrupt or not a hiddenkin "
-            f"checkpoint): {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-        ) from None
-    fmt = ck.get("format") if isinstance(ck, dict) else None
-    ok = {POLICY_FORMAT, RESUME_FORMAT, PPO_RESUME_FORMAT} if expect == POLICY_FORMAT else {expect}
-    if fmt is None or (expect is not None and fmt not in ok):
-        raise ValueError(f"checkpoint {path} has format {fmt!r}, expected {expect!r}")
-    return ck
 
 
 def _git_revision() -> str:
@@ -332,14 +251,13 @@ class DaggerRunner:
 
     # -- checkpoints -----------------------------------------------------------------------
     def _policy_dict(self) -> dict:
-        return {
-            "format": POLICY_FORMAT,
-            "config": json.dumps(config_to_dict(self.config)),
-            "channels": self.env.channels,
-            "obs_shapes": {k: list(v.shape[1:]) for k, v in self._obs_example.items()},
-            "iteration": self.iteration,
-            "student_state_dict": self.alg.get_policy().state_dict(),
-        }
+        return policy_checkpoint(
+            self.config,
+            self.env.channels,
+            self._obs_example,
+            self.iteration,
+            self.alg.get_policy().state_dict(),
+        )
 
     def save(self) -> None:
         """Write ``checkpoints/last.pt`` and ``policy.pt`` (each atomically)."""
