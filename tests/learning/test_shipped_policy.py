@@ -10,8 +10,9 @@ import torch
 os.environ.setdefault("MUJOCO_GL", "egl")
 pytest.importorskip("rsl_rl")
 
+from hiddenkin.learning.observation import CUE_DIM  # noqa: E402
 from hiddenkin.learning.policy import SHIPPED_POLICY, StudentPolicy  # noqa: E402
-from hiddenkin.learning.wrapper import CUE_DIM, BeliefVecEnv  # noqa: E402
+from hiddenkin.learning.wrapper import BeliefVecEnv  # noqa: E402
 
 
 def test_shipped_policy_loads_and_acts():

@@ -11,7 +11,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 pytest.importorskip("rsl_rl")
 
 from hiddenkin.learning.config import preset  # noqa: E402
-from hiddenkin.learning.wrapper import CUE_DIM, BeliefVecEnv  # noqa: E402
+from hiddenkin.learning.observation import CUE_DIM  # noqa: E402
+from hiddenkin.learning.wrapper import BeliefVecEnv  # noqa: E402
 
 TINY = {
     "env": {
@@ -105,7 +106,7 @@ def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
     from collections import deque
 
     from hiddenkin.learning.actions import delta_to_absolute
-    from hiddenkin.learning.wrapper import OBSERVED_FLOW_SCALE, STALL_DIMS
+    from hiddenkin.learning.observation import OBSERVED_FLOW_SCALE, STALL_DIMS
     from hiddenkin.sim.robots import FINGER_MAX
 
     k, j, dim = 3, 8, STALL_DIMS[source]
@@ -281,7 +282,7 @@ def test_student_is_invariant_to_point_order():
 
 
 def _weights(path):
-    from hiddenkin.learning.runner import load_checkpoint
+    from hiddenkin.learning.checkpoint import load_checkpoint
 
     return load_checkpoint(path)["student_state_dict"]
 
@@ -313,7 +314,8 @@ def test_resume_after_a_kill_continues_exactly(tmp_path, method):
 
 
 def test_checkpoint_errors(tmp_path):
-    from hiddenkin.learning.runner import DaggerRunner, load_checkpoint
+    from hiddenkin.learning.checkpoint import load_checkpoint
+    from hiddenkin.learning.runner import DaggerRunner
 
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"\x00not a checkpoint")

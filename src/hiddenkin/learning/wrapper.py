@@ -7,51 +7,10 @@ every step it folds each environment's tracks into its belief (one batched updat
 compiled kernels on CPU, the torch path on CUDA) and renders the flow at the cloud's
 points. It is an ``rsl_rl.env.VecEnv``.
 
-**Observation groups** (a ``TensorDict``, batch ``[N]``):
-
-- ``"points"`` ``(N, P, C)``: O'_t, the cloud in the robot-base frame (world axes, origin
-  at the robot's base: xyz in m), its colour (rgb in [0, 1]) and, for ``C = 9``, the flow
-  channels; ``C = 6`` for the ``none`` source (PartManip).
-- ``"proprio"`` ``(N, 2 J + 13 + 18)``: the environment's proprioception with the ``ee``
-  position and the part centre expressed relative to the base, then the **handle cue**
-  (``EnvSettings.handle_cue``; without it ``2 J + 13``): the handle's position at the
-  episode's first frame relative to the base (3) and to the current hand (3), the handle
-  frame's x and z axes at that frame (6), and the hand frame's x and z axes now (6). The
-  cue is what every method of the tables gets at the start of an episode, the same cue
-  the prior is conditioned on and the grasp primitive of the controllers reaches for (on
-  a robot: the handle pixel a person clicks, lifted to 3D by the depth). It is never
-  updated after the first frame: where the handle went since, the cloud says. With
-  ``EnvSettings.stall_memory = k > 0``, then ``STALL_DIMS[stall_source]`` entries of the
-  last ``k`` steps' motion (means per step; translations in world axes and in units of
-  ``OBSERVED_FLOW_SCALE``: 1 cm per step reads 1; steps before the episode began count as
-  standing still): for ``"hand"`` the commanded and the achieved ``ee`` translation (a
-  hand that pulls and does not move reads as a large commanded and a small achieved
-  mean); for ``"part"`` the median displacement of the part's tracked points and the
-  share of steps with the fingers less than three quarters open (a hand that has held a
-  part that does not move for ``k`` steps: a share of 1, a displacement near 0). ``"part"``
-  holds none of the policy's own commands: a student given its past actions learns to
-  repeat them (measured with ``"hand"``: after a lost grasp it kept its last pull).
-- ``"teacher"`` ``(N, 7)``: the teacher's label of the current state, as a policy action
-  (:func:`hiddenkin.learning.actions.absolute_to_delta`).
-- ``"privileged"`` ``(N, 18)``: the true joint and handle (for a critic; never the actor).
-- ``latent`` variant only: ``"joint"`` ``(N, 9)``, its privileged encoder's input (pivot
-  relative to the base, signed axis, ``q``, ``dq``, 1 for a revolute joint), read while
-  training only; ``"history"`` ``(N, H, D)``, its adaptation module's input: for each of
-  the last ``H = LatentConfig.history`` steps (oldest first; a new episode repeats its first
-  frame) the ``proprio`` group, the previous action (zero at the first frame) and the
-  belief's point estimate (type probabilities, axis, pivot relative to the base).
-
-**Flow channels** (zero off the target part, by the cloud's part mask):
-
-- ``posterior``: the belief's flow (:func:`hiddenkin.articulation.flow.belief_flow`): each
-  particle's field is divided by its mean magnitude over the part, so a field is
-  dimensionless with unit mean norm per particle, and the weighted vector sum has norm
-  <= 1 on average (smaller where the particles disagree).
-- ``prior``: the same for the belief frozen at its prior sample.
-- ``observed``: the displacement of the tracked points since the previous step, given to
-  each cloud point of the part from its nearest tracked point, in units of
-  ``OBSERVED_FLOW_SCALE`` (1 cm per step reads 1), clipped to ``[-3, 3]``; zero where the
-  nearest track is unobserved in either frame.
+Its observation groups (``points`` with the flow channels, ``proprio`` with the handle cue
+and the stall memory, ``teacher``, ``privileged``, the latent variant's ``joint`` and
+``history``) are assembled by :class:`hiddenkin.learning.observation.ObservationAssembler`;
+that module's docstring describes each.
 
 **Step info** (``extras``): ``time_outs`` (bool), ``final_obs`` (groups of the ended
 episodes' last observations), ``log`` (means for TensorBoard), and ``terms``, the
@@ -74,15 +33,16 @@ from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.entropy import belief_kl
 from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.metrics import JointEstimate
+from hiddenkin.envs.layout import PRIVILEGED
 from hiddenkin.envs.rewards import term_weights, weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
 from hiddenkin.experts.teacher import TeacherParams
 from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
+from hiddenkin.learning.observation import ObservationAssembler, median_distance
 from hiddenkin.priors import PartObservation, get_prior
-from hiddenkin.sim.robots import FINGER_MAX, num_joints
 from hiddenkin.sim.tracking import TrackerConfig
-from hiddenkin.sim.transforms import quat_to_mat, rotate
+from hiddenkin.sim.transforms import rotate
 
 try:  # rsl-rl is optional (extra "rl")
     from rsl_rl.env import VecEnv as _RslVecEnv
@@ -93,23 +53,10 @@ __all__ = [
     "BeliefVecEnv",
     "RunningScale",
     "reward_weights",
-    "OBSERVED_FLOW_SCALE",
-    "CUE_DIM",
-    "STALL_DIMS",
     "RETURN_SIGNALS",
     "EpisodeRecord",
     "make_teacher",
 ]
-
-CUE_DIM = 18
-"""Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
-
-STALL_DIMS = {"hand": 6, "part": 2}
-"""Proprioception entries the motion memory adds (``EnvSettings.stall_memory``), per
-``EnvSettings.stall_source``."""
-
-OBSERVED_FLOW_SCALE = 0.01
-"""Metres of observed displacement per step that read as 1 in the ``observed`` channels."""
 
 RETURN_SIGNALS = ("info_gain", "kl", "dq")
 """The interaction signals an :class:`EpisodeRecord` sums over its episode."""
@@ -307,8 +254,11 @@ class BeliefVecEnv(_RslVecEnv):
         self.max_episode_length = e.episode_length
         self.device = torch.device(config.device)
         self.cfg = config_dict(self.venv.config)
-        self.flow_source = config.flow_source
-        self.channels = 6 if self.flow_source == "none" else 9
+        # the observation groups and what they remember across steps
+        self.assembler = ObservationAssembler(config, self.num_envs, seed=seed)
+        self.flow_source = self.assembler.flow_source
+        self.channels = self.assembler.channels
+        self.latent = self.assembler.latent
         self.oracle = config.belief.prior == ORACLE_PRIOR
         self.prior = None if self.oracle else get_prior(config.belief.prior)
         self.belief_config = BeliefConfig(threads=config.belief.threads)
@@ -317,30 +267,15 @@ class BeliefVecEnv(_RslVecEnv):
             teacher, turn_after = config.teacher, config.teacher_turn_after
         self.teacher = make_teacher(teacher, turn_after) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
-        self._rng = np.random.default_rng(int(seed))
-        self._J = num_joints(e.robot)
         self.belief: ArticulationBelief | None = None
         self._obs: dict[str, torch.Tensor] | None = None
         self._raw: dict[str, np.ndarray] | None = None
-        self._prev_tracks: np.ndarray | None = None
         self._entropy: torch.Tensor | None = None
         self._t = np.zeros(self.num_envs, np.int64)
         self._q_trace: list[list[float]] = [[] for _ in range(self.num_envs)]
         self._returns = np.zeros((self.num_envs, len(RETURN_SIGNALS)))  # summed signals
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
-        # the latent variant's groups: the history of what it observes (oldest first), the
-        # previous action, and which rows start an episode (their history is the first frame)
-        self.latent = config.method == "latent"
-        self._history: np.ndarray | None = None
-        self._last_action = np.zeros((self.num_envs, ACTION_DIM), np.float32)
-        self._fresh = np.ones(self.num_envs, bool)
-        # the handle cue of each episode's first frame: position (world) and frame axes
-        self._cue_pos = np.zeros((self.num_envs, 3), np.float64)
-        self._cue_axes = np.zeros((self.num_envs, 6), np.float64)
-        # the last stall_memory steps, one row of STALL_DIMS[stall_source] entries each
-        k, source = config.env.stall_memory, config.env.stall_source
-        self._motion = np.zeros((self.num_envs, k, STALL_DIMS[source]), np.float64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -359,7 +294,7 @@ class BeliefVecEnv(_RslVecEnv):
         """Reset every environment and its belief; returns the observation groups."""
         if seed is not None:
             self.generator.manual_seed(int(seed))
-            self._rng = np.random.default_rng(int(seed))
+            self.assembler.reseed(int(seed))
         obs, _ = self.venv.reset(seed=seed)
         return self._start(obs, np.ones(self.num_envs, bool))
 
@@ -373,7 +308,7 @@ class BeliefVecEnv(_RslVecEnv):
         if len(object_indices) != self.num_envs or len(seeds) != self.num_envs:
             raise ValueError(f"reset_to needs {self.num_envs} object indices and seeds")
         self.generator.manual_seed(int(seeds[0]))
-        self._rng = np.random.default_rng(int(seeds[0]))
+        self.assembler.reseed(int(seeds[0]))
         obs = self.venv.reset_rows(
             list(range(self.num_envs)),
             list(seeds),
@@ -396,14 +331,14 @@ class BeliefVecEnv(_RslVecEnv):
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (the policy produced NaN or inf)")
         prev = self._raw
-        self._last_action = np.clip(a, -1.0, 1.0).astype(np.float32)
-        target = delta_to_absolute(a, *self._ee_pose(prev["proprio"]), self.config.actions)
+        self.assembler.last_action = np.clip(a, -1.0, 1.0).astype(np.float32)
+        ee_pose = self.assembler.ee_pose(prev["proprio"])
+        target = delta_to_absolute(a, *ee_pose, self.config.actions)
         obs, _, term, trunc, info = self.venv.step(target)
         done = (term | trunc).numpy()
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
-        if self._motion.shape[1]:
-            self._remember_motion(prev, last, target)
+        self.assembler.remember_motion(prev, last, target)
         # fold the step into every belief (the ended rows with their last frame)
         kl = np.zeros(self.num_envs)
         if self.use_belief:
@@ -418,11 +353,11 @@ class BeliefVecEnv(_RslVecEnv):
         else:
             ent = torch.zeros(self.num_envs, dtype=_DT)
             gain = np.zeros(self.num_envs)
-        q_prev = prev["privileged"][:, 9].astype(np.float64)
-        dq = np.nan_to_num(last["privileged"][:, 9] - q_prev)
+        q_prev = prev["privileged"][:, PRIVILEGED.q].astype(np.float64)
+        dq = np.nan_to_num(last["privileged"][:, PRIVILEGED.q] - q_prev)
         self._t += 1
         self._returns += np.stack([gain, kl, dq], 1)
-        for i, qi in enumerate(last["privileged"][:, 9]):
+        for i, qi in enumerate(last["privileged"][:, PRIVILEGED.q]):
             self._q_trace[i].append(round(float(qi), 5))
         episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
         terms = {k: v.numpy() for k, v in info["reward_terms"].items()}
@@ -433,7 +368,7 @@ class BeliefVecEnv(_RslVecEnv):
         # the ended episodes' own handle cue: before the ended rows start over
         final_groups = None
         if final is not None:
-            sub = self._subsample(last)
+            sub = self.assembler.subsample(last)
             fo = self._observation(sub, flow=None)
             if self.latent:
                 fo.update(self._latent_groups(fo, sub, commit=False))
@@ -481,7 +416,8 @@ class BeliefVecEnv(_RslVecEnv):
                 tr = raw["tracks"][i]
                 part = tr[np.isfinite(tr).all(1)]
             if len(part) < 3:  # nothing of the part in view: its centre stands in
-                part = raw["proprio"][i, None, 2 * self._J + 10 : 2 * self._J + 13].repeat(3, 0)
+                centre = self.assembler.layout.part_center
+                part = raw["proprio"][i, None, centre].repeat(3, 0)
                 part = part + np.eye(3) * 1e-3
             parts.append(part)
             if self.oracle:
@@ -509,12 +445,12 @@ class BeliefVecEnv(_RslVecEnv):
         centroid of the part points, as a prior's."""
         k = self.config.belief.num_particles
         priv = torch.as_tensor(raw["privileged"][rows].astype(np.float64))
-        types = priv[:, :3].argmax(1)[:, None].expand(-1, k)
+        types = priv[:, PRIVILEGED.joint_type].argmax(1)[:, None].expand(-1, k)
         ref = torch.as_tensor(np.nanmean(pts, 1), dtype=_DT)
         return Hypotheses.create(
             types.contiguous(),
-            priv[:, None, 3:6].expand(-1, k, -1).contiguous(),
-            priv[:, None, 6:9].expand(-1, k, -1).contiguous(),
+            priv[:, None, PRIVILEGED.axis].expand(-1, k, -1).contiguous(),
+            priv[:, None, PRIVILEGED.pivot].expand(-1, k, -1).contiguous(),
             ref,
         )
 
@@ -525,26 +461,15 @@ class BeliefVecEnv(_RslVecEnv):
         if self.use_belief:
             self._start_belief(raw, idx)
         self._t[idx] = 0
-        self._fresh[idx] = True
-        self._last_action[idx] = 0.0
         self._returns[idx] = 0.0
         self._moved[idx] = False
-        self._motion[idx] = 0.0
-        self._cue_pos[idx] = raw["privileged"][idx, 11:14]
-        r = quat_to_mat(raw["privileged"][idx, 14:18].astype(np.float64))
-        self._cue_axes[idx] = np.concatenate([r[:, :, 0], r[:, :, 2]], 1)
+        self.assembler.start(raw, rows)
         for i in idx:
             self._q_trace[i] = []
             self._names[i] = self.venv.envs[i].scene.obj.name
         if self.teacher is not None and hasattr(self.teacher, "restart"):
             for i in idx:
                 self.teacher.restart(self.venv.envs[i].scene)
-        prev = self._prev_tracks
-        self._prev_tracks = (
-            raw["tracks"].copy()
-            if prev is None
-            else np.where(rows[:, None, None], raw["tracks"], prev)
-        )
         return self._advance(obs, raw)
 
     def _start_belief(self, raw: dict[str, np.ndarray], idx: np.ndarray) -> None:
@@ -575,7 +500,7 @@ class BeliefVecEnv(_RslVecEnv):
         anchor = self.belief.state.anchor
         if anchor is None:
             return
-        med = _median_distance(last["tracks"], anchor.numpy())
+        med = median_distance(last["tracks"], anchor.numpy())
         self._moved |= med > self.config.belief.motion_threshold
         if self._moved.any():
             self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
@@ -583,9 +508,10 @@ class BeliefVecEnv(_RslVecEnv):
     # -- observation ---------------------------------------------------------------------
     def _advance(self, obs: dict[str, torch.Tensor], raw: dict | None = None) -> Any:
         raw = raw if raw is not None else {k: v.numpy() for k, v in obs.items()}
-        raw = self._subsample(raw)
-        flow = self._flow(raw)
-        self._prev_tracks = raw["tracks"].copy()
+        asm = self.assembler
+        raw = asm.subsample(raw)
+        flow = asm.flow(raw, self.belief.hypotheses if self.use_belief else None)
+        asm.commit_tracks(raw)
         self._raw = raw
         self._obs = self._observation(raw, flow)
         if self.latent:
@@ -594,150 +520,23 @@ class BeliefVecEnv(_RslVecEnv):
             self._obs["teacher"] = torch.as_tensor(self._labels(raw), dtype=torch.float32)
         return self._groups(self._obs)
 
-    def _subsample(self, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """``P`` of the environment's ``oversample * P`` points, ``part_fraction`` of them
-        from the target part (drawn with replacement where the part has fewer)."""
-        e = self.config.env
-        if e.oversample == 1 and e.part_fraction == 0:
-            return raw
-        cloud, mask = raw["pointcloud"], raw["pointcloud_mask"].astype(bool)
-        n, q = mask.shape
-        p = e.num_points
-        idx = np.empty((n, p), np.int64)
-        for i in range(n):
-            part, rest = np.flatnonzero(mask[i]), np.flatnonzero(~mask[i])
-            k = int(round(e.part_fraction * p)) if len(part) else 0
-            if not len(rest):
-                k = p
-            a = self._rng.choice(part, k, replace=len(part) < k) if k else part[:0]
-            b = self._rng.choice(rest, p - k, replace=len(rest) < p - k) if p > k else rest[:0]
-            idx[i] = np.concatenate([a, b])
-        rows = np.arange(n)[:, None]
-        return {
-            **raw,
-            "pointcloud": cloud[rows, idx],
-            "pointcloud_mask": raw["pointcloud_mask"][rows, idx],
-        }
-
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
-        return absolute_to_delta(acts, *self._ee_pose(raw["proprio"]), self.config.actions)
-
-    def _remember_motion(self, prev: dict, last: dict, target: np.ndarray) -> None:
-        """Push this step's row into the ``stall_memory`` window (module docstring):
-        ``"hand"``, the commanded and the achieved ``ee`` translation; ``"part"``, the
-        median displacement of the part's tracked points and whether the fingers are now
-        less than ``TeacherParams.open_frac`` open."""
-        if self.config.env.stall_source == "hand":
-            ee_before = self._ee_pose(prev["proprio"])[0]
-            ee_after = self._ee_pose(last["proprio"])[0]
-            row = np.concatenate([target[:, :3] - ee_before, ee_after - ee_before], 1)
-            row /= OBSERVED_FLOW_SCALE
-        else:
-            j = self._J
-            fingers = last["proprio"][:, j - 2 : j]  # the last two joints
-            closed = fingers.min(1) < TeacherParams.open_frac * FINGER_MAX
-            part = _median_distance(last["tracks"], self._prev_tracks) / OBSERVED_FLOW_SCALE
-            row = np.stack([part, closed], 1)
-        self._motion = np.concatenate([self._motion[:, 1:], np.nan_to_num(row)[:, None]], 1)
-
-    def _ee_pose(self, proprio: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        j = self._J
-        return (
-            proprio[:, 2 * j + 3 : 2 * j + 6].astype(np.float64),
-            proprio[:, 2 * j + 6 : 2 * j + 10].astype(np.float64),
-        )
-
-    def _flow(self, raw: dict[str, np.ndarray]) -> np.ndarray | None:
-        src = self.flow_source
-        if src == "none":
-            return None
-        if not self.use_belief and src in ("posterior", "prior"):
-            return np.zeros_like(raw["pointcloud"][:, :, :3], dtype=np.float64)
-        pts = raw["pointcloud"][:, :, :3].astype(np.float64)
-        mask = raw["pointcloud_mask"].astype(bool)
-        if src in ("posterior", "prior"):
-            # the belief of the "prior" source is never updated: its flow is the prior's
-            h = self.belief.hypotheses
-            from hiddenkin.articulation.flow import belief_flow
-
-            f = belief_flow(h, torch.as_tensor(pts), torch.as_tensor(mask)).numpy()
-            return np.where(mask[..., None], np.nan_to_num(f), 0.0)
-        return _observed_flow(pts, mask, self._prev_tracks, raw["tracks"])
+        ee_pose = self.assembler.ee_pose(raw["proprio"])
+        return absolute_to_delta(acts, *ee_pose, self.config.actions)
 
     def _observation(self, raw: dict, flow: np.ndarray | None) -> dict[str, torch.Tensor]:
-        if isinstance(raw.get("proprio"), torch.Tensor):
-            raw = {k: v.numpy() for k, v in raw.items()}
-        j = self._J
-        prop = raw["proprio"].astype(np.float32).copy()
-        base = prop[:, 2 * j : 2 * j + 3].copy()
-        prop[:, 2 * j + 3 : 2 * j + 6] -= base
-        prop[:, 2 * j + 10 : 2 * j + 13] -= base
-        if self.config.env.handle_cue:
-            prop = np.concatenate([prop, self._cue_features(raw["proprio"])], 1)
-        if self._motion.shape[1]:
-            prop = np.concatenate([prop, self._motion.mean(1).astype(np.float32)], 1)
-        cloud = raw["pointcloud"].astype(np.float32)
-        xyz = cloud[:, :, :3] - base[:, None, :]
-        parts = [xyz, cloud[:, :, 3:6]]
-        if self.channels == 9:
-            parts.append(np.zeros_like(xyz) if flow is None else flow.astype(np.float32))
-        out = {
-            "points": torch.as_tensor(np.concatenate(parts, -1)),
-            "proprio": torch.as_tensor(prop),
-            "privileged": torch.as_tensor(raw["privileged"].astype(np.float32)),
-        }
-        if self.teacher is not None and "teacher" not in out:
+        """The task's groups with the flow (a zero teacher label until it is computed)."""
+        out = self.assembler.groups(raw, flow)
+        if self.teacher is not None:
             out["teacher"] = torch.zeros(self.num_envs, ACTION_DIM)
         return out
 
     def _latent_groups(
         self, out: dict[str, torch.Tensor], raw: dict[str, np.ndarray], commit: bool
     ) -> dict[str, torch.Tensor]:
-        """The latent variant's ``joint`` and ``history`` groups (module docstring); with
-        ``commit``, the history advances by this frame."""
-        j, n = self._J, self.num_envs
-        base = raw["proprio"][:, 2 * j : 2 * j + 3].astype(np.float32)
-        priv = raw["privileged"].astype(np.float32)
-        joint = np.concatenate([priv[:, 6:9] - base, priv[:, 3:6], priv[:, 9:11], priv[:, :1]], 1)
-        if self.use_belief and self.belief is not None:
-            est = self.belief.estimate()
-            belief = np.concatenate(
-                [est.type_probs.numpy(), est.axis.numpy(), est.pivot.numpy() - base], 1
-            )
-        else:
-            belief = np.zeros((n, 9))
-        feats = np.concatenate([out["proprio"].numpy(), self._last_action, belief], 1)
-        feats = np.nan_to_num(feats).astype(np.float32)
-        steps = self.config.latent.history
-        h = self._history
-        fresh = self._fresh.copy()
-        if h is None:
-            h, fresh = np.repeat(feats[:, None], steps, 1), np.ones(n, bool)
-        new = np.concatenate([h[:, 1:], feats[:, None]], 1)
-        new[fresh] = feats[fresh, None]
-        if commit:
-            self._history = new
-            self._fresh[:] = False
-        return {
-            "joint": torch.as_tensor(np.nan_to_num(joint)),
-            "history": torch.as_tensor(new.copy()),
-        }
-
-    def _cue_features(self, proprio: np.ndarray) -> np.ndarray:
-        """``CUE_DIM`` features of the handle cue (module docstring), float32."""
-        j = self._J
-        base = proprio[:, 2 * j : 2 * j + 3].astype(np.float64)
-        ee, ee_q = self._ee_pose(proprio)
-        r_ee = quat_to_mat(ee_q)
-        feats = [
-            self._cue_pos - base,
-            self._cue_pos - ee,
-            self._cue_axes,
-            r_ee[:, :, 0],
-            r_ee[:, :, 2],
-        ]
-        return np.nan_to_num(np.concatenate(feats, 1)).astype(np.float32)
+        est = self.belief.estimate() if self.use_belief and self.belief is not None else None
+        return self.assembler.latent_groups(out["proprio"], raw, est, commit)
 
     def _groups(self, obs: dict[str, torch.Tensor]) -> Any:
         from tensordict import TensorDict
@@ -758,19 +557,20 @@ class BeliefVecEnv(_RslVecEnv):
                 est.axis[i : i + 1],
                 est.pivot[i : i + 1],
             )
-        q = float(last["privileged"][i, 9])
+        priv = last["privileged"][i]
+        q = float(priv[PRIVILEGED.q])
         fault = bool(info["fault"][i])
         return EpisodeRecord(
             env=i,
             object=self._names[i],
-            joint_type=int(np.argmax(last["privileged"][i, :3])),
+            joint_type=int(np.argmax(priv[PRIVILEGED.joint_type])),
             success=bool(info["success"][i]) and not fault,
             opening=q if math.isfinite(q) else float("nan"),
             steps=int(self._t[i]),
             estimate=row,
             entropy=float(entropy[i]),
-            true_axis=[float(v) for v in last["privileged"][i, 3:6]],
-            true_pivot=[float(v) for v in last["privileged"][i, 6:9]],
+            true_axis=[float(v) for v in priv[PRIVILEGED.axis]],
+            true_pivot=[float(v) for v in priv[PRIVILEGED.pivot]],
             fault=fault,
             q_trace=list(self._q_trace[i]),
             returns={k: float(v) for k, v in zip(RETURN_SIGNALS, self._returns[i], strict=True)},
@@ -788,33 +588,3 @@ def _scatter(h: Hypotheses, rows: np.ndarray, sample: Hypotheses) -> Hypotheses:
     lw[r] = sample.log_weights.to(lw.dtype)
     ref[r] = sample.reference.to(ref.dtype)
     return Hypotheses(types, axis, pivot, lw, ref)
-
-
-def _median_distance(tracks: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    """``(N,)`` median distance between two ``(N, M, 3)`` sets of tracks over the points
-    seen in both (NaN where unseen); 0 where none is."""
-    d = np.linalg.norm(tracks.astype(np.float64) - ref, axis=-1)
-    d = np.where(np.isfinite(d), d, np.nan)
-    with np.errstate(all="ignore"):
-        return np.nan_to_num(np.nanmedian(d, axis=1), nan=0.0)
-
-
-def _observed_flow(
-    pts: np.ndarray, mask: np.ndarray, prev: np.ndarray | None, tracks: np.ndarray
-) -> np.ndarray:
-    """``(N, P, 3)`` displacement of the nearest tracked point since the previous step."""
-    out = np.zeros_like(pts)
-    if prev is None:
-        return out
-    disp = (tracks - prev).astype(np.float64)  # NaN where unseen in either frame
-    for i in range(len(pts)):
-        sel = np.flatnonzero(mask[i])
-        ok = np.isfinite(tracks[i]).all(1)
-        if len(sel) == 0 or not ok.any():
-            continue
-        tr = tracks[i][ok].astype(np.float64)
-        d2 = ((pts[i, sel, None, :] - tr[None]) ** 2).sum(-1)
-        near = np.argmin(d2, 1)
-        v = disp[i][ok][near]
-        out[i, sel] = np.clip(np.nan_to_num(v) / OBSERVED_FLOW_SCALE, -3.0, 3.0)
-    return out
