@@ -39,11 +39,14 @@ slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q --run-slow tests
 
-# ruff (lint and format) and the layers contract of pyproject.toml (import-linter).
+# ruff (lint and format); the import contracts of pyproject.toml (import-linter: the layers,
+# no circle between the modules of a package); no circle between any two modules, through
+# a package's __init__ too (grimp, tests/test_layers.py).
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/lint-imports
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_layers.py -k circle
 
 bench: $(STAMP)
 	$(BIN)/hiddenkin bench belief
