@@ -54,15 +54,21 @@ PPO_RESUME_FORMAT = "hiddenkin-ppo-1"
 
 def save_atomic(obj: dict, path: str | Path) -> None:
     """``torch.save`` to a temporary file beside ``path``, fsync, then rename over it: a
-    reader (or a run killed mid-write) sees the old file or the new one, never a part."""
+    reader (or a run killed mid-write) sees the old file or the new one, never a part. A
+    write that fails removes its temporary file (one killed outright leaves it, hidden:
+    ``.NAME.tmpPID``)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def load_checkpoint(path: str | Path, expect: str | None = None) -> dict:
