@@ -57,6 +57,8 @@ fields are taken by name (:mod:`hiddenkin.envs.layout`).
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import torch
 
@@ -326,7 +328,8 @@ def median_distance(tracks: np.ndarray, ref: np.ndarray) -> np.ndarray:
     seen in both (NaN where unseen); 0 where none is."""
     d = np.linalg.norm(tracks.astype(np.float64) - ref, axis=-1)
     d = np.where(np.isfinite(d), d, np.nan)
-    with np.errstate(all="ignore"):
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a row with no track seen in both
         return np.nan_to_num(np.nanmedian(d, axis=1), nan=0.0)
 
 
