@@ -39,10 +39,10 @@ slow: $(STAMP)
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q --run-slow tests
 
-# ruff (lint and format) and the layers contract of pyproject.toml (import-linter).
+# ruff (lint and format) and the layers contracts of pyproject.toml (import-linter).
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks experiments
+	$(BIN)/ruff format --check src tests benchmarks experiments
 	$(BIN)/lint-imports
 
 bench: $(STAMP)

@@ -1,48 +1,68 @@
 """Diagnostic: the state teacher's phase (``StateTeacher.label(scene).phase``) at every
-step of a student's own episodes on chosen objects, printed as counts and as the sequence
-of phases. Run from the repository root, e.g.
-``MUJOCO_GL=egl python results/manipulation_cpu/edge_handles/phases.py shipped val_drawer
-cab_drawer_f070_s300010,cab_drawer_f070_s300020 0`` (checkpoint or ``shipped``, split,
-objects, evaluation seed)."""
+step of a student's own episodes on chosen objects, printed per object as counts, the step
+each phase first appears and the sequence of phases (its first 30).
 
+Run from the repository root, e.g.::
+
+    MUJOCO_GL=egl python -m experiments.edge_handles.phases shipped val_drawer \\
+        cab_drawer_f070_s300010,cab_drawer_f070_s300020 0
+
+(a checkpoint, run folder, ``shipped`` or a recipe name, whose committed checkpoint of the
+evaluation seed's training is taken; split; objects; evaluation seed, default 0;
+``--steps N``: shorter episodes)."""
+
+from __future__ import annotations
+
+import argparse
 import collections
-import dataclasses
-import sys
+import itertools
 
+from experiments.common import Row, checkpoint_path, eval_config, row_checkpoints, start_episodes
 from hiddenkin.assets import load_split
-from hiddenkin.eval.manipulation import episode_seed
 from hiddenkin.experts.teacher import StateTeacher
-from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
-from hiddenkin.learning.wrapper import BeliefVecEnv
+from hiddenkin.learning.policy import StudentPolicy
+from hiddenkin.learning.recipes import recipe_names
 
-ck = sys.argv[1]
-split = sys.argv[2]
-names = sys.argv[3].split(",")
-seed = int(sys.argv[4]) if len(sys.argv) > 4 else 0
-ck = shipped_policy_path() if ck == "shipped" else ck
-pol = StudentPolicy.load(ck)
-cfg = pol.config
-objs = [o for o in load_split(split) if o.name in names]
-n = len(objs)
-cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=n), device="cpu")
-env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
-T = StateTeacher()
-td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
-trace = [[] for _ in range(n)]
-for _ in range(cfg.env.episode_length):
-    for i, e in enumerate(env.venv.envs):
-        lab = T.label(e.scene)
-        trace[i].append(lab.phase)
-    td, _, _, ex = env.step(pol.act(td))
-for i, o in enumerate(objs):
-    p = o.params
-    h = p["parts"][p["target"]]["handle"]["kind"]
-    c = collections.Counter(trace[i])
-    first = {ph: trace[i].index(ph) for ph in c}
-    # compress the phase sequence
-    seq = [trace[i][0]]
-    for ph in trace[i][1:]:
-        if ph != seq[-1]:
-            seq.append(ph)
-    print(o.name, h, dict(c), "first", first, "seq", ">".join(seq[:30]))
-env.close()
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.edge_handles.phases", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument("checkpoint", help="policy.pt, run folder, 'shipped' or a recipe name")
+    p.add_argument("split", help="e.g. val_drawer")
+    p.add_argument("objects", help="object names, comma-separated")
+    p.add_argument("seed", nargs="?", type=int, default=0, help="evaluation seed (default 0)")
+    p.add_argument("--steps", type=int, help="steps per episode (default: the student's)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    if args.checkpoint in recipe_names():
+        seed = args.seed
+        ck = row_checkpoints([Row(args.checkpoint)], seeds=[seed])[args.checkpoint][0]
+    else:
+        ck = checkpoint_path(args.checkpoint)
+    pol = StudentPolicy.load(ck)
+    names = args.objects.split(",")
+    objs = [o for o in load_split(args.split) if o.name in names]
+    if not objs:
+        raise SystemExit(f"none of {names} is in {args.split}")
+    cfg = eval_config(pol.config, len(objs), args.steps)
+    env, td = start_episodes(cfg, objs, args.seed)
+    teacher = StateTeacher()
+    trace = [[] for _ in objs]
+    for _ in range(cfg.env.episode_length):
+        for i, e in enumerate(env.venv.envs):
+            trace[i].append(teacher.label(e.scene).phase)
+        td, _, _, _ = env.step(pol.act(td))
+    env.close()
+    for i, o in enumerate(objs):
+        counts = collections.Counter(trace[i])
+        first = {ph: trace[i].index(ph) for ph in counts}
+        seq = [ph for ph, _ in itertools.groupby(trace[i])]
+        print(o.name, o.handle.kind, dict(counts), "first", first, "seq", ">".join(seq[:30]))
+
+
+if __name__ == "__main__":
+    main()

@@ -10,34 +10,37 @@ student's. Switch points:
 - ``teacher-closes``: from the first step whose teacher label closes the fingers;
 - ``student-closes``: from the first step whose student command closes the fingers.
 
-Run from the repository root: ``MUJOCO_GL=egl python
-results/manipulation_cpu/edge_handles/takeover.py``; writes ``takeover.jsonl`` (object,
-seed, mode, switch step, success, opening) beside this file and prints a count per mode.
+Run from the repository root::
+
+    MUJOCO_GL=egl python -m experiments.edge_handles.takeover [--out FILE]
+
+writes ``--out`` (default ``results/manipulation_cpu/edge_handles/takeover.jsonl``:
+object, seed, mode, switch step, success, opening) and prints a count per mode.
 """
 
+from __future__ import annotations
+
+import argparse
 import collections
-import dataclasses
 import json
 from pathlib import Path
 
 import torch
 
+from experiments.common import RESULTS, SEEDS, checkpoint_path, eval_config, start_episodes
 from hiddenkin.assets import load_split
-from hiddenkin.eval.manipulation import episode_seed
-from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
-from hiddenkin.learning.wrapper import BeliefVecEnv
+from hiddenkin.learning.policy import StudentPolicy
 
-HERE = Path(__file__).parent
+OUT = RESULTS / "edge_handles" / "takeover.jsonl"
 NAMES = ("cab_drawer_f070_s300010", "cab_drawer_f070_s300020")
 MODES = ("student", "teacher", "step40", "teacher-closes", "student-closes")
 
 
 def run(pol: StudentPolicy, objs: list, seed: int, mode: str) -> list[dict]:
+    """One episode per object in ``mode``: its switch step, success and opening."""
     n = len(objs)
-    cfg = pol.config
-    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, num_envs=n), device="cpu")
-    env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher="state")
-    td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
+    cfg = eval_config(pol.config, n)
+    env, td = start_episodes(cfg, objs, seed, teacher="state")
     switch = [0 if mode == "teacher" else None] * n
     out: dict[int, dict] = {}
     for t in range(cfg.env.episode_length):
@@ -62,11 +65,21 @@ def run(pol: StudentPolicy, objs: list, seed: int, mode: str) -> list[dict]:
     ]
 
 
-def main() -> None:
-    pol = StudentPolicy.load(shipped_policy_path())
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.edge_handles.takeover", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument("--out", type=Path, default=OUT, help="the episodes (JSONL)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    pol = StudentPolicy.load(checkpoint_path("shipped"))
     objs = [o for o in load_split("val_drawer") if o.name in NAMES]
-    rows = [r for mode in MODES for seed in (0, 1, 2) for r in run(pol, objs, seed, mode)]
-    (HERE / "takeover.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    rows = [r for mode in MODES for seed in SEEDS for r in run(pol, objs, seed, mode)]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     opened = collections.Counter(r["mode"] for r in rows if r["success"])
     for mode in MODES:
         print(f"{mode:15s} {opened[mode]} of {sum(r['mode'] == mode for r in rows)} opened")

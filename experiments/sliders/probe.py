@@ -3,46 +3,49 @@ a sideways-sliding ``door_slides`` ArticuRiddle door, split along the door's tru
 axis (the probe that opens it) and along the panel's outward normal (the pull a hinged
 door of that look would take). One evaluation seed per training (seed s runs training
 s), the harness's episode seeds, 200 steps; the state teacher's phase says when the hand
-holds. Writes ``probe.md`` beside this file.
+holds.
 
-Run from the repository root: ``MUJOCO_GL=egl python
-results/manipulation_cpu/sliders/probe.py ROW[:EDIT] ...`` (rows of ``focus.py``'s
-``ROWS``; EDIT one of :data:`EDITS`, see :func:`travel`; episodes are kept in
-``runs/slider_probe/ROW_EDIT_sSEED.json`` and reused). Per row: the mean holding steps
-per episode, the mean hand travel while holding along the slide axis (either way), the
-part of it towards closed (against the opening direction, into the stop), the travel
-outward, the hand's mean turn per holding step, the episodes whose holding travel along
-the slide axis exceeds 5 cm, and those opened past 0.2 m. Travel is summed step by step:
-a hand that goes and comes back counts both ways.
+Run from the repository root::
+
+    MUJOCO_GL=egl python -m experiments.sliders.probe ROW[:EDIT] ... \\
+        [--checkpoint ROW=PATH[,PATH...]] [--cache DIR] [--out FILE]
+
+ROW a row of ``focus`` (a recipe name, ``experiments.sliders.rows.ROWS``); EDIT one of
+:data:`EDITS`, see :func:`travel`. Episodes are kept in ``--cache`` (default
+``runs/slider_probe``, as ``ROW_EDIT_sSEED.json`` with ROW the harness row) and reused;
+the table goes to ``--out`` (default ``results/manipulation_cpu/sliders/probe.md``). Per
+row: the mean holding steps per episode, the mean hand travel while holding along the
+slide axis (either way), the part of it towards closed (against the opening direction,
+into the stop), the travel outward, the hand's mean turn per holding step, the episodes
+whose holding travel along the slide axis exceeds 5 cm, and those opened past 0.2 m.
+Travel is summed step by step: a hand that goes and comes back counts both ways.
 """
 
-import dataclasses
+from __future__ import annotations
+
+import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from hiddenkin.assets import load_split
-from hiddenkin.eval.manipulation import episode_seed
+from experiments.common import (
+    RESULTS,
+    RUNS,
+    eval_config,
+    parse_row_checkpoints,
+    row_checkpoints,
+    start_episodes,
+)
+from experiments.sliders.rows import door_slides_doors, rows_named, sideways
 from hiddenkin.experts.teacher import StateTeacher
-from hiddenkin.learning.policy import StudentPolicy, shipped_policy_path
-from hiddenkin.learning.wrapper import BeliefVecEnv
+from hiddenkin.learning.policy import StudentPolicy
 from hiddenkin.sim.transforms import quat_angle
 
-HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE))
-from focus import ROWS  # noqa: E402
-
-CACHE = Path("runs/slider_probe")
-
-
-def sideways(o) -> bool:
-    """A ``door_slides`` door whose slide axis lies in its front (object x is outward)."""
-    return o.params["edit"]["kind"] == "door_slides" and abs(float(o.joint.axis[0])) < 0.5
-
+OUT = RESULTS / "sliders" / "probe.md"
+CACHE = RUNS / "slider_probe"
 
 EDITS = ("none", "teacher-rot", "zero-rot")
 
@@ -54,18 +57,9 @@ def travel(checkpoint, objs, seed: int, edit: str = "none") -> list[dict]:
     (``teacher-rot``, which knows the joint) or none at all (``zero-rot``)."""
     pol = StudentPolicy.load(checkpoint)
     n = len(objs)
-    cfg = dataclasses.replace(
-        pol.config, env=dataclasses.replace(pol.config.env, num_envs=n), device="cpu"
-    )
-    env = BeliefVecEnv(
-        cfg,
-        seed=seed,
-        objects=objs,
-        terminate_on_success=False,
-        teacher="state" if edit == "teacher-rot" else None,
-    )
+    cfg = eval_config(pol.config, n)
+    env, td = start_episodes(cfg, objs, seed, teacher="state" if edit == "teacher-rot" else None)
     teacher = StateTeacher()
-    td = env.reset_to(list(range(n)), [episode_seed(o.name, seed) for o in objs])
     scenes = [e.scene for e in env.venv.envs]
     axes = [s.joint_world().axis for s in scenes]
     normals = [s.front_normal_world() for s in scenes]
@@ -96,28 +90,49 @@ def travel(checkpoint, objs, seed: int, edit: str = "none") -> list[dict]:
     return out
 
 
-def main() -> None:
-    objs = [o for o in load_split("riddle") if sideways(o)]
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.sliders.probe", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument("specs", nargs="+", metavar="ROW[:EDIT]", help=f"EDIT one of {EDITS}")
+    p.add_argument(
+        "--checkpoint",
+        action="append",
+        default=[],
+        metavar="ROW=PATH[,PATH...]",
+        help="a row's students, one per seed, instead of its recipe's committed ones",
+    )
+    p.add_argument("--cache", type=Path, default=CACHE, help="episode cache folder")
+    p.add_argument("--out", type=Path, default=OUT, help="the table (markdown)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parser().parse_args(argv)
+    specs = []
+    for spec in args.specs:
+        name, _, edit = spec.partition(":")
+        edit = edit or "none"
+        if edit not in EDITS:
+            raise SystemExit(f"unknown edit {edit!r} in {spec!r}: one of {EDITS}")
+        specs.append((spec, rows_named([name])[0], edit))
+    checkpoints = row_checkpoints([r for _, r, _ in specs], parse_row_checkpoints(args.checkpoint))
+    objs = [o for o in door_slides_doors() if sideways(o)]
     lines = [
         f"Hand travel while holding, on the {len(objs)} sideways `door_slides` ArticuRiddle "
-        "doors, one evaluation seed per training (`probe.py`).",
+        "doors, one evaluation seed per training (`experiments/sliders/probe.py`).",
         "",
         "| Row | rotation while holding | episodes | holding steps | travel along slide (cm) "
         "| of it towards closed (cm) | travel outward (cm) | turn (deg per holding step) "
         "| slide travel > 5 cm | opened > 0.2 m |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for spec in sys.argv[1:]:
-        row, _, edit = spec.partition(":")
-        edit = edit or "none"
-        if edit not in EDITS:
-            raise SystemExit(f"unknown edit {edit!r} in {spec!r}: one of {EDITS}")
+    for spec, row, edit in specs:
         eps = []
-        for seed, ck in enumerate(ROWS[row]):
-            cache = CACHE / f"{row}_{edit}_s{seed}.json"
+        for seed, ck in enumerate(checkpoints[row.name]):
+            cache = args.cache / f"{row.harness}_{edit}_s{seed}.json"
             if not cache.exists():
-                ck = shipped_policy_path() if ck == "shipped" else ck
-                CACHE.mkdir(parents=True, exist_ok=True)
+                cache.parent.mkdir(parents=True, exist_ok=True)
                 tmp = cache.with_suffix(".tmp")
                 tmp.write_text(json.dumps(travel(ck, objs, seed, edit)))
                 tmp.replace(cache)
@@ -126,14 +141,15 @@ def main() -> None:
         held = [e for e in eps if e["hold"]]
         turn = sum(e["turn"] for e in held) / max(sum(e["hold"] for e in held), 1)
         lines.append(
-            f"| {row} | {edit} | {len(eps)} | {np.mean([e['hold'] for e in eps]):.0f} | "
+            f"| {row.harness} | {edit} | {len(eps)} | {np.mean([e['hold'] for e in eps]):.0f} | "
             f"{100 * np.mean([e['slide'] for e in held]):.1f} | "
             f"{100 * np.mean([e['back'] for e in held]):.1f} | "
             f"{100 * np.mean([e['out'] for e in held]):.1f} | {math.degrees(turn):.2f} | "
             f"{sum(e['slide'] > 0.05 for e in eps)} | {sum(e['q'] > 0.2 for e in eps)} |"
         )
         print(lines[-1], flush=True)
-    (HERE / "probe.md").write_text("\n".join(lines) + "\n")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

@@ -118,7 +118,7 @@ class TeacherParams:
     before the tracks show motion. ``0`` (the default) leads the turn from the first step:
     ``lead_angle`` of turn at a door that has not moved, which a student, unable to tell a
     hinged door from a sliding panel of the same look, copies on the panel and loses the
-    grip (``results/manipulation_cpu/sliders/probe.py``)."""
+    grip (``experiments/sliders/probe.py``)."""
     close_start_tol: float = 0.015
     """Distance to the grasp pose at which open fingers start closing (m)."""
     close_still_tol: float = 0.02
