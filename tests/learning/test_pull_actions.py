@@ -63,3 +63,50 @@ def test_pull_errors_name_the_problem():
     with pytest.raises(ValueError, match="pull_ridge"):
         DeltaActionConfig(pull=True, pull_ridge=0.0)
     assert DeltaActionConfig().dim == 7 and CFG.dim == 8
+
+
+def test_a_pull_student_trains_loads_and_acts(tmp_path):
+    """The wrapper with the pull: 8-component actions and labels, the belief's motion at
+    the hand in the proprioception; a tiny DAgger run's policy loads and acts; the
+    zero-flow diagnostic zeroes that input."""
+    import dataclasses
+    import os
+
+    pytest.importorskip("rsl_rl")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    from hiddenkin.learning.observation import CUE_DIM
+    from hiddenkin.learning.policy import StudentPolicy
+    from hiddenkin.learning.runner import DaggerRunner
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    from .test_wrapper_runner import TINY, tiny
+
+    cfg = tiny(actions={"pull": True}, dagger={**TINY["dagger"], "iterations": 2})
+    run = DaggerRunner(cfg, tmp_path / "run")
+    run.learn()
+    run.close()
+    pol = StudentPolicy.load(tmp_path / "run" / "policy.pt")
+    assert pol.config.actions.pull
+    env = BeliefVecEnv(pol.config, seed=0)
+    td = env.get_observations()
+    j = env.assembler.layout.joints
+    assert td["proprio"].shape[1] == 2 * j + 13 + CUE_DIM + 6
+    assert td["teacher"].shape[1] == 8
+    grasp = td["proprio"][:, -6:-3]
+    assert bool((grasp.norm(dim=-1) <= 1 + 1e-5).all())
+    a = pol.act(td)
+    assert a.shape == (cfg.env.num_envs, 8)
+    td, *_ = env.step(a)
+    with pytest.raises(ValueError, match=r"actions must be \(N, 8\)"):
+        env.step(torch.zeros(cfg.env.num_envs, 7))
+    env.close()
+    z = dataclasses.replace(
+        pol.config, belief=dataclasses.replace(pol.config.belief, zero_flow=True)
+    )
+    env = BeliefVecEnv(z, seed=0)
+    td = env.get_observations()
+    assert float(td["proprio"][:, -6:].abs().max()) == 0.0
+    assert float(td["points"][:, :, 6:].abs().max()) == 0.0
+    env.close()

@@ -176,7 +176,7 @@ def add_override_flags(
             shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
             help_text = f"{help_text} (default: {shown})" if help_text else f"default: {shown}"
         dest = dest_prefix + name
-        if "choices" not in extra:
+        if "choices" not in extra and "action" not in extra:
             extra.setdefault("metavar", name.upper())
         parser.add_argument(
             "--" + name.replace("_", "-"),

@@ -324,6 +324,22 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
         },
         dest_prefix="dagger.",
     )
+    from hiddenkin.learning.actions import DeltaActionConfig
+
+    act = p.add_argument_group("the action (DeltaActionConfig)")
+    _DESTS["actions"] = add_override_flags(
+        act,
+        DeltaActionConfig,
+        {
+            "pull": {
+                "action": "store_const",
+                "const": True,
+                "help": "an eighth action component: a pull along the belief's predicted "
+                "motion at the hand",
+            }
+        },
+        dest_prefix="actions.",
+    )
     ppo = p.add_argument_group("--stage ppo (PPOConfig)")
     _DESTS["ppo"] = add_override_flags(
         ppo,

@@ -220,6 +220,12 @@ class BeliefSettings:
     moved, every frame counts, stalls included. A part that never moves keeps the prior."""
     threads: int = 1
     """Threads of the compiled belief kernels (the result does not depend on it)."""
+    zero_flow: bool = False
+    """Diagnostic, not a setting to train with: the policy reads zeros where the belief's
+    flow channels (and, with ``DeltaActionConfig.pull``, the belief's motion at the hand)
+    would be; the belief runs and records its estimate as usual. A policy that acts on its
+    belief loses where the look misleads (``hiddenkin eval manipulation --zero-flow
+    ROW``)."""
     report_kl: bool = False
     """Also compute the KL between consecutive beliefs every step (the ``kl`` term of the
     reward ablation). Off by default: on particle sets it costs about 2.4 ms per

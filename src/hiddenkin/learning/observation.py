@@ -132,6 +132,11 @@ class ObservationAssembler:
         # the last stall_memory steps, one row of STALL_DIMS[stall_source] entries each
         k, source = config.env.stall_memory, config.env.stall_source
         self._motion = np.zeros((n, k, STALL_DIMS[source]), np.float64)
+        # the pull action's input: the belief's predicted direction and turn at the hand
+        self.pull = bool(config.actions.pull)
+        self.zero_flow = bool(config.belief.zero_flow)
+        self.grasp_direction = np.zeros((n, 3), np.float64)
+        self.grasp_turn = np.zeros((n, 3), np.float64)
 
     # -- episodes --------------------------------------------------------------------------
     def reseed(self, seed: int) -> None:
@@ -220,6 +225,8 @@ class ObservationAssembler:
         src = self.flow_source
         if src == "none":
             return None
+        if self.zero_flow:
+            return np.zeros_like(raw["pointcloud"][:, :, :3], dtype=np.float64)
         if hypotheses is None and src in ("posterior", "prior"):
             return np.zeros_like(raw["pointcloud"][:, :, :3], dtype=np.float64)
         pts = raw["pointcloud"][:, :, :3].astype(np.float64)
@@ -231,6 +238,22 @@ class ObservationAssembler:
             f = belief_flow(hypotheses, torch.as_tensor(pts), torch.as_tensor(mask)).numpy()
             return np.where(mask[..., None], np.nan_to_num(f), 0.0)
         return observed_flow(pts, mask, self._prev_tracks, raw["tracks"])
+
+    def grasp(self, raw: Raw, hypotheses: Hypotheses | None) -> None:
+        """The belief's predicted motion at the hand (:func:`~hiddenkin.articulation.grasp.
+        grasp_motion`), which the pull action follows and ``proprio`` shows: zeros without
+        a belief, for the sources without one (``observed``, ``none``) and under
+        ``BeliefSettings.zero_flow``."""
+        n = self.num_envs
+        if not self.pull or hypotheses is None or self.zero_flow:
+            self.grasp_direction, self.grasp_turn = np.zeros((n, 3)), np.zeros((n, 3))
+            return
+        from hiddenkin.articulation.grasp import grasp_motion
+
+        ee = torch.as_tensor(self.ee_pose(raw["proprio"])[0], dtype=hypotheses.axis.dtype)
+        d, w = grasp_motion(hypotheses, ee)
+        self.grasp_direction = np.nan_to_num(d.double().numpy())
+        self.grasp_turn = np.nan_to_num(w.double().numpy())
 
     def groups(self, raw: Raw, flow: np.ndarray | None) -> dict[str, torch.Tensor]:
         """The ``points``, ``proprio`` and ``privileged`` groups (module docstring)."""
@@ -245,6 +268,10 @@ class ObservationAssembler:
             prop = np.concatenate([prop, self.cue_features(raw["proprio"])], 1)
         if self._motion.shape[1]:
             prop = np.concatenate([prop, self._motion.mean(1).astype(np.float32)], 1)
+        if self.pull:
+            a = self.config.actions
+            turn = self.grasp_turn * (a.max_translation / a.max_rotation)
+            prop = np.concatenate([prop, self.grasp_direction, turn], 1).astype(np.float32)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]

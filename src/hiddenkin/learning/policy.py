@@ -59,7 +59,7 @@ class StudentPolicy:
         shapes = obs_shapes(ck, cfg)
         obs = TensorDict({k: torch.zeros(1, *v) for k, v in shapes.items()}, batch_size=[1])
         model_class, st = resolve_class(student_cfg(cfg))
-        model = model_class(obs, {"student": student_groups(cfg)}, "student", 7, **st)
+        model = model_class(obs, {"student": student_groups(cfg)}, "student", cfg.actions.dim, **st)
         try:
             model.load_state_dict(ck["student_state_dict"])
         except RuntimeError as e:
@@ -70,5 +70,6 @@ class StudentPolicy:
 
     @torch.no_grad()
     def act(self, obs) -> torch.Tensor:
-        """``(N, 7)`` deterministic actions (the Gaussian's mean) for observation groups."""
+        """``(N, A)`` deterministic actions (the Gaussian's mean) for observation groups
+        (``A = config.actions.dim``: 7, or 8 with the pull along the belief)."""
         return self.model(obs).clamp(-1.0, 1.0)

@@ -71,7 +71,9 @@ def algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "updates_per_iteration": d.updates_per_iteration,
             "beta0": d.beta0,
             "beta_decay": d.beta_decay,
-            "action_weights": list(d.action_weights),
+            # the pull along the belief (an eighth component) weighs 1 unless told
+            "action_weights": list(d.action_weights)
+            + [1.0] * (cfg.actions.dim - len(d.action_weights)),
             "loss_type": "mse",
         },
         "student": student_cfg(cfg),

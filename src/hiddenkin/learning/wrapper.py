@@ -37,7 +37,12 @@ from hiddenkin.envs.layout import PRIVILEGED
 from hiddenkin.envs.rewards import term_weights, weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
 from hiddenkin.experts.teacher import TeacherParams
-from hiddenkin.learning.actions import ACTION_DIM, absolute_to_delta, delta_to_absolute
+from hiddenkin.learning.actions import (
+    absolute_to_delta,
+    delta_to_absolute,
+    delta_to_pull,
+    pull_to_delta,
+)
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.learning.observation import ObservationAssembler, median_distance
 from hiddenkin.priors import PartObservation, get_prior
@@ -250,7 +255,7 @@ class BeliefVecEnv(_RslVecEnv):
             kw["max_objects"] = e.max_objects
         self.venv = HiddenkinVecEnv(e.num_envs, seed=seed, **kw)
         self.num_envs = e.num_envs
-        self.num_actions = ACTION_DIM
+        self.num_actions = config.actions.dim
         self.max_episode_length = e.episode_length
         self.device = torch.device(config.device)
         self.cfg = config_dict(self.venv.config)
@@ -322,14 +327,19 @@ class BeliefVecEnv(_RslVecEnv):
         return self._groups(self._obs)
 
     def step(self, actions: torch.Tensor) -> tuple[Any, torch.Tensor, torch.Tensor, dict]:
-        """Apply ``(N, 7)`` policy actions (see :mod:`hiddenkin.learning.actions`)."""
+        """Apply ``(N, A)`` policy actions (see :mod:`hiddenkin.learning.actions`; ``A`` is
+        7, or 8 with the pull along the belief)."""
         if self._obs is None:
             raise RuntimeError("step() before reset()")
         a = actions.detach().to("cpu", torch.float64).numpy()
-        if a.shape != (self.num_envs, ACTION_DIM):
-            raise ValueError(f"actions must be (N, 7) = ({self.num_envs}, 7), got {a.shape}")
+        n, dim = self.num_envs, self.num_actions
+        if a.shape != (n, dim):
+            raise ValueError(f"actions must be (N, {dim}) = ({n}, {dim}), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (the policy produced NaN or inf)")
+        if self.config.actions.pull:
+            asm = self.assembler
+            a = pull_to_delta(a, asm.grasp_direction, asm.grasp_turn, self.config.actions)
         prev = self._raw
         self.assembler.last_action = np.clip(a, -1.0, 1.0).astype(np.float32)
         ee_pose = self.assembler.ee_pose(prev["proprio"])
@@ -510,7 +520,9 @@ class BeliefVecEnv(_RslVecEnv):
         raw = raw if raw is not None else {k: v.numpy() for k, v in obs.items()}
         asm = self.assembler
         raw = asm.subsample(raw)
-        flow = asm.flow(raw, self.belief.hypotheses if self.use_belief else None)
+        h = self.belief.hypotheses if self.use_belief else None
+        flow = asm.flow(raw, h)
+        asm.grasp(raw, h)
         asm.commit_tracks(raw)
         self._raw = raw
         self._obs = self._observation(raw, flow)
@@ -523,13 +535,17 @@ class BeliefVecEnv(_RslVecEnv):
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
         acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
         ee_pose = self.assembler.ee_pose(raw["proprio"])
-        return absolute_to_delta(acts, *ee_pose, self.config.actions)
+        label = absolute_to_delta(acts, *ee_pose, self.config.actions)
+        if not self.config.actions.pull:
+            return label
+        asm = self.assembler
+        return delta_to_pull(label, asm.grasp_direction, asm.grasp_turn, self.config.actions)
 
     def _observation(self, raw: dict, flow: np.ndarray | None) -> dict[str, torch.Tensor]:
         """The task's groups with the flow (a zero teacher label until it is computed)."""
         out = self.assembler.groups(raw, flow)
         if self.teacher is not None:
-            out["teacher"] = torch.zeros(self.num_envs, ACTION_DIM)
+            out["teacher"] = torch.zeros(self.num_envs, self.num_actions)
         return out
 
     def _latent_groups(
