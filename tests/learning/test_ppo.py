@@ -232,3 +232,27 @@ def test_da_weight_decays_per_update_after_the_warm_up(student, tmp_path):
     assert [row["Loss/da_weight"] for row in rows] == [2.0, 2.0, 1.0, 0.5]
     with pytest.raises(ValueError, match="da_decay"):
         PPOConfig(da_decay=1.5)
+
+
+def test_evaluation_time_success_is_logged_and_changes_nothing(student, tmp_path):
+    """``eval_interval``: the mean actions' success on fixed objects is logged every so
+    many iterations, and the trained weights are those of a run without it."""
+    import dataclasses
+    import json
+
+    from hiddenkin.learning.runner import PPORunner
+
+    plain = PPORunner(ppo_cfg(student), tmp_path / "a")
+    plain.learn()
+    plain.close()
+    cfg = dataclasses.replace(ppo_cfg(student), eval_interval=2, eval_objects=3)
+    r = PPORunner(cfg, tmp_path / "b")
+    r.learn()
+    r.close()
+    rows = [json.loads(x) for x in (tmp_path / "b" / "progress.jsonl").read_text().splitlines()]
+    evals = [row.get("Eval/success") for row in rows]
+    assert evals[0] is None and evals[2] is None
+    assert all(0.0 <= evals[i] <= 1.0 for i in (1, 3))
+    a = _state(tmp_path / "a" / "checkpoints" / "last.pt", "actor_state_dict")
+    b = _state(tmp_path / "b" / "checkpoints" / "last.pt", "actor_state_dict")
+    assert all(torch.equal(a[k], b[k]) for k in a)

@@ -21,9 +21,16 @@ from hiddenkin.commands.argtypes import add_override_flags, given_overrides
 
 __all__ = ["register", "train", "recipes", "train_config"]
 
-_RESUMABLE = {"ppo.iterations", "dagger.iterations", "ppo.save_interval", "dagger.save_interval"}
-"""Fields a ``--resume`` may change: how far the run goes, and how often it checkpoints
-(the device and the threads are not part of what it trains)."""
+_RESUMABLE = {
+    "ppo.iterations",
+    "dagger.iterations",
+    "ppo.save_interval",
+    "dagger.save_interval",
+    "eval_interval",
+    "eval_objects",
+}
+"""Fields a ``--resume`` may change: how far the run goes, how often it checkpoints and
+evaluates (the device and the threads are not part of what it trains either)."""
 
 _DESTS: dict[str, dict[str, str]] = {}
 """``{section: {argparse dest: field}}`` of the derived flags (filled by ``register``)."""
@@ -259,6 +266,8 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
             "teacher": {"choices": TEACHERS},
             "teacher_turn_after": {"metavar": "RAD"},
             "device": {},
+            "eval_interval": {},
+            "eval_objects": {},
         },
         dest_prefix="top.",
     )

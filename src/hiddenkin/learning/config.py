@@ -489,6 +489,14 @@ class TrainConfig:
     teacher: str = "state"
     """The labelling teacher: ``"state"`` (a function of the privileged state, labels any
     state) or ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
+    eval_interval: int = 0
+    """Every this many iterations (and at the last), evaluate the policy's mean actions on
+    ``eval_objects`` fixed training objects, 200 steps each as the tables score them
+    (episodes never end at the success line), and log their success as ``Eval/success``
+    beside the rollouts' own ``success_recent`` (0: never). It costs about one
+    iteration's rollout per 8 objects and changes nothing the run trains."""
+    eval_objects: int = 16
+    """Objects of the evaluation, spread evenly over the training pool."""
     teacher_turn_after: float = 0.0
     """The ``"state"`` teacher's ``TeacherParams.turn_after`` (rad): over this much door
     angle its holding label's lead of the hand's turn grows from none at the closed door to
@@ -513,6 +521,8 @@ class TrainConfig:
                 "would need the adaptation module in the rollout, which is not built"
             )
         _count("TrainConfig.seed", self.seed, 0)
+        _count("TrainConfig.eval_interval", self.eval_interval, 0)
+        _count("TrainConfig.eval_objects", self.eval_objects)
 
     @property
     def iterations(self) -> int:

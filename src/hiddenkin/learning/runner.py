@@ -139,6 +139,7 @@ class DaggerRunner:
         self.stream = stream if stream is not None else sys.stderr
         ck_path = self.out / "checkpoints" / "last.pt"
         self.checkpoint: dict | None = None
+        self._eval_env = None  # built at the first evaluate()
         if resume:
             if not ck_path.exists():
                 raise FileNotFoundError(f"--resume: no checkpoint at {ck_path}")
@@ -311,6 +312,9 @@ class DaggerRunner:
                     else None,
                     **timing,
                 }
+                every = self.config.eval_interval
+                if every and (self.iteration % every == 0 or self.iteration == stop):
+                    last["Eval/success"] = self.evaluate()
                 self._log(writer, last, its_eps)
                 self._progress(last, t_start, it_start, stop)
             self.save()
@@ -318,6 +322,48 @@ class DaggerRunner:
             writer.close()
             print(file=self.stream)
         return last
+
+    @torch.no_grad()
+    def evaluate(self) -> float:
+        """Success of the policy's mean actions on ``config.eval_objects`` fixed training
+        objects (episodes of the configured length that do not stop at the success line,
+        as the tables score them; the same objects and seeds every time, in environments
+        of their own, so that the training's own random streams are untouched)."""
+        from dataclasses import replace
+
+        from hiddenkin.learning.wrapper import BeliefVecEnv
+
+        cfg = self.config
+        n = min(cfg.env.num_envs, cfg.eval_objects)
+        rng = torch.get_rng_state(), np.random.get_state()  # noqa: NPY002 (restored)
+        if self._eval_env is None:
+            ecfg = replace(cfg, env=replace(cfg.env, num_envs=n))
+            self._eval_env = BeliefVecEnv(ecfg, seed=0, teacher=None, terminate_on_success=False)
+        env = self._eval_env
+        pool = len(env.venv.envs[0].pool)
+        spread = np.linspace(0, pool - 1, cfg.eval_objects).round().astype(int)
+        objects = [int(i) for i in spread]
+        policy = self.alg.get_policy()
+        was_training = policy.training
+        policy.eval()
+        wins = []
+        for start in range(0, len(objects), n):
+            batch = (objects[start : start + n] + objects[:n])[:n]
+            keep = min(n, len(objects) - start)
+            obs = env.reset_to(batch, [1_000 + start + i for i in range(n)])
+            done_at: dict[int, bool] = {}
+            for _ in range(cfg.env.episode_length):
+                obs, _, _, extras = env.step(policy(obs).clamp(-1.0, 1.0))
+                for ep in extras["episodes"]:
+                    done_at.setdefault(ep.env, ep.success)
+                if len(done_at) == n:
+                    break
+            wins += [done_at.get(i, False) for i in range(keep)]
+        if was_training:
+            policy.train()
+        torch.set_rng_state(rng[0])
+        np.random.set_state(rng[1])  # noqa: NPY002 (building an env draws from it)
+        return float(np.mean(wins))
 
     def _log(self, writer, row: dict, eps: list) -> None:
         it = self.iteration
@@ -349,6 +395,8 @@ class DaggerRunner:
 
     def close(self) -> None:
         self.env.close()
+        if self._eval_env is not None:
+            self._eval_env.close()
 
 
 def ppo_algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:

@@ -234,8 +234,8 @@ def parent_checkpoint(recipe: Recipe, seed: int, manifest: str | Path | None = N
     return have[seed]
 
 
-_RECORD_ONLY = ("recipe", "ppo.init", "device")
-"""Fields that record where a run came from, not what it trains."""
+_RECORD_ONLY = ("recipe", "ppo.init", "device", "eval_interval", "eval_objects")
+"""Fields that record where a run came from or what it logs, not what it trains."""
 
 
 def _flat(d: dict, pre: str = "") -> dict[str, Any]:
