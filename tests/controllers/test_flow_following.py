@@ -9,7 +9,7 @@ from hiddenkin.articulation.joints import JointType
 from hiddenkin.assets import load_split
 from hiddenkin.controllers.flow_following import FlowFollowingConfig, FlowFollowingController
 from hiddenkin.controllers.motion import part_motion
-from hiddenkin.eval.harness import HarnessConfig, _make_env, run_episode
+from hiddenkin.eval.harness import HarnessConfig, _make_env, estimation_episode
 
 
 @pytest.mark.parametrize(
@@ -18,7 +18,9 @@ from hiddenkin.eval.harness import HarnessConfig, _make_env, run_episode
 def test_opens_and_gets_the_type(split, jt):
     obj = load_split(split, 1)
     env = _make_env(obj, HarnessConfig(steps=80))
-    rec = run_episode(env, FlowFollowingController(FlowFollowingConfig(num_particles=100)), 0, 0)
+    rec = estimation_episode(
+        env, FlowFollowingController(FlowFollowingConfig(num_particles=100)), 0, 0
+    )
     env.close()
     assert rec["true"]["type"] == jt.name.lower()
     assert rec["success"], rec["opening"]

@@ -5,7 +5,8 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert, rollout, success  # noqa: E402
+from hiddenkin.experts.rollout import rollout  # noqa: E402
+from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert, success  # noqa: E402
 from hiddenkin.sim.demo_objects import simple_cabinet  # noqa: E402
 from hiddenkin.sim.scene import build_scene  # noqa: E402
 

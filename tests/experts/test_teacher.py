@@ -8,14 +8,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from hiddenkin.articulation.joints import JointType  # noqa: E402
 from hiddenkin.experts.perturb import PERTURBATIONS, perturbed_start  # noqa: E402
-from hiddenkin.experts.scripted import ScriptedExpert, open_goal  # noqa: E402
+from hiddenkin.experts.rollout import rollout, teacher_rollout  # noqa: E402
+from hiddenkin.experts.scripted import ScriptedExpert, clip_action, open_goal  # noqa: E402
 from hiddenkin.experts.teacher import (  # noqa: E402
     TEACHER_PHASES,
     StateTeacher,
     TeacherLabel,
     TeacherParams,
-    clip_action,
-    teacher_rollout,
 )
 from hiddenkin.sim.demo_objects import simple_cabinet  # noqa: E402
 from hiddenkin.sim.robots import FINGER_MAX  # noqa: E402
@@ -91,8 +90,6 @@ def test_teacher_opens_riddle_objects():
 
 
 def test_teacher_not_slower_than_scripted():
-    from hiddenkin.experts.scripted import rollout
-
     for robot, kind in (("gripper", "door"), ("franka", "drawer")):
         sc = _scene(robot, kind)
         ref = rollout(sc, ScriptedExpert(sc), 300)

@@ -116,35 +116,36 @@ def run_expert_episode(
     Returns:
         The episode record.
     """
+    from hiddenkin.envs.episode import env_steps, run_episode
     from hiddenkin.experts.scripted import ScriptedExpert
+    from hiddenkin.sim.transforms import rotate
 
     env = OpenPartEnv(config, objects=(obj,), max_objects=None)
     obs, info = env.reset(seed=seed)
     expert = ScriptedExpert(env.scene)
     hp, hq = env.scene.handle_world()
-    from hiddenkin.sim.transforms import rotate
-
     handle = (np.asarray(hp, float), np.asarray(rotate(hq, np.array([0.0, 0.0, 1.0])), float))
-    qs, succ, rews, tracks = [info["q"]], [info["success"]], [], [obs["tracks"]]
+    qs, succ, tracks = [info["q"]], [info["success"]], [obs["tracks"]]
     clouds: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     if "pointcloud" in obs:
         clouds[0] = (obs["pointcloud"], obs["pointcloud_mask"])
-    fault = False
-    t = 0
-    for t in range(1, config.episode_length + 1):
-        pos, quat, fingers = expert.act()
-        obs, r, term, trunc, info = env.step(np.concatenate([pos, quat, fingers]))
-        fault = bool(info["fault"])
-        qs.append(info["q"] if not fault else qs[-1])
-        succ.append(bool(info["success"]))
-        rews.append(r)
-        tracks.append(obs["tracks"])
-        if "pointcloud" in obs and snapshot_every and t % snapshot_every == 0:
-            clouds[t] = (obs["pointcloud"], obs["pointcloud_mask"])
-        if term or trunc:
-            break
-    if "pointcloud" in obs:
-        clouds[t] = (obs["pointcloud"], obs["pointcloud_mask"])
+
+    def record(t: int, s) -> None:
+        qs.append(qs[-1] if s.fault else s.q)  # a fault holds the last opening
+        succ.append(s.success)
+        tracks.append(s.obs["tracks"])
+        if "pointcloud" in s.obs and snapshot_every and t % snapshot_every == 0:
+            clouds[t] = (s.obs["pointcloud"], s.obs["pointcloud_mask"])
+
+    ep = run_episode(
+        env_steps(env),
+        lambda _obs: np.concatenate(expert.act()),
+        config.episode_length,
+        obs=obs,
+        observers=(record,),
+    )
+    if "pointcloud" in ep.obs:
+        clouds[ep.steps] = (ep.obs["pointcloud"], ep.obs["pointcloud_mask"])
     rec = EpisodeRecord(
         name=obj.name,
         role=role,
@@ -152,11 +153,11 @@ def run_expert_episode(
         joint_type=int(obj.joint.type),
         q=np.asarray(qs),
         success=np.asarray(succ),
-        reward=np.asarray(rews),
+        reward=np.asarray(ep.reward),
         tracks=np.stack(tracks),
         clouds=clouds,
         handle=handle,
-        fault=fault,
+        fault=ep.fault,
         expert_phase=expert.phase,
     )
     env.close()

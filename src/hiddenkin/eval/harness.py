@@ -38,6 +38,7 @@ same whichever subset, order or machine it runs in.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -67,6 +68,7 @@ __all__ = [
     "jsonl_path",
     "read_jsonl",
     "episode_metrics",
+    "estimation_episode",
     "episode_seed",
     "part_moved",
     "row_name",
@@ -324,13 +326,17 @@ def _with_tracks(obs: dict, source: TrackSource, tracks: np.ndarray) -> dict:
     return out
 
 
-def run_episode(
+def estimation_episode(
     env, method, index: int, seed: int, tracks: TrackSource | None = None, tracker: str = "sim"
 ) -> dict:
     """One episode of ``method`` on pool object ``index``; returns its record (no I/O).
 
-    ``tracks`` replaces the simulated tracker's ``obs["tracks"]`` (``tracker`` names it
-    in the record)."""
+    The episode runs through :func:`hiddenkin.envs.episode.run_episode` and ends at a fault,
+    the step budget, or when the method is done. ``tracks`` replaces the simulated
+    tracker's ``obs["tracks"]`` after the reset and after every step that did not fault
+    (``tracker`` names it in the record)."""
+    from hiddenkin.envs.episode import env_steps, run_episode
+
     t0 = time.perf_counter()
     ep_seed = episode_seed(env.pool[index].name, seed)
     obs, info = env.reset(seed=ep_seed, options={"object_index": index})
@@ -344,37 +350,44 @@ def run_episode(
     # The method's stream is derived from the episode seed but differs from the env's.
     method.reset(env, obs, np.random.default_rng([ep_seed, 1]))
     per = {"type_probs": [], "entropy": [], "axis_err_deg": [], "pivot_err_cm": [], "q": []}
-    fault = False
-    t = 0
-    ta = tp = None
-    for t in range(1, env.config.episode_length + 1):  # noqa: B007 (t is the step count after)
-        action = method.act(obs)
-        obs, _, term, trunc, info = env.step(action)
-        fault = bool(info["fault"])
-        if tracks is not None and not fault:
-            obs = _with_tracks(obs, tracks, tracks.step(env))
+    truth: dict[str, torch.Tensor] = {}  # the true axis and pivot (1, 3), estimate's dtype
+    env_step = env_steps(env)
+
+    def step(action):
+        s = env_step(action)
+        if tracks is None or s.fault:
+            return s
+        return dataclasses.replace(s, obs=_with_tracks(s.obs, tracks, tracks.step(env)))
+
+    def record(_t: int, s) -> None:
         est = method.estimate()
-        if ta is None:
-            ta = torch.as_tensor(ja[None], dtype=est.axis.dtype)
-            tp = torch.as_tensor(jp[None], dtype=est.axis.dtype)
-        ae, pe = _step_errors(est, ta, tp)
+        if not truth:
+            truth["axis"] = torch.as_tensor(ja[None], dtype=est.axis.dtype)
+            truth["pivot"] = torch.as_tensor(jp[None], dtype=est.axis.dtype)
+        ae, pe = _step_errors(est, truth["axis"], truth["pivot"])
         ro = method.readout()
         per["type_probs"].append([round(float(v), 4) for v in est.type_probs[0].tolist()])
         per["entropy"].append(None if ro.get("entropy") is None else round(ro["entropy"], 4))
         per["axis_err_deg"].append(round(ae, 3))
         per["pivot_err_cm"].append(round(pe, 3) if revolute else None)
-        per["q"].append(None if fault else round(float(info["q"]), 5))
-        if term or trunc or fault or method.done:
-            break
-    if not fault and hasattr(method, "observe"):
-        method.observe(obs)  # the last frame
+        per["q"].append(None if s.fault else round(s.q, 5))
+
+    ep = run_episode(
+        step,
+        method.act,
+        env.config.episode_length,
+        obs=obs,
+        stop=lambda _s: method.done,
+        observers=(record,),
+    )
+    if not ep.fault and hasattr(method, "observe"):
+        method.observe(ep.obs)  # the last frame
     est = method.estimate()
     m = episode_metrics(est, jt, ja, jp)
     if all(v is None for v in per["entropy"]):
         per["entropy"] = None
     if jt != int(JointType.REVOLUTE):
         per["pivot_err_cm"] = None
-    q = env.evaluate()["q"] if not fault else float("nan")
     return {
         "object": env.scene.obj.name,
         "index": index,
@@ -383,14 +396,14 @@ def run_episode(
         "true": {"type": JointType(jt).name.lower(), "axis": ja.tolist(), "pivot": jp.tolist()},
         "estimate": _est_json(est),
         **m,
-        "opening": None if math.isnan(q) else float(q),
+        "opening": None if math.isnan(ep.opening) else ep.opening,
         "moved": part_moved(jt, [info_q, *per["q"]]),
         "status": _status(method),
-        "success": bool(env.evaluate()["success"]) and not fault,
-        "fault": fault,
+        "success": ep.success,
+        "fault": ep.fault,
         "phase": method.readout().get("phase", ""),
         "retries": int(getattr(method, "retries", 0)),
-        "steps": t,
+        "steps": ep.steps,
         "wall_s": round(time.perf_counter() - t0, 3),
         "tracker": tracker,
         "per_step": per,
@@ -462,7 +475,7 @@ def run_estimation(
     source = track_source() if tracker != "sim" else None
     try:
         for i in todo:
-            rec = run_episode(env, method, i, seed, source, tracker)
+            rec = estimation_episode(env, method, i, seed, source, tracker)
             rec.update(split=split, kind=kind, method=method_name, robot=robot)
             _append(path, rec)
             finished += 1

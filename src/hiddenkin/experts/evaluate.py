@@ -43,7 +43,8 @@ def evaluate(
         where ``objects`` lists ``name, kind, handle, success, steps, q, fault, phase``.
     """
     from hiddenkin.assets import load_split
-    from hiddenkin.experts.scripted import ScriptedExpert, rollout
+    from hiddenkin.experts.rollout import rollout
+    from hiddenkin.experts.scripted import ScriptedExpert
     from hiddenkin.sim.scene import build_scene
 
     if limit is not None and limit < 1:
@@ -89,33 +90,6 @@ targets, and clipped to bounded deltas of the hand pose: the student's action sp
 state teacher clipped the same way, and the state teacher unclipped."""
 
 
-def _scripted_clipped(scene, max_steps: int) -> dict:
-    """The scripted expert's episode with every action clipped like the student's."""
-    from hiddenkin.experts.scripted import ScriptedExpert, success
-    from hiddenkin.experts.teacher import clip_action
-
-    ex = ScriptedExpert(scene)
-    fault, steps = False, max_steps
-    for t in range(max_steps):
-        p, q, f = ex.act()
-        cur_p, cur_q = scene.robot.ee_pose(scene.data)
-        a = clip_action(np.concatenate([p, q, f]), cur_p, cur_q)
-        scene.apply_action(a[:3], a[3:7], a[7:9])
-        if scene.step():
-            fault, steps = True, t + 1
-            break
-        if success(scene) and ex.phase == "done":
-            steps = t + 1
-            break
-    return dict(
-        success=bool(success(scene)) and not fault,
-        steps=steps,
-        q=scene.target_q(),
-        fault=fault,
-        phase=ex.phase,
-    )
-
-
 def compare_teacher(
     split: str,
     robot: str = "franka",
@@ -147,8 +121,9 @@ def compare_teacher(
     """
     from hiddenkin.assets import load_split
     from hiddenkin.experts.perturb import PERTURBATIONS, perturbed_start
-    from hiddenkin.experts.scripted import ScriptedExpert, rollout
-    from hiddenkin.experts.teacher import StateTeacher, teacher_rollout
+    from hiddenkin.experts.rollout import rollout, teacher_rollout
+    from hiddenkin.experts.scripted import ScriptedExpert
+    from hiddenkin.experts.teacher import StateTeacher
     from hiddenkin.sim.scene import build_scene
 
     if limit is not None and limit < 1:
@@ -170,10 +145,9 @@ def compare_teacher(
                 else:
                     rng = np.random.default_rng([seed, i, si])
                     perturbed_start(scene, start, rng)
-                if method == "scripted":
-                    res = rollout(scene, ScriptedExpert(scene), max_steps)
-                elif method == "scripted_clipped":
-                    res = _scripted_clipped(scene, max_steps)
+                if method.startswith("scripted"):
+                    clip = method == "scripted_clipped"
+                    res = rollout(scene, ScriptedExpert(scene), max_steps, clip=clip)
                 else:
                     res = teacher_rollout(
                         scene, StateTeacher(), max_steps, clip=method == "teacher"

@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 
 from hiddenkin.articulation.joints import JointType
-from hiddenkin.experts.scripted import open_goal
-from hiddenkin.experts.teacher import StateTeacher, clip_action
+from hiddenkin.experts.scripted import clip_action, open_goal
+from hiddenkin.experts.teacher import StateTeacher
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.scene import Scene
 from hiddenkin.sim.transforms import quat_from_axis_angle, quat_mul, rotate

@@ -46,8 +46,8 @@ __all__ = [
     "ScriptedExpert",
     "Action",
     "success",
-    "rollout",
     "limit_step",
+    "clip_action",
     "probe_front_depth",
     "approach_tilt",
     "grasp_pose",
@@ -175,6 +175,35 @@ def limit_step(
     if a <= ang:
         return p, goal_q
     return p, quat_mul(quat_from_axis_angle(e / a, ang), cur_q)
+
+
+def clip_action(
+    action: np.ndarray,
+    ee_pos: np.ndarray,
+    ee_quat: np.ndarray,
+    max_lin: float = 0.06,
+    max_ang: float = 0.2,
+) -> np.ndarray:
+    """Bound an absolute action to a delta of the measured hand pose.
+
+    The translation is clipped by norm to ``max_lin``, the rotation (axis-angle of
+    ``target * current^-1``) to ``max_ang``; the fingers are unchanged.
+
+    Args:
+        action: ``(9,)`` absolute target ``(pos, quat wxyz, fingers)``.
+        ee_pos, ee_quat: measured hand pose ``(3,)``, ``(4,)``.
+        max_lin: largest translation (m).
+        max_ang: largest rotation (rad).
+
+    Returns:
+        ``(9,)`` the clipped absolute target.
+    """
+    a = np.asarray(action, dtype=float)
+    q = a[3:7] / np.linalg.norm(a[3:7])
+    p, q = limit_step(
+        np.asarray(ee_pos, float), np.asarray(ee_quat, float), a[:3], q, max_lin, max_ang
+    )
+    return np.concatenate([p, q, a[7:9]])
 
 
 # -- grasp geometry shared by the experts (pure functions of the scene's state) ------------
@@ -438,30 +467,3 @@ class ScriptedExpert:
         else:
             hp2, hq2 = hp + j.axis * (q_cmd - q_now), hq
         return hp2 + rotate(hq2, op), quat_mul(hq2, oq), closed
-
-
-def rollout(scene: Scene, expert: ScriptedExpert, max_steps: int = 250) -> dict:
-    """Run one episode from the scene's current state; returns a summary dict.
-
-    Keys: ``success`` (bool), ``steps`` (int, control steps until success or the
-    budget), ``q`` (final joint coordinate), ``fault`` (bool), ``phase`` (last phase).
-    """
-    fault = False
-    steps = max_steps
-    for t in range(max_steps):
-        pos, quat, fingers = expert.act()
-        scene.apply_action(pos, quat, fingers)
-        if scene.step():
-            fault = True
-            steps = t + 1
-            break
-        if success(scene) and expert.phase == "done":
-            steps = t + 1
-            break
-    return dict(
-        success=bool(success(scene)) and not fault,
-        steps=steps,
-        q=scene.target_q(),
-        fault=fault,
-        phase=expert.phase,
-    )

@@ -51,7 +51,6 @@ from hiddenkin.experts.scripted import (
     open_goal,
     probe_front_depth,
     rot_follow,
-    success,
 )
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.scene import Scene
@@ -70,8 +69,6 @@ __all__ = [
     "TeacherLabel",
     "StateTeacher",
     "TEACHER_PHASES",
-    "clip_action",
-    "teacher_rollout",
 ]
 
 TEACHER_PHASES = ("done", "holding", "closing", "approach", "retreat", "pregrasp")
@@ -284,35 +281,6 @@ def _handle_geoms(scene: Scene, data: mujoco.MjData, margin: float = 0.03) -> np
     inside = np.all(np.abs(local) <= size + margin, axis=1)
     small = m.geom_rbound <= np.linalg.norm(size) + margin
     return on_part & inside & small
-
-
-def clip_action(
-    action: np.ndarray,
-    ee_pos: np.ndarray,
-    ee_quat: np.ndarray,
-    max_lin: float = 0.06,
-    max_ang: float = 0.2,
-) -> np.ndarray:
-    """Bound an absolute action to a delta of the measured hand pose.
-
-    The translation is clipped by norm to ``max_lin``, the rotation (axis-angle of
-    ``target * current^-1``) to ``max_ang``; the fingers are unchanged.
-
-    Args:
-        action: ``(9,)`` absolute target ``(pos, quat wxyz, fingers)``.
-        ee_pos, ee_quat: measured hand pose ``(3,)``, ``(4,)``.
-        max_lin: largest translation (m).
-        max_ang: largest rotation (rad).
-
-    Returns:
-        ``(9,)`` the clipped absolute target.
-    """
-    a = np.asarray(action, dtype=float)
-    q = a[3:7] / np.linalg.norm(a[3:7])
-    p, q = limit_step(
-        np.asarray(ee_pos, float), np.asarray(ee_quat, float), a[:3], q, max_lin, max_ang
-    )
-    return np.concatenate([p, q, a[7:9]])
 
 
 class StateTeacher:
@@ -613,54 +581,3 @@ class StateTeacher:
         lead = tp.lead_dist_robot.get(sc.robot.name, tp.lead_dist)
         step = min(lead, goal + 0.02 - q_now)
         return anchor + j.axis * step, anchor_q
-
-
-def teacher_rollout(
-    scene: Scene,
-    teacher: StateTeacher,
-    max_steps: int = 300,
-    clip: bool = True,
-    max_lin: float = 0.06,
-    max_ang: float = 0.2,
-) -> dict:
-    """Run the teacher from the scene's current state; returns a summary dict.
-
-    Args:
-        scene: the scene, at the episode's start state.
-        teacher: the teacher.
-        max_steps: control step budget.
-        clip: bound each action to a delta of the measured pose (:func:`clip_action`).
-        max_lin, max_ang: the bounds (m, rad).
-
-    Returns:
-        ``success`` (bool), ``steps`` (control steps until success in the ``done`` phase,
-        or the budget), ``q`` (final opening), ``fault`` (bool), ``phase`` (last phase),
-        ``phases`` (the phase of every step).
-    """
-    fault = False
-    steps = max_steps
-    phases: list[str] = []
-    lab = None
-    for t in range(max_steps):
-        lab = teacher.label(scene)
-        phases.append(lab.phase)
-        act = lab.action
-        if clip:
-            p, q = scene.robot.ee_pose(scene.data)
-            act = clip_action(act, p, q, max_lin, max_ang)
-        scene.apply_action(act[:3], act[3:7], act[7:9])
-        if scene.step():
-            fault = True
-            steps = t + 1
-            break
-        if success(scene) and scene.target_q() >= open_goal(scene, teacher.config):
-            steps = t + 1
-            break
-    return dict(
-        success=bool(success(scene)) and not fault,
-        steps=steps,
-        q=scene.target_q(),
-        fault=fault,
-        phase=phases[-1] if phases else "",
-        phases=phases,
-    )
