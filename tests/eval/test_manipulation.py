@@ -10,6 +10,7 @@ pytest.importorskip("rsl_rl")
 
 from hiddenkin.cli import main  # noqa: E402
 from hiddenkin.eval import manipulation as mt  # noqa: E402
+from hiddenkin.eval.manipulation_tables import collect_rows  # noqa: E402
 
 
 def _tiny_cfg(iterations=1):
@@ -86,7 +87,7 @@ def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
         str(out),
     ]
     assert main(args) == 0
-    recs = mt.collect_rows(out)
+    recs = collect_rows(out)
     assert {r["row"] for r in recs} == {"expert", "ours"}
     for r in recs:
         assert {
@@ -113,7 +114,7 @@ def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
     # a rerun finds everything written and runs nothing again
     n = len(recs)
     assert main(args) == 0
-    assert len(mt.collect_rows(out)) == n
+    assert len(collect_rows(out)) == n
 
 
 def test_learned_rows_check_their_checkpoint(tmp_path, tiny_policy):
@@ -152,7 +153,7 @@ def test_one_checkpoint_per_seed(tmp_path, tiny_policy, capsys):
     base += ["--limit", "1", "--robot", "gripper", "--steps", "4", "--out", str(out)]
     # two seeds, two trainings (here the same file twice): seed s runs the s-th
     assert main(base + ["--seeds", "2", "--checkpoint", f"ours={tiny_policy},{tiny_policy}"]) == 0
-    recs = mt.collect_rows(out)
+    recs = collect_rows(out)
     assert sorted({int(r["seed"]) for r in recs}) == [0, 1]
     # three paths for two seeds is a usage error naming the count
     bad = base + ["--seeds", "2", "--checkpoint", f"ours={tiny_policy},{tiny_policy},{tiny_policy}"]
@@ -167,7 +168,7 @@ def test_a_variant_row_is_another_training_of_a_learned_row(tmp_path, tiny_polic
     args = base + ["--methods", "ours,ours@ppo-dq"]
     args += ["--checkpoint", f"ours={tiny_policy}", "--checkpoint", f"ours@ppo-dq={tiny_policy}"]
     assert main(args) == 0
-    recs = mt.collect_rows(out)
+    recs = collect_rows(out)
     assert {r["row"] for r in recs} == {"ours", "ours@ppo-dq"}
     for r in recs:  # each episode's summed signals, the KL included
         assert set(r["returns"]) == {"info_gain", "kl", "dq"}
@@ -175,15 +176,9 @@ def test_a_variant_row_is_another_training_of_a_learned_row(tmp_path, tiny_polic
     md = (out / "table.md").read_text()
     assert "| Ours |" in md and "| Ours [ppo-dq] |" in md
     assert md.index("| Ours |") < md.index("| Ours [ppo-dq] |")
-    # a variant needs its own checkpoint; a variant of a scripted row, or a bad name, is refused
+    # a variant needs its own checkpoint
     assert main(base + ["--methods", "ours@x"]) == 2
     assert "--checkpoint ours@x=PATH" in capsys.readouterr().err
-    for bad in ("wang@x", "ours@a b", "ours@"):
-        with pytest.raises(ValueError, match="bad row"):
-            mt.check_row(bad)
-    with pytest.raises(ValueError, match="unknown method"):
-        mt.check_row("nope@x")
-    assert mt.label("nap-wo-post@long") == "NAP w/o post. [long]"
 
 
 def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
@@ -195,7 +190,7 @@ def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
     base += ["--methods", "ours,ours@true-joint", "--checkpoint", f"ours={tiny_policy}"]
     base += ["--checkpoint", f"ours@true-joint={tiny_policy}"]
     assert main(base + ["--prior", "ours@true-joint=oracle"]) == 0
-    recs = {r["row"]: r for r in mt.collect_rows(out)}
+    recs = {r["row"]: r for r in collect_rows(out)}
     assert recs["ours"]["prior"] == "learned" and recs["ours@true-joint"]["prior"] == "oracle"
     t = recs["ours@true-joint"]
     assert t["type_correct"] and t["axis_err_deg"] < 1e-3  # its belief is the true joint
@@ -203,67 +198,3 @@ def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
     assert "not a learned row of --methods" in capsys.readouterr().err
     assert main(base + ["--prior", "ours=nap"]) == 2
     assert "choose from uniform, geometric, learned, oracle" in capsys.readouterr().err
-
-
-def _door(score: dict, err: float) -> dict:
-    return {"kind": "door", "returns": score, "estimate": {}, "axis_err_deg": err}
-
-
-def test_reward_alignment_ranks_episodes_by_each_signal():
-    """40 door episodes: a high summed entropy drop goes with a good axis, the KL the
-    other way round, the opening not at all (it is constant)."""
-    recs = []
-    for i in range(40):
-        good = i >= 20
-        score = {"info_gain": float(i), "kl": float(-i), "dq": 0.0}
-        recs.append(_door(score, 2.0 if good else 40.0))
-    recs.append({**_door({"info_gain": 99.0}, 1.0), "kind": "drawer"})  # not a door
-    al = mt.reward_alignment(recs)
-    assert set(al) == {"info_gain", "kl"}  # a signal that is never nonzero says nothing
-    assert al["info_gain"]["episodes"] == 40
-    assert al["info_gain"]["low"] == 1.0 and al["info_gain"]["high"] == 0.0
-    assert al["kl"]["low"] == 0.0 and al["kl"]["high"] == 1.0
-    lo, hi = al["info_gain"]["low_ci"]
-    assert lo <= 1.0 <= hi
-    # a missing estimate (NaN axis error) counts as a bad one
-    recs = [_door({"info_gain": float(i)}, float("nan") if i > 30 else 1.0) for i in range(40)]
-    assert mt.reward_alignment(recs)["info_gain"]["high"] > 0.8
-    assert mt.reward_alignment(recs[:7]) == {}  # too few episodes
-    md = mt.alignment_markdown(mt.reward_alignment(recs))
-    assert "sum Delta H" in md and "| 40 |" in md
-
-
-def test_riddle_edit_breakdown_counts_per_edit():
-    from hiddenkin.assets.riddle import riddle_entries
-
-    es = riddle_entries()
-    slide = [e for e in es if e.edit == "door_slides"][:2]
-    hinge = next(e for e in es if e.edit == "drawer_hinges")
-
-    def rec(row, e, seed, ok, typed):
-        return {
-            "row": row,
-            "split": "riddle",
-            "object": e.name,
-            "seed": seed,
-            "success": ok,
-            "type_correct": typed,
-        }
-
-    recs = [
-        rec("ours", slide[0], 0, True, True),
-        rec("ours", slide[1], 0, False, True),
-        rec("ours", slide[0], 1, False, False),
-        rec("ours", slide[1], 1, False, False),
-        rec("ours", hinge, 0, True, True),
-        rec("partmanip", hinge, 0, False, True),
-        {"row": "ours", "split": "train", "object": "x", "seed": 0, "success": False},
-    ]
-    md = mt.riddle_edit_breakdown(recs)
-    lines = {ln.split(" |")[0].lstrip("| "): ln for ln in md.splitlines()}
-    # columns in table order (PartManip, then ours); door_slides: two objects, four
-    # episodes, one succeeded, two typed right, no PartManip episode
-    assert lines["door_slides (joint)"].endswith("| 2 | - | 25 / 50 |")
-    assert lines["drawer_hinges (joint)"].endswith("| 1 | 0 / 100 | 100 / 100 |")
-    assert "handle" not in md.split("\n", 2)[2]  # edits without episodes are left out
-    assert mt.riddle_edit_breakdown([r for r in recs if r["split"] == "train"]) is None

@@ -67,8 +67,11 @@ __all__ = [
     "split_objects",
     "jsonl_path",
     "read_jsonl",
+    "repair_jsonl",
+    "append_jsonl",
     "episode_metrics",
     "estimation_episode",
+    "estimate_json",
     "episode_seed",
     "part_moved",
     "row_name",
@@ -213,7 +216,7 @@ def read_jsonl(path: str | Path) -> list[dict]:
     return out
 
 
-def _repair(path: Path) -> None:
+def repair_jsonl(path: Path) -> None:
     """Drop a torn last line (a write interrupted mid-line) before appending."""
     if not path.exists():
         return
@@ -224,7 +227,8 @@ def _repair(path: Path) -> None:
             f.truncate(cut + 1 if cut >= 0 else 0)
 
 
-def _append(path: Path, record: dict) -> None:
+def append_jsonl(path: Path, record: dict) -> None:
+    """Append one record as a JSON line, flushed and fsynced."""
     with open(path, "a") as f:
         f.write(json.dumps(record) + "\n")
         f.flush()
@@ -254,7 +258,8 @@ def _step_errors(est: JointEstimate, ta: torch.Tensor, tp: torch.Tensor) -> tupl
     return ae, float(pivot_line_distance(est.axis, est.pivot, ta, tp)[0]) * 100.0
 
 
-def _est_json(est: JointEstimate) -> dict:
+def estimate_json(est: JointEstimate) -> dict:
+    """The record's ``estimate``: type name, type probabilities, axis and pivot."""
     return {
         "type": JointType(int(est.type[0])).name.lower(),
         "type_probs": [float(v) for v in est.type_probs[0]],
@@ -394,7 +399,7 @@ def estimation_episode(
         "seed": int(seed),
         "method": method.name,
         "true": {"type": JointType(jt).name.lower(), "axis": ja.tolist(), "pivot": jp.tolist()},
-        "estimate": _est_json(est),
+        "estimate": estimate_json(est),
         **m,
         "opening": None if math.isnan(ep.opening) else ep.opening,
         "moved": part_moved(jt, [info_q, *per["q"]]),
@@ -462,7 +467,7 @@ def run_estimation(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     path = jsonl_path(out, method_name, split, kind, seed, tracker)
-    _repair(path)
+    repair_jsonl(path)
     done = {r["object"] for r in read_jsonl(path)}
     todo = [i for i, o in enumerate(objs) if o.name not in done]
     total = len(objs)
@@ -477,7 +482,7 @@ def run_estimation(
         for i in todo:
             rec = estimation_episode(env, method, i, seed, source, tracker)
             rec.update(split=split, kind=kind, method=method_name, robot=robot)
-            _append(path, rec)
+            append_jsonl(path, rec)
             finished += 1
             if progress is not None:
                 progress(finished, total, rec)
