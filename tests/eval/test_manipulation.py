@@ -198,3 +198,28 @@ def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
     assert "not a learned row of --methods" in capsys.readouterr().err
     assert main(base + ["--prior", "ours=nap"]) == 2
     assert "choose from uniform, geometric, learned, oracle" in capsys.readouterr().err
+
+
+def test_every_record_names_its_row_and_old_files_read_back(tmp_path):
+    """The flow-following row runs the harness's ``ours`` but its records say
+    ``flow-following`` (a pooled JSONL no longer mixes it with the student); a file written
+    before, with ``"method": "ours"``, is still read, resumed and tabled by its folder."""
+    out = tmp_path / "manip"
+    args = ["eval", "manipulation", "--methods", "expert,flow-following", "--split"]
+    args += ["train_drawer", "--seeds", "1", "--limit", "1", "--robot", "gripper"]
+    args += ["--steps", "4", "--out", str(out)]
+    assert main(args) == 0
+    recs = collect_rows(out)
+    assert {(r["row"], r["method"]) for r in recs} == {
+        ("expert", "expert"),
+        ("flow-following", "flow-following"),
+    }
+    # the JSONL keeps the harness method's name, so an old output folder resumes
+    path = out / "episodes" / "flow-following" / "ours_train_drawer_s0.jsonl"
+    old = [{**json.loads(x), "method": "ours"} for x in path.read_text().splitlines()]
+    path.write_text("".join(json.dumps(r) + "\n" for r in old))
+    table = (out / "table.md").read_text()
+    assert main(args) == 0
+    assert path.read_text().count("\n") == len(old)  # nothing run again
+    assert {r["row"] for r in collect_rows(out)} == {"expert", "flow-following"}
+    assert (out / "table.md").read_text() == table

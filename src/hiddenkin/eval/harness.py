@@ -429,6 +429,7 @@ def run_estimation(
     objects: list | None = None,
     tracker: str = "sim",
     track_source: Callable[[], TrackSource] | None = None,
+    row: str | None = None,
 ) -> Path:
     """Run every object of a split through the env with one method; resume if possible.
 
@@ -448,6 +449,9 @@ def run_estimation(
         tracker: :data:`TRACKERS`; ``"sim"`` keeps the simulated point tracker.
         track_source: makes the :class:`TrackSource` of a tracker but ``"sim"`` (one per
             run, reused across its episodes).
+        row: the name the records carry as ``method`` (default ``method_name``; the
+            manipulation table's row, e.g. ``flow-following`` for the method ``ours``). The
+            JSONL file stays named by ``method_name``.
 
     Returns:
         The JSONL path (``<method>_<split>_<kind>_s<seed>.jsonl``, ``..._icp.jsonl``).
@@ -481,7 +485,7 @@ def run_estimation(
     try:
         for i in todo:
             rec = estimation_episode(env, method, i, seed, source, tracker)
-            rec.update(split=split, kind=kind, method=method_name, robot=robot)
+            rec.update(split=split, kind=kind, method=row or method_name, robot=robot)
             append_jsonl(path, rec)
             finished += 1
             if progress is not None:

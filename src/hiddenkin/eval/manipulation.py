@@ -10,8 +10,9 @@ Every row runs on the same objects, robot and step budget. The non-learned rows 
 through the estimation harness (:func:`hiddenkin.eval.harness.run_estimation`), the
 learned ones through :func:`run_learned` (``N`` environments of the learned policy's own
 wrapper at a time); both write the harness's episode records, one JSONL per (row, split,
-kind, seed) under ``OUT/episodes/ROW/``, flushed per episode and resumed when rerun. Each
-episode is seeded by its object's name and the evaluation seed alone.
+kind, seed) under ``OUT/episodes/ROW/``, flushed per episode and resumed when rerun. Every
+record names its row in ``method`` (``flow-following``, ``ours@ppo-dq``). Each episode is
+seeded by its object's name and the evaluation seed alone.
 
 :func:`run_manipulation` runs the grid (its jobs in worker processes,
 :func:`hiddenkin.eval.workers.run_jobs`; learned rows without a checkpoint trained first
@@ -72,7 +73,8 @@ def run_scripted(
     robot: str,
     steps: int,
 ) -> Path:
-    """One non-learned row on one (split, kind, seed) through the estimation harness."""
+    """One non-learned row on one (split, kind, seed) through the estimation harness; its
+    records carry the row's name as ``method``."""
     from hiddenkin.eval.harness import run_estimation
 
     return run_estimation(
@@ -84,6 +86,7 @@ def run_scripted(
         out_dir=Path(out) / "episodes" / row,
         robot=robot,
         steps=steps,
+        row=row,
     )
 
 

@@ -8,7 +8,8 @@
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
   student fine-tuned with the ``dq`` reward), always from ``--checkpoint METHOD@NAME=...``.
 
-A row's episode records are kept in ``OUT/episodes/ROW/``; the non-learned rows run an
+A row's episode records carry its name as ``method`` (``flow-following``,
+``ours@ppo-dq``) and are kept in ``OUT/episodes/ROW/``; the non-learned rows run an
 estimation-harness method (:func:`harness_method`: the flow-following row is the
 harness's ``ours``), the learned ones a student of their :func:`base_method`.
 """
