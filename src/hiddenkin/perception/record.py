@@ -250,6 +250,7 @@ def record_episode(
     """
     from hiddenkin.articulation.tracks import save_tracks
     from hiddenkin.envs.config import OpenPartConfig
+    from hiddenkin.envs.episode import env_steps, run_episode
     from hiddenkin.envs.task import OpenPartEnv
     from hiddenkin.experts.scripted import ScriptedExpert
     from hiddenkin.sim.tracking import TrackerConfig
@@ -273,30 +274,42 @@ def record_episode(
     cam = place_camera(scene, cfg, rng)
     out.mkdir(parents=True, exist_ok=True)
     qs, tracks, true_pose = [], [], None
-    frame, since, done_at = 0, 0, None
+    frame, since, done_at, held = 0, 0, None, False
+
+    def capture(obs: dict, q: float) -> None:
+        nonlocal frame, true_pose
+        rgb, raw, seg = cam.capture(scene.data, rng)
+        if true_pose is None:
+            true_pose = cam.pose()
+        mask = target_mask(seg, scene.model, scene.target_body_ids) if frame == 0 else None
+        write_frame(out, frame, rgb, raw, mask)
+        qs.append(float(q))
+        tracks.append(np.asarray(obs["tracks"], np.float32))
+        frame += 1
+
+    def observe(t: int, s) -> None:
+        """A frame every ``every`` steps from the grasp on, ``hold`` steps past done."""
+        nonlocal since, done_at, held
+        if s.fault:
+            return
+        if expert.phase in ("close", "open", "done"):
+            since += 1
+        if expert.phase == "done" and done_at is None:
+            done_at = t
+        held = done_at is not None and t > done_at + cfg.hold
+        if not held and since > 0 and since % cfg.every == 0:
+            capture(s.obs, s.q)
+
     try:
-        for t in range(cfg.steps + 1):
-            if t > 0:
-                p, q, f = expert.act()
-                obs, _, _, _, info = env.step(np.concatenate([p, q, f]))
-                if info["fault"]:
-                    break
-                if expert.phase in ("close", "open", "done"):
-                    since += 1
-                if expert.phase == "done" and done_at is None:
-                    done_at = t
-                if done_at is not None and t > done_at + cfg.hold:
-                    break
-                if since == 0 or since % cfg.every:
-                    continue
-            rgb, raw, seg = cam.capture(scene.data, rng)
-            if true_pose is None:
-                true_pose = cam.pose()
-            mask = target_mask(seg, scene.model, scene.target_body_ids) if frame == 0 else None
-            write_frame(out, frame, rgb, raw, mask)
-            qs.append(float(info["q"]))
-            tracks.append(np.asarray(obs["tracks"], np.float32))
-            frame += 1
+        capture(obs, info["q"])
+        run_episode(
+            env_steps(env),
+            lambda _obs: np.concatenate(expert.act()),
+            cfg.steps,
+            obs=obs,
+            stop=lambda _s: held,
+            observers=(observe,),
+        )
     finally:
         cam.close()
         env.close()
