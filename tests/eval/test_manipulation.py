@@ -133,10 +133,37 @@ def test_learned_rows_check_their_checkpoint(tmp_path, tiny_policy):
                 str(tmp_path),
                 "--limit",
                 "1",
+                "--robot",
+                "gripper",
             ]
         )
         == 2
-    )  # no checkpoint given for a learned row
+    )  # no checkpoint given for a learned row, and none committed for the gripper
+
+
+def test_recipe_rows_take_their_committed_checkpoints():
+    """A learned row named by its recipe runs the manifest's checkpoints, one per seed; a
+    diagnostic of it the same ones; a row without committed seeds says how to train it."""
+    from hiddenkin.eval.manipulation import _committed
+    from hiddenkin.eval.rows import base_method, check_row, diagnostic, label, recipe_of
+    from hiddenkin.learning.recipes import committed
+
+    have = committed("ours-ppo-dh")
+    if not have:
+        pytest.skip("not a source checkout (no results/manifest.json)")
+    spec = _committed("ours-ppo-dh", {}, 3, "franka")
+    assert spec.split(",") == [have[s] for s in range(3)]
+    assert _committed("ours-ppo-dh@zero-flow", {}, 3, "franka") == spec
+    assert _committed("ours@zero-flow", {"ours": "x.pt"}, 3, "franka") == "x.pt"
+    for row in ("ours-ppo-dh", "ours-pull@zero-flow", "ours@true-joint"):
+        check_row(row)
+        assert base_method(row) == "ours" and recipe_of(row) in ("ours-ppo-dh", "ours-pull", "ours")
+    assert diagnostic("ours-pull@zero-flow") == "zero-flow" and diagnostic("ours@ppo-dq") is None
+    assert label("ours-ppo-dh") == "Ours [ours-ppo-dh]" and label("ours@ppo-dq") == "Ours [ppo-dq]"
+    with pytest.raises(ValueError, match="hiddenkin train --recipe ours-sliders24"):
+        _committed("ours-sliders24", {}, 3, "franka")
+    with pytest.raises(ValueError, match="unknown method 'nope'"):
+        check_row("nope")
 
 
 def test_episode_seed_depends_on_the_object_and_seed_only():

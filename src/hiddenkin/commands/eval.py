@@ -173,8 +173,11 @@ def register(subparsers) -> None:
         "--methods",
         default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours",
         help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
-        "nap-wo-post, obs-flow, latent, ours; a learned row's other training as METHOD@NAME "
-        "(e.g. ours@ppo-dq, with --checkpoint ours@ppo-dq=PATH[,PATH...])",
+        "nap-wo-post, obs-flow, latent, ours, or any training recipe (hiddenkin recipes: "
+        "ours-ppo-dh, ours-pull, ...; a learned row runs its recipe's committed checkpoints, "
+        "one per seed); ROW@true-joint and ROW@zero-flow evaluate a learned row under a "
+        "diagnostic (every particle the true joint; the belief's inputs zeroed); another "
+        "training as METHOD@NAME with --checkpoint METHOD@NAME=PATH[,PATH...]",
     )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
     m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")

@@ -30,7 +30,14 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hiddenkin.eval.rows import LEARNED, base_method, check_row, harness_method, is_learned
+from hiddenkin.eval.rows import (
+    base_method,
+    check_row,
+    diagnostic,
+    harness_method,
+    is_learned,
+    recipe_of,
+)
 from hiddenkin.eval.workers import Progress, run_jobs
 
 __all__ = [
@@ -102,6 +109,7 @@ def run_learned(
     steps: int | None = None,
     objects: list | None = None,
     prior: str | None = None,
+    zero_flow: bool = False,
 ) -> Path:
     """One learned row on one (split, kind, seed): ``N`` episodes at a time.
 
@@ -110,7 +118,8 @@ def run_learned(
     policy acts deterministically (its Gaussian's mean); its own wrapper carries the
     belief, so the estimation fields are the belief's final estimate. ``prior`` replaces
     the checkpoint's ``BeliefSettings.prior`` (``"oracle"``: the true-joint diagnostic);
-    the records keep the one used.
+    the records keep the one used. ``zero_flow``: the zero-flow diagnostic
+    (``BeliefSettings.zero_flow``: the policy's belief inputs read zero).
     """
     import dataclasses
 
@@ -153,7 +162,12 @@ def run_learned(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
     # the KL between consecutive beliefs too: each episode's summed signals are recorded
-    belief = dataclasses.replace(cfg.belief, report_kl=True, prior=prior or cfg.belief.prior)
+    belief = dataclasses.replace(
+        cfg.belief,
+        report_kl=True,
+        prior=prior or cfg.belief.prior,
+        zero_flow=bool(zero_flow or cfg.belief.zero_flow),
+    )
     cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
     try:
@@ -225,7 +239,46 @@ def _manip_job(job: tuple) -> str:
     row, split, kind, seed, limit, out, robot, steps, ckpt, prior = job
     if not is_learned(row):
         return str(run_scripted(row, split, kind, seed, limit, out, robot, steps))
-    return str(run_learned(row, ckpt, split, kind, seed, limit, out, robot, steps, prior=prior))
+    zero = diagnostic(row) == "zero-flow"
+    return str(
+        run_learned(
+            row, ckpt, split, kind, seed, limit, out, robot, steps, prior=prior, zero_flow=zero
+        )
+    )
+
+
+def _distilled(row: str) -> bool:
+    """Whether a row's recipe is a DAgger one (``--train`` trains those; a PPO recipe's
+    row takes its committed checkpoints or ``--checkpoint``)."""
+    from hiddenkin.learning.recipes import get_recipe
+
+    r = recipe_of(row)
+    return r is not None and get_recipe(r).stage == "dagger"
+
+
+def _committed(row: str, given: dict[str, str], seeds: int, robot: str) -> str:
+    """The checkpoints of a learned row that ``--checkpoint`` does not name: a diagnostic's
+    those of its base row, else its recipe's committed ones (one per seed, from the
+    results manifest; they are Franka students), else, for ``ours``, the shipped one."""
+    from hiddenkin.learning.recipes import committed
+
+    base = row.partition("@")[0]
+    if diagnostic(row) and base in given:
+        return given[base]
+    recipe = recipe_of(row)
+    have = committed(recipe) if recipe and robot == "franka" else {}
+    if all(s in have for s in range(seeds)):
+        return ",".join(have[s] for s in range(seeds))
+    if base == "ours":
+        return "shipped"
+    if recipe is None:
+        raise ValueError(f"--checkpoint {row}=PATH is needed for the learned row {row!r}")
+    got = ", ".join(map(str, sorted(have))) or "none"
+    raise ValueError(
+        f"{row!r}: recipe {recipe} has committed Franka checkpoints for seeds {got}, not for "
+        f"all of 0..{seeds - 1}; train them (hiddenkin train --recipe {recipe} --seed N --out "
+        f"DIR) and pass --checkpoint {row}=PATH[,PATH...], or use --train DIR"
+    )
 
 
 def _check_priors(rows: list[str], priors: dict[str, str]) -> None:
@@ -290,17 +343,25 @@ def run_manipulation(
     checkpoints = dict(checkpoints or {})
     for r in rows:
         check_row(r)
-        if "@" in r and r not in checkpoints:
+        if "@" in r and r not in checkpoints and not (diagnostic(r) and recipe_of(r)):
             raise ValueError(f"--checkpoint {r}=PATH is needed for the variant row {r!r}")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     priors = dict(priors or {})
+    for r in rows:
+        if diagnostic(r) == "true-joint":
+            priors.setdefault(r, "oracle")
     _check_priors(rows, priors)
     t_train = 0.0
     if train_dir is not None:
         from hiddenkin.eval.students import train_students
 
-        todo = [(r, s) for r in rows if r in LEARNED and r not in checkpoints for s in range(seeds)]
+        todo = [
+            (r, s)
+            for r in rows
+            if is_learned(r) and "@" not in r and r not in checkpoints and _distilled(r)
+            for s in range(seeds)
+        ]
         t0 = time.perf_counter()
         trained = train_students(
             todo, train_dir, robot, train_preset, train_overrides, train_workers, stream
@@ -309,10 +370,8 @@ def run_manipulation(
         for r in {m for m, _ in todo}:
             checkpoints[r] = ",".join(trained[(r, s)] for s in range(seeds))
     for r in rows:
-        if r in LEARNED and r not in checkpoints:
-            if r != "ours":
-                raise ValueError(f"--checkpoint {r}=PATH is needed for the learned row {r!r}")
-            checkpoints[r] = "shipped"
+        if is_learned(r) and r not in checkpoints:
+            checkpoints[r] = _committed(r, checkpoints, seeds, robot)
     per_seed = _per_seed(checkpoints, seeds)
     parts = [p for s in splits for p in manip_parts(s)]
 

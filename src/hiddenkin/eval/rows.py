@@ -5,8 +5,14 @@
 - ``wang``, ``hsaur``, ``akm``: the baselines, each with its own controller;
 - ``partmanip``, ``nap-wo-post``, ``obs-flow``, ``latent``, ``ours``: the point-cloud
   student of each variant, from checkpoints (``ours`` defaults to the shipped one);
+- a training recipe's name (``ours-ppo-dh``, ``ours-pull``: ``hiddenkin recipes``): that
+  recipe's student, from its committed checkpoints (``results/manifest.json``, one per
+  seed) unless ``--checkpoint`` names others; the five learned rows are recipes too;
+- ``ROW@true-joint`` and ``ROW@zero-flow``, the diagnostics of a learned row or recipe
+  (:data:`DIAGNOSTICS`): its checkpoints with every particle the true joint, or with the
+  policy's belief inputs zeroed;
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
-  student fine-tuned with the ``dq`` reward), always from ``--checkpoint METHOD@NAME=...``.
+  student fine-tuned with the ``dq`` reward), from ``--checkpoint METHOD@NAME=...``.
 
 A row's episode records carry its name as ``method`` (``flow-following``,
 ``ours@ppo-dq``) and are kept in ``OUT/episodes/ROW/``; the non-learned rows run an
@@ -23,8 +29,11 @@ __all__ = [
     "LEARNED",
     "ROWS",
     "SCRIPTED",
+    "DIAGNOSTICS",
     "base_method",
     "check_row",
+    "diagnostic",
+    "recipe_of",
     "harness_method",
     "is_learned",
     "label",
@@ -55,22 +64,61 @@ LABELS = {
 }
 
 
+DIAGNOSTICS = {
+    "true-joint": "every particle the true joint from the first frame (the oracle prior)",
+    "zero-flow": "the policy's belief inputs zeroed (flow channels, motion at the hand)",
+}
+"""The diagnostics a learned row can be evaluated under, ``ROW@NAME``."""
+
+
+def _recipes() -> tuple[str, ...]:
+    from hiddenkin.learning.recipes import recipe_names
+
+    return recipe_names()
+
+
+def recipe_of(row: str) -> str | None:
+    """The training recipe a row's checkpoints come from when none is given: its name
+    before any ``@`` if that is a recipe (``ours@zero-flow``: ``ours``), else ``None``."""
+    base = row.partition("@")[0]
+    return base if base in _recipes() else None
+
+
+def diagnostic(row: str) -> str | None:
+    """The diagnostic a row runs under (:data:`DIAGNOSTICS`), or ``None``."""
+    variant = row.partition("@")[2]
+    return variant if variant in DIAGNOSTICS else None
+
+
 def check_row(row: str) -> None:
-    """Raise ``ValueError`` unless ``row`` is a row of the table or a learned row's
-    variant (``METHOD@NAME``, ``NAME`` of letters, digits, ``-``, ``_``, ``.``)."""
+    """Raise ``ValueError`` unless ``row`` is a row of the table, a recipe, or a learned
+    row's (or recipe's) variant (``BASE@NAME``, ``NAME`` of letters, digits, ``-``,
+    ``_``, ``.``)."""
     base, at, variant = row.partition("@")
-    if base not in ROWS:
-        raise ValueError(f"unknown method {row!r}; choose from {', '.join(ROWS)}")
-    if at and (base not in LEARNED or not re.fullmatch(r"[A-Za-z0-9._-]+", variant)):
+    if base not in ROWS and base not in _recipes():
+        raise ValueError(
+            f"unknown method {row!r}; choose from {', '.join(ROWS)} or a recipe "
+            f"({', '.join(r for r in _recipes() if r not in ROWS)})"
+        )
+    learned = base in LEARNED or base in _recipes()
+    if at and (not learned or not re.fullmatch(r"[A-Za-z0-9._-]+", variant)):
         raise ValueError(
             f"bad row {row!r}: a variant is LEARNED@NAME (NAME of letters, digits, '-', '_', "
-            f"'.'), LEARNED one of {', '.join(LEARNED)}"
+            f"'.'), LEARNED one of {', '.join(LEARNED)} or a recipe"
         )
 
 
 def base_method(row: str) -> str:
-    """The method of a row: ``ours@ppo-dq`` is an ``ours`` student (``ours`` itself)."""
-    return row.split("@", 1)[0]
+    """The method of a row: ``ours@ppo-dq`` and the recipe ``ours-ppo-dh`` are ``ours``
+    students (``ours`` itself)."""
+    base = row.split("@", 1)[0]
+    if base in ROWS:
+        return base
+    if base in _recipes():
+        from hiddenkin.learning.recipes import get_recipe
+
+        return str(get_recipe(base).config.get("method", "ours"))
+    return base
 
 
 def is_learned(row: str) -> bool:
@@ -86,7 +134,11 @@ def harness_method(row: str) -> str:
 
 
 def label(row: str) -> str:
-    """A row's name in the tables: ``Ours``, ``Ours [ppo-dq]``."""
+    """A row's name in the tables: ``Ours``, ``Ours [ppo-dq]``, ``Ours [ours-ppo-dh]``,
+    ``Ours [ours-pull@zero-flow]``."""
     base, _, variant = row.partition("@")
-    name = LABELS.get(base, base)
-    return f"{name} [{variant}]" if variant else name
+    if base in LABELS:
+        name = LABELS[base]
+        return f"{name} [{variant}]" if variant else name
+    name = LABELS.get(base_method(row), base)
+    return f"{name} [{row}]"

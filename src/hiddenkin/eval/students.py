@@ -1,6 +1,7 @@
 """Training the manipulation table's students: ``hiddenkin eval manipulation --train DIR``.
 
-One DAgger run per (learned row, evaluation seed) into ``DIR/METHOD_sSEED`` through
+One DAgger run per (learned row, evaluation seed), the row's recipe
+(:mod:`hiddenkin.learning.recipes`), into ``DIR/ROW_sSEED`` through
 :func:`hiddenkin.learning.runner.train_run` (a finished run is reused, a killed one
 resumed), ``workers`` at a time, each logging to its ``train.log``.
 """
@@ -19,13 +20,19 @@ __all__ = ["train_students"]
 def _train_job(job: tuple) -> tuple[str, str, float]:
     """Train (or resume, or reuse) one student run (a worker process's job); returns its
     ``policy.pt``, what was done and the seconds it took."""
-    from hiddenkin.learning.config import preset
+    from hiddenkin.learning.recipes import get_recipe, recipe_config
     from hiddenkin.learning.runner import train_run
 
-    method, seed, run, robot, preset_name, overrides = job
+    name, seed, run, robot, preset_name, overrides = job
     over = {k: dict(v) if isinstance(v, dict) else v for k, v in overrides.items()}
     over["env"] = {**over.get("env", {}), "robot": robot}
-    cfg = preset(preset_name, method=method, seed=seed, stage="dagger", **over)
+    recipe = get_recipe(name)
+    if recipe.stage != "dagger":
+        raise ValueError(
+            f"--train trains DAgger recipes; {name!r} fine-tunes {recipe.parent!r}: train it "
+            f"with hiddenkin train --recipe {name} and pass --checkpoint"
+        )
+    cfg = recipe_config(recipe, seed, preset_name=preset_name, overrides=over)
     os.makedirs(run, exist_ok=True)
     t0 = time.perf_counter()
     with open(os.path.join(run, "train.log"), "a") as log:
