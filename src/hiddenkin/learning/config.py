@@ -14,6 +14,10 @@ alone. Two presets:
   training.
 - ``paper``: the paper's sizes (P = 4000 points, K = 200 particles, 9-64-128-256 encoder),
   for a GPU.
+
+Length (about 630 lines): every field of a run is declared and documented here, once; the
+command line's flags, their help and the recipes' validation all derive from these
+dataclasses.
 """
 
 from __future__ import annotations
