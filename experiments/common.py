@@ -19,7 +19,8 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from hiddenkin.eval.manipulation import LEARNED, episode_seed
+from hiddenkin.eval.manipulation import episode_seed
+from hiddenkin.eval.rows import LEARNED
 from hiddenkin.learning.policy import shipped_policy_path
 from hiddenkin.learning.recipes import committed, get_recipe, recipe_names
 

@@ -118,25 +118,10 @@ def test_fit_end_to_end(tmp_path):
     """fit reads a DAgger run's buffer (the resumable checkpoint's format) and its policy."""
     pytest.importorskip("rsl_rl")
     from experiments.edge_handles.fit import fit
-    from hiddenkin.learning.config import preset
     from hiddenkin.learning.runner import DaggerRunner
+    from tests.eval.test_manipulation import _tiny_cfg
 
-    cfg = preset(
-        "cpu",
-        teacher="scripted",
-        env={
-            "robot": "gripper",
-            "num_envs": 2,
-            "num_points": 64,
-            "camera_size": 16,
-            "num_tracks": 32,
-            "episode_length": 10,
-            "max_objects": 2,
-        },
-        belief={"num_particles": 20},
-        network={"point_widths": (16, 32), "proprio_widths": (16,), "head_widths": (32,)},
-        dagger={"iterations": 1, "num_steps_per_env": 4, "buffer_size": 64, "batch_size": 8},
-    )
+    cfg = _tiny_cfg()
     runner = DaggerRunner(cfg, tmp_path / "run")
     try:
         runner.learn()

@@ -105,28 +105,7 @@ def test_recipe_flags_override_single_fields():
     assert d == b
 
 
-TINY = [
-    "--robot",
-    "gripper",
-    "--envs",
-    "2",
-    "--points",
-    "64",
-    "--particles",
-    "20",
-    "--max-objects",
-    "2",
-    "--episode-length",
-    "10",
-    "--steps-per-env",
-    "4",
-    "--updates",
-    "1",
-    "--save-interval",
-    "1",
-    "--teacher",
-    "scripted",
-]
+from .test_commands import TINY  # noqa: E402
 
 
 def test_resume_continues_to_the_target_it_was_started_with(tmp_path, capsys):
