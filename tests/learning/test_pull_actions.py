@@ -110,3 +110,36 @@ def test_a_pull_student_trains_loads_and_acts(tmp_path):
     assert float(td["proprio"][:, -6:].abs().max()) == 0.0
     assert float(td["points"][:, :, 6:].abs().max()) == 0.0
     env.close()
+
+
+def test_converged_fraction_starts_beliefs_at_the_jittered_true_joint():
+    """``converged_fraction``: those episodes' particles are all the true type, their axes
+    within a few degrees of the true one; 0 leaves the prior's sample as it was."""
+    import os
+
+    pytest.importorskip("rsl_rl")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    from hiddenkin.envs.layout import PRIVILEGED
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    from .test_wrapper_runner import tiny
+
+    base = tiny(belief={"num_particles": 20})
+    env = BeliefVecEnv(base, seed=0, teacher="scripted")
+    env.get_observations()
+    prior = env.belief.hypotheses
+    env.close()
+    env = BeliefVecEnv(tiny(belief={"num_particles": 20, "converged_fraction": 1.0}), seed=0)
+    env.get_observations()
+    h = env.belief.hypotheses
+    priv = env._raw["privileged"]
+    true_type = priv[:, PRIVILEGED.joint_type].argmax(1)
+    assert bool((h.types == torch.as_tensor(true_type)[:, None]).all())
+    cos = (h.axis * torch.as_tensor(priv[:, None, PRIVILEGED.axis], dtype=h.axis.dtype)).sum(-1)
+    assert float(cos.min()) > np.cos(np.radians(25))
+    assert not torch.equal(h.axis, prior.axis)
+    env.close()
+    with pytest.raises(ValueError, match="converged_fraction"):
+        tiny(belief={"converged_fraction": 1.5})

@@ -224,6 +224,21 @@ class BeliefSettings:
     moved, every frame counts, stalls included. A part that never moves keeps the prior."""
     threads: int = 1
     """Threads of the compiled belief kernels (the result does not depend on it)."""
+    converged_fraction: float = 0.0
+    """Share of the training episodes whose belief starts converged: every particle the
+    true joint (privileged) with its axis turned by about ``converged_axis_deg`` and its
+    pivot moved by about ``converged_pivot_m``, instead of the prior's sample. The student
+    then sees flows of every certainty, from the prior's to a converged belief's: on the
+    paper's objects the prior's flow agrees with the look, and a student that never saw a
+    flow the look does not predict learns to read the look alone (measured: with the
+    true joint's flow it opened no more ArticuRiddle joint edits than with its own). 0:
+    the prior always (the paper's)."""
+    converged_axis_deg: float = 5.0
+    """Standard deviation of a converged belief's axis about the true one (deg, per
+    component)."""
+    converged_pivot_m: float = 0.02
+    """Standard deviation of a converged belief's pivot about the true one (m, per
+    component)."""
     zero_flow: bool = False
     """Diagnostic, not a setting to train with: the policy reads zeros where the belief's
     flow channels (and, with ``DeltaActionConfig.pull``, the belief's motion at the hand)
@@ -246,6 +261,15 @@ class BeliefSettings:
         _count("BeliefSettings.num_particles", self.num_particles, 2)
         _count("BeliefSettings.threads", self.threads)
         _positive("BeliefSettings.motion_threshold", self.motion_threshold)
+        if not 0 <= self.converged_fraction <= 1:
+            raise ValueError(
+                f"BeliefSettings.converged_fraction must be in [0, 1], "
+                f"got {self.converged_fraction!r}"
+            )
+        for f in ("converged_axis_deg", "converged_pivot_m"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"BeliefSettings.{f} must be finite and >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from hiddenkin.articulation.belief import ArticulationBelief, BeliefConfig
 from hiddenkin.articulation.entropy import belief_kl
 from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.metrics import JointEstimate
+from hiddenkin.articulation.state import where_env
 from hiddenkin.envs.layout import PRIVILEGED
 from hiddenkin.envs.rewards import weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
@@ -397,22 +398,37 @@ class BeliefVecEnv(_RslVecEnv):
             handle_pos=torch.as_tensor(np.array(hp), dtype=_DT),
             handle_dir=torch.as_tensor(np.array(hd), dtype=_DT),
         )
-        return self.prior.sample(obs, self.config.belief.num_particles, self.generator)
+        sample = self.prior.sample(obs, self.config.belief.num_particles, self.generator)
+        b = self.config.belief
+        if b.converged_fraction > 0:
+            pick = torch.rand(len(rows), generator=self.generator) < b.converged_fraction
+            if bool(pick.any()):
+                true = self._true_joint(raw, rows, pts, jitter=True)
+                sample = where_env(pick[:, None], true, sample)
+        return sample
 
-    def _true_joint(self, raw: dict[str, np.ndarray], rows: np.ndarray, pts: np.ndarray):
+    def _true_joint(
+        self, raw: dict[str, np.ndarray], rows: np.ndarray, pts: np.ndarray, jitter: bool = False
+    ):
         """The oracle diagnostic's particles: ``K`` copies of each row's true joint (the
         privileged type, signed axis and pivot), the canonical pivot's reference the
-        centroid of the part points, as a prior's."""
-        k = self.config.belief.num_particles
+        centroid of the part points, as a prior's. ``jitter``: a converged belief's
+        instead (``BeliefSettings.converged_fraction``): each axis turned by about
+        ``converged_axis_deg``, each pivot moved by about ``converged_pivot_m``."""
+        b = self.config.belief
+        k = b.num_particles
         priv = torch.as_tensor(raw["privileged"][rows].astype(np.float64))
-        types = priv[:, PRIVILEGED.joint_type].argmax(1)[:, None].expand(-1, k)
+        types = priv[:, PRIVILEGED.joint_type].argmax(1)[:, None].expand(-1, k).contiguous()
         ref = torch.as_tensor(np.nanmean(pts, 1), dtype=_DT)
-        return Hypotheses.create(
-            types.contiguous(),
-            priv[:, None, PRIVILEGED.axis].expand(-1, k, -1).contiguous(),
-            priv[:, None, PRIVILEGED.pivot].expand(-1, k, -1).contiguous(),
-            ref,
-        )
+        axis = priv[:, None, PRIVILEGED.axis].expand(-1, k, -1).contiguous()
+        pivot = priv[:, None, PRIVILEGED.pivot].expand(-1, k, -1).contiguous()
+        if jitter:
+            g = self.generator
+            step = math.radians(b.converged_axis_deg)
+            axis = axis + step * torch.randn(axis.shape, generator=g, dtype=_DT)
+            axis = axis / axis.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            pivot = pivot + b.converged_pivot_m * torch.randn(pivot.shape, generator=g, dtype=_DT)
+        return Hypotheses.create(types, axis, pivot, ref)
 
     def _start(self, obs: dict[str, torch.Tensor], rows: np.ndarray) -> Any:
         """New episodes in ``rows``: prior samples, anchors, teacher restarts."""
