@@ -36,10 +36,14 @@ probabilities pass through resampling unchanged.
 
 Bad input: non-finite points count as not observed; an update with fewer than
 ``min_points`` correspondences, or with all points coincident, leaves that environment's
-belief unchanged and says so in :class:`UpdateInfo`. Zero motion is evidence (for "fixed")
-and is scored like any other motion: a caller that knows no force acted on the part (the
-hand is still reaching for the handle) should not feed those frames, since the likelihood
-does not see the action.
+belief unchanged and says so in :class:`UpdateInfo`. From tracks alone, zero motion is
+evidence (for "fixed") and is scored like any other motion: the likelihood does not see the
+action. An update given the interaction (grasp point, commanded and achieved hand
+displacement, whether the hand holds the part: :mod:`hiddenkin.articulation.pulls`) sees
+it: a pull the hand transmitted that moved nothing is evidence against every hypothesis
+that predicts motion along it (with a floor for a part that is locked or jammed), and a
+still part under no transmitted pull (the hand reaching, an open hand) is no evidence at
+all; a part that moves is scored exactly as from tracks alone.
 """
 
 from __future__ import annotations
@@ -98,10 +102,15 @@ class ArticulationBelief:
     def hypotheses(self) -> Hypotheses:
         return self._state.hypotheses
 
-    def update(self, points: Tensor | np.ndarray) -> UpdateInfo:
+    def update(self, points: Tensor | np.ndarray, interaction=None) -> UpdateInfo:
         """Fold in the current tracked-point positions ``(N, M, 3)`` (a tensor or NumPy array
-        of float32 / float64; NaN where unobserved)."""
-        new_state, info = update_belief(self._state, points, self.config, self.generator)
+        of float32 / float64; NaN where unobserved) and, optionally, what the hand did in
+        the step that led to them: an :class:`~hiddenkin.articulation.pulls.Interaction`
+        or the tuple ``(grasp (N, 3), commanded (N, 3), achieved (N, 3), holding (N,))``
+        (:mod:`hiddenkin.articulation.pulls`; without it the tracks alone are scored)."""
+        new_state, info = update_belief(
+            self._state, points, self.config, self.generator, interaction=interaction
+        )
         if new_state.hypotheses is not self._state.hypotheses:
             self.state = new_state
         else:  # nothing usable: the particles are unchanged, the readouts stay valid

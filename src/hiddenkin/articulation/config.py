@@ -14,7 +14,76 @@ from hiddenkin.articulation.backend import BACKENDS, Backend, check_update
 from hiddenkin.articulation.fit import OccamMode
 from hiddenkin.articulation.layout import TRIM_CHI2
 
-__all__ = ["BeliefConfig"]
+__all__ = ["BeliefConfig", "StillPullConfig"]
+
+
+@dataclass(frozen=True)
+class StillPullConfig:
+    """Settings of the evidence of a pull that moves nothing
+    (:mod:`hiddenkin.articulation.pulls`; the formula and the reasons: its docstring and
+    ``docs/still_pull.md``). Used only by updates that pass an
+    :class:`~hiddenkin.articulation.pulls.Interaction`.
+
+    Attributes:
+        floor: ``eps``, the probability that the part is locked or jammed, so that no pull
+            moves it whatever its joint: the still pulls of an episode together lower a
+            moving hypothesis by at most ``log eps`` against ``fixed``.
+        width: ``s``, how sharply a still pull speaks against a hypothesis as its motion
+            at the grasp point turns towards the pull: ``exp(-n q^2 / (2 s^2))`` is the
+            chance that a free joint stays still under ``n`` pulls whose share along its
+            motion is ``q`` (the cosine between the pull and the motion).
+        still_fraction: a pull moved nothing when the grasp point's achieved displacement
+            is at most this share of the commanded one.
+        min_command: shortest commanded displacement (m) that counts as a pull.
+        max_repeats: ``n`` saturates here: repeating one pull at one point says nothing
+            new once the hand's force has built up (it pulls no harder on the third step).
+        part_still: median displacement (m) of the tracked points from the first frame
+            below which, in an update with an interaction, the part has not moved: its
+            tracks are then no evidence of their own (a still pull speaks for them, and a
+            pull the hand did not transmit says nothing).
+        slots: ``B``, distinct still pulls remembered per environment; a pull within
+            ``merge_dist`` and ``merge_deg`` of a remembered one repeats it, and a new one
+            that finds no free slot repeats the remembered pull nearest in direction.
+        merge_dist: see ``slots`` (m).
+        merge_deg: see ``slots`` (deg).
+        tempering_ess: the ESS fraction that bounds each tempering level of an update that
+            folds in a still pull (``BeliefConfig.tempering_ess`` for tracks): a type whose
+            particles all predict motion along the pull is lowered in steps, with moves
+            between them, rather than at once, so its particles can reach the hypotheses
+            the pull leaves open before the type's mass is spent.
+        girdle_deg: spread (deg) of the births' prismatic axes about the great circle
+            orthogonal to a failed pull (a girdle on the sphere).
+    """
+
+    floor: float = 0.05
+    width: float = 0.5
+    still_fraction: float = 0.25
+    min_command: float = 0.005
+    max_repeats: int = 3
+    part_still: float = 0.005
+    slots: int = 16
+    merge_dist: float = 0.02
+    merge_deg: float = 15.0
+    tempering_ess: float = 0.8
+    girdle_deg: float = 10.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.floor < 1:
+            raise ValueError(f"StillPullConfig.floor must be in (0, 1), got {self.floor}")
+        for f in ("width", "min_command", "part_still", "merge_dist", "merge_deg", "girdle_deg"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"StillPullConfig.{f} must be finite and > 0, got {v}")
+        if not 0 <= self.still_fraction < 1:
+            raise ValueError(
+                f"StillPullConfig.still_fraction must be in [0, 1), got {self.still_fraction}"
+            )
+        if self.max_repeats < 1 or self.slots < 1:
+            raise ValueError("StillPullConfig.max_repeats and slots must be >= 1")
+        if not 0 < self.tempering_ess <= 1:
+            raise ValueError(
+                f"StillPullConfig.tempering_ess must be in (0, 1], got {self.tempering_ess}"
+            )
 
 
 @dataclass(frozen=True)
@@ -104,6 +173,8 @@ class BeliefConfig:
         threads: with the fused backend, update the environments of a batch on this many
             threads (Numba's, capped at its ``NUMBA_NUM_THREADS``); the result does not
             depend on it. 1 keeps the update on the calling thread.
+        pull: the evidence of a pull that moves nothing (:class:`StillPullConfig`), read
+            only by updates given an interaction (the anchored mode).
     """
 
     mode: Literal["anchored", "pairs"] = "anchored"
@@ -135,8 +206,11 @@ class BeliefConfig:
     hold_min: float = 0.01
     backend: Backend = "auto"
     threads: int = 1
+    pull: StillPullConfig = StillPullConfig()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.pull, StillPullConfig):
+            raise ValueError("BeliefConfig.pull must be a StillPullConfig")
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
         if self.backend not in BACKENDS:

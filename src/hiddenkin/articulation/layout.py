@@ -23,6 +23,8 @@ __all__ = [
     "OCCAM_CODES",
     "STATS_WIDTH",
     "PARAMS_WIDTH",
+    "PULL_PARAMS_WIDTH",
+    "BIRTH_LOGLIK",
 ]
 
 # --- shared constants --------------------------------------------------------------------
@@ -61,6 +63,17 @@ P_WIDE = 10  # proposal_wide
 P_WIDE_PIVOT = 11  # proposal_wide_pivot (m)
 P_PIVOT_REACH = 12  # pivot_reach (m); 0 = no far-pivot prior
 PARAMS_WIDTH = 13
+
+# --- the still-pull settings the update kernels receive (``pparams``, float64) -------------
+
+PULL_FLOOR = 0  # StillPullConfig.floor (eps)
+PULL_WIDTH = 1  # StillPullConfig.width (s)
+PULL_GIRDLE = 2  # girdle spread of the births' axes (rad)
+PULL_PARAMS_WIDTH = 3
+
+BIRTH_LOGLIK = math.log(0.5)
+"""A particle whose still-pull log-likelihood is at most this (the pulls halve its
+likelihood or worse) is contradicted: a still-pull update may redraw it (a birth)."""
 
 # --- the update kernel's outputs (a tuple) ------------------------------------------------
 # the trimmed fit (as trimmed_stats_kernel returns it), the usability test, then the belief

@@ -16,9 +16,19 @@ from torch import Tensor
 from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, RigidFit, screw_from_rigid
 from hiddenkin.articulation.joints import Hypotheses, JointType, dot3
+from hiddenkin.articulation.pulls import PullProposal, contradicted, orthogonal, pull_sample
 from hiddenkin.articulation.scoring import TwoFrameScorer
 
-__all__ = ["kappa", "Proposal", "data_proposal", "data_log_q", "mh_moves", "jitter"]
+__all__ = [
+    "kappa",
+    "Proposal",
+    "data_proposal",
+    "data_log_q",
+    "mh_moves",
+    "pull_mh_moves",
+    "pull_births",
+    "jitter",
+]
 
 _F64 = torch.float64
 
@@ -246,6 +256,95 @@ def mh_moves(
             comps = torch.where(acc[..., None], c_dd, comps)
             ll = torch.where(acc, ll_dd, ll)
             acc_dd += acc
+    nm = moving.sum(-1).clamp_min(1).to(_F64) * max(sweeps, 1)
+    dt = h.axis.dtype
+    new = h.replace(axis=axis.to(dt), pivot=pivot.to(dt))
+    return new, comps, acc_rw.sum(-1) / nm, acc_dd.sum(-1) / nm
+
+
+def _birth(types, axis, pivot, comps, ll, target, score, prop, gen, u_log):
+    """One birth attempt per particle (:mod:`hiddenkin.articulation.pulls`): a prismatic
+    particle the pulls contradict takes an axis orthogonal to every failed pull with
+    probability ``min(1, pi(new) / pi(old))``; returns the new axis, ``comps``, target
+    and the ``(N, K)`` births."""
+    u_dd = pull_sample(types, axis, prop, gen)
+    c_dd = score(types, u_dd, pivot)
+    ll_dd = target(c_dd)
+    ok = contradicted(types, axis, pivot, prop) & orthogonal(types, u_dd, pivot, prop)
+    acc = ok & (u_log < ll_dd - ll)
+    axis = torch.where(acc[..., None], u_dd, axis)
+    comps = torch.where(acc[..., None], c_dd, comps)
+    ll = torch.where(acc, ll_dd, ll)
+    return axis, comps, ll, acc
+
+
+def pull_births(
+    h: Hypotheses,
+    comps: Tensor,
+    score: TwoFrameScorer,
+    prop: PullProposal,
+    gen: torch.Generator,
+    sweeps: int,
+) -> tuple[Hypotheses, Tensor]:
+    """The births of a still-pull update before its re-weighting: under the target before
+    the pull (``beta = 0``, ``comps[..., 0]``), ``sweeps`` birth attempts per contradicted
+    prismatic particle (:mod:`hiddenkin.articulation.pulls`)."""
+    axis, pivot = h.axis.to(_F64), h.pivot.to(_F64)
+    need = score.need_prev
+    score.need_prev = True
+
+    def target(c: Tensor) -> Tensor:
+        return c[..., 0]
+
+    ll = target(comps)
+    for _ in range(sweeps):
+        u = torch.rand(ll.shape, generator=gen, dtype=_F64, device=ll.device).log()
+        axis, comps, ll, _ = _birth(h.types, axis, pivot, comps, ll, target, score, prop, gen, u)
+    score.need_prev = need
+    return h.replace(axis=axis.to(h.axis.dtype)), comps
+
+
+def pull_mh_moves(
+    h: Hypotheses,
+    comps: Tensor,
+    score: TwoFrameScorer,
+    beta: Tensor,
+    prop: PullProposal,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
+    sweeps: int,
+) -> tuple[Hypotheses, Tensor, Tensor, Tensor]:
+    """The moves of a still-pull update (:mod:`hiddenkin.articulation.pulls`): the random
+    walk where a frame has been scored (``prop.walk``), then a birth for every prismatic
+    particle the pulls contradict. Target, ``comps`` and returns as :func:`mh_moves` (the
+    second rate counts births)."""
+    types = h.types
+    axis, pivot = h.axis.to(_F64), h.pivot.to(_F64)
+    ref = h.reference.to(_F64)[:, None]
+    moving = types != JointType.FIXED
+    walk = moving & prop.walk[:, None]
+    acc_rw = torch.zeros(types.shape, dtype=_F64, device=types.device)
+    acc_dd = torch.zeros_like(acc_rw)
+    b = beta[:, None]
+
+    def target(c: Tensor) -> Tensor:
+        return (1 - b) * c[..., 0] + b * c[..., 1]
+
+    ll = target(comps)
+    for _ in range(sweeps):
+        u = torch.rand((2, *ll.shape), generator=gen, dtype=_F64, device=ll.device).log()
+        if bool(walk.any()):
+            u_rw, p_rw, log_ratio = _random_walk(types, axis, pivot, ref, cfg, gen)
+            c_rw = score(types, u_rw, p_rw)
+            ll_rw = target(c_rw)
+            acc = walk & (u[0] < ll_rw - ll + log_ratio)
+            axis = torch.where(acc[..., None], u_rw, axis)
+            pivot = torch.where(acc[..., None], p_rw, pivot)
+            comps = torch.where(acc[..., None], c_rw, comps)
+            ll = torch.where(acc, ll_rw, ll)
+            acc_rw += acc
+        axis, comps, ll, acc = _birth(types, axis, pivot, comps, ll, target, score, prop, gen, u[1])
+        acc_dd += acc
     nm = moving.sum(-1).clamp_min(1).to(_F64) * max(sweeps, 1)
     dt = h.axis.dtype
     new = h.replace(axis=axis.to(dt), pivot=pivot.to(dt))

@@ -9,8 +9,9 @@ from torch import Tensor
 
 from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, log_likelihood
+from hiddenkin.articulation.pulls import PullRecord, pull_log_likelihood
 
-__all__ = ["ClosedFormScorer", "TwoFrameScorer"]
+__all__ = ["ClosedFormScorer", "TwoFrameScorer", "PullScorer", "zero_scorer"]
 
 
 class ClosedFormScorer:
@@ -69,3 +70,24 @@ class TwoFrameScorer:
         ln = self.new(types, axis, pivot)
         lp = self.prev(types, axis, pivot) if self.need_prev else torch.zeros_like(ln)
         return torch.stack([lp, ln], -1)
+
+
+def zero_scorer(types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+    """The tracks' log-likelihood before any frame was scored: exactly 0 for every
+    particle."""
+    return torch.zeros(types.shape, dtype=torch.float64, device=types.device)
+
+
+class PullScorer:
+    """A scorer plus the log-likelihood of a record of still pulls
+    (:func:`hiddenkin.articulation.pulls.pull_log_likelihood`): the whole target of an
+    update once a pull that moved nothing is remembered."""
+
+    def __init__(self, base, record: PullRecord, cfg: BeliefConfig) -> None:
+        self.base, self.record, self.cfg = base, record, cfg
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ll = pull_log_likelihood(
+            self.record, types, axis, pivot, self.cfg.pull, self.cfg.opening_only
+        )
+        return self.base(types, axis, pivot) + ll

@@ -16,6 +16,7 @@ from torch import Tensor
 from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, RigidFit
 from hiddenkin.articulation.joints import Hypotheses
+from hiddenkin.articulation.pulls import PullRecord
 
 __all__ = [
     "BeliefState",
@@ -46,6 +47,10 @@ class BeliefState:
             the first motion (``loglik`` is then 0 everywhere).
         peak: ``(N,)`` float64 largest motion from the anchor of a frame the belief has
             used (median point displacement, m; ``BeliefConfig.hold_fraction``).
+        pulls: the still pulls remembered (a ``PullRecord`` of
+            :mod:`hiddenkin.articulation.pulls`), whose log-likelihood ``loglik``
+            includes; None before the first (and always for updates without an
+            interaction).
     """
 
     hypotheses: Hypotheses
@@ -55,6 +60,7 @@ class BeliefState:
     steps: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.int64))
     scored: tuple[MotionStats, Tensor, Tensor] | None = None
     peak: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=_F64))
+    pulls: PullRecord | None = None
 
 
 @dataclass(frozen=True)
@@ -75,6 +81,8 @@ class UpdateInfo:
         points_used: ``(N,)`` int64 correspondences this update scored (0 where skipped).
         frames_used: ``(N,)`` int64 updates that have changed the belief so far, this one
             included (0: the belief is still the prior).
+        still_pull: ``(N,)`` bool, a pull that moved nothing was folded in (None for an
+            update without an interaction).
     """
 
     skipped: Tensor
@@ -88,6 +96,7 @@ class UpdateInfo:
     rigid: RigidFit | None = None
     points_used: Tensor | None = None
     frames_used: Tensor | None = None
+    still_pull: Tensor | None = None
 
 
 def init_belief(hypotheses: Hypotheses) -> BeliefState:
@@ -132,6 +141,7 @@ def next_state(
         steps=state.steps + usable.to(torch.int64),
         scored=scored,
         peak=state.peak,
+        pulls=state.pulls,
     )
     reason = ""
     if not bool(usable.any()):
@@ -236,8 +246,11 @@ def reset_rows(
     peak = state.peak
     if peak.numel() == n:
         peak = torch.where(rows, torch.zeros_like(peak), peak)
+    pulls = state.pulls
+    if pulls is not None:  # the new episodes remember no pull
+        pulls = PullRecord.empty(n, pulls.weights.shape[1], pulls.weights.device).where(rows, pulls)
     if state.anchor is None:
-        return replace(state, hypotheses=new_h, loglik=loglik, steps=steps, peak=peak)
+        return replace(state, hypotheses=new_h, loglik=loglik, steps=steps, peak=peak, pulls=pulls)
     if anchor.shape != state.anchor.shape:
         raise ValueError(
             f"anchor must be {tuple(state.anchor.shape)} like the first observation, "
@@ -250,7 +263,7 @@ def reset_rows(
     scored = state.scored
     if scored is not None:
         scored = _where_scored(rows, _no_motion(new_anchor), scored)
-    return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored, peak)
+    return BeliefState(new_h, loglik, new_anchor, new_prev, steps, scored, peak, pulls)
 
 
 def where_env(sel: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:
@@ -276,6 +289,12 @@ def _where_state(sel: Tensor, a: BeliefState, b: BeliefState) -> BeliefState:
     if a.scored is not None or b.scored is not None:  # a frame scored on one side at least
         no = _no_motion(b.anchor)
         scored = _where_scored(sel, a.scored or no, b.scored or no)
+    pulls = None
+    if a.pulls is not None or b.pulls is not None:
+        ref = a.pulls if a.pulls is not None else b.pulls
+        none = PullRecord.empty(sel.shape[0], ref.weights.shape[1], ref.weights.device)
+        pa = a.pulls if a.pulls is not None else none
+        pulls = pa.where(sel, b.pulls if b.pulls is not None else none)
     return BeliefState(
         hypotheses=where_env(s1, a.hypotheses, b.hypotheses),
         loglik=torch.where(s1, a.loglik, b.loglik),
@@ -284,6 +303,7 @@ def _where_state(sel: Tensor, a: BeliefState, b: BeliefState) -> BeliefState:
         steps=torch.where(sel, a.steps, b.steps),
         scored=scored,
         peak=torch.where(sel, a.peak, b.peak),
+        pulls=pulls,
     )
 
 

@@ -14,17 +14,31 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from hiddenkin.articulation.backend import use_fused_update
+from hiddenkin.articulation.backend import use_fused, use_fused_update
 from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, RigidFit, trimmed_stats
 from hiddenkin.articulation.inputs import as_real_tensor
-from hiddenkin.articulation.moves import data_proposal, jitter, mh_moves
+from hiddenkin.articulation.moves import (
+    data_proposal,
+    jitter,
+    mh_moves,
+    pull_births,
+    pull_mh_moves,
+)
+from hiddenkin.articulation.pulls import (
+    Interaction,
+    PullRecord,
+    as_interaction,
+    pull_frames,
+    pull_proposal,
+    record_pulls,
+)
 from hiddenkin.articulation.resampling import (
     effective_sample_size,
     stratified_resample,
     tempering_step,
 )
-from hiddenkin.articulation.scoring import ClosedFormScorer, TwoFrameScorer
+from hiddenkin.articulation.scoring import ClosedFormScorer, PullScorer, TwoFrameScorer, zero_scorer
 from hiddenkin.articulation.state import (
     BeliefState,
     UpdateInfo,
@@ -32,9 +46,9 @@ from hiddenkin.articulation.state import (
     next_state,
     where_env,
 )
-from hiddenkin.articulation.update_fused import fused_anchored_update
+from hiddenkin.articulation.update_fused import fused_anchored_update, fused_pull_update
 
-__all__ = ["update_belief"]
+__all__ = ["update_belief", "pull_update"]
 
 _F64 = torch.float64
 
@@ -60,12 +74,16 @@ def update_belief(
     generator: torch.Generator,
     *,
     scorer: type = ClosedFormScorer,
+    interaction: Interaction | tuple | None = None,
 ) -> tuple[BeliefState, UpdateInfo]:
     """One Bayes-filter step from the current positions of the tracked points.
 
     The first call only records the anchor frame. Later calls score the motion (from the
     anchor, or from the previous frame in ``"pairs"`` mode), re-weight, resample if the ESS
-    is low, and move the particles.
+    is low, and move the particles. With an ``interaction`` (what the hand did in the step
+    that led to this frame), a pull the hand transmitted that moved nothing is evidence
+    too, and a still part under no transmitted pull is none
+    (:mod:`hiddenkin.articulation.pulls`); without one, exactly the tracks are scored.
 
     Args:
         state: the belief.
@@ -76,15 +94,21 @@ def update_belief(
         generator: randomness (same seed, same result).
         scorer: the likelihood implementation (the closed form; a reference exists for
             testing and benchmarking).
+        interaction: an :class:`~hiddenkin.articulation.pulls.Interaction` (or the tuple
+            ``(grasp (N, 3), commanded (N, 3), achieved (N, 3), holding (N,))``, NumPy or
+            torch), anchored mode only; ``None`` scores the tracks alone.
 
     Returns:
         The new state and diagnostics.
 
     Raises:
         TypeError: ``points`` is not a tensor or array of a real floating dtype.
-        ValueError: ``points`` has the wrong shape.
+        ValueError: ``points`` or ``interaction`` has the wrong shape, or an interaction
+            is given in ``"pairs"`` mode.
     """
     points = _check_points(points, state)
+    if interaction is not None:
+        return _update_interaction(state, points, config, generator, scorer, interaction)
     new_state, info = _update(state, points, config, generator, scorer)
     new_state, info = hold_frames(state, new_state, info, points, config)
     used = ~info.skipped
@@ -202,21 +226,30 @@ def _anchored_update(
     """Re-weight from the last scored frame to the new one, tempering adaptively when the
     step would collapse the weights, with resampling and MH moves at every level."""
     h = state.hypotheses
-    n, k = h.types.shape
+    k = h.types.shape[1]
     if state.scored is None:
         # No frame scored yet: every particle's previous log-likelihood is exactly 0.
-        def score_prev(types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
-            return torch.zeros(types.shape, dtype=_F64, device=types.device)
+        score_prev = zero_scorer
     else:
         p_stats, p_sigma, p_in = state.scored
         score_prev = scorer_cls(x, state.previous, p_in, p_stats, p_sigma, cfg)
+    if state.pulls is not None:  # remembered still pulls are part of both targets
+        score_prev = PullScorer(score_prev, state.pulls, cfg)
+        score_new = PullScorer(score_new, state.pulls, cfg)
     score = TwoFrameScorer(score_prev, score_new)
     comps = torch.stack([state.loglik, score_new(h.types, h.axis, h.pivot)], -1)
     prop = data_proposal(rf, stats, h.reference)
+    return _tempered(h, comps, score, prop, cfg, gen, cfg.tempering_ess * k, mh_moves)
+
+
+def _tempered(h, comps, score, prop, cfg: BeliefConfig, gen, temper_ess: float, moves):
+    """The tempering loop of an anchored update: ``comps`` ``(N, K, 2)`` holds each
+    particle's target before and after; levels as far as ``temper_ess`` allows, resampling
+    and ``moves`` (:func:`mh_moves` or :func:`pull_mh_moves`) between them."""
+    n, k = h.types.shape
     beta = torch.zeros(n, dtype=_F64, device=h.types.device)
     lw = h.log_weights.to(_F64)
     target_ess = cfg.ess_threshold * k
-    temper_ess = cfg.tempering_ess * k
     first_ess = None
     resampled = torch.zeros(n, dtype=torch.bool, device=beta.device)
     acc_rw = torch.zeros_like(beta)
@@ -247,8 +280,130 @@ def _anchored_update(
             resampled |= do_res
         score.need_prev = bool((beta < 1).any())
         sweeps = cfg.mh_sweeps_resampled if bool(do_res.any()) else cfg.mh_sweeps
-        h, comps, a_rw, a_dd = mh_moves(h, comps, score, beta, prop, cfg, gen, sweeps)
+        h, comps, a_rw, a_dd = moves(h, comps, score, beta, prop, cfg, gen, sweeps)
         acc_rw, acc_dd = a_rw, a_dd
         if bool((beta >= 1).all()):
             break
     return h, comps[..., 1], first_ess, resampled, acc_rw, acc_dd
+
+
+def pull_update(
+    state: BeliefState,
+    record: PullRecord,
+    active: Tensor,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
+    scorer: type = ClosedFormScorer,
+) -> tuple[BeliefState, UpdateInfo]:
+    """Fold the still pulls of ``record`` (which replaces ``state.pulls``) into the
+    environments ``active`` ``(N,)`` (:mod:`hiddenkin.articulation.pulls`): re-weight by
+    the change of their log-likelihood in tempered steps, resample and move (the random
+    walk where a frame was scored, prismatic axes orthogonal to the pulls). The tracks'
+    part of the target is the frame scored last. The other environments pass through.
+
+    Returns:
+        The new state (its ``pulls`` is ``record``) and diagnostics.
+    """
+    h = state.hypotheses
+    n, k = h.types.shape
+    dev = h.types.device
+    if use_fused(cfg.backend, h.axis) and scorer is ClosedFormScorer:
+        return fused_pull_update(state, record, active, cfg, gen)
+    if state.scored is None:
+        base = zero_scorer
+        walk = torch.zeros(n, dtype=torch.bool, device=dev)
+    else:
+        p_stats, p_sigma, p_in = state.scored
+        base = scorer(state.anchor, state.previous, p_in, p_stats, p_sigma, cfg)
+        walk = p_stats.m > 0
+    score_prev = PullScorer(base, state.pulls, cfg) if state.pulls is not None else base
+    score_new = PullScorer(base, record, cfg)
+    score = TwoFrameScorer(score_prev, score_new)
+    comps = torch.stack([state.loglik, score_new(h.types, h.axis, h.pivot)], -1)
+    prop = pull_proposal(record, walk, cfg.pull, cfg.opening_only)
+    h1, comps = pull_births(h, comps, score, prop, gen, cfg.mh_sweeps_resampled)
+    temper = cfg.pull.tempering_ess * k
+    h2, ll2, ess, resampled, acc_rw, acc_dd = _tempered(
+        h1, comps, score, prop, cfg, gen, temper, pull_mh_moves
+    )
+    sel = active[:, None]
+    new_state = replace(
+        state,
+        hypotheses=where_env(sel, h2, h),
+        loglik=torch.where(sel, ll2, state.loglik),
+        steps=state.steps + active.to(torch.int64),
+        pulls=record,
+    )
+    zeros = torch.zeros(n, dtype=_F64, device=dev)
+    info = UpdateInfo(
+        ~active,
+        "" if bool(active.any()) else "no new still pull",
+        ess,
+        resampled & active,
+        zeros,
+        zeros,
+        torch.where(active, acc_rw, zeros),
+        torch.where(active, acc_dd, zeros),
+    )
+    return new_state, info
+
+
+def _median_motion(points: Tensor, anchor: Tensor) -> Tensor:
+    """``(N,)`` median displacement of the tracked points from the anchor (NaN where no
+    point is seen)."""
+    d = torch.linalg.vector_norm(points.to(_F64) - anchor.to(_F64), dim=-1)
+    return torch.nanmedian(torch.where(torch.isfinite(d), d, torch.nan), dim=-1).values
+
+
+def _update_interaction(
+    state: BeliefState,
+    points: Tensor,
+    config: BeliefConfig,
+    generator: torch.Generator,
+    scorer: type,
+    interaction,
+) -> tuple[BeliefState, UpdateInfo]:
+    """:func:`update_belief` with an interaction (:mod:`hiddenkin.articulation.pulls`):
+    the tracks where they are evidence, then the still pulls."""
+    if config.mode != "anchored":
+        raise ValueError("an interaction is folded in by the anchored mode only")
+    h = state.hypotheses
+    n = h.num_envs
+    inter = as_interaction(interaction, n, h.types.device)
+    if state.anchor is None:  # the anchor frame: nothing moved or was pulled before it
+        new_state, info = update_belief(state, points, config, generator, scorer=scorer)
+        return new_state, replace(info, still_pull=torch.zeros_like(info.skipped))
+    pc = config.pull
+    pulled, still = pull_frames(inter, pc)
+    peak = state.peak if state.peak.numel() == n else torch.zeros(n, dtype=_F64)
+    moved = (_median_motion(points, state.anchor) >= pc.part_still) | (peak >= pc.part_still)
+    evidence = moved | (pulled & ~still)
+    if not bool(evidence.all()):  # a still part without a transmitted pull says nothing
+        points = torch.where(evidence[:, None, None], points, torch.nan)
+    new_state, info = update_belief(state, points, config, generator, scorer=scorer)
+    record, changed = record_pulls(state.pulls, inter, pc)
+    if bool(changed.any()):
+        new_state, p_info = pull_update(new_state, record, changed, config, generator, scorer)
+        info = _merge_info(info, p_info, changed, new_state.steps)
+    if bool(info.skipped.all()) and not bool(evidence.any()):
+        info = replace(
+            info,
+            reason="the part has not moved and no transmitted pull failed to move it: no evidence",
+        )
+    return new_state, replace(info, still_pull=changed)
+
+
+def _merge_info(info: UpdateInfo, p: UpdateInfo, sel: Tensor, steps: Tensor) -> UpdateInfo:
+    """The diagnostics of a tracks update and a still-pull update of the same step: the
+    pull update's where it ran (``sel``)."""
+    skipped = info.skipped & ~sel
+    return replace(
+        info,
+        skipped=skipped,
+        reason=info.reason if bool(skipped.all()) else "",
+        ess=torch.where(sel & info.skipped, p.ess, info.ess),
+        resampled=info.resampled | p.resampled,
+        accept_rw=torch.where(sel & info.skipped, p.accept_rw, info.accept_rw),
+        accept_data=torch.where(sel & info.skipped, p.accept_data, info.accept_data),
+        frames_used=steps,
+    )

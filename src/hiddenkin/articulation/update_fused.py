@@ -18,11 +18,17 @@ from hiddenkin.articulation.backend import to_numpy
 from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import RigidFit, pack_stats, unpack_stats
 from hiddenkin.articulation.joints import Hypotheses
-from hiddenkin.articulation.layout import OCCAM_CODES, PARAMS_WIDTH, STATS_WIDTH
+from hiddenkin.articulation.layout import (
+    OCCAM_CODES,
+    PARAMS_WIDTH,
+    PULL_PARAMS_WIDTH,
+    STATS_WIDTH,
+)
 from hiddenkin.articulation.moves import kappa
+from hiddenkin.articulation.pulls import PullRecord
 from hiddenkin.articulation.state import BeliefState, UpdateInfo, next_state
 
-__all__ = ["fused_anchored_update"]
+__all__ = ["fused_anchored_update", "fused_pull_update"]
 
 
 @functools.lru_cache(maxsize=64)
@@ -49,6 +55,55 @@ def _fused_params(cfg: BeliefConfig):
     return fparams, kap, spread
 
 
+@functools.lru_cache(maxsize=64)
+def _pull_params(cfg: BeliefConfig):
+    """The still-pull settings (``layout.PULL_*``) and the ``fparams`` of a pull update
+    (its own tempering ESS)."""
+    pc = cfg.pull
+    pparams = np.empty(PULL_PARAMS_WIDTH)
+    pparams[L.PULL_FLOOR] = pc.floor
+    pparams[L.PULL_WIDTH] = pc.width
+    pparams[L.PULL_GIRDLE] = math.radians(pc.girdle_deg)
+    fparams = _fused_params(cfg)[0].copy()
+    fparams[L.P_TEMPERING_ESS] = pc.tempering_ess
+    for a in (pparams, fparams):
+        a.setflags(write=False)
+    return pparams, fparams
+
+
+def _record_arrays(record: PullRecord | None, n: int):
+    """A record as the kernels take it (``B = 0`` for none)."""
+    if record is None:
+        z = np.zeros((n, 0, 3))
+        return (z, z, np.zeros((n, 0)))
+    return (to_numpy(record.points), to_numpy(record.directions), to_numpy(record.weights))
+
+
+def _belief_arrays(state: BeliefState):
+    h = state.hypotheses
+    f64 = np.float64
+    return (
+        to_numpy(h.types),
+        to_numpy(h.axis, f64),
+        to_numpy(h.pivot, f64),
+        to_numpy(h.reference, f64),
+        to_numpy(h.log_weights, f64),
+        to_numpy(state.loglik, f64),
+    )
+
+
+def _hypotheses_out(h: Hypotheses, out) -> Hypotheses:
+    dt = h.axis.numpy().dtype
+    t = torch.from_numpy
+    return Hypotheses(
+        t(out[L.O_TYPES]),
+        t(out[L.O_AXIS].astype(dt, copy=False)),
+        t(out[L.O_PIVOT].astype(dt, copy=False)),
+        t(out[L.O_LOG_WEIGHTS].astype(h.log_weights.numpy().dtype, copy=False)),
+        h.reference,
+    )
+
+
 def fused_anchored_update(
     state: BeliefState, points: Tensor, cfg: BeliefConfig, gen: torch.Generator
 ) -> tuple[BeliefState, UpdateInfo]:
@@ -69,6 +124,7 @@ def fused_anchored_update(
     else:
         prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
     fparams, kap, spread = _fused_params(cfg)
+    pulls = (_record_arrays(state.pulls, n), _pull_params(cfg)[0])
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
     kernel = update_kernel
     if cfg.threads > 1 and n > 1:
@@ -96,6 +152,7 @@ def fused_anchored_update(
         (kap, spread),
         (cfg.max_tempering_levels, cfg.mh_sweeps, cfg.mh_sweeps_resampled),
         seed,
+        pulls,
     )
     usable_np = out[L.O_USABLE]
     dt = h.axis.numpy().dtype
@@ -129,5 +186,65 @@ def fused_anchored_update(
         t(out[L.O_ACCEPT_RW]),
         t(out[L.O_ACCEPT_DATA]),
         rf,
+    )
+    return new_state, info
+
+
+def fused_pull_update(
+    state: BeliefState,
+    record: PullRecord,
+    active: Tensor,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
+) -> tuple[BeliefState, UpdateInfo]:
+    """Fold the still pulls of ``record`` (which replaces ``state.pulls``) into the
+    environments ``active`` in one compiled kernel call (CPU): the twin of
+    :func:`hiddenkin.articulation.update.pull_update`. The other environments pass through
+    unchanged."""
+    from hiddenkin.articulation.fused import pull_update_kernel
+
+    h = state.hypotheses
+    n = h.num_envs
+    f64 = np.float64
+    if state.scored is not None:
+        p_stats, p_sigma, _ = state.scored
+        prev = (to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True)
+    else:
+        prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
+    _, kap, spread = _fused_params(cfg)
+    pparams, fparams = _pull_params(cfg)
+    seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
+    act = to_numpy(active)
+    out = pull_update_kernel(
+        act,
+        _belief_arrays(state),
+        prev,
+        fparams,
+        (kap, spread),
+        (cfg.max_tempering_levels, cfg.mh_sweeps, cfg.mh_sweeps_resampled),
+        seed,
+        (_record_arrays(record, n), _record_arrays(state.pulls, n), pparams),
+    )
+    t = torch.from_numpy
+    new_state = BeliefState(
+        hypotheses=_hypotheses_out(h, out),
+        loglik=t(out[L.O_LOGLIK]),
+        anchor=state.anchor,
+        previous=state.previous,
+        steps=state.steps + active.to(torch.int64),
+        scored=state.scored,
+        peak=state.peak,
+        pulls=record,
+    )
+    zeros = torch.zeros(n, dtype=torch.float64)
+    info = UpdateInfo(
+        ~active,
+        "" if bool(active.any()) else "no new still pull",
+        t(out[L.O_FIRST_ESS]),
+        t(out[L.O_RESAMPLED] & act),
+        zeros,
+        zeros,
+        t(out[L.O_ACCEPT_RW]),
+        t(out[L.O_ACCEPT_DATA]),
     )
     return new_state, info

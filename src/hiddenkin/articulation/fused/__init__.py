@@ -16,6 +16,11 @@ loops:
   threads): the trimming, then the re-weighting with adaptive tempering, stratified
   resampling, and the Metropolis-Hastings sweeps of the anchored mode
   (:func:`hiddenkin.articulation.update.update_belief`).
+* :func:`pull_update_kernel`: an update that folds in a pull that moved nothing
+  (:mod:`hiddenkin.articulation.pulls`): the same re-weighting, tempering, resampling and
+  moves, the still pulls in every particle's target, and births of prismatic axes the
+  pulls leave open; the pull term also enters every :func:`update_kernel` once a still
+  pull is remembered.
 * :func:`entropy_kernel` and :func:`flow_kernel`: the belief entropy (each pair's kernel
   evaluated once) and the flow (axis distances by direct cross products).
 
@@ -33,7 +38,8 @@ What differs from the tensor path, by design:
 Each module here is the compiled twin of the torch module of the same name:
 ``fused/fit.py`` of ``articulation/fit.py`` (statistics, trimmed rigid fit, likelihood,
 screw axis), ``fused/resampling.py``, ``fused/moves.py`` (the proposal's density),
-``fused/update.py`` (the whole anchored update), ``fused/entropy.py``, ``fused/flow.py``;
+``fused/update.py`` (the whole anchored update), ``fused/pulls.py`` (the still-pull
+likelihood and births), ``fused/entropy.py``, ``fused/flow.py``;
 ``fused/rng.py`` holds the random streams and ``fused/common.py`` the joint-type codes.
 Parameters and outputs travel in the named layouts of :mod:`hiddenkin.articulation.layout`.
 
@@ -53,8 +59,13 @@ from hiddenkin.articulation.fused.fit import (
 )
 from hiddenkin.articulation.fused.flow import flow_kernel
 from hiddenkin.articulation.fused.moves import proposal_log_density_kernel
+from hiddenkin.articulation.fused.pulls import pull_log_likelihood_kernel, pull_sample_kernel
 from hiddenkin.articulation.fused.resampling import stratified_resample_kernel
-from hiddenkin.articulation.fused.update import update_kernel, update_kernel_parallel
+from hiddenkin.articulation.fused.update import (
+    pull_update_kernel,
+    update_kernel,
+    update_kernel_parallel,
+)
 
 __all__ = [
     "trimmed_stats_kernel",
@@ -67,4 +78,7 @@ __all__ = [
     "entropy_kernel",
     "flow_kernel",
     "proposal_log_density_kernel",
+    "pull_update_kernel",
+    "pull_log_likelihood_kernel",
+    "pull_sample_kernel",
 ]

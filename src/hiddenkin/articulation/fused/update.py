@@ -11,9 +11,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from hiddenkin.articulation.fused.common import FIX, REV
+from hiddenkin.articulation.fused.common import FIX, PRI, REV
 from hiddenkin.articulation.fused.fit import loglik, score, screw, trim_env, trim_outputs
 from hiddenkin.articulation.fused.moves import log_q, proposal_constants
+from hiddenkin.articulation.fused.pulls import pull_loglik, pull_sample
 from hiddenkin.articulation.fused.resampling import (
     ess_shifted,
     normalise,
@@ -22,6 +23,7 @@ from hiddenkin.articulation.fused.resampling import (
 )
 from hiddenkin.articulation.fused.rng import normal, plane_noise, rng_seed, uniform, unit_normal3
 from hiddenkin.articulation.layout import (
+    BIRTH_LOGLIK,
     O_ACCEPT_DATA,
     O_ACCEPT_RW,
     O_AXIS,
@@ -47,6 +49,9 @@ from hiddenkin.articulation.layout import (
     P_TEMPERING_ESS,
     P_WIDE,
     P_WIDE_PIVOT,
+    PULL_FLOOR,
+    PULL_GIRDLE,
+    PULL_WIDTH,
     ST_M,
     ST_SX,
     ST_SXX,
@@ -54,12 +59,64 @@ from hiddenkin.articulation.layout import (
     TRIM_OUTPUTS,
 )
 
-__all__ = ["update_kernel", "update_kernel_parallel"]
+__all__ = ["update_kernel", "update_kernel_parallel", "pull_update_kernel"]
+
+
+@njit(cache=True, error_model="numpy")
+def _score(frames, beta, tp, u, p, sig2, lik, pulls):
+    """:func:`score` with the still pulls (:mod:`hiddenkin.articulation.fused.pulls`):
+    a candidate's log-likelihoods of the previous and the new scored state and the
+    tempered target.
+
+    ``frames = (st_new, st_prev, with_new, has_prev, need_prev)``: the tracks' new and
+    previous frames, whether there is a new frame and a previous one, and whether the
+    previous column is needed (tempering); ``pulls = (new, prev, floor, width)`` with
+    ``new``/``prev`` = ``(points, directions, weights, on)`` of one environment's records
+    (``on`` False: no still pull remembered, the term is left out)."""
+    st_new, st_prev, with_new, has_prev, need_prev = frames
+    rec_new, rec_prev, floor, width = pulls
+    if with_new:
+        lp, ln, ll = score((st_new, st_prev, need_prev and has_prev), beta, tp, u, p, sig2, lik)
+    else:
+        lp, ln, ll = 0.0, 0.0, 0.0
+    on_new, on_prev = rec_new[3], rec_prev[3]
+    if on_new or (on_prev and need_prev):
+        opening = lik[4]
+        if on_new:
+            ln += pull_loglik(rec_new[0], rec_new[1], rec_new[2], tp, u, p, floor, width, opening)
+        if on_prev and need_prev:
+            lp += pull_loglik(
+                rec_prev[0], rec_prev[1], rec_prev[2], tp, u, p, floor, width, opening
+            )
+        ll = (1 - beta) * lp + beta * ln
+    return lp, ln, ll
+
+
+@njit(cache=True, error_model="numpy")
+def _birth(rs, t_j, a, q, ll, beta, frames, sig2, lik, pulls, shares, girdle, cand):
+    """One birth attempt (:mod:`hiddenkin.articulation.pulls`): a prismatic particle (axis
+    ``a``, pivot ``q``, target ``ll``) that the remembered pulls contradict takes an axis
+    from the girdles orthogonal to them, if that axis is orthogonal to every pull (the
+    symmetric share) and with probability ``min(1, pi(new) / pi(old))``. Returns
+    ``(born, axis, c_prev, c_new, target)`` (the target columns only when born)."""
+    rec = pulls[0]
+    floor, width = pulls[2], pulls[3]
+    cur = pull_loglik(rec[0], rec[1], rec[2], t_j, a, q, floor, width, lik[4])
+    if cur > BIRTH_LOGLIK:
+        return False, a, 0.0, 0.0, ll
+    pull_sample(rs, rec[1], shares, girdle, cand)
+    b3 = (cand[0], cand[1], cand[2])
+    if pull_loglik(rec[0], rec[1], rec[2], t_j, b3, q, floor, width, False) <= BIRTH_LOGLIK:
+        return False, a, 0.0, 0.0, ll
+    p0_, n0, ll_new = _score(frames, beta, t_j, b3, q, sig2, lik, pulls)
+    if math.log(uniform(rs)) < ll_new - ll:
+        return True, b3, p0_, n0, ll_new
+    return False, a, 0.0, 0.0, ll
 
 
 @njit(cache=True, error_model="numpy")
 def _anchored_env(
-    i, active, belief, scored, prev, motion, fparams, consts, proposal, levels, seed, out
+    i, active, belief, scored, prev, motion, fparams, consts, proposal, levels, seed, out, pulls
 ):
     """Re-weight, temper, resample and move the particles of environment ``i`` (if active),
     writing row ``i`` of the outputs; its random numbers come from stream ``i`` of ``seed``.
@@ -80,6 +137,12 @@ def _anchored_env(
             log-weights, the new frame's log-likelihood per particle, the ESS of the
             untempered re-weighting, whether the environment resampled, and the
             random-walk and data-driven acceptance rates of its last level is written.
+        pulls: ``(new, prev, pparams, pull_mode)``: the still pulls remembered after and
+            before this update (``(points (N, B, 3), directions (N, B, 3), weights
+            (N, B))`` each; ``B`` may be 0), ``layout.PULL_*`` settings, and whether this
+            is a still-pull update (the frame is the one scored last: no new tracks; the
+            independence proposal draws prismatic axes orthogonal to the pulls, revolute
+            particles take the random walk only, and only where a frame was scored).
     """
     types_in, axis_in, pivot_in, ref, lw_in, loglik_in = belief
     st_new, sig_new = scored
@@ -101,6 +164,8 @@ def _anchored_env(
     rw_axis, rw_pivot = fparams[P_RW_AXIS], fparams[P_RW_PIVOT]
     wide, wide_pivot = fparams[P_WIDE], fparams[P_WIDE_PIVOT]
     n_comp = qb.shape[0] - (1 if wide > 0 else 0)
+    rec_new, rec_prev, pparams, pull_mode = pulls
+    pull_floor, pull_width, girdle = pparams[PULL_FLOOR], pparams[PULL_WIDTH], pparams[PULL_GIRDLE]
 
     tp = np.empty(k, dtype=np.int64)
     ax = np.empty((k, 3))
@@ -145,17 +210,72 @@ def _anchored_env(
     sp_row = st_prev[i]
     sgp2 = sig_prev[i] * sig_prev[i]
     r_i = ref[i]
+    w_new_i, w_prev_i = rec_new[2][i], rec_prev[2][i]
+    on_new = False
+    on_prev = False
+    for b in range(w_new_i.shape[0]):
+        on_new = on_new or w_new_i[b] > 0.0
+    for b in range(w_prev_i.shape[0]):
+        on_prev = on_prev or w_prev_i[b] > 0.0
+    pull_i = (
+        (rec_new[0][i], rec_new[1][i], w_new_i, on_new),
+        (rec_prev[0][i], rec_prev[1][i], w_prev_i, on_prev),
+        pull_floor,
+        pull_width,
+    )
+    # A still-pull update scores the frame scored last (if any) again; a tracks update its
+    # new frame. The random walk runs where a frame gives the target a shape.
+    with_new = (has_prev and sp_row[ST_M] > 0) if pull_mode else True
+    walk = with_new
+    shares = np.zeros(w_new_i.shape[0])
+    if pull_mode:
+        tot = 0.0
+        for b in range(w_new_i.shape[0]):
+            tot += max(w_new_i[b], 0.0)
+        for b in range(w_new_i.shape[0]):
+            shares[b] = max(w_new_i[b], 0.0) / max(tot, 1e-300)
     for j in range(k):
         c0[j] = loglik_in[i, j]
-        c1[j] = loglik(
-            sn,
-            tp[j],
-            (ax[j, 0], ax[j, 1], ax[j, 2]),
-            (pv[j, 0], pv[j, 1], pv[j, 2]),
-            sgn2,
-            (temp, occam, lw_rev, lw_pri, opening, reach),
-        )
+        if with_new:
+            c1[j] = loglik(
+                sn,
+                tp[j],
+                (ax[j, 0], ax[j, 1], ax[j, 2]),
+                (pv[j, 0], pv[j, 1], pv[j, 2]),
+                sgn2,
+                (temp, occam, lw_rev, lw_pri, opening, reach),
+            )
+        else:
+            c1[j] = 0.0
+        if on_new:
+            c1[j] += pull_loglik(
+                rec_new[0][i],
+                rec_new[1][i],
+                w_new_i,
+                tp[j],
+                (ax[j, 0], ax[j, 1], ax[j, 2]),
+                (pv[j, 0], pv[j, 1], pv[j, 2]),
+                pull_floor,
+                pull_width,
+                opening,
+            )
         incr[j] = c1[j] - c0[j]
+    if pull_mode:
+        # Births before any re-weighting, under the target before the pull (beta = 0).
+        frames0 = (sn, sp_row, with_new, has_prev, True)
+        lik0 = (temp, occam, lw_rev, lw_pri, opening, reach)
+        for j in range(k):
+            if tp[j] != PRI:
+                continue
+            for _ in range(sweeps_resampled):
+                born, a3, p0_, n0, _ll = _birth(
+                    rs, tp[j], (ax[j, 0], ax[j, 1], ax[j, 2]), (pv[j, 0], pv[j, 1], pv[j, 2]),
+                    c0[j], 0.0, frames0, (sgn2, sgp2), lik0, pull_i, shares, girdle, cand,
+                )  # fmt: skip
+                if born:
+                    ax[j, 0], ax[j, 1], ax[j, 2] = a3
+                    c0[j], c1[j] = p0_, n0
+            incr[j] = c1[j] - c0[j]
     first_ess[i] = ess_shifted(lw, incr, 1.0)
     # Proposal centres: the screw axis of the rigid fit, the mean displacement.
     screw(rot[i], trans[i], r_i, rev_axis, rev_pivot)
@@ -233,58 +353,76 @@ def _anchored_env(
             )
             is_rev = t_j == REV
             for _ in range(sweeps):
-                # Random walk: axis on the sphere, pivot in the plane normal to it.
-                sc = 5.0 if uniform(rs) < 0.5 else 1.0
-                s_ax = rw_axis * sc
-                s_pv = rw_pivot * sc
-                b0 = a0 + s_ax * normal(rs)
-                b1 = a1 + s_ax * normal(rs)
-                b2 = a2 + s_ax * normal(rs)
-                bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
-                b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
-                if is_rev:
-                    e0, e1, e2 = q0 - r_i[0], q1 - r_i[1], q2 - r_i[2]
-                    de = e0 * b0 + e1 * b1 + e2 * b2
-                    f0 = r_i[0] + e0 - de * b0
-                    f1 = r_i[1] + e1 - de * b1
-                    f2 = r_i[2] + e2 - de * b2
-                    plane_noise(rs, b0, b1, b2, s_pv, noise)
-                    r0, r1, r2_ = f0 + noise[0], f1 + noise[1], f2 + noise[2]
-                    e0, e1, e2 = r0 - r_i[0], r1 - r_i[1], r2_ - r_i[2]
-                    de = e0 * a0 + e1 * a1 + e2 * a2
-                    g0 = q0 - (r_i[0] + e0 - de * a0)
-                    g1 = q1 - (r_i[1] + e1 - de * a1)
-                    g2 = q2 - (r_i[2] + e2 - de * a2)
-                    log_ratio = (
-                        noise[0] * noise[0]
-                        + noise[1] * noise[1]
-                        + noise[2] * noise[2]
-                        - (g0 * g0 + g1 * g1 + g2 * g2)
-                    ) / (2 * s_pv * s_pv)
-                else:
-                    r0, r1, r2_ = q0, q1, q2
-                    log_ratio = 0.0
-                p0_, n0, ll_new = score(
-                    (sn, sp_row, need_prev and has_prev),
-                    b,
-                    t_j,
-                    (b0, b1, b2),
-                    (r0, r1, r2_),
-                    (sgn2, sgp2),
-                    (temp, occam, lw_rev, lw_pri, opening, reach),
-                )
-                if math.log(uniform(rs)) < ll_new - ll + log_ratio:
-                    a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
-                    cur_c0, cur_c1, ll = p0_, n0, ll_new
-                    lq_c = log_q(
+                if walk:
+                    # Random walk: axis on the sphere, pivot in the plane normal to it.
+                    sc = 5.0 if uniform(rs) < 0.5 else 1.0
+                    s_ax = rw_axis * sc
+                    s_pv = rw_pivot * sc
+                    b0 = a0 + s_ax * normal(rs)
+                    b1 = a1 + s_ax * normal(rs)
+                    b2 = a2 + s_ax * normal(rs)
+                    bn = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+                    b0, b1, b2 = b0 / bn, b1 / bn, b2 / bn
+                    if is_rev:
+                        e0, e1, e2 = q0 - r_i[0], q1 - r_i[1], q2 - r_i[2]
+                        de = e0 * b0 + e1 * b1 + e2 * b2
+                        f0 = r_i[0] + e0 - de * b0
+                        f1 = r_i[1] + e1 - de * b1
+                        f2 = r_i[2] + e2 - de * b2
+                        plane_noise(rs, b0, b1, b2, s_pv, noise)
+                        r0, r1, r2_ = f0 + noise[0], f1 + noise[1], f2 + noise[2]
+                        e0, e1, e2 = r0 - r_i[0], r1 - r_i[1], r2_ - r_i[2]
+                        de = e0 * a0 + e1 * a1 + e2 * a2
+                        g0 = q0 - (r_i[0] + e0 - de * a0)
+                        g1 = q1 - (r_i[1] + e1 - de * a1)
+                        g2 = q2 - (r_i[2] + e2 - de * a2)
+                        log_ratio = (
+                            noise[0] * noise[0]
+                            + noise[1] * noise[1]
+                            + noise[2] * noise[2]
+                            - (g0 * g0 + g1 * g1 + g2 * g2)
+                        ) / (2 * s_pv * s_pv)
+                    else:
+                        r0, r1, r2_ = q0, q1, q2
+                        log_ratio = 0.0
+                    p0_, n0, ll_new = _score(
+                        (sn, sp_row, True, has_prev, need_prev),
+                        b,
                         t_j,
-                        (a0, a1, a2),
-                        (q0, q1, q2),
-                        (rev_axis, rev_pivot, pri_axis, r_i),
-                        (qa_rev, qa_pri, qb, qc),
-                        opening,
+                        (b0, b1, b2),
+                        (r0, r1, r2_),
+                        (sgn2, sgp2),
+                        (temp, occam, lw_rev, lw_pri, opening, reach),
+                        pull_i,
                     )
-                    n_rw += 1.0
+                    if math.log(uniform(rs)) < ll_new - ll + log_ratio:
+                        a0, a1, a2, q0, q1, q2 = b0, b1, b2, r0, r1, r2_
+                        cur_c0, cur_c1, ll = p0_, n0, ll_new
+                        lq_c = log_q(
+                            t_j,
+                            (a0, a1, a2),
+                            (q0, q1, q2),
+                            (rev_axis, rev_pivot, pri_axis, r_i),
+                            (qa_rev, qa_pri, qb, qc),
+                            opening,
+                        )
+                        n_rw += 1.0
+                if pull_mode:
+                    if t_j != PRI:
+                        continue
+                    # Birth: a prismatic particle the pulls contradict is redrawn with
+                    # an axis orthogonal to the failed pulls (a rejuvenation, not MH).
+                    born, a3, p0_, n0, ll = _birth(
+                        rs, t_j, (a0, a1, a2), (q0, q1, q2), ll, b,
+                        (sn, sp_row, with_new, has_prev, need_prev), (sgn2, sgp2),
+                        (temp, occam, lw_rev, lw_pri, opening, reach), pull_i, shares, girdle,
+                        cand,
+                    )  # fmt: skip
+                    if born:
+                        a0, a1, a2 = a3
+                        cur_c0, cur_c1 = p0_, n0
+                        n_dd += 1.0
+                    continue
                 # Data-driven independence proposal around the fitted screw axis.
                 comp = min(int(uniform(rs) * n_comp), n_comp - 1)
                 if is_rev:
@@ -326,14 +464,15 @@ def _anchored_env(
                     r2_ = r_i[2] + e2 - de * b2 + noise[2]
                 else:
                     r0, r1, r2_ = r_i[0], r_i[1], r_i[2]
-                p0_, n0, ll_new = score(
-                    (sn, sp_row, need_prev and has_prev),
+                p0_, n0, ll_new = _score(
+                    (sn, sp_row, True, has_prev, need_prev),
                     b,
                     t_j,
                     (b0, b1, b2),
                     (r0, r1, r2_),
                     (sgn2, sgp2),
                     (temp, occam, lw_rev, lw_pri, opening, reach),
+                    pull_i,
                 )
                 lq_new = log_q(
                     t_j,
@@ -386,8 +525,9 @@ def _update_outputs(n, m, k):
 
 @njit(cache=True, error_model="numpy")
 def _update_env(
-    i, tracks, trim, min_points, noise, belief, prev, fparams, consts, proposal, levels, seed, out
-):
+    i, tracks, trim, min_points, noise, belief, prev, fparams, consts, proposal, levels, seed, out,
+    pulls,
+):  # fmt: skip
     """Environment ``i`` of :func:`update_kernel`: trimming and statistics, the usability
     test and sigma, then the anchored update."""
     chi2_cut, min_scale, iterations = trim
@@ -420,12 +560,14 @@ def _update_env(
     frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
         i, usable, belief, (stats, sigma), prev, (rot, trans), fparams, consts, proposal, levels,
-        seed, out,
+        seed, out, (pulls[0], pulls[0], pulls[1], False),
     )  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
-def update_kernel(x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed):
+def update_kernel(
+    x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed, pulls
+):
     """One anchored update of every environment: :func:`trimmed_stats_kernel`, then the
     re-weighting, tempering, resampling and moves of :func:`_anchored_env`.
 
@@ -444,6 +586,9 @@ def update_kernel(x, y, trim, min_points, noise, belief, prev, fparams, proposal
         proposal: ``(kap, sp)``, see :func:`proposal_constants`.
         levels: ``(max_levels, sweeps, sweeps_resampled)``.
         seed: environment ``i`` draws from stream ``i`` of this seed.
+        pulls: ``(record, pparams)``: the still pulls remembered (``(points (N, B, 3),
+            directions (N, B, 3), weights (N, B))``, ``B = 0`` for none), added to every
+            particle's target, and the ``layout.PULL_*`` settings.
 
     Returns:
         A tuple indexed by ``layout.O_*``: the outputs of :func:`trimmed_stats_kernel`,
@@ -458,14 +603,14 @@ def update_kernel(x, y, trim, min_points, noise, belief, prev, fparams, proposal
     for i in range(n):
         _update_env(
             i, (x, y), trim, min_points, noise, belief, prev, fparams, consts, proposal, levels,
-            seed, out,
+            seed, out, pulls,
         )  # fmt: skip
     return out
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def update_kernel_parallel(
-    x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed
+    x, y, trim, min_points, noise, belief, prev, fparams, proposal, levels, seed, pulls
 ):
     """:func:`update_kernel` with the environments spread over Numba's threads (the same
     result: every environment has its own scratch space and random stream)."""
@@ -476,6 +621,46 @@ def update_kernel_parallel(
     for i in prange(n):
         _update_env(
             i, (x, y), trim, min_points, noise, belief, prev, fparams, consts, proposal, levels,
-            seed, out,
+            seed, out, pulls,
+        )  # fmt: skip
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def pull_update_kernel(active, belief, prev, fparams, proposal, levels, seed, pulls):
+    """A still-pull update of the environments ``active``: re-weighting from the old to
+    the new record of still pulls with tempering, resampling and moves
+    (:func:`_anchored_env` in its pull mode), the tracks' frame the one scored last.
+
+    Args:
+        active: ``(N,)`` bool, the environments whose record changed (the others pass
+            through unchanged).
+        belief: as :func:`update_kernel`'s (``loglik`` the stored per-particle total).
+        prev: packed statistics ``(N, STATS_WIDTH)``, sigma ``(N,)`` and ``has_prev`` of
+            the frame scored last.
+        fparams, proposal, levels, seed: as :func:`update_kernel`'s (``fparams`` carries
+            the pull update's tempering ESS).
+        pulls: ``(new, old, pparams)``: the records after and before (``(points,
+            directions, weights)`` each) and the ``layout.PULL_*`` settings.
+
+    Returns:
+        The tuple of :func:`update_kernel` (``layout.O_*``); its trimming and usability
+        slots are empty.
+    """
+    n, k = belief[0].shape
+    out = _update_outputs(n, 0, k)
+    kap, sp = proposal
+    consts = proposal_constants(kap, sp, fparams[P_WIDE], fparams[P_WIDE_PIVOT])
+    st, sig, _ = prev
+    rot = np.zeros((n, 3, 3))  # no new frame: the motion is the identity (unused)
+    for i in range(n):
+        for d in range(3):
+            rot[i, d, d] = 1.0
+    motion = (rot, np.zeros((n, 3)))
+    mode = (pulls[0], pulls[1], pulls[2], True)
+    for i in range(n):
+        _anchored_env(
+            i, active, belief, (st, sig), prev, motion, fparams, consts, proposal, levels, seed,
+            out, mode,
         )  # fmt: skip
     return out
