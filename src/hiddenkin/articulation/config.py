@@ -32,11 +32,24 @@ class StillPullConfig:
             at the grasp point turns towards the pull: ``exp(-n q^2 / (2 s^2))`` is the
             chance that a free joint stays still under ``n`` pulls whose share along its
             motion is ``q`` (the cosine between the pull and the motion).
+        lever: a revolute hypothesis whose axis passes at a distance ``d`` below this (m)
+            from the grasp point has its share scaled by ``d / lever``: a hand of limited
+            force turns a hinge beside its grasp point slowly or not at all (a handle by
+            the hinge barely moves while the door turns), so standing still says less
+            against it.
         still_fraction: a pull moved nothing when the grasp point's achieved displacement
-            is at most this share of the commanded one.
+            is at most this share of the commanded one ...
+        still_dist: ... and at most this long (m). The hand lags its target: a free part
+            lets it cover 6-20% of the command per step at the start of a pull, and a door
+            being followed a few millimetres against a 5 cm command; a stuck one 0.0-1.0 mm
+            (measured on the Franka, ``docs/still_pull.md``).
         min_command: shortest commanded displacement (m) that counts as a pull.
-        max_repeats: ``n`` saturates here: repeating one pull at one point says nothing
-            new once the hand's force has built up (it pulls no harder on the third step).
+        settle: still steps of a remembered pull that count for nothing: over the first
+            step of a pull the hand's force builds up, and a part about to move lets the
+            grasp point stand still that long.
+        max_repeats: the count ``n`` of a pull saturates here (and ``n - settle`` is what
+            the likelihood reads): repeating one pull at one point says nothing new once
+            the hand's force has built up (it pulls no harder on the fifth step).
         part_still: median displacement (m) of the tracked points from the first frame
             below which, in an update with an interaction, the part has not moved: its
             tracks are then no evidence of their own (a still pull speaks for them, and a
@@ -57,9 +70,12 @@ class StillPullConfig:
 
     floor: float = 0.05
     width: float = 0.5
-    still_fraction: float = 0.25
+    lever: float = 0.1
+    still_fraction: float = 0.05
+    still_dist: float = 0.001
     min_command: float = 0.005
-    max_repeats: int = 3
+    settle: int = 1
+    max_repeats: int = 4
     part_still: float = 0.005
     slots: int = 16
     merge_dist: float = 0.02
@@ -70,7 +86,16 @@ class StillPullConfig:
     def __post_init__(self) -> None:
         if not 0 < self.floor < 1:
             raise ValueError(f"StillPullConfig.floor must be in (0, 1), got {self.floor}")
-        for f in ("width", "min_command", "part_still", "merge_dist", "merge_deg", "girdle_deg"):
+        for f in (
+            "width",
+            "lever",
+            "still_dist",
+            "min_command",
+            "part_still",
+            "merge_dist",
+            "merge_deg",
+            "girdle_deg",
+        ):
             v = getattr(self, f)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"StillPullConfig.{f} must be finite and > 0, got {v}")
@@ -80,6 +105,8 @@ class StillPullConfig:
             )
         if self.max_repeats < 1 or self.slots < 1:
             raise ValueError("StillPullConfig.max_repeats and slots must be >= 1")
+        if not 0 <= self.settle < self.max_repeats:
+            raise ValueError("StillPullConfig.settle must be in [0, max_repeats)")
         if not 0 < self.tempering_ess <= 1:
             raise ValueError(
                 f"StillPullConfig.tempering_ess must be in (0, 1], got {self.tempering_ess}"

@@ -69,7 +69,8 @@ PARAMS_WIDTH = 13
 PULL_FLOOR = 0  # StillPullConfig.floor (eps)
 PULL_WIDTH = 1  # StillPullConfig.width (s)
 PULL_GIRDLE = 2  # girdle spread of the births' axes (rad)
-PULL_PARAMS_WIDTH = 3
+PULL_LEVER = 3  # StillPullConfig.lever (m)
+PULL_PARAMS_WIDTH = 4
 
 BIRTH_LOGLIK = math.log(0.5)
 """A particle whose still-pull log-likelihood is at most this (the pulls halve its

@@ -9,13 +9,19 @@ commanded and the achieved hand displacement, whether the hand verifiably holds 
 folds that in.
 
 A still pull ``b`` is a grasp point ``g_b``, a unit pull direction ``c_b`` and a count
-``n_b`` of steps it was repeated (at most ``StillPullConfig.max_repeats``). A hypothesis
+of the steps it was repeated (at most ``StillPullConfig.max_repeats``), of which the
+first ``settle`` count for nothing (the hand's force builds up over the first step of a
+pull, and a part about to move lets the grasp point stand still that long): ``n_b`` is
+the rest. A hypothesis
 predicts the motion direction ``v(g)`` at the grasp point: ``u x (g - p)`` normalised
 for a revolute joint, ``u`` for a prismatic one, none for ``fixed``. Its share of the pull
 is ``q_b = max(0, c_b . v(g_b))`` (with ``BeliefConfig.opening_only`` the part rests at
 its least-open state, so only a pull with a component along the opening motion would
-move it; otherwise ``|c_b . v(g_b)|``); a hinge whose axis passes through the grasp point
-(``|u x (g - p)| < 1e-9``) and the fixed joint have ``q = 0``. The log-likelihood of the
+move it; otherwise ``|c_b . v(g_b)|``), and for a hinge whose axis passes at a distance
+``d = |u x (g - p)|`` below ``StillPullConfig.lever`` from the grasp point it is scaled
+by ``d / lever`` (a hand of limited force turns a hinge beside its grasp point slowly or
+not at all: a handle by the hinge barely moves while the door turns). The fixed joint has
+``q = 0``. The log-likelihood of the
 still pulls of an episode is::
 
     log L_pull = log( eps + (1 - eps) exp(-Q) ),    Q = sum_b n_b q_b^2 / (2 s^2)
@@ -30,20 +36,23 @@ open). Without it a part that sticks would annihilate every moving hypothesis; w
 ``fixed`` is favoured gently, and a later motion outweighs it. The term is not tempered
 (``BeliefConfig.temperature``): it is bounded already, and it is one observation, not
 thousands of point residuals. It is computed as ``log1p(-(1 - eps) (-expm1(-Q)))``, so
-an empty record scores exactly 0.
+an empty record scores exactly ``-0.0``, which adds nothing to any float.
 
 Which frames are evidence, in an update with an interaction (per environment):
 
-- ``pulled``: the hand holds the part and the command is at least ``min_command`` long;
-- ``still``: pulled, and the achieved displacement is at most ``still_fraction`` of the
-  commanded one: the pull is recorded;
+- a pull is *still* when the hand holds the part, the command is at least
+  ``min_command`` long and the achieved displacement is at most ``still_fraction`` of it
+  and at most ``still_dist`` (the hand lags its target: a free part lets it cover 6-20%
+  of the command per step at the start of a pull, and a door being followed moves a few
+  millimetres against a 5 cm command; a stuck one 0.0-1.0 mm): it is recorded;
 - the part has *moved* once the median displacement of its tracks from the first frame
-  reaches ``part_still`` (in this frame or a frame the belief used before);
-- the tracks are scored exactly as without an interaction when the part has moved or
-  when a pull moved the hand (``pulled`` and not ``still``); otherwise they are no
-  evidence: a still part says nothing unless a transmitted pull failed to move it, and
-  then the still pull is what it says (scoring its tracks too would let the Occam factor
-  of the free displacement call it ``fixed`` outright, whatever was pulled).
+  reaches ``part_still`` (in this frame or a frame the belief used before); from then on
+  its tracks are scored exactly as without an interaction (the anchored likelihood scores
+  the motion from the first frame, so the frames skipped before lose nothing);
+- until then the tracks are no evidence: a still part says nothing unless a transmitted
+  pull failed to move it, and then the still pull is what it says. Scoring its tracks too
+  would let the Occam factor of the free displacement call it ``fixed`` outright whatever
+  was pulled, and a hand that moved while the part did not has slipped, not pulled.
 
 So an update whose interaction holds nothing (the approach, an open hand) leaves a still
 part's belief untouched, and a part that moves under its pull is scored exactly as from
@@ -157,7 +166,8 @@ class PullRecord:
     Attributes:
         points: ``(N, B, 3)`` grasp points.
         directions: ``(N, B, 3)`` unit pull directions.
-        weights: ``(N, B)`` repeat counts ``n_b`` (0 for a free slot).
+        weights: ``(N, B)`` repeat counts (0 for a free slot; the likelihood reads
+            :meth:`effective`).
     """
 
     points: Tensor
@@ -174,6 +184,11 @@ class PullRecord:
         """``(N,)`` environments that remember a still pull."""
         return (self.weights > 0).any(-1)
 
+    def effective(self, settle: int) -> Tensor:
+        """``(N, B)`` the counts ``n_b`` the likelihood reads: the repeats beyond the first
+        ``settle`` (``StillPullConfig.settle``)."""
+        return (self.weights - settle).clamp_min(0.0)
+
     def where(self, sel: Tensor, other: PullRecord) -> PullRecord:
         """Rows ``sel`` ``(N,)`` from this record, the others from ``other``."""
         return PullRecord(
@@ -189,7 +204,7 @@ def pull_frames(inter: Interaction, cfg: StillPullConfig) -> tuple[Tensor, Tenso
     c = torch.linalg.vector_norm(inter.commanded, dim=-1)
     a = torch.linalg.vector_norm(inter.achieved, dim=-1)
     pulled = inter.holding & (c >= cfg.min_command)
-    still = pulled & (a <= cfg.still_fraction * c)
+    still = pulled & (a <= cfg.still_fraction * c) & (a <= cfg.still_dist)
     return pulled, still
 
 
@@ -241,7 +256,12 @@ def record_pulls(
 
 
 def _pull_shares(
-    record: PullRecord, types: Tensor, axis: Tensor, pivot: Tensor, opening_only: bool
+    record: PullRecord,
+    types: Tensor,
+    axis: Tensor,
+    pivot: Tensor,
+    opening_only: bool,
+    lever: float,
 ) -> Tensor:
     """``(N, K, B)`` share ``q`` of each remembered pull along each particle's motion at
     the pull's grasp point."""
@@ -251,7 +271,7 @@ def _pull_shares(
     v_rev = torch.linalg.cross(u.expand_as(r), r)
     n_rev = torch.linalg.vector_norm(v_rev, dim=-1)
     cv_rev = dot3(v_rev, record.directions[:, None]) / n_rev.clamp_min(1e-300)
-    cv_rev = torch.where(n_rev > _REACH_EPS, cv_rev, 0.0)
+    cv_rev = torch.where(n_rev > _REACH_EPS, cv_rev, 0.0) * (n_rev / lever).clamp_max(1.0)
     u_unit = u / torch.linalg.vector_norm(u, dim=-1, keepdim=True)
     cv_pri = dot3(u_unit, record.directions[:, None])  # (N, K, B)
     t = types[..., None]
@@ -273,8 +293,9 @@ def pull_log_likelihood(
     exactly 0 for an environment that remembers none (and everywhere for ``None``)."""
     if record is None:
         return torch.zeros(types.shape, dtype=_F64, device=types.device)
-    q = _pull_shares(record, types, axis, pivot, opening_only)
-    big_q = (record.weights[:, None] * q * q).sum(-1) / (2 * cfg.width**2)
+    q = _pull_shares(record, types, axis, pivot, opening_only, cfg.lever)
+    n = record.effective(cfg.settle)
+    big_q = (n[:, None] * q * q).sum(-1) / (2 * cfg.width**2)
     return torch.log1p(-(1 - cfg.floor) * -torch.expm1(-big_q))
 
 
@@ -308,8 +329,10 @@ def pull_proposal(
     record: PullRecord, walk: Tensor, cfg: StillPullConfig, opening_only: bool = True
 ) -> PullProposal:
     """The births' proposal of a pull update from the new record."""
-    w = record.weights
-    shares = w / w.sum(-1, keepdim=True).clamp_min(1e-300)
+    w = record.effective(cfg.settle)
+    tot = w.sum(-1, keepdim=True)
+    # an environment that remembers no pull draws nothing from it; any shares do
+    shares = torch.where(tot > 0, w / tot.clamp_min(1e-300), 1.0 / w.shape[-1])
     sigma = math.radians(cfg.girdle_deg)
     return PullProposal(record, shares, sigma, walk, cfg, opening_only)
 

@@ -374,22 +374,29 @@ def _update_interaction(
         new_state, info = update_belief(state, points, config, generator, scorer=scorer)
         return new_state, replace(info, still_pull=torch.zeros_like(info.skipped))
     pc = config.pull
-    pulled, still = pull_frames(inter, pc)
     peak = state.peak if state.peak.numel() == n else torch.zeros(n, dtype=_F64)
     moved = (_median_motion(points, state.anchor) >= pc.part_still) | (peak >= pc.part_still)
-    evidence = moved | (pulled & ~still)
-    if not bool(evidence.all()):  # a still part without a transmitted pull says nothing
-        points = torch.where(evidence[:, None, None], points, torch.nan)
+    if not bool(moved.all()):  # a part that has not moved: its tracks say nothing
+        points = torch.where(moved[:, None, None], points, torch.nan)
     new_state, info = update_belief(state, points, config, generator, scorer=scorer)
     record, changed = record_pulls(state.pulls, inter, pc)
     if bool(changed.any()):
+        # a repeat within StillPullConfig.settle changes the counts, not the likelihood
+        old = state.pulls if state.pulls is not None else PullRecord.empty(n, pc.slots)
+        changed = changed & (record.effective(pc.settle) != old.effective(pc.settle)).any(-1)
+    if bool(changed.any()):
         new_state, p_info = pull_update(new_state, record, changed, config, generator, scorer)
         info = _merge_info(info, p_info, changed, new_state.steps)
-    if bool(info.skipped.all()) and not bool(evidence.any()):
-        info = replace(
-            info,
-            reason="the part has not moved and no transmitted pull failed to move it: no evidence",
+    elif record is not state.pulls:
+        new_state = replace(new_state, pulls=record)
+    if bool(info.skipped.all()) and not bool(moved.any()):
+        _, still = pull_frames(inter, pc)
+        why = (
+            "it repeats a still pull counted StillPullConfig.max_repeats times"
+            if bool(still.any())
+            else "no pull the hand transmitted failed to move it"
         )
+        info = replace(info, reason=f"the part has not moved and {why}: no new evidence")
     return new_state, replace(info, still_pull=changed)
 
 

@@ -64,6 +64,7 @@ def _pull_params(cfg: BeliefConfig):
     pparams[L.PULL_FLOOR] = pc.floor
     pparams[L.PULL_WIDTH] = pc.width
     pparams[L.PULL_GIRDLE] = math.radians(pc.girdle_deg)
+    pparams[L.PULL_LEVER] = pc.lever
     fparams = _fused_params(cfg)[0].copy()
     fparams[L.P_TEMPERING_ESS] = pc.tempering_ess
     for a in (pparams, fparams):
@@ -71,12 +72,14 @@ def _pull_params(cfg: BeliefConfig):
     return pparams, fparams
 
 
-def _record_arrays(record: PullRecord | None, n: int):
-    """A record as the kernels take it (``B = 0`` for none)."""
+def _record_arrays(record: PullRecord | None, n: int, settle: int):
+    """A record as the kernels take it: points, directions and the counts the likelihood
+    reads (``PullRecord.effective``); ``B = 0`` for none."""
     if record is None:
         z = np.zeros((n, 0, 3))
         return (z, z, np.zeros((n, 0)))
-    return (to_numpy(record.points), to_numpy(record.directions), to_numpy(record.weights))
+    w = to_numpy(record.effective(settle))
+    return (to_numpy(record.points), to_numpy(record.directions), w)
 
 
 def _belief_arrays(state: BeliefState):
@@ -124,7 +127,7 @@ def fused_anchored_update(
     else:
         prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
     fparams, kap, spread = _fused_params(cfg)
-    pulls = (_record_arrays(state.pulls, n), _pull_params(cfg)[0])
+    pulls = (_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0])
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
     kernel = update_kernel
     if cfg.threads > 1 and n > 1:
@@ -223,7 +226,11 @@ def fused_pull_update(
         (kap, spread),
         (cfg.max_tempering_levels, cfg.mh_sweeps, cfg.mh_sweeps_resampled),
         seed,
-        (_record_arrays(record, n), _record_arrays(state.pulls, n), pparams),
+        (
+            _record_arrays(record, n, cfg.pull.settle),
+            _record_arrays(state.pulls, n, cfg.pull.settle),
+            pparams,
+        ),
     )
     t = torch.from_numpy
     new_state = BeliefState(

@@ -21,7 +21,15 @@ is the direction (the belief's flow) and the estimate (the belief's).
 
 The belief folds in the env's ``tracks`` at every step once the hand holds the handle
 (the first observation is the anchor; while the hand reaches, no force acts on the part and
-its frames are skipped, see ``FlowFollowingConfig.update_while_reaching``).
+its frames are skipped, see ``FlowFollowingConfig.update_while_reaching``), together with
+the hand's interaction in the step that led to them (``FlowFollowingConfig.interaction``,
+:mod:`hiddenkin.articulation.pulls`): the grasp point (the hand's position when it
+commanded the step), the commanded and the achieved hand displacement, and whether the
+pull was transmitted (the grasp closed and the fingers closed on the handle with
+contact, :meth:`~hiddenkin.controllers.grasp.GraspPrimitive.gripping`). A probe pull that
+moves nothing then speaks against the joints that would have moved along it, and a part
+that did not move under a hand that did not hold it says nothing (it no longer ends
+``fixed`` for a grasp that slipped).
 The prior is ``get_prior(config.prior)`` sampled from the first observation: the target
 part's points of the first cloud (world frame) and the handle cue of the grasp.
 
@@ -73,6 +81,11 @@ class FlowFollowingConfig(MotionLoopConfig):
     mass collapses onto fixed within a few frames and must be won back after the grasp)."""
     belief: BeliefConfig = field(default_factory=BeliefConfig)
     """Particle-filter settings."""
+    interaction: bool = True
+    """Pass the hand's interaction with the part to every update after the anchor (module
+    docstring): a transmitted pull that moved nothing is evidence, and a still part under
+    no transmitted pull is none. ``False`` scores the tracks alone, as before the
+    interaction existed."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -105,6 +118,29 @@ class FlowFollowingController(MotionFollower):
         self._anchored = False
         self._anchor_is_first = False
         self._fit = None
+        self._pending: tuple[np.ndarray, np.ndarray, str] | None = None
+
+    def act(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """The loop's action; remembers what it commanded for the next frame's
+        interaction (the hand's position now, the displacement, the phase)."""
+        ee_p, _ = self.grasp.ee_pose()
+        a = super().act(obs)
+        self._pending = (np.asarray(ee_p, float).copy(), a[:3] - ee_p, self.phase)
+        return a
+
+    def _interaction(self):
+        """The interaction of the step that led to the current frame (module docstring):
+        ``(grasp, commanded, achieved, holding)`` with ``N = 1``; ``None`` with
+        ``interaction=False``."""
+        if not self.config.interaction or self.belief.config.mode != "anchored":
+            return None
+        ee_now = np.asarray(self.grasp.ee_pose()[0], float)
+        if self._pending is None:
+            z = np.zeros((1, 3))
+            return ee_now[None], z, z, np.zeros(1, dtype=bool)
+        ee_p, cmd, phase = self._pending
+        held = phase in ("probe", "follow") and self.grasp.holding and self.grasp.gripping()
+        return ee_p[None], cmd[None], (ee_now - ee_p)[None], np.array([held])
 
     def observe(self, obs: dict[str, np.ndarray]) -> None:
         self._fit = None
@@ -123,11 +159,12 @@ class FlowFollowingController(MotionFollower):
             return
         if self.phase == "grasp" and not self.config.update_while_reaching:
             return
-        info = self.belief.update(tr)
+        info = self.belief.update(tr, self._interaction())
         if (
             self._anchor_is_first
             and self.belief.config.mode == "anchored"
             and not bool(info.skipped[0])
+            and int(info.points_used[0]) > 0  # the tracks were scored, not a still pull
         ):
             self._fit = info.rigid  # the belief's trimmed fit of first frame -> now
 

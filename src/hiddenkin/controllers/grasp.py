@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 
 from hiddenkin.experts.scripted import ExpertConfig, ScriptedExpert
+from hiddenkin.experts.teacher import StateTeacher
+from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.transforms import rotate
 
 __all__ = ["FAST_GRASP", "GraspPrimitive"]
@@ -43,6 +45,7 @@ class GraspPrimitive:
         self.scene = scene
         self.normal0 = np.asarray(scene.front_normal_world(), float)
         hp, hq = scene.handle_world()
+        self._teacher: StateTeacher | None = None  # its contact test (gripping)
         self.handle_pos0 = np.asarray(hp, float)
         self.handle_dir0 = np.asarray(rotate(hq, np.array([0.0, 0.0, 1.0])), float)
 
@@ -50,6 +53,27 @@ class GraspPrimitive:
     def holding(self) -> bool:
         """Whether the fingers have closed on the handle (the expert reached ``open``)."""
         return self.expert.phase not in ("pregrasp", "approach", "close")
+
+    def gripping(self) -> bool:
+        """Whether the fingers are closed on the handle with contact now: no longer closing,
+        and both touch it, or one does while the fingers are partly closed and not closed
+        on nothing (the state teacher's test of a hand that holds: ``TeacherParams.
+        hold_finger_speed``, ``grip_max``, ``grip_min``).
+        What a pull the hand makes is transmitted through; read from the scene's contacts,
+        as a gripper's contact or force sensors would give it."""
+        if self._teacher is None:
+            self._teacher = StateTeacher()
+        tp = self._teacher.params
+        d = self.scene.data
+        if np.abs(d.qvel[self.scene.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed:
+            return False  # the fingers are still closing: no grip yet
+        touch = self._teacher.finger_contacts(self.scene)
+        if touch[0] and touch[1]:
+            return True
+        if not (touch[0] or touch[1]):
+            return False
+        fing = self.scene.robot.finger_opening(self.scene.data)
+        return bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min)
 
     def act(self) -> np.ndarray:
         """The reach action ``(9,)``."""

@@ -25,9 +25,11 @@ _REACH_EPS = 1e-9
 
 
 @njit(cache=True, error_model="numpy")
-def pull_loglik(pts, dirs, w, tp, u, p, floor, width, opening):
+def pull_loglik(pts, dirs, w, tp, u, p, shape, opening):
     """``log L_pull`` of one hypothesis (type ``tp``, axis ``u``, pivot ``p``: 3-tuples)
-    under the still pulls ``pts`` ``(B, 3)``, ``dirs`` ``(B, 3)``, ``w`` ``(B,)``."""
+    under the still pulls ``pts`` ``(B, 3)``, ``dirs`` ``(B, 3)``, counts ``w`` ``(B,)``;
+    ``shape = (floor, width, lever)``."""
+    floor, width, lever = shape
     u0, u1, u2 = u
     p0, p1, p2 = p
     if tp != REV and tp != PRI:
@@ -48,7 +50,7 @@ def pull_loglik(pts, dirs, w, tp, u, p, floor, width, opening):
             vn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
             if vn <= _REACH_EPS:
                 continue
-            cv = (c0 * v0 + c1 * v1 + c2 * v2) / vn
+            cv = (c0 * v0 + c1 * v1 + c2 * v2) / vn * min(vn / lever, 1.0)
         else:
             cv = c0 * u0 + c1 * u1 + c2 * u2
         q = max(cv, 0.0) if opening else abs(cv)
@@ -90,7 +92,7 @@ def pull_sample(rs, dirs, shares, sigma, out):
 
 
 @njit(cache=True, error_model="numpy")
-def pull_log_likelihood_kernel(pts, dirs, w, types, axis, pivot, floor, width, opening):
+def pull_log_likelihood_kernel(pts, dirs, w, types, axis, pivot, floor, width, lever, opening):
     """``(N, K)`` :func:`pull_loglik` of every particle (for tests against the tensor
     path)."""
     n, k = types.shape
@@ -104,8 +106,7 @@ def pull_log_likelihood_kernel(pts, dirs, w, types, axis, pivot, floor, width, o
                 types[i, j],
                 (axis[i, j, 0], axis[i, j, 1], axis[i, j, 2]),
                 (pivot[i, j, 0], pivot[i, j, 1], pivot[i, j, 2]),
-                floor,
-                width,
+                (floor, width, lever),
                 opening,
             )
     return out

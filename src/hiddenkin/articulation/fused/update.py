@@ -51,6 +51,7 @@ from hiddenkin.articulation.layout import (
     P_WIDE_PIVOT,
     PULL_FLOOR,
     PULL_GIRDLE,
+    PULL_LEVER,
     PULL_WIDTH,
     ST_M,
     ST_SX,
@@ -70,11 +71,12 @@ def _score(frames, beta, tp, u, p, sig2, lik, pulls):
 
     ``frames = (st_new, st_prev, with_new, has_prev, need_prev)``: the tracks' new and
     previous frames, whether there is a new frame and a previous one, and whether the
-    previous column is needed (tempering); ``pulls = (new, prev, floor, width)`` with
+    previous column is needed (tempering); ``pulls = (new, prev, shape)`` (``shape =
+    (floor, width, lever)``, :func:`pull_loglik`) with
     ``new``/``prev`` = ``(points, directions, weights, on)`` of one environment's records
     (``on`` False: no still pull remembered, the term is left out)."""
     st_new, st_prev, with_new, has_prev, need_prev = frames
-    rec_new, rec_prev, floor, width = pulls
+    rec_new, rec_prev, shape = pulls
     if with_new:
         lp, ln, ll = score((st_new, st_prev, need_prev and has_prev), beta, tp, u, p, sig2, lik)
     else:
@@ -83,11 +85,9 @@ def _score(frames, beta, tp, u, p, sig2, lik, pulls):
     if on_new or (on_prev and need_prev):
         opening = lik[4]
         if on_new:
-            ln += pull_loglik(rec_new[0], rec_new[1], rec_new[2], tp, u, p, floor, width, opening)
+            ln += pull_loglik(rec_new[0], rec_new[1], rec_new[2], tp, u, p, shape, opening)
         if on_prev and need_prev:
-            lp += pull_loglik(
-                rec_prev[0], rec_prev[1], rec_prev[2], tp, u, p, floor, width, opening
-            )
+            lp += pull_loglik(rec_prev[0], rec_prev[1], rec_prev[2], tp, u, p, shape, opening)
         ll = (1 - beta) * lp + beta * ln
     return lp, ln, ll
 
@@ -99,14 +99,13 @@ def _birth(rs, t_j, a, q, ll, beta, frames, sig2, lik, pulls, shares, girdle, ca
     from the girdles orthogonal to them, if that axis is orthogonal to every pull (the
     symmetric share) and with probability ``min(1, pi(new) / pi(old))``. Returns
     ``(born, axis, c_prev, c_new, target)`` (the target columns only when born)."""
-    rec = pulls[0]
-    floor, width = pulls[2], pulls[3]
-    cur = pull_loglik(rec[0], rec[1], rec[2], t_j, a, q, floor, width, lik[4])
+    rec, shape = pulls[0], pulls[2]
+    cur = pull_loglik(rec[0], rec[1], rec[2], t_j, a, q, shape, lik[4])
     if cur > BIRTH_LOGLIK:
         return False, a, 0.0, 0.0, ll
     pull_sample(rs, rec[1], shares, girdle, cand)
     b3 = (cand[0], cand[1], cand[2])
-    if pull_loglik(rec[0], rec[1], rec[2], t_j, b3, q, floor, width, False) <= BIRTH_LOGLIK:
+    if pull_loglik(rec[0], rec[1], rec[2], t_j, b3, q, shape, False) <= BIRTH_LOGLIK:
         return False, a, 0.0, 0.0, ll
     p0_, n0, ll_new = _score(frames, beta, t_j, b3, q, sig2, lik, pulls)
     if math.log(uniform(rs)) < ll_new - ll:
@@ -165,7 +164,8 @@ def _anchored_env(
     wide, wide_pivot = fparams[P_WIDE], fparams[P_WIDE_PIVOT]
     n_comp = qb.shape[0] - (1 if wide > 0 else 0)
     rec_new, rec_prev, pparams, pull_mode = pulls
-    pull_floor, pull_width, girdle = pparams[PULL_FLOOR], pparams[PULL_WIDTH], pparams[PULL_GIRDLE]
+    shape = (pparams[PULL_FLOOR], pparams[PULL_WIDTH], pparams[PULL_LEVER])
+    girdle = pparams[PULL_GIRDLE]
 
     tp = np.empty(k, dtype=np.int64)
     ax = np.empty((k, 3))
@@ -220,8 +220,7 @@ def _anchored_env(
     pull_i = (
         (rec_new[0][i], rec_new[1][i], w_new_i, on_new),
         (rec_prev[0][i], rec_prev[1][i], w_prev_i, on_prev),
-        pull_floor,
-        pull_width,
+        shape,
     )
     # A still-pull update scores the frame scored last (if any) again; a tracks update its
     # new frame. The random walk runs where a frame gives the target a shape.
@@ -255,8 +254,7 @@ def _anchored_env(
                 tp[j],
                 (ax[j, 0], ax[j, 1], ax[j, 2]),
                 (pv[j, 0], pv[j, 1], pv[j, 2]),
-                pull_floor,
-                pull_width,
+                shape,
                 opening,
             )
         incr[j] = c1[j] - c0[j]
