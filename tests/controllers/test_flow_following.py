@@ -58,7 +58,10 @@ def test_online_belief_scores_registered_tracks_with_their_shared_error(sigma, e
     """Registered tracks of a still part carrying a steady 0.77 mm offset (one transform
     shared by every point): with the registration's error in the observation
     (``obs["registration_sigma"]``, what the harness passes for ICP tracks) the online
-    belief keeps the part fixed; scored as independent points it turns prismatic."""
+    belief keeps the part fixed; scored as independent points it turns prismatic. (The
+    tracks alone, ``interaction=False``: with the hand's interaction a part that has not
+    moved is no evidence unless a transmitted pull failed to move it, see
+    ``test_a_still_part_under_a_hand_that_does_not_hold_it_is_no_evidence``.)"""
     import torch
 
     from hiddenkin.articulation.belief import ArticulationBelief
@@ -68,7 +71,7 @@ def test_online_belief_scores_registered_tracks_with_their_shared_error(sigma, e
 
     rng = np.random.default_rng(0)
     part, _ = random_panel(rng, 400)
-    ctl = FlowFollowingController(FlowFollowingConfig(num_particles=150))
+    ctl = FlowFollowingController(FlowFollowingConfig(num_particles=150, interaction=False))
     gen = torch.Generator().manual_seed(0)
     hyp = UniformPrior().sample(PartObservation(torch.as_tensor(part)[None]), 150, gen)
     ctl.belief = ArticulationBelief(hyp.to(dtype=torch.float64), ctl.config.belief, generator=gen)
@@ -83,3 +86,61 @@ def test_online_belief_scores_registered_tracks_with_their_shared_error(sigma, e
         ctl.observe(obs)
     assert ctl.belief.config.shared_sigma == sigma
     assert JointType(int(ctl.estimate().type[0])).name.lower() == expected
+
+
+class _Hand:
+    """What the controller reads of the grasp primitive to build its interaction."""
+
+    def __init__(self, holding: bool, gripping: bool):
+        self.pos = np.zeros(3)
+        self.holding, self._grip = holding, gripping
+
+    def ee_pose(self):
+        return self.pos.copy(), np.array([1.0, 0.0, 0.0, 0.0])
+
+    def gripping(self):
+        return self._grip
+
+
+@pytest.mark.parametrize(
+    "holding,gripping,phase,evidence",
+    [(True, True, "probe", True), (True, False, "probe", False), (True, True, "grasp", False)],
+)
+def test_a_still_part_under_a_hand_that_does_not_hold_it_is_no_evidence(
+    holding, gripping, phase, evidence
+):
+    """A still part, the hand commanding pulls along the part's normal and not moving:
+    folded in as still pulls when the fingers grip the handle (the type mass moves), left
+    out when they do not or the pull was commanded while reaching (the belief stays the
+    prior); the tracks alone would have called it fixed."""
+    import torch
+
+    from hiddenkin.articulation.belief import ArticulationBelief
+    from hiddenkin.articulation.synthetic import random_panel
+    from hiddenkin.priors.base import PartObservation
+    from hiddenkin.priors.uniform import UniformPrior
+
+    rng = np.random.default_rng(1)
+    part, frame = random_panel(rng, 300)
+    ctl = FlowFollowingController(FlowFollowingConfig(num_particles=150))
+    gen = torch.Generator().manual_seed(0)
+    hyp = UniformPrior().sample(PartObservation(torch.as_tensor(part)[None]), 150, gen)
+    ctl.belief = ArticulationBelief(hyp.to(dtype=torch.float64), ctl.config.belief, generator=gen)
+    ctl._anchored, ctl._anchor_is_first, ctl.phase = False, False, "follow"
+    ctl.initial_tracks = part
+    ctl.grasp = _Hand(holding, gripping)
+    ctl.grasp.pos = part.mean(0)
+    prior = ctl.belief.type_probs().clone()
+    folded = []
+    for t in range(8):
+        noisy = part + rng.normal(scale=0.001, size=part.shape) * (t > 0)
+        ctl._pending = (ctl.grasp.pos.copy(), 0.02 * frame[:, 2], phase) if t else None
+        before = ctl.belief.state.steps.clone()
+        ctl.observe({"tracks": noisy})
+        folded.append(bool(ctl.belief.state.steps[0] > before[0]))
+    probs = ctl.belief.type_probs()
+    if evidence:
+        assert any(folded) and not torch.allclose(probs, prior)
+        assert float(probs[0, JointType.FIXED]) < 0.9  # gently, not outright
+    else:
+        assert not any(folded[1:]) and torch.equal(probs, prior)

@@ -127,7 +127,7 @@ def fused_anchored_update(
     else:
         prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
     fparams, kap, spread = _fused_params(cfg)
-    pulls = (_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0])
+    pulls = (*_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0])
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
     kernel = update_kernel
     if cfg.threads > 1 and n > 1:

@@ -4,8 +4,9 @@ The kernels of :mod:`hiddenkin.articulation.fused` are compiled by Numba on firs
 a minute on a laptop core for all of them) and cached on disk next to their source, so only
 the first process pays. ``make`` runs this once when it builds the virtualenv, so that
 ``make demo``, the tests and a user's first ``hiddenkin estimate`` start at full speed.
-It runs the public entry points on a tiny synthetic motion in float32 and float64, which
-compiles exactly the signatures those paths use. The particles are spread by
+It runs the public entry points on a tiny synthetic motion in float32 and float64 (with and
+without an interaction: :mod:`hiddenkin.articulation.pulls`), which compiles exactly the
+signatures those paths use. The particles are spread by
 :func:`_spread` (types in thirds, random axes, pivots on the part), so this module needs
 nothing above the articulation package (no prior).
 """
@@ -55,12 +56,18 @@ def compile_kernels(verbose: bool = True) -> float:
     pts, frame = random_panel(rng, 40)
     joint = random_joint(rng, pts, frame, JointType.REVOLUTE)
     tracks = make_tracks(pts, joint, np.linspace(0, 0.3, 4), TrackNoise(sigma=0.002), rng)
+    pull = (pts.mean(0)[None], frame[:, 2][None] * 0.02, np.zeros((1, 3)), np.ones(1, bool))
     for dtype in (torch.float32, torch.float64):
         part = torch.tensor(pts[None], dtype=dtype)
         gen = torch.Generator().manual_seed(0)
         state = init_belief(_spread(part, 16, gen))
         for f in tracks:
             state, _ = update_belief(state, torch.tensor(f[None], dtype=dtype), BeliefConfig(), gen)
+        # a still pull (its own kernel), then tracks scored with it remembered
+        still = init_belief(_spread(part, 16, gen))
+        for f in (tracks[0], tracks[0], tracks[0], tracks[-1]):
+            f = torch.tensor(f[None], dtype=dtype)
+            still, _ = update_belief(still, f, BeliefConfig(), gen, interaction=pull)
         h = state.hypotheses
         belief_entropy(h)
         belief_flow(h, part, None)

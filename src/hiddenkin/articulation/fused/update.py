@@ -558,7 +558,8 @@ def _update_env(
     frac[i] = count[i] / max(n_valid, 1)  # every kept point is valid
     _anchored_env(
         i, usable, belief, (stats, sigma), prev, (rot, trans), fparams, consts, proposal, levels,
-        seed, out, (pulls[0], pulls[0], pulls[1], False),
+        seed, out, ((pulls[0], pulls[1], pulls[2]), (pulls[0], pulls[1], pulls[2]), pulls[3],
+                    False),
     )  # fmt: skip
 
 
@@ -584,9 +585,10 @@ def update_kernel(
         proposal: ``(kap, sp)``, see :func:`proposal_constants`.
         levels: ``(max_levels, sweeps, sweeps_resampled)``.
         seed: environment ``i`` draws from stream ``i`` of this seed.
-        pulls: ``(record, pparams)``: the still pulls remembered (``(points (N, B, 3),
-            directions (N, B, 3), weights (N, B))``, ``B = 0`` for none), added to every
-            particle's target, and the ``layout.PULL_*`` settings.
+        pulls: ``(points (N, B, 3), directions (N, B, 3), counts (N, B), pparams)``: the
+            still pulls remembered (``B = 0`` for none), added to every particle's target,
+            and the ``layout.PULL_*`` settings (a flat tuple: the threaded kernel's loop
+            takes no nested tuples of arrays).
 
     Returns:
         A tuple indexed by ``layout.O_*``: the outputs of :func:`trimmed_stats_kernel`,
