@@ -12,17 +12,15 @@ A still pull ``b`` is a grasp point ``g_b``, a unit pull direction ``c_b`` and a
 of the steps it was repeated (at most ``StillPullConfig.max_repeats``), of which the
 first ``settle`` count for nothing (the hand's force builds up over the first step of a
 pull, and a part about to move lets the grasp point stand still that long): ``n_b`` is
-the rest. A hypothesis
-predicts the motion direction ``v(g)`` at the grasp point: ``u x (g - p)`` normalised
-for a revolute joint, ``u`` for a prismatic one, none for ``fixed``. Its share of the pull
-is ``q_b = max(0, c_b . v(g_b))`` (with ``BeliefConfig.opening_only`` the part rests at
+the rest. A hypothesis predicts the motion direction ``v(g)`` at the grasp point:
+``u x (g - p)`` normalised for a revolute joint, ``u`` for a prismatic one, none for
+``fixed``. Its share of the pull is ``q_b = max(0, c_b . v(g_b))`` (with ``BeliefConfig.opening_only`` the part rests at
 its least-open state, so only a pull with a component along the opening motion would
 move it; otherwise ``|c_b . v(g_b)|``), and for a hinge whose axis passes at a distance
 ``d = |u x (g - p)|`` below ``StillPullConfig.lever`` from the grasp point it is scaled
 by ``d / lever`` (a hand of limited force turns a hinge beside its grasp point slowly or
 not at all: a handle by the hinge barely moves while the door turns). The fixed joint has
-``q = 0``. The log-likelihood of the
-still pulls of an episode is::
+``q = 0``. The log-likelihood of the still pulls of an episode is::
 
     log L_pull = log( eps + (1 - eps) exp(-Q) ),    Q = sum_b n_b q_b^2 / (2 s^2)
 
@@ -79,7 +77,13 @@ the panel would take rather than sample the target's flat region uniformly. Revo
 particles keep the prior's hinges and take the random walk only (their alternatives, a
 hinge on another edge, are the prior's own); with no tracks scored yet the target is flat
 wherever no pull contradicts it, and there no random walk runs, so the prior's structure
-is not blurred by moves that no evidence steers. Sizes: ``N``
+is not blurred by moves that no evidence steers.
+
+A batched caller passes one interaction per step for all ``N`` environments (every step,
+held or not: rows that do not hold contribute nothing, and their tracks count once the
+part has moved), e.g. ``ArticulationBelief.update(tracks, (grasp, commanded, achieved,
+holding))``; ``UpdateInfo.still_pull`` says where a still pull was folded in. The full
+account, with the measurements behind the defaults: ``docs/still_pull.md``. Sizes: ``N``
 environments, ``K`` particles, ``B`` remembered pulls.
 """
 

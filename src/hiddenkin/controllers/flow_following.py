@@ -28,8 +28,9 @@ commanded the step), the commanded and the achieved hand displacement, and wheth
 pull was transmitted (the grasp closed and the fingers closed on the handle with
 contact, :meth:`~hiddenkin.controllers.grasp.GraspPrimitive.gripping`). A probe pull that
 moves nothing then speaks against the joints that would have moved along it, and a part
-that did not move under a hand that did not hold it says nothing (it no longer ends
-``fixed`` for a grasp that slipped).
+that did not move under a hand that did not hold it says nothing (a grasp that closed on
+nothing or slipped leaves the belief at its prior instead of calling the part ``fixed``).
+
 The prior is ``get_prior(config.prior)`` sampled from the first observation: the target
 part's points of the first cloud (world frame) and the handle cue of the grasp.
 
