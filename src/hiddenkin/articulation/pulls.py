@@ -14,13 +14,14 @@ first ``settle`` count for nothing (the hand's force builds up over the first st
 pull, and a part about to move lets the grasp point stand still that long): ``n_b`` is
 the rest. A hypothesis predicts the motion direction ``v(g)`` at the grasp point:
 ``u x (g - p)`` normalised for a revolute joint, ``u`` for a prismatic one, none for
-``fixed``. Its share of the pull is ``q_b = max(0, c_b . v(g_b))`` (with ``BeliefConfig.opening_only`` the part rests at
-its least-open state, so only a pull with a component along the opening motion would
-move it; otherwise ``|c_b . v(g_b)|``), and for a hinge whose axis passes at a distance
-``d = |u x (g - p)|`` below ``StillPullConfig.lever`` from the grasp point it is scaled
-by ``d / lever`` (a hand of limited force turns a hinge beside its grasp point slowly or
-not at all: a handle by the hinge barely moves while the door turns). The fixed joint has
-``q = 0``. The log-likelihood of the still pulls of an episode is::
+``fixed``. Its share of the pull is ``q_b = max(0, c_b . v(g_b))`` (with
+``BeliefConfig.opening_only`` the part rests at its least-open state, so only a pull with
+a component along the opening motion would move it; otherwise ``|c_b . v(g_b)|``), and
+for a hinge whose axis passes at a distance ``d = |u x (g - p)|`` below
+``StillPullConfig.lever`` from the grasp point it is scaled by ``d / lever`` (a hand of
+limited force turns a hinge beside its grasp point slowly or not at all: a handle by the
+hinge barely moves while the door turns). The fixed joint has ``q = 0``. The
+log-likelihood of the still pulls of an episode is::
 
     log L_pull = log( eps + (1 - eps) exp(-Q) ),    Q = sum_b n_b q_b^2 / (2 s^2)
 

@@ -374,7 +374,8 @@ def _update_interaction(
         new_state, info = update_belief(state, points, config, generator, scorer=scorer)
         return new_state, replace(info, still_pull=torch.zeros_like(info.skipped))
     pc = config.pull
-    peak = state.peak if state.peak.numel() == n else torch.zeros(n, dtype=_F64)
+    dev = h.types.device
+    peak = state.peak if state.peak.numel() == n else torch.zeros(n, dtype=_F64, device=dev)
     moved = (_median_motion(points, state.anchor) >= pc.part_still) | (peak >= pc.part_still)
     if not bool(moved.all()):  # a part that has not moved: its tracks say nothing
         points = torch.where(moved[:, None, None], points, torch.nan)
@@ -382,7 +383,7 @@ def _update_interaction(
     record, changed = record_pulls(state.pulls, inter, pc)
     if bool(changed.any()):
         # a repeat within StillPullConfig.settle changes the counts, not the likelihood
-        old = state.pulls if state.pulls is not None else PullRecord.empty(n, pc.slots)
+        old = state.pulls if state.pulls is not None else PullRecord.empty(n, pc.slots, dev)
         changed = changed & (record.effective(pc.settle) != old.effective(pc.settle)).any(-1)
     if bool(changed.any()):
         new_state, p_info = pull_update(new_state, record, changed, config, generator, scorer)
