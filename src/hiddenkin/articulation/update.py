@@ -393,7 +393,8 @@ def _update_interaction(
     if bool(info.skipped.all()) and not bool(moved.any()):
         _, still = pull_frames(inter, pc)
         why = (
-            "it repeats a still pull counted StillPullConfig.max_repeats times"
+            "its still pull adds nothing new (the first step of a pull settles the hand; "
+            "a repeat past StillPullConfig.max_repeats says nothing new)"
             if bool(still.any())
             else "no pull the hand transmitted failed to move it"
         )
