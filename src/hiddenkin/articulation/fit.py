@@ -417,8 +417,7 @@ def far_pivot_log_prior(
         reach: the half-Gaussian's scale (m), > 0.
 
     Returns:
-        ``(N, K)`` float64 log prior (unnormalised: 0 inside the extent, and 0 for an
-        environment without scored points, ``stats.m = 0``).
+        ``(N, K)`` float64 log prior (unnormalised: 0 inside the extent).
     """
     m = stats.m.clamp_min(1e-300)
     cen = stats.sx / m[:, None]  # relative to stats.origin
@@ -429,10 +428,7 @@ def far_pivot_log_prior(
     off = c - dot3(c, u)[..., None] * u
     d = dot3(off, off).sqrt()
     excess = (d - ext[:, None]).clamp_min(0.0) / reach
-    # no scored points (an environment without a frame in a batch that has one): no prior,
-    # as every other term of such an environment is 0
-    scored = (stats.m > 0)[:, None]
-    return torch.where((types == _REV) & scored, -0.5 * excess * excess, 0.0)
+    return torch.where(types == _REV, -0.5 * excess * excess, 0.0)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from hiddenkin.articulation.config import BeliefConfig
 from hiddenkin.articulation.fit import MotionStats, log_likelihood
 from hiddenkin.articulation.pulls import PullRecord, pull_log_likelihood
 
-__all__ = ["ClosedFormScorer", "TwoFrameScorer", "PullScorer", "zero_scorer"]
+__all__ = ["ClosedFormScorer", "TwoFrameScorer", "PullScorer", "ScoredRows", "zero_scorer"]
 
 
 class ClosedFormScorer:
@@ -76,6 +76,20 @@ def zero_scorer(types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
     """The tracks' log-likelihood before any frame was scored: exactly 0 for every
     particle."""
     return torch.zeros(types.shape, dtype=torch.float64, device=types.device)
+
+
+class ScoredRows:
+    """A scorer read only in the environments ``rows`` ``(N,)`` and exactly 0 elsewhere: a
+    still-pull update scores the frame scored last, and an environment whose placeholder
+    frame has no points (``state._no_motion``) has none (its far-pivot prior would read
+    the empty statistics as points at the origin)."""
+
+    def __init__(self, base, rows: Tensor) -> None:
+        self.base, self.rows = base, rows
+
+    def __call__(self, types: Tensor, axis: Tensor, pivot: Tensor) -> Tensor:
+        ll = self.base(types, axis, pivot)
+        return torch.where(self.rows[:, None], ll, torch.zeros_like(ll))
 
 
 class PullScorer:

@@ -38,7 +38,13 @@ from hiddenkin.articulation.resampling import (
     stratified_resample,
     tempering_step,
 )
-from hiddenkin.articulation.scoring import ClosedFormScorer, PullScorer, TwoFrameScorer, zero_scorer
+from hiddenkin.articulation.scoring import (
+    ClosedFormScorer,
+    PullScorer,
+    ScoredRows,
+    TwoFrameScorer,
+    zero_scorer,
+)
 from hiddenkin.articulation.state import (
     BeliefState,
     UpdateInfo,
@@ -109,7 +115,20 @@ def update_belief(
     points = _check_points(points, state)
     if interaction is not None:
         return _update_interaction(state, points, config, generator, scorer, interaction)
-    new_state, info = _update(state, points, config, generator, scorer)
+    return _tracks_update(state, points, config, generator, scorer)
+
+
+def _tracks_update(
+    state: BeliefState,
+    points: Tensor,
+    config: BeliefConfig,
+    generator: torch.Generator,
+    scorer: type,
+    strict: bool = False,
+) -> tuple[BeliefState, UpdateInfo]:
+    """The tracks' update of checked points, with the held frames and the usage counts
+    (``strict``: :func:`_update`)."""
+    new_state, info = _update(state, points, config, generator, scorer, strict)
     new_state, info = hold_frames(state, new_state, info, points, config)
     used = ~info.skipped
     if info.rigid is not None:
@@ -125,8 +144,14 @@ def _update(
     config: BeliefConfig,
     generator: torch.Generator,
     scorer: type,
+    strict: bool = False,
 ) -> tuple[BeliefState, UpdateInfo]:
-    """:func:`update_belief` on checked points, without the usage counts."""
+    """:func:`update_belief` on checked points, without the usage counts. ``strict`` (the
+    updates given an interaction): an environment whose frame scored last is a placeholder
+    without points (``state._no_motion``: rows NaN'd while others were scored) counts as
+    having no scored frame, so its previous log-likelihood is exactly 0 for every
+    candidate (the far-pivot prior would read the empty statistics as points at the
+    origin); without it the tracks-only update is left exactly as it was."""
     h = state.hypotheses
     n, k = h.types.shape
     dev = h.types.device
@@ -144,7 +169,7 @@ def _update(
         )
         return replace(state, anchor=points, previous=points), info
     if use_fused_update(config.backend, config.mode, scorer is ClosedFormScorer, points, h.axis):
-        return fused_anchored_update(state, points, config, generator)
+        return fused_anchored_update(state, points, config, generator, strict)
 
     x = state.anchor if config.mode == "anchored" else state.previous
     y = points
@@ -176,7 +201,7 @@ def _update(
     score = scorer(x, y, inliers, stats, sigma, config)
     if config.mode == "anchored":
         h3, ll3, ess, do_resample, acc_rw, acc_dd = _anchored_update(
-            state, score, scorer, x, stats, rf, config, generator
+            state, score, scorer, x, stats, rf, config, generator, strict
         )
     else:
         ll_new = score(h.types, h.axis, h.pivot)
@@ -222,6 +247,7 @@ def _anchored_update(
     rf: RigidFit,
     cfg: BeliefConfig,
     gen: torch.Generator,
+    strict: bool = False,
 ):
     """Re-weight from the last scored frame to the new one, tempering adaptively when the
     step would collapse the weights, with resampling and MH moves at every level."""
@@ -233,6 +259,8 @@ def _anchored_update(
     else:
         p_stats, p_sigma, p_in = state.scored
         score_prev = scorer_cls(x, state.previous, p_in, p_stats, p_sigma, cfg)
+        if strict and not bool((p_stats.m > 0).all()):
+            score_prev = ScoredRows(score_prev, p_stats.m > 0)
     if state.pulls is not None:  # remembered still pulls are part of both targets
         score_prev = PullScorer(score_prev, state.pulls, cfg)
         score_new = PullScorer(score_new, state.pulls, cfg)
@@ -314,8 +342,8 @@ def pull_update(
         walk = torch.zeros(n, dtype=torch.bool, device=dev)
     else:
         p_stats, p_sigma, p_in = state.scored
-        base = scorer(state.anchor, state.previous, p_in, p_stats, p_sigma, cfg)
-        walk = p_stats.m > 0
+        walk = p_stats.m > 0  # rows whose frame scored last has points
+        base = ScoredRows(scorer(state.anchor, state.previous, p_in, p_stats, p_sigma, cfg), walk)
     score_prev = PullScorer(base, state.pulls, cfg) if state.pulls is not None else base
     score_new = PullScorer(base, record, cfg)
     score = TwoFrameScorer(score_prev, score_new)
@@ -379,7 +407,7 @@ def _update_interaction(
     moved = (_median_motion(points, state.anchor) >= pc.part_still) | (peak >= pc.part_still)
     if not bool(moved.all()):  # a part that has not moved: its tracks say nothing
         points = torch.where(moved[:, None, None], points, torch.nan)
-    new_state, info = update_belief(state, points, config, generator, scorer=scorer)
+    new_state, info = _tracks_update(state, points, config, generator, scorer, strict=True)
     record, changed = record_pulls(state.pulls, inter, pc)
     if bool(changed.any()):
         # a repeat within StillPullConfig.settle changes the counts, not the likelihood

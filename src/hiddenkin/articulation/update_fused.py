@@ -108,11 +108,16 @@ def _hypotheses_out(h: Hypotheses, out) -> Hypotheses:
 
 
 def fused_anchored_update(
-    state: BeliefState, points: Tensor, cfg: BeliefConfig, gen: torch.Generator
+    state: BeliefState,
+    points: Tensor,
+    cfg: BeliefConfig,
+    gen: torch.Generator,
+    strict: bool = False,
 ) -> tuple[BeliefState, UpdateInfo]:
     """The anchored update in one compiled kernel call (CPU): trimming and statistics, then
     re-weighting, tempering, resampling and moves. Same state and diagnostics as the tensor
-    path; environments without usable data pass through unchanged."""
+    path; environments without usable data pass through unchanged. ``strict``: a frame
+    scored last without points counts as no frame (updates with an interaction)."""
     from hiddenkin.articulation.fused import update_kernel
 
     h = state.hypotheses
@@ -127,7 +132,7 @@ def fused_anchored_update(
     else:
         prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
     fparams, kap, spread = _fused_params(cfg)
-    pulls = (*_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0])
+    pulls = (*_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0], strict)
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
     kernel = update_kernel
     if cfg.threads > 1 and n > 1:

@@ -411,7 +411,7 @@ def loglik(st, tp, u, p, sig2, lik):
         ll += min(0.5 * (LOG_2PI - math.log(lam)) - log_width, 0.0)
     elif occam == 2:
         ll -= 0.5 * math.log(max(3 * m, 1.0))
-    if tp == REV and reach > 0 and m > 0:  # m = 0: no scored points, no prior
+    if tp == REV and reach > 0:
         ll += far_pivot_log_prior(st, (u0, u1, u2), p, reach)
     return ll
 

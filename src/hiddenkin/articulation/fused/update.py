@@ -136,12 +136,14 @@ def _anchored_env(
             log-weights, the new frame's log-likelihood per particle, the ESS of the
             untempered re-weighting, whether the environment resampled, and the
             random-walk and data-driven acceptance rates of its last level is written.
-        pulls: ``(new, prev, pparams, pull_mode)``: the still pulls remembered after and
-            before this update (``(points (N, B, 3), directions (N, B, 3), weights
-            (N, B))`` each; ``B`` may be 0), ``layout.PULL_*`` settings, and whether this
-            is a still-pull update (the frame is the one scored last: no new tracks; the
-            independence proposal draws prismatic axes orthogonal to the pulls, revolute
-            particles take the random walk only, and only where a frame was scored).
+        pulls: ``(new, prev, pparams, pull_mode, strict)``: the still pulls remembered
+            after and before this update (``(points (N, B, 3), directions (N, B, 3),
+            counts (N, B))`` each; ``B`` may be 0), ``layout.PULL_*`` settings, whether
+            this is a still-pull update (the frame is the one scored last: no new tracks;
+            births of prismatic axes orthogonal to the pulls, and the random walk only
+            where a frame was scored), and ``strict``: a previous frame without points
+            counts as none (an update with an interaction; without one the tracks-only
+            update is left exactly as it was).
     """
     types_in, axis_in, pivot_in, ref, lw_in, loglik_in = belief
     st_new, sig_new = scored
@@ -163,7 +165,7 @@ def _anchored_env(
     rw_axis, rw_pivot = fparams[P_RW_AXIS], fparams[P_RW_PIVOT]
     wide, wide_pivot = fparams[P_WIDE], fparams[P_WIDE_PIVOT]
     n_comp = qb.shape[0] - (1 if wide > 0 else 0)
-    rec_new, rec_prev, pparams, pull_mode = pulls
+    rec_new, rec_prev, pparams, pull_mode, strict = pulls
     shape = (pparams[PULL_FLOOR], pparams[PULL_WIDTH], pparams[PULL_LEVER])
     girdle = pparams[PULL_GIRDLE]
 
@@ -209,6 +211,10 @@ def _anchored_env(
     sgn2 = sig_new[i] * sig_new[i]
     sp_row = st_prev[i]
     sgp2 = sig_prev[i] * sig_prev[i]
+    if strict and sp_row[ST_M] <= 0:
+        # the frame scored last is a placeholder without points: nothing was scored (its
+        # far-pivot prior would read the empty statistics as points at the origin)
+        has_prev = False
     r_i = ref[i]
     w_new_i, w_prev_i = rec_new[2][i], rec_prev[2][i]
     on_new = False
@@ -224,7 +230,7 @@ def _anchored_env(
     )
     # A still-pull update scores the frame scored last (if any) again; a tracks update its
     # new frame. The random walk runs where a frame gives the target a shape.
-    with_new = (has_prev and sp_row[ST_M] > 0) if pull_mode else True
+    with_new = has_prev if pull_mode else True
     walk = with_new
     shares = np.zeros(w_new_i.shape[0])
     if pull_mode:
@@ -559,7 +565,7 @@ def _update_env(
     _anchored_env(
         i, usable, belief, (stats, sigma), prev, (rot, trans), fparams, consts, proposal, levels,
         seed, out, ((pulls[0], pulls[1], pulls[2]), (pulls[0], pulls[1], pulls[2]), pulls[3],
-                    False),
+                    False, pulls[4]),
     )  # fmt: skip
 
 
@@ -585,10 +591,11 @@ def update_kernel(
         proposal: ``(kap, sp)``, see :func:`proposal_constants`.
         levels: ``(max_levels, sweeps, sweeps_resampled)``.
         seed: environment ``i`` draws from stream ``i`` of this seed.
-        pulls: ``(points (N, B, 3), directions (N, B, 3), counts (N, B), pparams)``: the
-            still pulls remembered (``B = 0`` for none), added to every particle's target,
-            and the ``layout.PULL_*`` settings (a flat tuple: the threaded kernel's loop
-            takes no nested tuples of arrays).
+        pulls: ``(points (N, B, 3), directions (N, B, 3), counts (N, B), pparams,
+            strict)``: the still pulls remembered (``B = 0`` for none), added to every
+            particle's target, the ``layout.PULL_*`` settings, and whether a previous frame
+            without points counts as none (an update with an interaction); a flat tuple:
+            the threaded kernel's loop takes no nested tuples of arrays.
 
     Returns:
         A tuple indexed by ``layout.O_*``: the outputs of :func:`trimmed_stats_kernel`,
@@ -657,7 +664,7 @@ def pull_update_kernel(active, belief, prev, fparams, proposal, levels, seed, pu
         for d in range(3):
             rot[i, d, d] = 1.0
     motion = (rot, np.zeros((n, 3)))
-    mode = (pulls[0], pulls[1], pulls[2], True)
+    mode = (pulls[0], pulls[1], pulls[2], True, True)
     for i in range(n):
         _anchored_env(
             i, active, belief, (st, sig), prev, motion, fparams, consts, proposal, levels, seed,
