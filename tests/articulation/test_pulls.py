@@ -4,6 +4,7 @@ its compiled twin, the record, the births, and the update with and without an in
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -32,6 +33,7 @@ from hiddenkin.articulation.synthetic import (
     random_joint,
     random_panel,
 )
+from hiddenkin.articulation.update import update_belief
 from hiddenkin.priors.base import PartObservation
 from hiddenkin.priors.uniform import UniformPrior
 
@@ -383,3 +385,38 @@ def test_both_backends_fold_a_still_pull_into_the_same_posterior():
             b.update(f[None], _inter(g, 0.02 * d / np.linalg.norm(d)))
         res.append(b.type_probs()[0])
     assert torch.allclose(res[0], res[1], atol=0.03), res
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_with_an_interaction_a_placeholder_frame_counts_as_no_frame(backend):
+    """Frames of a part that has not moved leave a placeholder without points as the
+    frame scored last; with an interaction the first real motion is then scored exactly
+    as if no frame had been scored (the tracks-only update keeps its old behaviour, in
+    which the placeholder's far-pivot prior reads its empty statistics as points at the
+    origin)."""
+    rng = np.random.default_rng(21)
+    pts, frame = random_panel(rng, 120)
+    hinge = random_joint(rng, pts, frame, JointType.REVOLUTE)
+    tracks = make_tracks(pts, hinge, [0.0, 0.0, 0.15], TrackNoise(sigma=0.001), rng)
+    gen = torch.Generator().manual_seed(0)
+    h = UniformPrior().sample(PartObservation(torch.tensor(tracks[:1])), 100, gen)
+    bel = ArticulationBelief(h, BeliefConfig(backend=backend), generator=gen)
+    bel.update(tracks[0][None])
+    idle = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, bool))
+    bel.update(tracks[1][None], idle)
+    placeholder = bel.state
+    assert placeholder.scored is not None and float(placeholder.scored[0].m[0]) == 0.0
+    none = replace(placeholder, scored=None)
+    runs = {}
+    for name, state, inter in (
+        ("interaction", placeholder, idle),
+        ("no frame", none, idle),
+        ("tracks alone", placeholder, None),
+    ):
+        g = torch.Generator()
+        g.set_state(gen.get_state())
+        new, _ = update_belief(state, tracks[2][None], bel.config, g, interaction=inter)
+        runs[name] = new.hypotheses
+    for f in ("axis", "pivot", "log_weights"):
+        assert torch.equal(getattr(runs["interaction"], f), getattr(runs["no frame"], f))
+    assert not torch.equal(runs["tracks alone"].axis, runs["interaction"].axis)
