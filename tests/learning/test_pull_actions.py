@@ -143,3 +143,56 @@ def test_converged_fraction_starts_beliefs_at_the_jittered_true_joint():
     env.close()
     with pytest.raises(ValueError, match="converged_fraction"):
         tiny(belief={"converged_fraction": 1.5})
+
+
+def test_still_pulls_reach_the_belief_from_the_wrapper():
+    """``BeliefSettings.still_pulls``: each step's interaction (the hand before it, the
+    commanded and achieved displacement, whether the fingers hold the handle) goes to the
+    belief; the teacher's own grasp of a drawer is read as holding, and the run stays
+    finite; off, no interaction is formed."""
+    import os
+
+    pytest.importorskip("rsl_rl")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    from .test_wrapper_runner import tiny
+
+    cfg = tiny(
+        belief={"num_particles": 20, "still_pulls": True},
+        env={
+            "num_envs": 1,
+            "num_points": 64,
+            "camera_size": 16,
+            "num_tracks": 32,
+            "episode_length": 80,
+            "max_objects": 1,
+            "splits": ("train_drawer",),
+        },
+    )
+    env = BeliefVecEnv(cfg, seed=0, teacher="state")
+    seen = []
+    orig = env._interaction
+
+    def spy(*a):
+        out = orig(*a)
+        seen.append(out)
+        return out
+
+    env._interaction = spy
+    td = env.get_observations()
+    for _ in range(90):
+        td, rew, _, extras = env.step(td["teacher"])
+        assert torch.isfinite(rew).all() and np.isfinite(extras["terms"]["info_gain"]).all()
+    env.close()
+    grasp, commanded, achieved, holding = seen[-1]
+    assert grasp.shape == commanded.shape == achieved.shape == (1, 3)
+    assert any(bool(s[3].any()) for s in seen)  # the teacher's hand held the handle
+    assert BeliefVecEnv(tiny(), seed=0)._interaction is not None  # the method exists
+    off = BeliefVecEnv(tiny(), seed=0)
+    off.get_observations()
+    raw = off._raw
+    assert off._interaction(raw, raw, np.zeros((2, 9)), np.zeros(2, bool)) is None
+    off.close()

@@ -16,7 +16,7 @@ from hiddenkin.experts.teacher import StateTeacher
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.transforms import rotate
 
-__all__ = ["FAST_GRASP", "GraspPrimitive"]
+__all__ = ["FAST_GRASP", "GraspPrimitive", "scene_gripping"]
 
 FAST_GRASP = ExpertConfig(
     pregrasp_dist=0.08,
@@ -55,25 +55,11 @@ class GraspPrimitive:
         return self.expert.phase not in ("pregrasp", "approach", "close")
 
     def gripping(self) -> bool:
-        """Whether the fingers are closed on the handle with contact now: no longer closing,
-        and both touch it, or one does while the fingers are partly closed and not closed
-        on nothing (the state teacher's test of a hand that holds: ``TeacherParams.
-        hold_finger_speed``, ``grip_max``, ``grip_min``).
-        What a pull the hand makes is transmitted through; read from the scene's contacts,
-        as a gripper's contact or force sensors would give it."""
+        """Whether the fingers are closed on the handle with contact now
+        (:func:`scene_gripping`)."""
         if self._teacher is None:
             self._teacher = StateTeacher()
-        tp = self._teacher.params
-        d = self.scene.data
-        if np.abs(d.qvel[self.scene.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed:
-            return False  # the fingers are still closing: no grip yet
-        touch = self._teacher.finger_contacts(self.scene)
-        if touch[0] and touch[1]:
-            return True
-        if not (touch[0] or touch[1]):
-            return False
-        fing = self.scene.robot.finger_opening(self.scene.data)
-        return bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min)
+        return scene_gripping(self.scene, self._teacher)
 
     def act(self) -> np.ndarray:
         """The reach action ``(9,)``."""
@@ -87,3 +73,23 @@ class GraspPrimitive:
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Current ``ee`` position ``(3,)`` and quaternion ``(4,)``."""
         return self.scene.robot.ee_pose(self.scene.data)
+
+
+def scene_gripping(scene, teacher: StateTeacher) -> bool:
+    """Whether the fingers are closed on the handle with contact now: no longer closing,
+    and both touch it, or one does while the fingers are partly closed and not closed on
+    nothing (the state teacher's test of a hand that holds: ``TeacherParams.
+    hold_finger_speed``, ``grip_max``, ``grip_min``). What a pull the hand makes is
+    transmitted through; read from the scene's contacts, as a gripper's contact or force
+    sensors would give it."""
+    tp = teacher.params
+    d = scene.data
+    if np.abs(d.qvel[scene.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed:
+        return False  # the fingers are still closing: no grip yet
+    touch = teacher.finger_contacts(scene)
+    if touch[0] and touch[1]:
+        return True
+    if not (touch[0] or touch[1]):
+        return False
+    fing = scene.robot.finger_opening(scene.data)
+    return bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min)

@@ -224,6 +224,13 @@ class BeliefSettings:
     moved, every frame counts, stalls included. A part that never moves keeps the prior."""
     threads: int = 1
     """Threads of the compiled belief kernels (the result does not depend on it)."""
+    still_pulls: bool = False
+    """Pass the hand's interaction with the part to every belief update (the grasp point,
+    the commanded and achieved hand displacement, whether the fingers hold the handle with
+    contact): a transmitted pull that moves nothing is then evidence against every joint
+    that would have moved along it (:mod:`hiddenkin.articulation.pulls`), and its entropy
+    drop is paid by the information reward. ``False``: the tracks alone, the frames
+    folded in once the part has moved (every committed student's)."""
     converged_fraction: float = 0.0
     """Share of the training episodes whose belief starts converged: every particle the
     true joint (privileged) with its axis turned by about ``converged_axis_deg`` and its

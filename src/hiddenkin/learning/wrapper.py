@@ -224,6 +224,7 @@ class BeliefVecEnv(_RslVecEnv):
         self.teacher = make_teacher(teacher, turn_after) if teacher is not None else None
         self.generator = torch.Generator().manual_seed(int(seed))
         self.belief: ArticulationBelief | None = None
+        self._contacts = None  # the still-pull evidence's finger-contact test
         self._obs: dict[str, torch.Tensor] | None = None
         self._raw: dict[str, np.ndarray] | None = None
         self._entropy: torch.Tensor | None = None
@@ -305,7 +306,7 @@ class BeliefVecEnv(_RslVecEnv):
         if self.use_belief:
             h_before = self.belief.hypotheses
             h_prev_entropy = self._entropy
-            self._update_belief(last)
+            self._update_belief(last, self._interaction(prev, last, target, done))
             h_after = self.belief.hypotheses
             ent = self.belief.entropy()
             gain = (h_prev_entropy - ent).numpy()
@@ -470,16 +471,53 @@ class BeliefVecEnv(_RslVecEnv):
         tr = raw["tracks"].astype(np.float64)
         return np.where(rows[:, None, None], tr, np.nan)
 
-    def _update_belief(self, last: dict[str, np.ndarray]) -> None:
+    def _update_belief(self, last: dict[str, np.ndarray], interaction=None) -> None:
+        """Fold the step's tracks into the belief. With ``interaction`` (the still-pull
+        evidence, ``BeliefSettings.still_pulls``) every row's frame goes in with what its
+        hand did, and the belief itself decides what is evidence (a still part only under
+        a transmitted pull); without, only the rows whose part has moved."""
         if self.flow_source == "prior":
             return  # NAP w/o post.: the belief stays at its prior sample
         anchor = self.belief.state.anchor
         if anchor is None:
             return
+        if interaction is not None:
+            tracks = torch.as_tensor(last["tracks"].astype(np.float64))
+            self.belief.update(tracks, interaction)
+            return
         med = median_distance(last["tracks"], anchor.numpy())
         self._moved |= med > self.config.belief.motion_threshold
         if self._moved.any():
             self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
+
+    def _interaction(self, prev: dict, last: dict, target: np.ndarray, done: np.ndarray):
+        """What each hand did in this step, for the still-pull evidence
+        (:mod:`hiddenkin.articulation.pulls`): the grasp point (the hand before the step),
+        the commanded and the achieved hand displacement, and whether the fingers hold the
+        handle with contact now (:func:`hiddenkin.controllers.grasp.scene_gripping`; a
+        row whose episode just ended holds nothing). ``None`` unless
+        ``BeliefSettings.still_pulls``."""
+        if not self.config.belief.still_pulls:
+            return None
+        from hiddenkin.controllers.grasp import scene_gripping
+        from hiddenkin.experts.teacher import StateTeacher
+
+        if self._contacts is None:
+            self._contacts = StateTeacher()
+        before = self.assembler.ee_pose(prev["proprio"])[0]
+        after = self.assembler.ee_pose(last["proprio"])[0]
+        holding = np.array(
+            [
+                not done[i] and scene_gripping(e.scene, self._contacts)
+                for i, e in enumerate(self.venv.envs)
+            ]
+        )
+        return (
+            torch.as_tensor(before),
+            torch.as_tensor(target[:, :3] - before),
+            torch.as_tensor(after - before),
+            torch.as_tensor(holding),
+        )
 
     # -- observation ---------------------------------------------------------------------
     def _advance(self, obs: dict[str, torch.Tensor], raw: dict | None = None) -> Any:
