@@ -176,7 +176,7 @@ def register(subparsers) -> None:
         "nap-wo-post, obs-flow, latent, ours, or any training recipe (hiddenkin recipes: "
         "ours-ppo-dh, ours-pull, ...; a learned row runs its recipe's committed checkpoints, "
         "one per seed); ROW@true-joint and ROW@zero-flow evaluate a learned row under a "
-        "diagnostic (every particle the true joint; the belief's inputs zeroed); another "
+        "diagnostic (every particle the true joint; the belief inputs zeroed); ROW@still-pulls with a belief that reads failed pulls; another "
         "training as METHOD@NAME with --checkpoint METHOD@NAME=PATH[,PATH...]",
     )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")

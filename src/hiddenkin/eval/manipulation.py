@@ -110,6 +110,7 @@ def run_learned(
     objects: list | None = None,
     prior: str | None = None,
     zero_flow: bool = False,
+    still_pulls: bool = False,
 ) -> Path:
     """One learned row on one (split, kind, seed): ``N`` episodes at a time.
 
@@ -119,7 +120,8 @@ def run_learned(
     belief, so the estimation fields are the belief's final estimate. ``prior`` replaces
     the checkpoint's ``BeliefSettings.prior`` (``"oracle"``: the true-joint diagnostic);
     the records keep the one used. ``zero_flow``: the zero-flow diagnostic
-    (``BeliefSettings.zero_flow``: the policy's belief inputs read zero).
+    (``BeliefSettings.zero_flow``: the policy's belief inputs read zero); ``still_pulls``:
+    the belief also reads the hand's failed pulls (``BeliefSettings.still_pulls``).
     """
     import dataclasses
 
@@ -167,6 +169,7 @@ def run_learned(
         report_kl=True,
         prior=prior or cfg.belief.prior,
         zero_flow=bool(zero_flow or cfg.belief.zero_flow),
+        still_pulls=bool(still_pulls or cfg.belief.still_pulls),
     )
     cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
@@ -239,10 +242,21 @@ def _manip_job(job: tuple) -> str:
     row, split, kind, seed, limit, out, robot, steps, ckpt, prior = job
     if not is_learned(row):
         return str(run_scripted(row, split, kind, seed, limit, out, robot, steps))
-    zero = diagnostic(row) == "zero-flow"
+    diag = diagnostic(row)
     return str(
         run_learned(
-            row, ckpt, split, kind, seed, limit, out, robot, steps, prior=prior, zero_flow=zero
+            row,
+            ckpt,
+            split,
+            kind,
+            seed,
+            limit,
+            out,
+            robot,
+            steps,
+            prior=prior,
+            zero_flow=diag == "zero-flow",
+            still_pulls=diag == "still-pulls",
         )
     )
 

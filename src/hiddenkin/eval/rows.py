@@ -8,9 +8,10 @@
 - a training recipe's name (``ours-ppo-dh``, ``ours-pull``: ``hiddenkin recipes``): that
   recipe's student, from its committed checkpoints (``results/manifest.json``, one per
   seed) unless ``--checkpoint`` names others; the five learned rows are recipes too;
-- ``ROW@true-joint`` and ``ROW@zero-flow``, the diagnostics of a learned row or recipe
-  (:data:`DIAGNOSTICS`): its checkpoints with every particle the true joint, or with the
-  policy's belief inputs zeroed;
+- ``ROW@true-joint``, ``ROW@zero-flow`` and ``ROW@still-pulls``, a learned row or recipe
+  evaluated another way (:data:`DIAGNOSTICS`): its checkpoints with every particle the
+  true joint, with the policy's belief inputs zeroed, or with a belief that also reads
+  the hand's failed pulls (``BeliefSettings.still_pulls``);
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
   student fine-tuned with the ``dq`` reward), from ``--checkpoint METHOD@NAME=...``.
 
@@ -67,6 +68,7 @@ LABELS = {
 DIAGNOSTICS = {
     "true-joint": "every particle the true joint from the first frame (the oracle prior)",
     "zero-flow": "the policy's belief inputs zeroed (flow channels, motion at the hand)",
+    "still-pulls": "the belief also reads the hand's pulls that moved nothing",
 }
 """The diagnostics a learned row can be evaluated under, ``ROW@NAME``."""
 
