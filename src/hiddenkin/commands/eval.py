@@ -175,9 +175,10 @@ def register(subparsers) -> None:
         help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
         "nap-wo-post, obs-flow, latent, ours, or any training recipe (hiddenkin recipes: "
         "ours-ppo-dh, ours-pull, ...; a learned row runs its recipe's committed checkpoints, "
-        "one per seed); ROW@true-joint and ROW@zero-flow evaluate a learned row under a "
-        "diagnostic (every particle the true joint; the belief inputs zeroed); ROW@still-pulls with a belief that reads failed pulls; another "
-        "training as METHOD@NAME with --checkpoint METHOD@NAME=PATH[,PATH...]",
+        "one per seed); ROW@true-joint, ROW@zero-flow and ROW@still-pulls evaluate a "
+        "learned row another way (every particle the true joint; the belief inputs zeroed; "
+        "a belief that also reads failed pulls); another training as METHOD@NAME with "
+        "--checkpoint METHOD@NAME=PATH[,PATH...]",
     )
     m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
     m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
