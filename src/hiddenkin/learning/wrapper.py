@@ -37,7 +37,6 @@ from hiddenkin.articulation.state import where_env
 from hiddenkin.envs.layout import PRIVILEGED
 from hiddenkin.envs.rewards import weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
-from hiddenkin.experts.teacher import TeacherParams
 from hiddenkin.learning.actions import (
     absolute_to_delta,
     delta_to_absolute,
@@ -47,6 +46,7 @@ from hiddenkin.learning.actions import (
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.learning.observation import ObservationAssembler, median_distance
 from hiddenkin.learning.reward import RunningScale, reward_weights
+from hiddenkin.learning.teachers import make_teacher, teacher_action
 from hiddenkin.priors import PartObservation, get_prior
 from hiddenkin.sim.tracking import TrackerConfig
 from hiddenkin.sim.transforms import rotate
@@ -109,50 +109,6 @@ class EpisodeRecord:
     @property
     def estimate_type(self) -> int:
         return -1 if self.estimate is None else int(self.estimate.type[0])
-
-
-def make_teacher(kind: str = "state", turn_after: float = 0.0):
-    """The teacher that labels the states the student reaches.
-
-    ``"state"``: :class:`hiddenkin.experts.teacher.StateTeacher` (its label is a function of
-    the privileged state alone; ``turn_after`` is its ``TeacherParams.turn_after``);
-    ``"scripted"``: the scripted expert's phase machine run along the episode (it labels its
-    own trajectory well, the student's less so).
-    """
-    if kind == "state":
-        from hiddenkin.experts.teacher import StateTeacher
-
-        return StateTeacher(params=TeacherParams(turn_after=turn_after))
-    if turn_after:
-        raise ValueError("turn_after is a parameter of the 'state' teacher")
-    if kind == "scripted":
-        return _ScriptedTeacher()
-    raise ValueError(f"unknown teacher {kind!r}; choose 'state' or 'scripted'")
-
-
-class _ScriptedTeacher:
-    """The scripted expert's phase machine, one per scene (restarted on a new episode)."""
-
-    def __init__(self) -> None:
-        self._experts: dict[int, Any] = {}
-
-    def restart(self, scene) -> None:
-        from hiddenkin.experts.scripted import ScriptedExpert
-
-        self._experts[id(scene)] = ScriptedExpert(scene)
-
-    def label(self, scene):
-        ex = self._experts.get(id(scene))
-        if ex is None or ex.scene is not scene:
-            self.restart(scene)
-            ex = self._experts[id(scene)]
-        p, q, f = ex.act()
-        return np.concatenate([p, q, f])
-
-
-def _teacher_action(teacher, scene) -> np.ndarray:
-    out = teacher.label(scene)
-    return np.asarray(getattr(out, "action", out), dtype=np.float64)
 
 
 class BeliefVecEnv(_RslVecEnv):
@@ -537,7 +493,7 @@ class BeliefVecEnv(_RslVecEnv):
         return self._groups(self._obs)
 
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
-        acts = np.stack([_teacher_action(self.teacher, e.scene) for e in self.venv.envs])
+        acts = np.stack([teacher_action(self.teacher, e.scene) for e in self.venv.envs])
         ee_pose = self.assembler.ee_pose(raw["proprio"])
         label = absolute_to_delta(acts, *ee_pose, self.config.actions)
         if not self.config.actions.pull:
