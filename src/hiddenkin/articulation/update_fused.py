@@ -82,6 +82,15 @@ def _record_arrays(record: PullRecord | None, n: int, settle: int):
     return (to_numpy(record.points), to_numpy(record.directions), w)
 
 
+def _scored_arrays(state: BeliefState, n: int):
+    """The statistics, sigma and presence flag of the frame each environment scored last
+    (zeros, ones and ``False`` before any), as the kernels read them."""
+    if state.scored is None:
+        return np.zeros((n, STATS_WIDTH)), np.ones(n), False
+    p_stats, p_sigma, _ = state.scored
+    return to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, np.float64), True
+
+
 def _belief_arrays(state: BeliefState):
     h = state.hypotheses
     f64 = np.float64
@@ -126,11 +135,7 @@ def fused_anchored_update(
     xn = to_numpy(state.anchor)
     if xn.dtype not in (np.float32, f64):
         xn = xn.astype(f64)
-    if state.scored is not None:
-        p_stats, p_sigma, _ = state.scored
-        prev = (to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True)
-    else:
-        prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
+    prev = _scored_arrays(state, n)
     fparams, kap, spread = _fused_params(cfg)
     pulls = (*_record_arrays(state.pulls, n, cfg.pull.settle), _pull_params(cfg)[0], strict)
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
@@ -206,12 +211,7 @@ def fused_pull_update(
 
     h = state.hypotheses
     n = h.num_envs
-    f64 = np.float64
-    if state.scored is not None:
-        p_stats, p_sigma, _ = state.scored
-        prev = (to_numpy(pack_stats(p_stats)), to_numpy(p_sigma, f64), True)
-    else:
-        prev = (np.zeros((n, STATS_WIDTH)), np.ones(n), False)
+    prev = _scored_arrays(state, n)
     _, kap, spread = _fused_params(cfg)
     pparams, fparams = _pull_params(cfg)
     seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
