@@ -93,17 +93,11 @@ def _top(args: argparse.Namespace, name: str):
     return getattr(args, f"top.{name}", None)
 
 
-def _flat(d: dict, pre: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        out.update(_flat(v, f"{pre}{k}.") if isinstance(v, dict) else {f"{pre}{k}": v})
-    return out
-
-
 def _resumed_config(args: argparse.Namespace):
     """The stored configuration of the run in ``--out`` with the given flags applied
     (only :data:`_RESUMABLE` fields may change)."""
     from hiddenkin.learning.config import config_from_dict, config_to_dict
+    from hiddenkin.learning.recipes import flat_fields
 
     stored_path = Path(args.out) / "config.json"
     if not stored_path.is_file():
@@ -120,8 +114,9 @@ def _resumed_config(args: argparse.Namespace):
     if args.preset is not None and args.preset != stored.preset:
         raise ValueError(f"--resume: {args.out} is a {stored.preset}-preset run")
     over = _nested(args, _top(args, "stage") or stored.stage)
-    have = _flat(config_to_dict(stored))
-    changed = {k: v for k, v in _flat(json.loads(json.dumps(over))).items() if have.get(k) != v}
+    have = flat_fields(config_to_dict(stored))
+    given = flat_fields(json.loads(json.dumps(over)))
+    changed = {k: v for k, v in given.items() if have.get(k) != v}
     refused = sorted(set(changed) - _RESUMABLE - {"device"})
     if refused:
         what = ", ".join(f"{k} ({have.get(k)!r} stored, {changed[k]!r} given)" for k in refused)

@@ -53,6 +53,7 @@ __all__ = [
     "parent_checkpoint",
     "sha256",
     "config_differences",
+    "flat_fields",
     "replace_init",
     "manifest_entry",
     "write_manifest",
@@ -238,11 +239,12 @@ _RECORD_ONLY = ("recipe", "ppo.init", "device", "eval_interval", "eval_objects")
 """Fields that record where a run came from or what it logs, not what it trains."""
 
 
-def _flat(d: dict, pre: str = "") -> dict[str, Any]:
+def flat_fields(d: dict, pre: str = "") -> dict[str, Any]:
+    """``{"section.field": value}`` of a nested configuration dict (``config_to_dict``)."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         if isinstance(v, dict):
-            out.update(_flat(v, f"{pre}{k}."))
+            out.update(flat_fields(v, f"{pre}{k}."))
         else:
             out[f"{pre}{k}"] = v
     return out
@@ -257,7 +259,7 @@ def config_differences(stored: dict[str, Any] | TrainConfig, want: TrainConfig) 
         cfg = stored
     else:
         cfg = config_from_dict(stored, stored=True)
-    a, b = _flat(config_to_dict(cfg)), _flat(config_to_dict(want))
+    a, b = flat_fields(config_to_dict(cfg)), flat_fields(config_to_dict(want))
     unused = {"ppo"} if want.stage == "dagger" else set()
     if want.method != "latent":
         unused.add("latent")
@@ -336,12 +338,14 @@ def check_manifest(manifest: str | Path | None = None) -> list[str]:
             problems.append(f"{e['file']}: recipe {r.name} is at version {r.version}")
         ck = torch.load(p, map_location="cpu", weights_only=True)
         stored = json.loads(ck["config"])
-        diff = config_differences(stored, recipe_config(r, int(e["seed"])))
+        want = recipe_config(r, int(e["seed"]))
+        diff = config_differences(stored, want)
         if diff:
             problems.append(f"{e['file']}: not recipe {r.name}'s configuration: {diff}")
-        want = recipe_config(r, int(e["seed"])).iterations
-        if int(ck.get("iteration", -1)) != want:
-            problems.append(f"{e['file']}: {ck.get('iteration')} iterations, recipe {want}")
+        if int(ck.get("iteration", -1)) != want.iterations:
+            problems.append(
+                f"{e['file']}: {ck.get('iteration')} iterations, recipe {want.iterations}"
+            )
         if r.parent and (r.parent, int(e["seed"])) not in have:
             problems.append(f"{e['file']}: its parent {r.parent} seed {e['seed']} is not listed")
     return problems
