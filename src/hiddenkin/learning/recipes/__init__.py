@@ -30,6 +30,7 @@ from it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import tomllib
@@ -139,9 +140,17 @@ def _read(path: Path) -> Recipe:
     return r
 
 
+@functools.cache
 def recipe_names() -> tuple[str, ...]:
-    """The package's recipes, sorted."""
+    """The package's recipes, sorted (read once per process)."""
     return tuple(sorted(p.stem for p in RECIPE_DIR.glob("*.toml")))
+
+
+@functools.cache
+def _package_recipe(name: str) -> Recipe:
+    """A package recipe, read and validated once per process (rows of the tables name
+    them for every record)."""
+    return _read(RECIPE_DIR / f"{name}.toml")
 
 
 def get_recipe(name: str | Path) -> Recipe:
@@ -156,10 +165,9 @@ def get_recipe(name: str | Path) -> Recipe:
         if not path.is_file():
             raise ValueError(f"recipe file {path} does not exist")
         return _read(path)
-    path = RECIPE_DIR / f"{text}.toml"
-    if not path.is_file():
+    if text not in recipe_names():
         raise ValueError(f"unknown recipe {text!r}; choose from {', '.join(recipe_names())}")
-    return _read(path)
+    return _package_recipe(text)
 
 
 def _merge(base: dict, over: dict) -> dict:
