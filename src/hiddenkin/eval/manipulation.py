@@ -26,7 +26,7 @@ import math
 import time
 import warnings
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -178,14 +178,8 @@ def run_learned(
             wave = todo[start : start + n]
             rows = wave + [wave[0]] * (n - len(wave))  # pad the last wave
             t0 = time.perf_counter()
-            td = env.reset_to(rows, [episode_seed(objs[i].name, seed) for i in rows])
-            recs: dict[int, Any] = {}
-            for _ in range(env_cfg.episode_length):
-                td, _, _, extras = env.step(policy.act(td))
-                for r in extras["episodes"]:
-                    recs.setdefault(r.env, r)
-                if len(recs) == n:
-                    break
+            seeds = [episode_seed(objs[i].name, seed) for i in rows]
+            recs = env.first_episodes(policy.act, rows, seeds)
             wall = (time.perf_counter() - t0) / n
             for j, i in enumerate(wave):
                 r = recs[j]

@@ -348,17 +348,11 @@ class DaggerRunner:
         policy.eval()
         wins = []
         for start in range(0, len(objects), n):
-            batch = (objects[start : start + n] + objects[:n])[:n]
+            batch = (objects[start : start + n] + objects[:n])[:n]  # pad the last wave
             keep = min(n, len(objects) - start)
-            obs = env.reset_to(batch, [1_000 + start + i for i in range(n)])
-            done_at: dict[int, bool] = {}
-            for _ in range(cfg.env.episode_length):
-                obs, _, _, extras = env.step(policy(obs).clamp(-1.0, 1.0))
-                for ep in extras["episodes"]:
-                    done_at.setdefault(ep.env, ep.success)
-                if len(done_at) == n:
-                    break
-            wins += [done_at.get(i, False) for i in range(keep)]
+            seeds = [1_000 + start + i for i in range(n)]
+            recs = env.first_episodes(lambda td: policy(td).clamp(-1.0, 1.0), batch, seeds)
+            wins += [r.success for r in recs[:keep]]
         if was_training:
             policy.train()
         torch.set_rng_state(rng[0])

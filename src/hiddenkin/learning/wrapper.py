@@ -229,6 +229,21 @@ class BeliefVecEnv(_RslVecEnv):
         )
         return self._start(obs, np.ones(self.num_envs, bool))
 
+    def first_episodes(self, act, object_indices: list[int], seeds: list[int]) -> list:
+        """Run one episode in every environment (evaluation): start them on the given pool
+        objects and seeds (:meth:`reset_to`), act with ``act(observation groups) -> (N, A)``
+        until each has ended one episode, and return each environment's first
+        :class:`EpisodeRecord` in environment order."""
+        td = self.reset_to(object_indices, seeds)
+        recs: dict[int, EpisodeRecord] = {}
+        for _ in range(self.max_episode_length):
+            td, _, _, extras = self.step(act(td))
+            for r in extras["episodes"]:
+                recs.setdefault(r.env, r)
+            if len(recs) == self.num_envs:
+                break
+        return [recs[i] for i in range(self.num_envs)]
+
     def get_observations(self) -> Any:
         if self._obs is None:
             return self.reset()
