@@ -89,3 +89,26 @@ def test_train_slider_doors_slide_sideways_and_are_no_riddle() -> None:
         assert abs(abs(o.joint.axis[1]) - 1.0) < 1e-9 and o.joint.axis[0] == 0.0, o.name
         assert o.params["edit"]["kind"] == "door_slides"
     assert load_split("train_slider", limit=2)[1].mjcf == objs[1].mjcf
+
+
+def test_train_edit_makes_every_riddle_edit_on_training_objects_only() -> None:
+    from collections import Counter
+
+    from hiddenkin.assets.riddle import _QUOTA, edit_entries, riddle_entries
+
+    entries = edit_entries()
+    originals = {e.original for e in riddle_entries()}
+    train = set(split_entries("train_door")) | set(split_entries("train_drawer"))
+    assert len(entries) == len(set(e.original for e in entries)) == 100
+    assert all(e.original in train and e.original not in originals for e in entries)
+    assert Counter(e.edit for e in entries) == Counter(_QUOTA)
+    assert split_entries("train_edit") == [e.original for e in entries]
+    objs = load_split("train_edit", limit=60)
+    for en, o in zip(entries, objs, strict=False):
+        assert o.name == f"train_edit_{en.index:03d}"
+        assert o.params["edit"]["kind"] == en.edit
+    # joint edits keep the look and change the joint
+    joint = [(en, o) for en, o in zip(entries, objs, strict=False) if en.group == "joint"]
+    assert joint and any(
+        o.kind == "drawer" and o.joint.type == JointType.REVOLUTE for _, o in joint
+    )

@@ -49,6 +49,9 @@ __all__ = [
     "SLIDER_SOURCE_SPLIT",
     "slider_entries",
     "training_sliders",
+    "EDIT_SOURCE_SPLITS",
+    "edit_entries",
+    "training_edits",
 ]
 
 _POOL_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer")
@@ -377,25 +380,20 @@ def apply_edit(params: dict, edit: str, name: str) -> dict | None:
     return out
 
 
-_ENTRIES: list[RiddleEntry] | None = None
-
-
-def riddle_entries() -> list[RiddleEntry]:
-    """The 100 riddle entries (deterministic; cached)."""
-    global _ENTRIES
-    if _ENTRIES is not None:
-        return list(_ENTRIES)
-    pool = [e for s in _POOL_SPLITS for e in procedural_entries(s)]
-    order = np.random.default_rng(_POOL_SEED).permutation(len(pool))
-    pool = [pool[i] for i in order]
+def _assign_edits(
+    pool: list[tuple[int, str, int]], quota: dict[str, int]
+) -> list[tuple[str, str, tuple[int, str, int]]]:
+    """``(group, edit, original)`` per edited object: for each edit in turn, the first
+    unused objects of ``pool`` the edit applies to, ``quota[edit]`` of them (a shortfall
+    is carried to the next edit of the group)."""
     used: set[tuple[int, str, int]] = set()
     cache: dict[tuple[int, str, int], dict] = {}
-    entries: list[RiddleEntry] = []
+    out: list[tuple[str, str, tuple[int, str, int]]] = []
     for group, edits in (("handle", HANDLE_EDITS), ("joint", JOINT_EDITS)):
         names = list(edits)
         carry = 0
         for ei, edit in enumerate(names):
-            want = _QUOTA[edit] + carry
+            want = quota[edit] + carry
             got = 0
             for e in pool:
                 if got == want:
@@ -407,13 +405,30 @@ def riddle_entries() -> list[RiddleEntry]:
                 if apply_edit(cache[e], edit, "probe") is None:
                     continue
                 used.add(e)
-                entries.append(RiddleEntry(len(entries), group, edit, e))
+                out.append((group, edit, e))
                 got += 1
             carry = want - got
             if carry and ei == len(names) - 1:
                 raise RuntimeError(f"not enough benchmark objects for riddle edit {edit!r}")
-    _ENTRIES = entries
-    return list(entries)
+    return out
+
+
+_ENTRIES: list[RiddleEntry] | None = None
+
+
+def riddle_entries() -> list[RiddleEntry]:
+    """The 100 riddle entries (deterministic; cached)."""
+    global _ENTRIES
+    if _ENTRIES is not None:
+        return list(_ENTRIES)
+    pool = [e for s in _POOL_SPLITS for e in procedural_entries(s)]
+    order = np.random.default_rng(_POOL_SEED).permutation(len(pool))
+    pool = [pool[i] for i in order]
+    _ENTRIES = [
+        RiddleEntry(i, group, edit, e)
+        for i, (group, edit, e) in enumerate(_assign_edits(pool, _QUOTA))
+    ]
+    return list(_ENTRIES)
 
 
 def _build(entry: RiddleEntry) -> tuple[ArticulatedObject, ArticulatedObject]:
@@ -498,6 +513,49 @@ def training_sliders(n: int, limit: int | None = None) -> list[ArticulatedObject
     out = []
     for e in entries:
         p = apply_edit(sample_params(*e), "door_slides", f"train_slider_{e[0]}")
+        assert p is not None
+        out.append(build_object(p))
+    return out
+
+
+EDIT_SOURCE_SPLITS = ("train_door", "train_drawer")
+"""The splits whose objects ``training_edits`` edits."""
+_EDIT_SEED = 20_261_224
+
+
+def edit_entries() -> list[RiddleEntry]:
+    """The ``train_edit`` split before building: ArticuRiddle's eleven edits, in its
+    quotas (50 handle, 50 joint edits), made on training objects that are no ArticuRiddle
+    object's original (deterministic; cached). ``index`` counts within this split."""
+    return list(_edit_entries())
+
+
+@lru_cache(maxsize=1)
+def _edit_entries() -> tuple[RiddleEntry, ...]:
+    used = {e.original for e in riddle_entries()}
+    pool = [e for s in EDIT_SOURCE_SPLITS for e in procedural_entries(s) if e not in used]
+    order = np.random.default_rng(_EDIT_SEED).permutation(len(pool))
+    pool = [pool[i] for i in order]
+    return tuple(
+        RiddleEntry(i, group, edit, e)
+        for i, (group, edit, e) in enumerate(_assign_edits(pool, _QUOTA))
+    )
+
+
+def training_edits(limit: int | None = None) -> list[ArticulatedObject]:
+    """The ``train_edit`` split: ``edit_entries()`` built, named ``train_edit_<index>``.
+
+    Not in the paper's protocol: a policy trained on them has seen every kind of surprise
+    ArticuRiddle tests, on training shapes only (never a riddle object, its original, or
+    a validation object).
+
+    Args:
+        limit: build only the first ``limit`` objects.
+    """
+    entries = edit_entries()[:limit] if limit is not None else edit_entries()
+    out = []
+    for en in entries:
+        p = apply_edit(sample_params(*en.original), en.edit, f"train_edit_{en.index:03d}")
         assert p is not None
         out.append(build_object(p))
     return out

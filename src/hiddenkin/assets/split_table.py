@@ -23,12 +23,15 @@ SPLIT_SIZES = {
     "val_drawer": 40,
     "riddle": 100,
     "train_slider": 60,
+    "train_edit": 100,
 }
 """Number of objects per split (the paper's PartManip sizes and ArticuRiddle, then
 ``train_slider``: training doors that slide sideways, an opt-in training split outside
-the paper's protocol; see :func:`hiddenkin.assets.riddle.training_sliders`)."""
+the paper's protocol; see :func:`hiddenkin.assets.riddle.training_sliders`; and
+``train_edit``: ArticuRiddle's edits made on other training objects, also opt-in, see
+:func:`hiddenkin.assets.riddle.training_edits`)."""
 
-DERIVED_SPLITS: tuple[str, ...] = ("riddle", "train_slider")
+DERIVED_SPLITS: tuple[str, ...] = ("riddle", "train_slider", "train_edit")
 """Splits whose objects are edits of procedural objects (built by ``load_split``, not
 from their entries)."""
 

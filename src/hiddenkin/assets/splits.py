@@ -8,7 +8,14 @@ training split ever uses (neither the door nor the drawer training split). Entri
 from __future__ import annotations
 
 from hiddenkin.assets.procedural import generate_object
-from hiddenkin.assets.riddle import articuriddle, riddle_entries, slider_entries, training_sliders
+from hiddenkin.assets.riddle import (
+    articuriddle,
+    edit_entries,
+    riddle_entries,
+    slider_entries,
+    training_edits,
+    training_sliders,
+)
 from hiddenkin.assets.spec import ArticulatedObject
 from hiddenkin.assets.split_table import (
     SPLIT_FAMILIES,
@@ -34,6 +41,7 @@ _DERIVED = {
         lambda: slider_entries(SPLIT_SIZES["train_slider"]),
         lambda limit: training_sliders(SPLIT_SIZES["train_slider"], limit),
     ),
+    "train_edit": (lambda: [e.original for e in edit_entries()], training_edits),
 }
 """Per derived split (``DERIVED_SPLITS``, tested to match): the originals' entries, and
 the builder (``limit``: the first ``limit`` objects)."""
@@ -52,8 +60,9 @@ def _check(name: str) -> None:
 def split_entries(name: str) -> list[tuple[int, str, int]]:
     """The ``(seed, kind, family)`` of every object of a split, without building any.
 
-    For ``"riddle"`` and ``"train_slider"`` the triples are those of the benchmark objects
-    each object derives from: ``load_entry`` on them builds the *unedited* original. Build
+    For ``"riddle"``, ``"train_slider"`` and ``"train_edit"`` the triples are those of the
+    benchmark objects each object derives from: ``load_entry`` on them builds the
+    *unedited* original. Build
     them with ``load_split`` (or ``hiddenkin.assets.riddle.riddle_object(i)``; the riddle
     edits are listed by ``riddle_entries``).
 

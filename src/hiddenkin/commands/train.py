@@ -279,7 +279,8 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
             "splits": {
                 "type": _split_list,
                 "help": "training splits, comma-separated (train_slider adds doors that "
-                "slide sideways, outside the paper's protocol); a split named n times is "
+                "slide sideways, train_edit ArticuRiddle's edits of other training "
+                "objects; both outside the paper's protocol); a split named n times is "
                 "drawn from n times as often",
             },
             "stall_memory": {},
