@@ -456,3 +456,30 @@ def test_compare_teacher_cli(tmp_path):
     assert len(res["episodes"]) == 2 * len(TEACHER_METHODS)
     assert res["summary"]["own"]["teacher"]["successes"] == 1
     assert main(["--teacher", "--starts", "nope", "--limit", "1", "--out", str(out)]) == 2
+
+
+def test_label_along_the_true_joint_is_the_label() -> None:
+    """Told the true joint, the teacher labels as it does on its own; told another one,
+    only the holding label changes (it opens along the joint it was told)."""
+    from dataclasses import replace
+
+    sc = _scene("gripper", "door")
+    t = StateTeacher()
+    truth = sc.joint_world()
+    slide = replace(truth, type=JointType.PRISMATIC, axis=np.asarray(sc.front_normal_world()))
+    seen = set()
+    for steps in (0, 30, 25, 10, 10):
+        _advance(sc, t, steps)
+        ref = t.label(sc)
+        same = t.label(sc, truth)
+        assert same.phase == ref.phase
+        np.testing.assert_array_equal(same.action, ref.action)
+        other = t.label(sc, slide)
+        assert other.phase == ref.phase
+        seen.add(ref.phase)
+        if ref.phase == "holding":
+            move = other.action[:3] - ref.action[:3]
+            assert np.linalg.norm(move) > 1e-3  # a pull straight out, not along the arc
+        else:
+            np.testing.assert_array_equal(other.action, ref.action)
+    assert "holding" in seen

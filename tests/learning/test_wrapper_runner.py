@@ -365,3 +365,17 @@ def test_configs_written_before_terminate_on_success_keep_their_episodes():
     assert config_from_dict(d).env.success_hold == 30  # an override dict: the defaults
     old = config_from_dict(d, stored=True).env  # a run written before the fields
     assert old.terminate_on_success is True and old.success_hold == 1
+
+
+def test_belief_teacher_labels_from_the_belief():
+    """The ``belief`` teacher's labels differ from the state teacher's only where the
+    belief's estimate is not the true joint."""
+    from hiddenkin.learning.teachers import belief_joints
+
+    cfg = tiny(teacher="belief", belief={"num_particles": 20, "still_pulls": True})
+    env = BeliefVecEnv(cfg, seed=0)
+    td = env.get_observations()
+    for _ in range(14):
+        td, rew, _, _ = env.step(td["teacher"])
+        assert torch.isfinite(rew).all() and torch.isfinite(td["teacher"]).all()
+    assert len(belief_joints(env.belief.hypotheses)) == env.num_envs

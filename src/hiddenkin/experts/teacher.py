@@ -44,6 +44,7 @@ import mujoco
 import numpy as np
 
 from hiddenkin.articulation.joints import JointType
+from hiddenkin.assets.spec import JointSpec
 from hiddenkin.experts.scripted import (
     ExpertConfig,
     grasp_pose,
@@ -352,20 +353,29 @@ class StateTeacher:
         return out[0], out[1]
 
     # -- labels --------------------------------------------------------------------------
-    def label(self, scene: Scene) -> TeacherLabel:
+    def label(self, scene: Scene, joint: JointSpec | None = None) -> TeacherLabel:
         """The teacher's action and phase for the scene's current state.
 
         Reads the state only (never writes to ``scene``); the kinematics and contacts of
         ``scene.data`` must be those of its state (as after ``mj_step`` or ``mj_forward``).
+
+        Args:
+            scene: the scene.
+            joint: the joint (world frame) the holding label opens along, in place of the
+                true one (a belief's estimate: ``hiddenkin.learning.teachers``); every other
+                phase reads the true state as without it. Of another type than the true
+                joint, its lead is counted from a closed part.
         """
-        phase, pos, quat, fingers = self._decide(scene)
+        phase, pos, quat, fingers = self._decide(scene, joint)
         action = np.concatenate([pos, quat, fingers]).astype(np.float64)
         return TeacherLabel(action=action, phase=phase)
 
     def __call__(self, scene: Scene) -> TeacherLabel:
         return self.label(scene)
 
-    def _decide(self, scene: Scene) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    def _decide(
+        self, scene: Scene, joint: JointSpec | None = None
+    ) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
         sc, c, tp = scene, self.config, self.params
         d = sc.data
         cur_p, cur_q = sc.robot.ee_pose(d)
@@ -400,7 +410,7 @@ class StateTeacher:
         settling = bool(np.abs(d.qvel[sc.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed)
         if gripped and not fingers_open and not settling:
             if self._grasp_dist(sc, err, hq) < tp.hold_tol:
-                p, q = self._open_step(sc, cur_p, cur_q, gp, gq, hq, q_now, goal)
+                p, q = self._open_step(sc, cur_p, cur_q, gp, gq, hq, q_now, goal, joint)
                 return "holding", p, q, closed
 
         # before the grasp: one of the two grasps for every state (grasp_pose)
@@ -537,8 +547,10 @@ class StateTeacher:
         hq: np.ndarray,
         q_now: float,
         goal: float,
+        joint: JointSpec | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The grasp of the current handle moved along the true joint by the lead.
+        """The grasp of the current handle moved along the true joint (or ``joint``) by the
+        lead.
 
         The hand keeps its place on the handle (along a bar freely, otherwise up to
         ``hold_offset``: a slipping grip is pulled back) and its twist from the grasp
@@ -549,6 +561,10 @@ class StateTeacher:
         ``turn_after`` of door angle (the position leads from the start).
         """
         j = sc.joint_world()
+        if joint is not None:
+            if int(joint.type) != int(j.type):
+                q_now = 0.0  # its own coordinate is unknown: lead as from a closed part
+            j = joint
         tp, c = self.params, self.config
         off = cur_p - gp
         along = np.zeros(3)

@@ -72,7 +72,7 @@ joint latent to the fused features instead)."""
 STAGES = ("dagger", "ppo")
 """Training stages: distil the teacher (DAgger), then fine-tune with RL (PPO)."""
 
-TEACHERS = ("state", "scripted")
+TEACHERS = ("state", "belief", "scripted")
 """The labelling teachers (:attr:`TrainConfig.teacher`)."""
 
 ROBOTS = ("franka", "gripper")
@@ -523,7 +523,9 @@ class TrainConfig:
     """Device of the networks (and of the belief on CUDA)."""
     teacher: str = "state"
     """The labelling teacher: ``"state"`` (a function of the privileged state, labels any
-    state) or ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
+    state), ``"belief"`` (the same, opening along the student's belief's estimate instead
+    of the true joint while it holds the handle: :mod:`hiddenkin.learning.teachers`) or
+    ``"scripted"`` (the scripted expert's phase machine run along the episode)."""
     eval_interval: int = 0
     """Every this many iterations (and at the last), evaluate the policy's mean actions on
     ``eval_objects`` fixed training objects, 200 steps each as the tables score them
@@ -544,7 +546,7 @@ class TrainConfig:
         t = self.teacher_turn_after
         if not (isinstance(t, int | float) and math.isfinite(t) and t >= 0):
             raise ValueError(f"TrainConfig.teacher_turn_after must be >= 0 (rad), got {t!r}")
-        if t and self.teacher != "state":
+        if t and self.teacher not in ("state", "belief"):
             raise ValueError("teacher_turn_after is a parameter of the 'state' teacher")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")

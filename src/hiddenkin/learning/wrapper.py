@@ -46,7 +46,7 @@ from hiddenkin.learning.actions import (
 from hiddenkin.learning.config import ORACLE_PRIOR, TrainConfig
 from hiddenkin.learning.observation import ObservationAssembler, median_distance
 from hiddenkin.learning.reward import RunningScale, reward_weights
-from hiddenkin.learning.teachers import make_teacher, teacher_action
+from hiddenkin.learning.teachers import belief_joints, make_teacher, reads_belief, teacher_action
 from hiddenkin.priors import PartObservation, get_prior
 from hiddenkin.sim.tracking import TrackerConfig
 from hiddenkin.sim.transforms import rotate
@@ -508,7 +508,15 @@ class BeliefVecEnv(_RslVecEnv):
         return self._groups(self._obs)
 
     def _labels(self, raw: dict[str, np.ndarray]) -> np.ndarray:
-        acts = np.stack([teacher_action(self.teacher, e.scene) for e in self.venv.envs])
+        joints: list = [None] * self.num_envs
+        if reads_belief(self.teacher):
+            if not self.use_belief or self.belief is None:
+                raise ValueError("the 'belief' teacher needs a belief (method ours)")
+            joints = belief_joints(self.belief.hypotheses)
+        envs = self.venv.envs
+        acts = np.stack(
+            [teacher_action(self.teacher, e.scene, j) for e, j in zip(envs, joints, strict=True)]
+        )
         ee_pose = self.assembler.ee_pose(raw["proprio"])
         label = absolute_to_delta(acts, *ee_pose, self.config.actions)
         if not self.config.actions.pull:
