@@ -342,6 +342,8 @@ class OpenPartEnv(gym.Env):
         revolute = self.joint_type == JointType.REVOLUTE
         self._bonus_threshold = rc.bonus_door if revolute else min(rc.bonus_drawer, 0.95 * j.upper)
         self._success_threshold = rc.success_door if revolute else rc.success_drawer
+        if obj.params and "success_threshold" in obj.params:  # a user object's own line
+            self._success_threshold = float(obj.params["success_threshold"])
         self._bonus_paid = False
         self.tracker = PointTracker(self.tracker_config, scene.target_body_ids, self.cameras)
         self.tracker.reset(m, d, rng)

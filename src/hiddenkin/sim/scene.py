@@ -24,7 +24,7 @@ from hiddenkin.assets.spec import ArticulatedObject, JointSpec
 from hiddenkin.sim.cameras import CameraSpec, add_cameras_to_spec, default_cameras
 from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import Robot, add_robot, make_robot
-from hiddenkin.sim.transforms import quat_conj, quat_mul, rotate
+from hiddenkin.sim.transforms import quat_conj, quat_mul, rotate, yaw_quat
 
 __all__ = [
     "Scene",
@@ -309,7 +309,11 @@ def build_scene(
     hq_w = quat_mul(placement.quat, np.asarray(obj.handle.quat, dtype=float))
     inv = quat_conj(bq)
     scene._handle_in_body = (rotate(inv, hp_w - bp), quat_mul(inv, hq_w))
-    scene._front_in_body = quat_mul(inv, placement.quat)
+    # the part's front: object +x, or the object's own front yaw (a user object placed at
+    # a pose whose yaw does not face its front along +x)
+    front_yaw = float(obj.params.get("front_yaw", 0.0) or 0.0) if obj.params else 0.0
+    front_q = quat_mul(placement.quat, yaw_quat(front_yaw)) if front_yaw else placement.quat
+    scene._front_in_body = quat_mul(inv, front_q)
     scene._center_in_body = rotate(inv, placement.point_to_world(obj.part_center) - bp)
     scene.reset()
     return scene
