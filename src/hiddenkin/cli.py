@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "hiddenkin.commands.eval",
     "hiddenkin.commands.perception",
     "hiddenkin.commands.train",
+    "hiddenkin.commands.own_object",
 )
 
 COMMANDS = {
@@ -44,6 +45,10 @@ COMMANDS = {
         "open an ArticuRiddle joint-edit pair with the expert; write a report folder",
     ),
     "env": ("hiddenkin.commands.envs", "environment utilities"),
+    "open": (
+        "hiddenkin.commands.own_object",
+        "open your own object (MJCF file or URDF folder) with a method; write a report",
+    ),
     "expert-eval": ("hiddenkin.commands.experts", "scripted expert success rate on a split"),
     "prior": ("hiddenkin.commands.priors", "articulation priors: train, evaluate"),
     "eval": ("hiddenkin.commands.eval", "evaluation: the estimation table and its baselines"),
