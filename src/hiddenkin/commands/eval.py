@@ -91,7 +91,8 @@ def _manipulation(args: argparse.Namespace) -> int:
     ck = _assignments(args.checkpoint, "--checkpoint", "PATH")
     priors = _assignments(args.prior, "--prior", "PRIOR")
     rows = [m.strip() for m in args.methods.split(",") if m.strip()]
-    splits = [s.strip() for s in args.split.split(",") if s.strip()]
+    split = args.split or ("own" if args.objects_file else _MANIP_DEFAULT)
+    splits = [s.strip() for s in split.split(",") if s.strip()]
     run_manipulation(
         rows,
         splits,
@@ -109,8 +110,12 @@ def _manipulation(args: argparse.Namespace) -> int:
         ),
         train_workers=args.train_workers or default_workers(),
         priors=priors,
+        objects_file=args.objects_file,
     )
     return 0
+
+
+_MANIP_DEFAULT = "train_door,val_door,train_drawer,val_drawer,riddle"
 
 
 def register(subparsers) -> None:
@@ -180,7 +185,19 @@ def register(subparsers) -> None:
         "a belief that also reads failed pulls); another training as METHOD@NAME with "
         "--checkpoint METHOD@NAME=PATH[,PATH...]",
     )
-    m.add_argument("--split", default="train_door,val_door,train_drawer,val_drawer,riddle")
+    m.add_argument(
+        "--split",
+        default=None,
+        help=f"comma list (default {_MANIP_DEFAULT}; with --objects-file: own, its objects)",
+    )
+    m.add_argument(
+        "--objects-file",
+        dest="objects_file",
+        default=None,
+        metavar="FILE.json",
+        help="your own objects, a JSON list of {path, joint, handle}: the split 'own' "
+        "(table own_objects.md)",
+    )
     m.add_argument("--seeds", type=int, default=3, help="evaluation seeds 0..S-1")
     m.add_argument(
         "--limit",

@@ -42,6 +42,9 @@ from hiddenkin.eval.workers import Progress, run_jobs
 
 __all__ = [
     "MANIP_SPLITS",
+    "OWN_SPLIT",
+    "own_objects",
+    "own_table",
     "episode_seed",
     "manip_parts",
     "run_learned",
@@ -233,8 +236,25 @@ def _learned_record(
 
 def _manip_job(job: tuple) -> str:
     """One (row, split, kind, seed) of the grid (a worker process's job)."""
-    row, split, kind, seed, limit, out, robot, steps, ckpt, prior = job
+    row, split, kind, seed, limit, out, robot, steps, ckpt, prior, *own = job
+    objects = own_objects(own[0], kind) if own and own[0] else None
     if not is_learned(row):
+        if objects is not None:
+            from hiddenkin.eval.harness import run_estimation
+
+            return str(
+                run_estimation(
+                    harness_method(row),
+                    split,
+                    kind,
+                    seed,
+                    out_dir=Path(out) / "episodes" / row,
+                    robot=robot,
+                    steps=steps,
+                    objects=objects,
+                    row=row,
+                )
+            )
         return str(run_scripted(row, split, kind, seed, limit, out, robot, steps))
     diag = diagnostic(row)
     return str(
@@ -251,8 +271,69 @@ def _manip_job(job: tuple) -> str:
             prior=prior,
             zero_flow=diag == "zero-flow",
             still_pulls=diag == "still-pulls",
+            objects=objects,
         )
     )
+
+
+OWN_SPLIT = "own"
+"""The split of the objects of ``--objects-file`` (its own rows in ``own_objects.md``)."""
+
+
+def own_objects(objects_file: str | Path, kind: str | None = None) -> list:
+    """The objects of an objects file (:func:`hiddenkin.assets.user.load_objects_file`),
+    only those of ``kind`` (``"door"``: hinges, ``"drawer"``: slides) when given."""
+    from hiddenkin.assets.user import load_objects_file
+
+    objs = load_objects_file(objects_file)
+    return [o for o in objs if kind is None or o.kind == kind]
+
+
+def own_table(out: str | Path) -> str | None:
+    """``own_objects.md``: success, joint type accuracy and ASR_10 / ASR_20 (%, mean over
+    seeds) of every row on the ``own`` split, and the success per object; ``None`` when
+    no record is of that split."""
+    from hiddenkin.eval.manipulation_tables import collect_rows
+
+    recs = [r for r in collect_rows(out) if r.get("split") == OWN_SPLIT]
+    if not recs:
+        return None
+
+    def pct(rs: list[dict], key: str) -> str:
+        by_seed: dict[int, list[float]] = {}
+        for r in rs:
+            if r.get(key) is not None:
+                by_seed.setdefault(int(r["seed"]), []).append(float(bool(r[key])))
+        if not by_seed:
+            return "-"
+        return f"{100 * np.mean([np.mean(v) for v in by_seed.values()]):.1f}"
+
+    rows = sorted({r["row"] for r in recs})
+    lines = [
+        "| Method | success | type accuracy | ASR_10 | ASR_20 | episodes |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        rs = [r for r in recs if r["row"] == row]
+        cells = [pct(rs, k) for k in ("success", "type_correct", "asr10", "asr20")]
+        lines.append(f"| {row} | " + " | ".join(cells) + f" | {len(rs)} |")
+    names = sorted({r["object"] for r in recs})
+    lines += ["", "| Object | " + " | ".join(rows) + " |", "|---" * (len(rows) + 1) + "|"]
+    for n in names:
+        cells = []
+        for row in rows:
+            rs = [r for r in recs if r["row"] == row and r["object"] == n]
+            ok = sum(bool(r["success"]) for r in rs)
+            cells.append(f"{ok}/{len(rs)}" if rs else "-")
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    text = (
+        "Own objects (--objects-file): %, mean over seeds (success: the object's own line, "
+        "min(30 deg, 70% of the range) or min(0.2 m, 70% of the range)).\n\n"
+        + "\n".join(lines)
+        + "\n"
+    )
+    (Path(out) / "own_objects.md").write_text(text)
+    return text
 
 
 def _distilled(row: str) -> bool:
@@ -335,6 +416,7 @@ def run_manipulation(
     train_overrides: dict | None = None,
     train_workers: int = 1,
     priors: dict[str, str] | None = None,
+    objects_file: str | None = None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot.
 
@@ -345,6 +427,10 @@ def run_manipulation(
     per evaluation seed (:func:`hiddenkin.eval.students.train_students`), so that the
     whole table, trainings included, is one call; evaluation seed ``s`` runs training
     seed ``s``.
+
+    ``objects_file`` (:func:`hiddenkin.assets.user.load_objects_file`) adds the split
+    ``own`` (name it in ``splits``, alone or beside the benchmark's): its doors and drawers
+    run like any split's and get their own table, ``own_objects.md``.
     """
     from hiddenkin.eval.manipulation_tables import write_outputs
 
@@ -381,11 +467,19 @@ def run_manipulation(
         if is_learned(r) and r not in checkpoints:
             checkpoints[r] = _committed(r, checkpoints, seeds, robot)
     per_seed = _per_seed(checkpoints, seeds)
-    parts = [p for s in splits for p in manip_parts(s)]
+    if OWN_SPLIT in splits and objects_file is None:
+        raise ValueError(f"the split {OWN_SPLIT!r} is the objects of --objects-file")
+    parts = [p for s in splits if s != OWN_SPLIT for p in manip_parts(s)]
+    if objects_file is not None:
+        kinds = sorted({o.kind for o in own_objects(objects_file)})  # loads: fails early
+        if OWN_SPLIT not in splits:
+            splits = [*splits, OWN_SPLIT]
+        parts += [(OWN_SPLIT, k) for k in kinds]
 
     def job(r: str, s: str, k: str, seed: int) -> tuple:
         ckpt = per_seed[r][seed] if r in per_seed else None
-        return (r, s, k, seed, limit, out, robot, steps, ckpt, priors.get(r))
+        own = str(objects_file) if s == OWN_SPLIT else None
+        return (r, s, k, seed, limit, out, robot, steps, ckpt, priors.get(r), own)
 
     jobs = [job(r, s, k, seed) for seed in range(seeds) for s, k in parts for r in rows]
     progress = Progress("manip", len(jobs), stream)
@@ -399,8 +493,13 @@ def run_manipulation(
 
     run_jobs(_manip_job, jobs, workers, note)
     files = write_outputs(out)
+    own = own_table(out)
+    if own is not None:
+        files["own_objects_md"] = str(Path(out) / "own_objects.md")
     wall = progress.elapsed
     print(Path(files["table_md"]).read_text(), file=progress.stream)
+    if own is not None:
+        print(own, file=progress.stream)
     progress.say(f"{', '.join(files.values())}; wall {wall:.1f} s")
     if train_dir is not None:
         progress.say(
