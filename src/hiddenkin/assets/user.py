@@ -330,6 +330,23 @@ def _opening_dir(m, d, jid: int, point: np.ndarray) -> np.ndarray:
     return v / n if n > 1e-9 else np.zeros(3)
 
 
+def _front(m, d, jid: int, body: int) -> np.ndarray:
+    """``(3,)`` outward normal of the part's front: a slide's axis; for a hinge, the axis of
+    the part's largest geom nearest the direction its centre opens toward."""
+    geoms = _part_geoms(m, body)
+    if not geoms:
+        raise ValueError(f"the target body {m.body(body).name!r} has no geometry")
+    panel = max(geoms, key=lambda g: float(np.prod(2 * m.geom_aabb[g, 3:])))
+    centre = _geom_corners(m, d, panel).mean(0)
+    n = _opening_dir(m, d, jid, centre)
+    if int(m.jnt_type[jid]) == int(_slide()) or np.linalg.norm(n) < 0.5:
+        return n
+    rot = d.geom_xmat[panel].reshape(3, 3)
+    dots = rot.T @ n
+    i = int(np.argmax(np.abs(dots)))
+    return rot[:, i] * np.sign(dots[i])
+
+
 def _slide():
     import mujoco
 
@@ -364,7 +381,7 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
     vol = {g: float(np.prod(2 * m.geom_aabb[g, 3:])) for g in geoms}
     panel = max(geoms, key=lambda g: vol[g])
     centre = corners[panel].mean(0)
-    n = _opening_dir(m, d, jid, centre)
+    n = _front(m, d, jid, body)
     if np.linalg.norm(n) < 0.5:
         raise ValueError(f"the target part {m.body(body).name!r} sits on its hinge axis")
     front = float((corners[panel] @ n).max())
@@ -580,7 +597,8 @@ def frame_transform(
             f"yaw {math.atan2(f_world[1], f_world[0]):.2f} rad; the robot is toward yaw "
             f"{math.pi:.2f}): a grasp from the robot's side cannot open it"
         )
-    return pos, yaw, front_yaw_file + yaw, notes
+    fy = front_yaw_file + yaw
+    return pos, yaw, math.atan2(math.sin(fy), math.cos(fy)), notes
 
 
 def _wrap_worldbody(xml: str, pos: np.ndarray, yaw: float) -> str:
@@ -665,7 +683,7 @@ def load_user_object(
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, mj_joint)
     tb = int(m.jnt_bodyid[jid])
     choice = find_handle(m, d, jid, tb, handle)
-    front = _opening_dir(m, d, jid, choice.pos)
+    front = _front(m, d, jid, tb)
     allc = np.concatenate([_geom_corners(m, d, g) for g in range(m.ngeom)])
     pos, yaw, front_yaw, notes = frame_transform(choice.pos, front, allc.min(0), allc.max(0), pose)
     mjcf = _wrap_worldbody(xml_file, pos, yaw)
@@ -711,7 +729,7 @@ def load_user_object(
     else:
         r = _yaw_rot(yaw)
         hchoice = HandleChoice(-1, r @ choice.pos + pos, choice.how)
-    front2 = _opening_dir(m2, d2, jid, hchoice.pos)
+    front2 = _front(m2, d2, jid, tb)
     fh = np.array([math.cos(front_yaw), math.sin(front_yaw), 0.0])
     hspec = _handle_spec(m2, d2, hchoice, fh if abs(front2[2]) > 0.95 else front2)
     width = _grasp_width(m2, d2, hchoice, fh, hspec.kind, hspec.quat)
