@@ -722,6 +722,11 @@ def load_user_object(
     jlo, jhi = (float(v) for v in m2.jnt_range[jid])
     jtype = JointType.REVOLUTE if is_rev else JointType.PRISMATIC
     jspec = JointSpec(jtype, axis, pivot, jlo, jhi)
+    if is_rev and jhi < math.radians(10):
+        notes.append(
+            f"the hinge opens only {math.degrees(jhi):.1f} deg: MJCF angles are degrees unless "
+            '<compiler angle="radian"/>'
+        )
     hgeom = m.geom(choice.geom).name if choice.geom >= 0 else ""
     if hgeom:
         g2 = mujoco.mj_name2id(m2, mujoco.mjtObj.mjOBJ_GEOM, hgeom)
