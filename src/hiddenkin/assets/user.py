@@ -369,8 +369,8 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
     the target body's subtree. Automatically: the geoms standing out of the part's front
     (the side it opens toward) by at least 5 mm and at least 60% of the most protruding
     one; of those, for a hinge the ones at least 80% as far from the axis as the farthest
-    (its free edge), for a slide the ones nearest the front's centre; then the most
-    protruding. Without a protruding geom, an edge pull at the front's free edge.
+    (its free edge), for a slide the ones nearest the front's centre; then the largest
+    (the grip rather than its posts or an edge pull's lip). Without a protruding geom, an edge pull at the front's free edge.
     """
     import mujoco
 
@@ -431,7 +431,7 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
             near = min(lateral(corners[g].mean(0)) for g in out)
             out = [g for g in out if lateral(corners[g].mean(0)) <= near + 0.02]
             why = "protruding geom on the front"
-        g = max(out, key=lambda g: prot[g])
+        g = max(out, key=lambda g: (vol[g], prot[g]))  # the grip, not a post or a lip
         return HandleChoice(g, corners[g].mean(0), f"automatic: {m.geom(g).name} ({why})")
     # no handle: the front face's free edge (hinge) or centre (slide)
     pts = np.concatenate([corners[g] for g in geoms])
