@@ -370,7 +370,8 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
     (the side it opens toward) by at least 5 mm and at least 60% of the most protruding
     one; of those, for a hinge the ones at least 80% as far from the axis as the farthest
     (its free edge), for a slide the ones nearest the front's centre; then the largest
-    (the grip rather than its posts or an edge pull's lip). Without a protruding geom, an edge pull at the front's free edge.
+    (the grip rather than its posts or an edge pull's lip). Without a protruding geom, an
+    edge pull at the front's free edge.
     """
     import mujoco
 
