@@ -710,11 +710,6 @@ def load_user_object(
     # ground truth from the text the environment compiles
     axis = d2.xaxis[jid].copy()
     anchor = d2.xanchor[jid].copy()
-    rigid = [tb] + [
-        b
-        for b in range(tb + 1, m2.nbody)
-        if int(m2.body_parentid[b]) == tb and m2.body_jntnum[b] == 0
-    ]
     pgeoms = [g for g in range(m2.ngeom) if int(m2.geom_bodyid[g]) in set(_subtree(m2, tb))]
     pts = np.concatenate([_geom_corners(m2, d2, g) for g in pgeoms])
     lo, hi = pts.min(0), pts.max(0)
@@ -744,8 +739,8 @@ def load_user_object(
             f"handle {hgeom!r} is {100 * width:.1f} cm across where the fingers close; they "
             f"open {100 * MAX_GRASP_WIDTH:.1f} cm: name a thinner handle with --handle"
         )
-    del rigid
-    name = name or _slug(f"{path.stem}-{joint}")
+    short = joint[len(path.stem) + 1 :] if joint.startswith(path.stem + "/") else joint
+    name = name or _slug(f"{path.stem}-{short}")
     return ArticulatedObject(
         name=name,
         kind="door" if is_rev else "drawer",

@@ -356,6 +356,7 @@ def run_open(
         "checkpoint": checkpoint,
         "estimation": estimation_summary(recs),
         "records": lines,
+        "episode_wall_s": [r.get("wall_s") for r in recs],
         "wall_s": round(time.perf_counter() - t0, 2),
     }
     if out is not None:
@@ -385,7 +386,11 @@ def run_open(
 
 
 def _open(args: argparse.Namespace) -> int:
+    import torch
+
     from hiddenkin.assets.user import load_user_object, parse_pose
+
+    torch.set_num_threads(1)  # as eval manipulation: the simulation and torch share cores
 
     pose = parse_pose(args.pose) if args.pose is not None else None
     obj = load_user_object(
