@@ -248,3 +248,70 @@ def test_registered_id_opens_a_user_object():
     env.close()
     with pytest.raises(ValueError, match="give path="):
         gym.make(OWN_OBJECT_ID)
+
+
+def test_a_handle_too_wide_for_the_fingers_is_refused(tmp_path):
+    path = _cabinet_variant(
+        tmp_path,
+        '<geom name="door_bar" type="mesh" mesh="bar" pos="0.05 0.52 0"/>',
+        '<geom name="door_bar" type="box" size="0.03 0.05 0.06" pos="0.05 0.52 0"/>',
+    )
+    with pytest.raises(ValueError, match="cm across where the fingers close"):
+        load_user_object(path, "door_hinge")
+
+
+def test_a_low_handle_lifts_the_object_and_says_so(tmp_path):
+    text = SIDE.read_text().replace(
+        '<body name="tray" pos="0 -0.24 0.3">', '<body name="tray" pos="0 -0.24 0.09">'
+    )
+    path = tmp_path / "low.xml"
+    path.write_text(text)
+    u = load_user_object(path, "tray_slide")
+    assert any("lifted" in n for n in u.params["notes"])
+    assert u.handle.pos[2] == pytest.approx(0.45, abs=1e-6)
+
+
+LID = """<mujoco><worldbody><body name="chest">
+  <geom type="box" size="0.2 0.3 0.2" pos="0 0 0.2"/>
+  <body name="lid" pos="-0.2 0 0.41">
+    <joint name="lid_hinge" axis="0 -1 0" range="0 90"/>
+    <geom name="lid_panel" type="box" size="0.2 0.3 0.01" pos="0.2 0 0"/>
+    <geom name="lid_grip" type="box" size="0.015 0.06 0.01" pos="0.415 0 0"/>
+  </body>
+</body></worldbody></mujoco>
+"""
+
+
+def test_a_lid_faces_its_handle_side(tmp_path):
+    path = tmp_path / "chest.xml"
+    path.write_text(LID)
+    u = load_user_object(path, "lid_hinge")
+    assert u.handle_geom == "lid_grip"
+    assert any("opens upward" in n for n in u.params["notes"])
+    assert u.handle.pos[0] == pytest.approx(HANDLE_X, abs=1e-6)  # the grip toward +x
+
+
+def test_the_own_object_id_passes_the_env_checker():
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import hiddenkin.envs  # noqa: F401
+    from hiddenkin.envs.registry import OWN_OBJECT_ID
+    from hiddenkin.sim.tracking import TrackerConfig
+
+    env = gym.make(
+        OWN_OBJECT_ID,
+        path=str(CABINET),
+        joint="door_hinge",
+        robot="gripper",
+        num_points=128,
+        num_tracks=8,
+        camera_size=32,
+        episode_length=4,
+        tracker=TrackerConfig.exact(8),
+    )
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")
+        check_env(env.unwrapped)

@@ -370,8 +370,9 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
     (the side it opens toward) by at least 5 mm and at least 60% of the most protruding
     one; of those, for a hinge the ones at least 80% as far from the axis as the farthest
     (its free edge), for a slide the ones nearest the front's centre; then the largest
-    (the grip rather than its posts or an edge pull's lip). Without a protruding geom, an
-    edge pull at the front's free edge.
+    (the grip rather than its posts or an edge pull's lip). A hinged part with none on its
+    face (a lid) takes those standing out past its free edge instead. Without any, an edge
+    pull at the front's free edge.
     """
     import mujoco
 
@@ -421,6 +422,16 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
     small = [g for g in geoms if g != panel and vol[g] < 0.25 * vol[panel]]
     prot = {g: protrusion(g) for g in small}
     out = [g for g in small if prot[g] > 0.005]
+    past_edge = ""
+    if not out and hinge:  # a lid's grip stands out past its free edge, not its face
+        r = centre - anchor
+        r = r - (r @ axis) * axis
+        if np.linalg.norm(r) > 1e-9:
+            r = r / np.linalg.norm(r)
+            edge = float((corners[panel] @ r).max())
+            prot = {g: float((corners[g] @ r).max()) - edge for g in small}
+            out = [g for g in small if prot[g] > 0.005]
+            past_edge = " (past the free edge)"
     if out:
         top = max(prot[g] for g in out)
         out = [g for g in out if prot[g] >= 0.6 * top]
@@ -433,6 +444,7 @@ def find_handle(m, d, jid: int, body: int, named: str | None = None) -> HandleCh
             out = [g for g in out if lateral(corners[g].mean(0)) <= near + 0.02]
             why = "protruding geom on the front"
         g = max(out, key=lambda g: (vol[g], prot[g]))  # the grip, not a post or a lip
+        why += past_edge
         return HandleChoice(g, corners[g].mean(0), f"automatic: {m.geom(g).name} ({why})")
     # no handle: the front face's free edge (hinge) or centre (slide)
     pts = np.concatenate([corners[g] for g in geoms])
