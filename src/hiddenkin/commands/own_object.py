@@ -14,7 +14,8 @@ leaves nothing half written):
 - ``opening.png`` / ``opening.csv``: the opening ``q(t)`` of every seed with the success
   line;
 - ``cloud_s<seed>.png``: the first and the last point clouds (target part in red) with the
-  flow of the final joint estimate on the part (arrows);
+  flow on the part (arrows): the method's belief's at the episode's end where it keeps one
+  (``flow-following``), else that of its final joint estimate;
 - ``summary.json``: the object (joint, handle and how it was found, range, success line,
   placement notes), one record per seed and the estimation summary (type accuracy,
   ASR_10 / ASR_20 as ``hiddenkin eval estimation`` computes them).
@@ -88,6 +89,15 @@ def _scripted_episode(obj, row: str, seed: int, steps: int, robot: str) -> dict:
         rec["method"] = row
         last = env.render_pointcloud(np.random.default_rng(seed))
         rec["_clouds"] = {0: method.first, int(rec["steps"]): last}
+        belief = getattr(method._m, "belief", None)
+        if callable(getattr(belief, "flow", None)):  # the method's own belief, at its end
+            rec["_flows"] = {
+                t: belief.flow(c[0][np.asarray(c[1]).astype(bool), :3][None].astype(np.float64))[
+                    0
+                ].numpy()
+                for t, c in rec["_clouds"].items()
+                if c is not None and np.asarray(c[1]).any()
+            }
     finally:
         env.close()
     return rec
@@ -162,9 +172,15 @@ def _plot_clouds(rec: dict, obj, path: Path) -> Path:
         ax.scatter(*cloud[m, :3].T, c="red", s=2.0, depthshade=False, label="target part")
         part = cloud[m, :3]
         if len(part):
-            sel = part[:: max(1, len(part) // 40)]
-            f = _flow(sel, est) * 0.06
-            ax.quiver(*sel.T, *f.T, color="blue", lw=0.8, label=f"flow ({est['type']})")
+            every = max(1, len(part) // 40)
+            sel = part[::every]
+            if t in rec.get("_flows", {}):  # the belief's flow, scaled to its largest arrow
+                f = rec["_flows"][t][::every]
+                f = f / max(float(np.linalg.norm(f, axis=1).max()), 1e-9) * 0.08
+                what = "belief's flow"
+            else:
+                f, what = _flow(sel, est) * 0.06, f"flow of the estimate ({est['type']})"
+            ax.quiver(*sel.T, *f.T, color="blue", lw=0.8, label=what)
         q = rec["per_step"]["q"]
         qt = 0.0 if t == 0 or not q else (q[min(t, len(q)) - 1] or float("nan"))
         ax.set_title(f"{obj.name} seed {rec['seed']}  t={t}  q={qt:.2f}", fontsize=9)
