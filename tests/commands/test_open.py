@@ -133,3 +133,21 @@ def test_readme_example_command_runs(capsys, tmp_path):
                            "--out", str(tmp_path / "r"))  # fmt: skip
     assert rc == 0, err
     assert re.search(r"opened (\d)/\1;", stdout), stdout
+
+
+def test_a_urdf_folder_opens_with_a_named_handle(capsys, tmp_path):
+    from hiddenkin.assets import load_split
+    from hiddenkin.assets.io import to_urdf
+
+    src = load_split("train_drawer", 1)[0]
+    to_urdf(src, tmp_path / "drawer")
+    joint = src.target_joint.split("/", 1)[1]
+    handle = src.handle_geom.split("/", 1)[1]
+    rc, stdout, err = _run(
+        capsys, "open", str(tmp_path / "drawer"), "--joint", joint, "--handle", handle,
+        "--method", "expert", "--steps", "150", "--out", str(tmp_path / "r"), "--json",
+    )  # fmt: skip
+    assert rc == 0, err
+    (line,) = _lines(stdout)
+    assert line["success"] and line["type"] == "prismatic"
+    assert f"named: drawer/{handle}" in err

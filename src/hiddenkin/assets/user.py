@@ -695,6 +695,12 @@ def load_user_object(
     mujoco.mj_forward(m, d)
     jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, mj_joint)
     tb = int(m.jnt_bodyid[jid])
+    if handle is not None and mj_joint != joint:  # a URDF's names carry its folder's prefix
+        pre = mj_joint[: len(mj_joint) - len(joint)]
+        for kind in (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_BODY):
+            if mujoco.mj_name2id(m, kind, pre + handle) >= 0:
+                handle = pre + handle
+                break
     choice = find_handle(m, d, jid, tb, handle)
     front = _front(m, d, jid, tb)
     allc = np.concatenate([_geom_corners(m, d, g) for g in range(m.ngeom)])
