@@ -23,8 +23,9 @@
   side it opens toward) on +x, as the environments expect; automatically the object
   stands on the floor with its handle where the benchmark's handles are (0.32 m in front
   of the object origin on its centre line), or ``pose`` puts the file's frame at a world
-  pose. An object too large, a handle out of the Franka's reach or a part opening away
-  from the robot is a ``ValueError`` naming the problem.
+  pose. Automatically, a handle lower than 0.25 m on the floor lifts the object so that
+  it is at 0.45 m (a table). An object too large, a handle out of the Franka's reach or a
+  part opening away from the robot is a ``ValueError`` naming the problem.
 - **Success.** Opening ``>= min(30 deg, 70% of the range)`` (hinge) or ``>= min(0.20 m,
   70% of the range)`` (slide), in ``params["success_threshold"]`` (the environment reads
   it).
@@ -78,8 +79,13 @@ NOMINAL = ((0.55, 0.0, 0.0), math.pi)
 """The environments' nominal placement of the object frame (``hiddenkin.sim.placement.
 default_placement``: position, yaw), which an explicit pose is expressed against."""
 
+LOW_Z = 0.25
+"""Automatic placement: a handle lower than this on the floor (the benchmark's lowest
+handles; below it the Franka's wrist cannot keep the hand level) is lifted to
+:data:`LIFT_Z`."""
+
 LIFT_Z = 0.45
-"""A handle below ``REACH["z"][0]`` on the floor is lifted to this height (a table)."""
+"""The handle height (m) a low object is lifted to (as if it stood on a table)."""
 
 MAX_SIZE = (1.2, 2.0, 2.2)
 """Largest object (depth, width, height, m) placed automatically."""
@@ -585,7 +591,7 @@ def frame_transform(
                 f"handle out of reach: {hz:.2f} m above the floor with the object standing on "
                 f"it; the Franka reaches handles {REACH['z'][0]:.2f}-{REACH['z'][1]:.2f} m high"
             )
-        if hz < REACH["z"][0]:
+        if hz < LOW_Z:
             notes.append(f"handle {hz:.2f} m high on the floor: object lifted to {LIFT_Z} m")
             z += LIFT_Z - hz
         pos = np.array([HANDLE_X - h[0], -h[1], z])
