@@ -234,6 +234,8 @@ def _joint_kinds():
 def _prepare_spec(spec, joint: str, source: Path, hold_others: bool, open_direction):
     """Fix the base, freeze the other joints, name what is unnamed, flip the target so a
     positive displacement opens. Returns ``(target joint, sign)``."""
+    import mujoco
+
     kinds = _joint_kinds()
     joints = list(spec.joints)
     movable = sorted(j.name for j in joints if kinds[int(j.type)] in ("hinge", "slide") and j.name)
@@ -255,8 +257,6 @@ def _prepare_spec(spec, joint: str, source: Path, hold_others: bool, open_direct
         for el in list(getattr(spec, group)):
             spec.delete(el)
     for g in list(spec.worldbody.geoms):
-        import mujoco
-
         if int(g.type) == int(mujoco.mjtGeom.mjGEOM_PLANE):
             spec.delete(g)
     # names: the target's body and every geom must be addressable
@@ -273,8 +273,8 @@ def _prepare_spec(spec, joint: str, source: Path, hold_others: bool, open_direct
     lo, hi = (float(v) for v in target.range)
     if not (target.range[0] < target.range[1]):
         raise ValueError(
-            f"{source}: joint {joint!r} has no opening range (range {lo:g} {hi:g}); give it "
-            "a range with 0 (the file's configuration) at its closed end"
+            f"{source}: joint {joint!r} has no opening range (range {lo:g} {hi:g}, or none); "
+            "give it a range with 0 (the file's configuration) at its closed end"
         )
     if not (lo <= 1e-9 and hi >= -1e-9):
         raise ValueError(
@@ -518,14 +518,11 @@ def _grasp_width(m, d, choice: HandleChoice, front: np.ndarray, kind: str, q) ->
     if np.linalg.norm(c) < 1e-6:
         c = np.cross(-front, np.array([0.0, 0.0, 1.0]))
     c = c / max(np.linalg.norm(c), 1e-9)
-    pts = _geom_corners(m, d, choice.geom)
-    # oriented boxes overestimate a round bar's width by sqrt(2) at most: use the box
-    # extent along its own axis nearest the closing direction
+    # the geom's box extent along its own axis nearest the closing direction (a round bar's
+    # diameter, not its box's diagonal)
     rot = d.geom_xmat[choice.geom].reshape(3, 3)
     i = int(np.argmax(np.abs(rot.T @ c)))
-    return float(
-        min(np.ptp(pts @ c), 2 * m.geom_aabb[choice.geom, 3 + i] / max(abs(rot[:, i] @ c), 0.5))
-    )
+    return float(2 * m.geom_aabb[choice.geom, 3 + i])
 
 
 # --------------------------------------------------------------------------- placement
