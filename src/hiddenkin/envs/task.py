@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any
 
@@ -36,12 +37,15 @@ from hiddenkin.sim.cameras import (
     render_point_cloud,
 )
 from hiddenkin.sim.placement import Placement, default_placement
-from hiddenkin.sim.robots import FINGER_MAX
+from hiddenkin.sim.robots import FINGER_MAX, make_robot
 from hiddenkin.sim.scene import Scene, build_scene
 from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = [
     "OpenPartEnv",
+    "CompiledScene",
+    "CompiledScenes",
+    "compiled_scenes",
     "step_envs",
     "default_config",
     "PRIVILEGED_NAMES",
@@ -53,7 +57,7 @@ __all__ = [
 ACTION_LOW = np.array([-1.5, -1.5, 0.0, -1, -1, -1, -1, 0.0, 0.0], dtype=np.float32)
 ACTION_HIGH = np.array([2.0, 1.5, 2.0, 1, 1, 1, 1, FINGER_MAX, FINGER_MAX], dtype=np.float32)
 
-_MAX_SCENES = 8  # compiled scenes kept per environment (LRU)
+_MAX_SCENES = 8  # scenes kept per environment (LRU; only the current one holds a model)
 _POS_BOUND = 10.0  # m; cameras cut rays at 5 m, the workspace is ~2 m wide
 _STATE_BOUND = 1.0e3  # joint states and speeds (the scene faults above 50 rad/s or m/s)
 
@@ -62,6 +66,127 @@ def rendering_available() -> bool:
     """Whether MuJoCo can open a GL context here (a display, or EGL / OSMesa selected)."""
     gl = os.environ.get("MUJOCO_GL", "").lower()
     return gl in ("egl", "osmesa") or bool(os.environ.get("DISPLAY"))
+
+
+def _cache_bytes() -> int:
+    """The process cache's bound: ``HIDDENKIN_SCENE_CACHE_MB`` (default 256) MiB."""
+    mb = os.environ.get("HIDDENKIN_SCENE_CACHE_MB", "256")
+    try:
+        value = float(mb)
+    except ValueError:
+        raise ValueError(f"HIDDENKIN_SCENE_CACHE_MB must be a number of MiB, got {mb!r}") from None
+    return int(max(value, 0.0) * 2**20)
+
+
+@dataclasses.dataclass(frozen=True)
+class CompiledScene:
+    """A compiled scene shared by the environments of a process.
+
+    Attributes:
+        model: the compiled model (one per object; the environments' scenes point at it).
+        template: the scene it was compiled in (its ids and part geometry; no data).
+        local_pos, local_quat: the object root's pose relative to the placement frame.
+        nbytes: the model's size (its buffer).
+    """
+
+    model: mujoco.MjModel
+    template: Scene
+    local_pos: np.ndarray
+    local_quat: np.ndarray
+    nbytes: int
+
+
+class CompiledScenes:
+    """The process's compiled scenes, keyed by what they are compiled from, least recently
+    used first out once their models pass ``max_bytes`` together (the models that
+    environments still hold stay alive with them: the bound is on what the cache alone
+    keeps).
+
+    Args:
+        max_bytes: bound on the cached models' bytes (``None``: ``HIDDENKIN_SCENE_CACHE_MB``
+            at each insertion).
+    """
+
+    def __init__(self, max_bytes: int | None = None) -> None:
+        self._entries: OrderedDict[tuple, CompiledScene] = OrderedDict()
+        self.max_bytes = max_bytes
+        self.nbytes = 0
+        self.builds = 0
+        self.hits = 0
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def get(self, key: tuple, build) -> CompiledScene:
+        """The entry of ``key``; ``build()`` makes it on a miss."""
+        hit = self._entries.get(key)
+        if hit is not None:
+            self._entries.move_to_end(key)
+            self.hits += 1
+            return hit
+        hit = build()
+        self.builds += 1
+        self._entries[key] = hit
+        self.nbytes += hit.nbytes
+        bound = self.max_bytes if self.max_bytes is not None else _cache_bytes()
+        while self.nbytes > bound and len(self._entries) > 1:
+            _, old = self._entries.popitem(last=False)
+            self.nbytes -= old.nbytes
+        return hit
+
+    def clear(self) -> None:
+        """Forget every entry (and the counts of builds and hits)."""
+        self._entries.clear()
+        self.nbytes = self.builds = self.hits = 0
+
+
+_COMPILED = CompiledScenes()
+
+
+def compiled_scenes() -> CompiledScenes:
+    """The process's cache of compiled scenes (shared by all its environments)."""
+    return _COMPILED
+
+
+def _compile(obj, config: OpenPartConfig, cameras_at) -> CompiledScene:
+    """Compile the scene of ``obj`` at the nominal placement."""
+    nominal_placement = default_placement()
+    scene = build_scene(
+        obj,
+        config.robot,
+        nominal_placement,
+        cameras=cameras_at(nominal_placement),
+        timestep=config.timestep,
+    )
+    if int(scene.model.body_jntnum[scene.object_root_id]) != 0:
+        raise ValueError(f"object {obj.name!r}: its root body must be static")
+    nominal = scene.placement
+    rid = scene.object_root_id
+    # root pose relative to the placement frame, so a new placement composes with it
+    rq = nominal.quat
+    inv = np.empty(4)
+    mujoco.mju_negQuat(inv, rq)
+    local_pos = np.empty(3)
+    mujoco.mju_rotVecQuat(local_pos, scene.model.body_pos[rid] - nominal.pos, inv)
+    local_quat = np.empty(4)
+    mujoco.mju_mulQuat(local_quat, inv, scene.model.body_quat[rid].copy())
+    model = scene.model
+    template = dataclasses.replace(scene, data=None)
+    return CompiledScene(model, template, local_pos, local_quat, int(model.nbuffer))
+
+
+def _detach(scene: Scene) -> None:
+    """Drop a scene's model and data (the environment drew another object)."""
+    scene.model = None
+    scene.data = None
+    scene.robot.model = None
+
+
+def _attach(scene: Scene, model: mujoco.MjModel) -> None:
+    """Give a detached scene a model again, with fresh data."""
+    scene.model = model
+    scene.data = mujoco.MjData(model)
+    scene.robot.model = model
 
 
 def default_config() -> OpenPartConfig:
@@ -179,7 +304,8 @@ class OpenPartEnv(gym.Env):
             calib_rot=r.calibration_rot_bias,
         )
         self.tracker_config = cfg.tracker or TrackerConfig(num_points=cfg.num_tracks)
-        self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray]] = {}
+        self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray, tuple]] = {}
+        self._attached: Scene | None = None  # the one of _scenes with a model and data
         self.scene: Scene | None = None
         self._renderer: mujoco.Renderer | None = None
         self._caster: IncrementalCaster | None = None
@@ -239,39 +365,51 @@ class OpenPartEnv(gym.Env):
 
     # -- hooks -----------------------------------------------------------------------
     def _load_scene(self, index: int) -> Scene:
-        """The compiled scene of pool object ``index`` (built once, then cached).
+        """The scene of pool object ``index``, this environment's current one from now on.
 
-        Scenes are compiled at the nominal placement; an episode's placement moves the
-        object's root body in the compiled model (``body_pos`` / ``body_quat``), which is
-        exact for a static root and ~100x cheaper than recompiling the Franka scene.
+        The compiled model comes from the process's cache (:class:`CompiledScenes`: one
+        model per object, shared by every environment of the process); the scene around it
+        (its data, its robot, the episode's placement) is this environment's own. Scenes
+        are compiled at the nominal placement; an episode's placement moves the object's
+        root body in the model (``body_pos`` / ``body_quat``, written again before each
+        physics call, :meth:`hiddenkin.sim.scene.Scene.bind`), which is exact for a static
+        root and ~100x cheaper than recompiling the Franka scene.
+
+        The environment keeps its last ``_MAX_SCENES`` scenes (so that what is cached per
+        scene elsewhere, e.g. a teacher's probed geometry, stays as it was), but only the
+        current one holds a model and data; the others are detached and get them back when
+        drawn again (a fresh data: a reset data is the same).
         """
         hit = self._scenes.pop(index, None)
         if hit is None:
             obj = self.pool[index]
-            scene = build_scene(
-                obj,
-                self.config.robot,
-                default_placement(),
-                cameras=self._cameras_at(default_placement()),
-                timestep=self.config.timestep,
+            key = self._scene_key(obj)
+            comp = _COMPILED.get(key, lambda: _compile(obj, self.config, self._cameras_at))
+            t = comp.template
+            scene = dataclasses.replace(
+                t,
+                data=mujoco.MjData(comp.model),
+                robot=make_robot(comp.model, self.config.robot),
+                placement=t.placement,
+                last_fault="",
             )
-            if int(scene.model.body_jntnum[scene.object_root_id]) != 0:
-                raise ValueError(f"object {obj.name!r}: its root body must be static")
-            nominal = scene.placement
-            rid = scene.object_root_id
-            # root pose relative to the placement frame, so a new placement composes with it
-            rq = nominal.quat
-            inv = np.empty(4)
-            mujoco.mju_negQuat(inv, rq)
-            local_pos = np.empty(3)
-            mujoco.mju_rotVecQuat(local_pos, scene.model.body_pos[rid] - nominal.pos, inv)
-            local_quat = np.empty(4)
-            mujoco.mju_mulQuat(local_quat, inv, scene.model.body_quat[rid].copy())
-            hit = (scene, local_pos, local_quat)
+            hit = (scene, comp.local_pos, comp.local_quat, key)
             if len(self._scenes) >= _MAX_SCENES:
                 self._scenes.pop(next(iter(self._scenes)))
+        elif hit[0].model is None:  # detached: the model again (compiled again if evicted)
+            obj = self.pool[index]
+            comp = _COMPILED.get(hit[3], lambda: _compile(obj, self.config, self._cameras_at))
+            _attach(hit[0], comp.model)
         self._scenes[index] = hit
+        if self._attached is not None and self._attached is not hit[0]:
+            _detach(self._attached)
+        self._attached = hit[0]
         return hit[0]
+
+    def _scene_key(self, obj) -> tuple:
+        """What the compiled model of ``obj`` depends on (the process cache's key)."""
+        c = self.config
+        return (obj.name, obj.mjcf, c.robot, c.timestep, c.camera_size, c.camera_fovy)
 
     def _cameras_at(self, placement: Placement) -> list[CameraSpec]:
         kw = {}
@@ -283,15 +421,13 @@ class OpenPartEnv(gym.Env):
 
     def _place(self, index: int, placement: Placement) -> Scene:
         scene = self._load_scene(index)
-        _, local_pos, local_quat = self._scenes[index]
-        rid = scene.object_root_id
+        _, local_pos, local_quat, _ = self._scenes[index]
         q = placement.quat
         p = np.empty(3)
         mujoco.mju_rotVecQuat(p, local_pos, q)
-        scene.model.body_pos[rid] = placement.pos + p
         out = np.empty(4)
         mujoco.mju_mulQuat(out, q, local_quat)
-        scene.model.body_quat[rid] = out
+        scene.set_root_pose(placement.pos + p, out)
         scene.placement = placement
         return scene
 

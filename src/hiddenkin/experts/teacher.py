@@ -250,6 +250,7 @@ def _finger_bodies(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 def _probe_scene(scene: Scene) -> _SceneGeometry:
     """Probe the front depth in a scratch copy: part closed, robot at home."""
     m = scene.model
+    scene.bind()  # the model may be shared: this scene's object pose
     scratch = mujoco.MjData(m)
     scratch.qpos[scene.target_qpos_adr] = 0.0
     scene.robot.reset(scratch)

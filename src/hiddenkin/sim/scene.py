@@ -105,6 +105,27 @@ class Scene:
     _center_in_body: np.ndarray = field(repr=False, default=None)
     _front_in_body: np.ndarray = field(repr=False, default=None)
     last_fault: str = ""
+    _root: tuple[np.ndarray, np.ndarray] | None = field(repr=False, default=None)
+
+    # -- a model shared by several scenes ----------------------------------------------
+    def set_root_pose(self, pos: np.ndarray, quat: np.ndarray) -> None:
+        """Put the object root at ``pos`` / ``quat`` (world) in this scene's model, and
+        keep the pose: a model shared between scenes (one per environment, each with its
+        own data) holds the pose of the scene bound last, so :meth:`reset`, :meth:`step`
+        and :meth:`forward` write it again before they compute (:meth:`bind`)."""
+        self._root = (np.array(pos, dtype=np.float64), np.array(quat, dtype=np.float64))
+        self.bind()
+
+    def bind(self) -> None:
+        """Write this scene's object-root pose into the model (nothing without one).
+
+        Only kinematics read it (``mj_kinematics`` inside ``mj_forward`` / ``mj_step``);
+        ray casts and contacts read the data, which the last bound step computed. A caller
+        that runs MuJoCo's kinematics on ``model`` itself calls this first."""
+        if self._root is not None:
+            rid = self.object_root_id
+            self.model.body_pos[rid] = self._root[0]
+            self.model.body_quat[rid] = self._root[1]
 
     # -- ground truth ------------------------------------------------------------------
     def object_root_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -148,6 +169,7 @@ class Scene:
         j = self.obj.joint
         if not (j.lower - 1e-9 <= q_object <= j.upper + 1e-9):
             raise ValueError(f"q_object {q_object} outside the joint range [{j.lower}, {j.upper}]")
+        self.bind()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[self.target_qpos_adr] = q_object
         self.robot.reset(self.data, rng)
@@ -174,6 +196,7 @@ class Scene:
         if not math.isfinite(d.qpos.sum() + d.qvel.sum()):
             self.last_fault = "non-finite state before the step"
             return True
+        self.bind()
         # one call for all substeps: MuJoCo counts (and recovers from) an instability in
         # any of them, so the counters compared after the call see it
         mujoco.mj_step(m, d, nstep=n)
@@ -193,6 +216,7 @@ class Scene:
 
     def forward(self) -> None:
         """Recompute derived quantities (kinematics, contacts) of the current state."""
+        self.bind()
         mujoco.mj_forward(self.model, self.data)
 
     @property
