@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q $(TORCH_INDEX) torch==2.13.0
-	$(BIN)/pip install -q -c constraints.txt -e '.[sim,rl,dev,perception]'
+	$(BIN)/pip install -q -c constraints.txt -e '.[sim,rl,dev,perception,dist]'
 	# Compile the belief's and the simulation's CPU kernels once (cached on disk; about
 	# a minute and a quarter).
 	$(BIN)/python -m hiddenkin.articulation.warmup

@@ -28,6 +28,35 @@ def icp_tracks(size: tuple[int, int], points: int, robot: str):
     return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
 
 
+def _backend(args: argparse.Namespace):
+    """The runs' backend of ``--backend`` / ``--address`` (``None``: local processes)."""
+    if args.backend == "local":
+        if args.address is not None:
+            raise ValueError("--address needs --backend ray")
+        return None
+    from hiddenkin.eval.ray_backend import RayBackend, require_ray
+
+    require_ray()
+    return RayBackend(address=args.address)
+
+
+def _backend_args(p: argparse.ArgumentParser) -> None:
+    """``--backend`` and ``--address`` (the runs as local processes or Ray tasks)."""
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="run the runs in local worker processes (default) or as Ray tasks "
+        "(pip install 'hiddenkin[dist]'; --workers: tasks at a time)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="auto|HOST:PORT",
+        help="--backend ray: the Ray cluster to join (default: start a local one)",
+    )
+
+
 def _estimation(args: argparse.Namespace) -> int:
     import torch
 
@@ -36,6 +65,7 @@ def _estimation(args: argparse.Namespace) -> int:
 
     # the tensors are small: extra OpenMP threads only spin against other processes
     torch.set_num_threads(args.threads)
+    backend = _backend(args)
     kinds = ["door", "drawer"] if args.objects == "both" else [args.objects]
     splits = [s.strip() for s in args.split.split(",") if s.strip()]
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -55,6 +85,7 @@ def _estimation(args: argparse.Namespace) -> int:
         workers=args.workers or default_workers(),
         tracker=args.tracker,
         track_source=source,
+        backend=backend,
     )
     return 0
 
@@ -88,6 +119,7 @@ def _manipulation(args: argparse.Namespace) -> int:
     from hiddenkin.eval.workers import default_workers
 
     torch.set_num_threads(1)
+    backend = _backend(args)
     ck = _assignments(args.checkpoint, "--checkpoint", "PATH")
     priors = _assignments(args.prior, "--prior", "PRIOR")
     rows = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -101,7 +133,7 @@ def _manipulation(args: argparse.Namespace) -> int:
         robot=args.robot,
         steps=args.steps,
         checkpoints=ck,
-        workers=args.workers or 1,
+        workers=args.workers or (1 if backend is None else default_workers()),
         train_dir=args.train,
         train_preset=args.train_preset,
         train_overrides=(
@@ -109,6 +141,7 @@ def _manipulation(args: argparse.Namespace) -> int:
         ),
         train_workers=args.train_workers or default_workers(),
         priors=priors,
+        backend=backend,
     )
     return 0
 
@@ -167,6 +200,7 @@ def register(subparsers) -> None:
         default=500,
         help="--tracker icp: part points registered to every frame, the tracks' M (default 500)",
     )
+    _backend_args(e)
     e.set_defaults(func=_estimation)
     m = sub.add_parser("manipulation", help="manipulation success (paper Table: success rate)")
     m.add_argument(
@@ -208,7 +242,13 @@ def register(subparsers) -> None:
         "ours@true-joint=shipped --prior ours@true-joint=oracle)",
     )
     m.add_argument("--out", default="runs/manip", help="output folder")
-    m.add_argument("--workers", type=int, default=None, help="worker processes (default 1)")
+    m.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default 1; --backend ray: tasks at a time, default one per "
+        "local CPU core)",
+    )
     m.add_argument(
         "--train",
         default=None,
@@ -232,5 +272,6 @@ def register(subparsers) -> None:
         default=None,
         help="--train: trainings at a time (default: one per CPU core)",
     )
+    _backend_args(m)
     m.set_defaults(func=_manipulation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

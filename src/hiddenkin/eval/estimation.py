@@ -51,6 +51,14 @@ def _run_one(job: tuple, report: Callable[..., None]) -> str:
     return str(path)
 
 
+def _run_files(job: tuple) -> list[str]:
+    """The JSONL of a run, relative to its output folder (what a Ray task resumes from)."""
+    from hiddenkin.eval.harness import jsonl_path
+
+    m, s, k, seed, _limit, _out, _robot, _steps, tracker, _source = job
+    return [jsonl_path("", m, s, k, seed, tracker).as_posix()]
+
+
 def _brief(rec: dict) -> dict:
     """The fields of an episode record that the progress line shows."""
     return {k: rec[k] for k in ("object", "estimate", "type_correct", "asr10", "opening", "wall_s")}
@@ -81,6 +89,7 @@ def run_table(
     workers: int = 1,
     tracker: str = "sim",
     track_source: Callable[[], Any] | None = None,
+    backend: Any = None,
 ) -> dict:
     """Run the grid, then build the tables and plots; returns paths and timing.
 
@@ -92,6 +101,9 @@ def run_table(
     (a :class:`hiddenkin.eval.harness.TrackSource` per run; picklable for the workers)
     instead of the simulated point tracker's: ``hiddenkin eval estimation --tracker icp``
     passes the RGB-D path (:class:`hiddenkin.perception.live.RenderedTracks`).
+
+    ``backend`` (a :class:`hiddenkin.eval.ray_backend.RayBackend`) runs the runs as Ray
+    tasks, ``workers`` at a time; the records are the same.
     """
     # Looked up at call time: a default bound at import would outlive a replaced stdout.
     stream = stream if stream is not None else sys.stdout
@@ -142,13 +154,24 @@ def run_table(
 
     order = sorted(runs, key=lambda r: -sizes[(r[1], r[2])] * _COST.get(r[0], 1.0))
     workers = min(workers, len(runs))
-    if workers > 1:
+    if backend is not None:
+        progress.say(f"{len(runs)} runs as Ray tasks, {workers} at a time")
+    elif workers > 1:
         progress.say(f"{len(runs)} runs on {workers} worker processes")
     else:
         order = runs  # in one process: in grid order
         progress.say(f"{len(runs)} runs in this process")
     rest = (limit, out, robot, steps, tracker, track_source)
-    run_jobs(_run_one, [(*r, *rest) for r in order], workers, plot, progress=on_episode)
+    run_jobs(
+        _run_one,
+        [(*r, *rest) for r in order],
+        workers,
+        plot,
+        progress=on_episode,
+        backend=backend,
+        out_index=5,
+        files=_run_files,
+    )
     md, tex = write_tables(out)
     conv = write_convergence(out)
     wall = progress.elapsed

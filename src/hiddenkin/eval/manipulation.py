@@ -26,7 +26,7 @@ import math
 import time
 import warnings
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -255,6 +255,15 @@ def _manip_job(job: tuple) -> str:
     )
 
 
+def _manip_files(job: tuple) -> list[str]:
+    """The JSONL of a job relative to its output folder (what a Ray task resumes from)."""
+    from hiddenkin.eval.harness import jsonl_path
+
+    row, split, kind, seed = job[:4]
+    name = row if is_learned(row) else harness_method(row)
+    return [jsonl_path(Path("episodes") / row, name, split, kind, seed).as_posix()]
+
+
 def _distilled(row: str) -> bool:
     """Whether a row's recipe is a DAgger one (``--train`` trains those; a PPO recipe's
     row takes its committed checkpoints or ``--checkpoint``)."""
@@ -335,6 +344,7 @@ def run_manipulation(
     train_overrides: dict | None = None,
     train_workers: int = 1,
     priors: dict[str, str] | None = None,
+    backend: Any = None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot.
 
@@ -345,6 +355,10 @@ def run_manipulation(
     per evaluation seed (:func:`hiddenkin.eval.students.train_students`), so that the
     whole table, trainings included, is one call; evaluation seed ``s`` runs training
     seed ``s``.
+
+    ``backend`` (a :class:`hiddenkin.eval.ray_backend.RayBackend`) runs the evaluation's
+    runs as Ray tasks, ``workers`` at a time (the trainings stay local); the records are
+    the same.
     """
     from hiddenkin.eval.manipulation_tables import write_outputs
 
@@ -391,13 +405,17 @@ def run_manipulation(
     progress = Progress("manip", len(jobs), stream)
     progress.say(
         f"{len(jobs)} runs ({len(rows)} methods x {len(parts)} split parts x {seeds} seeds) "
-        f"on {workers} worker(s)"
+        + (
+            f"as Ray tasks, {workers} at a time"
+            if backend is not None
+            else f"on {workers} worker(s)"
+        )
     )
 
     def note(i: int, job: tuple, _path: str) -> None:
         progress(i, f"done: {job[0]} {job[1]} {job[2]} seed {job[3]}")
 
-    run_jobs(_manip_job, jobs, workers, note)
+    run_jobs(_manip_job, jobs, workers, note, backend=backend, out_index=5, files=_manip_files)
     files = write_outputs(out)
     wall = progress.elapsed
     print(Path(files["table_md"]).read_text(), file=progress.stream)

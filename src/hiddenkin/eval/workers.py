@@ -4,7 +4,8 @@ with one kind of progress line.
 A job is a picklable tuple and its function a module-level function (the workers are
 spawned: fresh interpreters, no forked torch or MuJoCo state, each with one torch thread).
 Every episode is seeded by its object and evaluation seed alone, so the results do not
-depend on how the jobs are spread over the workers.
+depend on how the jobs are spread over the workers. ``backend`` runs the same jobs as Ray
+tasks instead (:mod:`hiddenkin.eval.ray_backend`, ``--backend ray``).
 """
 
 from __future__ import annotations
@@ -92,6 +93,10 @@ def run_jobs(
     workers: int,
     note: Callable[[int, tuple, Any], None],
     progress: Callable[..., None] | None = None,
+    *,
+    backend: Any = None,
+    out_index: int | None = None,
+    files: Callable[[tuple], list[str]] | None = None,
 ) -> None:
     """``fn(job)`` for every job, in this process (``workers <= 1`` or one job) or in
     ``workers`` spawned processes, in the order given (put the longest first).
@@ -104,7 +109,17 @@ def run_jobs(
             (re-raises a worker's error there).
         progress: with it, jobs run as ``fn(job, report)``, and ``report(*args)`` in a job
             calls ``progress(job, *args)`` in this process (through a queue from a worker).
+        backend: ``None`` (these processes) or a
+            :class:`hiddenkin.eval.ray_backend.RayBackend`: then every job is a Ray task
+            (``workers`` in flight), ``out_index`` is the position of the output folder in
+            a job and ``files(job)`` its JSONL files relative to that folder (the records
+            the task resumes from; this process writes what the task returns).
     """
+    if backend is not None:
+        if out_index is None or files is None:
+            raise ValueError("run_jobs on a backend needs out_index and files")
+        backend.run(fn, jobs, workers, note, progress, out_index, files)
+        return
     if workers <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs, 1):
             if progress is None:

@@ -1,0 +1,258 @@
+"""The evaluation grids' jobs as Ray tasks (``hiddenkin eval ... --backend ray``).
+
+The unit of work is the local workers' (one run: a (method, split, kind, seed) JSONL): one
+Ray task each. A task runs its job in a scratch folder of its own node, seeded with the
+records the driver already holds for it (so it skips them, as a resumed local run does),
+and hands back the lines it appended; the driver writes them into the run's JSONL, once
+each (keyed by object, whatever a retried task sends again). Nothing is shared but the
+package and the checkpoints the jobs name: a cluster's nodes need not share a disk.
+
+A task whose worker process dies (killed, out of memory, a lost node) is run again
+(``max_retries``); an exception inside the job is not (it is raised in the driver, as the
+local backend does). Progress reports go from the tasks to the driver through a Ray
+queue, so the progress lines and the ETA are the local backend's.
+
+Ray is an optional dependency (``pip install 'hiddenkin[dist]'``), imported only here and
+only when this backend runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RayBackend", "require_ray", "INSTALL_HINT"]
+
+INSTALL_HINT = "--backend ray needs Ray: pip install 'hiddenkin[dist]'"
+MAX_RETRIES = 3
+"""Runs of a task again after its worker died (Ray's ``max_retries``)."""
+
+
+def require_ray():
+    """The ``ray`` module, or a ``ValueError`` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ValueError(INSTALL_HINT) from None
+    return ray
+
+
+@dataclass(frozen=True)
+class RayBackend:
+    """Where the Ray tasks run.
+
+    Attributes:
+        address: ``None`` starts a local Ray (``workers`` CPUs) unless one is already
+            initialised in this process; ``"auto"`` joins the cluster this machine belongs
+            to; ``"HOST:PORT"`` the cluster of that head node.
+        max_retries: runs of a task again after its worker died.
+    """
+
+    address: str | None = None
+    max_retries: int = MAX_RETRIES
+
+    def run(
+        self,
+        fn: Callable[..., Any],
+        jobs: Sequence[tuple],
+        workers: int,
+        note: Callable[[int, tuple, Any], None],
+        progress: Callable[..., None] | None,
+        out_index: int,
+        files: Callable[[tuple], list[str]],
+    ) -> None:
+        """:func:`hiddenkin.eval.workers.run_jobs` on Ray: see there, and
+        :func:`run_on_ray` for ``out_index`` and ``files``."""
+        run_on_ray(self, fn, jobs, workers, note, progress, out_index, files)
+
+
+@dataclass(frozen=True)
+class _QueueReport:
+    """A task's progress callback: ``report(*args)`` puts ``(job index, args)`` on the
+    driver's queue."""
+
+    queue: Any
+    index: int
+
+    def __call__(self, *args: Any) -> None:
+        self.queue.put((self.index, args))
+
+
+def _record_key(line: str) -> str | None:
+    """The key a JSONL line is written once under (its ``object``), ``None`` if torn."""
+    try:
+        return str(json.loads(line)["object"])
+    except (json.JSONDecodeError, KeyError, TypeError):
+        return None
+
+
+def _task(
+    fn: Callable[..., Any],
+    job: tuple,
+    out_index: int,
+    seeds: dict[str, str],
+    report: _QueueReport | None,
+) -> dict:
+    """The body of one Ray task: ``fn`` on ``job`` in a scratch output folder.
+
+    Returns ``{"result": fn's result (a path inside the scratch folder made relative,
+    marked by a leading ``@``), "files": {relative path: new text}}``.
+    """
+    import torch
+
+    torch.set_num_threads(1)  # as the local workers: small tensors, one thread each
+    tmp = Path(tempfile.mkdtemp(prefix="hiddenkin-ray-"))
+    try:
+        for rel, text in seeds.items():
+            p = tmp / rel
+            p.parent.mkdir(parents=True, exist_ok=True)
+            p.write_text(text)
+        local = (*job[:out_index], str(tmp), *job[out_index + 1 :])
+        res = fn(local) if report is None else fn(local, report)
+        if isinstance(res, str | os.PathLike) and Path(res).is_relative_to(tmp):
+            res = "@" + str(Path(res).relative_to(tmp))
+        out: dict[str, str] = {}
+        for p in sorted(tmp.rglob("*")):
+            if not p.is_file():
+                continue
+            rel = str(p.relative_to(tmp))
+            text = p.read_text()
+            seed = seeds.get(rel, "")
+            if text.startswith(seed) and rel.endswith(".jsonl"):
+                text = text[len(seed) :]
+            if text:
+                out[rel] = text
+        return {"result": res, "files": out}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _seed_files(out: Path, rels: list[str]) -> dict[str, str]:
+    """The complete lines of the driver's files ``rels`` (those that exist)."""
+    seeds = {}
+    for rel in rels:
+        p = out / rel
+        if p.exists():
+            lines = [ln for ln in p.read_text().splitlines() if _record_key(ln) is not None]
+            if lines:
+                seeds[rel] = "\n".join(lines) + "\n"
+    return seeds
+
+
+def write_back(out: Path, files: dict[str, str]) -> int:
+    """Merge a task's files into the driver's folder: JSONL lines appended unless their
+    key is already there (fsynced), other files replaced. Returns the lines appended."""
+    from hiddenkin.eval.harness import read_jsonl, repair_jsonl
+
+    added = 0
+    for rel, text in files.items():
+        p = out / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if not rel.endswith(".jsonl"):
+            p.write_text(text)
+            continue
+        repair_jsonl(p)
+        have = {str(r.get("object")) for r in read_jsonl(p)}
+        new = []
+        for line in text.splitlines():
+            key = _record_key(line)
+            if key is None or key in have:
+                continue
+            have.add(key)
+            new.append(line + "\n")
+        if new:
+            with open(p, "a") as f:
+                f.writelines(new)
+                f.flush()
+                os.fsync(f.fileno())
+            added += len(new)
+    return added
+
+
+def run_on_ray(
+    backend: RayBackend,
+    fn: Callable[..., Any],
+    jobs: Sequence[tuple],
+    workers: int,
+    note: Callable[[int, tuple, Any], None],
+    progress: Callable[..., None] | None,
+    out_index: int,
+    files: Callable[[tuple], list[str]],
+) -> None:
+    """Every job as a Ray task, at most ``workers`` at a time, in the order given.
+
+    Args:
+        fn, jobs, note, progress: as :func:`hiddenkin.eval.workers.run_jobs`.
+        workers: tasks in flight at most (a local Ray is started with as many CPUs).
+        out_index: the position of the output folder in a job tuple (the task replaces
+            it by its scratch folder; the driver writes the records under the original).
+        files: ``files(job)``: the job's files relative to its output folder (the JSONL
+            it resumes from), sent with the task so that it skips what is written.
+    """
+    ray = require_ray()
+    from ray.util.queue import Empty, Queue
+
+    started = False
+    if not ray.is_initialized():
+        kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+        if backend.address is None:
+            kw["num_cpus"] = max(1, workers)
+        else:
+            kw["address"] = backend.address
+        # the workers inherit this process's environment (MUJOCO_GL, PYTHONPATH)
+        ray.init(**kw)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=backend.max_retries)(_task)
+        q = None if progress is None else Queue()
+        pending: dict[Any, int] = {}
+        nxt, finished = 0, 0
+
+        def submit(i: int) -> None:
+            job = jobs[i]
+            out = Path(job[out_index])
+            seeds = _seed_files(out, files(job))
+            report = None if q is None else _QueueReport(q, i)
+            pending[remote.remote(fn, job, out_index, seeds, report)] = i
+
+        def drain() -> None:
+            while q is not None:
+                try:
+                    index, args = q.get_nowait()
+                except Empty:
+                    return
+                progress(jobs[index], *args)
+
+        while nxt < len(jobs) and len(pending) < max(1, workers):
+            submit(nxt)
+            nxt += 1
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+            drain()
+            for ref in done:
+                i = pending.pop(ref)
+                try:
+                    res = ray.get(ref)
+                except ray.exceptions.RayTaskError as e:
+                    raise e.as_instanceof_cause() from None
+                out = Path(jobs[i][out_index])
+                write_back(out, res["files"])
+                r = res["result"]
+                if isinstance(r, str) and r.startswith("@"):
+                    r = str(out / r[1:])
+                drain()
+                finished += 1
+                note(finished, jobs[i], r)
+                if nxt < len(jobs):
+                    submit(nxt)
+                    nxt += 1
+        drain()
+    finally:
+        if started:
+            ray.shutdown()
