@@ -1,5 +1,6 @@
 """Belief in the loop, the student network, and DAgger runs (tiny budgets)."""
 
+import json
 import math
 import os
 
@@ -365,3 +366,27 @@ def test_configs_written_before_terminate_on_success_keep_their_episodes():
     assert config_from_dict(d).env.success_hold == 30  # an override dict: the defaults
     old = config_from_dict(d, stored=True).env  # a run written before the fields
     assert old.terminate_on_success is True and old.success_hold == 1
+
+
+@pytest.mark.parametrize("method", ["ours", "latent"])
+def test_minibatches_split_into_passes_on_the_cpu_train_the_same(tmp_path, method, monkeypatch):
+    """A minibatch above dagger.CPU_POINTS_PER_PASS goes through the student in passes
+    whose weighted gradients sum to the whole minibatch's (equal up to float rounding)."""
+    from hiddenkin.learning import dagger
+    from hiddenkin.learning.runner import DaggerRunner
+
+    whole = DaggerRunner(tiny(method), tmp_path / "a")
+    whole.learn(iterations=2)
+    whole.close()
+    monkeypatch.setattr(dagger, "CPU_POINTS_PER_PASS", 64 * 5)  # 16 samples: 4 passes
+    split = DaggerRunner(tiny(method), tmp_path / "b")
+    assert len(split.alg._passes({"points": torch.zeros(16, 64, 9)}, 16)) == 4
+    split.learn(iterations=2)
+    split.close()
+    a, b = _weights(tmp_path / "a" / "policy.pt"), _weights(tmp_path / "b" / "policy.pt")
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=1e-4, atol=1e-5, msg=k)
+    ra = [json.loads(x) for x in (tmp_path / "a" / "progress.jsonl").read_text().splitlines()]
+    rb = [json.loads(x) for x in (tmp_path / "b" / "progress.jsonl").read_text().splitlines()]
+    for x, y in zip(ra, rb, strict=True):
+        assert math.isclose(x["behavior"], y["behavior"], rel_tol=1e-4)

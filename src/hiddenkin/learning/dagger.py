@@ -30,7 +30,11 @@ from __future__ import annotations
 import torch
 from rsl_rl.algorithms import Distillation
 
-__all__ = ["DAgger", "AggregateBuffer"]
+__all__ = ["DAgger", "AggregateBuffer", "CPU_POINTS_PER_PASS"]
+
+CPU_POINTS_PER_PASS = 2**20
+"""Cloud points per forward/backward pass of a DAgger minibatch on the CPU (about 4 GB of
+activations at the paper's point widths); a larger minibatch is split (:meth:`DAgger._passes`)."""
 
 
 class AggregateBuffer:
@@ -53,7 +57,9 @@ class AggregateBuffer:
         if not self.data:
             for k, v in items.items():
                 dt = torch.float16 if v.ndim == 3 and v.is_floating_point() else v.dtype
-                self.data[k] = torch.zeros(self.capacity, *v.shape[1:], dtype=dt)
+                # empty, not zeros: only the rows written are ever read (sample draws below
+                # size), so the memory is taken as the buffer fills
+                self.data[k] = torch.empty(self.capacity, *v.shape[1:], dtype=dt)
         idx = (self.cursor + torch.arange(b)) % self.capacity
         for k, v in items.items():
             self.data[k][idx] = v.detach().to("cpu", self.data[k].dtype)
@@ -148,6 +154,20 @@ class DAgger(Distillation):
             return self.loss_fn(actions, target)
         return ((actions - target) ** 2 * self.action_weights).mean()
 
+    def _passes(self, obs: dict, batch: int) -> list:
+        """The slices of a minibatch that go through the student one pass each: the whole
+        minibatch (``[None]``) unless, on the CPU, its clouds exceed
+        :data:`CPU_POINTS_PER_PASS` points (the paper preset's 1024 x 4000 would hold ~15 GB
+        of activations); then passes of at most that many points, their gradients summed
+        with each pass's share of the minibatch as weight (the same mean loss)."""
+        if torch.device(self.device).type != "cpu":
+            return [None]
+        points = max((int(v.shape[1]) for v in obs.values() if v.ndim == 3), default=1)
+        step = max(1, CPU_POINTS_PER_PASS // max(points, 1))
+        if batch <= step:
+            return [None]
+        return [slice(i, min(i + step, batch)) for i in range(0, batch, step)]
+
     def update(self) -> tuple[dict[str, float], dict[str, float]]:
         """Aggregate the rollout, then ``updates_per_iteration`` minibatch steps on all of it."""
         self.num_updates += 1
@@ -159,22 +179,27 @@ class DAgger(Distillation):
         latent = hasattr(self.student, "latent_matching")  # the latent variant
         for _ in range(self.updates_per_iteration):
             obs, target = self.buffer.sample(self.batch_size, self.device)
-            actions = self.student(obs)
-            behaviour = self.behaviour_loss(actions, target)
-            loss = behaviour
-            if latent:
-                match = self.student.latent_matching(obs)
-                matching += float(match.detach())
-                loss = behaviour + match
             self.optimizer.zero_grad()
-            loss.backward()
+            b = int(target.shape[0])
+            for sl in self._passes(obs, b):
+                part = obs if sl is None else {k: v[sl] for k, v in obs.items()}
+                goal = target if sl is None else target[sl]
+                w = 1.0 if sl is None else (sl.stop - sl.start) / b
+                actions = self.student(part)
+                behaviour = self.behaviour_loss(actions, goal)
+                loss = behaviour
+                if latent:
+                    match = self.student.latent_matching(part)
+                    matching += w * float(match.detach())
+                    loss = behaviour + match
+                (loss if sl is None else loss * w).backward()
+                with torch.no_grad():
+                    total += w * float(behaviour)
+                    agree += w * float(((actions - goal).abs() <= 0.1).all(-1).float().mean())
+                    grip += w * float(((actions[:, -1] > 0) == (goal[:, -1] > 0)).float().mean())
             if self.max_grad_norm:
                 torch.nn.utils.clip_grad_norm_(self.student.parameters(), self.max_grad_norm)
             self.optimizer.step()
-            with torch.no_grad():
-                total += float(behaviour)
-                agree += float(((actions - target).abs() <= 0.1).all(-1).float().mean())
-                grip += float(((actions[:, -1] > 0) == (target[:, -1] > 0)).float().mean())
         n = self.updates_per_iteration
         self.student.update_normalization(st.observations.flatten(0, 1))
         st.clear()
