@@ -17,7 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
-from hiddenkin.commands.argtypes import add_override_flags, given_overrides
+from hiddenkin.commands.argtypes import add_override_flags, given_overrides, int_range
 
 __all__ = ["register", "train", "recipes", "train_config"]
 
@@ -170,7 +170,17 @@ def train(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, int(args.threads)))
     cfg = train_config(args)
-    runner = make_runner(cfg, args.out, resume=args.resume)
+    rollout = None
+    if args.rollout_workers is not None:
+        if args.backend != "ray":
+            raise ValueError("--rollout-workers needs --backend ray")
+        from hiddenkin.learning.rollout import RolloutSpec, require_ray
+
+        require_ray()
+        rollout = RolloutSpec(workers=args.rollout_workers, address=args.address)
+    elif args.address is not None:
+        raise ValueError("--address needs --backend ray --rollout-workers N")
+    runner = make_runner(cfg, args.out, resume=args.resume, rollout=rollout)
     try:
         last = runner.learn()
     finally:
@@ -385,6 +395,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--preset", default=None, choices=["cpu", "paper"], help="default: cpu")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.add_argument(
+        "--rollout-workers",
+        dest="rollout_workers",
+        type=int_range(1, 1024),
+        default=None,
+        help="--backend ray: step the environments in N Ray actors (the policy and the "
+        "learner stay here; pip install 'hiddenkin[dist]')",
+    )
+    p.add_argument("--backend", choices=("local", "ray"), default="local", help="rollouts")
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="auto|HOST:PORT",
+        help="--backend ray: the Ray cluster to join (default: start a local one)",
+    )
     _add_flags(p)
     p.set_defaults(func=train)
 

@@ -122,6 +122,8 @@ class DaggerRunner:
         out: the run folder (created; must be empty or hold the same run to resume).
         resume: continue from ``out/checkpoints/last.pt``.
         stream: where the progress line goes (``sys.stderr`` by default).
+        rollout: step the environments in Ray actors
+            (:class:`hiddenkin.learning.rollout.RolloutSpec`; ``None``: in this process).
     """
 
     resume_format = RESUME_FORMAT
@@ -129,8 +131,15 @@ class DaggerRunner:
     stage = "dagger"
 
     def __init__(
-        self, config: TrainConfig, out: str | Path, *, resume: bool = False, stream=None
+        self,
+        config: TrainConfig,
+        out: str | Path,
+        *,
+        resume: bool = False,
+        stream=None,
+        rollout=None,
     ) -> None:
+        self.rollout = rollout
         if config.stage != self.stage:
             raise ValueError(
                 f"{type(self).__name__} trains stage {self.stage!r}, not {config.stage!r}"
@@ -179,7 +188,12 @@ class DaggerRunner:
 
         cfg = self.config
         torch.manual_seed(cfg.seed)
-        self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
+        if self.rollout is not None:
+            from hiddenkin.learning.rollout import RolloutWorkers
+
+            self.env = RolloutWorkers(cfg, seed=self._env_seed(0), spec=self.rollout)
+        else:
+            self.env = BeliefVecEnv(cfg, seed=self._env_seed(0))
         obs = self.env.get_observations()
         self._obs_example = {g: obs[g] for g in student_groups(cfg)}
         self.alg = self._make_algorithm(obs)
