@@ -15,6 +15,12 @@ Times are wall clock per environment step, the best of several chunks (a shared 
 inflates every chunk; the best one is the least disturbed). Headline keys:
 ``belief_step_ms``, ``no_belief_step_ms``, ``belief_overhead`` (their ratio minus one;
 goal <= 0.25) and ``belief_steps_per_s`` / ``no_belief_steps_per_s``.
+
+With ``HIDDENKIN_BENCH_ROLLOUT_WORKERS=1,2`` (and Ray installed) it also times the training's
+wrapper (teacher labels included) stepping the same actions in this process and split over
+that many rollout workers (:mod:`hiddenkin.learning.rollout`, a local Ray):
+``rollout_inprocess_steps_per_s`` and ``rollout_w<W>_steps_per_s``, environment steps per
+second of wall clock.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from typing import Any
 import numpy as np
 import torch
 
-__all__ = ["run", "measure"]
+__all__ = ["run", "measure", "measure_workers"]
 
 
 def _teacher_actions(cfg, steps: int, seed: int) -> list[torch.Tensor]:
@@ -86,6 +92,46 @@ def measure(
     return out
 
 
+def measure_workers(
+    workers: tuple[int, ...] = (1, 2), steps: int = 64, seed: int = 0
+) -> dict[str, Any]:
+    """Environment steps per second of the training wrapper in this process and over
+    ``W`` rollout workers, along the same replayed actions (module docstring)."""
+    import os
+
+    import ray
+
+    from hiddenkin.learning.config import preset
+    from hiddenkin.learning.rollout import RolloutSpec, RolloutWorkers
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    cfg = preset("cpu", env={"max_objects": 10})
+    n = cfg.env.num_envs
+    acts = _teacher_actions(cfg, steps, seed)
+    out: dict[str, Any] = {"rollout_num_envs": n}
+
+    def timed(env) -> float:
+        env.reset(seed=seed)
+        t0 = time.perf_counter()
+        for a in acts:
+            env.step(a)
+        return steps * n / (time.perf_counter() - t0)
+
+    env = BeliefVecEnv(cfg, seed=seed)
+    out["rollout_inprocess_steps_per_s"] = round(timed(env), 1)
+    env.close()
+    ray.init(num_cpus=max(max(workers), os.cpu_count() or 1), include_dashboard=False)
+    try:
+        for w in workers:
+            env = RolloutWorkers(cfg, seed=seed, spec=RolloutSpec(workers=w))
+            timed(env)  # the actors' first steps import and compile: not timed
+            out[f"rollout_w{w}_steps_per_s"] = round(timed(env), 1)
+            env.close()
+    finally:
+        ray.shutdown()
+    return out
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
     """``hiddenkin bench train``: print the figures (``--quick``: fewer steps)."""
     torch.set_num_threads(1)
@@ -104,4 +150,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         f"({r['no_belief_steps_per_s']:.0f} steps/s)"
     )
     print(f"  the belief adds {100 * r['belief_overhead']:.1f}% (goal <= 25%)")
+    import os
+
+    spec = os.environ.get("HIDDENKIN_BENCH_ROLLOUT_WORKERS", "")
+    if spec:
+        ws = tuple(int(w) for w in spec.split(","))
+        rw = measure_workers(ws, steps=16 if quick else 64)
+        r.update(rw)
+        print(f"training wrapper, N = {rw['rollout_num_envs']}, environment steps/s:")
+        print(f"  in this process    {rw['rollout_inprocess_steps_per_s']:.0f}")
+        for w in ws:
+            print(f"  {w} rollout worker(s) {rw[f'rollout_w{w}_steps_per_s']:.0f}")
     return r
