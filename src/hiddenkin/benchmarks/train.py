@@ -120,7 +120,11 @@ def measure_workers(
     env = BeliefVecEnv(cfg, seed=seed)
     out["rollout_inprocess_steps_per_s"] = round(timed(env), 1)
     env.close()
-    ray.init(num_cpus=max(max(workers), os.cpu_count() or 1), include_dashboard=False)
+    ray.init(
+        num_cpus=max(max(workers), os.cpu_count() or 1),
+        include_dashboard=False,
+        _system_config={"worker_niceness": 0},
+    )
     try:
         for w in workers:
             env = RolloutWorkers(cfg, seed=seed, spec=RolloutSpec(workers=w))

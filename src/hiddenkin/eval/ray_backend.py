@@ -203,6 +203,9 @@ def run_on_ray(
         kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
         if backend.address is None:
             kw["num_cpus"] = max(1, workers)
+            # Ray nices its workers to 15 by default: on a machine with other work, the
+            # episodes would wait behind it (measured: 16-27% slower per episode)
+            kw["_system_config"] = {"worker_niceness": 0}
         else:
             kw["address"] = backend.address
         # the workers inherit this process's environment (MUJOCO_GL, PYTHONPATH)

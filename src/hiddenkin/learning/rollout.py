@@ -131,6 +131,7 @@ class RolloutWorkers:
             kw: dict[str, Any] = {"include_dashboard": False}
             if spec.address is None:
                 kw["num_cpus"] = spec.workers
+                kw["_system_config"] = {"worker_niceness": 0}  # Ray's default is 15
             else:
                 kw["address"] = spec.address
             ray.init(**kw)
