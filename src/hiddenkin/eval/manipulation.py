@@ -26,7 +26,7 @@ import math
 import time
 import warnings
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -336,6 +336,15 @@ def own_table(out: str | Path) -> str | None:
     return text
 
 
+def _manip_files(job: tuple) -> list[str]:
+    """The JSONL of a job relative to its output folder (what a Ray task resumes from)."""
+    from hiddenkin.eval.harness import jsonl_path
+
+    row, split, kind, seed = job[:4]
+    name = row if is_learned(row) else harness_method(row)
+    return [jsonl_path(Path("episodes") / row, name, split, kind, seed).as_posix()]
+
+
 def _distilled(row: str) -> bool:
     """Whether a row's recipe is a DAgger one (``--train`` trains those; a PPO recipe's
     row takes its committed checkpoints or ``--checkpoint``)."""
@@ -417,6 +426,7 @@ def run_manipulation(
     train_workers: int = 1,
     priors: dict[str, str] | None = None,
     objects_file: str | None = None,
+    backend: Any = None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot.
 
@@ -431,6 +441,10 @@ def run_manipulation(
     ``objects_file`` (:func:`hiddenkin.assets.user.load_objects_file`) adds the split
     ``own`` (name it in ``splits``, alone or beside the benchmark's): its doors and drawers
     run like any split's and get their own table, ``own_objects.md``.
+
+    ``backend`` (a :class:`hiddenkin.eval.ray_backend.RayBackend`) runs the evaluation's
+    runs as Ray tasks, ``workers`` at a time (the trainings stay local); the records are
+    the same.
     """
     from hiddenkin.eval.manipulation_tables import write_outputs
 
@@ -485,13 +499,17 @@ def run_manipulation(
     progress = Progress("manip", len(jobs), stream)
     progress.say(
         f"{len(jobs)} runs ({len(rows)} methods x {len(parts)} split parts x {seeds} seeds) "
-        f"on {workers} worker(s)"
+        + (
+            f"as Ray tasks, {workers} at a time"
+            if backend is not None
+            else f"on {workers} worker(s)"
+        )
     )
 
     def note(i: int, job: tuple, _path: str) -> None:
         progress(i, f"done: {job[0]} {job[1]} {job[2]} seed {job[3]}")
 
-    run_jobs(_manip_job, jobs, workers, note)
+    run_jobs(_manip_job, jobs, workers, note, backend=backend, out_index=5, files=_manip_files)
     files = write_outputs(out)
     own = own_table(out)
     if own is not None:
