@@ -26,7 +26,8 @@ SCRIPTS = sorted(m.name for m in _FOUND if not m.ispkg and m.name.rsplit(".", 1)
 def test_every_module_is_found():
     sliders = {"focus", "probe"}
     edge_handles = {"fit", "holdswap", "lead", "norot", "phases", "takeover", "threshold"}
-    assert {m.rsplit(".", 1)[1] for m in SCRIPTS} == sliders | edge_handles
+    teachers = {"rate"}
+    assert {m.rsplit(".", 1)[1] for m in SCRIPTS} == sliders | edge_handles | teachers
     assert "experiments.edge_handles.episodes" in MODULES
 
 

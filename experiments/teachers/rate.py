@@ -62,7 +62,9 @@ def rate(teacher: str, split: str, limit: int | None = None) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m experiments.teachers.rate", description=__doc__.split("\n\n")[0]
+    )
     ap.add_argument("teacher", choices=("state", "belief"))
     ap.add_argument("split")
     ap.add_argument("--limit", type=int, default=None)
