@@ -13,6 +13,7 @@ from typing import Literal
 
 from hiddenkin.assets.spec import ArticulatedObject
 from hiddenkin.assets.split_table import SPLITS
+from hiddenkin.sim.depth_sensor import DepthSensorModel, sensor_preset
 from hiddenkin.sim.tracking import TrackerConfig
 
 __all__ = ["RandomizationConfig", "RewardConfig", "OpenPartConfig", "ROBOTS", "OBS_MODES"]
@@ -51,8 +52,23 @@ class RandomizationConfig:
     """Standard deviation (rad) of the per-episode extrinsic calibration bias (rotation)."""
     initial_q_range: float = 0.0
     """Upper end of the uniform initial joint state as a fraction of the joint's range."""
+    sensor: DepthSensorModel | None = None
+    """A stereo depth camera's errors on the point cloud's rays (depth-dependent noise,
+    disparity quantisation, dropout, flying pixels; ``hiddenkin.sim.depth_sensor``), on
+    top of ``depth_noise``. ``None``: off, the clouds of before. A dict of its fields or a
+    preset name (``"d455"``) is accepted."""
 
     def __post_init__(self) -> None:
+        s = self.sensor
+        if isinstance(s, str):
+            object.__setattr__(self, "sensor", sensor_preset(s))
+        elif isinstance(s, dict):
+            object.__setattr__(self, "sensor", DepthSensorModel.from_dict(s))
+        elif s is not None and not isinstance(s, DepthSensorModel):
+            raise ValueError(
+                "sensor must be None, a DepthSensorModel, a dict of its fields or a preset "
+                f"name, got {type(s).__name__}"
+            )
         for name in (
             "object_pos_range",
             "object_yaw_range",

@@ -211,7 +211,8 @@ class OpenPartEnv(gym.Env):
     ``+-object_yaw_range`` about z; the initial joint state (``initial_q_range``, default
     closed); each camera's position and look-at jittered and a calibration bias drawn (a
     small rigid error of that camera's points); the tracked points. Per frame: depth noise
-    along each ray; the tracker's noise, glitches and misses.
+    along each ray (and, with ``randomization.sensor``, a stereo camera's noise,
+    quantisation, dropout and flying pixels); the tracker's noise, glitches and misses.
 
     **Success Conditions.** The joint coordinate exceeds ``success_door`` (30 deg) for a
     revolute target or ``success_drawer`` (0.2 m) for a prismatic one; thresholds follow
@@ -303,6 +304,7 @@ class OpenPartEnv(gym.Env):
             calib_pos=r.calibration_pos_bias,
             calib_rot=r.calibration_rot_bias,
         )
+        self.sensor = r.sensor if r.sensor is not None and r.sensor.enabled else None
         self.tracker_config = cfg.tracker or TrackerConfig(num_points=cfg.num_tracks)
         self._scenes: dict[int, tuple[Scene, np.ndarray, np.ndarray, tuple]] = {}
         self._attached: Scene | None = None  # the one of _scenes with a model and data
@@ -562,9 +564,11 @@ class OpenPartEnv(gym.Env):
     ) -> None:
         s, cfg = self.scene, self.config
         if self._caster is not None:
-            pc = self._caster.render(s.model, s.data, rng, self.camera_noise)
+            pc = self._caster.render(s.model, s.data, rng, self.camera_noise, self.sensor)
         else:
-            pc = render_point_cloud(s.model, s.data, self.cameras, rng, self.camera_noise)
+            pc = render_point_cloud(
+                s.model, s.data, self.cameras, rng, self.camera_noise, sensor=self.sensor
+            )
         if len(pc) == 0:  # nothing in view: an all-zero cloud with an empty mask
             cloud[:] = 0.0
             mask[:] = 0

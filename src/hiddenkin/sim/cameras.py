@@ -10,7 +10,10 @@ links (group 1), its meshes (visual group 2, collision group 3) are skipped for 
 Randomisation (:class:`CameraNoise`): per episode, :func:`randomize_cameras` jitters each
 camera's pose and draws a calibration bias (a small rigid transform applied to the
 camera's points: the camera believes it is slightly elsewhere); per frame,
-:func:`render_point_cloud` adds depth noise along each ray.
+:func:`render_point_cloud` adds depth noise along each ray. A
+:class:`~hiddenkin.sim.depth_sensor.DepthSensorModel` (opt-in) adds a stereo camera's
+errors on each camera's pixel grid of rays: depth-dependent noise, disparity quantisation,
+dropout and flying pixels.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from hiddenkin.sim.depth_sensor import DepthSensorModel
 from hiddenkin.sim.placement import default_placement
 from hiddenkin.sim.transforms import mat_to_quat, quat_from_axis_angle, quat_to_mat
 
@@ -227,6 +231,7 @@ class _RayCache:
         self._colors: dict[int, np.ndarray] = {}
         self._rays: dict[tuple, np.ndarray] = {}
         self._bias: dict[bytes, np.ndarray] = {}
+        self._axial: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def colors(self, model: mujoco.MjModel) -> np.ndarray:
         key = id(model)
@@ -261,6 +266,20 @@ class _RayCache:
             self._rays[key] = r
         return r
 
+    def axial(self, cam: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+        """``(H * W,)`` cosine of each ray to the optical axis (ray length to depth) and
+        the ``(H, W, 3)`` rays divided by it (depth times them is the point)."""
+        key = (*cam.pos.tolist(), *cam.lookat.tolist(), cam.fovy, cam.width, cam.height)
+        a = self._axial.get(key)
+        if a is None:
+            if len(self._axial) > 64:
+                self._axial.clear()
+            rays = self.rays(cam)
+            c = rays @ -cam.rotation()[:, 2]
+            a = (c, (rays / c[:, None]).reshape(cam.height, cam.width, 3))
+            self._axial[key] = a
+        return a
+
 
 _CACHE = _RayCache()
 
@@ -276,6 +295,7 @@ def render_point_cloud(
     rng: np.random.Generator | None = None,
     noise: CameraNoise | None = None,
     cutoff: float = 5.0,
+    sensor: DepthSensorModel | None = None,
 ) -> PointCloud:
     """Fuse the hits of all cameras into one cloud (variable size ``Q``).
 
@@ -289,13 +309,15 @@ def render_point_cloud(
         noise: randomisation; only ``depth_sigma`` is used here (pose jitter and
             calibration biases are per episode, see :func:`randomize_cameras`).
         cutoff: maximum ray length (m).
+        sensor: a depth camera's errors, applied to each camera's ``(H, W)`` grid of
+            depths before ``noise``; ``None`` (or a disabled model): exact depths.
 
     Returns:
         ``PointCloud`` of ``Q`` points: ``xyz (Q, 3)``, ``rgb (Q, 3)`` in [0, 1],
         ``body_id (Q,)``. Unpacks as ``xyz, rgb, body_id = render_point_cloud(...)``.
     """
     hits = [_cast(model, data, cam, cutoff) for cam in cameras]
-    return _assemble(model, cameras, hits, rng, noise)
+    return _assemble(model, cameras, hits, rng, noise, sensor)
 
 
 def _assemble(
@@ -304,16 +326,29 @@ def _assemble(
     hits: Sequence[tuple[np.ndarray, np.ndarray]],
     rng: np.random.Generator | None,
     noise: CameraNoise | None,
+    sensor: DepthSensorModel | None = None,
 ) -> PointCloud:
-    """Points of the per-camera ``(geomid, dist)`` ray hits, with depth noise and biases."""
+    """Points of the per-camera ``(geomid, dist)`` ray hits, with the sensor's errors,
+    depth noise and biases."""
     sigma = 0.0 if noise is None else noise.depth_sigma
     if sigma > 0 and rng is None:
         raise ValueError("render_point_cloud: depth noise needs an rng")
+    if sensor is not None and not sensor.enabled:
+        sensor = None
+    if sensor is not None and rng is None:
+        raise ValueError("render_point_cloud: a depth sensor model needs an rng")
     colors = _CACHE.colors(model)
     xyz_all, gid_all = [], []
     for cam, (geomid, dist) in zip(cameras, hits, strict=True):
-        hit = geomid >= 0
-        d = dist[hit]
+        if sensor is None:
+            hit = geomid >= 0
+            d = dist[hit]
+        else:  # on the camera's pixel grid, in depth along the optical axis
+            cos_axis, grid = _CACHE.axial(cam)
+            z = np.where(geomid >= 0, dist * cos_axis, 0.0).reshape(cam.height, cam.width)
+            z = sensor.apply(z, rng, grid).reshape(-1)
+            hit = z > 0
+            d = z[hit] / cos_axis[hit]
         rays = _CACHE.rays(cam)[hit]
         if sigma > 0:
             d = d + rng.normal(0.0, 1.0, d.shape) * sigma * d * d
@@ -413,9 +448,10 @@ class IncrementalCaster:
         data: mujoco.MjData,
         rng: np.random.Generator | None = None,
         noise: CameraNoise | None = None,
+        sensor: DepthSensorModel | None = None,
     ) -> PointCloud:
         """The cloud at the current state; arguments as :func:`render_point_cloud`."""
-        return _assemble(model, self.cameras, self._update(model, data), rng, noise)
+        return _assemble(model, self.cameras, self._update(model, data), rng, noise, sensor)
 
     def cast(
         self, model: mujoco.MjModel, data: mujoco.MjData
