@@ -169,7 +169,8 @@ class DepthSensorModel:
         Args:
             depth: ``(H, W)`` exact depth (m) along the optical axis; ``<= 0`` or non-finite:
                 no surface (stays no reading).
-            rng: generator of every draw (required unless the model is disabled).
+            rng: generator of every draw (required when noise, dropout or flying pixels
+                are on).
             rays: ``(H, W, 3)`` per-pixel directions scaled so that a pixel's point is
                 ``depth * rays`` (any frame; the camera frame's ``(x/z, y/z, 1)``): used
                 for the incidence angle of the grazing dropout. ``None``: no grazing
@@ -190,8 +191,9 @@ class DepthSensorModel:
         z = np.where(valid, depth, 0.0).astype(np.float32)
         if not self.enabled:
             return z
-        if rng is None:
-            raise ValueError("DepthSensorModel.apply: an enabled sensor model needs an rng")
+        draws = self.sigma0 or self.sigma_quad or self.flying_prob or self.dropout
+        if rng is None and (draws or self.grazing_dropout):
+            raise ValueError("DepthSensorModel.apply: a noisy sensor model needs an rng")
         exact = z
         if self.flying_prob > 0:
             z = self._flying(z, valid, rng)
