@@ -244,6 +244,7 @@ def recipes(args: argparse.Namespace) -> int:
 def _add_flags(p: argparse.ArgumentParser) -> None:
     """The configuration flags, derived from the dataclasses (one place per field)."""
     from hiddenkin.learning.config import (
+        DEPTH_SENSORS,
         INFO_SIGNALS,
         METHODS,
         ROBOTS,
@@ -295,6 +296,7 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
             },
             "stall_memory": {},
             "stall_source": {"choices": STALL_SOURCES},
+            "depth_sensor": {"choices": DEPTH_SENSORS},
         },
         dest_prefix="env.",
     )

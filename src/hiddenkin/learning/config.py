@@ -32,6 +32,7 @@ from hiddenkin.learning.actions import DeltaActionConfig
 
 __all__ = [
     "METHODS",
+    "DEPTH_SENSORS",
     "FLOW_SOURCES",
     "EnvSettings",
     "BeliefSettings",
@@ -115,6 +116,11 @@ def check_action_weights(w: tuple[float, ...]) -> None:
         )
 
 
+DEPTH_SENSORS = ("none", "d455")
+"""The depth sensor presets (``hiddenkin.sim.depth_sensor.SENSOR_PRESETS``, named here so
+that the configuration imports no simulator)."""
+
+
 @dataclass(frozen=True)
 class EnvSettings:
     """The environments the policy acts in."""
@@ -166,6 +172,10 @@ class EnvSettings:
     controller's stall test reads the part, not the hand). Measured with ``"hand"``
     (docs/measurements.md): its students typed more ArticuRiddle doors right and lost
     train doors, repeating their last pull after a lost grasp."""
+    depth_sensor: str | None = None
+    """A stereo depth camera's errors on the environments' clouds
+    (``hiddenkin.sim.depth_sensor``, one of :data:`DEPTH_SENSORS`: ``"d455"``); ``None``:
+    off, exact ray casts with the environment's own depth noise (docs/sensor_model.md)."""
     terminate_on_success: bool = True
     """End a training episode once the part has stayed past the success line (30 deg /
     0.2 m) for ``success_hold`` consecutive steps; ``False`` runs every episode its full
@@ -200,6 +210,11 @@ class EnvSettings:
         if self.max_objects is not None:
             _count("EnvSettings.max_objects", self.max_objects)
         _positive("EnvSettings.visibility_tol", self.visibility_tol)
+        if self.depth_sensor is not None and self.depth_sensor not in DEPTH_SENSORS:
+            raise ValueError(
+                f"EnvSettings.depth_sensor must be None or one of {', '.join(DEPTH_SENSORS)}, "
+                f"got {self.depth_sensor!r}"
+            )
 
 
 @dataclass(frozen=True)

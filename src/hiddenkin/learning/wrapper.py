@@ -34,6 +34,7 @@ from hiddenkin.articulation.entropy import belief_kl
 from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.metrics import JointEstimate
 from hiddenkin.articulation.state import where_env
+from hiddenkin.envs.config import RandomizationConfig
 from hiddenkin.envs.layout import PRIVILEGED
 from hiddenkin.envs.rewards import weighted_sum
 from hiddenkin.envs.vector import HiddenkinVecEnv, config_dict
@@ -155,6 +156,8 @@ class BeliefVecEnv(_RslVecEnv):
             ),
             success_hold=e.success_hold,
         )
+        if e.depth_sensor is not None:
+            kw["randomization"] = RandomizationConfig(sensor=e.depth_sensor)
         if objects is not None:
             kw["objects"] = tuple(objects)
         else:
