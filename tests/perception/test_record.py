@@ -23,3 +23,33 @@ def test_record_one_sequence(tmp_path):
     assert seq.mask(0).any() and np.isfinite(seq.depth_m(0)).any()
     sim = np.load(folder / "sim_tracks.npz")["points"]
     assert sim.shape[0] == len(seq)
+
+
+def test_capture_with_a_depth_sensor_model():
+    """``RecordConfig.sensor`` puts the depth camera's errors on the rendered depth: fewer
+    readings, those it keeps near the exact ones; off, the frame of before."""
+    from hiddenkin.envs.task import rendering_available
+
+    if not rendering_available():
+        pytest.skip("needs MUJOCO_GL=egl/osmesa or a display")
+    from hiddenkin.perception.record import RecordConfig, place_camera
+    from hiddenkin.sim.demo_objects import simple_cabinet
+    from hiddenkin.sim.depth_sensor import DepthSensorModel
+    from hiddenkin.sim.scene import build_scene
+
+    scene = build_scene(simple_cabinet("door"), "gripper")
+    frames = {}
+    for name in (None, "d455"):
+        cfg = RecordConfig(width=96, height=72, depth_noise=0.0, sensor=name)
+        cam = place_camera(scene, cfg, np.random.default_rng(0))
+        try:
+            frames[name] = cam.capture(scene.data, np.random.default_rng(1))[1]
+        finally:
+            cam.close()
+    exact, sensed = frames[None].astype(float), frames["d455"].astype(float)
+    both = (exact > 0) & (sensed > 0)
+    assert 0 < (sensed > 0).sum() < (exact > 0).sum()
+    assert np.median(np.abs(sensed[both] - exact[both])) < 10  # mm
+    assert RecordConfig(sensor="d455").sensor == DepthSensorModel.d455()
+    with pytest.raises(ValueError, match="unknown depth sensor preset"):
+        RecordConfig(sensor="kinect")

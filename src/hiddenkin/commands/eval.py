@@ -15,16 +15,17 @@ import functools
 __all__ = ["register"]
 
 
-def icp_tracks(size: tuple[int, int], points: int, robot: str):
+def icp_tracks(size: tuple[int, int], points: int, robot: str, sensor: str | None = None):
     """The RGB-D path's tracks (a :class:`hiddenkin.eval.harness.TrackSource`): a camera at
     the robot's default placement (``perception.record.CAMERA_OFFSETS``) renders ``size``
-    (width, height) colour and depth each step, ``points`` points of the part are
-    registered to every frame (:class:`hiddenkin.perception.live.RenderedTracks`)."""
+    (width, height) colour and depth each step (with the depth sensor preset ``sensor``'s
+    errors, ``hiddenkin.sim.depth_sensor``; ``None``: none), ``points`` points of the part
+    are registered to every frame (:class:`hiddenkin.perception.live.RenderedTracks`)."""
     from hiddenkin.perception.live import LiveTrackConfig, RenderedTracks
     from hiddenkin.perception.record import RecordConfig
     from hiddenkin.perception.track import TrackConfig
 
-    camera = RecordConfig(width=size[0], height=size[1], robot=robot)
+    camera = RecordConfig(width=size[0], height=size[1], robot=robot, sensor=sensor)
     return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
 
 
@@ -72,7 +73,15 @@ def _estimation(args: argparse.Namespace) -> int:
     # a picklable factory: the worker processes build their own renderer
     source = None
     if args.tracker == "icp":
-        source = functools.partial(icp_tracks, args.icp_size, args.icp_points, args.robot)
+        if args.depth_sensor is not None:
+            from hiddenkin.sim.depth_sensor import sensor_preset
+
+            sensor_preset(args.depth_sensor)  # a bad name fails here, not in the workers
+        source = functools.partial(
+            icp_tracks, args.icp_size, args.icp_points, args.robot, args.depth_sensor
+        )
+    elif args.depth_sensor is not None:
+        raise ValueError("--depth-sensor is for --tracker icp (the rendered depth images)")
     run_table(
         splits,
         kinds,
@@ -204,6 +213,13 @@ def register(subparsers) -> None:
         type=int_range(3, 100_000),
         default=500,
         help="--tracker icp: part points registered to every frame, the tracks' M (default 500)",
+    )
+    e.add_argument(
+        "--depth-sensor",
+        default=None,
+        metavar="PRESET",
+        help="--tracker icp: a depth camera's errors on the rendered depth (d455; "
+        "docs/sensor_model.md); default: none",
     )
     _backend_args(e)
     e.set_defaults(func=_estimation)

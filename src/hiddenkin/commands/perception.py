@@ -139,7 +139,14 @@ def _record(args: argparse.Namespace) -> int:
         w, h = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
         raise ValueError(f"--size expects WIDTHxHEIGHT, got {args.size!r}") from None
-    cfg = RecordConfig(width=w, height=h, steps=args.steps, every=args.every, robot=args.robot)
+    cfg = RecordConfig(
+        width=w,
+        height=h,
+        steps=args.steps,
+        every=args.every,
+        robot=args.robot,
+        sensor=args.depth_sensor,
+    )
     folders = record_split(args.split, args.out, args.limit, cfg, seed=args.seed)
     if args.bag:
         from hiddenkin.perception.bag import write_bag
@@ -207,4 +214,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--robot", default="gripper", choices=("gripper", "franka"))
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--bag", action="store_true", help="also write each sequence as a ROS bag")
+    r.add_argument(
+        "--depth-sensor",
+        default=None,
+        metavar="PRESET",
+        help="a depth camera's errors on the depth images (d455; docs/sensor_model.md); "
+        "default: none",
+    )
     r.set_defaults(func=_record)

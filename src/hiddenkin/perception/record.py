@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hiddenkin.perception.sequence import Intrinsics, write_frame, write_meta
+from hiddenkin.sim.depth_sensor import DepthSensorModel, pixel_rays, sensor_preset
 
 __all__ = [
     "RecordConfig",
@@ -69,6 +70,10 @@ class RecordConfig:
         pose_jitter: per-episode camera position jitter (m) and look-at jitter (rad).
         calib_bias: per-episode calibration bias std: translation (m), rotation (rad).
         max_depth: readings beyond this are 0 (no reading), as a depth sensor's range.
+        sensor: a stereo depth camera's errors (``hiddenkin.sim.depth_sensor``: noise
+            growing with depth, disparity quantisation, dropout, flying pixels) applied to
+            each rendered depth image before ``depth_noise``; a preset name (``"d455"``)
+            is accepted. ``None``: off.
     """
 
     width: int = 640
@@ -84,8 +89,11 @@ class RecordConfig:
     pose_jitter: tuple[float, float] = (0.02, 0.02)
     calib_bias: tuple[float, float] = (0.003, 0.003)
     max_depth: float = 4.0
+    sensor: DepthSensorModel | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.sensor, str):
+            object.__setattr__(self, "sensor", sensor_preset(self.sensor))
         if self.width < 16 or self.height < 16:
             raise ValueError("--size must be at least 16x16")
         if self.steps < 1 or self.every < 1:
@@ -160,6 +168,10 @@ class Camera:
         model.vis.global_.fovy = cfg.fovy
         self.intrinsics = Intrinsics.from_fov(cfg.width, cfg.height, cfg.fovy)
         self.model = model
+        self._sensor = cfg.sensor if cfg.sensor is not None and cfg.sensor.enabled else None
+        if self._sensor is not None:
+            k = self.intrinsics
+            self._rays = pixel_rays(k.fx, k.fy, k.cx, k.cy, cfg.height, cfg.width)
 
     def pose(self) -> np.ndarray:
         """The camera pose the renderer used (OpenCV axes): the midpoint of the scene's two
@@ -189,10 +201,13 @@ class Camera:
 
     def capture(self, data, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One frame as a depth sensor gives it: ``(H, W, 3)`` uint8 colour, ``(H, W)``
-        uint16 depth in ``depth_scale`` units with the configured noise (0 beyond
-        ``max_depth`` or without a surface), and MuJoCo's segmentation image."""
+        uint16 depth in ``depth_scale`` units with the configured sensor errors and noise
+        (0 beyond ``max_depth`` or without a surface), and MuJoCo's segmentation image."""
         cfg = self.cfg
         rgb, depth, seg = self.render(data)
+        if self._sensor is not None:  # MuJoCo's depth is along the optical axis
+            exact = np.where(depth > cfg.max_depth, 0.0, depth)
+            depth = self._sensor.apply(exact, rng, self._rays).astype(depth.dtype)
         noisy = depth + rng.normal(0, 1, depth.shape) * cfg.depth_noise * depth**2
         raw = np.rint(noisy / self.intrinsics.depth_scale)
         raw[(depth <= 0) | (depth > cfg.max_depth)] = 0
