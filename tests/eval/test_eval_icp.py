@@ -123,3 +123,20 @@ def test_a_camera_that_does_not_see_the_part_gives_nan_tracks(monkeypatch):
     finally:
         src.close()
         env.close()
+
+
+def test_eval_estimation_depth_sensor_flag(tmp_path, capsys):
+    """``--depth-sensor`` reaches the ICP path's camera; elsewhere, or misnamed, it is an
+    error naming the problem."""
+    from hiddenkin.cli import main
+    from hiddenkin.commands.eval import icp_tracks
+    from hiddenkin.sim.depth_sensor import DepthSensorModel
+
+    src = icp_tracks((160, 120), 50, "gripper", "d455")
+    assert src.config.camera.sensor == DepthSensorModel.d455()
+    argv = ["eval", "estimation", "--split", "train", "--objects", "drawer", "--seeds", "1"]
+    argv += ["--methods", "ours", "--limit", "1", "--workers", "1", "--out", str(tmp_path)]
+    assert main([*argv, "--depth-sensor", "d455"]) == 2
+    assert "--depth-sensor is for --tracker icp" in capsys.readouterr().err
+    assert main([*argv, "--tracker", "icp", "--depth-sensor", "kinect"]) == 2
+    assert "unknown depth sensor preset 'kinect'" in capsys.readouterr().err

@@ -5,9 +5,11 @@ Public API::
     from hiddenkin.sim import build_scene, Placement, default_placement, Scene
     from hiddenkin.sim import CameraSpec, CameraNoise, default_cameras, randomize_cameras
     from hiddenkin.sim import render_point_cloud, downsample, PointTracker, TrackerConfig
+    from hiddenkin.sim import DepthSensorModel
 
 See ``scene`` (composition, ground-truth accessors, stepping with fault flags), ``robots``
-(shared end-effector frame convention and action), ``cameras`` and ``tracking``.
+(shared end-effector frame convention and action), ``cameras``, ``depth_sensor`` (a
+stereo depth camera's errors) and ``tracking``.
 """
 
 from hiddenkin.sim.cameras import (
@@ -19,6 +21,7 @@ from hiddenkin.sim.cameras import (
     randomize_cameras,
     render_point_cloud,
 )
+from hiddenkin.sim.depth_sensor import DepthSensorModel
 from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import (
     FINGER_MAX,
@@ -35,6 +38,7 @@ __all__ = [
     "FINGER_MAX",
     "CameraNoise",
     "CameraSpec",
+    "DepthSensorModel",
     "FloatingGripper",
     "Franka",
     "FrankaConfig",
