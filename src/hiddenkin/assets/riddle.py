@@ -409,7 +409,7 @@ def _assign_edits(
                 got += 1
             carry = want - got
             if carry and ei == len(names) - 1:
-                raise RuntimeError(f"not enough benchmark objects for riddle edit {edit!r}")
+                raise RuntimeError(f"not enough source objects for the edit {edit!r}")
     return out
 
 
