@@ -234,6 +234,21 @@ def test_da_weight_decays_per_update_after_the_warm_up(student, tmp_path):
         PPOConfig(da_decay=1.5)
 
 
+def test_da_weight_stops_at_its_floor(student, tmp_path):
+    """``da_floor``: the decay stops at the floor, and a resumed schedule is the same."""
+    import json
+
+    from hiddenkin.learning.runner import PPORunner
+
+    r = PPORunner(ppo_cfg(student, da_weight=2.0, da_decay=0.5, da_floor=0.75), tmp_path / "d")
+    r.learn()
+    r.close()
+    rows = [json.loads(x) for x in (tmp_path / "d" / "progress.jsonl").read_text().splitlines()]
+    assert [row["Loss/da_weight"] for row in rows] == [2.0, 2.0, 1.0, 0.75]
+    with pytest.raises(ValueError, match="da_floor"):
+        PPOConfig(da_floor=float("nan"))
+
+
 def test_evaluation_time_success_is_logged_and_changes_nothing(student, tmp_path):
     """``eval_interval``: the mean actions' success on fixed objects is logged every so
     many iterations, and the trained weights are those of a run without it."""

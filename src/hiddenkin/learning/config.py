@@ -479,6 +479,11 @@ class PPOConfig:
     writes it; 0.999 halves it every 693 updates, 0.9982 takes it to 0.1 in 1280). A
     regulariser held at full weight pins the fine-tuned actor to the teacher it was
     distilled from, so that RL can change little."""
+    da_floor: float = 0.0
+    """The decay stops here: ``lambda_DA`` is ``max(da_floor, da_weight * da_decay ** k)``
+    (0: decay all the way). Measured without a floor (``ours-ppo-dh-1m``, decayed to 0.04):
+    the fine-tuned student ended 18 points below the one it started from on ArticuRiddle,
+    its rollouts' success falling as the regulariser faded."""
     critic_warmup: int = 5
     """Iterations at the start in which only the critic learns (the actor's learning rate
     is 0): a fresh critic's advantages are noise, and the distilled actor would follow it."""
@@ -496,7 +501,7 @@ class PPOConfig:
         for f in ("gamma", "lam", "da_decay"):
             if not 0 <= getattr(self, f) <= 1:
                 raise ValueError(f"PPOConfig.{f} must be in [0, 1]")
-        for f in ("value_loss_coef", "entropy_coef", "info_weight", "da_weight"):
+        for f in ("value_loss_coef", "entropy_coef", "info_weight", "da_weight", "da_floor"):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"PPOConfig.{f} must be finite and >= 0, got {v}")

@@ -38,6 +38,7 @@ class InfoPPO(PPO):
         da_weight: ``lambda_DA`` (0: no regulariser).
         da_updates: regulariser minibatch steps per update.
         da_decay: factor on ``lambda_DA`` per update after the warm-up (1: constant).
+        da_floor: the smallest ``lambda_DA`` the decay reaches.
         critic_warmup: updates in which the actor's learning rate is 0.
         reward_scale: factor on the rewards stored for learning.
         **kwargs: ``PPO`` settings.
@@ -54,6 +55,7 @@ class InfoPPO(PPO):
         da_weight: float = 1.0,
         da_updates: int = 4,
         da_decay: float = 1.0,
+        da_floor: float = 0.0,
         critic_warmup: int = 0,
         reward_scale: float = 1.0,
         **kwargs,
@@ -71,6 +73,7 @@ class InfoPPO(PPO):
         self.da_weight = float(da_weight)
         self.da_updates = int(da_updates)
         self.da_decay = float(da_decay)
+        self.da_floor = min(float(da_floor), self.da_weight)
         self.critic_warmup = int(critic_warmup)
         self.reward_scale = float(reward_scale)
         self.num_updates = 0
@@ -81,11 +84,11 @@ class InfoPPO(PPO):
 
     @property
     def da_weight_now(self) -> float:
-        """``lambda_DA`` of the next update: ``da_weight * da_decay ** k`` after ``k``
-        updates past the warm-up (a function of the update count alone, so that a resumed
-        run continues the schedule exactly)."""
+        """``lambda_DA`` of the next update: ``max(da_floor, da_weight * da_decay ** k)``
+        after ``k`` updates past the warm-up (a function of the update count alone, so that a
+        resumed run continues the schedule exactly)."""
         k = max(0, self.num_updates - self.critic_warmup)
-        return self.da_weight * self.da_decay**k
+        return max(self.da_floor, self.da_weight * self.da_decay**k)
 
     @property
     def warming_up(self) -> bool:

@@ -429,6 +429,7 @@ def ppo_algorithm_cfg(cfg: TrainConfig, channels: int) -> dict[str, Any]:
             "max_grad_norm": p.max_grad_norm,
             "da_weight": p.da_weight,
             "da_decay": p.da_decay,
+            "da_floor": p.da_floor,
             "da_updates": p.da_updates,
             "critic_warmup": p.critic_warmup,
             "reward_scale": p.reward_scale,
