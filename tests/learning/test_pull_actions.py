@@ -53,6 +53,46 @@ def test_a_pull_goes_where_the_belief_says():
     assert np.isclose(turn_rad, 0.5 * CFG.max_translation * 2.0)
 
 
+HELD = DeltaActionConfig(pull=True, pull_residual=0.2, pull_ridge=0.05)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 10_000), certainty=st.floats(0.0, 1.0))
+def test_a_held_pull_label_splits_and_recombines(seed, certainty):
+    """``pull_residual``: a closed label's remainder is stored before its scale, so that
+    it recombines to the label wherever it fits the box; an open label is the label."""
+    rng = np.random.default_rng(seed)
+    n = 16
+    label = rng.uniform(-0.4, 0.4, (n, 7))
+    label[:, 6] = rng.choice([-1.0, 1.0], n)
+    d = certainty * _unit(rng.normal(size=(n, 3)))
+    w = 0.5 * rng.normal(size=(n, 3))
+    a8 = delta_to_pull(label, d, w, HELD)
+    opened = label[:, 6] > 0
+    assert np.all(a8[opened, 7] == 0) and np.array_equal(a8[opened, :7], label[opened])
+    inside = np.abs(a8[:, :7]).max(1) < 1
+    back = pull_to_delta(a8, d, w, HELD)
+    np.testing.assert_allclose(back[inside], label[inside], atol=1e-12)
+
+
+def test_a_held_hand_goes_the_beliefs_way():
+    """While closed, whatever the six say, the hand departs from the belief's direction by
+    at most ``pull_residual`` of the box; while open, the pull does nothing and the six
+    act in full."""
+    rng = np.random.default_rng(0)
+    a8 = rng.uniform(-1, 1, (64, 8))
+    a8[:32, 6], a8[32:, 6] = -1.0, 1.0
+    d = _unit(rng.normal(size=(64, 3)))
+    out = pull_to_delta(a8, d, np.zeros((64, 3)), HELD)
+    held = out[:32, :3] - a8[:32, 7:8] * d[:32]
+    assert np.abs(held).max() <= HELD.pull_residual + 1e-12
+    np.testing.assert_array_equal(out[32:], np.clip(a8[32:, :7], -1, 1))
+    with pytest.raises(ValueError, match="pull_residual must be None or in"):
+        DeltaActionConfig(pull=True, pull_residual=0.0)
+    with pytest.raises(ValueError, match="pull_residual needs pull"):
+        DeltaActionConfig(pull_residual=0.5)
+
+
 def test_pull_errors_name_the_problem():
     with pytest.raises(ValueError, match=r"action must be \(N, 8\)"):
         pull_to_delta(np.zeros((2, 7)), np.zeros((2, 3)), np.zeros((2, 3)), CFG)
@@ -196,3 +236,29 @@ def test_still_pulls_reach_the_belief_from_the_wrapper():
     raw = off._raw
     assert off._interaction(raw, raw, np.zeros((2, 9)), np.zeros(2, bool)) is None
     off.close()
+
+
+def test_the_held_pull_shows_the_beliefs_motion_only_after_a_closed_command():
+    pytest.importorskip("rsl_rl")
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import torch
+
+    from hiddenkin.learning.wrapper import BeliefVecEnv
+
+    from .test_wrapper_runner import tiny
+
+    cfg = tiny(actions={"pull": True, "pull_residual": 0.2})
+    env = BeliefVecEnv(cfg, seed=0)
+    td = env.get_observations()
+    assert float(td["proprio"][:, -6:].abs().max()) == 0.0  # reset: open
+    assert np.abs(env.assembler.grasp_direction).max() > 0  # the action still reads it
+    a = torch.zeros(cfg.env.num_envs, 8)
+    a[:, 6] = -1.0
+    td, *_ = env.step(a)
+    assert float(td["proprio"][:, -6:-3].norm(dim=-1).max()) > 0
+    a[:, 6] = 1.0
+    td, *_ = env.step(a)
+    assert float(td["proprio"][:, -6:].abs().max()) == 0.0
+    env.close()

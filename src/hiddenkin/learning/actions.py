@@ -81,12 +81,30 @@ class DeltaActionConfig:
     ``s = (t . d) / (|d|^2 + pull_ridge)``; 0.25 leaves 80% of a pull along a certain
     belief's direction to ``s`` and a third of it along a direction of norm 0.5."""
 
+    pull_residual: float | None = None
+    """The *held* pull (with ``pull``): while the fingers are commanded closed
+    (``a[6] < 0``), the other six components are scaled by this factor, so that the hand
+    moves along the belief's prediction and departs from it by at most
+    ``pull_residual * max_translation`` per step; the pull ``s`` acts only then, and the
+    observation shows the belief's motion at the hand only after a closed command. While
+    the fingers are open the seven components act as without the pull. The look of a part
+    can then start an opening but not steer it: the way the held hand goes is the belief's
+    (measured with ``None``, the student's pull residual copied the motion the look
+    suggests, docs/studies/held_pull.md). ``None``: the pull as above, at every step."""
+
     @property
     def dim(self) -> int:
         """Components of the policy's action."""
         return PULL_ACTION_DIM if self.pull else ACTION_DIM
 
     def __post_init__(self) -> None:
+        r = self.pull_residual
+        if r is not None and not (isinstance(r, int | float) and 0 < r <= 1):
+            raise ValueError(
+                f"DeltaActionConfig.pull_residual must be None or in (0, 1], got {r!r}"
+            )
+        if r is not None and not self.pull:
+            raise ValueError("DeltaActionConfig.pull_residual needs pull = true")
         if not (np.isfinite(self.pull_ridge) and self.pull_ridge > 0):
             raise ValueError(
                 f"DeltaActionConfig.pull_ridge must be finite and > 0, got {self.pull_ridge!r}"
@@ -206,6 +224,10 @@ def pull_to_delta(
     d, w = _pull_inputs(direction, turn, len(a))
     s = a[:, 7:8]
     out = a[:, :ACTION_DIM].copy()
+    if cfg.pull_residual is not None:  # the held pull: s only while closed
+        closed = (a[:, 6:7] < 0.0).astype(np.float64)
+        s = s * closed
+        out[:, 0:6] *= 1.0 + closed * (cfg.pull_residual - 1.0)
     out[:, 0:3] += s * d
     out[:, 3:6] += s * w * (cfg.max_translation / cfg.max_rotation)
     return np.clip(out, -1.0, 1.0)
@@ -221,8 +243,8 @@ def delta_to_pull(
 
     While a label's fingers are closed (``label[:, 6] < 0``) its pull is
     ``s = clip((t . d) / (|d|^2 + pull_ridge), -1, 1)`` and the first seven components are
-    the label less ``s`` times the belief's motion (clipped to the box); otherwise
-    ``s = 0`` and the label is unchanged. A label inside the box maps back to itself
+    the label less ``s`` times the belief's motion (divided by ``pull_residual`` for the
+    held pull, then clipped to the box); otherwise ``s = 0`` and the label is unchanged. A label inside the box maps back to itself
     through :func:`pull_to_delta` unless the remainder leaves the box.
 
     Args:
@@ -242,5 +264,7 @@ def delta_to_pull(
     out[:, :ACTION_DIM] = a
     out[:, 0:3] -= s * d
     out[:, 3:6] -= s * w * (cfg.max_translation / cfg.max_rotation)
+    if cfg.pull_residual is not None:  # the held pull: the remainder before its scale
+        out[closed, 0:6] /= cfg.pull_residual
     out[:, 7:8] = s
     return np.clip(out, -1.0, 1.0)

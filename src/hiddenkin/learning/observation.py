@@ -270,8 +270,11 @@ class ObservationAssembler:
             prop = np.concatenate([prop, self._motion.mean(1).astype(np.float32)], 1)
         if self.pull:
             a = self.config.actions
-            turn = self.grasp_turn * (a.max_translation / a.max_rotation)
-            prop = np.concatenate([prop, self.grasp_direction, turn], 1).astype(np.float32)
+            d, turn = self.grasp_direction, self.grasp_turn * (a.max_translation / a.max_rotation)
+            if a.pull_residual is not None:  # the held pull: shown after a closed command
+                held = (self.last_action[:, 6:7] < 0.0).astype(np.float64)
+                d, turn = d * held, turn * held
+            prop = np.concatenate([prop, d, turn], 1).astype(np.float32)
         cloud = raw["pointcloud"].astype(np.float32)
         xyz = cloud[:, :, :3] - base[:, None, :]
         parts = [xyz, cloud[:, :, 3:6]]
