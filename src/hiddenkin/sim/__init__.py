@@ -1,4 +1,5 @@
-"""Simulation layer: MuJoCo scenes, robots (floating gripper, Franka), depth cameras, tracks.
+"""Simulation layer: MuJoCo scenes, robots (floating gripper, Franka, any arm), depth cameras,
+tracks.
 
 Public API::
 
@@ -8,7 +9,8 @@ Public API::
     from hiddenkin.sim import DepthSensorModel
 
 See ``scene`` (composition, ground-truth accessors, stepping with fault flags), ``robots``
-(shared end-effector frame convention and action), ``cameras``, ``depth_sensor`` (a
+(shared end-effector frame convention and action), ``arm`` (any serial arm from an MJCF
+file; ``ur6`` the project's own 6-DoF arm), ``cameras``, ``depth_sensor`` (a
 stereo depth camera's errors) and ``tracking``.
 """
 
@@ -25,6 +27,8 @@ from hiddenkin.sim.depth_sensor import DepthSensorModel
 from hiddenkin.sim.placement import Placement, default_placement
 from hiddenkin.sim.robots import (
     FINGER_MAX,
+    Arm,
+    ArmConfig,
     FloatingGripper,
     Franka,
     FrankaConfig,
@@ -36,6 +40,8 @@ from hiddenkin.sim.tracking import PointTracker, TrackerConfig
 
 __all__ = [
     "FINGER_MAX",
+    "Arm",
+    "ArmConfig",
     "CameraNoise",
     "CameraSpec",
     "DepthSensorModel",
