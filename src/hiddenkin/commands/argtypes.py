@@ -24,6 +24,8 @@ __all__ = [
     "field_docs",
     "add_override_flags",
     "given_overrides",
+    "add_robot_flags",
+    "robot_from_args",
 ]
 
 SEED_MAX = 2**32 - 1
@@ -197,3 +199,36 @@ def given_overrides(args: argparse.Namespace, dests: Mapping[str, str]) -> dict[
         for dest, field in dests.items()
         if getattr(args, dest) is not None
     }
+
+
+ROBOT_HELP = (
+    "franka, gripper, ur6 (the project's 6-DoF arm) or an arm's MJCF file PATH.xml "
+    "(docs/robots.md)"
+)
+
+
+def add_robot_flags(parser: argparse.ArgumentParser, default: str) -> None:
+    """``--robot NAME|PATH.xml``, and for an arm's file ``--ee-site`` and
+    ``--gripper-actuators`` (:func:`robot_from_args` joins them into one robot string)."""
+    parser.add_argument("--robot", default=default, metavar="NAME|PATH.xml", help=ROBOT_HELP)
+    parser.add_argument(
+        "--ee-site",
+        default=None,
+        metavar="SITE",
+        help="an arm's end-effector site (default: ee): z the approach, y the closing axis",
+    )
+    parser.add_argument(
+        "--gripper-actuators",
+        default=None,
+        metavar="A[,B]",
+        help="an arm's gripper actuators, finger 0 (+y) then finger 1 (default: the "
+        "actuators that drive no arm joint)",
+    )
+
+
+def robot_from_args(args: argparse.Namespace) -> str:
+    """The robot string of :func:`add_robot_flags`' flags, checked (a one-line
+    ``ValueError`` naming the problem: an unknown name, a file without the site, ...)."""
+    from hiddenkin.sim.robots import check_robot, robot_spec
+
+    return check_robot(robot_spec(args.robot, args.ee_site, args.gripper_actuators))

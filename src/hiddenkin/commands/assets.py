@@ -155,6 +155,40 @@ def stats(args: argparse.Namespace) -> int:
     return 0
 
 
+def robot(args: argparse.Namespace) -> int:
+    """Write a builtin arm's MJCF (``--name ur6 --out DIR``), or check an arm's file
+    (``--check PATH.xml``): print the robot string and what was read off it."""
+    from hiddenkin.commands.argtypes import robot_from_args
+    from hiddenkin.sim.arm import arm_plan
+    from hiddenkin.sim.ur6 import write_ur6
+
+    if args.check is None:
+        if args.out is None:
+            raise ValueError("assets robot: give --out DIR (to write ur6.xml) or --check PATH.xml")
+        path = write_ur6(args.out)
+        print(f"wrote {path}; use it as --robot {path} --ee-site ee --gripper-actuators "
+              "finger0,finger1 (the same robot as --robot ur6)")
+        return 0
+    args.robot = args.check
+    spec = robot_from_args(args)
+    plan = arm_plan(spec)
+    print(
+        json.dumps(
+            {
+                "robot": spec,
+                "ee_site": plan.source.ee_site,
+                "arm_joints": list(plan.arm_joints),
+                "servos_added": [j for j, a in zip(plan.arm_joints, plan.arm_actuators) if a is None],
+                "gripper_actuators": list(plan.gripper),
+                "finger_joints": list(plan.finger_joints),
+                "ready_q": [round(float(q), 5) for q in plan.home],
+            },
+            indent=1,
+        )
+    )
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``assets`` command group."""
     from hiddenkin.assets.splits import split_names
@@ -194,4 +228,15 @@ def register(subparsers) -> None:
     t.add_argument("--out", required=True, help="output folder")
     t.add_argument("--limit", type=int, default=None, help="only the first N objects")
     t.set_defaults(func=stats)
+    r = sub.add_parser(
+        "robot", help="write the ur6 arm's MJCF, or check an arm's file (docs/robots.md)"
+    )
+    r.add_argument("--name", choices=["ur6"], default="ur6", help="the builtin arm to write")
+    r.add_argument("--out", default=None, help="folder to write ur6.xml into")
+    r.add_argument("--check", default=None, metavar="PATH.xml", help="an arm's file to check")
+    r.add_argument("--ee-site", default=None, metavar="SITE", help="with --check: its ee site")
+    r.add_argument(
+        "--gripper-actuators", default=None, metavar="A[,B]", help="with --check: its gripper"
+    )
+    r.set_defaults(func=robot)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])

@@ -64,6 +64,9 @@ def _estimation(args: argparse.Namespace) -> int:
     from hiddenkin.eval.estimation import run_table
     from hiddenkin.eval.workers import default_workers
 
+    from hiddenkin.commands.argtypes import robot_from_args
+
+    args.robot = robot_from_args(args)
     # the tensors are small: extra OpenMP threads only spin against other processes
     torch.set_num_threads(args.threads)
     backend = _backend(args)
@@ -124,9 +127,11 @@ def _assignments(items: list[str] | None, flag: str, value: str) -> dict[str, st
 def _manipulation(args: argparse.Namespace) -> int:
     import torch
 
+    from hiddenkin.commands.argtypes import robot_from_args
     from hiddenkin.eval.manipulation import run_manipulation
     from hiddenkin.eval.workers import default_workers
 
+    args.robot = robot_from_args(args)
     torch.set_num_threads(1)
     backend = _backend(args)
     ck = _assignments(args.checkpoint, "--checkpoint", "PATH")
@@ -162,7 +167,7 @@ _MANIP_DEFAULT = "train_door,val_door,train_drawer,val_drawer,riddle"
 
 def register(subparsers) -> None:
     """Add the ``eval`` command group."""
-    from hiddenkin.commands.argtypes import int_range
+    from hiddenkin.commands.argtypes import add_robot_flags, int_range
 
     p = subparsers.add_parser("eval", help="evaluation: the estimation table and its baselines")
     sub = p.add_subparsers(dest="eval_command", metavar="EVAL_COMMAND")
@@ -186,7 +191,7 @@ def register(subparsers) -> None:
     e.add_argument(
         "--steps", type=int_range(1, 100_000), default=80, help="control steps per episode"
     )
-    e.add_argument("--robot", choices=("gripper", "franka"), default="gripper")
+    add_robot_flags(e, "gripper")
     e.add_argument("--threads", type=int_range(1, 1024), default=1, help="torch intra-op threads")
     e.add_argument(
         "--workers",
@@ -255,7 +260,7 @@ def register(subparsers) -> None:
         default=None,
         help="first N objects per split (ArticuRiddle: N doors and N drawers)",
     )
-    m.add_argument("--robot", choices=("gripper", "franka"), default="franka")
+    add_robot_flags(m, "franka")
     m.add_argument("--steps", type=int, default=200, help="control steps per episode")
     m.add_argument(
         "--checkpoint",

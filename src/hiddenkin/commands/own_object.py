@@ -317,7 +317,8 @@ def run_open(
         seeds: episodes (evaluation seeds ``0 .. seeds - 1``).
         steps: control-step budget per episode.
         out: report folder (``None``: nothing written).
-        robot: ``"franka"`` or ``"gripper"`` (the shipped student is a Franka one).
+        robot: ``"franka"``, ``"gripper"`` or an arm (:func:`hiddenkin.sim.robots.robot_spec`;
+            the shipped student is a Franka one).
         checkpoint: the learned student (``ours``; default the shipped one).
         rerun: also write a Rerun recording (``FILE.rrd``) of each seed's two clouds.
         stream: progress lines (``None``: quiet).
@@ -405,7 +406,9 @@ def _open(args: argparse.Namespace) -> int:
     import torch
 
     from hiddenkin.assets.user import load_user_object, parse_pose
+    from hiddenkin.commands.argtypes import robot_from_args
 
+    args.robot = robot_from_args(args)
     torch.set_num_threads(1)  # as eval manipulation: the simulation and torch share cores
 
     pose = parse_pose(args.pose) if args.pose is not None else None
@@ -448,6 +451,8 @@ def _direction(text: str) -> int:
 
 def register(subparsers) -> None:
     """Add ``open`` to the ``hiddenkin`` command line."""
+    from hiddenkin.commands.argtypes import add_robot_flags
+
     p = subparsers.add_parser(
         "open",
         help="open your own object (MJCF file or URDF folder) with a method; write a report",
@@ -469,7 +474,7 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=int, default=1, help="episodes (seeds 0..N-1)")
     p.add_argument("--steps", type=int, default=200, help="control steps per episode")
     p.add_argument("--out", default="runs/open", help="report folder (default runs/open)")
-    p.add_argument("--robot", choices=("franka", "gripper"), default="franka")
+    add_robot_flags(p, "franka")
     p.add_argument(
         "--open-direction",
         type=_direction,

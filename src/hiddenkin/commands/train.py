@@ -17,7 +17,12 @@ import argparse
 import json
 from pathlib import Path
 
-from hiddenkin.commands.argtypes import add_override_flags, given_overrides, int_range
+from hiddenkin.commands.argtypes import (
+    ROBOT_HELP,
+    add_override_flags,
+    given_overrides,
+    int_range,
+)
 
 __all__ = ["register", "train", "recipes", "train_config"]
 
@@ -85,6 +90,14 @@ def _nested(args: argparse.Namespace, stage: str) -> dict:
             verb = "is" if len(got) == 1 else "are"
             raise ValueError(f"{flags} {verb} for --stage {section}")
         over.setdefault(section, {}).update(got)
+    ee, grip = getattr(args, "ee_site", None), getattr(args, "gripper_actuators", None)
+    if "robot" in over.get("env", {}) or ee or grip:
+        from hiddenkin.sim.robots import check_robot, robot_spec
+
+        robot = over.get("env", {}).get("robot")
+        if robot is None:
+            raise ValueError("--ee-site and --gripper-actuators are an arm's: give --robot PATH.xml")
+        over["env"]["robot"] = check_robot(robot_spec(robot, ee, grip))
     return over
 
 
@@ -247,7 +260,6 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
         DEPTH_SENSORS,
         INFO_SIGNALS,
         METHODS,
-        ROBOTS,
         STAGES,
         STALL_SOURCES,
         TEACHERS,
@@ -282,7 +294,7 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
         env,
         EnvSettings,
         {
-            "robot": {"choices": ROBOTS},
+            "robot": {"metavar": "NAME|PATH.xml", "help": ROBOT_HELP},
             "num_envs": {"aliases": ["--envs"]},
             "num_points": {"aliases": ["--points"]},
             "max_objects": {},
@@ -299,6 +311,15 @@ def _add_flags(p: argparse.ArgumentParser) -> None:
             "depth_sensor": {"choices": DEPTH_SENSORS},
         },
         dest_prefix="env.",
+    )
+    env.add_argument(
+        "--ee-site", default=None, metavar="SITE", help="with --robot PATH.xml: its ee site"
+    )
+    env.add_argument(
+        "--gripper-actuators",
+        default=None,
+        metavar="A[,B]",
+        help="with --robot PATH.xml: its gripper's actuators (docs/robots.md)",
     )
     belief = p.add_argument_group("belief (BeliefSettings)")
     _DESTS["belief"] = add_override_flags(

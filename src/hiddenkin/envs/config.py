@@ -14,11 +14,13 @@ from typing import Literal
 from hiddenkin.assets.spec import ArticulatedObject
 from hiddenkin.assets.split_table import SPLITS
 from hiddenkin.sim.depth_sensor import DepthSensorModel, sensor_preset
+from hiddenkin.sim.robots import check_robot
 from hiddenkin.sim.tracking import TrackerConfig
 
 __all__ = ["RandomizationConfig", "RewardConfig", "OpenPartConfig", "ROBOTS", "OBS_MODES"]
 
-ROBOTS = ("franka", "gripper")
+ROBOTS = ("franka", "gripper", "ur6")
+"""The robots by name; an arm's MJCF file is named by its path (``hiddenkin.sim.arm``)."""
 OBS_MODES = ("state", "pointcloud")
 
 
@@ -123,8 +125,10 @@ class RewardConfig:
 class OpenPartConfig:
     """Configuration of ``OpenPartEnv``."""
 
-    robot: Literal["franka", "gripper"] = "franka"
-    """Which robot acts: the Franka Panda arm or a floating parallel gripper."""
+    robot: str = "franka"
+    """Which robot acts: the Franka Panda arm, a floating parallel gripper, the ``ur6`` arm,
+    or an arm's MJCF file (``"PATH.xml?ee_site=NAME&gripper=A,B"``,
+    :func:`hiddenkin.sim.robots.robot_spec`)."""
     splits: tuple[str, ...] = ("train_door",)
     """Object splits drawn from (``hiddenkin.assets.load_split`` names); ignored when
     ``objects`` is given."""
@@ -172,8 +176,7 @@ class OpenPartConfig:
     times cheaper). ``False``: every ray every step."""
 
     def __post_init__(self) -> None:
-        if self.robot not in ROBOTS:
-            raise ValueError(f"robot must be one of {ROBOTS}, got {self.robot!r}")
+        check_robot(self.robot)
         if self.obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.obs_mode!r}")
         if self.objects is None:

@@ -116,7 +116,7 @@ class HarnessConfig:
     steps: int = 80
     """Control steps per episode (the episode also ends when the method is done)."""
     robot: str = "gripper"
-    """``"gripper"`` or ``"franka"``."""
+    """``"gripper"``, ``"franka"`` or an arm (:func:`hiddenkin.sim.robots.robot_spec`)."""
     num_tracks: int = 128
     """``M``, tracked target-part points."""
     num_points: int = 1024
@@ -132,8 +132,9 @@ class HarnessConfig:
     def __post_init__(self) -> None:
         if self.steps < 1 or self.num_tracks < 3 or self.num_points < 3:
             raise ValueError("HarnessConfig: steps >= 1, num_tracks >= 3, num_points >= 3")
-        if self.robot not in ("gripper", "franka"):
-            raise ValueError(f"robot must be 'gripper' or 'franka', got {self.robot!r}")
+        from hiddenkin.sim.robots import check_robot
+
+        check_robot(self.robot)
         if not self.visibility_tol > 0:
             raise ValueError("visibility_tol must be > 0")
         if self.tracker not in TRACKERS:

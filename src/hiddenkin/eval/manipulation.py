@@ -152,7 +152,9 @@ def run_learned(
         )
     if cfg.env.robot != robot:
         raise ValueError(
-            f"checkpoint {checkpoint} was trained with the {cfg.env.robot}, not the {robot}"
+            f"checkpoint {checkpoint} was trained on robot {cfg.env.robot}, not {robot}: a "
+            "student acts only on its own robot (its proprioception and its hand's reach); "
+            f"evaluate it with --robot {cfg.env.robot} or train one for {robot}"
         )
     objs = objects if objects is not None else split_objects(split, kind, limit)
     path = jsonl_path(Path(out) / "episodes" / row, row, split, kind, seed)

@@ -76,8 +76,9 @@ STAGES = ("dagger", "ppo")
 TEACHERS = ("state", "belief", "scripted")
 """The labelling teachers (:attr:`TrainConfig.teacher`)."""
 
-ROBOTS = ("franka", "gripper")
-"""The robots a student is trained for (:attr:`EnvSettings.robot`)."""
+ROBOTS = ("franka", "gripper", "ur6")
+"""The robots a student is trained for by name (:attr:`EnvSettings.robot`); an arm's MJCF
+file is named by its path."""
 
 STALL_SOURCES = ("hand", "part")
 """What the stall memory remembers (:attr:`EnvSettings.stall_source`)."""
@@ -126,7 +127,10 @@ class EnvSettings:
     """The environments the policy acts in."""
 
     robot: str = "franka"
-    """``"franka"`` (the paper's robot) or ``"gripper"``."""
+    """``"franka"`` (the paper's robot), ``"gripper"``, ``"ur6"`` (the project's 6-DoF arm)
+    or an arm's MJCF file (``"PATH.xml?ee_site=NAME&gripper=A,B"``, checked when the
+    environments are built; docs/robots.md). A checkpoint records it, and a student acts
+    only on the robot it was trained on."""
     splits: tuple[str, ...] = ("train_door", "train_drawer")
     """Training splits; the paper trains on doors and drawers jointly."""
     num_envs: int = 8
@@ -195,8 +199,13 @@ class EnvSettings:
                 f"EnvSettings.part_fraction must be in [0, 1), got {self.part_fraction!r}"
             )
         _count("EnvSettings.oversample", self.oversample)
-        if self.robot not in ROBOTS:
-            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
+        if not isinstance(self.robot, str) or not (
+            self.robot in ROBOTS or self.robot.partition("?")[0].lower().endswith(".xml")
+        ):
+            raise ValueError(
+                f"robot must be one of {', '.join(ROBOTS)} or an MJCF file (.xml), "
+                f"got {self.robot!r}"
+            )
         for f in ("num_envs", "num_points", "num_tracks", "episode_length", "success_hold"):
             _count(f"EnvSettings.{f}", getattr(self, f))
         _count("EnvSettings.stall_memory", self.stall_memory, 0)

@@ -2,7 +2,7 @@
 
 The kinematics are those of a UR5e (shoulder pan, shoulder lift, elbow, three wrist
 joints; link lengths 0.1625, 0.425, 0.3922 m, wrist offsets 0.1333, 0.0997, 0.0996 m,
-the lateral shoulder and elbow offsets), the geometry capsules and cylinders (cheap for
+the lateral shoulder and elbow offsets), the geometry cylinders and boxes (cheap for
 the depth cameras' rays), the hand the floating gripper's (pads of the same size and
 friction, each finger opening 0 to 0.04 m as the Franka's do, so every benchmark handle
 fits between them). Nothing is downloaded: the file is written here, like the cabinets.
@@ -45,13 +45,13 @@ def ur6_xml() -> str:
   <compiler angle="radian" autolimits="true"/>
   <default>
     <default class="ur6">
-      <joint armature="0.1" damping="5"/>
+      <joint armature="0.1" damping="50"/>
       <geom contype="1" conaffinity="0" condim="3" friction="0.8 0.01 0.001" group="0"
             rgba="0.55 0.6 0.65 1"/>
-      <position kp="2000" kv="200" forcerange="-150 150"/>
+      <position kp="870" forcerange="-150 150"/>
       <default class="wrist">
-        <joint armature="0.05" damping="1"/>
-        <position kp="500" kv="50" forcerange="-28 28"/>
+        <joint armature="0.05" damping="6"/>
+        <position kp="120" forcerange="-28 28"/>
       </default>
       <default class="finger">
         <joint type="slide" range="0 {fm}" armature="0.05" damping="2"/>
@@ -68,19 +68,19 @@ def ur6_xml() -> str:
       <geom name="base" type="cylinder" size="0.075 0.04" pos="0 0 0.04" mass="4"/>
       <body name="shoulder_link" pos="0 0 0.1625">
         <joint name="shoulder_pan" axis="0 0 1" range="-6.2832 6.2832"/>
-        <inertial pos="0 0 0" mass="3.7" diaginertia="0.0103 0.0103 0.0067"/>
+        <inertial pos="0 0 0" mass="2.7" diaginertia="0.0075 0.0075 0.005"/>
         <geom name="shoulder" type="cylinder" size="0.06 0.065" pos="0 0.06 0"
               quat="0.70711 0.70711 0 0"/>
         <body name="upper_arm_link" pos="0 0.138 0">
           <joint name="shoulder_lift" axis="0 1 0" range="-6.2832 6.2832"/>
-          <inertial pos="0 0 0.2125" mass="8.4" diaginertia="0.134 0.134 0.0151"/>
-          <geom name="upper_arm" type="capsule" fromto="0 0 0.06 0 0 0.37" size="0.055"/>
+          <inertial pos="0 0 0.2125" mass="3.0" diaginertia="0.048 0.048 0.0054"/>
+          <geom name="upper_arm" type="cylinder" fromto="0 0 0.06 0 0 0.37" size="0.05"/>
           <body name="forearm_link" pos="0 -0.131 0.425">
             <joint name="elbow" axis="0 1 0" range="-3.1416 3.1416"/>
-            <inertial pos="0 0 0.196" mass="2.3" diaginertia="0.0312 0.0312 0.004"/>
+            <inertial pos="0 0 0.196" mass="2.0" diaginertia="0.027 0.027 0.0035"/>
             <geom name="elbow" type="cylinder" size="0.05 0.07" pos="0 0.06 0"
                   quat="0.70711 0.70711 0 0"/>
-            <geom name="forearm" type="capsule" fromto="0 0 0.06 0 0 0.34" size="0.042"/>
+            <geom name="forearm" type="cylinder" fromto="0 0 0.06 0 0 0.34" size="0.04"/>
             <body name="wrist_1_link" pos="0 0 0.3922">
               <joint name="wrist_1" class="wrist" axis="0 1 0" range="-6.2832 6.2832"/>
               <inertial pos="0 0.127 0" mass="1.2" diaginertia="0.0025 0.0025 0.0022"/>
