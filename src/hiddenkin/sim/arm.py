@@ -24,7 +24,9 @@ What the file must hold, and what the defaults assume:
   actuator (``ctrl`` is the joint's target), and a joint without one gets one here
   (:attr:`ArmConfig.kp`);
 * the ready posture: :attr:`ArmConfig.ready_q`, else the file's keyframe ``home``, else
-  its reference configuration ``qpos0``; it is also the IK's null-space rest posture.
+  its reference configuration ``qpos0``; it is also the IK's null-space rest posture;
+* the pedestal's height: :attr:`ArmConfig.mount_height`, else the file's
+  ``<custom><numeric name="mount_height" data="H"/></custom>``, else 0.05 m.
 
 A file that breaks one of these is refused with one line naming the problem.
 
@@ -42,7 +44,6 @@ from __future__ import annotations
 import functools
 import os
 from dataclasses import dataclass, field
-from urllib.parse import parse_qsl, quote
 
 import mujoco
 import numpy as np
@@ -53,6 +54,7 @@ from hiddenkin.sim.ur6 import UR6_GRIPPER, ur6_xml
 
 __all__ = [
     "BUILTIN_ARMS",
+    "MOUNT_HEIGHT",
     "ArmSource",
     "ArmConfig",
     "ArmPlan",
@@ -69,14 +71,15 @@ class _Builtin:
     xml: object  # () -> str
     ee_site: str
     gripper: tuple[str, ...]
-    mount_height: float
 
 
 BUILTIN_ARMS: dict[str, _Builtin] = {
-    "ur6": _Builtin(ur6_xml, "ee", UR6_GRIPPER, 0.22),
+    "ur6": _Builtin(ur6_xml, "ee", UR6_GRIPPER),
 }
-"""The arms written by the project, by name: their MJCF, ``ee`` site, gripper actuators and
-pedestal height (``ur6`` on 0.22 m puts its shoulder at the Franka's shoulder height)."""
+"""The arms written by the project, by name: their MJCF, ``ee`` site and gripper actuators."""
+
+MOUNT_HEIGHT = "mount_height"
+"""The name of an arm file's ``<numeric>`` giving its pedestal height (m; 0.05 without)."""
 
 _BASE_BODY, _BASE_JOINTS = "mobile_base", ("base_x", "base_y")
 
@@ -167,14 +170,16 @@ def robot_spec(
     if not base.lower().endswith(".xml"):
         names = ", ".join((*FIXED_ROBOTS, *BUILTIN_ARMS))
         raise ValueError(f"--robot must be one of {names} or an MJCF file (.xml), got {robot!r}")
-    path = os.path.abspath(os.path.expanduser(base))
-    out = quote(path, safe="/:._-~\\")
+    for name in (ee_site or "", *grip):
+        if any(ch in name for ch in "?&=,"):
+            raise ValueError(f"a site or actuator name with ?, &, = or , cannot be named: {name!r}")
     opts = []
     if ee_site and ee_site != "ee":
-        opts.append(f"ee_site={quote(ee_site, safe='')}")
+        opts.append(f"ee_site={ee_site}")
     if grip:
-        opts.append("gripper=" + ",".join(quote(g, safe="") for g in grip))
-    return out + ("?" + "&".join(opts) if opts else "")
+        opts.append("gripper=" + ",".join(grip))
+    path = os.path.abspath(os.path.expanduser(base))
+    return path + ("?" + "&".join(opts) if opts else "")
 
 
 def is_arm(robot: str) -> bool:
@@ -185,13 +190,12 @@ def is_arm(robot: str) -> bool:
 
 def parse_arm(robot: str) -> ArmSource:
     """The :class:`ArmSource` of a robot string (:func:`robot_spec`'s format)."""
-    from urllib.parse import unquote
-
     base, _, query = robot.partition("?")
     opts: dict[str, str] = {}
-    for k, v in parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)):
-        if k not in ("ee_site", "gripper"):
-            raise ValueError(f"robot {robot!r}: unknown setting {k!r} (ee_site, gripper)")
+    for item in query.split("&") if query else ():
+        k, eq, v = item.partition("=")
+        if k not in ("ee_site", "gripper") or not eq:
+            raise ValueError(f"robot {robot!r}: unknown setting {item!r} (ee_site=, gripper=)")
         opts[k] = v
     ee = opts.get("ee_site") or None
     grip = tuple(g for g in opts.get("gripper", "").split(",") if g)
@@ -200,7 +204,7 @@ def parse_arm(robot: str) -> ArmSource:
         return ArmSource(name=base, ee_site=ee or b.ee_site, gripper=grip or b.gripper)
     if not base.lower().endswith(".xml"):
         raise ValueError(f"robot {robot!r} is neither a builtin arm nor an MJCF file (.xml)")
-    return ArmSource(path=os.path.abspath(unquote(base)), ee_site=ee or "ee", gripper=grip)
+    return ArmSource(path=os.path.abspath(base), ee_site=ee or "ee", gripper=grip)
 
 
 @dataclass(frozen=True)
@@ -212,8 +216,8 @@ class ArmConfig:
     """
 
     mount_height: float | None = None
-    """Height of the arm's base above the floor, on a pedestal (m); ``None``: the builtin's
-    (:data:`BUILTIN_ARMS`), 0.05 m for a file."""
+    """Height of the arm's base above the floor, on a pedestal (m); ``None``: the file's
+    numeric :data:`MOUNT_HEIGHT`, else 0.05 m."""
     sliding_base: bool = True
     """The base slides in x and y under position control, its columns in the IK weighted by
     ``base_weight``; ``False``: the arm stands fixed at ``base_home``."""
@@ -270,6 +274,7 @@ class ArmPlan:
         finger_range: ``(2, 2)`` each finger joint's range (low end closed).
         lower, upper: ``(A,)`` the arm joints' limits (``-inf`` / ``inf`` where unlimited).
         home: ``(A,)`` the ready posture.
+        mount_height: the file's pedestal height (m).
     """
 
     source: ArmSource
@@ -282,6 +287,7 @@ class ArmPlan:
     lower: np.ndarray = field(repr=False)
     upper: np.ndarray = field(repr=False)
     home: np.ndarray = field(repr=False)
+    mount_height: float = 0.05
 
 
 def _names(m: mujoco.MjModel, kind: mujoco.mjtObj, n: int) -> list[str]:
@@ -422,6 +428,10 @@ def _plan(source: ArmSource, mtime: float) -> ArmPlan:
     adr = m.jnt_qposadr[chain]
     key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home")
     home = (m.key_qpos[key] if key >= 0 else m.qpos0)[adr].astype(np.float64)
+    num = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, MOUNT_HEIGHT)
+    mount = float(m.numeric_data[m.numeric_adr[num]]) if num >= 0 else 0.05
+    if not (np.isfinite(mount) and mount >= 0):
+        raise ValueError(f"{where}: numeric {MOUNT_HEIGHT} must be >= 0, got {mount}")
     return ArmPlan(
         source=source,
         arm_joints=tuple(jname[j] for j in chain),
@@ -433,6 +443,7 @@ def _plan(source: ArmSource, mtime: float) -> ArmPlan:
         lower=lower,
         upper=upper,
         home=np.clip(home, lower, upper),
+        mount_height=mount,
     )
 
 
@@ -441,12 +452,6 @@ def arm_plan(robot: str | ArmSource) -> ArmPlan:
     src = parse_arm(robot) if isinstance(robot, str) else robot
     mtime = os.path.getmtime(src.path) if src.path and os.path.isfile(src.path) else 0.0
     return _plan(src, mtime)
-
-
-def _mount_height(src: ArmSource, cfg: ArmConfig) -> float:
-    if cfg.mount_height is not None:
-        return float(cfg.mount_height)
-    return BUILTIN_ARMS[src.name].mount_height if src.name else 0.05
 
 
 class Arm(Robot):
@@ -502,9 +507,12 @@ class Arm(Robot):
         child = src.load()
         for k in list(child.keys):  # the file's keyframes do not fit the scene's qpos
             child.delete(k)
+        for n in list(child.numerics):
+            if n.name == MOUNT_HEIGHT:
+                child.delete(n)
         for b in child.bodies:
             b.gravcomp = 1.0
-        h = _mount_height(src, cfg)
+        h = plan.mount_height if cfg.mount_height is None else float(cfg.mount_height)
         bx, by = cfg.base_home
         r = cfg.base_range
         home = [0.0, 0.0, 0.0] if cfg.sliding_base else [bx, by, 0.0]

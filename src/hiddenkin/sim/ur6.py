@@ -11,7 +11,7 @@ The ``ee`` site follows the robots' shared frame (:mod:`hiddenkin.sim.robots`: z
 approach, y the closing axis, 2 cm behind the fingertips); the gripper's actuators are
 ``finger0`` (+y side) and ``finger1``; every joint has a position actuator of the same
 name; the keyframe ``home`` is the ready posture (the hand horizontal, approach along +x,
-at the Franka's ready height above its base). :func:`ur6_xml` is the file's text;
+at the Franka's ready height above its base), the numeric ``mount_height`` its pedestal. :func:`ur6_xml` is the file's text;
 ``hiddenkin assets robot ur6 --out DIR`` writes it, to be loaded by path
 (``--robot DIR/ur6.xml --ee-site ee --gripper-actuators finger0,finger1``) like any arm.
 """
@@ -30,9 +30,9 @@ UR6_GRIPPER = ("finger0", "finger1")
 
 UR6_HOME = (-0.26538, 0.30853, 1.10239, 1.73150, 1.30544, 1.57080)
 """The ready posture (rad): the ``ee`` site 0.746 m in front of the base and 0.53 m above
-it, approach along +x, closing axis along -y; on its 0.22 m pedestal
-(:data:`hiddenkin.sim.arm.BUILTIN_ARMS`) that is the Franka's ready pose relative to its
-sliding base."""
+it, approach along +x, closing axis along -y; on its 0.22 m pedestal (the file's numeric
+``mount_height``, which puts the shoulder at the Franka's shoulder height) that is the
+Franka's ready pose relative to its sliding base."""
 
 _FINGER_MAX = 0.04  # hiddenkin.sim.robots.FINGER_MAX (this module imports no robot)
 
@@ -138,6 +138,9 @@ def ur6_xml() -> str:
     <position name="finger0" joint="finger0" class="finger"/>
     <position name="finger1" joint="finger1" class="finger"/>
   </actuator>
+  <custom>
+    <numeric name="mount_height" data="0.22"/>
+  </custom>
   <keyframe>
     <key name="home" qpos="{home} {fm} {fm}" ctrl="{home} {fm} {fm}"/>
   </keyframe>
