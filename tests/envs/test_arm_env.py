@@ -23,9 +23,7 @@ def _expert_episode(env: OpenPartEnv, seed: int) -> dict:
 
 @pytest.mark.parametrize("split", ["val_door", "val_drawer"])
 def test_the_expert_opens_a_door_and_a_drawer_with_the_ur6(split):
-    env = OpenPartEnv(
-        robot="ur6", splits=(split,), max_objects=1, obs_mode="state", num_tracks=32
-    )
+    env = OpenPartEnv(robot="ur6", splits=(split,), max_objects=1, obs_mode="state", num_tracks=32)
     assert env.observation_space["proprio"].shape == (2 * 10 + 10 + 3,)
     assert env.proprio_names[2] == "qpos/shoulder_pan"
     out = _expert_episode(env, seed=0)

@@ -45,9 +45,7 @@ def test_env_settings_check_the_robot_by_its_string():
         EnvSettings(robot="kuka")
 
 
-def test_train_two_iterations_on_the_ur6_then_evaluate_on_its_own_robot_only(
-    tmp_path, capsys
-):
+def test_train_two_iterations_on_the_ur6_then_evaluate_on_its_own_robot_only(tmp_path, capsys):
     run = tmp_path / "run"
     argv = ["train", "--recipe", "ours-ur6", "--seed", "0", "--iterations", "2"]
     assert main([*argv, "--out", str(run), *TINY]) == 0

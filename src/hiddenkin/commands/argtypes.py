@@ -202,8 +202,7 @@ def given_overrides(args: argparse.Namespace, dests: Mapping[str, str]) -> dict[
 
 
 ROBOT_HELP = (
-    "franka, gripper, ur6 (the project's 6-DoF arm) or an arm's MJCF file PATH.xml "
-    "(docs/robots.md)"
+    "franka, gripper, ur6 (the project's 6-DoF arm) or an arm's MJCF file PATH.xml (docs/robots.md)"
 )
 
 

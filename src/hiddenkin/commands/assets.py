@@ -157,7 +157,9 @@ def stats(args: argparse.Namespace) -> int:
 
 def robot(args: argparse.Namespace) -> int:
     """Write a builtin arm's MJCF (``--name ur6 --out DIR``), or check an arm's file
-    (``--check PATH.xml``): print the robot string and what was read off it."""
+    (``--check PATH.xml``): print the robot string and what was read off it, with the
+    ``ee`` site's ready pose in the arm's frame (the Franka's: about ``(0.75, 0, 0.7)``
+    from the base, approach ``+x``, closing ``-y``)."""
     from hiddenkin.commands.argtypes import robot_from_args
     from hiddenkin.sim.arm import arm_plan
     from hiddenkin.sim.ur6 import write_ur6
@@ -166,22 +168,41 @@ def robot(args: argparse.Namespace) -> int:
         if args.out is None:
             raise ValueError("assets robot: give --out DIR (to write ur6.xml) or --check PATH.xml")
         path = write_ur6(args.out)
-        print(f"wrote {path}; use it as --robot {path} --ee-site ee --gripper-actuators "
-              "finger0,finger1 (the same robot as --robot ur6)")
+        print(
+            f"wrote {path}; use it as --robot {path} --ee-site ee --gripper-actuators "
+            "finger0,finger1 (the same robot as --robot ur6)"
+        )
         return 0
+    import mujoco
+    import numpy as np
+
     args.robot = args.check
     spec = robot_from_args(args)
     plan = arm_plan(spec)
+    # the ready pose in the arm's own frame: z must be the approach, y the closing axis
+    m = plan.source.load().compile()
+    d = mujoco.MjData(m)
+    for j, q in zip(plan.arm_joints, plan.home, strict=True):
+        d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]] = q
+    mujoco.mj_kinematics(m, d)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, plan.source.ee_site)
+    rot = d.site_xmat[sid].reshape(3, 3)
     print(
         json.dumps(
             {
                 "robot": spec,
                 "ee_site": plan.source.ee_site,
                 "arm_joints": list(plan.arm_joints),
-                "servos_added": [j for j, a in zip(plan.arm_joints, plan.arm_actuators) if a is None],
+                "servos_added": [
+                    j for j, a in zip(plan.arm_joints, plan.arm_actuators, strict=True) if a is None
+                ],
                 "gripper_actuators": list(plan.gripper),
                 "finger_joints": list(plan.finger_joints),
                 "ready_q": [round(float(q), 5) for q in plan.home],
+                "mount_height": plan.mount_height,
+                "ready_ee_pos": np.round(d.site_xpos[sid], 4).tolist(),
+                "ready_approach": np.round(rot[:, 2], 3).tolist(),
+                "ready_closing": np.round(rot[:, 1], 3).tolist(),
             },
             indent=1,
         )

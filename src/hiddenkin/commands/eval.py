@@ -61,10 +61,9 @@ def _backend_args(p: argparse.ArgumentParser) -> None:
 def _estimation(args: argparse.Namespace) -> int:
     import torch
 
+    from hiddenkin.commands.argtypes import robot_from_args
     from hiddenkin.eval.estimation import run_table
     from hiddenkin.eval.workers import default_workers
-
-    from hiddenkin.commands.argtypes import robot_from_args
 
     args.robot = robot_from_args(args)
     # the tensors are small: extra OpenMP threads only spin against other processes

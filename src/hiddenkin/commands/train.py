@@ -96,7 +96,9 @@ def _nested(args: argparse.Namespace, stage: str) -> dict:
 
         robot = over.get("env", {}).get("robot")
         if robot is None:
-            raise ValueError("--ee-site and --gripper-actuators are an arm's: give --robot PATH.xml")
+            raise ValueError(
+                "--ee-site and --gripper-actuators are an arm's: give --robot PATH.xml"
+            )
         over["env"]["robot"] = check_robot(robot_spec(robot, ee, grip))
     return over
 

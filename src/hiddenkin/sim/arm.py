@@ -415,8 +415,10 @@ def _plan(source: ArmSource, mtime: float) -> ArmPlan:
             raise ValueError(f"{where}: finger joint {jname[j]!r} has no range")
         fingers.append(j)
     ctrl = np.array(
-        [m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else m.jnt_range[j] for a, j in
-         zip(grip, fingers, strict=True)],
+        [
+            m.actuator_ctrlrange[a] if m.actuator_ctrllimited[a] else m.jnt_range[j]
+            for a, j in zip(grip, fingers, strict=True)
+        ],
         dtype=np.float64,
     )
     if len(fingers) == 1:
@@ -470,7 +472,9 @@ class Arm(Robot):
         base = list(_BASE_JOINTS) if c.sliding_base else []
         joints = [*base, *plan.arm_joints, *plan.finger_joints]
         super().__init__(model, joints, _BASE_BODY, ee_site=plan.source.ee_site)
-        acts = [*base] + [a or f"servo/{j}" for a, j in zip(plan.arm_actuators, plan.arm_joints)]
+        acts = [*base] + [
+            a or f"servo/{j}" for a, j in zip(plan.arm_actuators, plan.arm_joints, strict=True)
+        ]
         self.arm_act = np.array([self._act(a) for a in acts])
         self.finger_act = np.array([self._act(a) for a in plan.gripper])
         nb, na = len(base), len(plan.arm_joints)
@@ -547,7 +551,9 @@ class Arm(Robot):
         frame = base.add_frame(pos=[0, 0, h + 0.01 if cfg.sliding_base else h])
         spec.attach(child, prefix=PREFIX, frame=frame)
         kv = 2.0 * float(np.sqrt(cfg.kp))
-        for j, a, lo, hi in zip(plan.arm_joints, plan.arm_actuators, plan.lower, plan.upper):
+        for j, a, lo, hi in zip(
+            plan.arm_joints, plan.arm_actuators, plan.lower, plan.upper, strict=True
+        ):
             if a is not None:
                 continue
             act = spec.add_actuator(

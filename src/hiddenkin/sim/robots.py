@@ -56,7 +56,6 @@ from hiddenkin.sim.robot_base import (
     FIXED_ROBOTS,
     PREFIX,
     Robot,
-    sanitize_action,
     site_quat,
 )
 

@@ -11,9 +11,10 @@ The ``ee`` site follows the robots' shared frame (:mod:`hiddenkin.sim.robots`: z
 approach, y the closing axis, 2 cm behind the fingertips); the gripper's actuators are
 ``finger0`` (+y side) and ``finger1``; every joint has a position actuator of the same
 name; the keyframe ``home`` is the ready posture (the hand horizontal, approach along +x,
-at the Franka's ready height above its base), the numeric ``mount_height`` its pedestal. :func:`ur6_xml` is the file's text;
-``hiddenkin assets robot ur6 --out DIR`` writes it, to be loaded by path
-(``--robot DIR/ur6.xml --ee-site ee --gripper-actuators finger0,finger1``) like any arm.
+at the Franka's ready height above its base), the numeric ``mount_height`` its pedestal.
+:func:`ur6_xml` is the file's text; ``hiddenkin assets robot --out DIR`` writes it, to be
+loaded by path like any arm (``--robot DIR/ur6.xml --ee-site ee --gripper-actuators
+finger0,finger1``: the same robot as ``--robot ur6``).
 """
 
 from __future__ import annotations
