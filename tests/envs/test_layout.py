@@ -107,8 +107,8 @@ def test_proprio_slices_follow_the_names(observed):
 
 
 def test_joint_counts_come_from_the_robots():
-    assert ROBOTS == ("gripper", "franka")
-    assert num_joints("gripper") == 8 and num_joints("franka") == 11
+    assert ROBOTS == ("gripper", "franka", "ur6")
+    assert num_joints("gripper") == 8 and num_joints("franka") == 11 and num_joints("ur6") == 10
     for robot in ROBOTS:
         assert len(joint_names(robot)) == num_joints(robot)
         assert ProprioLayout.for_robot(robot).size == 2 * num_joints(robot) + 13

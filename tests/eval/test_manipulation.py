@@ -120,7 +120,7 @@ def test_manipulation_command_writes_the_table(tmp_path, tiny_policy, capsys):
 def test_learned_rows_check_their_checkpoint(tmp_path, tiny_policy):
     with pytest.raises(ValueError, match="is a 'ours' policy, not 'partmanip'"):
         mt.run_learned("partmanip", tiny_policy, "train", "drawer", 0, 1, tmp_path, "gripper")
-    with pytest.raises(ValueError, match="trained with the gripper"):
+    with pytest.raises(ValueError, match="trained on robot gripper, not franka"):
         mt.run_learned("ours", tiny_policy, "train", "drawer", 0, 1, tmp_path, "franka")
     assert (
         main(

@@ -120,7 +120,7 @@ class ProprioLayout:
 
     @classmethod
     def for_robot(cls, robot: str) -> ProprioLayout:
-        """The layout of robot ``robot`` (``"gripper"`` or ``"franka"``)."""
+        """The layout of robot ``robot`` (``"gripper"``, ``"franka"``, an arm)."""
         return cls(num_joints(robot))
 
     @property
