@@ -151,3 +151,19 @@ def test_a_urdf_folder_opens_with_a_named_handle(capsys, tmp_path):
     (line,) = _lines(stdout)
     assert line["success"] and line["type"] == "prismatic"
     assert f"named: drawer/{handle}" in err
+
+
+def test_open_with_the_ur6_and_its_student_check(capsys, tmp_path):
+    """An arm opens the cabinet with the expert; the shipped (Franka) student is refused
+    on it with one line naming both robots; a bad arm file is one line too."""
+    argv = ["open", CABINET, "--joint", "door_hinge", "--robot", "ur6", "--steps", "150"]
+    rc, stdout, err = _run(
+        capsys, *argv, "--method", "expert", "--out", str(tmp_path / "a"), "--json"
+    )
+    assert rc == 0, err
+    assert _lines(stdout)[0]["success"]
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["robot"] == "ur6"
+    rc, _, err = _run(capsys, *argv, "--out", str(tmp_path / "b"))
+    assert rc == 2 and "trained on robot franka, not ur6" in err
+    rc, _, err = _run(capsys, *argv[:-4], "--robot", str(tmp_path / "none.xml"))
+    assert rc == 2 and err.count("\n") == 1 and "does not exist" in err

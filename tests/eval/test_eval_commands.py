@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from hiddenkin.cli import main
 
 
@@ -34,6 +36,18 @@ def test_eval_estimation_smoke(tmp_path, capsys):
     md = (tmp_path / "table.md").read_text()
     assert "| Drawer | Wang et al." in md
     assert (tmp_path / "table.tex").read_text().startswith(r"\begin{table*}")
+
+
+def test_eval_estimation_on_an_arm(tmp_path, capsys):
+    argv = ["eval", "estimation", "--split", "val", "--objects", "drawer", "--seeds", "1"]
+    argv += ["--methods", "ours", "--limit", "1", "--steps", "40", "--robot", "ur6"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    rec = json.loads((tmp_path / "ours_val_drawer_s0.jsonl").read_text().splitlines()[0])
+    assert rec["robot"] == "ur6"
+    capsys.readouterr()
+    bad = [*argv[:-2], "--robot", "ur6", "--ee-site", "tool0", "--out", str(tmp_path / "x")]
+    assert main(bad) == 2
+    assert "has no site 'tool0'" in capsys.readouterr().err
 
 
 def test_eval_estimation_bad_method(tmp_path, capsys):

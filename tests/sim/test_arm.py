@@ -162,7 +162,7 @@ def test_a_plain_arm_file_gets_servos_and_its_gripper_found(tmp_path, door):
     assert plan.gripper == ("a0", "a1") and plan.finger_joints == ("f0", "f1")
     sc = build_scene(door, path, robot_config=ArmConfig(mount_height=0.1))
     r = sc.robot
-    assert r.name == "arm" and r.joint_names[:4] == ["base_x", "base_y", "j1", "j2"]
+    assert r.name == "arm:arm" and r.joint_names[:4] == ["base_x", "base_y", "j1", "j2"]
     p, q = r.ee_pose(sc.data)
     for _ in range(20):
         r.apply_action(sc.data, p + [0.0, 0.05, 0.0], q, [0.01, 0.01])

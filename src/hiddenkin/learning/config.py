@@ -199,9 +199,8 @@ class EnvSettings:
                 f"EnvSettings.part_fraction must be in [0, 1), got {self.part_fraction!r}"
             )
         _count("EnvSettings.oversample", self.oversample)
-        if not isinstance(self.robot, str) or not (
-            self.robot in ROBOTS or self.robot.partition("?")[0].lower().endswith(".xml")
-        ):
+        base = self.robot.partition("?")[0] if isinstance(self.robot, str) else ""
+        if not (base in ROBOTS or base.lower().endswith(".xml")):
             raise ValueError(
                 f"robot must be one of {', '.join(ROBOTS)} or an MJCF file (.xml), "
                 f"got {self.robot!r}"

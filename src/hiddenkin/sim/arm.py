@@ -117,14 +117,16 @@ class ArmSource:
             b = BUILTIN_ARMS[self.name]
             if self.ee_site == b.ee_site and self.gripper in ((), b.gripper):
                 return self.name
-        return robot_spec(self.path or self.name or "", self.ee_site, self.gripper)
+            return _format(self.name, self.ee_site, self.gripper)
+        return _format(str(self.path), self.ee_site, self.gripper)
 
     @property
     def label(self) -> str:
-        """A short name: the builtin's, or the file's stem."""
+        """A short name, the robot's :attr:`Robot.name`: the builtin's, or ``arm:`` and the
+        file's stem (never ``franka`` or ``gripper``, which the experts read as those)."""
         if self.name is not None:
             return self.name
-        return os.path.splitext(os.path.basename(self.path or ""))[0]
+        return "arm:" + os.path.splitext(os.path.basename(self.path or ""))[0]
 
     def load(self) -> mujoco.MjSpec:
         """A fresh ``MjSpec`` of the arm's MJCF (one line naming the file if it fails)."""
@@ -170,16 +172,22 @@ def robot_spec(
     if not base.lower().endswith(".xml"):
         names = ", ".join((*FIXED_ROBOTS, *BUILTIN_ARMS))
         raise ValueError(f"--robot must be one of {names} or an MJCF file (.xml), got {robot!r}")
-    for name in (ee_site or "", *grip):
+    return ArmSource(
+        path=os.path.abspath(os.path.expanduser(base)), ee_site=ee_site or "ee", gripper=grip
+    ).spec
+
+
+def _format(base: str, ee_site: str, grip: tuple[str, ...]) -> str:
+    """``base`` with its settings after ``?`` (the defaults left out)."""
+    for name in (ee_site, *grip):
         if any(ch in name for ch in "?&=,"):
             raise ValueError(f"a site or actuator name with ?, &, = or , cannot be named: {name!r}")
     opts = []
-    if ee_site and ee_site != "ee":
+    if ee_site != "ee":
         opts.append(f"ee_site={ee_site}")
     if grip:
         opts.append("gripper=" + ",".join(grip))
-    path = os.path.abspath(os.path.expanduser(base))
-    return path + ("?" + "&".join(opts) if opts else "")
+    return base + ("?" + "&".join(opts) if opts else "")
 
 
 def is_arm(robot: str) -> bool:
@@ -306,7 +314,7 @@ def _is_position_servo(m: mujoco.MjModel, a: int) -> bool:
 
 @functools.lru_cache(maxsize=32)
 def _plan(source: ArmSource, mtime: float) -> ArmPlan:
-    where = f"robot {source.label!r}" if source.name else f"robot file {source.path}"
+    where = f"robot {source.name!r}" if source.name else f"robot file {source.path}"
     spec = source.load()
     try:
         m = spec.compile()

@@ -56,7 +56,8 @@ class Robot:
     """Common interface of the robots; bind one to a compiled model by name.
 
     Attributes:
-        name: ``"gripper"``, ``"franka"``, a builtin arm's name (``"ur6"``) or ``"arm"``.
+        name: ``"gripper"``, ``"franka"``, a builtin arm's name (``"ur6"``) or, for an
+            arm's file, ``"arm:"`` and the file's stem.
         model: the compiled scene model.
         ee_site_id: id of the ``robot/ee`` site (an arm's own ``ee`` site, prefixed).
         joint_names: names of the robot's joints in proprio order.

@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
 
 import mujoco
 import numpy as np
@@ -237,7 +236,7 @@ def _descendants(model: mujoco.MjModel, root: int, rigid_only: bool) -> np.ndarr
 
 def build_scene(
     obj: ArticulatedObject,
-    robot: Literal["franka", "gripper"] = "gripper",
+    robot: str = "gripper",
     placement: Placement | None = None,
     cameras: Sequence[CameraSpec] | None = None,
     timestep: float = 0.002,
@@ -249,12 +248,13 @@ def build_scene(
 
     Args:
         obj: the articulated object (MJCF and metadata in the object frame).
-        robot: ``"gripper"`` (floating parallel-jaw) or ``"franka"``.
+        robot: ``"gripper"`` (floating parallel-jaw), ``"franka"``, or an arm: ``"ur6"`` or
+            an MJCF file's robot string (:func:`hiddenkin.sim.robots.robot_spec`).
         placement: the object's root pose; :func:`default_placement` when omitted.
         cameras: depth cameras; :func:`hiddenkin.sim.cameras.default_cameras` when omitted.
         timestep: physics step (s); overridden by ``config`` when that is given.
         config: physics options.
-        robot_config: ``GripperConfig`` / ``FrankaConfig`` of the robot.
+        robot_config: ``GripperConfig`` / ``FrankaConfig`` / ``ArmConfig`` of the robot.
 
     Returns:
         The scene, reset to the closed object and the robot at home.
