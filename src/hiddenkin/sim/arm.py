@@ -153,7 +153,7 @@ def robot_spec(
     ``robot`` is a robot's name (``franka``, ``gripper``, a builtin arm) or an MJCF file's
     path (made absolute here, so the string names the same file from any directory).
     The two settings apply to arms only; given for the Franka or the gripper they are an
-    error. A builtin arm with its own settings stays its name.
+    error. A builtin arm with its own site and gripper stays its name (``"ur6"``).
     """
     if isinstance(gripper_actuators, str):
         gripper_actuators = tuple(g.strip() for g in gripper_actuators.split(",") if g.strip())

@@ -1,6 +1,6 @@
 """Robots that take the paper's action: a target end-effector pose and two finger targets.
 
-Both robots share one end-effector frame, the ``ee`` site between the finger pads:
+Every robot shares one end-effector frame, the ``ee`` site between the finger pads:
 
 * local **z is the approach axis**, pointing from the palm towards the fingertips (into
   the object while grasping);
@@ -21,6 +21,9 @@ frame; :meth:`Robot.apply_action` turns it into actuator targets (``data.ctrl``)
   a base that slides in x and y under position control, driven by damped-least-squares IK
   (``mj_jacSite`` on the ``ee`` site, base columns down-weighted, a null-space pull to a
   ready posture) to joint position targets.
+* :class:`hiddenkin.sim.arm.Arm`: any serial arm from an MJCF file (``"ur6"``, the
+  project's 6-DoF arm, or ``"PATH.xml"``) on the Franka's sliding base with the same IK;
+  :func:`robot_spec` names one, :func:`check_robot` checks a name.
 
 Robots are added to a scene's ``MjSpec`` with :meth:`add_to_spec` (every element named
 ``robot/...``) and bound to the compiled model by name afterwards.
@@ -35,9 +38,10 @@ parts are replaced by the current state (``apply_action`` returns ``False``); fi
 targets are clipped (workspace box, joint and finger ranges) and actuator forces are
 bounded, so no action can blow the simulation up.
 
-Length (about 700 lines): two robots, each with its MJCF, its config dataclass and its
-binding to the compiled model; what they share (the action, the ee frame, :class:`Robot`) is
-at the top. A third robot would be the moment to give each its own module.
+This module holds the two robots whose MJCF it writes, each with its config dataclass and
+its binding to the compiled model, and the dispatch by name (:func:`add_robot`,
+:func:`make_robot`, :func:`num_joints`); what every robot shares (the action, the ee
+frame, :class:`Robot`) is :mod:`hiddenkin.sim.robot_base`, the arms :mod:`hiddenkin.sim.arm`.
 """
 
 from __future__ import annotations
