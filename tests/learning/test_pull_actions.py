@@ -16,15 +16,20 @@ def _unit(v):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-@settings(max_examples=50, deadline=None)
-@given(seed=st.integers(0, 10_000), certainty=st.floats(0.0, 1.0))
-def test_a_label_splits_and_recombines(seed, certainty):
+def _labels(seed, certainty, n=16):
+    """Random labels (fingers open or closed) and a belief's direction and turn."""
     rng = np.random.default_rng(seed)
-    n = 16
     label = rng.uniform(-0.4, 0.4, (n, 7))
     label[:, 6] = rng.choice([-1.0, 1.0], n)
     d = certainty * _unit(rng.normal(size=(n, 3)))
-    w = 0.5 * rng.normal(size=(n, 3))
+    return label, d, 0.5 * rng.normal(size=(n, 3))
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 10_000), certainty=st.floats(0.0, 1.0))
+def test_a_label_splits_and_recombines(seed, certainty):
+    label, d, w = _labels(seed, certainty)
+    n = len(label)
     a8 = delta_to_pull(label, d, w, CFG)
     assert a8.shape == (n, 8) and np.abs(a8).max() <= 1
     # open fingers: no pull; closed: the ridge projection of the translation on d
@@ -61,12 +66,7 @@ HELD = DeltaActionConfig(pull=True, pull_residual=0.2, pull_ridge=0.05)
 def test_a_held_pull_label_splits_and_recombines(seed, certainty):
     """``pull_residual``: a closed label's remainder is stored before its scale, so that
     it recombines to the label wherever it fits the box; an open label is the label."""
-    rng = np.random.default_rng(seed)
-    n = 16
-    label = rng.uniform(-0.4, 0.4, (n, 7))
-    label[:, 6] = rng.choice([-1.0, 1.0], n)
-    d = certainty * _unit(rng.normal(size=(n, 3)))
-    w = 0.5 * rng.normal(size=(n, 3))
+    label, d, w = _labels(seed, certainty)
     a8 = delta_to_pull(label, d, w, HELD)
     opened = label[:, 6] > 0
     assert np.all(a8[opened, 7] == 0) and np.array_equal(a8[opened, :7], label[opened])
