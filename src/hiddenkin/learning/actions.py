@@ -244,8 +244,9 @@ def delta_to_pull(
     While a label's fingers are closed (``label[:, 6] < 0``) its pull is
     ``s = clip((t . d) / (|d|^2 + pull_ridge), -1, 1)`` and the first seven components are
     the label less ``s`` times the belief's motion (divided by ``pull_residual`` for the
-    held pull, then clipped to the box); otherwise ``s = 0`` and the label is unchanged. A label inside the box maps back to itself
-    through :func:`pull_to_delta` unless the remainder leaves the box.
+    held pull, then clipped to the box); otherwise ``s = 0`` and the label is unchanged. A
+    label inside the box maps back to itself through :func:`pull_to_delta` unless the
+    remainder leaves the box.
 
     Args:
         label: ``(N, 7)`` actions in ``[-1, 1]`` (e.g. :func:`absolute_to_delta`).
