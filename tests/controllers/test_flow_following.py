@@ -146,3 +146,26 @@ def test_a_still_part_under_a_hand_that_does_not_hold_it_is_no_evidence(
         assert float(probs[0, JointType.FIXED]) < 0.9  # gently, not outright
     else:
         assert not any(folded[1:]) and torch.equal(probs, prior)
+
+
+@pytest.mark.parametrize(
+    "touch,opening,expected",
+    [
+        ((True, True), (0.01, 0.01), True),  # the handle between the fingers
+        ((True, True), (0.0005, 0.0005), False),  # closed on nothing, pads on a knob
+        ((True, False), (0.01, 0.01), True),  # one finger, partly closed
+        ((True, False), (0.035, 0.035), False),  # one finger, hand still open
+        ((False, False), (0.01, 0.01), False),
+    ],
+)
+def test_a_grip_needs_something_between_the_fingers(touch, opening, expected):
+    """``scene_gripping``: fingers closed all the way grip nothing, whatever they touch."""
+    from types import SimpleNamespace
+
+    from hiddenkin.controllers.grasp import scene_gripping
+    from hiddenkin.experts.teacher import TeacherParams
+
+    robot = SimpleNamespace(dof_adr=np.array([0, 1]), finger_opening=lambda _d: np.array(opening))
+    scene = SimpleNamespace(data=SimpleNamespace(qvel=np.zeros(2)), robot=robot)
+    teacher = SimpleNamespace(params=TeacherParams(), finger_contacts=lambda _s: touch)
+    assert scene_gripping(scene, teacher) is expected

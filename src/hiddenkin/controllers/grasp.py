@@ -77,9 +77,10 @@ class GraspPrimitive:
 
 def scene_gripping(scene, teacher: StateTeacher) -> bool:
     """Whether the fingers are closed on the handle with contact now: no longer closing,
-    and both touch it, or one does while the fingers are partly closed and not closed on
-    nothing (the state teacher's test of a hand that holds: ``TeacherParams.
-    hold_finger_speed``, ``grip_max``, ``grip_min``). What a pull the hand makes is
+    not closed all the way (fingers that close on nothing can still touch a knob in front
+    of them), and both touch it, or one does while the fingers are partly closed (the
+    state teacher's test of a hand that holds: ``TeacherParams.hold_finger_speed``,
+    ``grip_max``, ``grip_min``). What a pull the hand makes is
     transmitted through; read from the scene's contacts, as a gripper's contact or force
     sensors would give it."""
     tp = teacher.params
@@ -87,9 +88,9 @@ def scene_gripping(scene, teacher: StateTeacher) -> bool:
     if np.abs(d.qvel[scene.robot.dof_adr[-2:]]).max() > tp.hold_finger_speed:
         return False  # the fingers are still closing: no grip yet
     touch = teacher.finger_contacts(scene)
-    if touch[0] and touch[1]:
-        return True
     if not (touch[0] or touch[1]):
         return False
     fing = scene.robot.finger_opening(scene.data)
-    return bool(np.all(fing < tp.grip_max * FINGER_MAX) and fing.sum() > tp.grip_min)
+    if fing.sum() <= tp.grip_min:
+        return False  # closed all the way: nothing is between the fingers, whatever they touch
+    return bool((touch[0] and touch[1]) or np.all(fing < tp.grip_max * FINGER_MAX))
