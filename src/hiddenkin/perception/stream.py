@@ -1,0 +1,292 @@
+"""The RGB-D path one frame at a time: what a robot's control loop runs on its camera.
+
+:class:`RGBDStream` takes the first frame with a handle pixel or a part mask, the
+intrinsics and the camera pose (:meth:`RGBDStream.start`): it segments the part once
+(:class:`~hiddenkin.perception.segment.HandlePixelSegmenter` or the mask, checked by
+:func:`~hiddenkin.perception.segment.check_mask`), lifts it to 3D, keeps its front face and
+reduces it to ``M`` points by farthest-point sampling (:func:`~hiddenkin.perception.track.
+part_cloud`). Every later frame (:meth:`RGBDStream.step`) is registered by the same
+:class:`~hiddenkin.perception.track.PartTracker` that :func:`~hiddenkin.perception.track.
+track_sequence` runs offline, so the stream's tracks are the offline tracker's on the same
+frames, bit for bit. Each :class:`StreamFrame` also carries the scene cloud a point-cloud
+policy reads: the part's ``M`` points where the registration puts them, and the rest of
+the frame near the part reduced by farthest-point sampling, with colours and a part mask.
+
+Only frame 0 and the latest frame are held; nothing of the simulator is imported.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hiddenkin.perception.geometry import (
+    backproject_pixels,
+    farthest_point_sampling,
+    project,
+    to_world,
+)
+from hiddenkin.perception.segment import HandlePixelSegmenter, check_mask
+from hiddenkin.perception.sequence import Intrinsics, RGBDSequence, SequenceError
+from hiddenkin.perception.track import FrameReport, PartTracker, TrackConfig
+
+__all__ = ["StreamConfig", "StreamFrame", "FrameSequence", "RGBDStream", "check_frame"]
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Settings of the stream.
+
+    Attributes:
+        track: the tracker (``points`` is ``M``, the part's points and tracks).
+        cloud_points: points of the scene cloud besides the part's (farthest-point
+            sampled from the frame's points near the part).
+        cloud_stride: use every this many pixels (rows and columns) for the scene cloud.
+        workspace: the scene cloud keeps the frame's points within this distance of the
+            part's bounding box (m): the cabinet around the part and the hand near it.
+        mask_dilate: pixels around the part's reprojected mask that do not count as
+            scene (its edges' mixed depth readings).
+    """
+
+    track: TrackConfig = field(default_factory=lambda: TrackConfig(points=500))
+    cloud_points: int = 512
+    cloud_stride: int = 4
+    workspace: float = 0.4
+    mask_dilate: int = 2
+
+    def __post_init__(self) -> None:
+        if self.cloud_points < 1:
+            raise ValueError(f"StreamConfig.cloud_points must be >= 1, got {self.cloud_points}")
+        if self.cloud_stride < 1:
+            raise ValueError(f"StreamConfig.cloud_stride must be >= 1, got {self.cloud_stride}")
+        if not self.workspace > 0:
+            raise ValueError(f"StreamConfig.workspace must be > 0, got {self.workspace}")
+        if self.mask_dilate < 0:
+            raise ValueError(f"StreamConfig.mask_dilate must be >= 0, got {self.mask_dilate}")
+
+
+@dataclass(frozen=True)
+class StreamFrame:
+    """What one frame gives.
+
+    Attributes:
+        t: frame number (0 for the first).
+        tracks: ``(M, 3)`` world positions of the part's points, NaN where the
+            registration cannot vouch for a point (the offline tracker's row ``t``).
+        part: ``(M, 3)`` world positions of all the part's points under the frame's
+            registration (the last good one on a lost frame).
+        cloud: ``(M + Q, 6)`` the scene cloud: world xyz (m), rgb in ``[0, 1]``; the part's
+            ``M`` points first.
+        cloud_mask: ``(M + Q,)`` bool, the part's points.
+        report: the registration's diagnostics (``None`` for frame 0).
+        ms: wall time of the stages (``segment`` and ``fps`` at frame 0, ``icp`` and
+            ``fps`` after).
+    """
+
+    t: int
+    tracks: np.ndarray
+    part: np.ndarray
+    cloud: np.ndarray
+    cloud_mask: np.ndarray
+    report: FrameReport | None
+    ms: dict[str, float]
+
+
+class FrameSequence(RGBDSequence):
+    """An :class:`RGBDSequence` that grows by :meth:`append` and holds frame 0 and the
+    latest frame only (what :class:`PartTracker` reads); depth is kept in metres."""
+
+    def __init__(self, intrinsics: Intrinsics, camera_pose: np.ndarray, source: str = "stream"):
+        super().__init__(intrinsics, camera_pose, 0, source, self._read)
+        self._frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def append(self, color: np.ndarray, depth_m: np.ndarray) -> int:
+        """Add the next frame (``(H, W, 3)`` uint8, ``(H, W)`` float32 metres, NaN where
+        there is no reading); returns its number."""
+        t = self.num_frames
+        self._frames[t] = (color, depth_m)
+        for old in [k for k in self._frames if 0 < k < t]:
+            del self._frames[old]
+        self.num_frames = t + 1
+        return t
+
+    def _held(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        if t not in self._frames:
+            raise SequenceError(f"{self.source}: frame {t} is not held (frame 0 and the last)")
+        return self._frames[t]
+
+    def _read(self, kind: str, t: int):
+        if kind == "mask":
+            return None
+        if kind == "color":
+            return self._held(t)[0]
+        d = self._held(t)[1]  # depth_raw of a metric frame: its units
+        return np.nan_to_num(np.rint(d / self.intrinsics.depth_scale)).astype(np.uint16)
+
+    def depth_m(self, t: int) -> np.ndarray:
+        return self._held(t)[1]
+
+
+def check_frame(rgb, depth, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """A frame as the stream reads it: ``(H, W, 3)`` uint8 colour and ``(H, W)`` float32
+    metric depth with NaN where there is no reading.
+
+    ``depth`` is either integer depth units (``intr.depth_scale`` metres each, 0 = no
+    reading, as a RealSense gives it) or float metres (0, NaN or inf = no reading).
+    Raises a one-line ``ValueError`` naming what is wrong.
+    """
+    h, w = intr.height, intr.width
+    rgb, depth = np.asarray(rgb), np.asarray(depth)
+    if rgb.shape != (h, w, 3):
+        raise ValueError(f"rgb must be ({h}, {w}, 3) as the intrinsics say, got {rgb.shape}")
+    if depth.shape != (h, w):
+        raise ValueError(f"depth must be ({h}, {w}) as the intrinsics say, got {depth.shape}")
+    if rgb.dtype != np.uint8:
+        raise ValueError(f"rgb must be uint8, got {rgb.dtype}")
+    if np.issubdtype(depth.dtype, np.integer):
+        d = depth.astype(np.float32) * np.float32(intr.depth_scale)
+    elif np.issubdtype(depth.dtype, np.floating):
+        d = depth.astype(np.float32, copy=True)
+    else:
+        raise ValueError(f"depth must be integer units or float metres, got {depth.dtype}")
+    d[~np.isfinite(d) | (d <= 0)] = np.nan
+    if not np.isfinite(d).any():
+        raise ValueError("depth has no reading anywhere (all zero, NaN or inf)")
+    return rgb, d
+
+
+class RGBDStream:
+    """The part's tracks and the scene cloud, one frame at a time (module docstring)."""
+
+    def __init__(self, config: StreamConfig | None = None) -> None:
+        self.config = config or StreamConfig()
+        self.seq: FrameSequence | None = None
+        self.tracker: PartTracker | None = None
+        self.handle_pixel: tuple[int, int] | None = None
+
+    def start(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        target,
+        intrinsics: Intrinsics,
+        camera_pose: np.ndarray,
+    ) -> StreamFrame:
+        """Segment the part in the first frame and sample its points.
+
+        Args:
+            rgb: ``(H, W, 3)`` uint8.
+            depth: ``(H, W)`` depth units or metres (:func:`check_frame`).
+            target: ``(x, y)`` a pixel on the handle (column, row), or an ``(H, W)`` bool
+                mask of the part.
+            intrinsics: the depth image's intrinsics (colour registered to depth).
+            camera_pose: ``(4, 4)`` camera-to-world (OpenCV axes).
+        """
+        if not isinstance(intrinsics, Intrinsics):
+            raise ValueError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
+        pose = np.asarray(camera_pose, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.isfinite(pose).all():
+            raise ValueError(f"camera_pose must be a finite 4x4 matrix, got shape {pose.shape}")
+        r = pose[:3, :3]
+        if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
+            raise ValueError("camera_pose: the rotation block is not a rotation")
+        rgb, d = check_frame(rgb, depth, intrinsics)
+        self.seq = FrameSequence(intrinsics, pose)
+        self.seq.append(rgb, d)
+        t0 = time.perf_counter()
+        mask = self._segment(target, d, intrinsics)
+        t1 = time.perf_counter()
+        self.tracker = PartTracker(self.seq, mask, self.config.track)
+        t2 = time.perf_counter()
+        # the frame-0 part pixels in 3D: their reprojection marks the part in later frames
+        rows, cols = np.nonzero(mask & np.isfinite(d))
+        self._mask_pts = backproject_pixels(d, intrinsics, rows, cols).astype(np.float64)
+        frame = self._frame(0, np.eye(4), rgb, d, None)
+        ms = {"segment": 1000 * (t1 - t0), "fps": 1000 * (t2 - t1) + frame.ms["fps"]}
+        return StreamFrame(**{**frame.__dict__, "ms": ms})
+
+    def _segment(self, target, depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
+        arr = np.asarray(target)
+        if arr.ndim == 2:
+            if arr.shape != depth.shape:
+                raise ValueError(
+                    f"the part mask must be ({intr.height}, {intr.width}), got {arr.shape}"
+                )
+            self.handle_pixel = None
+            return check_mask(arr.astype(bool), depth, "the part mask")
+        if arr.shape != (2,) or not np.isfinite(arr.astype(float)).all():
+            raise ValueError(
+                f"target must be a handle pixel (x, y) or an (H, W) mask, got shape {arr.shape}"
+            )
+        x, y = (int(round(float(v))) for v in arr)
+        if not (0 <= x < intr.width and 0 <= y < intr.height):
+            raise ValueError(
+                f"handle pixel ({x}, {y}) is outside the {intr.width} x {intr.height} image"
+            )
+        self.handle_pixel = (x, y)
+        try:
+            return HandlePixelSegmenter((x, y)).segment(self.seq)
+        except ValueError as e:  # the segmenter names a command-line flag
+            msg = str(e).replace(f"--mask-from handle-pixel {x},{y}", f"handle pixel ({x}, {y})")
+            raise ValueError(msg) from None
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray) -> StreamFrame:
+        """Register the next frame."""
+        if self.tracker is None or self.seq is None:
+            raise RuntimeError("RGBDStream.step before start")
+        rgb, d = check_frame(rgb, depth, self.seq.intrinsics)
+        t = self.seq.append(rgb, d)
+        t0 = time.perf_counter()
+        rep = self.tracker.step(t)
+        icp = 1000 * (time.perf_counter() - t0)
+        transform = self.tracker.last_good
+        frame = self._frame(t, transform, rgb, d, rep)
+        return StreamFrame(**{**frame.__dict__, "ms": {"icp": icp, "fps": frame.ms["fps"]}})
+
+    def _frame(self, t, transform, rgb, depth, rep) -> StreamFrame:
+        """The tracks and the scene cloud of frame ``t`` under ``transform``."""
+        cfg, tr, intr = self.config, self.tracker, self.seq.intrinsics
+        pose = self.seq.camera_pose
+        t0 = time.perf_counter()
+        part_cam = tr.src @ transform[:3, :3].T + transform[:3, 3]
+        rows, cols, inside = project(part_cam, intr)
+        part_rgb = np.where(inside[:, None], rgb[rows, cols] / 255.0, tr.src_c)
+        # the frame's other points near the part, off the part's reprojected mask
+        mp = self._mask_pts @ transform[:3, :3].T + transform[:3, 3]
+        mr, mc, ok = project(mp, intr)
+        on_part = np.zeros(depth.shape, bool)
+        on_part[mr[ok], mc[ok]] = True
+        k = cfg.mask_dilate
+        if k:
+            grown = on_part.copy()
+            for dr in range(-k, k + 1):
+                for dc in range(-k, k + 1):
+                    grown |= np.roll(np.roll(on_part, dr, 0), dc, 1)
+            on_part = grown
+        s = cfg.cloud_stride
+        sub = depth[::s, ::s]
+        rr, cc = np.nonzero(np.isfinite(sub) & ~on_part[::s, ::s])
+        rr, cc = rr * s, cc * s
+        pts = backproject_pixels(depth, intr, rr, cc).astype(np.float64)
+        lo, hi = part_cam.min(0) - cfg.workspace, part_cam.max(0) + cfg.workspace
+        near = ((pts > lo) & (pts < hi)).all(1)
+        pts, rr, cc = pts[near], rr[near], cc[near]
+        if len(pts):
+            idx = farthest_point_sampling(pts, min(cfg.cloud_points, len(pts)))
+            rest = pts[idx]
+            rest_rgb = rgb[rr[idx], cc[idx]] / 255.0
+        else:
+            rest, rest_rgb = np.zeros((0, 3)), np.zeros((0, 3))
+        xyz = to_world(np.concatenate([part_cam, rest]), pose)
+        cloud = np.concatenate([xyz, np.concatenate([part_rgb, rest_rgb])], 1)
+        mask = np.zeros(len(cloud), bool)
+        mask[: len(part_cam)] = True
+        ms = {"fps": 1000 * (time.perf_counter() - t0)}
+        return StreamFrame(t, tr.world_points(t), xyz[: len(part_cam)], cloud, mask, rep, ms)
+
+    @property
+    def registration_sigma(self) -> float:
+        """The error a frame's tracks share (m; :attr:`PartTracker.registration_sigma`)."""
+        return 0.0 if self.tracker is None else self.tracker.registration_sigma
