@@ -35,9 +35,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hiddenkin.sim.robots import FINGER_MAX
-from hiddenkin.sim.transforms import quat_mul
-
 __all__ = [
     "ACTION_DIM",
     "PULL_ACTION_DIM",
@@ -139,6 +136,9 @@ def delta_to_absolute(
     Returns:
         ``(N, 9)`` targets: position, unit quaternion wxyz, two finger openings (m).
     """
+    from hiddenkin.sim.robots import FINGER_MAX
+    from hiddenkin.sim.transforms import quat_mul
+
     d = np.clip(_check("delta", delta, ACTION_DIM), -1.0, 1.0)
     p = _check("ee_pos", ee_pos, 3)
     q = _check("ee_quat", ee_quat, 4)
@@ -166,6 +166,9 @@ def absolute_to_delta(
         ``(N, 7)`` actions in ``[-1, 1]``; a target within the box maps back to itself
         through :func:`delta_to_absolute`.
     """
+    from hiddenkin.sim.robots import FINGER_MAX
+    from hiddenkin.sim.transforms import quat_mul
+
     a = _check("action", action, 9)
     p = _check("ee_pos", ee_pos, 3)
     q = _check("ee_quat", ee_quat, 4)

@@ -27,7 +27,6 @@ from typing import Any
 
 import torch
 
-from hiddenkin.envs.layout import ProprioLayout
 from hiddenkin.learning.config import TrainConfig, config_to_dict
 
 __all__ = [
@@ -138,6 +137,8 @@ def obs_shapes(ck: Mapping[str, Any], config: TrainConfig) -> dict[str, list[int
     stored = ck.get("obs_shapes")
     if stored:
         return {k: list(v) for k, v in stored.items()}
+    from hiddenkin.envs.layout import ProprioLayout
+
     return {
         "points": [config.env.num_points, int(ck["channels"])],
         "proprio": [ProprioLayout.for_robot(config.env.robot).size],
@@ -156,6 +157,8 @@ def student_groups(cfg: TrainConfig) -> list[str]:
 def student_cfg(cfg: TrainConfig) -> dict[str, Any]:
     """The student network's ``rsl_rl`` model configuration (what rebuilds the network of
     a checkpoint from its stored config)."""
+    from hiddenkin.envs.layout import ProprioLayout
+
     n = cfg.network
     # each point also sees itself relative to the hand: the ee position in the flat groups
     # (the proprio group comes first)

@@ -64,12 +64,8 @@ import torch
 
 from hiddenkin.articulation.joints import Hypotheses
 from hiddenkin.articulation.metrics import JointEstimate
-from hiddenkin.envs.layout import PRIVILEGED, ProprioLayout
-from hiddenkin.experts.teacher import TeacherParams
 from hiddenkin.learning.actions import ACTION_DIM
 from hiddenkin.learning.config import TrainConfig
-from hiddenkin.sim.robots import FINGER_MAX
-from hiddenkin.sim.transforms import quat_to_mat
 
 __all__ = [
     "ObservationAssembler",
@@ -113,6 +109,8 @@ class ObservationAssembler:
     """
 
     def __init__(self, config: TrainConfig, num_envs: int, seed: int = 0) -> None:
+        from hiddenkin.envs.layout import ProprioLayout
+
         self.config = config
         self.num_envs = n = int(num_envs)
         self.layout = ProprioLayout.for_robot(config.env.robot)
@@ -147,6 +145,9 @@ class ObservationAssembler:
         """New episodes in ``rows`` (``(N,)`` bool): their handle cue is this frame's
         handle, their memories (motion, history, previous action) start empty, and their
         previous tracks are this frame's."""
+        from hiddenkin.envs.layout import PRIVILEGED
+        from hiddenkin.sim.transforms import quat_to_mat
+
         idx = np.flatnonzero(rows)
         self._fresh[idx] = True
         self.last_action[idx] = 0.0
@@ -211,6 +212,9 @@ class ObservationAssembler:
             row = np.concatenate([target[:, :3] - ee_before, ee_after - ee_before], 1)
             row /= OBSERVED_FLOW_SCALE
         else:
+            from hiddenkin.experts.teacher import TeacherParams
+            from hiddenkin.sim.robots import FINGER_MAX
+
             fingers = last["proprio"][:, self.layout.fingers]
             closed = fingers.min(1) < TeacherParams.open_frac * FINGER_MAX
             part = median_distance(last["tracks"], self._prev_tracks) / OBSERVED_FLOW_SCALE
@@ -285,6 +289,8 @@ class ObservationAssembler:
 
     def cue_features(self, proprio: np.ndarray) -> np.ndarray:
         """``(N, CUE_DIM)`` features of the handle cue (module docstring), float32."""
+        from hiddenkin.sim.transforms import quat_to_mat
+
         base = proprio[:, self.layout.base_pos].astype(np.float64)
         ee, ee_q = self.ee_pose(proprio)
         r_ee = quat_to_mat(ee_q)
@@ -313,6 +319,8 @@ class ObservationAssembler:
             commit: the history advances by this frame (``False``: the final observation
                 of an ended episode, which the next episode does not remember).
         """
+        from hiddenkin.envs.layout import PRIVILEGED
+
         n = self.num_envs
         base = raw["proprio"][:, self.layout.base_pos].astype(np.float32)
         priv = raw["privileged"].astype(np.float32)
