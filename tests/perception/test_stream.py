@@ -8,7 +8,7 @@ from hiddenkin.perception.stream import RGBDStream, StreamConfig
 from hiddenkin.perception.synthetic import synthetic_sequence
 from hiddenkin.perception.track import TrackConfig, track_sequence
 
-CFG = StreamConfig(track=TrackConfig(points=300), cloud_points=200)
+CFG = StreamConfig(track=TrackConfig(points=300), part_points=250, cloud_points=200)
 
 
 @pytest.mark.parametrize("motion", ["revolute", "prismatic"])
@@ -23,12 +23,12 @@ def test_stream_equals_offline_tracker(motion):
     np.testing.assert_array_equal(got, offline.points)
     assert np.isfinite(got[-1]).mean() > 0.5
     f = frames[-1]
-    assert 300 + 100 < len(f.cloud) <= 300 + 200 and f.cloud.shape[1] == 6
-    assert f.cloud_mask[:300].all() and not f.cloud_mask[300:].any()
+    assert 250 + 100 < len(f.cloud) <= 250 + 200 and f.cloud.shape[1] == 6
+    assert f.cloud_mask[:250].all() and not f.cloud_mask[250:].any()
     assert np.isfinite(f.cloud).all() and 0 <= f.cloud[:, 3:].min() and f.cloud[:, 3:].max() <= 1
     assert set(frames[0].ms) == {"segment", "fps"} and set(f.ms) == {"icp", "fps"}
     # the scene points are off the part: farther from its points than the part's spacing
-    d = np.linalg.norm(f.cloud[300:, None, :3] - f.part[None], axis=-1).min(1)
+    d = np.linalg.norm(f.cloud[250:, None, :3] - f.part[None], axis=-1).min(1)
     assert np.median(d) > 0.02
 
 

@@ -21,7 +21,7 @@ from hiddenkin.perception.record import target_mask as render_mask
 from hiddenkin.perception.sequence import RGBDSequence, SequenceError
 from hiddenkin.perception.track import PartTracker, TrackConfig
 
-__all__ = ["LiveTrackConfig", "LiveSequence", "RenderedTracks"]
+__all__ = ["LiveTrackConfig", "LiveSequence", "RenderedTracks", "SimulatedCamera", "StreamTracks"]
 
 
 @dataclass(frozen=True)
@@ -120,3 +120,112 @@ class RenderedTracks:
         if self.camera is not None:
             self.camera.close()
         self.camera = self.tracker = self.seq = None
+
+
+RGBD_CAMERA = RecordConfig(width=320, height=240, robot="franka", sensor="d455", part_span=1.2)
+"""The closed loop's camera: 320 x 240, the D455's depth errors, at the Franka's recording
+offset and backed off only for parts over 1.2 m across (about 1.2 m from the part; at the
+recording's 0.5 m a door stood 2.6 m away, where the D455's noise tore its front apart
+and the handle-pixel segmentation kept 59 pixels of it)."""
+
+
+class SimulatedCamera:
+    """A RealSense-like camera in a simulated task: frames as :class:`hiddenkin.perception.
+    stream.RGBDStream` and :class:`hiddenkin.deploy.Deployment` take them from a real one.
+
+    :meth:`start` places the recording camera (:func:`~hiddenkin.perception.record.
+    place_camera`: placement, depth sensor model, depth noise) in front of the
+    environment's object and gives the first frame, the pixel a person would click (the
+    true handle centre projected into the image), the intrinsics and the pose the
+    calibration believes; :meth:`frame` renders the current state.
+    """
+
+    def __init__(self, camera: RecordConfig | None = None) -> None:
+        self.config = camera or RGBD_CAMERA
+        self.camera: Camera | None = None
+        self.rng: np.random.Generator | None = None
+
+    def start(self, env, rng: np.random.Generator):
+        """``(rgb, depth, handle_pixel, intrinsics, camera_pose)`` of the first frame;
+        ``depth`` in the intrinsics' units (uint16, 0 = no reading)."""
+        self.close()
+        scene = env.scene
+        self.camera = place_camera(scene, self.config, rng)
+        self.rng = rng
+        rgb, raw, _ = self.camera.capture(scene.data, rng)
+        true_pose = self.camera.pose()
+        pose = believed_pose(true_pose, self.config, rng)
+        handle = scene.handle_world()[0]
+        p = true_pose[:3, :3].T @ (np.asarray(handle, float) - true_pose[:3, 3])
+        k = self.camera.intrinsics
+        pixel = (int(round(k.fx * p[0] / p[2] + k.cx)), int(round(k.fy * p[1] / p[2] + k.cy)))
+        return rgb, raw, pixel, k, pose
+
+    def frame(self, env) -> tuple[np.ndarray, np.ndarray]:
+        """``(rgb, depth)`` of the environment's current state."""
+        if self.camera is None:
+            raise RuntimeError("SimulatedCamera.frame before start")
+        rgb, raw, _ = self.camera.capture(env.scene.data, self.rng)
+        return rgb, raw
+
+    def close(self) -> None:
+        if self.camera is not None:
+            self.camera.close()
+        self.camera = None
+
+
+class StreamTracks:
+    """Tracks of the target part as a robot gets them (a ``TrackSource`` of the
+    estimation harness): a :class:`SimulatedCamera` with the depth sensor model, the part
+    segmented from the clicked handle pixel in the first frame, farthest-point sampled,
+    and registered to every frame by :class:`hiddenkin.perception.stream.RGBDStream`, the
+    code :class:`hiddenkin.deploy.Deployment` runs. Its first frame's scene cloud
+    replaces the simulator's (:meth:`cloud`). Where the segmentation fails (the pixel
+    sees no handle), every track of the episode is NaN and :attr:`error` says why."""
+
+    def __init__(self, camera: RecordConfig | None = None, stream=None) -> None:
+        from hiddenkin.perception.stream import RGBDStream, StreamConfig
+
+        self.camera = SimulatedCamera(camera)
+        self.stream_config = stream or StreamConfig()
+        self._make = RGBDStream
+        self.stream = None
+        self.error: str | None = None
+        self._cloud: tuple[np.ndarray, np.ndarray] | None = None
+        self.ms: list[dict[str, float]] = []
+
+    def start(self, env, rng: np.random.Generator) -> np.ndarray:
+        rgb, raw, pixel, intr, pose = self.camera.start(env, rng)
+        self.stream = self._make(self.stream_config)
+        self.error, self.ms = None, []
+        try:
+            f = self.stream.start(rgb, raw, pixel, intr, pose)
+        except ValueError as e:
+            self.error, self.stream, self._cloud = str(e), None, None
+            return self._nan()
+        self._cloud = (f.cloud.astype(np.float32), f.cloud_mask.astype(np.int8))
+        self.ms.append(f.ms)
+        return f.tracks
+
+    def cloud(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The first frame's scene cloud ``(Q, 6)`` and part mask ``(Q,)`` (``None``
+        where the segmentation failed)."""
+        return self._cloud
+
+    def _nan(self) -> np.ndarray:
+        return np.full((self.stream_config.track.points, 3), np.nan)
+
+    def step(self, env) -> np.ndarray:
+        rgb, raw = self.camera.frame(env)
+        if self.stream is None:
+            return self._nan()
+        f = self.stream.step(rgb, raw)
+        self.ms.append(f.ms)
+        return f.tracks
+
+    @property
+    def registration_sigma(self) -> float:
+        return 0.0 if self.stream is None else self.stream.registration_sigma
+
+    def close(self) -> None:
+        self.camera.close()

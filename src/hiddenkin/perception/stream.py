@@ -41,6 +41,9 @@ class StreamConfig:
 
     Attributes:
         track: the tracker (``points`` is ``M``, the part's points and tracks).
+        part_points: the scene cloud's points of the part: the first frame's masked
+            points, handle included (the tracks keep the front face only), farthest-point
+            sampled and moved by each frame's registration.
         cloud_points: points of the scene cloud besides the part's (farthest-point
             sampled from the frame's points near the part).
         cloud_stride: use every this many pixels (rows and columns) for the scene cloud.
@@ -51,12 +54,15 @@ class StreamConfig:
     """
 
     track: TrackConfig = field(default_factory=lambda: TrackConfig(points=500))
+    part_points: int = 512
     cloud_points: int = 512
     cloud_stride: int = 4
     workspace: float = 0.4
     mask_dilate: int = 2
 
     def __post_init__(self) -> None:
+        if self.part_points < 3:
+            raise ValueError(f"StreamConfig.part_points must be >= 3, got {self.part_points}")
         if self.cloud_points < 1:
             raise ValueError(f"StreamConfig.cloud_points must be >= 1, got {self.cloud_points}")
         if self.cloud_stride < 1:
@@ -77,9 +83,9 @@ class StreamFrame:
             registration cannot vouch for a point (the offline tracker's row ``t``).
         part: ``(M, 3)`` world positions of all the part's points under the frame's
             registration (the last good one on a lost frame).
-        cloud: ``(M + Q, 6)`` the scene cloud: world xyz (m), rgb in ``[0, 1]``; the part's
-            ``M`` points first.
-        cloud_mask: ``(M + Q,)`` bool, the part's points.
+        cloud: ``(R + Q, 6)`` the scene cloud: world xyz (m), rgb in ``[0, 1]``; the
+            part's ``R`` points (``StreamConfig.part_points``, handle included) first.
+        cloud_mask: ``(R + Q,)`` bool, the part's points.
         report: the registration's diagnostics (``None`` for frame 0).
         ms: wall time of the stages (``segment`` and ``fps`` at frame 0, ``icp`` and
             ``fps`` after).
@@ -157,6 +163,39 @@ def check_frame(rgb, depth, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     return rgb, d
 
 
+def _nearest_reading(depth: np.ndarray, r: int, c: int, radius: int) -> tuple[int, int]:
+    """The pixel nearest ``(r, c)`` within ``radius`` that has a depth reading."""
+    h, w = depth.shape
+    r0, c0 = max(r - radius, 0), max(c - radius, 0)
+    win = depth[r0 : min(r + radius + 1, h), c0 : min(c + radius + 1, w)]
+    ok = np.argwhere(np.isfinite(win))
+    if len(ok) == 0:
+        raise ValueError(f"handle pixel ({c}, {r}): no depth reading at or near it")
+    d = (ok[:, 0] + r0 - r) ** 2 + (ok[:, 1] + c0 - c) ** 2
+    rr, cc = ok[int(np.argmin(d))]
+    return int(rr + r0), int(cc + c0)
+
+
+def _mat_to_quat(r: np.ndarray) -> np.ndarray:
+    """Unit wxyz quaternion (``w >= 0``) of a rotation matrix."""
+    tr = np.trace(r)
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-12))
+        q = [0.0] * 4
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    q = np.asarray(q, dtype=np.float64)
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0 else q
+
+
 class RGBDStream:
     """The part's tracks and the scene cloud, one frame at a time (module docstring)."""
 
@@ -203,6 +242,9 @@ class RGBDStream:
         # the frame-0 part pixels in 3D: their reprojection marks the part in later frames
         rows, cols = np.nonzero(mask & np.isfinite(d))
         self._mask_pts = backproject_pixels(d, intrinsics, rows, cols).astype(np.float64)
+        keep = farthest_point_sampling(self._mask_pts, min(self.config.part_points, len(rows)))
+        self._cloud_part = self._mask_pts[keep]
+        self._cloud_part_rgb = rgb[rows[keep], cols[keep]] / 255.0
         frame = self._frame(0, np.eye(4), rgb, d, None)
         ms = {"segment": 1000 * (t1 - t0), "fps": 1000 * (t2 - t1) + frame.ms["fps"]}
         return StreamFrame(**{**frame.__dict__, "ms": ms})
@@ -251,8 +293,9 @@ class RGBDStream:
         pose = self.seq.camera_pose
         t0 = time.perf_counter()
         part_cam = tr.src @ transform[:3, :3].T + transform[:3, 3]
-        rows, cols, inside = project(part_cam, intr)
-        part_rgb = np.where(inside[:, None], rgb[rows, cols] / 255.0, tr.src_c)
+        cloud_cam = self._cloud_part @ transform[:3, :3].T + transform[:3, 3]
+        rows, cols, inside = project(cloud_cam, intr)
+        part_rgb = np.where(inside[:, None], rgb[rows, cols] / 255.0, self._cloud_part_rgb)
         # the frame's other points near the part, off the part's reprojected mask
         mp = self._mask_pts @ transform[:3, :3].T + transform[:3, 3]
         mr, mc, ok = project(mp, intr)
@@ -279,12 +322,61 @@ class RGBDStream:
             rest_rgb = rgb[rr[idx], cc[idx]] / 255.0
         else:
             rest, rest_rgb = np.zeros((0, 3)), np.zeros((0, 3))
-        xyz = to_world(np.concatenate([part_cam, rest]), pose)
+        xyz = to_world(np.concatenate([cloud_cam, rest]), pose)
         cloud = np.concatenate([xyz, np.concatenate([part_rgb, rest_rgb])], 1)
         mask = np.zeros(len(cloud), bool)
-        mask[: len(part_cam)] = True
+        mask[: len(cloud_cam)] = True
         ms = {"fps": 1000 * (time.perf_counter() - t0)}
-        return StreamFrame(t, tr.world_points(t), xyz[: len(part_cam)], cloud, mask, rep, ms)
+        part = to_world(part_cam, pose)
+        return StreamFrame(t, tr.world_points(t), part, cloud, mask, rep, ms)
+
+    def handle_pose(self, band: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+        """The handle's position and frame in the first frame (world; wxyz), as the
+        simulated task's handle frame has them: x the front's outward normal (toward the
+        camera), z the long direction of what stands out of the front near the handle (a
+        bar), or the world's vertical in the front's plane where nothing does (a knob, a
+        recessed pull).
+
+        The position is the handle pixel lifted by its depth (the nearest reading within
+        6 pixels), or with a mask the centroid of the part's pixels that stand out of the
+        front the most. ``band``: how far a point must stand out of the front (m).
+        """
+        if self.tracker is None or self.seq is None:
+            raise RuntimeError("RGBDStream.handle_pose before start")
+        pose, intr = self.seq.camera_pose, self.seq.intrinsics
+        src_n = self.tracker.src_n
+        n = np.nanmedian(src_n, 0) if np.isfinite(src_n).all(1).any() else np.array([0, 0, -1.0])
+        n = n / np.linalg.norm(n)
+        centre = self.tracker.src.mean(0)
+        if n @ centre > 0:  # the normal faces the camera
+            n = -n
+        pts = self._mask_pts
+        height = pts @ n - np.median(self.tracker.src @ n)
+        if self.handle_pixel is not None:
+            x, y = self.handle_pixel
+            depth = self.seq.depth_m(0)
+            r0, c0 = _nearest_reading(depth, y, x, 6)
+            h = backproject_pixels(depth, intr, np.array([r0]), np.array([c0]))[0]
+            h = h.astype(np.float64)
+        else:
+            top = height > max(0.6 * np.percentile(height, 99), band)
+            h = pts[top].mean(0) if top.any() else centre
+        near = (np.linalg.norm(pts - h, axis=1) < 0.12) & (height > band)
+        up_cam = pose[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        z = up_cam
+        if near.sum() >= 10:
+            q = pts[near] - pts[near].mean(0)
+            q = q - np.outer(q @ n, n)
+            z = np.linalg.svd(q, full_matrices=False)[2][0]
+            if z @ up_cam < 0:
+                z = -z
+        z = z - (z @ n) * n
+        if np.linalg.norm(z) < 1e-6:  # vertical front: any in-plane direction
+            z = np.cross(n, [1.0, 0.0, 0.0])
+        z = z / np.linalg.norm(z)
+        r_cam = np.stack([n, np.cross(z, n), z], 1)
+        r = pose[:3, :3] @ r_cam
+        return to_world(h, pose), _mat_to_quat(r)
 
     @property
     def registration_sigma(self) -> float:
