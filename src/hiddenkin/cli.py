@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "hiddenkin.commands.perception",
     "hiddenkin.commands.train",
     "hiddenkin.commands.own_object",
+    "hiddenkin.commands.deploy",
 )
 
 COMMANDS = {
@@ -64,6 +65,10 @@ COMMANDS = {
     "record": (
         "hiddenkin.commands.perception",
         "record simulated RGB-D sequences (scripted expert)",
+    ),
+    "replay": (
+        "hiddenkin.commands.deploy",
+        "rerun a recorded robot run (RUN/) and check its commands bit for bit",
     ),
 }
 

@@ -52,8 +52,10 @@ def test_stream_from_handle_pixel():
         (lambda c, d, t: (c, d[:-1], t), "depth must be (120, 160)"),
         (lambda c, d, t: (c, np.full(d.shape, np.nan, np.float32), t), "no reading anywhere"),
         (lambda c, d, t: (c, d, (500, 10)), "outside the 160 x 120 image"),
-        (lambda c, d, t: (c, np.where(np.arange(160) < 140, d, 0).astype(d.dtype), (155, 60)),
-         "no depth reading at or near the pixel"),
+        (
+            lambda c, d, t: (c, np.where(np.arange(160) < 140, d, 0).astype(d.dtype), (155, 60)),
+            "no depth reading at or near the pixel",
+        ),
         (lambda c, d, t: (c, d, np.zeros((120, 160), bool)), "the mask is empty"),
     ],
 )

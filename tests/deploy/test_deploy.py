@@ -1,0 +1,115 @@
+"""The deployment loop: no simulator imported, its state readable, replay bit for bit."""
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hiddenkin.cli import main
+
+
+def test_import_deploy_imports_no_mujoco():
+    code = (
+        "import sys, hiddenkin.deploy, hiddenkin.learning.policy, hiddenkin.learning.observation; "
+        "bad = [m for m in sys.modules if m == 'mujoco' or m.split('.')[:2] in "
+        "(['hiddenkin', 'sim'], ['hiddenkin', 'envs'], ['hiddenkin', 'eval'])]; "
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_commands_and_state(recorded_run):
+    cmds, states = recorded_run["commands"], recorded_run["states"]
+    for c in cmds:
+        assert c.position.shape == (3,) and c.quaternion.shape == (4,)
+        assert abs(np.linalg.norm(c.quaternion) - 1) < 1e-9 and c.gripper in (0.0, 1.0)
+        assert c.target().shape == (9,) and np.isfinite(c.target()).all()
+    for s in states:
+        assert np.isfinite(s.entropy) and s.estimate.type.shape == (1,)
+        assert s.flow.shape == s.points.shape == (256, 3) and s.part_mask.sum() == 128
+        assert np.abs(s.flow[~s.part_mask]).max() == 0 and np.abs(s.flow[s.part_mask]).max() > 0
+    assert {"segment", "fps", "belief", "flow", "policy"} <= set(states[0].ms)
+    assert {"icp", "fps", "belief", "flow", "policy", "total"} <= set(states[-1].ms)
+    # the hand heads for the handle: each target within the safety layer's 4 cm of the hand
+    first = recorded_run["first"]["proprio"]
+    assert np.linalg.norm(cmds[0].position - first[25:28]) <= 0.04 + 1e-12
+
+
+def test_replay_is_bit_exact_and_names_a_tampered_step(recorded_run, tmp_path, capsys):
+    from hiddenkin.deploy import replay
+
+    root = recorded_run["root"]
+    assert sorted(p.name for p in root.iterdir()) == ["config.json", "run.json", "steps"]
+    res = replay(root)
+    assert res.identical and res.steps == 8, res.line()
+    assert main(["replay", str(root)]) == 0
+    assert "identical" in capsys.readouterr().out
+    bad = tmp_path / "tampered"
+    shutil.copytree(root, bad)
+    f = bad / "steps" / "000003.npz"
+    with np.load(f) as z:
+        rec = {k: z[k] for k in z.files}
+    rec["action"] = rec["action"].copy()
+    rec["action"][0] = np.nextafter(rec["action"][0], np.inf)  # one ulp
+    np.savez(f, **rec)
+    res = replay(bad)
+    assert res.first_mismatch == 3 and "action" in res.detail
+    assert main(["replay", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert "step 3: the action differs" in err and len(err.strip().splitlines()) == 1
+
+
+def test_replay_refuses_another_checkpoint(recorded_run, tmp_path):
+    from hiddenkin.deploy import replay
+    from hiddenkin.learning.policy import shipped_policy_path
+
+    other = tmp_path / "other.pt"
+    other.write_bytes(shipped_policy_path().read_bytes() + b"\0")
+    with pytest.raises(ValueError, match="is not the recorded checkpoint"):
+        replay(recorded_run["root"], checkpoint=other)
+    with pytest.raises(ValueError, match="no config.json"):
+        replay(tmp_path)
+
+
+def _first(recorded_run, **change):
+    f = {**recorded_run["first"], **change}
+    return f["rgb"], f["depth"], f["pixel"], f["intr"], f["pose"], f["proprio"]
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda f: {"rgb": f["rgb"][:, :-1]}, "rgb must be (240, 320, 3)"),
+        (lambda f: {"depth": f["depth"][None]}, "depth must be (240, 320)"),
+        (lambda f: {"depth": np.full(f["depth"].shape, np.nan)}, "no reading anywhere"),
+        (lambda f: {"pixel": (400, 10)}, "handle pixel (400, 10) is outside the 320 x 240"),
+        (lambda f: {"depth": _hole(f), "pixel": f["pixel"]}, "no depth reading at or near"),
+        (lambda f: {"proprio": f["proprio"][:-1]}, "proprio must be the robot's 32 entries"),
+        (lambda f: {"pose": np.eye(3)}, "camera_pose must be a finite 4x4"),
+    ],
+)
+def test_bad_input_is_one_line(recorded_run, change, message):
+    from hiddenkin.deploy import Deployment
+
+    dep = Deployment()
+    args = _first(recorded_run, **change(recorded_run["first"]))
+    with pytest.raises(ValueError) as e:
+        dep.reset(*args)
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def _hole(f):
+    d = f["depth"].copy()
+    x, y = f["pixel"]
+    d[max(y - 10, 0) : y + 10, max(x - 10, 0) : x + 10] = 0
+    return d
+
+
+def test_act_before_reset():
+    from hiddenkin.deploy import Deployment
+
+    with pytest.raises(RuntimeError, match="before reset"):
+        Deployment().act(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2)), np.zeros(32))
