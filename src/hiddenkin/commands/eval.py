@@ -4,7 +4,9 @@
 split, kind and seed; one JSONL per run, resumed when rerun; ``table.md``, ``table.tex``,
 ``convergence.md`` and one PNG per run); ``eval manipulation`` runs
 :func:`hiddenkin.eval.manipulation.run_manipulation`. ``--tracker icp`` hands the
-estimation grid the RGB-D path of :mod:`hiddenkin.perception.live` as its track source.
+estimation grid the RGB-D path of :mod:`hiddenkin.perception.live` as its track source;
+``--sensor rgbd`` hands the manipulation grid :class:`RgbdStudent` (the real-robot loop,
+:class:`hiddenkin.deploy.Deployment`, on a simulated camera) and the same stream's tracks.
 """
 
 from __future__ import annotations
@@ -27,6 +29,61 @@ def icp_tracks(size: tuple[int, int], points: int, robot: str, sensor: str | Non
 
     camera = RecordConfig(width=size[0], height=size[1], robot=robot, sensor=sensor)
     return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
+
+
+class RgbdStudent:
+    """A student on a simulated RealSense-like camera through the real-robot loop (an
+    :class:`hiddenkin.eval.rgbd.RgbdAgent`): each episode a
+    :class:`hiddenkin.perception.live.SimulatedCamera` renders the scene with the depth
+    sensor model, the handle pixel a person would click starts a
+    :class:`hiddenkin.deploy.Deployment` (seeded by the episode), and every step's frame
+    and the robot's proprioception go through it; its commands, safety layer included,
+    drive the simulated arm."""
+
+    def __init__(self, checkpoint: str, sensor: str = "d455") -> None:
+        from dataclasses import replace
+
+        from hiddenkin.perception.live import RGBD_CAMERA, SimulatedCamera
+
+        self.checkpoint = checkpoint
+        self.camera = SimulatedCamera(replace(RGBD_CAMERA, sensor=sensor))
+        self.dep = None
+
+    @staticmethod
+    def _proprio(env):
+        p = env.proprioception()
+        return p[: len(p) - 3]  # the robot's own entries; the part's centre is perceived
+
+    def start(self, env, rng, seed: int):
+        from hiddenkin.deploy import DeployConfig, Deployment
+
+        rgb, raw, pixel, intr, pose = self.camera.start(env, rng)
+        self.dep = Deployment(self.checkpoint, DeployConfig(seed=int(seed)))
+        return self.dep.reset(rgb, raw, pixel, intr, pose, self._proprio(env)).target()
+
+    def act(self, env):
+        rgb, raw = self.camera.frame(env)
+        return self.dep.act(rgb, raw, self._proprio(env)).target()
+
+    def readout(self) -> dict:
+        s = self.dep.state
+        return {"estimate": s.estimate, "entropy": s.entropy, "ms": s.ms}
+
+    def close(self) -> None:
+        self.camera.close()
+
+
+def rgbd_tracks(points: int = 500, sensor: str = "d455"):
+    """The ``flow-following@rgbd`` row's tracks: :class:`hiddenkin.perception.live.
+    StreamTracks` on the closed loop's camera, ``points`` tracked points."""
+    from dataclasses import replace
+
+    from hiddenkin.perception.live import RGBD_CAMERA, StreamTracks
+    from hiddenkin.perception.stream import StreamConfig
+    from hiddenkin.perception.track import TrackConfig
+
+    stream = StreamConfig(track=TrackConfig(points=points))
+    return StreamTracks(replace(RGBD_CAMERA, sensor=sensor), stream)
 
 
 def _backend(args: argparse.Namespace):
@@ -131,7 +188,17 @@ def _manipulation(args: argparse.Namespace) -> int:
     backend = _backend(args)
     ck = _assignments(args.checkpoint, "--checkpoint", "PATH")
     priors = _assignments(args.prior, "--prior", "PRIOR")
-    rows = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = args.methods or (_RGBD_DEFAULT if args.sensor == "rgbd" else _METHODS_DEFAULT)
+    rows = [m.strip() for m in methods.split(",") if m.strip()]
+    rgbd = None
+    if args.sensor == "rgbd":
+        from hiddenkin.eval.manipulation import RgbdSources
+
+        rows = [r if r.endswith("@rgbd") else f"{r}@rgbd" for r in rows]
+        rgbd = RgbdSources(
+            functools.partial(RgbdStudent, sensor=args.depth_sensor),
+            functools.partial(rgbd_tracks, args.icp_points, args.depth_sensor),
+        )
     split = args.split or ("own" if args.objects_file else _MANIP_DEFAULT)
     splits = [s.strip() for s in split.split(",") if s.strip()]
     run_manipulation(
@@ -153,10 +220,13 @@ def _manipulation(args: argparse.Namespace) -> int:
         priors=priors,
         objects_file=args.objects_file,
         backend=backend,
+        rgbd=rgbd,
     )
     return 0
 
 
+_METHODS_DEFAULT = "expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours"
+_RGBD_DEFAULT = "flow-following,ours"
 _MANIP_DEFAULT = "train_door,val_door,train_drawer,val_drawer,riddle"
 
 
@@ -226,8 +296,9 @@ def register(subparsers) -> None:
     m = sub.add_parser("manipulation", help="manipulation success (paper Table: success rate)")
     m.add_argument(
         "--methods",
-        default="expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours",
-        help="comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
+        default=None,
+        help=f"(default {_METHODS_DEFAULT}; with --sensor rgbd: {_RGBD_DEFAULT}) "
+        "comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
         "nap-wo-post, obs-flow, latent, ours, or any training recipe (hiddenkin recipes: "
         "ours-ppo-dh, ours-pull, ...; a learned row runs its recipe's committed checkpoints, "
         "one per seed); ROW@true-joint, ROW@zero-flow and ROW@still-pulls evaluate a "
@@ -273,6 +344,29 @@ def register(subparsers) -> None:
         "(repeatable): uniform, geometric, learned, or oracle, a diagnostic whose every "
         "particle is the true joint (e.g. --methods ours,ours@true-joint --checkpoint "
         "ours@true-joint=shipped --prior ours@true-joint=oracle)",
+    )
+    m.add_argument(
+        "--sensor",
+        choices=("sim", "rgbd"),
+        default="sim",
+        help="what the methods see: the simulator's clouds and tracks (default), or RGB-D in "
+        "the loop: every row as ROW@rgbd (flow-following, ours, a recipe such as "
+        "ours-sim2real), the cloud and the tracks from a camera's rendered depth through "
+        "the real-robot loop (docs/deploy.md)",
+    )
+    m.add_argument(
+        "--depth-sensor",
+        dest="depth_sensor",
+        default="d455",
+        metavar="PRESET",
+        help="--sensor rgbd: the camera's depth errors (d455, none; default d455)",
+    )
+    m.add_argument(
+        "--icp-points",
+        dest="icp_points",
+        type=int_range(3, 100_000),
+        default=500,
+        help="--sensor rgbd: the part's points registered to every frame (default 500)",
     )
     m.add_argument("--out", default="runs/manip", help="output folder")
     m.add_argument(

@@ -18,7 +18,9 @@ Tracks (``HarnessConfig.tracker``): ``"sim"``, the environment's simulated point
 every step (``hiddenkin eval estimation --tracker icp`` gives the RGB-D path of
 :mod:`hiddenkin.perception.live`: rendered depth, registration to the first frame). Such
 runs go to their own JSONL (``..._icp.jsonl``), their records carry ``tracker`` and the
-table shows them as their own rows (:func:`row_name`).
+table shows them as their own rows (:func:`row_name`). A source with a ``cloud()``
+(:class:`hiddenkin.perception.live.StreamTracks`) also gives the first cloud, and one
+with ``ms`` (its per-frame stage times) has them recorded as ``per_step["ms"]``.
 
 Episode record (JSON keys): ``object``, ``index``, ``split``, ``kind``, ``seed``,
 ``method``, ``true`` (``type`` name, ``axis``, ``pivot``), ``estimate`` (``type``,
@@ -348,6 +350,9 @@ def estimation_episode(
     obs = _first_cloud(env, obs)
     if tracks is not None:
         obs = _with_tracks(obs, tracks, tracks.start(env, np.random.default_rng([ep_seed, 2])))
+        cloud = tracks.cloud() if callable(getattr(tracks, "cloud", None)) else None
+        if cloud is not None:  # a source that sees the scene: its cloud, not the ray casts
+            obs = {**obs, "pointcloud": cloud[0], "pointcloud_mask": cloud[1]}
     info_q = float(info["q"])
     jw = env.scene.joint_world()
     jt, ja, jp = int(jw.type), np.asarray(jw.axis, float), np.asarray(jw.pivot, float)
@@ -393,6 +398,9 @@ def estimation_episode(
         per["entropy"] = None
     if jt != int(JointType.REVOLUTE):
         per["pivot_err_cm"] = None
+    stage_ms = getattr(tracks, "ms", None)  # a stream's per-frame stage times
+    if stage_ms:
+        per["ms"] = [{k: round(float(v), 3) for k, v in d.items()} for d in stage_ms]
     return {
         "object": env.scene.obj.name,
         "index": index,

@@ -37,6 +37,7 @@ from hiddenkin.eval.rows import (
     harness_method,
     is_learned,
     recipe_of,
+    sensor,
 )
 from hiddenkin.eval.workers import Progress, run_jobs
 
@@ -50,6 +51,7 @@ __all__ = [
     "run_learned",
     "run_manipulation",
     "run_scripted",
+    "RgbdSources",
 ]
 
 MANIP_SPLITS = ("train_door", "val_door", "train_drawer", "val_drawer", "riddle")
@@ -236,8 +238,12 @@ def _learned_record(
 
 def _manip_job(job: tuple) -> str:
     """One (row, split, kind, seed) of the grid (a worker process's job)."""
-    row, split, kind, seed, limit, out, robot, steps, ckpt, prior, *own = job
-    objects = own_objects(own[0], kind) if own and own[0] else None
+    row, split, kind, seed, limit, out, robot, steps, ckpt, prior, *rest = job
+    own = rest[0] if rest else None
+    rgbd = rest[1] if len(rest) > 1 else None
+    objects = own_objects(own, kind) if own else None
+    if sensor(row) == "rgbd":
+        return str(_rgbd_job(row, split, kind, seed, limit, out, robot, steps, ckpt, objects, rgbd))
     if not is_learned(row):
         if objects is not None:
             from hiddenkin.eval.harness import run_estimation
@@ -274,6 +280,44 @@ def _manip_job(job: tuple) -> str:
             objects=objects,
         )
     )
+
+
+def _rgbd_job(row, split, kind, seed, limit, out, robot, steps, ckpt, objects, rgbd) -> Path:
+    """A ``ROW@rgbd`` run: a learned row through :func:`hiddenkin.eval.rgbd.run_rgbd`,
+    ``flow-following@rgbd`` through the estimation harness with the RGB-D stream's tracks
+    (``rgbd``: the command's :class:`RgbdSources`)."""
+    if rgbd is None:
+        raise ValueError(f"{row}: the RGB-D rows need the camera (hiddenkin eval manipulation)")
+    if is_learned(row):
+        from hiddenkin.eval.rgbd import run_rgbd
+
+        return run_rgbd(
+            row, ckpt, split, kind, seed, limit, out, robot, steps, rgbd.agent, objects=objects
+        )
+    from hiddenkin.eval.harness import run_estimation, split_objects
+
+    return run_estimation(
+        harness_method(row),
+        split,
+        kind,
+        seed,
+        out_dir=Path(out) / "episodes" / row,
+        robot=robot,
+        steps=steps,
+        objects=objects if objects is not None else split_objects(split, kind, limit),
+        tracker="icp",
+        track_source=rgbd.tracks,
+        row=row,
+    )
+
+
+class RgbdSources:
+    """What the ``@rgbd`` rows need from above ``eval`` (picklable factories, made by the
+    command): ``agent(checkpoint)``, an :class:`hiddenkin.eval.rgbd.RgbdAgent`;
+    ``tracks()``, a ``TrackSource`` of the same stream for ``flow-following@rgbd``."""
+
+    def __init__(self, agent, tracks) -> None:
+        self.agent, self.tracks = agent, tracks
 
 
 OWN_SPLIT = "own"
@@ -342,7 +386,8 @@ def _manip_files(job: tuple) -> list[str]:
 
     row, split, kind, seed = job[:4]
     name = row if is_learned(row) else harness_method(row)
-    return [jsonl_path(Path("episodes") / row, name, split, kind, seed).as_posix()]
+    tracker = "icp" if sensor(row) and not is_learned(row) else "sim"
+    return [jsonl_path(Path("episodes") / row, name, split, kind, seed, tracker).as_posix()]
 
 
 def _distilled(row: str) -> bool:
@@ -361,7 +406,7 @@ def _committed(row: str, given: dict[str, str], seeds: int, robot: str) -> str:
     from hiddenkin.learning.recipes import committed
 
     base = row.partition("@")[0]
-    if diagnostic(row) and base in given:
+    if (diagnostic(row) or sensor(row)) and base in given:
         return given[base]
     recipe = recipe_of(row)
     have = committed(recipe) if recipe and robot == "franka" else {}
@@ -375,7 +420,8 @@ def _committed(row: str, given: dict[str, str], seeds: int, robot: str) -> str:
     raise ValueError(
         f"{row!r}: recipe {recipe} has committed Franka checkpoints for seeds {got}, not for "
         f"all of 0..{seeds - 1}; train them (hiddenkin train --recipe {recipe} --seed N --out "
-        f"DIR) and pass --checkpoint {row}=PATH[,PATH...], or use --train DIR"
+        f"DIR) and pass --checkpoint {row}=PATH[,PATH...]"
+        + ("" if sensor(row) else ", or use --train DIR")
     )
 
 
@@ -427,6 +473,7 @@ def run_manipulation(
     priors: dict[str, str] | None = None,
     objects_file: str | None = None,
     backend: Any = None,
+    rgbd: RgbdSources | None = None,
 ) -> dict:
     """Run the manipulation grid (resumable), then write its tables and plot.
 
@@ -445,14 +492,20 @@ def run_manipulation(
     ``backend`` (a :class:`hiddenkin.eval.ray_backend.RayBackend`) runs the evaluation's
     runs as Ray tasks, ``workers`` at a time (the trainings stay local); the records are
     the same.
+
+    ``rgbd`` (:class:`RgbdSources`) runs the ``ROW@rgbd`` rows (:mod:`hiddenkin.eval.rgbd`);
+    their step costs per stage are printed after the table (``rgbd_stages.md``).
     """
     from hiddenkin.eval.manipulation_tables import write_outputs
 
     checkpoints = dict(checkpoints or {})
     for r in rows:
         check_row(r)
-        if "@" in r and r not in checkpoints and not (diagnostic(r) and recipe_of(r)):
+        named = (diagnostic(r) or sensor(r)) and recipe_of(r)
+        if "@" in r and is_learned(r) and r not in checkpoints and not named:
             raise ValueError(f"--checkpoint {r}=PATH is needed for the variant row {r!r}")
+        if sensor(r) == "rgbd" and rgbd is None:
+            raise ValueError(f"{r}: the RGB-D rows need the camera (hiddenkin eval manipulation)")
     if seeds < 1:
         raise ValueError(f"--seeds must be >= 1, got {seeds}")
     priors = dict(priors or {})
@@ -493,7 +546,7 @@ def run_manipulation(
     def job(r: str, s: str, k: str, seed: int) -> tuple:
         ckpt = per_seed[r][seed] if r in per_seed else None
         own = str(objects_file) if s == OWN_SPLIT else None
-        return (r, s, k, seed, limit, out, robot, steps, ckpt, priors.get(r), own)
+        return (r, s, k, seed, limit, out, robot, steps, ckpt, priors.get(r), own, rgbd)
 
     jobs = [job(r, s, k, seed) for seed in range(seeds) for s, k in parts for r in rows]
     progress = Progress("manip", len(jobs), stream)
@@ -514,10 +567,18 @@ def run_manipulation(
     own = own_table(out)
     if own is not None:
         files["own_objects_md"] = str(Path(out) / "own_objects.md")
+    from hiddenkin.eval.rgbd import stage_summary
+
+    stages = stage_summary(out)
+    if stages is not None:
+        (Path(out) / "rgbd_stages.md").write_text(stages)
+        files["rgbd_stages_md"] = str(Path(out) / "rgbd_stages.md")
     wall = progress.elapsed
     print(Path(files["table_md"]).read_text(), file=progress.stream)
     if own is not None:
         print(own, file=progress.stream)
+    if stages is not None:
+        print(stages, file=progress.stream)
     progress.say(f"{', '.join(files.values())}; wall {wall:.1f} s")
     if train_dir is not None:
         progress.say(

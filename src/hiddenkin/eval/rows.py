@@ -13,7 +13,10 @@
   true joint, with the policy's belief inputs zeroed, or with a belief that also reads
   the hand's failed pulls (``BeliefSettings.still_pulls``);
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
-  student fine-tuned with the ``dq`` reward), from ``--checkpoint METHOD@NAME=...``.
+  student fine-tuned with the ``dq`` reward), from ``--checkpoint METHOD@NAME=...``;
+- ``ROW@rgbd`` (:data:`SENSORS`), a learned row, a recipe or ``flow-following`` on
+  RGB-D in the loop (:mod:`hiddenkin.eval.rgbd`): the cloud and the tracks from a
+  camera's rendered depth (``hiddenkin eval manipulation --sensor rgbd``).
 
 A row's episode records carry its name as ``method`` (``flow-following``,
 ``ours@ppo-dq``) and are kept in ``OUT/episodes/ROW/``; the non-learned rows run an
@@ -31,10 +34,12 @@ __all__ = [
     "ROWS",
     "SCRIPTED",
     "DIAGNOSTICS",
+    "SENSORS",
     "base_method",
     "check_row",
     "diagnostic",
     "recipe_of",
+    "sensor",
     "harness_method",
     "is_learned",
     "label",
@@ -73,6 +78,16 @@ DIAGNOSTICS = {
 """The diagnostics a learned row can be evaluated under, ``ROW@NAME``."""
 
 
+SENSORS = {
+    "rgbd": "the cloud and the tracks from a camera's rendered RGB-D frames (the part "
+    "segmented from the handle pixel, ICP), through the real-robot loop",
+}
+"""The sensors a row can be evaluated on besides the simulator's, ``ROW@NAME``."""
+
+SENSOR_ROWS = ("flow-following",)
+"""The non-learned rows with a ``@rgbd`` variant."""
+
+
 def _recipes() -> tuple[str, ...]:
     from hiddenkin.learning.recipes import recipe_names
 
@@ -92,6 +107,12 @@ def diagnostic(row: str) -> str | None:
     return variant if variant in DIAGNOSTICS else None
 
 
+def sensor(row: str) -> str | None:
+    """The sensor a row runs on (:data:`SENSORS`), or ``None`` (the simulator's)."""
+    variant = row.partition("@")[2]
+    return variant if variant in SENSORS else None
+
+
 def check_row(row: str) -> None:
     """Raise ``ValueError`` unless ``row`` is a row of the table, a recipe, or a learned
     row's (or recipe's) variant (``BASE@NAME``, ``NAME`` of letters, digits, ``-``,
@@ -103,6 +124,13 @@ def check_row(row: str) -> None:
             f"({', '.join(r for r in _recipes() if r not in ROWS)})"
         )
     learned = base in LEARNED or base in _recipes()
+    if at and variant in SENSORS and base in SENSOR_ROWS:
+        return
+    if at and variant in SENSORS and not learned:
+        raise ValueError(
+            f"{row!r}: {base} has no @{variant} row; on {variant} run "
+            f"{', '.join(SENSOR_ROWS)}, a learned row or a recipe"
+        )
     if at and (not learned or not re.fullmatch(r"[A-Za-z0-9._-]+", variant)):
         raise ValueError(
             f"bad row {row!r}: a variant is LEARNED@NAME (NAME of letters, digits, '-', '_', "
@@ -130,6 +158,8 @@ def is_learned(row: str) -> bool:
 
 def harness_method(row: str) -> str:
     """The estimation-harness method a non-learned row runs (``flow-following``: ``ours``)."""
+    if sensor(row) and row.partition("@")[0] in SENSOR_ROWS:
+        row = row.partition("@")[0]
     if row not in SCRIPTED:
         raise ValueError(f"{row!r} is not a non-learned row ({', '.join(SCRIPTED)})")
     return SCRIPTED[row]
