@@ -113,3 +113,19 @@ def test_act_before_reset():
 
     with pytest.raises(RuntimeError, match="before reset"):
         Deployment().act(np.zeros((2, 2, 3), np.uint8), np.zeros((2, 2)), np.zeros(32))
+
+
+def test_bag_recording_needs_rosbags(tmp_path):
+    from hiddenkin.deploy import RunRecorder
+
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        with pytest.raises(ValueError, match="pip install rosbags"):
+            RunRecorder(tmp_path / "run", bag=True)
+    else:
+        RunRecorder(tmp_path / "run", bag=True)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("")
+    with pytest.raises(ValueError, match="is not empty"):
+        RunRecorder(tmp_path / "full")

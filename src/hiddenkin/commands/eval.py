@@ -37,16 +37,25 @@ class RgbdStudent:
     :class:`hiddenkin.perception.live.SimulatedCamera` renders the scene with the depth
     sensor model, the handle pixel a person would click starts a
     :class:`hiddenkin.deploy.Deployment` (seeded by the episode), and every step's frame
-    and the robot's proprioception go through it; its commands, safety layer included,
-    drive the simulated arm."""
+    and the robot's proprioception go through it; its commands drive the simulated arm.
+    The safety layer runs at the policy's own limits, without smoothing
+    (:meth:`hiddenkin.deploy.SafetyConfig.policy_box`): the row measures what the sensing
+    changes, not what tighter limits would."""
 
     def __init__(self, checkpoint: str, sensor: str = "d455") -> None:
+        import json
         from dataclasses import replace
 
+        from hiddenkin.deploy import SafetyConfig
+        from hiddenkin.learning.checkpoint import POLICY_FORMAT, load_checkpoint
+        from hiddenkin.learning.config import config_from_dict
         from hiddenkin.perception.live import RGBD_CAMERA, SimulatedCamera
 
         self.checkpoint = checkpoint
         self.camera = SimulatedCamera(replace(RGBD_CAMERA, sensor=sensor))
+        ck = load_checkpoint(checkpoint, POLICY_FORMAT)
+        box = config_from_dict(json.loads(ck["config"]), stored=True).actions
+        self.safety = SafetyConfig.policy_box(box.max_translation, box.max_rotation)
         self.dep = None
 
     @staticmethod
@@ -58,7 +67,7 @@ class RgbdStudent:
         from hiddenkin.deploy import DeployConfig, Deployment
 
         rgb, raw, pixel, intr, pose = self.camera.start(env, rng)
-        self.dep = Deployment(self.checkpoint, DeployConfig(seed=int(seed)))
+        self.dep = Deployment(self.checkpoint, DeployConfig(safety=self.safety, seed=int(seed)))
         return self.dep.reset(rgb, raw, pixel, intr, pose, self._proprio(env)).target()
 
     def act(self, env):

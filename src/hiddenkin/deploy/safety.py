@@ -64,6 +64,13 @@ class SafetyConfig:
                 )
             object.__setattr__(self, "workspace", tuple(tuple(float(v) for v in r) for r in box))
 
+    @classmethod
+    def policy_box(cls, max_translation: float, max_rotation: float) -> SafetyConfig:
+        """Limits that never bind on a policy whose box allows ``max_translation`` and
+        ``max_rotation`` per axis (``DeltaActionConfig``): the box's diagonals, no
+        smoothing. What the simulated evaluation runs with (the policy's own limits)."""
+        return cls(max_translation * 3**0.5, max_rotation * 3**0.5, 0.0)
+
     def to_json(self) -> dict:
         return {
             "max_translation": self.max_translation,
