@@ -2,8 +2,9 @@
 
 The shipped student opens a validation door and a validation drawer on the Franka
 through :class:`hiddenkin.deploy.Deployment`, fed a simulated RealSense-like camera
-(:data:`hiddenkin.perception.live.RGBD_CAMERA`: 320 x 240, the D455's depth errors); the
-frames and the proprioception of every step are kept in memory. They are then run through
+(:data:`hiddenkin.perception.live.RGBD_CAMERA`: 320 x 240, the D455's depth errors; the
+tracking camera and the environment's three configured ones for the cloud); the frames and
+the proprioception of every step are kept in memory. They are then run through
 a fresh deployment with the same seed (the commands are the same: the loop is
 deterministic), and each step is timed there, so that no rendering or physics is in the
 figures. Reported per object and over both: the segmentation (once, at the first frame)
@@ -45,18 +46,20 @@ def record_frames(kind: str, steps: int) -> tuple[dict, list, int]:
     seed = episode_seed(objs[0].name, 0)
     env.reset(seed=seed, options={"object_index": 0})
     cam = SimulatedCamera()
-    rgb, raw, pixel, intr, pose = cam.start(env, np.random.default_rng([seed, 2]))
+    rgb, raw, pixel, intr, pose, views = cam.start(env, np.random.default_rng([seed, 2]))
     first = {"rgb": rgb, "depth": raw, "target": pixel, "intr": intr, "pose": pose}
+    first["views"] = views
     first["proprio"] = _proprio(env)
     dep = Deployment(config=DeployConfig(seed=0))
-    cmd = dep.reset(rgb, raw, pixel, intr, pose, first["proprio"])
+    cmd = dep.reset(rgb, raw, pixel, intr, pose, first["proprio"], views=views)
     frames, q = [], 0.0
     for _ in range(steps):
         _, _, _, _, info = env.step(cmd.target())
         if info["fault"]:
             break
         q = float(info["q"])
-        frame = (*cam.frame(env), _proprio(env))
+        rgb, raw, vf = cam.frame(env)
+        frame = (rgb, raw, _proprio(env), vf)
         frames.append(frame)
         cmd = dep.act(*frame)
     cam.close()
@@ -69,13 +72,15 @@ def time_steps(first: dict, frames: list) -> dict:
     dep = Deployment(config=DeployConfig(seed=0))
     f = first
     t0 = time.perf_counter()
-    dep.reset(f["rgb"], f["depth"], f["target"], f["intr"], f["pose"], f["proprio"])
+    dep.reset(
+        f["rgb"], f["depth"], f["target"], f["intr"], f["pose"], f["proprio"], views=f["views"]
+    )
     reset_ms = 1000 * (time.perf_counter() - t0)
     segment_ms = dep.state.ms["segment"]
     rows: list[dict] = []
-    for rgb, depth, prop in frames:
+    for rgb, depth, prop, views in frames:
         t, c = time.perf_counter(), time.process_time()
-        dep.act(rgb, depth, prop)
+        dep.act(rgb, depth, prop, views)
         ms = dict(dep.state.ms)
         ms["act"] = 1000 * (time.perf_counter() - t)
         ms["cpu"] = 1000 * (time.process_time() - c)

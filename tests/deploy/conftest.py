@@ -7,7 +7,8 @@ import pytest
 @pytest.fixture(scope="session")
 def recorded_run(tmp_path_factory):
     """A deployment of the shipped student on a Franka before a validation door, 8 steps
-    of rendered RGB-D (D455 errors), recorded to a run folder; with the first frame."""
+    of rendered RGB-D (D455 errors; the recording camera and the environment's three
+    configured ones), recorded to a run folder; with the first frame."""
     from hiddenkin.deploy import Deployment, RunRecorder
     from hiddenkin.eval.harness import HarnessConfig, _make_env, episode_seed, split_objects
     from hiddenkin.perception.live import SimulatedCamera
@@ -17,7 +18,7 @@ def recorded_run(tmp_path_factory):
     seed = episode_seed(objs[0].name, 0)
     env.reset(seed=seed, options={"object_index": 0})
     cam = SimulatedCamera()
-    rgb, raw, pixel, intr, pose = cam.start(env, np.random.default_rng([seed, 2]))
+    rgb, raw, pixel, intr, pose, views = cam.start(env, np.random.default_rng([seed, 2]))
     root = tmp_path_factory.mktemp("deploy") / "run"
     dep = Deployment(recorder=RunRecorder(root))
 
@@ -25,13 +26,14 @@ def recorded_run(tmp_path_factory):
         p = env.proprioception()
         return p[: len(p) - 3]  # the robot's own entries; the part centre is perceived
 
-    first = {"rgb": rgb, "depth": raw, "pixel": pixel, "intr": intr, "pose": pose}
+    first = {"rgb": rgb, "depth": raw, "pixel": pixel, "intr": intr, "pose": pose, "views": views}
     first["proprio"] = proprio()
-    cmds = [dep.reset(rgb, raw, pixel, intr, pose, first["proprio"])]
+    cmds = [dep.reset(rgb, raw, pixel, intr, pose, first["proprio"], views=views)]
     states = [dep.state]
     for _ in range(7):
         env.step(cmds[-1].target())
-        cmds.append(dep.act(*cam.frame(env), proprio()))
+        rgb, raw, vf = cam.frame(env)
+        cmds.append(dep.act(rgb, raw, proprio(), vf))
         states.append(dep.state)
     dep.close()
     cam.close()

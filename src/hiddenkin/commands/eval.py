@@ -66,13 +66,14 @@ class RgbdStudent:
     def start(self, env, rng, seed: int):
         from hiddenkin.deploy import DeployConfig, Deployment
 
-        rgb, raw, pixel, intr, pose = self.camera.start(env, rng)
+        rgb, raw, pixel, intr, pose, views = self.camera.start(env, rng)
         self.dep = Deployment(self.checkpoint, DeployConfig(safety=self.safety, seed=int(seed)))
-        return self.dep.reset(rgb, raw, pixel, intr, pose, self._proprio(env)).target()
+        cmd = self.dep.reset(rgb, raw, pixel, intr, pose, self._proprio(env), views=views)
+        return cmd.target()
 
     def act(self, env):
-        rgb, raw = self.camera.frame(env)
-        return self.dep.act(rgb, raw, self._proprio(env)).target()
+        rgb, raw, views = self.camera.frame(env)
+        return self.dep.act(rgb, raw, self._proprio(env), views).target()
 
     def readout(self) -> dict:
         s = self.dep.state

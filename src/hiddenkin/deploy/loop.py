@@ -216,6 +216,7 @@ class Deployment:
         camera_pose: np.ndarray,
         proprio: np.ndarray,
         handle_quat: np.ndarray | None = None,
+        views=(),
     ) -> Command:
         """Start a run on the first frame; returns the first command.
 
@@ -229,6 +230,9 @@ class Deployment:
             proprio: the robot's ``2 J + 10`` entries (module docstring).
             handle_quat: ``(4,)`` the handle frame (wxyz: x the front's outward normal, z
                 a bar's long direction), when known; default: estimated from the part.
+            views: more cameras for the student's cloud, ``(rgb, depth, intrinsics,
+                camera_pose)`` each (:class:`~hiddenkin.perception.stream.RGBDStream`);
+                :meth:`act` then takes their ``(rgb, depth)`` in the same order.
         """
         from hiddenkin.learning.observation import ObservationAssembler
         from hiddenkin.priors import PartObservation
@@ -242,13 +246,14 @@ class Deployment:
                 raise ValueError(f"handle_quat must be a nonzero finite (4,) wxyz, got {hq}")
             handle_quat = hq / np.linalg.norm(hq)
         self.stream = RGBDStream(self.config.stream)
-        frame = self.stream.start(rgb, depth, target, intrinsics, camera_pose)
+        views = [tuple(v) for v in views]
+        frame = self.stream.start(rgb, depth, target, intrinsics, camera_pose, views)
         hp, hq = self.stream.handle_pose()
         if handle_quat is not None:
             hq = handle_quat
         self.handle = (hp, hq)
         if self.recorder is not None:
-            self.recorder.start(self, target, intrinsics, camera_pose, handle_quat)
+            self.recorder.start(self, target, intrinsics, camera_pose, handle_quat, views)
         t0 = time.perf_counter()
         raw = self._raw(frame, prop)
         gen = torch.Generator().manual_seed(seed)
@@ -267,22 +272,24 @@ class Deployment:
         self.safety.reset()
         self._t = 0
         ms = {**frame.ms, "belief": 1000 * (time.perf_counter() - t0)}
-        return self._advance(raw, frame, prop, ms, rgb, depth)
+        return self._advance(raw, frame, prop, ms, rgb, depth, [v[:2] for v in views])
 
-    def act(self, rgb: np.ndarray, depth: np.ndarray, proprio: np.ndarray) -> Command:
-        """One control step on the next frame; returns its command."""
+    def act(self, rgb: np.ndarray, depth: np.ndarray, proprio: np.ndarray, views=()) -> Command:
+        """One control step on the next frame (``views``: the other cameras' ``(rgb,
+        depth)``, as at :meth:`reset`); returns its command."""
         if self.stream is None or self._asm is None:
             raise RuntimeError("Deployment.act before reset")
         asm = self._asm
         prop = _check_proprio(proprio, asm.layout.robot_size)
-        frame = self.stream.step(rgb, depth)
+        views = [tuple(v) for v in views]
+        frame = self.stream.step(rgb, depth, views)
         self._t = frame.t
         raw = self._raw(frame, prop)
         asm.remember_motion(self._prev_raw, raw, self._prev_target)
         t0 = time.perf_counter()
         self._update_belief(raw)
         ms = {**frame.ms, "belief": 1000 * (time.perf_counter() - t0)}
-        return self._advance(raw, frame, prop, ms, rgb, depth)
+        return self._advance(raw, frame, prop, ms, rgb, depth, views)
 
     # -- the pieces ------------------------------------------------------------------
     def _raw(self, frame: StreamFrame, prop: np.ndarray) -> dict[str, np.ndarray]:
@@ -325,7 +332,7 @@ class Deployment:
                 self.belief.config = replace(self.belief.config, shared_sigma=sigma)
             self.belief.update(torch.as_tensor(raw["tracks"].astype(np.float64)))
 
-    def _advance(self, raw, frame: StreamFrame, prop, ms, rgb, depth) -> Command:
+    def _advance(self, raw, frame: StreamFrame, prop, ms, rgb, depth, views) -> Command:
         """The student's observation of the frame, its action and the safe command."""
         from tensordict import TensorDict
 
@@ -385,7 +392,7 @@ class Deployment:
             ms=ms,
         )
         if self.recorder is not None:
-            self.recorder.step(self._t, rgb, depth, prop, cmd, self.state)
+            self.recorder.step(self._t, rgb, depth, prop, cmd, self.state, views)
         return cmd
 
     def close(self) -> None:

@@ -5,10 +5,11 @@ A run folder ``RUN/`` holds::
 
     config.json        the deployment's settings, the checkpoint's path and SHA-256, the
                        intrinsics, the camera pose, the handle pixel (or mask.npz), the
-                       handle frame when the caller gave it, torch's thread count
+                       handle frame when the caller gave it, torch's thread count, the
+                       other views' intrinsics and poses
     mask.npz           the part mask of the first frame, when one was given
-    steps/000000.npz   per step: rgb, depth (as given), proprio, the policy's action,
-                       the command (position, quaternion, fingers), clipped
+    steps/000000.npz   per step: rgb, depth (as given), the other views' frames, proprio,
+                       the policy's action, the command (position, quaternion, fingers)
     run.json           written at close: the step count
     run.bag            optionally, the frames as a ROS 1 bag (``rosbags``)
 
@@ -117,7 +118,7 @@ class RunRecorder:
         self.steps = 0
         self._intr: Intrinsics | None = None
 
-    def start(self, dep, target, intrinsics: Intrinsics, camera_pose, handle_quat) -> None:
+    def start(self, dep, target, intrinsics: Intrinsics, camera_pose, handle_quat, views=()):
         """Write ``config.json`` (and ``mask.npy``) at the deployment's reset."""
         import torch
 
@@ -144,13 +145,21 @@ class RunRecorder:
                 "target": tgt,
                 "handle_quat": None if handle_quat is None else [float(v) for v in handle_quat],
                 "torch_threads": torch.get_num_threads(),
+                "views": [
+                    {"intrinsics": v[2].to_json(), "camera_pose": np.asarray(v[3]).tolist()}
+                    for v in views
+                ],
             },
         )
 
-    def step(self, t: int, rgb, depth, proprio, cmd, state) -> None:
-        """Write step ``t``: the frame, the proprioception and the command."""
+    def step(self, t: int, rgb, depth, proprio, cmd, state, views=()) -> None:
+        """Write step ``t``: the frames, the proprioception and the command."""
+        extra = {}
+        for i, (vr, vd) in enumerate(views):
+            extra[f"view{i}_rgb"], extra[f"view{i}_depth"] = np.asarray(vr), np.asarray(vd)
         _atomic_npz(
             self.root / "steps" / f"{t:06d}.npz",
+            **extra,
             rgb=np.asarray(rgb),
             depth=np.asarray(depth),
             proprio=np.asarray(proprio, np.float64),
@@ -280,10 +289,16 @@ def replay(run: str | Path, checkpoint: str | Path | None = None) -> ReplayResul
         target = np.asarray(t["pixel"], dtype=np.float64)
     hq = cfg.get("handle_quat")
     dep = Deployment(ck, config_from_json(cfg["deploy"]))
+    view_cfg = cfg.get("views", [])
     for i, f in enumerate(files):
         with np.load(f) as z:
             rec = {k: z[k] for k in z.files}
+        frames = [(rec[f"view{j}_rgb"], rec[f"view{j}_depth"]) for j in range(len(view_cfg))]
         if i == 0:
+            views = [
+                (*fr, Intrinsics(**v["intrinsics"]), np.asarray(v["camera_pose"]))
+                for fr, v in zip(frames, view_cfg, strict=True)
+            ]
             cmd = dep.reset(
                 rec["rgb"],
                 rec["depth"],
@@ -292,9 +307,10 @@ def replay(run: str | Path, checkpoint: str | Path | None = None) -> ReplayResul
                 np.asarray(cfg["camera_pose"]),
                 rec["proprio"],
                 None if hq is None else np.asarray(hq),
+                views,
             )
         else:
-            cmd = dep.act(rec["rgb"], rec["depth"], rec["proprio"])
+            cmd = dep.act(rec["rgb"], rec["depth"], rec["proprio"], frames)
         got = {
             "action": cmd.action,
             "position": cmd.position,

@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hiddenkin.perception.record import Camera, RecordConfig, believed_pose, place_camera
+from hiddenkin.perception.record import (
+    Camera,
+    RecordConfig,
+    _look_at_pose,
+    believed_pose,
+    place_camera,
+)
 from hiddenkin.perception.record import target_mask as render_mask
 from hiddenkin.perception.sequence import RGBDSequence, SequenceError
 from hiddenkin.perception.track import PartTracker, TrackConfig
@@ -137,17 +143,23 @@ class SimulatedCamera:
     place_camera`: placement, depth sensor model, depth noise) in front of the
     environment's object and gives the first frame, the pixel a person would click (the
     true handle centre projected into the image), the intrinsics and the pose the
-    calibration believes; :meth:`frame` renders the current state.
+    calibration believes, and the same of the environment's configured cameras (the
+    views the students' clouds are cast from); :meth:`frame` renders the current state.
     """
 
-    def __init__(self, camera: RecordConfig | None = None) -> None:
+    def __init__(self, camera: RecordConfig | None = None, views: bool = True) -> None:
         self.config = camera or RGBD_CAMERA
+        self.use_views = bool(views)
         self.camera: Camera | None = None
+        self.views: list[Camera] = []
         self.rng: np.random.Generator | None = None
 
     def start(self, env, rng: np.random.Generator):
-        """``(rgb, depth, handle_pixel, intrinsics, camera_pose)`` of the first frame;
-        ``depth`` in the intrinsics' units (uint16, 0 = no reading)."""
+        """``(rgb, depth, handle_pixel, intrinsics, camera_pose, views)`` of the first
+        frame; ``depth`` in the intrinsics' units (uint16, 0 = no reading); ``views``: the
+        environment's configured cameras (``env.cameras``, the students' training views)
+        rendered at the same size and field of view, ``(rgb, depth, intrinsics,
+        camera_pose)`` each (empty with ``views=False``)."""
         self.close()
         scene = env.scene
         self.camera = place_camera(scene, self.config, rng)
@@ -159,19 +171,29 @@ class SimulatedCamera:
         p = true_pose[:3, :3].T @ (np.asarray(handle, float) - true_pose[:3, 3])
         k = self.camera.intrinsics
         pixel = (int(round(k.fx * p[0] / p[2] + k.cx)), int(round(k.fy * p[1] / p[2] + k.cy)))
-        return rgb, raw, pixel, k, pose
+        views = []
+        if self.use_views:
+            for spec in getattr(env, "cameras", []):
+                cam = Camera(scene.model, _look_at_pose(spec.pos, spec.lookat), self.config)
+                self.views.append(cam)
+                vr, vd, _ = cam.capture(scene.data, rng)
+                views.append((vr, vd, cam.intrinsics, believed_pose(cam.pose(), self.config, rng)))
+        return rgb, raw, pixel, k, pose, views
 
-    def frame(self, env) -> tuple[np.ndarray, np.ndarray]:
-        """``(rgb, depth)`` of the environment's current state."""
+    def frame(self, env) -> tuple[np.ndarray, np.ndarray, list]:
+        """``(rgb, depth, views)`` of the environment's current state (``views``: the
+        configured cameras' ``(rgb, depth)``)."""
         if self.camera is None:
             raise RuntimeError("SimulatedCamera.frame before start")
         rgb, raw, _ = self.camera.capture(env.scene.data, self.rng)
-        return rgb, raw
+        views = [c.capture(env.scene.data, self.rng)[:2] for c in self.views]
+        return rgb, raw, views
 
     def close(self) -> None:
-        if self.camera is not None:
-            self.camera.close()
-        self.camera = None
+        for c in [self.camera, *self.views]:
+            if c is not None:
+                c.close()
+        self.camera, self.views = None, []
 
 
 class StreamTracks:
@@ -195,11 +217,11 @@ class StreamTracks:
         self.ms: list[dict[str, float]] = []
 
     def start(self, env, rng: np.random.Generator) -> np.ndarray:
-        rgb, raw, pixel, intr, pose = self.camera.start(env, rng)
+        rgb, raw, pixel, intr, pose, views = self.camera.start(env, rng)
         self.stream = self._make(self.stream_config)
         self.error, self.ms = None, []
         try:
-            f = self.stream.start(rgb, raw, pixel, intr, pose)
+            f = self.stream.start(rgb, raw, pixel, intr, pose, views)
         except ValueError as e:
             self.error, self.stream, self._cloud = str(e), None, None
             return self._nan()
@@ -216,10 +238,10 @@ class StreamTracks:
         return np.full((self.stream_config.track.points, 3), np.nan)
 
     def step(self, env) -> np.ndarray:
-        rgb, raw = self.camera.frame(env)
+        rgb, raw, views = self.camera.frame(env)
         if self.stream is None:
             return self._nan()
-        f = self.stream.step(rgb, raw)
+        f = self.stream.step(rgb, raw, views)
         self.ms.append(f.ms)
         return f.tracks
 

@@ -12,6 +12,13 @@ frames, bit for bit. Each :class:`StreamFrame` also carries the scene cloud a po
 policy reads: the part's ``M`` points where the registration puts them, and the rest of
 the frame near the part reduced by farthest-point sampling, with colours and a part mask.
 
+More cameras (``views``: each with its intrinsics and pose, given at :meth:`RGBDStream.
+start`, its frames at every step) add to the scene cloud only: their pixels where the
+registered part mask reprojects (at the depth it predicts) are the part's, the others near
+the part the scene's, so that the cloud sees the part and the hand from several sides, as
+the simulated cameras the students are trained with do. The tracks stay the first
+camera's.
+
 Only frame 0 and the latest frame are held; nothing of the simulator is imported.
 """
 
@@ -163,6 +170,16 @@ def check_frame(rgb, depth, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
     return rgb, d
 
 
+def _check_pose(camera_pose, what: str) -> np.ndarray:
+    pose = np.asarray(camera_pose, dtype=np.float64)
+    if pose.shape != (4, 4) or not np.isfinite(pose).all():
+        raise ValueError(f"{what} must be a finite 4x4 matrix, got shape {pose.shape}")
+    r = pose[:3, :3]
+    if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
+        raise ValueError(f"{what}: the rotation block is not a rotation")
+    return pose
+
+
 def _nearest_reading(depth: np.ndarray, r: int, c: int, radius: int) -> tuple[int, int]:
     """The pixel nearest ``(r, c)`` within ``radius`` that has a depth reading."""
     h, w = depth.shape
@@ -212,6 +229,7 @@ class RGBDStream:
         target,
         intrinsics: Intrinsics,
         camera_pose: np.ndarray,
+        views=(),
     ) -> StreamFrame:
         """Segment the part in the first frame and sample its points.
 
@@ -222,16 +240,23 @@ class RGBDStream:
                 mask of the part.
             intrinsics: the depth image's intrinsics (colour registered to depth).
             camera_pose: ``(4, 4)`` camera-to-world (OpenCV axes).
+            views: more cameras for the scene cloud, ``(rgb, depth, intrinsics,
+                camera_pose)`` each (module docstring); :meth:`step` then takes their
+                frames in the same order.
         """
         if not isinstance(intrinsics, Intrinsics):
             raise ValueError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
-        pose = np.asarray(camera_pose, dtype=np.float64)
-        if pose.shape != (4, 4) or not np.isfinite(pose).all():
-            raise ValueError(f"camera_pose must be a finite 4x4 matrix, got shape {pose.shape}")
-        r = pose[:3, :3]
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
-            raise ValueError("camera_pose: the rotation block is not a rotation")
+        pose = _check_pose(camera_pose, "camera_pose")
         rgb, d = check_frame(rgb, depth, intrinsics)
+        self._views = []
+        for i, v in enumerate(views):
+            if len(v) != 4:
+                raise ValueError(f"view {i}: expected (rgb, depth, intrinsics, camera_pose)")
+            vi, vp = v[2], _check_pose(v[3], f"view {i}: camera_pose")
+            if not isinstance(vi, Intrinsics):
+                raise ValueError(f"view {i}: intrinsics must be an Intrinsics")
+            self._views.append((vi, vp))
+        view_frames = self._view_frames([v[:2] for v in views])
         self.seq = FrameSequence(intrinsics, pose)
         self.seq.append(rgb, d)
         t0 = time.perf_counter()
@@ -245,7 +270,7 @@ class RGBDStream:
         keep = farthest_point_sampling(self._mask_pts, min(self.config.part_points, len(rows)))
         self._cloud_part = self._mask_pts[keep]
         self._cloud_part_rgb = rgb[rows[keep], cols[keep]] / 255.0
-        frame = self._frame(0, np.eye(4), rgb, d, None)
+        frame = self._frame(0, np.eye(4), rgb, d, None, view_frames)
         ms = {"segment": 1000 * (t1 - t0), "fps": 1000 * (t2 - t1) + frame.ms["fps"]}
         return StreamFrame(**{**frame.__dict__, "ms": ms})
 
@@ -274,20 +299,32 @@ class RGBDStream:
             msg = str(e).replace(f"--mask-from handle-pixel {x},{y}", f"handle pixel ({x}, {y})")
             raise ValueError(msg) from None
 
-    def step(self, rgb: np.ndarray, depth: np.ndarray) -> StreamFrame:
-        """Register the next frame."""
+    def _view_frames(self, frames) -> list[tuple[np.ndarray, np.ndarray]]:
+        if len(frames) != len(self._views):
+            raise ValueError(f"expected frames of {len(self._views)} views, got {len(frames)}")
+        out = []
+        for i, ((rgb, depth), (intr, _)) in enumerate(zip(frames, self._views, strict=True)):
+            try:
+                out.append(check_frame(rgb, depth, intr))
+            except ValueError as e:
+                raise ValueError(f"view {i}: {e}") from None
+        return out
+
+    def step(self, rgb: np.ndarray, depth: np.ndarray, views=()) -> StreamFrame:
+        """Register the next frame (``views``: the other cameras' ``(rgb, depth)``)."""
         if self.tracker is None or self.seq is None:
             raise RuntimeError("RGBDStream.step before start")
         rgb, d = check_frame(rgb, depth, self.seq.intrinsics)
+        view_frames = self._view_frames(list(views))
         t = self.seq.append(rgb, d)
         t0 = time.perf_counter()
         rep = self.tracker.step(t)
         icp = 1000 * (time.perf_counter() - t0)
         transform = self.tracker.last_good
-        frame = self._frame(t, transform, rgb, d, rep)
+        frame = self._frame(t, transform, rgb, d, rep, view_frames)
         return StreamFrame(**{**frame.__dict__, "ms": {"icp": icp, "fps": frame.ms["fps"]}})
 
-    def _frame(self, t, transform, rgb, depth, rep) -> StreamFrame:
+    def _frame(self, t, transform, rgb, depth, rep, view_frames=()) -> StreamFrame:
         """The tracks and the scene cloud of frame ``t`` under ``transform``."""
         cfg, tr, intr = self.config, self.tracker, self.seq.intrinsics
         pose = self.seq.camera_pose
@@ -316,19 +353,62 @@ class RGBDStream:
         lo, hi = part_cam.min(0) - cfg.workspace, part_cam.max(0) + cfg.workspace
         near = ((pts > lo) & (pts < hi)).all(1)
         pts, rr, cc = pts[near], rr[near], cc[near]
-        if len(pts):
-            idx = farthest_point_sampling(pts, min(cfg.cloud_points, len(pts)))
-            rest = pts[idx]
-            rest_rgb = rgb[rr[idx], cc[idx]] / 255.0
-        else:
-            rest, rest_rgb = np.zeros((0, 3)), np.zeros((0, 3))
-        xyz = to_world(np.concatenate([cloud_cam, rest]), pose)
+        part_w, rest_w = to_world(cloud_cam, pose), to_world(pts, pose)
+        rest_rgb = rgb[rr, cc] / 255.0
+        if view_frames:
+            mask_w = to_world(mp, pose)
+            lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
+            parts, prgb, rests, rrgb = [part_w], [part_rgb], [rest_w], [rest_rgb]
+            for (vrgb, vd), (vi, vp) in zip(view_frames, self._views, strict=True):
+                on, off, on_c, off_c = self._view_points(
+                    vrgb, vd, vi, vp, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
+                )
+                parts.append(on)
+                prgb.append(on_c)
+                rests.append(off)
+                rrgb.append(off_c)
+            part_w, part_rgb = np.concatenate(parts), np.concatenate(prgb)
+            rest_w, rest_rgb = np.concatenate(rests), np.concatenate(rrgb)
+            if len(part_w) > cfg.part_points:
+                idx = farthest_point_sampling(part_w, cfg.part_points)
+                part_w, part_rgb = part_w[idx], part_rgb[idx]
+        if len(rest_w):
+            idx = farthest_point_sampling(rest_w, min(cfg.cloud_points, len(rest_w)))
+            rest_w, rest_rgb = rest_w[idx], rest_rgb[idx]
+        xyz = np.concatenate([part_w, rest_w])
         cloud = np.concatenate([xyz, np.concatenate([part_rgb, rest_rgb])], 1)
         mask = np.zeros(len(cloud), bool)
-        mask[: len(cloud_cam)] = True
+        mask[: len(part_w)] = True
         ms = {"fps": 1000 * (time.perf_counter() - t0)}
         part = to_world(part_cam, pose)
         return StreamFrame(t, tr.world_points(t), part, cloud, mask, rep, ms)
+
+    def _view_points(self, rgb, depth, intr, pose, mask_w, lo, hi):
+        """One more camera's points in the world box ``[lo, hi]``: those where the
+        registered part mask ``mask_w`` reprojects at the depth it predicts (the part's)
+        and the others, with their colours."""
+        cfg = self.config
+        cam = (mask_w - pose[:3, 3]) @ pose[:3, :3]
+        mr, mc, ok = project(cam, intr)
+        z = depth[mr, mc]
+        ok &= np.isfinite(z) & (np.abs(z - cam[:, 2]) < 0.03)
+        on_part = np.zeros(depth.shape, bool)
+        on_part[mr[ok], mc[ok]] = True
+        k = max(cfg.mask_dilate, 1)
+        grown = on_part.copy()
+        for dr in range(-k, k + 1):
+            for dc in range(-k, k + 1):
+                grown |= np.roll(np.roll(on_part, dr, 0), dc, 1)
+        s = cfg.cloud_stride
+        sub = depth[::s, ::s]
+        rr, cc = np.nonzero(np.isfinite(sub))
+        rr, cc = rr * s, cc * s
+        pts = to_world(backproject_pixels(depth, intr, rr, cc).astype(np.float64), pose)
+        near = ((pts > lo) & (pts < hi)).all(1)
+        pts, rr, cc = pts[near], rr[near], cc[near]
+        part = grown[rr, cc]
+        col = rgb[rr, cc] / 255.0
+        return pts[part], pts[~part], col[part], col[~part]
 
     def handle_pose(self, band: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
         """The handle's position and frame in the first frame (world; wxyz), as the
