@@ -65,3 +65,24 @@ def test_stream_bad_input(change, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")) as e:
         RGBDStream(CFG).start(c, d, t, seq.intrinsics, seq.camera_pose)
     assert "\n" not in str(e.value)
+
+
+def test_views_add_to_the_cloud_not_to_the_tracks():
+    """A second camera (here the first one's frames again) adds to the scene cloud, never
+    to the tracks."""
+    seq, _ = synthetic_sequence("revolute", frames=3, size=(160, 120))
+    mask = MaskFile().segment(seq)
+    plain, multi = RGBDStream(CFG), RGBDStream(CFG)
+    c0, d0, intr = seq.color(0), seq.depth_raw(0), seq.intrinsics
+    a = plain.start(c0, d0, mask, intr, seq.camera_pose)
+    b = multi.start(c0, d0, mask, intr, seq.camera_pose, [(c0, d0, intr, seq.camera_pose)])
+    np.testing.assert_array_equal(a.tracks, b.tracks)
+    assert b.cloud_mask.sum() == a.cloud_mask.sum() == 250  # the part's share stays R
+    for t in (1, 2):
+        fa = plain.step(seq.color(t), seq.depth_raw(t))
+        fb = multi.step(seq.color(t), seq.depth_raw(t), [(seq.color(t), seq.depth_raw(t))])
+        np.testing.assert_array_equal(fa.tracks, fb.tracks)
+    with pytest.raises(ValueError, match="expected frames of 1 views, got 0"):
+        multi.step(seq.color(2), seq.depth_raw(2))
+    with pytest.raises(ValueError, match="view 0: rgb must be"):
+        multi.step(seq.color(2), seq.depth_raw(2), [(seq.color(2)[:-1], seq.depth_raw(2))])
