@@ -164,6 +164,14 @@ def test_recipe_rows_take_their_committed_checkpoints():
         _committed("ours-sliders24", {}, 3, "franka")
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         check_row("nope")
+    # a recipe on another robot: its checkpoints on that robot, none on the Franka
+    arm = committed("ours-ur6")
+    if arm:
+        assert _committed("ours-ur6", {}, 1, "ur6") == arm[0]
+        with pytest.raises(ValueError, match="committed franka checkpoints for seeds none"):
+            _committed("ours-ur6", {}, 1, "franka")
+        with pytest.raises(ValueError, match="committed ur6 checkpoints for seeds none"):
+            _committed("ours-ppo-dh", {}, 1, "ur6")
 
 
 def test_episode_seed_depends_on_the_object_and_seed_only():

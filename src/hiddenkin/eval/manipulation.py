@@ -404,14 +404,16 @@ def _distilled(row: str) -> bool:
 def _committed(row: str, given: dict[str, str], seeds: int, robot: str) -> str:
     """The checkpoints of a learned row that ``--checkpoint`` does not name: a diagnostic's
     those of its base row, else its recipe's committed ones (one per seed, from the
-    results manifest; they are Franka students), else, for ``ours``, the shipped one."""
-    from hiddenkin.learning.recipes import committed
+    results manifest; each recipe's on its own robot, the Franka unless the recipe names
+    another), else, for ``ours``, the shipped one."""
+    from hiddenkin.learning.recipes import committed, get_recipe
 
     base = row.partition("@")[0]
     if (diagnostic(row) or sensor(row)) and base in given:
         return given[base]
     recipe = recipe_of(row)
-    have = committed(recipe) if recipe and robot == "franka" else {}
+    own = recipe and get_recipe(recipe).config.get("env", {}).get("robot", "franka")
+    have = committed(recipe) if recipe and own == robot else {}
     if all(s in have for s in range(seeds)):
         return ",".join(have[s] for s in range(seeds))
     if base == "ours":
@@ -420,7 +422,7 @@ def _committed(row: str, given: dict[str, str], seeds: int, robot: str) -> str:
         raise ValueError(f"--checkpoint {row}=PATH is needed for the learned row {row!r}")
     got = ", ".join(map(str, sorted(have))) or "none"
     raise ValueError(
-        f"{row!r}: recipe {recipe} has committed Franka checkpoints for seeds {got}, not for "
+        f"{row!r}: recipe {recipe} has committed {robot} checkpoints for seeds {got}, not for "
         f"all of 0..{seeds - 1}; train them (hiddenkin train --recipe {recipe} --seed N --out "
         f"DIR) and pass --checkpoint {row}=PATH[,PATH...]"
         + ("" if sensor(row) else ", or use --train DIR")
