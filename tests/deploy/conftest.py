@@ -8,7 +8,7 @@ import pytest
 def recorded_run(tmp_path_factory):
     """A deployment of the shipped student on a Franka before a validation door, 8 steps
     of rendered RGB-D (D455 errors; the recording camera and the environment's three
-    configured ones), recorded to a run folder; with the first frame."""
+    configured ones), recorded to a run folder and a ROS bag; with the first frame."""
     from hiddenkin.deploy import Deployment, RunRecorder
     from hiddenkin.eval.harness import HarnessConfig, _make_env, episode_seed, split_objects
     from hiddenkin.perception.live import SimulatedCamera
@@ -20,7 +20,7 @@ def recorded_run(tmp_path_factory):
     cam = SimulatedCamera()
     rgb, raw, pixel, intr, pose, views = cam.start(env, np.random.default_rng([seed, 2]))
     root = tmp_path_factory.mktemp("deploy") / "run"
-    dep = Deployment(recorder=RunRecorder(root))
+    dep = Deployment(recorder=RunRecorder(root, bag=True))
 
     def proprio():
         p = env.proprioception()

@@ -42,7 +42,8 @@ def test_replay_is_bit_exact_and_names_a_tampered_step(recorded_run, tmp_path, c
     from hiddenkin.deploy import replay
 
     root = recorded_run["root"]
-    assert sorted(p.name for p in root.iterdir()) == ["config.json", "run.json", "steps"]
+    names = sorted(p.name for p in root.iterdir())
+    assert names == ["config.json", "run.bag", "run.json", "steps"], names
     res = replay(root)
     assert res.identical and res.steps == 8, res.line()
     assert main(["replay", str(root)]) == 0
@@ -129,3 +130,24 @@ def test_bag_recording_needs_rosbags(tmp_path):
     (tmp_path / "full" / "x").write_text("")
     with pytest.raises(ValueError, match="is not empty"):
         RunRecorder(tmp_path / "full")
+
+
+def test_the_recorded_bag_holds_the_run_as_a_camera_would(recorded_run):
+    """``run.bag`` is a ROS 1 bag on RealSense's topics that the offline RGB-D path reads
+    back: every step's frame, the depth in millimetres, the intrinsics."""
+    pytest.importorskip("rosbags")
+    from hiddenkin.perception.bag import DEFAULT_TOPICS, open_bag
+
+    seq = open_bag(recorded_run["root"] / "run.bag", *DEFAULT_TOPICS)
+    assert len(seq) == len(recorded_run["commands"])
+    first = recorded_run["first"]
+    assert seq.intrinsics.width == first["rgb"].shape[1]
+    np.testing.assert_array_equal(seq.color(0), first["rgb"])
+    depth = seq.depth_m(0)
+    assert depth.shape == first["depth"].shape[:2]
+    sent = np.asarray(first["depth"], np.float64)
+    if np.issubdtype(first["depth"].dtype, np.integer):
+        sent = sent * first["intr"].depth_scale
+    both = (depth > 0) & np.isfinite(sent) & (sent > 0)
+    assert both.mean() > 0.5
+    np.testing.assert_allclose(depth[both], sent[both], atol=0.001)

@@ -23,12 +23,14 @@ def test_rgbd_rows():
         check_row("expert@rgbd")
 
 
-def test_sim2real_without_checkpoint_says_how_to_train_it(tmp_path, capsys):
-    argv = ["eval", "manipulation", "--sensor", "rgbd", "--methods", "ours-sim2real"]
+def test_a_recipe_without_checkpoints_says_how_to_train_it(tmp_path, capsys):
+    """A recipe row on RGB-D whose checkpoints are not committed (a study's) stops before
+    any episode with the train command and the ``--checkpoint`` to pass."""
+    argv = ["eval", "manipulation", "--sensor", "rgbd", "--methods", "ours-rotw4"]
     assert main([*argv, "--limit", "1", "--seeds", "1", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
-    assert "ours-sim2real@rgbd" in err and "hiddenkin train --recipe ours-sim2real" in err
-    assert "--checkpoint ours-sim2real@rgbd=PATH" in err
+    assert "ours-rotw4@rgbd" in err and "hiddenkin train --recipe ours-rotw4" in err
+    assert "--checkpoint ours-rotw4@rgbd=PATH" in err
 
 
 def test_rgbd_smoke_run(tmp_path, capsys):
