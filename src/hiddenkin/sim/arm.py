@@ -464,7 +464,36 @@ def arm_plan(robot: str | ArmSource) -> ArmPlan:
     return _plan(src, mtime)
 
 
-class Arm(Robot):
+class ChainIK:
+    """The damped least-squares IK that the Franka and every arm share, on the robot's
+    chain from its base to the ``ee`` site (``chain``, ``_ik_index``, weights ``w``, ready
+    posture ``rest``, limits ``lo`` / ``hi``, ``_ik_params``)."""
+
+    def ik(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """Base and arm joint targets moving the ``ee`` site towards the target.
+
+        Weighted damped least squares from the current configuration, ``ik_iters``
+        iterations, errors clipped per control step, a null-space pull to the ready
+        posture (not on the base), and joint limits enforced. One compiled call on the
+        chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`);
+        :class:`hiddenkin.sim.reference.FrankaReferenceIK` is the same computation on
+        MuJoCo's kinematics for the Franka.
+        """
+        return dls_ik(
+            self.chain,
+            data.qpos,
+            self._ik_index,
+            pos,
+            quat,
+            self.w,
+            self.rest,
+            self.lo,
+            self.hi,
+            self._ik_params,
+        )
+
+
+class Arm(ChainIK, Robot):
     """A serial arm from an MJCF file on an x/y sliding base, with DLS IK (module docstring).
 
     Joints (proprio order): ``base_x, base_y`` (m, with a sliding base), the arm's joints
@@ -584,21 +613,6 @@ class Arm(Robot):
         return self._c_lo + self._c_span * f
 
     # -- control ---------------------------------------------------------------------
-    def ik(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """Base and arm joint targets moving the ``ee`` site towards the target: the
-        Franka's weighted DLS (:meth:`hiddenkin.sim.robots.Franka.ik`) on this chain."""
-        return dls_ik(
-            self.chain,
-            data.qpos,
-            self._ik_index,
-            pos,
-            quat,
-            self.w,
-            self.rest,
-            self.lo,
-            self.hi,
-            self._ik_params,
-        )
 
     def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.arm_act] = self.ik(data, pos, quat)

@@ -53,8 +53,16 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from hiddenkin.sim.arm import BUILTIN_ARMS, Arm, ArmConfig, arm_plan, is_arm, robot_spec
-from hiddenkin.sim.kinematics import dls_ik, site_chain, zyx_targets
+from hiddenkin.sim.arm import (
+    BUILTIN_ARMS,
+    Arm,
+    ArmConfig,
+    ChainIK,
+    arm_plan,
+    is_arm,
+    robot_spec,
+)
+from hiddenkin.sim.kinematics import site_chain, zyx_targets
 from hiddenkin.sim.robot_base import (
     FINGER_MAX,
     FIXED_ROBOTS,
@@ -428,7 +436,7 @@ def _franka_xml(cfg: FrankaConfig) -> str:
 </mujoco>"""
 
 
-class Franka(Robot):
+class Franka(ChainIK, Robot):
     """Franka Panda on an x/y sliding base with DLS IK (see module docstring).
 
     Joints (proprio order): ``base_x, base_y`` (m, world offsets of the base; the base
@@ -495,29 +503,6 @@ class Franka(Robot):
                 g.group = 2
         frame = spec.worldbody.add_frame()
         spec.attach(child, prefix=PREFIX, frame=frame)
-
-    def ik(self, data: mujoco.MjData, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """``(9,)`` base and arm joint targets moving the ``ee`` site towards the target.
-
-        Weighted damped least squares from the current configuration, ``ik_iters``
-        iterations, errors clipped per control step, a null-space pull to the ready
-        posture (not on the base), and joint limits enforced. One compiled call on the
-        chain to the ``ee`` site (:mod:`hiddenkin.sim.kinematics`);
-        :class:`hiddenkin.sim.reference.FrankaReferenceIK` is the same computation on
-        MuJoCo's kinematics.
-        """
-        return dls_ik(
-            self.chain,
-            data.qpos,
-            self._ik_index,
-            pos,
-            quat,
-            self.w,
-            self.rest,
-            self.lo,
-            self.hi,
-            self._ik_params,
-        )
 
     def set_targets(self, data, pos, quat, fingers) -> None:
         data.ctrl[self.arm_act] = self.ik(data, pos, quat)
