@@ -411,9 +411,23 @@ class DaggerConfig:
     Weighting the rotation four times did not fix that and cost every column (measured:
     81.2 / 77.1 / 93.8 / 87.5 / 65.6 against 83.3 / 89.6 / 95.8 / 91.7 / 70.8), so the
     default weighs them alike."""
+    release_prob: float = 0.0
+    """Per step, the probability that a hand holding the target part away from closed lets
+    go (``0``: never, every shipped student). The executed action is then overridden for
+    ``release_steps`` steps: the fingers open and the hand draws back half a box per step
+    in a random direction away from the part, while the teacher keeps labelling the states
+    reached, so the aggregated data holds what to do after a lost grasp on a part that
+    has started to move (reach it again where it now is, and take it). Only DAgger's
+    rollout is perturbed, never an evaluation."""
+    release_steps: int = 4
+    """Steps a release lasts (see ``release_prob``)."""
 
     def __post_init__(self) -> None:
         _positive("DaggerConfig.learning_rate", self.learning_rate)
+        if not (math.isfinite(self.release_prob) and 0 <= self.release_prob <= 1):
+            raise ValueError(
+                f"DaggerConfig.release_prob must be in [0, 1], got {self.release_prob!r}"
+            )
         check_action_weights(self.action_weights)
         for f in (
             "iterations",
@@ -422,6 +436,7 @@ class DaggerConfig:
             "batch_size",
             "updates_per_iteration",
             "save_interval",
+            "release_steps",
         ):
             _count(f"DaggerConfig.{f}", getattr(self, f))
         if not 0 <= self.beta0 <= 1 or not 0 <= self.beta_decay <= 1:

@@ -192,6 +192,13 @@ class BeliefVecEnv(_RslVecEnv):
         self._returns = np.zeros((self.num_envs, len(RETURN_SIGNALS)))  # summed signals
         self._names = [""] * self.num_envs  # each row's object (the env may have reset)
         self._moved = np.zeros(self.num_envs, bool)  # the part has moved this episode
+        # DAgger's released grasps (DaggerConfig.release_prob): steps left and direction
+        d = config.dagger
+        self._releases = bool(self.teacher is not None and config.stage == "dagger")
+        self._releases &= d.release_prob > 0
+        self._release_left = np.zeros(self.num_envs, np.int64)
+        self._release_dir = np.zeros((self.num_envs, 3))
+        self._release_rng = np.random.default_rng([int(seed), 0x5E1])
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -211,6 +218,7 @@ class BeliefVecEnv(_RslVecEnv):
         if seed is not None:
             self.generator.manual_seed(int(seed))
             self.assembler.reseed(int(seed))
+            self._release_rng = np.random.default_rng([int(seed), 0x5E1])
         obs, _ = self.venv.reset(seed=seed)
         return self._start(obs, np.ones(self.num_envs, bool))
 
@@ -225,6 +233,7 @@ class BeliefVecEnv(_RslVecEnv):
             raise ValueError(f"reset_to needs {self.num_envs} object indices and seeds")
         self.generator.manual_seed(int(seeds[0]))
         self.assembler.reseed(int(seeds[0]))
+        self._release_rng = np.random.default_rng([int(seeds[0]), 0x5E1])
         obs = self.venv.reset_rows(
             list(range(self.num_envs)),
             list(seeds),
@@ -267,6 +276,8 @@ class BeliefVecEnv(_RslVecEnv):
             asm = self.assembler
             a = pull_to_delta(a, asm.grasp_direction, asm.grasp_turn, self.config.actions)
         prev = self._raw
+        if self._releases:
+            a = self._release(a, prev)
         self.assembler.last_action = np.clip(a, -1.0, 1.0).astype(np.float32)
         ee_pose = self.assembler.ee_pose(prev["proprio"])
         target = delta_to_absolute(a, *ee_pose, self.config.actions)
@@ -296,6 +307,7 @@ class BeliefVecEnv(_RslVecEnv):
         for i, qi in enumerate(last["privileged"][:, PRIVILEGED.q]):
             self._q_trace[i].append(round(float(qi), 5))
         episodes = [self._record(i, last, info, ent) for i in np.flatnonzero(done)]
+        self._release_left[done] = 0
         terms = {k: v.numpy() for k, v in info["reward_terms"].items()}
         terms.update(info_gain=gain, kl=kl, dq=dq)
         reward = weighted_sum(self._paid(terms), self.reward_weights)
@@ -463,6 +475,45 @@ class BeliefVecEnv(_RslVecEnv):
         self._moved |= med > self.config.belief.motion_threshold
         if self._moved.any():
             self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
+
+    def _release(self, a: np.ndarray, prev: dict[str, np.ndarray]) -> np.ndarray:
+        """DAgger's released grasps (``DaggerConfig.release_prob``): ``(N, 7)`` delta
+        actions with the releasing rows' overridden (fingers open, the hand drawn back
+        half a box per step along its release direction, no turn). A row starts a release
+        with probability ``release_prob`` in a step where its fingers hold the handle
+        (:func:`hiddenkin.controllers.grasp.scene_gripping`) and its part is away from
+        closed (``|q| > 0.02``); the direction is away from the part's centre, drawn
+        around the centre-to-hand ray."""
+        from hiddenkin.controllers.grasp import scene_gripping
+        from hiddenkin.experts.teacher import StateTeacher
+
+        if self._contacts is None:
+            self._contacts = StateTeacher()
+        d = self.config.dagger
+        rng = self._release_rng
+        draw = rng.random(self.num_envs) < d.release_prob
+        q = np.abs(prev["privileged"][:, PRIVILEGED.q])
+        for i in np.flatnonzero(draw & (self._release_left == 0) & (q > 0.02)):
+            if not scene_gripping(self.venv.envs[i].scene, self._contacts):
+                continue
+            lay = self.assembler.layout
+            out = (prev["proprio"][i, lay.ee_pos] - prev["proprio"][i, lay.part_center]).astype(
+                np.float64
+            )
+            out /= max(float(np.linalg.norm(out)), 1e-9)
+            v = out + 0.7 * rng.standard_normal(3)
+            if v @ out < 0.2:  # keep it away from the part
+                v += (0.2 - v @ out) * out
+            self._release_dir[i] = v / max(float(np.linalg.norm(v)), 1e-9)
+            self._release_left[i] = d.release_steps
+        rows = self._release_left > 0
+        if rows.any():
+            a = a.copy()
+            a[rows, 0:3] = 0.5 * self._release_dir[rows]
+            a[rows, 3:6] = 0.0
+            a[rows, 6] = 1.0
+            self._release_left[rows] -= 1
+        return a
 
     def _interaction(self, prev: dict, last: dict, target: np.ndarray, done: np.ndarray):
         """What each hand did in this step, for the still-pull evidence
