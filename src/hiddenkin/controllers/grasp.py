@@ -61,6 +61,14 @@ class GraspPrimitive:
             self._teacher = StateTeacher()
         return scene_gripping(self.scene, self._teacher)
 
+    def closed_empty(self) -> bool:
+        """Whether the fingers are closed all the way (``TeacherParams.grip_min``): nothing
+        is between them, whatever they touch."""
+        if self._teacher is None:
+            self._teacher = StateTeacher()
+        fing = self.scene.robot.finger_opening(self.scene.data)
+        return bool(fing.sum() <= self._teacher.params.grip_min)
+
     def act(self) -> np.ndarray:
         """The reach action ``(9,)``."""
         p, q, f = self.expert.act()

@@ -158,6 +158,11 @@ class MotionLoopConfig:
     """The grasp is lost when the hand is this far from the tracked grasp point (m)."""
     max_retries: int = 1
     """Regrasps after a lost grasp."""
+    empty_regrasps: int = 2
+    """Grasps taken again when the fingers closed on nothing (closed all the way: a
+    reach that timed out short of the handle, as an arm whose base still slides does),
+    before the loop goes on as if it held the handle. A gripper's width reading gives it;
+    ``0``: never (the loop before this setting)."""
     grasp: ExpertConfig = FAST_GRASP
     """Grasp primitive settings."""
 
@@ -181,8 +186,8 @@ class MotionLoopConfig:
         for f in ("probe_steps", "stall_steps"):
             if int(getattr(self, f)) < 1:
                 raise ValueError(f"{name}.{f} must be >= 1")
-        if self.max_retries < 0:
-            raise ValueError(f"{name}.max_retries must be >= 0")
+        if self.max_retries < 0 or self.empty_regrasps < 0:
+            raise ValueError(f"{name}.max_retries and empty_regrasps must be >= 0")
         if self.probe_confidence > 1:
             raise ValueError(f"{name}.probe_confidence must be <= 1, got {self.probe_confidence}")
 
@@ -251,6 +256,7 @@ class MotionFollower:
         self.initial_tracks = np.asarray(obs["tracks"], float).copy()
         self.phase = "grasp"
         self.retries = 0
+        self.empty_regrasps = 0  # grasps taken again after closing on nothing
         self.grasp_local: np.ndarray | None = None  # grasp point at the first frame
         self.grasp_quat0: np.ndarray | None = None
         self.motion = PartMotion(np.eye(3), np.zeros(3), 0.0, False)
@@ -273,6 +279,11 @@ class MotionFollower:
         if self.phase == "grasp":
             a = self.grasp.act()
             if self.grasp.holding:
+                if self.grasp.closed_empty() and self.empty_regrasps < c.empty_regrasps:
+                    self.empty_regrasps += 1  # closed on nothing: open and reach again
+                    self.grasp.regrasp()
+                    ee_p, ee_q = self.grasp.ee_pose()
+                    return np.concatenate([ee_p, ee_q, np.full(2, FINGER_MAX)])
                 self._on_grasp()
             return a
         ee_p, ee_q = self.grasp.ee_pose()
