@@ -31,18 +31,28 @@ def icp_tracks(size: tuple[int, int], points: int, robot: str, sensor: str | Non
     return RenderedTracks(LiveTrackConfig(camera, TrackConfig(points=points)))
 
 
+SEGMENTS = ("mask", "handle-pixel")
+"""How the ``@rgbd`` rows find the part in the first frame: ``mask``, the part's mask as a
+promptable segmenter (SAM 2) gives it, simulated by the renderer's segmentation of the
+part (its pixels with a depth reading); ``handle-pixel``, the geometric region growing
+from the clicked handle pixel (:class:`hiddenkin.perception.segment.HandlePixelSegmenter`),
+which on these cabinets spreads onto the fronts beside the part."""
+
+
 class RgbdStudent:
     """A student on a simulated RealSense-like camera through the real-robot loop (an
     :class:`hiddenkin.eval.rgbd.RgbdAgent`): each episode a
     :class:`hiddenkin.perception.live.SimulatedCamera` renders the scene with the depth
-    sensor model, the handle pixel a person would click starts a
-    :class:`hiddenkin.deploy.Deployment` (seeded by the episode), and every step's frame
-    and the robot's proprioception go through it; its commands drive the simulated arm.
+    sensor model, the part's mask (``segment="mask"``, :data:`SEGMENTS`) or the handle
+    pixel a person would click, with that pixel for the handle cue, starts a
+    :class:`hiddenkin.deploy.Deployment` (seeded by the episode; the floor out of the
+    scene cloud, :func:`rgbd_stream`), and every step's frame and the robot's
+    proprioception go through it; its commands drive the simulated arm.
     The safety layer runs at the policy's own limits, without smoothing
     (:meth:`hiddenkin.deploy.SafetyConfig.policy_box`): the row measures what the sensing
     changes, not what tighter limits would."""
 
-    def __init__(self, checkpoint: str, sensor: str = "d455") -> None:
+    def __init__(self, checkpoint: str, sensor: str = "d455", segment: str = "mask") -> None:
         import json
         from dataclasses import replace
 
@@ -51,7 +61,10 @@ class RgbdStudent:
         from hiddenkin.learning.config import config_from_dict
         from hiddenkin.perception.live import RGBD_CAMERA, SimulatedCamera
 
+        if segment not in SEGMENTS:
+            raise ValueError(f"segment must be one of {', '.join(SEGMENTS)}, got {segment!r}")
         self.checkpoint = checkpoint
+        self.segment = segment
         self.camera = SimulatedCamera(replace(RGBD_CAMERA, sensor=sensor))
         ck = load_checkpoint(checkpoint, POLICY_FORMAT)
         box = config_from_dict(json.loads(ck["config"]), stored=True).actions
@@ -67,8 +80,12 @@ class RgbdStudent:
         from hiddenkin.deploy import DeployConfig, Deployment
 
         rgb, raw, pixel, intr, pose, views = self.camera.start(env, rng)
-        self.dep = Deployment(self.checkpoint, DeployConfig(safety=self.safety, seed=int(seed)))
-        cmd = self.dep.reset(rgb, raw, pixel, intr, pose, self._proprio(env), views=views)
+        target = self.camera.part_mask if self.segment == "mask" else pixel
+        cfg = DeployConfig(stream=rgbd_stream(), safety=self.safety, seed=int(seed))
+        self.dep = Deployment(self.checkpoint, cfg)
+        cmd = self.dep.reset(
+            rgb, raw, target, intr, pose, self._proprio(env), views=views, handle_pixel=pixel
+        )
         return cmd.target()
 
     def act(self, env):
@@ -83,17 +100,33 @@ class RgbdStudent:
         self.camera.close()
 
 
-def rgbd_tracks(points: int = 500, sensor: str = "d455"):
-    """The ``flow-following@rgbd`` row's tracks: :class:`hiddenkin.perception.live.
-    StreamTracks` on the closed loop's camera, ``points`` tracked points."""
-    from dataclasses import replace
+FLOOR_CLEARANCE = 0.02
+"""The ``@rgbd`` rows' scene clouds drop the points less than this high (m): the floor
+(the simulated world's at ``z = 0``, with the depth noise), which the students' training
+clouds never hold (``StreamConfig.min_height``)."""
 
-    from hiddenkin.perception.live import RGBD_CAMERA, StreamTracks
+
+def rgbd_stream(points: int = 500):
+    """The ``@rgbd`` rows' :class:`hiddenkin.perception.stream.StreamConfig`: ``points``
+    tracked points, the floor out of the scene cloud."""
     from hiddenkin.perception.stream import StreamConfig
     from hiddenkin.perception.track import TrackConfig
 
-    stream = StreamConfig(track=TrackConfig(points=points))
-    return StreamTracks(replace(RGBD_CAMERA, sensor=sensor), stream)
+    return StreamConfig(track=TrackConfig(points=points), min_height=FLOOR_CLEARANCE)
+
+
+def rgbd_tracks(points: int = 500, sensor: str = "d455", segment: str = "mask"):
+    """The ``flow-following@rgbd`` row's tracks: :class:`hiddenkin.perception.live.
+    StreamTracks` on the closed loop's camera, ``points`` tracked points, the part found
+    as ``segment`` says (:data:`SEGMENTS`)."""
+    from dataclasses import replace
+
+    from hiddenkin.perception.live import RGBD_CAMERA, StreamTracks
+
+    if segment not in SEGMENTS:
+        raise ValueError(f"segment must be one of {', '.join(SEGMENTS)}, got {segment!r}")
+    cam = replace(RGBD_CAMERA, sensor=sensor)
+    return StreamTracks(cam, rgbd_stream(points), segment=segment)
 
 
 def _backend(args: argparse.Namespace):
@@ -210,8 +243,8 @@ def _manipulation(args: argparse.Namespace) -> int:
 
         rows = [r if r.endswith("@rgbd") else f"{r}@rgbd" for r in rows]
         rgbd = RgbdSources(
-            functools.partial(RgbdStudent, sensor=args.depth_sensor),
-            functools.partial(rgbd_tracks, args.icp_points, args.depth_sensor),
+            functools.partial(RgbdStudent, sensor=args.depth_sensor, segment=args.segment),
+            functools.partial(rgbd_tracks, args.icp_points, args.depth_sensor, args.segment),
         )
     split = args.split or ("own" if args.objects_file else _MANIP_DEFAULT)
     splits = [s.strip() for s in split.split(",") if s.strip()]
@@ -374,6 +407,14 @@ def register(subparsers) -> None:
         default="d455",
         metavar="PRESET",
         help="--sensor rgbd: the camera's depth errors (d455, none; default d455)",
+    )
+    m.add_argument(
+        "--segment",
+        choices=SEGMENTS,
+        default="mask",
+        help="--sensor rgbd: how the part is found in the first frame: its mask as a "
+        "promptable segmenter would give it (the renderer's, default), or the region grown "
+        "from the handle pixel (which spreads onto the fronts beside the part)",
     )
     m.add_argument(
         "--icp-points",

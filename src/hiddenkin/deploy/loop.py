@@ -217,6 +217,7 @@ class Deployment:
         proprio: np.ndarray,
         handle_quat: np.ndarray | None = None,
         views=(),
+        handle_pixel=None,
     ) -> Command:
         """Start a run on the first frame; returns the first command.
 
@@ -233,6 +234,8 @@ class Deployment:
             views: more cameras for the student's cloud, ``(rgb, depth, intrinsics,
                 camera_pose)`` each (:class:`~hiddenkin.perception.stream.RGBDStream`);
                 :meth:`act` then takes their ``(rgb, depth)`` in the same order.
+            handle_pixel: ``(x, y)`` with a mask ``target``: the handle pixel that places
+                the handle cue (without it, the part's pixels that stand out the most).
         """
         from hiddenkin.learning.observation import ObservationAssembler
         from hiddenkin.priors import PartObservation
@@ -247,13 +250,17 @@ class Deployment:
             handle_quat = hq / np.linalg.norm(hq)
         self.stream = RGBDStream(self.config.stream)
         views = [tuple(v) for v in views]
-        frame = self.stream.start(rgb, depth, target, intrinsics, camera_pose, views)
+        frame = self.stream.start(
+            rgb, depth, target, intrinsics, camera_pose, views, handle_pixel=handle_pixel
+        )
         hp, hq = self.stream.handle_pose()
         if handle_quat is not None:
             hq = handle_quat
         self.handle = (hp, hq)
         if self.recorder is not None:
-            self.recorder.start(self, target, intrinsics, camera_pose, handle_quat, views)
+            self.recorder.start(
+                self, target, intrinsics, camera_pose, handle_quat, views, handle_pixel
+            )
         t0 = time.perf_counter()
         raw = self._raw(frame, prop)
         gen = torch.Generator().manual_seed(seed)

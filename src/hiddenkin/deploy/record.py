@@ -118,7 +118,16 @@ class RunRecorder:
         self.steps = 0
         self._intr: Intrinsics | None = None
 
-    def start(self, dep, target, intrinsics: Intrinsics, camera_pose, handle_quat, views=()):
+    def start(
+        self,
+        dep,
+        target,
+        intrinsics: Intrinsics,
+        camera_pose,
+        handle_quat,
+        views=(),
+        handle_pixel=None,
+    ):
         """Write ``config.json`` (and ``mask.npy``) at the deployment's reset."""
         import torch
 
@@ -130,6 +139,8 @@ class RunRecorder:
         if arr.ndim == 2:
             _atomic_npz(self.root / "mask.npz", mask=arr.astype(bool))
             tgt["mask"] = "mask.npz"
+            if handle_pixel is not None:
+                tgt["handle_pixel"] = [float(v) for v in handle_pixel]
         else:
             tgt["pixel"] = [float(v) for v in arr]
         _atomic_json(
@@ -287,6 +298,7 @@ def replay(run: str | Path, checkpoint: str | Path | None = None) -> ReplayResul
             target = z["mask"]
     else:
         target = np.asarray(t["pixel"], dtype=np.float64)
+    hpx = t.get("handle_pixel")
     hq = cfg.get("handle_quat")
     dep = Deployment(ck, config_from_json(cfg["deploy"]))
     view_cfg = cfg.get("views", [])
@@ -308,6 +320,7 @@ def replay(run: str | Path, checkpoint: str | Path | None = None) -> ReplayResul
                 rec["proprio"],
                 None if hq is None else np.asarray(hq),
                 views,
+                handle_pixel=None if hpx is None else np.asarray(hpx, dtype=np.float64),
             )
         else:
             cmd = dep.act(rec["rgb"], rec["depth"], rec["proprio"], frames)

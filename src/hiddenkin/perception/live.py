@@ -128,11 +128,15 @@ class RenderedTracks:
         self.camera = self.tracker = self.seq = None
 
 
-RGBD_CAMERA = RecordConfig(width=320, height=240, robot="franka", sensor="d455", part_span=1.2)
+RGBD_CAMERA = RecordConfig(
+    width=320, height=240, robot="franka", sensor="d455", part_span=1.2, shadows=False
+)
 """The closed loop's camera: 320 x 240, the D455's depth errors, at the Franka's recording
 offset and backed off only for parts over 1.2 m across (about 1.2 m from the part; at the
 recording's 0.5 m a door stood 2.6 m away, where the D455's noise tore its front apart
-and the handle-pixel segmentation kept 59 pixels of it)."""
+and the handle-pixel segmentation kept 59 pixels of it). Without shadows: the colour
+image costs a tenth, the depth is the same, and the students' training clouds carry
+the material colours, unshaded."""
 
 
 class SimulatedCamera:
@@ -145,6 +149,9 @@ class SimulatedCamera:
     true handle centre projected into the image), the intrinsics and the pose the
     calibration believes, and the same of the environment's configured cameras (the
     views the students' clouds are cast from); :meth:`frame` renders the current state.
+    After :meth:`start`, :attr:`part_mask` is the first frame's mask of the part as a
+    promptable segmenter (SAM 2, prompted by the click) would give it: the renderer's
+    segmentation of the part's geoms, its pixels with a depth reading.
     """
 
     def __init__(self, camera: RecordConfig | None = None, views: bool = True) -> None:
@@ -153,6 +160,7 @@ class SimulatedCamera:
         self.camera: Camera | None = None
         self.views: list[Camera] = []
         self.rng: np.random.Generator | None = None
+        self.part_mask: np.ndarray | None = None
 
     def start(self, env, rng: np.random.Generator):
         """``(rgb, depth, handle_pixel, intrinsics, camera_pose, views)`` of the first
@@ -164,7 +172,8 @@ class SimulatedCamera:
         scene = env.scene
         self.camera = place_camera(scene, self.config, rng)
         self.rng = rng
-        rgb, raw, _ = self.camera.capture(scene.data, rng)
+        rgb, raw, seg = self.camera.capture(scene.data, rng)
+        self.part_mask = render_mask(seg, scene.model, scene.target_body_ids) & (raw > 0)
         true_pose = self.camera.pose()
         pose = believed_pose(true_pose, self.config, rng)
         handle = scene.handle_world()[0]
@@ -176,7 +185,7 @@ class SimulatedCamera:
             for spec in getattr(env, "cameras", []):
                 cam = Camera(scene.model, _look_at_pose(spec.pos, spec.lookat), self.config)
                 self.views.append(cam)
-                vr, vd, _ = cam.capture(scene.data, rng)
+                vr, vd, _ = cam.capture(scene.data, rng, segmentation=False)
                 views.append((vr, vd, cam.intrinsics, believed_pose(cam.pose(), self.config, rng)))
         return rgb, raw, pixel, k, pose, views
 
@@ -185,8 +194,9 @@ class SimulatedCamera:
         configured cameras' ``(rgb, depth)``)."""
         if self.camera is None:
             raise RuntimeError("SimulatedCamera.frame before start")
-        rgb, raw, _ = self.camera.capture(env.scene.data, self.rng)
-        views = [c.capture(env.scene.data, self.rng)[:2] for c in self.views]
+        data = env.scene.data
+        rgb, raw, _ = self.camera.capture(data, self.rng, segmentation=False)
+        views = [c.capture(data, self.rng, segmentation=False)[:2] for c in self.views]
         return rgb, raw, views
 
     def close(self) -> None:
@@ -199,15 +209,21 @@ class SimulatedCamera:
 class StreamTracks:
     """Tracks of the target part as a robot gets them (a ``TrackSource`` of the
     estimation harness): a :class:`SimulatedCamera` with the depth sensor model, the part
-    segmented from the clicked handle pixel in the first frame, farthest-point sampled,
+    segmented in the first frame (``segment``: from the clicked handle pixel, or the
+    part's mask, :attr:`SimulatedCamera.part_mask`), farthest-point sampled,
     and registered to every frame by :class:`hiddenkin.perception.stream.RGBDStream`, the
     code :class:`hiddenkin.deploy.Deployment` runs. Its first frame's scene cloud
     replaces the simulator's (:meth:`cloud`). Where the segmentation fails (the pixel
     sees no handle), every track of the episode is NaN and :attr:`error` says why."""
 
-    def __init__(self, camera: RecordConfig | None = None, stream=None) -> None:
+    def __init__(
+        self, camera: RecordConfig | None = None, stream=None, segment: str = "handle-pixel"
+    ) -> None:
         from hiddenkin.perception.stream import RGBDStream, StreamConfig
 
+        if segment not in ("mask", "handle-pixel"):
+            raise ValueError(f"segment must be mask or handle-pixel, got {segment!r}")
+        self.segment = segment
         self.camera = SimulatedCamera(camera)
         self.stream_config = stream or StreamConfig()
         self._make = RGBDStream
@@ -221,7 +237,8 @@ class StreamTracks:
         self.stream = self._make(self.stream_config)
         self.error, self.ms = None, []
         try:
-            f = self.stream.start(rgb, raw, pixel, intr, pose, views)
+            target = self.camera.part_mask if self.segment == "mask" else pixel
+            f = self.stream.start(rgb, raw, target, intr, pose, views, handle_pixel=pixel)
         except ValueError as e:
             self.error, self.stream, self._cloud = str(e), None, None
             return self._nan()

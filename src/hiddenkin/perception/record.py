@@ -74,6 +74,9 @@ class RecordConfig:
             growing with depth, disparity quantisation, dropout, flying pixels) applied to
             each rendered depth image before ``depth_noise``; a preset name (``"d455"``)
             is accepted. ``None``: off.
+        shadows: render the colour image with the lights' shadows; without, a frame
+            costs a tenth (0.56 s to 0.06 s at 320 x 240 on the software renderer) and
+            its depth is the same (the shadows touch the colours only).
     """
 
     width: int = 640
@@ -90,6 +93,7 @@ class RecordConfig:
     calib_bias: tuple[float, float] = (0.003, 0.003)
     max_depth: float = 4.0
     sensor: DepthSensorModel | None = None
+    shadows: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.sensor, str):
@@ -157,6 +161,8 @@ class Camera:
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, cfg.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, cfg.height)
         self.renderer = mujoco.Renderer(model, cfg.height, cfg.width)
+        if not cfg.shadows:
+            self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         fwd = pose[:3, 2]
@@ -185,26 +191,29 @@ class Camera:
         p[:3, 3] = 0.5 * (np.array(eyes[0].pos, float) + np.array(eyes[1].pos, float))
         return p
 
-    def render(self, data) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def render(self, data, segmentation: bool = True):
+        """Colour, depth and (``segmentation``; else ``None``) MuJoCo's segmentation
+        image of the scene's state: one update of the scene, rendered up to three ways."""
         r = self.renderer
         r.update_scene(data, camera=self.cam)
         rgb = r.render().copy()
         r.enable_depth_rendering()
-        r.update_scene(data, camera=self.cam)
         depth = r.render().copy()
         r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        r.update_scene(data, camera=self.cam)
-        seg = r.render().copy()
-        r.disable_segmentation_rendering()
+        seg = None
+        if segmentation:
+            r.enable_segmentation_rendering()
+            seg = r.render().copy()
+            r.disable_segmentation_rendering()
         return rgb, depth, seg
 
-    def capture(self, data, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def capture(self, data, rng: np.random.Generator, segmentation: bool = True):
         """One frame as a depth sensor gives it: ``(H, W, 3)`` uint8 colour, ``(H, W)``
         uint16 depth in ``depth_scale`` units with the configured sensor errors and noise
-        (0 beyond ``max_depth`` or without a surface), and MuJoCo's segmentation image."""
+        (0 beyond ``max_depth`` or without a surface), and MuJoCo's segmentation image
+        (``None`` without ``segmentation``)."""
         cfg = self.cfg
-        rgb, depth, seg = self.render(data)
+        rgb, depth, seg = self.render(data, segmentation)
         if self._sensor is not None:  # MuJoCo's depth is along the optical axis
             exact = np.where(depth > cfg.max_depth, 0.0, depth)
             depth = self._sensor.apply(exact, rng, self._rays).astype(depth.dtype)

@@ -58,6 +58,16 @@ class StreamConfig:
             part's bounding box (m): the cabinet around the part and the hand near it.
         mask_dilate: pixels around the part's reprojected mask that do not count as
             scene (its edges' mixed depth readings).
+        upright: the part's front stands upright in the world (z up), as a cabinet's
+            does: the handle frame's normal is levelled and a bar's direction snapped to
+            the front's vertical or horizontal (:meth:`RGBDStream.handle_pose`). The
+            student reads the handle frame as its training gave it, exactly: a bar
+            direction 9 degrees off (the noisy depth's estimate) turned its first
+            rotation command from 0.05 to -0.40.
+        min_height: drop the scene cloud's points below this world height (m; ``None``:
+            keep all): the floor or the table the robot stands on, which the students'
+            training clouds never hold (the simulated cameras do not see the world's own
+            geoms); over half the scene points near a cabinet were floor.
     """
 
     track: TrackConfig = field(default_factory=lambda: TrackConfig(points=500))
@@ -66,6 +76,8 @@ class StreamConfig:
     cloud_stride: int = 4
     workspace: float = 0.4
     mask_dilate: int = 2
+    upright: bool = True
+    min_height: float | None = None
 
     def __post_init__(self) -> None:
         if self.part_points < 3:
@@ -213,6 +225,24 @@ def _mat_to_quat(r: np.ndarray) -> np.ndarray:
     return -q if q[0] < 0 else q
 
 
+_VIEW_DEPTH_TOL = 0.03
+"""How far (m) a view's depth may be from the depth the registered part predicts at its
+pixel for the pixel to be the part's."""
+
+
+_FRONT_BEHIND, _FRONT_BEFORE = 0.02, 0.15
+"""The part's masked readings kept for its cloud: from this far behind its front to this
+far before it (m; a handle stands out a few centimetres)."""
+
+_VIEW_PART_RADIUS = 0.025
+"""A view's pixel on the part's reprojected outline is the part's only within this
+distance (m) of the registered part's points (the cameras' calibrations disagree by
+about 1.5 cm): the cabinet's top and sides beside the outline stay the scene's."""
+
+_VIEW_REF_POINTS = 2000
+"""At most this many registered part points are compared with a view's (a stride)."""
+
+
 class RGBDStream:
     """The part's tracks and the scene cloud, one frame at a time (module docstring)."""
 
@@ -230,6 +260,7 @@ class RGBDStream:
         intrinsics: Intrinsics,
         camera_pose: np.ndarray,
         views=(),
+        handle_pixel=None,
     ) -> StreamFrame:
         """Segment the part in the first frame and sample its points.
 
@@ -243,6 +274,8 @@ class RGBDStream:
             views: more cameras for the scene cloud, ``(rgb, depth, intrinsics,
                 camera_pose)`` each (module docstring); :meth:`step` then takes their
                 frames in the same order.
+            handle_pixel: ``(x, y)`` with a mask ``target``: the handle pixel that
+                places the handle (:meth:`handle_pose`), as it does without a mask.
         """
         if not isinstance(intrinsics, Intrinsics):
             raise ValueError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
@@ -261,18 +294,40 @@ class RGBDStream:
         self.seq.append(rgb, d)
         t0 = time.perf_counter()
         mask = self._segment(target, d, intrinsics)
+        if handle_pixel is not None and self.handle_pixel is None:
+            self.handle_pixel = self._check_pixel(handle_pixel, intrinsics)
         t1 = time.perf_counter()
         self.tracker = PartTracker(self.seq, mask, self.config.track)
         t2 = time.perf_counter()
         # the frame-0 part pixels in 3D: their reprojection marks the part in later frames
         rows, cols = np.nonzero(mask & np.isfinite(d))
-        self._mask_pts = backproject_pixels(d, intrinsics, rows, cols).astype(np.float64)
+        pts = backproject_pixels(d, intrinsics, rows, cols).astype(np.float64)
+        # the mask's readings far behind or before the part's front are the sensor's
+        # flying pixels at its outline (between the front and what is behind it): the
+        # farthest-point sampling picked them first
+        off = self._front_offset(pts)
+        band = (off > -_FRONT_BEHIND) & (off < _FRONT_BEFORE)
+        if band.sum() >= 3:
+            pts, rows, cols = pts[band], rows[band], cols[band]
+        self._mask_pts = pts
         keep = farthest_point_sampling(self._mask_pts, min(self.config.part_points, len(rows)))
         self._cloud_part = self._mask_pts[keep]
         self._cloud_part_rgb = rgb[rows[keep], cols[keep]] / 255.0
         frame = self._frame(0, np.eye(4), rgb, d, None, view_frames)
         ms = {"segment": 1000 * (t1 - t0), "fps": 1000 * (t2 - t1) + frame.ms["fps"]}
         return StreamFrame(**{**frame.__dict__, "ms": ms})
+
+    def _front_normal(self) -> np.ndarray:
+        """The part's front's outward normal (camera frame, toward the camera)."""
+        src_n = self.tracker.src_n
+        n = np.nanmedian(src_n, 0) if np.isfinite(src_n).all(1).any() else np.array([0, 0, -1.0])
+        n = n / np.linalg.norm(n)
+        return -n if n @ self.tracker.src.mean(0) > 0 else n
+
+    def _front_offset(self, pts: np.ndarray) -> np.ndarray:
+        """``(K,)`` how far (m) each camera-frame point stands out of the part's front."""
+        n = self._front_normal()
+        return pts @ n - np.median(self.tracker.src @ n)
 
     def _segment(self, target, depth: np.ndarray, intr: Intrinsics) -> np.ndarray:
         arr = np.asarray(target)
@@ -283,21 +338,26 @@ class RGBDStream:
                 )
             self.handle_pixel = None
             return check_mask(arr.astype(bool), depth, "the part mask")
-        if arr.shape != (2,) or not np.isfinite(arr.astype(float)).all():
-            raise ValueError(
-                f"target must be a handle pixel (x, y) or an (H, W) mask, got shape {arr.shape}"
-            )
-        x, y = (int(round(float(v))) for v in arr)
-        if not (0 <= x < intr.width and 0 <= y < intr.height):
-            raise ValueError(
-                f"handle pixel ({x}, {y}) is outside the {intr.width} x {intr.height} image"
-            )
+        x, y = self._check_pixel(arr, intr, "target")
         self.handle_pixel = (x, y)
         try:
             return HandlePixelSegmenter((x, y)).segment(self.seq)
         except ValueError as e:  # the segmenter names a command-line flag
             msg = str(e).replace(f"--mask-from handle-pixel {x},{y}", f"handle pixel ({x}, {y})")
             raise ValueError(msg) from None
+
+    @staticmethod
+    def _check_pixel(pixel, intr: Intrinsics, what: str = "handle_pixel") -> tuple[int, int]:
+        arr = np.asarray(pixel)
+        if arr.shape != (2,) or not np.isfinite(arr.astype(float)).all():
+            expected = "a handle pixel (x, y) or an (H, W) mask" if what == "target" else "(x, y)"
+            raise ValueError(f"{what} must be {expected}, got shape {arr.shape}")
+        x, y = (int(round(float(v))) for v in arr)
+        if not (0 <= x < intr.width and 0 <= y < intr.height):
+            raise ValueError(
+                f"handle pixel ({x}, {y}) is outside the {intr.width} x {intr.height} image"
+            )
+        return x, y
 
     def _view_frames(self, frames) -> list[tuple[np.ndarray, np.ndarray]]:
         if len(frames) != len(self._views):
@@ -355,6 +415,9 @@ class RGBDStream:
         pts, rr, cc = pts[near], rr[near], cc[near]
         part_w, rest_w = to_world(cloud_cam, pose), to_world(pts, pose)
         rest_rgb = rgb[rr, cc] / 255.0
+        if cfg.min_height is not None:
+            above = rest_w[:, 2] >= cfg.min_height
+            rest_w, rest_rgb = rest_w[above], rest_rgb[above]
         if view_frames:
             mask_w = to_world(mp, pose)
             lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
@@ -391,7 +454,7 @@ class RGBDStream:
         cam = (mask_w - pose[:3, 3]) @ pose[:3, :3]
         mr, mc, ok = project(cam, intr)
         z = depth[mr, mc]
-        ok &= np.isfinite(z) & (np.abs(z - cam[:, 2]) < 0.03)
+        ok &= np.isfinite(z) & (np.abs(z - cam[:, 2]) < _VIEW_DEPTH_TOL)
         on_part = np.zeros(depth.shape, bool)
         on_part[mr[ok], mc[ok]] = True
         k = max(cfg.mask_dilate, 1)
@@ -405,8 +468,15 @@ class RGBDStream:
         rr, cc = rr * s, cc * s
         pts = to_world(backproject_pixels(depth, intr, rr, cc).astype(np.float64), pose)
         near = ((pts > lo) & (pts < hi)).all(1)
+        if cfg.min_height is not None:
+            near &= pts[:, 2] >= cfg.min_height
         pts, rr, cc = pts[near], rr[near], cc[near]
         part = grown[rr, cc]
+        if part.any():  # the outline's dilation reaches past the part: keep what is near it
+            ref = mask_w[:: max(1, len(mask_w) // _VIEW_REF_POINTS)]
+            cand = np.flatnonzero(part)
+            d2 = ((pts[cand, None, :] - ref[None]) ** 2).sum(-1).min(1)
+            part[cand[d2 > _VIEW_PART_RADIUS**2]] = False
         col = rgb[rr, cc] / 255.0
         return pts[part], pts[~part], col[part], col[~part]
 
@@ -430,6 +500,14 @@ class RGBDStream:
         centre = self.tracker.src.mean(0)
         if n @ centre > 0:  # the normal faces the camera
             n = -n
+        up_cam = pose[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+        upright = self.config.upright
+        if upright:  # an upright front: its normal is level
+            level = n - (n @ up_cam) * up_cam
+            if np.linalg.norm(level) > 0.5:
+                n = level / np.linalg.norm(level)
+            else:  # a front facing up or down is not upright: nothing to snap to
+                upright = False
         pts = self._mask_pts
         height = pts @ n - np.median(self.tracker.src @ n)
         if self.handle_pixel is not None:
@@ -442,7 +520,6 @@ class RGBDStream:
             top = height > max(0.6 * np.percentile(height, 99), band)
             h = pts[top].mean(0) if top.any() else centre
         near = (np.linalg.norm(pts - h, axis=1) < 0.12) & (height > band)
-        up_cam = pose[:3, :3].T @ np.array([0.0, 0.0, 1.0])
         z = up_cam
         if near.sum() >= 10:
             q = pts[near] - pts[near].mean(0)
@@ -450,6 +527,11 @@ class RGBDStream:
             z = np.linalg.svd(q, full_matrices=False)[2][0]
             if z @ up_cam < 0:
                 z = -z
+            if upright:  # a bar stands vertical (z up) or horizontal (z = up x normal)
+                vert = up_cam - (up_cam @ n) * n
+                vert = vert / np.linalg.norm(vert)
+                horiz = np.cross(vert, n)
+                z = vert if abs(z @ vert) >= abs(z @ horiz) else horiz
         z = z - (z @ n) * n
         if np.linalg.norm(z) < 1e-6:  # vertical front: any in-plane direction
             z = np.cross(n, [1.0, 0.0, 0.0])
