@@ -151,3 +151,30 @@ def test_the_recorded_bag_holds_the_run_as_a_camera_would(recorded_run):
     both = (depth > 0) & np.isfinite(sent) & (sent > 0)
     assert both.mean() > 0.5
     np.testing.assert_allclose(depth[both], sent[both], atol=0.001)
+
+
+def test_the_cue_is_the_handle_the_simulator_has(recorded_run):
+    """The handle cue the student reads (trained on the simulator's exact handle frame):
+    the clicked pixel's lift within 2 cm, the front's normal and the bar's direction
+    within 2 degrees (unsnapped, the noisy depth tilted the bar by 9 and more)."""
+    from hiddenkin.deploy.loop import _quat_to_mat
+
+    (hp, hq), (tp, tq) = recorded_run["handle"], recorded_run["true_handle"]
+    assert np.linalg.norm(hp - tp) < 0.02
+    r, t = _quat_to_mat(hq), _quat_to_mat(np.asarray(tq, float))
+    for k in (0, 2):
+        assert r[:, k] @ t[:, k] > np.cos(np.deg2rad(2.0)), (k, r[:, k], t[:, k])
+
+
+def test_the_mask_and_the_pixel_start_the_deployment(recorded_run):
+    """The @rgbd rows' start (the part's mask, the clicked pixel for the cue) is recorded
+    and replayed; the mask is the part's pixels that have depth."""
+    import json
+
+    first = recorded_run["first"]
+    mask = first["mask"]
+    assert mask.shape == first["depth"].shape and mask.any() and (first["depth"][mask] > 0).all()
+    x, y = first["pixel"]
+    assert mask[max(y - 3, 0) : y + 4, max(x - 3, 0) : x + 4].any()  # the click is on it
+    tgt = json.loads((recorded_run["root"] / "config.json").read_text())["target"]
+    assert tgt["mask"] == "mask.npz" and tgt["handle_pixel"] == [float(x), float(y)]

@@ -53,3 +53,34 @@ def test_capture_with_a_depth_sensor_model():
     assert RecordConfig(sensor="d455").sensor == DepthSensorModel.d455()
     with pytest.raises(ValueError, match="unknown depth sensor preset"):
         RecordConfig(sensor="kinect")
+
+
+def test_capture_without_shadows_or_segmentation():
+    """Without shadows the colours change and the depth does not; a capture without the
+    segmentation image (the loop's every frame) gives the same colour and depth."""
+    from hiddenkin.envs.task import rendering_available
+
+    if not rendering_available():
+        pytest.skip("needs MUJOCO_GL=egl/osmesa or a display")
+    from hiddenkin.perception.record import RecordConfig, place_camera
+    from hiddenkin.sim.demo_objects import simple_cabinet
+    from hiddenkin.sim.scene import build_scene
+
+    scene = build_scene(simple_cabinet("door"), "gripper")
+    shots = {}
+    for shadows in (True, False):
+        cfg = RecordConfig(width=96, height=72, depth_noise=0.0, shadows=shadows)
+        cam = place_camera(scene, cfg, np.random.default_rng(0))
+        try:
+            shots[shadows] = cam.render(scene.data)
+            if not shadows:
+                rgb, depth, seg = cam.render(scene.data, segmentation=False)
+                assert seg is None
+                np.testing.assert_array_equal(rgb, shots[False][0])
+                np.testing.assert_array_equal(depth, shots[False][1])
+                assert cam.capture(scene.data, np.random.default_rng(1), False)[2] is None
+        finally:
+            cam.close()
+    np.testing.assert_array_equal(shots[True][1], shots[False][1])
+    np.testing.assert_array_equal(shots[True][2], shots[False][2])
+    assert not np.array_equal(shots[True][0], shots[False][0])

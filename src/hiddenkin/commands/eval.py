@@ -108,11 +108,14 @@ clouds never hold (``StreamConfig.min_height``)."""
 
 def rgbd_stream(points: int = 500):
     """The ``@rgbd`` rows' :class:`hiddenkin.perception.stream.StreamConfig`: ``points``
-    tracked points, the floor out of the scene cloud."""
+    tracked points, the floor out of the scene cloud, the part's points as the cameras
+    see them (``observed_part``)."""
     from hiddenkin.perception.stream import StreamConfig
     from hiddenkin.perception.track import TrackConfig
 
-    return StreamConfig(track=TrackConfig(points=points), min_height=FLOOR_CLEARANCE)
+    return StreamConfig(
+        track=TrackConfig(points=points), min_height=FLOOR_CLEARANCE, observed_part=True
+    )
 
 
 def rgbd_tracks(points: int = 500, sensor: str = "d455", segment: str = "mask"):

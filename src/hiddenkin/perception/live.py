@@ -199,6 +199,13 @@ class SimulatedCamera:
         views = [c.capture(data, self.rng, segmentation=False)[:2] for c in self.views]
         return rgb, raw, views
 
+    def close_views(self) -> None:
+        """Stop rendering the configured cameras: :meth:`frame` gives the tracking
+        camera's frame alone (its ``views`` empty)."""
+        for c in self.views:
+            c.close()
+        self.views = []
+
     def close(self) -> None:
         for c in [self.camera, *self.views]:
             if c is not None:
@@ -213,7 +220,9 @@ class StreamTracks:
     part's mask, :attr:`SimulatedCamera.part_mask`), farthest-point sampled,
     and registered to every frame by :class:`hiddenkin.perception.stream.RGBDStream`, the
     code :class:`hiddenkin.deploy.Deployment` runs. Its first frame's scene cloud
-    replaces the simulator's (:meth:`cloud`). Where the segmentation fails (the pixel
+    replaces the simulator's (:meth:`cloud`); after it the configured cameras are no
+    longer rendered (the tracks are the tracking camera's alone, the views' frames would
+    only cost: four renders a step instead of one). Where the segmentation fails (the pixel
     sees no handle), every track of the episode is NaN and :attr:`error` says why."""
 
     def __init__(
@@ -238,11 +247,17 @@ class StreamTracks:
         self.error, self.ms = None, []
         try:
             target = self.camera.part_mask if self.segment == "mask" else pixel
-            f = self.stream.start(rgb, raw, target, intr, pose, views, handle_pixel=pixel)
+            f = self.stream.start(rgb, raw, target, intr, pose, handle_pixel=pixel)
+            cloud = f
+            if views:  # the first cloud sees with every camera; the tracks need one
+                first = self._make(self.stream_config)
+                cloud = first.start(rgb, raw, target, intr, pose, views, handle_pixel=pixel)
         except ValueError as e:
             self.error, self.stream, self._cloud = str(e), None, None
             return self._nan()
-        self._cloud = (f.cloud.astype(np.float32), f.cloud_mask.astype(np.int8))
+        finally:
+            self.camera.close_views()  # later frames: the tracking camera alone
+        self._cloud = (cloud.cloud.astype(np.float32), cloud.cloud_mask.astype(np.int8))
         self.ms.append(f.ms)
         return f.tracks
 

@@ -78,6 +78,9 @@ class StreamConfig:
     mask_dilate: int = 2
     upright: bool = True
     min_height: float | None = None
+    rest_from_views: bool = False
+    sampling: str = "fps"
+    observed_part: bool = False
 
     def __post_init__(self) -> None:
         if self.part_points < 3:
@@ -88,6 +91,8 @@ class StreamConfig:
             raise ValueError(f"StreamConfig.cloud_stride must be >= 1, got {self.cloud_stride}")
         if not self.workspace > 0:
             raise ValueError(f"StreamConfig.workspace must be > 0, got {self.workspace}")
+        if self.sampling not in ("fps", "random"):
+            raise ValueError(f"StreamConfig.sampling must be fps or random, got {self.sampling!r}")
         if self.mask_dilate < 0:
             raise ValueError(f"StreamConfig.mask_dilate must be >= 0, got {self.mask_dilate}")
 
@@ -238,6 +243,9 @@ _VIEW_PART_RADIUS = 0.025
 """A view's pixel on the part's reprojected outline is the part's only within this
 distance (m) of the registered part's points (the cameras' calibrations disagree by
 about 1.5 cm): the cabinet's top and sides beside the outline stay the scene's."""
+
+_MIN_OBSERVED = 30
+"""Fewer observed part points than this (the part hidden): the registered ones stand in."""
 
 _VIEW_REF_POINTS = 2000
 """At most this many registered part points are compared with a view's (a stride)."""
@@ -396,6 +404,10 @@ class RGBDStream:
         # the frame's other points near the part, off the part's reprojected mask
         mp = self._mask_pts @ transform[:3, :3].T + transform[:3, 3]
         mr, mc, ok = project(mp, intr)
+        # where the frame sees something well before the part (the hand, the arm), that
+        # is the scene's: the fingers at the handle stay in the cloud
+        z = depth[mr, mc]
+        ok &= ~(z < mp[:, 2] - _VIEW_DEPTH_TOL)
         on_part = np.zeros(depth.shape, bool)
         on_part[mr[ok], mc[ok]] = True
         k = cfg.mask_dilate
@@ -418,10 +430,20 @@ class RGBDStream:
         if cfg.min_height is not None:
             above = rest_w[:, 2] >= cfg.min_height
             rest_w, rest_rgb = rest_w[above], rest_rgb[above]
+        if cfg.observed_part:  # the part as the frame sees it, not the registration
+            mask_w = to_world(mp, pose)
+            lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
+            on, off, on_c, off_c = self._view_points(
+                rgb, depth, intr, pose, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
+            )
+            if len(on) >= _MIN_OBSERVED:
+                part_w, part_rgb, rest_w, rest_rgb = on, on_c, off, off_c
         if view_frames:
             mask_w = to_world(mp, pose)
             lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
             parts, prgb, rests, rrgb = [part_w], [part_rgb], [rest_w], [rest_rgb]
+            if cfg.rest_from_views:  # the scene as the students' cameras saw it
+                rests, rrgb = [], []
             for (vrgb, vd), (vi, vp) in zip(view_frames, self._views, strict=True):
                 on, off, on_c, off_c = self._view_points(
                     vrgb, vd, vi, vp, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
@@ -433,10 +455,10 @@ class RGBDStream:
             part_w, part_rgb = np.concatenate(parts), np.concatenate(prgb)
             rest_w, rest_rgb = np.concatenate(rests), np.concatenate(rrgb)
             if len(part_w) > cfg.part_points:
-                idx = farthest_point_sampling(part_w, cfg.part_points)
+                idx = self._sample(part_w, cfg.part_points, t)
                 part_w, part_rgb = part_w[idx], part_rgb[idx]
         if len(rest_w):
-            idx = farthest_point_sampling(rest_w, min(cfg.cloud_points, len(rest_w)))
+            idx = self._sample(rest_w, min(cfg.cloud_points, len(rest_w)), t + 1_000_003)
             rest_w, rest_rgb = rest_w[idx], rest_rgb[idx]
         xyz = np.concatenate([part_w, rest_w])
         cloud = np.concatenate([xyz, np.concatenate([part_rgb, rest_rgb])], 1)
@@ -445,6 +467,14 @@ class RGBDStream:
         ms = {"fps": 1000 * (time.perf_counter() - t0)}
         part = to_world(part_cam, pose)
         return StreamFrame(t, tr.world_points(t), part, cloud, mask, rep, ms)
+
+    def _sample(self, pts: np.ndarray, k: int, key: int) -> np.ndarray:
+        """``k`` of ``pts`` by ``StreamConfig.sampling`` (``random``: a draw seeded by
+        ``key``, the frame's, so that the same frames give the same cloud)."""
+        if self.config.sampling == "fps":
+            return farthest_point_sampling(pts, k)
+        rng = np.random.default_rng([int(key), 0x5EED])
+        return np.sort(rng.choice(len(pts), k, replace=False))
 
     def _view_points(self, rgb, depth, intr, pose, mask_w, lo, hi):
         """One more camera's points in the world box ``[lo, hi]``: those where the
