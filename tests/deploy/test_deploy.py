@@ -43,7 +43,7 @@ def test_replay_is_bit_exact_and_names_a_tampered_step(recorded_run, tmp_path, c
 
     root = recorded_run["root"]
     names = sorted(p.name for p in root.iterdir())
-    assert names == ["config.json", "run.bag", "run.json", "steps"], names
+    assert names == ["config.json", "mask.npz", "run.bag", "run.json", "steps"], names
     res = replay(root)
     assert res.identical and res.steps == 8, res.line()
     assert main(["replay", str(root)]) == 0

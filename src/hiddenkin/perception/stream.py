@@ -64,6 +64,10 @@ class StreamConfig:
             student reads the handle frame as its training gave it, exactly: a bar
             direction 9 degrees off (the noisy depth's estimate) turned its first
             rotation command from 0.05 to -0.40.
+        observed_part: the part's points are those the cameras see where the registered
+            part lies (within 2.5 cm of its points), not the first frame's points moved by
+            the registration: what a hand hides is missing, as in the students'
+            ray-cast clouds (fewer than 30 seen: the registered ones).
         min_height: drop the scene cloud's points below this world height (m; ``None``:
             keep all): the floor or the table the robot stands on, which the students'
             training clouds never hold (the simulated cameras do not see the world's own
@@ -78,8 +82,6 @@ class StreamConfig:
     mask_dilate: int = 2
     upright: bool = True
     min_height: float | None = None
-    rest_from_views: bool = False
-    sampling: str = "fps"
     observed_part: bool = False
 
     def __post_init__(self) -> None:
@@ -91,8 +93,6 @@ class StreamConfig:
             raise ValueError(f"StreamConfig.cloud_stride must be >= 1, got {self.cloud_stride}")
         if not self.workspace > 0:
             raise ValueError(f"StreamConfig.workspace must be > 0, got {self.workspace}")
-        if self.sampling not in ("fps", "random"):
-            raise ValueError(f"StreamConfig.sampling must be fps or random, got {self.sampling!r}")
         if self.mask_dilate < 0:
             raise ValueError(f"StreamConfig.mask_dilate must be >= 0, got {self.mask_dilate}")
 
@@ -442,8 +442,6 @@ class RGBDStream:
             mask_w = to_world(mp, pose)
             lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
             parts, prgb, rests, rrgb = [part_w], [part_rgb], [rest_w], [rest_rgb]
-            if cfg.rest_from_views:  # the scene as the students' cameras saw it
-                rests, rrgb = [], []
             for (vrgb, vd), (vi, vp) in zip(view_frames, self._views, strict=True):
                 on, off, on_c, off_c = self._view_points(
                     vrgb, vd, vi, vp, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
@@ -455,10 +453,10 @@ class RGBDStream:
             part_w, part_rgb = np.concatenate(parts), np.concatenate(prgb)
             rest_w, rest_rgb = np.concatenate(rests), np.concatenate(rrgb)
             if len(part_w) > cfg.part_points:
-                idx = self._sample(part_w, cfg.part_points, t)
+                idx = farthest_point_sampling(part_w, cfg.part_points)
                 part_w, part_rgb = part_w[idx], part_rgb[idx]
         if len(rest_w):
-            idx = self._sample(rest_w, min(cfg.cloud_points, len(rest_w)), t + 1_000_003)
+            idx = farthest_point_sampling(rest_w, min(cfg.cloud_points, len(rest_w)))
             rest_w, rest_rgb = rest_w[idx], rest_rgb[idx]
         xyz = np.concatenate([part_w, rest_w])
         cloud = np.concatenate([xyz, np.concatenate([part_rgb, rest_rgb])], 1)
@@ -467,14 +465,6 @@ class RGBDStream:
         ms = {"fps": 1000 * (time.perf_counter() - t0)}
         part = to_world(part_cam, pose)
         return StreamFrame(t, tr.world_points(t), part, cloud, mask, rep, ms)
-
-    def _sample(self, pts: np.ndarray, k: int, key: int) -> np.ndarray:
-        """``k`` of ``pts`` by ``StreamConfig.sampling`` (``random``: a draw seeded by
-        ``key``, the frame's, so that the same frames give the same cloud)."""
-        if self.config.sampling == "fps":
-            return farthest_point_sampling(pts, k)
-        rng = np.random.default_rng([int(key), 0x5EED])
-        return np.sort(rng.choice(len(pts), k, replace=False))
 
     def _view_points(self, rgb, depth, intr, pose, mask_w, lo, hi):
         """One more camera's points in the world box ``[lo, hi]``: those where the
