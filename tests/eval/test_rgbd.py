@@ -72,3 +72,26 @@ def test_rgbd_smoke_run(tmp_path, capsys):
     stages = (out / "rgbd_stages.md").read_text()
     assert "| ours@rgbd |" in stages and "| flow-following@rgbd |" in stages
     json.dumps(ours)
+
+
+def test_the_rgbd_rows_start_from_the_mask_by_default():
+    """``--segment`` picks how the part is found (the mask by default; the handle-pixel
+    region grew onto the fronts beside the part); the rows' stream drops the floor and
+    takes the part as the cameras see it."""
+    import argparse
+
+    from hiddenkin.commands import eval as ev
+
+    p = argparse.ArgumentParser()
+    ev.register(p.add_subparsers())
+    args = p.parse_args(["eval", "manipulation", "--sensor", "rgbd"])
+    assert args.segment == "mask"
+    args = p.parse_args(["eval", "manipulation", "--sensor", "rgbd", "--segment", "handle-pixel"])
+    assert args.segment == "handle-pixel"
+    with pytest.raises(SystemExit):
+        p.parse_args(["eval", "manipulation", "--segment", "sam"])
+    cfg = ev.rgbd_stream(123)
+    assert cfg.track.points == 123 and cfg.min_height == ev.FLOOR_CLEARANCE
+    assert cfg.observed_part and cfg.upright
+    with pytest.raises(ValueError, match="segment must be one of mask, handle-pixel"):
+        ev.rgbd_tracks(segment="sam")
