@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from hiddenkin.perception.geometry import (
     backproject,
@@ -47,3 +48,17 @@ def test_voxel_downsample():
     pts = np.array([[0.001, 0, 0], [0.002, 0, 0], [0.5, 0, 0]])
     out = voxel_downsample(pts, 0.01)
     assert len(out) == 2
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_within_radius_equals_the_full_distance_matrix(seed):
+    from hiddenkin.perception.geometry import within_radius
+
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-0.2, 0.2, (400, 3))
+    ref = rng.uniform(-0.1, 0.1, (int(rng.integers(1, 300)), 3))
+    r = float(rng.uniform(0.005, 0.05))
+    d2 = ((pts[:, None] - ref[None]) ** 2).sum(-1).min(1)
+    np.testing.assert_array_equal(within_radius(pts, ref, r), d2 <= r * r)
+    assert within_radius(pts[:0], ref, r).shape == (0,)
+    assert not within_radius(pts, ref[:0], r).any()

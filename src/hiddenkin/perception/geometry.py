@@ -155,6 +155,30 @@ class FrontFace:
         return points @ self.normal - self.offset
 
 
+@njit(cache=True)
+def _within_kernel(points: np.ndarray, ref: np.ndarray, r2: float) -> np.ndarray:
+    out = np.zeros(points.shape[0], np.bool_)
+    for i in range(points.shape[0]):
+        px, py, pz = points[i, 0], points[i, 1], points[i, 2]
+        for j in range(ref.shape[0]):
+            dx, dy, dz = px - ref[j, 0], py - ref[j, 1], pz - ref[j, 2]
+            if dx * dx + dy * dy + dz * dz <= r2:
+                out[i] = True
+                break
+    return out
+
+
+def within_radius(points: np.ndarray, ref: np.ndarray, radius: float) -> np.ndarray:
+    """``(N,)`` whether each of ``points`` ``(N, 3)`` lies within ``radius`` of any of
+    ``ref`` ``(M, 3)`` (a compiled scan that stops at the first reference point within
+    reach; the same answer as the minimum over the full ``N x M`` distance matrix)."""
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    ref = np.ascontiguousarray(ref, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0 or len(ref) == 0:
+        return np.zeros(len(pts), bool)
+    return _within_kernel(pts, ref, float(radius) ** 2)
+
+
 def front_face(
     points: np.ndarray, normals: np.ndarray, max_angle_deg: float = 25.0, band: float = 0.015
 ) -> tuple[FrontFace, np.ndarray]:

@@ -34,6 +34,7 @@ from hiddenkin.perception.geometry import (
     farthest_point_sampling,
     project,
     to_world,
+    within_radius,
 )
 from hiddenkin.perception.segment import HandlePixelSegmenter, check_mask
 from hiddenkin.perception.sequence import Intrinsics, RGBDSequence, SequenceError
@@ -495,8 +496,7 @@ class RGBDStream:
         if part.any():  # the outline's dilation reaches past the part: keep what is near it
             ref = mask_w[:: max(1, len(mask_w) // _VIEW_REF_POINTS)]
             cand = np.flatnonzero(part)
-            d2 = ((pts[cand, None, :] - ref[None]) ** 2).sum(-1).min(1)
-            part[cand[d2 > _VIEW_PART_RADIUS**2]] = False
+            part[cand[~within_radius(pts[cand], ref, _VIEW_PART_RADIUS)]] = False
         col = rgb[rr, cc] / 255.0
         return pts[part], pts[~part], col[part], col[~part]
 
