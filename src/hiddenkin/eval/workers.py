@@ -70,10 +70,30 @@ class Progress:
 
 def _one_thread() -> None:
     """Worker initialiser: the tensors are small, extra OpenMP threads only spin against
-    the other workers."""
+    the other workers. A worker also ends when its driver does (:func:`_exit_with_parent`),
+    so a killed ``eval`` leaves no process appending to its records."""
     import torch
 
     torch.set_num_threads(1)
+    _exit_with_parent()
+
+
+def _exit_with_parent(period: float = 1.0) -> None:
+    """Exit this process within ``period`` seconds of its parent's end (a daemon thread
+    that watches the parent's pid: an orphan is handed to another parent)."""
+    import os
+    import threading
+    import time
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(period)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 @dataclass(frozen=True)
