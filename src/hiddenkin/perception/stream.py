@@ -252,6 +252,18 @@ _VIEW_REF_POINTS = 2000
 """At most this many registered part points are compared with a view's (a stride)."""
 
 
+def _dilate(mask: np.ndarray, k: int) -> np.ndarray:
+    """``mask`` grown by ``k`` pixels in every direction (a square; wrapping at the
+    image's edges as ``np.roll`` does); ``k = 0``: unchanged."""
+    if not k:
+        return mask
+    grown = mask.copy()
+    for dr in range(-k, k + 1):
+        for dc in range(-k, k + 1):
+            grown |= np.roll(np.roll(mask, dr, 0), dc, 1)
+    return grown
+
+
 class RGBDStream:
     """The part's tracks and the scene cloud, one frame at a time (module docstring)."""
 
@@ -411,13 +423,7 @@ class RGBDStream:
         ok &= ~(z < mp[:, 2] - _VIEW_DEPTH_TOL)
         on_part = np.zeros(depth.shape, bool)
         on_part[mr[ok], mc[ok]] = True
-        k = cfg.mask_dilate
-        if k:
-            grown = on_part.copy()
-            for dr in range(-k, k + 1):
-                for dc in range(-k, k + 1):
-                    grown |= np.roll(np.roll(on_part, dr, 0), dc, 1)
-            on_part = grown
+        on_part = _dilate(on_part, cfg.mask_dilate)
         s = cfg.cloud_stride
         sub = depth[::s, ::s]
         rr, cc = np.nonzero(np.isfinite(sub) & ~on_part[::s, ::s])
@@ -428,25 +434,21 @@ class RGBDStream:
         pts, rr, cc = pts[near], rr[near], cc[near]
         part_w, rest_w = to_world(cloud_cam, pose), to_world(pts, pose)
         rest_rgb = rgb[rr, cc] / 255.0
+        part = to_world(part_cam, pose)  # the registered part, its mask and box (world)
+        if cfg.observed_part or view_frames:
+            mask_w = to_world(mp, pose)
+            lo_w, hi_w = part.min(0) - cfg.workspace, part.max(0) + cfg.workspace
         if cfg.min_height is not None:
             above = rest_w[:, 2] >= cfg.min_height
             rest_w, rest_rgb = rest_w[above], rest_rgb[above]
         if cfg.observed_part:  # the part as the frame sees it, not the registration
-            mask_w = to_world(mp, pose)
-            lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
-            on, off, on_c, off_c = self._view_points(
-                rgb, depth, intr, pose, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
-            )
+            on, off, on_c, off_c = self._view_points(rgb, depth, intr, pose, mask_w, lo_w, hi_w)
             if len(on) >= _MIN_OBSERVED:
                 part_w, part_rgb, rest_w, rest_rgb = on, on_c, off, off_c
         if view_frames:
-            mask_w = to_world(mp, pose)
-            lo_w, hi_w = to_world(part_cam, pose).min(0), to_world(part_cam, pose).max(0)
             parts, prgb, rests, rrgb = [part_w], [part_rgb], [rest_w], [rest_rgb]
             for (vrgb, vd), (vi, vp) in zip(view_frames, self._views, strict=True):
-                on, off, on_c, off_c = self._view_points(
-                    vrgb, vd, vi, vp, mask_w, lo_w - cfg.workspace, hi_w + cfg.workspace
-                )
+                on, off, on_c, off_c = self._view_points(vrgb, vd, vi, vp, mask_w, lo_w, hi_w)
                 parts.append(on)
                 prgb.append(on_c)
                 rests.append(off)
@@ -464,7 +466,6 @@ class RGBDStream:
         mask = np.zeros(len(cloud), bool)
         mask[: len(part_w)] = True
         ms = {"fps": 1000 * (time.perf_counter() - t0)}
-        part = to_world(part_cam, pose)
         return StreamFrame(t, tr.world_points(t), part, cloud, mask, rep, ms)
 
     def _view_points(self, rgb, depth, intr, pose, mask_w, lo, hi):
@@ -478,11 +479,7 @@ class RGBDStream:
         ok &= np.isfinite(z) & (np.abs(z - cam[:, 2]) < _VIEW_DEPTH_TOL)
         on_part = np.zeros(depth.shape, bool)
         on_part[mr[ok], mc[ok]] = True
-        k = max(cfg.mask_dilate, 1)
-        grown = on_part.copy()
-        for dr in range(-k, k + 1):
-            for dc in range(-k, k + 1):
-                grown |= np.roll(np.roll(on_part, dr, 0), dc, 1)
+        grown = _dilate(on_part, max(cfg.mask_dilate, 1))
         s = cfg.cloud_stride
         sub = depth[::s, ::s]
         rr, cc = np.nonzero(np.isfinite(sub))
