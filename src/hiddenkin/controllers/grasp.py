@@ -16,7 +16,7 @@ from hiddenkin.experts.teacher import StateTeacher
 from hiddenkin.sim.robots import FINGER_MAX
 from hiddenkin.sim.transforms import rotate
 
-__all__ = ["FAST_GRASP", "GraspPrimitive", "scene_gripping"]
+__all__ = ["FAST_GRASP", "GraspPrimitive", "closed_on_nothing", "scene_gripping"]
 
 FAST_GRASP = ExpertConfig(
     pregrasp_dist=0.08,
@@ -66,8 +66,7 @@ class GraspPrimitive:
         is between them, whatever they touch."""
         if self._teacher is None:
             self._teacher = StateTeacher()
-        fing = self.scene.robot.finger_opening(self.scene.data)
-        return bool(fing.sum() <= self._teacher.params.grip_min)
+        return closed_on_nothing(self.scene, self._teacher)
 
     def act(self) -> np.ndarray:
         """The reach action ``(9,)``."""
@@ -98,7 +97,13 @@ def scene_gripping(scene, teacher: StateTeacher) -> bool:
     touch = teacher.finger_contacts(scene)
     if not (touch[0] or touch[1]):
         return False
+    if closed_on_nothing(scene, teacher):
+        return False  # nothing is between the fingers, whatever they touch
     fing = scene.robot.finger_opening(scene.data)
-    if fing.sum() <= tp.grip_min:
-        return False  # closed all the way: nothing is between the fingers, whatever they touch
     return bool((touch[0] and touch[1]) or np.all(fing < tp.grip_max * FINGER_MAX))
+
+
+def closed_on_nothing(scene, teacher: StateTeacher) -> bool:
+    """Whether the fingers are closed all the way (``TeacherParams.grip_min``): nothing is
+    between them, whatever they touch."""
+    return bool(scene.robot.finger_opening(scene.data).sum() <= teacher.params.grip_min)

@@ -476,6 +476,15 @@ class BeliefVecEnv(_RslVecEnv):
         if self._moved.any():
             self.belief.update(torch.as_tensor(self._gated_tracks(last, self._moved)))
 
+    def _contact_test(self):
+        """The state teacher whose finger-contact test says whether a hand holds its
+        handle (:func:`hiddenkin.controllers.grasp.scene_gripping`), made once."""
+        if self._contacts is None:
+            from hiddenkin.experts.teacher import StateTeacher
+
+            self._contacts = StateTeacher()
+        return self._contacts
+
     def _release(self, a: np.ndarray, prev: dict[str, np.ndarray]) -> np.ndarray:
         """DAgger's released grasps (``DaggerConfig.release_prob``): ``(N, 7)`` delta
         actions with the releasing rows' overridden (fingers open, the hand drawn back
@@ -485,16 +494,13 @@ class BeliefVecEnv(_RslVecEnv):
         closed (``|q| > 0.02``); the direction is away from the part's centre, drawn
         around the centre-to-hand ray."""
         from hiddenkin.controllers.grasp import scene_gripping
-        from hiddenkin.experts.teacher import StateTeacher
 
-        if self._contacts is None:
-            self._contacts = StateTeacher()
         d = self.config.dagger
         rng = self._release_rng
         draw = rng.random(self.num_envs) < d.release_prob
         q = np.abs(prev["privileged"][:, PRIVILEGED.q])
         for i in np.flatnonzero(draw & (self._release_left == 0) & (q > 0.02)):
-            if not scene_gripping(self.venv.envs[i].scene, self._contacts):
+            if not scene_gripping(self.venv.envs[i].scene, self._contact_test()):
                 continue
             lay = self.assembler.layout
             out = (prev["proprio"][i, lay.ee_pos] - prev["proprio"][i, lay.part_center]).astype(
@@ -525,15 +531,13 @@ class BeliefVecEnv(_RslVecEnv):
         if not self.config.belief.still_pulls:
             return None
         from hiddenkin.controllers.grasp import scene_gripping
-        from hiddenkin.experts.teacher import StateTeacher
 
-        if self._contacts is None:
-            self._contacts = StateTeacher()
+        contacts = self._contact_test()
         before = self.assembler.ee_pose(prev["proprio"])[0]
         after = self.assembler.ee_pose(last["proprio"])[0]
         holding = np.array(
             [
-                not done[i] and scene_gripping(e.scene, self._contacts)
+                not done[i] and scene_gripping(e.scene, contacts)
                 for i, e in enumerate(self.venv.envs)
             ]
         )
