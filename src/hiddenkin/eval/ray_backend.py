@@ -10,7 +10,7 @@ package and the checkpoints the jobs name: a cluster's nodes need not share a di
 A task whose worker process dies (killed, out of memory, a lost node) is run again
 (``max_retries``); an exception inside the job is not (it is raised in the driver, as the
 local backend does). Progress reports go from the tasks to the driver through a Ray
-queue, so the progress lines and the ETA are the local backend's.
+actor (not waited for by the tasks), so the progress lines and the ETA are the local backend's.
 
 Ray is an optional dependency (``pip install 'hiddenkin[dist]'``), imported only here and
 only when this backend runs.
@@ -72,16 +72,45 @@ class RayBackend:
         run_on_ray(self, fn, jobs, workers, note, progress, out_index, files)
 
 
+class _Inbox:
+    """The driver's mailbox for the tasks' progress reports (a Ray actor, no CPU).
+
+    A task's ``put`` is not waited for (a blocking round trip per episode stalled the
+    workers of a loaded machine: measured 10-14% slower episodes); the driver ``take``s
+    everything that arrived in one call. Calls from one task run in the order sent, so a
+    task's ``flush`` returns once all its reports are in.
+    """
+
+    def __init__(self) -> None:
+        self.items: list[tuple[int, tuple]] = []
+
+    def put(self, item: tuple[int, tuple]) -> None:
+        self.items.append(item)
+
+    def flush(self) -> None:
+        return None
+
+    def take(self) -> list[tuple[int, tuple]]:
+        items, self.items = self.items, []
+        return items
+
+
 @dataclass(frozen=True)
 class _QueueReport:
-    """A task's progress callback: ``report(*args)`` puts ``(job index, args)`` on the
-    driver's queue."""
+    """A task's progress callback: ``report(*args)`` sends ``(job index, args)`` to the
+    driver's inbox without waiting."""
 
-    queue: Any
+    inbox: Any
     index: int
 
     def __call__(self, *args: Any) -> None:
-        self.queue.put((self.index, args))
+        self.inbox.put.remote((self.index, args))
+
+    def flush(self) -> None:
+        """Wait until every report sent so far is in the inbox."""
+        import ray
+
+        ray.get(self.inbox.flush.remote())
 
 
 def _record_key(line: str) -> str | None:
@@ -115,6 +144,8 @@ def _task(
             p.write_text(text)
         local = (*job[:out_index], str(tmp), *job[out_index + 1 :])
         res = fn(local) if report is None else fn(local, report)
+        if report is not None:
+            report.flush()
         if isinstance(res, str | os.PathLike) and Path(res).is_relative_to(tmp):
             res = "@" + str(Path(res).relative_to(tmp))
         out: dict[str, str] = {}
@@ -196,7 +227,6 @@ def run_on_ray(
             it resumes from), sent with the task so that it skips what is written.
     """
     ray = require_ray()
-    from ray.util.queue import Empty, Queue
 
     started = False
     if not ray.is_initialized():
@@ -213,7 +243,7 @@ def run_on_ray(
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=backend.max_retries)(_task)
-        q = None if progress is None else Queue()
+        q = None if progress is None else ray.remote(num_cpus=0)(_Inbox).remote()
         pending: dict[Any, int] = {}
         nxt, finished = 0, 0
 
@@ -225,11 +255,9 @@ def run_on_ray(
             pending[remote.remote(fn, job, out_index, seeds, report)] = i
 
         def drain() -> None:
-            while q is not None:
-                try:
-                    index, args = q.get_nowait()
-                except Empty:
-                    return
+            if q is None:
+                return
+            for index, args in ray.get(q.take.remote()):
                 progress(jobs[index], *args)
 
         while nxt < len(jobs) and len(pending) < max(1, workers):
