@@ -275,6 +275,27 @@ def _manipulation(args: argparse.Namespace) -> int:
     return 0
 
 
+def _imitation(args: argparse.Namespace) -> int:
+    import torch
+
+    from hiddenkin.eval.imitation import run_imitation
+
+    torch.set_num_threads(1)
+    rows = [m.strip() for m in args.methods.split(",") if m.strip()]
+    run_imitation(
+        rows,
+        [s.strip() for s in args.split.split(",") if s.strip()],
+        args.seeds,
+        args.limit,
+        args.out,
+        [e.strip() for e in args.executor.split(",") if e.strip()],
+        checkpoints=_assignments(args.checkpoint, "--checkpoint", "PATH"),
+        steps=args.steps,
+        workers=args.workers,
+    )
+    return 0
+
+
 _METHODS_DEFAULT = "expert,flow-following,wang,hsaur,akm,partmanip,nap-wo-post,obs-flow,ours"
 _RGBD_DEFAULT = "flow-following,ours"
 _MANIP_DEFAULT = "train_door,val_door,train_drawer,val_drawer,riddle"
@@ -459,4 +480,29 @@ def register(subparsers) -> None:
     )
     _backend_args(m)
     m.set_defaults(func=_manipulation)
+    i = sub.add_parser(
+        "imitation",
+        help="a distilled student beside its teacher, phase by phase (docs/studies/imitation.md)",
+    )
+    i.add_argument(
+        "--methods",
+        default="ours",
+        help="comma list of distilled rows (ours or a DAgger recipe; default ours)",
+    )
+    i.add_argument("--split", default="riddle,val_door,val_drawer", help="comma list of splits")
+    i.add_argument(
+        "--executor",
+        default="teacher,student",
+        help="whose actions are executed: teacher (its states), student (the student's "
+        "own), or both (default)",
+    )
+    i.add_argument("--seeds", type=int, default=1, help="evaluation seeds (one training each)")
+    i.add_argument("--limit", type=int, default=None, help="first N objects per split")
+    i.add_argument("--steps", type=int, default=200, help="control steps per episode")
+    i.add_argument(
+        "--checkpoint", action="append", metavar="METHOD=PATH[,PATH...]", help="as for manipulation"
+    )
+    i.add_argument("--workers", type=int, default=1, help="worker processes")
+    i.add_argument("--out", default="runs/imitation", help="output folder")
+    i.set_defaults(func=_imitation)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
