@@ -78,6 +78,7 @@ def imitation_run(
     executor: str = "teacher",
     steps: int | None = None,
     objects: list | None = None,
+    diagnostic: str | None = None,
 ) -> list[dict]:
     """One record per episode of a student beside its teacher (module docstring).
 
@@ -89,6 +90,9 @@ def imitation_run(
         executor: ``"teacher"`` or ``"student"``: whose action is executed.
         steps: the episode length (default: the checkpoint's).
         objects: explicit objects instead of a split.
+        diagnostic: a row's evaluation diagnostic (``hiddenkin.eval.rows``):
+            ``"true-joint"`` (every particle the true joint from the first frame),
+            ``"zero-flow"`` (the policy's belief inputs read zero) or ``"still-pulls"``.
 
     Returns:
         Per episode: ``object``, ``edit`` (ArticuRiddle's edit kind or ``None``),
@@ -113,9 +117,17 @@ def imitation_run(
     env_cfg = dataclasses.replace(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
+    if diagnostic not in (None, "true-joint", "zero-flow", "still-pulls"):
+        raise ValueError(f"no imitation diagnostic {diagnostic!r}")
+    belief = dataclasses.replace(
+        cfg.belief,
+        prior="oracle" if diagnostic == "true-joint" else cfg.belief.prior,
+        zero_flow=cfg.belief.zero_flow or diagnostic == "zero-flow",
+        still_pulls=cfg.belief.still_pulls or diagnostic == "still-pulls",
+    )
     # no released grasps: the teacher's own behaviour, as an evaluation sees the objects
     dagger = dataclasses.replace(cfg.dagger, release_prob=0.0)
-    cfg = dataclasses.replace(cfg, env=env_cfg, dagger=dagger, device="cpu")
+    cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, dagger=dagger, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False)
     out: list[dict] = []
     try:
@@ -236,6 +248,7 @@ def imitation_table(records: list[dict]) -> str:
 def _imitation_job(job: tuple, report=None) -> str:
     """One (row, split, kind, seed, executor) JSONL, resumed by object."""
     from hiddenkin.eval.harness import append_jsonl, read_jsonl, repair_jsonl, split_objects
+    from hiddenkin.eval.rows import diagnostic
 
     row, ckpt, split, kind, seed, limit, executor, steps, out = job
     path = Path(out) / "episodes" / f"{row}_{executor}_{split}_{kind}_s{seed}.jsonl"
@@ -247,7 +260,9 @@ def _imitation_job(job: tuple, report=None) -> str:
     n = 8
     for start in range(0, len(objs), n):
         wave = objs[start : start + n]
-        recs = imitation_run(ckpt, split, kind, seed, None, executor, steps, wave)
+        recs = imitation_run(
+            ckpt, split, kind, seed, None, executor, steps, wave, diagnostic=diagnostic(row)
+        )
         for r in recs:
             append_jsonl(path, {**r, "row": row, "checkpoint": str(ckpt)})
             if report is not None:
