@@ -21,6 +21,38 @@ def test_import_deploy_imports_no_mujoco():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+_NO_SIMULATOR = """
+import sys
+
+ALLOWED = ("hiddenkin.sim", "hiddenkin.sim.joint_tables", "hiddenkin.sim.transforms")
+BANNED = (["hiddenkin", "eval"], ["hiddenkin", "sim"])
+
+class NoSimulator:
+    def find_spec(self, name, path=None, target=None):
+        banned = name.split(".")[:2] in BANNED and name not in ALLOWED
+        if name == "mujoco" or banned:
+            raise ImportError(f"{name} is not installed on this robot")
+        return None
+
+sys.meta_path.insert(0, NoSimulator())
+from hiddenkin.deploy.record import replay
+res = replay(sys.argv[1])
+print(res)
+sys.exit(0 if res.first_mismatch is None and res.replayed == res.steps > 0 else 1)
+"""
+
+
+def test_the_loop_runs_where_no_simulator_is_installed(recorded_run):
+    """A robot's computer without MuJoCo: the recorded run's reset and every step run
+    (the run is replayed), and its commands come out bit for bit."""
+    r = subprocess.run(
+        [sys.executable, "-c", _NO_SIMULATOR, str(recorded_run["root"])],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr[-3000:]
+
+
 def test_commands_and_state(recorded_run):
     cmds, states = recorded_run["commands"], recorded_run["states"]
     for c in cmds:

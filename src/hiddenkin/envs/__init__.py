@@ -2,20 +2,34 @@
 
 Importing this package registers the ids of ``hiddenkin.envs.registry.ENV_IDS``. Without a
 display, and when MuJoCo is not imported yet, it selects headless EGL rendering
-(``MUJOCO_GL=egl``; MuJoCo reads the variable once, at its import).
+(``MUJOCO_GL=egl``; MuJoCo reads the variable once, at its import). The task and its
+configuration load on first use (PEP 562), so that ``hiddenkin.envs.layout`` (the
+observation's slices, which a deployment reads) imports no simulator.
 """
 
+import importlib
 import os
 import sys
+from typing import TYPE_CHECKING, Any
 
 if "mujoco" not in sys.modules and not os.environ.get("DISPLAY"):
     os.environ.setdefault("MUJOCO_GL", "egl")
 
-from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardConfig
 from hiddenkin.envs.registry import ENV_IDS, register_envs
-from hiddenkin.envs.task import OpenPartEnv, default_config
+
+if TYPE_CHECKING:
+    from hiddenkin.envs.config import OpenPartConfig, RandomizationConfig, RewardConfig
+    from hiddenkin.envs.task import OpenPartEnv, default_config
 
 register_envs()
+
+_LAZY = {
+    "OpenPartConfig": "hiddenkin.envs.config",
+    "RandomizationConfig": "hiddenkin.envs.config",
+    "RewardConfig": "hiddenkin.envs.config",
+    "OpenPartEnv": "hiddenkin.envs.task",
+    "default_config": "hiddenkin.envs.task",
+}
 
 __all__ = [
     "ENV_IDS",
@@ -26,3 +40,16 @@ __all__ = [
     "default_config",
     "register_envs",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'hiddenkin.envs' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -12,17 +12,30 @@ by number::
 
 ``privileged`` ``(18,)`` is the same for every robot; its slices come from
 :data:`PRIVILEGED_NAMES`. ``proprio`` ``(2 J + 13,)`` depends on the robot's joint count
-``J`` (:func:`hiddenkin.sim.robots.num_joints`): the robot's own ``2 J + 10`` entries
-(:meth:`hiddenkin.sim.robots.Robot.proprio`), then the target part's centre.
+``J`` (:func:`num_joints`, no simulator imported for a builtin robot): the robot's
+own ``2 J + 10`` entries (:meth:`hiddenkin.sim.robots.Robot.proprio`), then the target
+part's centre.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hiddenkin.sim.robots import num_joints
+from hiddenkin.sim.joint_tables import BUILTIN_JOINTS
 
-__all__ = ["PRIVILEGED_NAMES", "PrivilegedLayout", "PRIVILEGED", "ProprioLayout"]
+__all__ = ["PRIVILEGED_NAMES", "PrivilegedLayout", "PRIVILEGED", "ProprioLayout", "num_joints"]
+
+
+def num_joints(kind: str) -> int:
+    """``J``, the joint count of robot ``kind`` (gripper 8, Franka 11, ``ur6`` 10): from
+    :data:`hiddenkin.sim.joint_tables.BUILTIN_JOINTS` for a builtin robot (no simulator
+    imported); an arm's MJCF file is compiled to count its joints."""
+    if kind in BUILTIN_JOINTS:
+        return len(BUILTIN_JOINTS[kind])
+    from hiddenkin.sim.robots import num_joints as compiled
+
+    return compiled(kind)
+
 
 PRIVILEGED_NAMES = (
     ["type/revolute", "type/prismatic", "type/fixed"]

@@ -154,7 +154,7 @@ def delta_to_absolute(
     Returns:
         ``(N, 9)`` targets: position, unit quaternion wxyz, two finger openings (m).
     """
-    from hiddenkin.sim.robots import FINGER_MAX
+    from hiddenkin.sim.joint_tables import FINGER_MAX
     from hiddenkin.sim.transforms import quat_mul
 
     d = np.clip(_check("delta", delta, ACTION_DIM), -1.0, 1.0)
@@ -184,7 +184,7 @@ def absolute_to_delta(
         ``(N, 7)`` actions in ``[-1, 1]``; a target within the box maps back to itself
         through :func:`delta_to_absolute`.
     """
-    from hiddenkin.sim.robots import FINGER_MAX
+    from hiddenkin.sim.joint_tables import FINGER_MAX
     from hiddenkin.sim.transforms import quat_mul
 
     a = _check("action", action, 9)

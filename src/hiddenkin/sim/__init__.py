@@ -14,29 +14,75 @@ file; ``ur6`` the project's own 6-DoF arm), ``cameras``, ``depth_sensor`` (a
 stereo depth camera's errors) and ``tracking``.
 """
 
-from hiddenkin.sim.cameras import (
-    CameraNoise,
-    CameraSpec,
-    PointCloud,
-    default_cameras,
-    downsample,
-    randomize_cameras,
-    render_point_cloud,
-)
-from hiddenkin.sim.depth_sensor import DepthSensorModel
-from hiddenkin.sim.placement import Placement, default_placement
-from hiddenkin.sim.robots import (
-    FINGER_MAX,
-    Arm,
-    ArmConfig,
-    FloatingGripper,
-    Franka,
-    FrankaConfig,
-    GripperConfig,
-    Robot,
-)
-from hiddenkin.sim.scene import Scene, SceneConfig, build_scene
-from hiddenkin.sim.tracking import PointTracker, TrackerConfig
+# The names below load on first use (PEP 562), so that a module of this package that
+# imports no MuJoCo (``joint_tables``, ``depth_sensor``) can be imported without it.
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from hiddenkin.sim.cameras import (
+        CameraNoise,
+        CameraSpec,
+        PointCloud,
+        default_cameras,
+        downsample,
+        randomize_cameras,
+        render_point_cloud,
+    )
+    from hiddenkin.sim.depth_sensor import DepthSensorModel
+    from hiddenkin.sim.placement import Placement, default_placement
+    from hiddenkin.sim.robots import (
+        FINGER_MAX,
+        Arm,
+        ArmConfig,
+        FloatingGripper,
+        Franka,
+        FrankaConfig,
+        GripperConfig,
+        Robot,
+    )
+    from hiddenkin.sim.scene import Scene, SceneConfig, build_scene
+    from hiddenkin.sim.tracking import PointTracker, TrackerConfig
+
+_LAZY = {
+    "Arm": "hiddenkin.sim.robots",
+    "ArmConfig": "hiddenkin.sim.robots",
+    "CameraNoise": "hiddenkin.sim.cameras",
+    "CameraSpec": "hiddenkin.sim.cameras",
+    "DepthSensorModel": "hiddenkin.sim.depth_sensor",
+    "FINGER_MAX": "hiddenkin.sim.robots",
+    "FloatingGripper": "hiddenkin.sim.robots",
+    "Franka": "hiddenkin.sim.robots",
+    "FrankaConfig": "hiddenkin.sim.robots",
+    "GripperConfig": "hiddenkin.sim.robots",
+    "Placement": "hiddenkin.sim.placement",
+    "PointCloud": "hiddenkin.sim.cameras",
+    "PointTracker": "hiddenkin.sim.tracking",
+    "Robot": "hiddenkin.sim.robots",
+    "Scene": "hiddenkin.sim.scene",
+    "SceneConfig": "hiddenkin.sim.scene",
+    "TrackerConfig": "hiddenkin.sim.tracking",
+    "build_scene": "hiddenkin.sim.scene",
+    "default_cameras": "hiddenkin.sim.cameras",
+    "default_placement": "hiddenkin.sim.placement",
+    "downsample": "hiddenkin.sim.cameras",
+    "randomize_cameras": "hiddenkin.sim.cameras",
+    "render_point_cloud": "hiddenkin.sim.cameras",
+}
+
+
+def __getattr__(name: str) -> Any:
+    mod = _LAZY.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'hiddenkin.sim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "FINGER_MAX",

@@ -12,10 +12,11 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from hiddenkin.sim.joint_tables import FINGER_MAX
+
 __all__ = ["Robot", "PREFIX", "FINGER_MAX", "FIXED_ROBOTS", "site_quat", "sanitize_action"]
 
 PREFIX = "robot/"
-FINGER_MAX = 0.04  # metres of travel per finger
 FIXED_ROBOTS = ("gripper", "franka")
 """The robots whose MJCF is written in :mod:`hiddenkin.sim.robots` (not arms from a file)."""
 

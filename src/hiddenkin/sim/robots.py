@@ -62,6 +62,7 @@ from hiddenkin.sim.arm import (
     is_arm,
     robot_spec,
 )
+from hiddenkin.sim.joint_tables import FRANKA_JOINTS, GRIPPER_JOINTS
 from hiddenkin.sim.kinematics import site_chain, zyx_targets
 from hiddenkin.sim.robot_base import (
     FINGER_MAX,
@@ -227,7 +228,7 @@ class FloatingGripper(Robot):
     """
 
     name = "gripper"
-    JOINTS = ["x", "y", "z", "yaw", "pitch", "roll", "finger0", "finger1"]
+    JOINTS = list(GRIPPER_JOINTS)
 
     def __init__(self, model: mujoco.MjModel, config: GripperConfig | None = None):
         super().__init__(model, self.JOINTS, "carriage")
@@ -279,8 +280,6 @@ class FloatingGripper(Robot):
 # Franka Panda on a sliding base
 # ---------------------------------------------------------------------------------------
 
-_ARM = [f"robot:panda0_joint{i}" for i in range(1, 8)]
-_FINGERS = ["robot:panda0_finger_joint1", "robot:panda0_finger_joint2"]
 # ready posture: hand horizontal, approach along +x, closing axis along +y
 _READY = np.array([0.0, 0.1, 0.0, -1.75, 0.0, 1.85, 0.0])
 
@@ -445,7 +444,7 @@ class Franka(ChainIK, Robot):
     """
 
     name = "franka"
-    JOINTS = ["base_x", "base_y", *_ARM, *_FINGERS]
+    JOINTS = list(FRANKA_JOINTS)
 
     def __init__(self, model: mujoco.MjModel, config: FrankaConfig | None = None):
         self.config = config or FrankaConfig()

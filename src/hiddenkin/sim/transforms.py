@@ -1,9 +1,17 @@
-"""Rotation helpers over batched numpy arrays (quaternions are wxyz, unit norm)."""
+"""Rotation helpers over batched numpy arrays (quaternions are wxyz, unit norm).
+
+MuJoCo is used when it is installed (its C routines for single vectors); a robot's
+computer without the ``sim`` extra (:mod:`hiddenkin.deploy`) computes them with NumPy.
+"""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+
+try:
+    import mujoco
+except ImportError:  # no simulator installed: NumPy does single vectors too
+    mujoco = None
 
 __all__ = [
     "quat_mul",
@@ -22,7 +30,7 @@ def _single(*xs) -> bool:
     """All inputs are single vectors: then MuJoCo's C routines (float64) do the work, which
     beat NumPy's per-call dispatch by an order of magnitude. Every single-vector call takes
     this path, whatever its input type, so equal inputs give equal outputs everywhere."""
-    return all(np.ndim(x) == 1 for x in xs)
+    return mujoco is not None and all(np.ndim(x) == 1 for x in xs)
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hiddenkin.sim.joint_tables import FINGER_MAX
+
 __all__ = ["UR6_JOINTS", "UR6_HOME", "UR6_GRIPPER", "ur6_xml", "write_ur6"]
 
 UR6_JOINTS = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -35,13 +37,11 @@ it, approach along +x, closing axis along -y; on its 0.22 m pedestal (the file's
 ``mount_height``, which puts the shoulder at the Franka's shoulder height) that is the
 Franka's ready pose relative to its sliding base."""
 
-_FINGER_MAX = 0.04  # hiddenkin.sim.robots.FINGER_MAX (this module imports no robot)
-
 
 def ur6_xml() -> str:
     """The arm's MJCF (a standalone file: compiler, defaults, bodies, actuators, keyframe)."""
     home = " ".join(f"{q:.5f}" for q in UR6_HOME)
-    fm = _FINGER_MAX
+    fm = FINGER_MAX
     return f"""<mujoco model="ur6">
   <compiler angle="radian" autolimits="true"/>
   <default>
