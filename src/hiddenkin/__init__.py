@@ -8,9 +8,12 @@ lines on standard output.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import sys
+from collections.abc import Callable
 from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
 try:
     __version__ = version("hiddenkin")
@@ -18,7 +21,7 @@ try:
 except PackageNotFoundError:  # a source tree on sys.path without an install
     __version__ = "0+unknown"
 
-__all__ = ["__version__", "log_to_console"]
+__all__ = ["__version__", "lazy_names", "log_to_console"]
 
 
 class _StdoutHandler(logging.StreamHandler):
@@ -46,3 +49,24 @@ def log_to_console(level: int = logging.INFO) -> None:
         handler = _StdoutHandler()
         handler.setFormatter(logging.Formatter("%(message)s"))
         logger.addHandler(handler)
+
+
+def lazy_names(
+    package: str, names: dict[str, str], namespace: dict[str, Any]
+) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """A package's ``__getattr__`` and ``__dir__`` (PEP 562) that import each of ``names``
+    (``{name: module}``) from its module on first use and keep it in ``namespace`` (the
+    package's ``globals()``), so that importing the package imports none of them."""
+
+    def __getattr__(name: str) -> Any:
+        mod = names.get(name)
+        if mod is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(mod), name)
+        namespace[name] = value
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted(set(namespace) | set(names))
+
+    return __getattr__, __dir__

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from hiddenkin.eval.imitation import (
     PHASES,
@@ -58,44 +59,26 @@ def test_cli_tiny_run(tmp_path, capsys):
     from hiddenkin.cli import main
 
     out = tmp_path / "imit"
-    rc = main(
-        [
-            "eval",
-            "imitation",
-            "--split",
-            "val_drawer",
-            "--limit",
-            "1",
-            "--steps",
-            "12",
-            "--executor",
-            "teacher,student",
-            "--out",
-            str(out),
-        ]
-    )
-    assert rc == 0
+    tiny = ["eval", "imitation", "--split", "val_drawer", "--limit", "1", "--steps", "12"]
+    assert main([*tiny, "--executor", "teacher,student", "--out", str(out)]) == 0
     table = (out / "table.md").read_text()
     assert "| ours | teacher | val drawers | 1 |" in table
     assert "| ours | student | val drawers | 1 |" in table
     assert (out / "imitation.png").stat().st_size > 1000
     # resumable: a rerun runs nothing again
     before = sorted(p.read_text() for p in (out / "episodes").glob("*.jsonl"))
-    assert (
-        main(
-            [
-                "eval",
-                "imitation",
-                "--split",
-                "val_drawer",
-                "--limit",
-                "1",
-                "--steps",
-                "12",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert main([*tiny, "--out", str(out)]) == 0
     assert sorted(p.read_text() for p in (out / "episodes").glob("*.jsonl")) == before
+
+
+def test_a_diagnostic_row_and_bad_executor(tmp_path):
+    from hiddenkin.cli import main
+    from hiddenkin.eval.imitation import run_imitation
+
+    out = tmp_path / "imit"
+    tiny = ["eval", "imitation", "--split", "val_drawer", "--limit", "1", "--steps", "8"]
+    row = ["--methods", "ours@true-joint", "--executor", "teacher"]
+    assert main([*tiny, *row, "--out", str(out)]) == 0
+    assert "| ours@true-joint | teacher | val drawers | 1 |" in (out / "table.md").read_text()
+    with pytest.raises(ValueError, match="--executor"):
+        run_imitation(["ours"], ["val_drawer"], 1, 1, tmp_path / "x", ["expert"])

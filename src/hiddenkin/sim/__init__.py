@@ -16,8 +16,9 @@ stereo depth camera's errors) and ``tracking``.
 
 # The names below load on first use (PEP 562), so that a module of this package that
 # imports no MuJoCo (``joint_tables``, ``depth_sensor``) can be imported without it.
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from hiddenkin import lazy_names
 
 if TYPE_CHECKING:
     from hiddenkin.sim.cameras import (
@@ -71,19 +72,6 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'hiddenkin.sim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(mod), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
-
-
 __all__ = [
     "FINGER_MAX",
     "Arm",
@@ -109,3 +97,5 @@ __all__ = [
     "randomize_cameras",
     "render_point_cloud",
 ]
+
+__getattr__, __dir__ = lazy_names("hiddenkin.sim", _LAZY, globals())
