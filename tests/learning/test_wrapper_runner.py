@@ -102,6 +102,25 @@ def test_handle_cue_is_the_first_frames_handle_pose_held_for_the_episode():
     off.close()
 
 
+def test_cue_axes_hidden_while_the_fingers_are_commanded_closed():
+    cfg = tiny("partmanip", env={**TINY["env"], "cue_axes_while_held": False})
+    env = BeliefVecEnv(cfg, seed=3)
+    ref = BeliefVecEnv(tiny("partmanip"), seed=3)
+    td, td_ref = env.get_observations(), ref.get_observations()
+    np.testing.assert_array_equal(td["proprio"].numpy(), td_ref["proprio"].numpy())
+    a = np.zeros((2, 7), np.float32)
+    a[0, 6], a[1, 6] = -1.0, 1.0  # row 0 closes the fingers, row 1 keeps them open
+    td, *_ = env.step(torch.as_tensor(a))
+    td_ref, *_ = ref.step(torch.as_tensor(a))
+    cue, cue_ref = td["proprio"][:, 29:].numpy(), td_ref["proprio"][:, 29:].numpy()
+    assert np.all(cue[0, 6:12] == 0) and np.linalg.norm(cue_ref[0, 6:9]) > 0.99
+    np.testing.assert_array_equal(cue[0, :6], cue_ref[0, :6])  # the handle's position stays
+    np.testing.assert_array_equal(cue[0, 12:], cue_ref[0, 12:])
+    np.testing.assert_array_equal(cue[1], cue_ref[1])  # open: the whole cue
+    env.close()
+    ref.close()
+
+
 @pytest.mark.parametrize("source", ["hand", "part"])
 def test_stall_memory_is_the_mean_motion_of_the_last_k_steps(source):
     from collections import deque

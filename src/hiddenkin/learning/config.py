@@ -161,6 +161,13 @@ class EnvSettings:
     it the student must find the handle in the ``P`` points alone; measured at P = 256 it
     then stopped about 14 cm short of the handle (its actions averaged over where the handle
     might be)."""
+    cue_axes_while_held: bool = True
+    """Whether the handle cue's two handle-frame axes (entries 6-11 of the cue: the look
+    of the handle, a vertical or a horizontal bar) are shown after a closed gripper
+    command. ``False``: they read zero from the step after the policy commands the fingers
+    closed until it opens them, so that the pull of a held part cannot be read off the
+    handle's look and must come from the cloud, its flow and the part's motion. The
+    approach and a retake see the whole cue."""
     stall_memory: int = 0
     """Append a memory of the last ``stall_memory`` steps' motion to the proprioception
     (what it holds: ``stall_source``; :class:`hiddenkin.learning.wrapper.BeliefVecEnv`,

@@ -79,6 +79,9 @@ __all__ = [
 CUE_DIM = 18
 """Proprioception entries the handle cue adds (``EnvSettings.handle_cue``)."""
 
+CUE_AXES = slice(6, 12)
+"""The cue's handle-frame x and z axes (``EnvSettings.cue_axes_while_held``)."""
+
 STALL_DIMS = {"hand": 6, "part": 2}
 """Proprioception entries the motion memory adds (``EnvSettings.stall_memory``), per
 ``EnvSettings.stall_source``."""
@@ -269,7 +272,10 @@ class ObservationAssembler:
         prop[:, lay.ee_pos] -= base
         prop[:, lay.part_center] -= base
         if self.config.env.handle_cue:
-            prop = np.concatenate([prop, self.cue_features(raw["proprio"])], 1)
+            cue = self.cue_features(raw["proprio"])
+            if not self.config.env.cue_axes_while_held:
+                cue[self.last_action[:, 6] < 0.0, CUE_AXES] = 0.0
+            prop = np.concatenate([prop, cue], 1)
         if self._motion.shape[1]:
             prop = np.concatenate([prop, self._motion.mean(1).astype(np.float32)], 1)
         if self.pull:
