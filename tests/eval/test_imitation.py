@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -80,5 +81,11 @@ def test_a_diagnostic_row_and_bad_executor(tmp_path):
     row = ["--methods", "ours@true-joint", "--executor", "teacher"]
     assert main([*tiny, *row, "--out", str(out)]) == 0
     assert "| ours@true-joint | teacher | val drawers | 1 |" in (out / "table.md").read_text()
+    # the belief's teacher's student, labelled and driven by the state teacher
+    out2 = tmp_path / "imit_state"
+    row = ["--methods", "ours-bt", "--executor", "teacher", "--teacher", "state"]
+    assert main([*tiny, *row, "--out", str(out2)]) == 0
+    recs = [json.loads(x) for f in (out2 / "episodes").glob("*.jsonl") for x in f.open()]
+    assert recs and all(r["teacher"] == "state" and r["row"] == "ours-bt" for r in recs)
     with pytest.raises(ValueError, match="--executor"):
         run_imitation(["ours"], ["val_drawer"], 1, 1, tmp_path / "x", ["expert"])

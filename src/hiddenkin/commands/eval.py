@@ -292,6 +292,7 @@ def _imitation(args: argparse.Namespace) -> int:
         checkpoints=_assignments(args.checkpoint, "--checkpoint", "PATH"),
         steps=args.steps,
         workers=args.workers,
+        teacher=args.teacher,
     )
     return 0
 
@@ -501,6 +502,13 @@ def register(subparsers) -> None:
     i.add_argument("--steps", type=int, default=200, help="control steps per episode")
     i.add_argument(
         "--checkpoint", action="append", metavar="METHOD=PATH[,PATH...]", help="as for manipulation"
+    )
+    i.add_argument(
+        "--teacher",
+        choices=("state", "belief"),
+        default=None,
+        help="label (and execute) with this teacher instead of each checkpoint's; "
+        "state: the episodes do not depend on the belief (use an --out of its own)",
     )
     i.add_argument("--workers", type=int, default=1, help="worker processes")
     i.add_argument("--out", default="runs/imitation", help="output folder")

@@ -79,6 +79,7 @@ def imitation_run(
     steps: int | None = None,
     objects: list | None = None,
     diagnostic: str | None = None,
+    teacher: str | None = None,
 ) -> list[dict]:
     """One record per episode of a student beside its teacher (module docstring).
 
@@ -93,6 +94,10 @@ def imitation_run(
         diagnostic: a row's evaluation diagnostic (``hiddenkin.eval.rows``):
             ``"true-joint"`` (every particle the true joint from the first frame),
             ``"zero-flow"`` (the policy's belief inputs read zero) or ``"still-pulls"``.
+        teacher: the labelling (and, for ``executor="teacher"``, executing) teacher in
+            place of the checkpoint's (``"state"``, ``"belief"``; default the
+            checkpoint's). With ``"state"`` the episodes a teacher executes do not depend
+            on the belief, so a diagnostic changes the student's inputs alone.
 
     Returns:
         Per episode: ``object``, ``edit`` (ArticuRiddle's edit kind or ``None``),
@@ -127,7 +132,16 @@ def imitation_run(
     )
     # no released grasps: the teacher's own behaviour, as an evaluation sees the objects
     dagger = dataclasses.replace(cfg.dagger, release_prob=0.0)
-    cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, dagger=dagger, device="cpu")
+    if teacher not in (None, "state", "belief"):
+        raise ValueError(f"teacher must be 'state' or 'belief', got {teacher!r}")
+    cfg = dataclasses.replace(
+        cfg,
+        env=env_cfg,
+        belief=belief,
+        dagger=dagger,
+        device="cpu",
+        teacher=teacher or cfg.teacher,
+    )
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False)
     out: list[dict] = []
     try:
@@ -165,6 +179,7 @@ def imitation_run(
                         "kind": kind,
                         "seed": int(seed),
                         "executor": executor,
+                        "teacher": cfg.teacher,
                         "edit": edit.get("kind"),
                         "group": edit.get("group"),
                         "success": bool(r.success) if r is not None else False,
@@ -250,7 +265,7 @@ def _imitation_job(job: tuple, report=None) -> str:
     from hiddenkin.eval.harness import append_jsonl, read_jsonl, repair_jsonl, split_objects
     from hiddenkin.eval.rows import diagnostic
 
-    row, ckpt, split, kind, seed, limit, executor, steps, out = job
+    row, ckpt, split, kind, seed, limit, executor, steps, out, teacher = job
     path = Path(out) / "episodes" / f"{row}_{executor}_{split}_{kind}_s{seed}.jsonl"
     path.parent.mkdir(parents=True, exist_ok=True)
     repair_jsonl(path)
@@ -261,7 +276,16 @@ def _imitation_job(job: tuple, report=None) -> str:
     for start in range(0, len(objs), n):
         wave = objs[start : start + n]
         recs = imitation_run(
-            ckpt, split, kind, seed, None, executor, steps, wave, diagnostic=diagnostic(row)
+            ckpt,
+            split,
+            kind,
+            seed,
+            None,
+            executor,
+            steps,
+            wave,
+            diagnostic=diagnostic(row),
+            teacher=teacher,
         )
         for r in recs:
             append_jsonl(path, {**r, "row": row, "checkpoint": str(ckpt)})
@@ -281,10 +305,13 @@ def run_imitation(
     steps: int = 200,
     workers: int = 1,
     stream=None,
+    teacher: str | None = None,
 ) -> Path:
     """The imitation grid: every (row, split, kind, seed, executor) as one job; each
     row's checkpoints as the manipulation grid resolves them (one training per seed).
-    Writes ``episodes/*.jsonl``, ``table.md`` and ``imitation.png``; returns the table."""
+    Writes ``episodes/*.jsonl``, ``table.md`` and ``imitation.png``; returns the table.
+    ``teacher``: every row's teacher replaced (:func:`imitation_run`); give such a run an
+    output folder of its own."""
     from hiddenkin.eval.harness import read_jsonl
     from hiddenkin.eval.manipulation import _committed, _per_seed, manip_parts
     from hiddenkin.eval.workers import Progress, run_jobs
@@ -297,7 +324,7 @@ def run_imitation(
     per_seed = _per_seed(ck, seeds)
     outp = Path(out)
     jobs = [
-        (r, per_seed[r][s], sp, kind, s, limit, ex, steps, str(outp))
+        (r, per_seed[r][s], sp, kind, s, limit, ex, steps, str(outp), teacher)
         for r in rows
         for split in splits
         for sp, kind in manip_parts(split)
