@@ -55,7 +55,7 @@ def _run(backend: str, limit: int, out: Path) -> tuple[float, float]:
     ) as p:
         assert p.stdout is not None
         for line in p.stdout:
-            if " episodes" in line or "episodes;" in line:
+            if " episodes" in line:
                 now = time.perf_counter()
                 first = now if first is None else first
                 last = now

@@ -116,7 +116,7 @@ class ProprioLayout:
     """Where each field of the ``proprio`` group sits, for a robot of ``J`` joints.
 
     Args:
-        joints: ``J`` (:func:`hiddenkin.sim.robots.num_joints`; :meth:`for_robot` looks it
+        joints: ``J`` (:func:`num_joints`; :meth:`for_robot` looks it
             up by the robot's name).
 
     The slices follow the order of ``OpenPartEnv.proprio_names``: ``qpos`` ``(J,)``,

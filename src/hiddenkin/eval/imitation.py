@@ -111,10 +111,12 @@ def imitation_run(
 
     if executor not in ("teacher", "student"):
         raise ValueError(f"executor must be 'teacher' or 'student', got {executor!r}")
+    if diagnostic not in (None, "true-joint", "zero-flow", "still-pulls"):
+        raise ValueError(f"no imitation diagnostic {diagnostic!r}")
+    if teacher not in (None, "state", "belief"):
+        raise ValueError(f"teacher must be 'state' or 'belief', got {teacher!r}")
     policy = StudentPolicy.load(checkpoint)
     cfg = policy.config
-    if cfg.teacher is None:
-        raise ValueError(f"{checkpoint} names no teacher: it is not a distilled student")
     objs = objects if objects is not None else split_objects(split, kind, limit)
     if not objs:
         return []
@@ -122,8 +124,6 @@ def imitation_run(
     env_cfg = dataclasses.replace(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
-    if diagnostic not in (None, "true-joint", "zero-flow", "still-pulls"):
-        raise ValueError(f"no imitation diagnostic {diagnostic!r}")
     belief = dataclasses.replace(
         cfg.belief,
         prior="oracle" if diagnostic == "true-joint" else cfg.belief.prior,
@@ -132,8 +132,6 @@ def imitation_run(
     )
     # no released grasps: the teacher's own behaviour, as an evaluation sees the objects
     dagger = dataclasses.replace(cfg.dagger, release_prob=0.0)
-    if teacher not in (None, "state", "belief"):
-        raise ValueError(f"teacher must be 'state' or 'belief', got {teacher!r}")
     cfg = dataclasses.replace(
         cfg,
         env=env_cfg,
@@ -312,7 +310,7 @@ def run_imitation(
     Writes ``episodes/*.jsonl``, ``table.md`` and ``imitation.png``; returns the table.
     ``teacher``: every row's teacher replaced (:func:`imitation_run`); give such a run an
     output folder of its own."""
-    from hiddenkin.eval.harness import read_jsonl
+    from hiddenkin.eval.harness import read_jsonl, split_objects
     from hiddenkin.eval.manipulation import _committed, _per_seed, manip_parts
     from hiddenkin.eval.workers import Progress, run_jobs
 
@@ -331,8 +329,6 @@ def run_imitation(
         for s in range(seeds)
         for ex in executors
     ]
-    from hiddenkin.eval.harness import split_objects
-
     total = sum(len(split_objects(j[2], j[3], limit)) for j in jobs)
     prog = Progress("imitation", total, stream)
     count = [0]
@@ -380,13 +376,13 @@ def plot_imitation(records: list[dict], path: str | Path) -> None:
             for name, group in sorted(_groups(recs).items()):
                 s = summarise(group)
                 names.append(f"{name} ({ex[0]})")
-                vals.append((s["held"]["mse"], s["held"]["cos"], s["all"]["success"] / 100))
+                vals.append((s["held"]["cos"], s["all"]["success"] / 100))
         if not names:
             continue
         x = np.arange(len(names))
         v = np.array(vals, dtype=float)
-        ax.bar(x - 0.2, v[:, 1], 0.4, label="held: translation cosine")
-        ax.bar(x + 0.2, v[:, 2], 0.4, label="success")
+        ax.bar(x - 0.2, v[:, 0], 0.4, label="held: translation cosine")
+        ax.bar(x + 0.2, v[:, 1], 0.4, label="success")
         ax.set_xticks(x, names, rotation=40, ha="right", fontsize=7)
         ax.set_ylim(-0.2, 1.05)
         ax.set_title(f"{row}: the student beside its teacher (t: teacher executed, s: student)")
