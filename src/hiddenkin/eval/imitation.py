@@ -125,7 +125,7 @@ def imitation_run(
         cfg.env, num_envs=n, episode_length=steps or cfg.env.episode_length
     )
     belief = dataclasses.replace(
-        cfg.belief,
+        cfg.belief.evaluated(),
         prior="oracle" if diagnostic == "true-joint" else cfg.belief.prior,
         zero_flow=cfg.belief.zero_flow or diagnostic == "zero-flow",
         still_pulls=cfg.belief.still_pulls or diagnostic == "still-pulls",

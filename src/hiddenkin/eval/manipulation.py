@@ -172,7 +172,7 @@ def run_learned(
     )
     # the KL between consecutive beliefs too: each episode's summed signals are recorded
     belief = dataclasses.replace(
-        cfg.belief,
+        cfg.belief.evaluated(),
         report_kl=True,
         prior=prior or cfg.belief.prior,
         zero_flow=bool(zero_flow or cfg.belief.zero_flow),

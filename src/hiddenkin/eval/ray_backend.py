@@ -10,7 +10,8 @@ package and the checkpoints the jobs name: a cluster's nodes need not share a di
 A task whose worker process dies (killed, out of memory, a lost node) is run again
 (``max_retries``); an exception inside the job is not (it is raised in the driver, as the
 local backend does). Progress reports go from the tasks to the driver through a Ray
-actor (not waited for by the tasks), so the progress lines and the ETA are the local backend's.
+actor (not waited for by the tasks, sent together at most once a second), so the progress
+lines and the ETA are the local backend's.
 
 Ray is an optional dependency (``pip install 'hiddenkin[dist]'``), imported only here and
 only when this backend runs.
@@ -22,8 +23,9 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -84,8 +86,8 @@ class _Inbox:
     def __init__(self) -> None:
         self.items: list[tuple[int, tuple]] = []
 
-    def put(self, item: tuple[int, tuple]) -> None:
-        self.items.append(item)
+    def put(self, items: list[tuple[int, tuple]]) -> None:
+        self.items.extend(items)
 
     def flush(self) -> None:
         return None
@@ -95,21 +97,41 @@ class _Inbox:
         return items
 
 
-@dataclass(frozen=True)
+REPORT_EVERY_S = 1.0
+"""A task sends its progress reports to the driver's inbox at most this often (the
+reports in between travel together): one actor call per report cost the daemons, the
+inbox and the workers about 5 ms of CPU each, 3-4% of a 2-core machine's episodes."""
+
+
+@dataclass
 class _QueueReport:
-    """A task's progress callback: ``report(*args)`` sends ``(job index, args)`` to the
-    driver's inbox without waiting."""
+    """A task's progress callback: ``report(*args)`` keeps ``(job index, args)`` and sends
+    what it holds to the driver's inbox, without waiting, once ``REPORT_EVERY_S`` has passed
+    since its last send (the first report goes at once)."""
 
     inbox: Any
     index: int
+    every_s: float = REPORT_EVERY_S
+    _held: list = field(default_factory=list, repr=False)
+    _sent_at: float = field(default=float("-inf"), repr=False)
 
     def __call__(self, *args: Any) -> None:
-        self.inbox.put.remote((self.index, args))
+        self._held.append((self.index, args))
+        now = time.monotonic()
+        if now - self._sent_at >= self.every_s:
+            self._send(now)
+
+    def _send(self, now: float) -> None:
+        if self._held:
+            self.inbox.put.remote(self._held)
+            self._held = []
+        self._sent_at = now
 
     def flush(self) -> None:
-        """Wait until every report sent so far is in the inbox."""
+        """Send what is held and wait until every report sent so far is in the inbox."""
         import ray
 
+        self._send(time.monotonic())
         ray.get(self.inbox.flush.remote())
 
 
@@ -243,7 +265,8 @@ def run_on_ray(
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=backend.max_retries)(_task)
-        q = None if progress is None else ray.remote(num_cpus=0)(_Inbox).remote()
+        inbox = ray.remote(num_cpus=0, enable_task_events=False)(_Inbox)
+        q = None if progress is None else inbox.remote()
         pending: dict[Any, int] = {}
         nxt, finished = 0, 0
 

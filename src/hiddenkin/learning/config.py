@@ -276,6 +276,18 @@ class BeliefSettings:
     converged_pivot_m: float = 0.02
     """Standard deviation of a converged belief's pivot about the true one (m, per
     component)."""
+    misled_fraction: float = 0.0
+    """Share of the training episodes whose belief starts misled
+    (:mod:`hiddenkin.learning.misled`): ``misled_share`` of its particles on one of the
+    part's panel joints that is not the true one (a hinge at another edge, a flap's hinge,
+    a slide outward or sideways: the joints ArticuRiddle's edits give a part), the rest the
+    prior's sample. With the belief's teacher the label then follows a flow that the look
+    does not predict, until the evidence turns the belief. 0: the prior always (the
+    paper's). Drawn after ``converged_fraction``'s episodes are chosen; an episode may be
+    both (its converged particles are then mixed with the misled ones)."""
+    misled_share: float = 0.7
+    """Share of a misled belief's particles on the wrong joint (the others keep the prior's
+    sample, so the true joint's neighbourhood can regain the mass)."""
     zero_flow: bool = False
     """Diagnostic, not a setting to train with: the policy reads zeros where the belief's
     flow channels (and, with ``DeltaActionConfig.pull``, the belief's motion at the hand)
@@ -288,6 +300,11 @@ class BeliefSettings:
     environment and step (K = 100), as much as the environment step, and DAgger does not
     use it. A PPO run that pays it (``PPOConfig.info_signal = "kl"``) computes it
     whatever this says."""
+
+    def evaluated(self) -> BeliefSettings:
+        """The settings an evaluation runs with: the training episodes' other starts
+        (``converged_fraction``, ``misled_fraction``) off, every episode from the prior."""
+        return dataclasses.replace(self, converged_fraction=0.0, misled_fraction=0.0)
 
     def __post_init__(self) -> None:
         if self.prior not in prior_names():
@@ -303,6 +320,10 @@ class BeliefSettings:
                 f"BeliefSettings.converged_fraction must be in [0, 1], "
                 f"got {self.converged_fraction!r}"
             )
+        for f in ("misled_fraction", "misled_share"):
+            v = getattr(self, f)
+            if not (math.isfinite(v) and 0 <= v <= 1):
+                raise ValueError(f"BeliefSettings.{f} must be in [0, 1], got {v!r}")
         for f in ("converged_axis_deg", "converged_pivot_m"):
             v = getattr(self, f)
             if not (math.isfinite(v) and v >= 0):

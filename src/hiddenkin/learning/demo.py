@@ -67,7 +67,9 @@ def run_policy_demo(
     n = len(objects)
     t_max = int(steps or cfg.env.episode_length)
     cfg = dataclasses.replace(
-        cfg, env=dataclasses.replace(cfg.env, num_envs=n, episode_length=t_max)
+        cfg,
+        env=dataclasses.replace(cfg.env, num_envs=n, episode_length=t_max),
+        belief=cfg.belief.evaluated(),
     )
     env = BeliefVecEnv(
         cfg, seed=seed, objects=list(objects), terminate_on_success=False, teacher=None

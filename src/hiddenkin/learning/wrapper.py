@@ -392,7 +392,36 @@ class BeliefVecEnv(_RslVecEnv):
             if bool(pick.any()):
                 true = self._true_joint(raw, rows, pts, jitter=True)
                 sample = where_env(pick[:, None], true, sample)
+        if b.misled_fraction > 0:
+            sample = self._misled(raw, rows, obs, sample)
         return sample
+
+    def _misled(
+        self, raw: dict[str, np.ndarray], rows: np.ndarray, obs: PartObservation, sample
+    ) -> Hypotheses:
+        """``BeliefSettings.misled_fraction``'s episodes: ``misled_share`` of their particles
+        moved to a panel joint that is not the true one (:mod:`hiddenkin.learning.misled`)."""
+        from hiddenkin.learning.misled import misled_joints, mix_particles
+        from hiddenkin.priors.panel import fit_panel
+
+        b, g = self.config.belief, self.generator
+        pick = torch.rand(len(rows), generator=g) < b.misled_fraction
+        if not bool(pick.any()):
+            return sample
+        priv = torch.as_tensor(raw["privileged"][rows].astype(np.float64))
+        wrong = misled_joints(
+            fit_panel(obs),
+            obs.handle_pos,
+            priv[:, PRIVILEGED.joint_type].argmax(1),
+            priv[:, PRIVILEGED.axis],
+            priv[:, PRIVILEGED.pivot],
+            b.num_particles,
+            g,
+            b.converged_axis_deg,
+            b.converged_pivot_m,
+        )
+        take = torch.rand(sample.types.shape, generator=g) < b.misled_share
+        return mix_particles(take & pick[:, None], wrong, sample)
 
     def _true_joint(
         self, raw: dict[str, np.ndarray], rows: np.ndarray, pts: np.ndarray, jitter: bool = False
