@@ -187,3 +187,34 @@ def test_a_jobs_error_is_raised_in_the_driver(tmp_path, local_ray):
 
 def _failing_job(job: tuple) -> str:
     return str(1 / 0)
+
+
+def test_a_tasks_progress_reports_travel_together(monkeypatch):
+    """``_QueueReport``: the first report is sent at once, the next ones wait until
+    ``every_s`` has passed and then travel in one call, in order, with the job's index."""
+    from hiddenkin.eval import ray_backend
+
+    sent = []
+
+    class Put:
+        def remote(self, items):
+            sent.append(list(items))
+
+    class Inbox:
+        put = Put()
+
+    clock = [100.0]
+    monkeypatch.setattr(ray_backend.time, "monotonic", lambda: clock[0])
+    report = ray_backend._QueueReport(Inbox(), index=3, every_s=1.0)
+    report("a")
+    assert sent == [[(3, ("a",))]]
+    clock[0] += 0.4
+    report("b")
+    clock[0] += 0.4
+    report("c", 1)
+    assert len(sent) == 1  # held: less than a second since the last send
+    clock[0] += 0.3
+    report("d")
+    assert sent[1] == [(3, ("b",)), (3, ("c", 1)), (3, ("d",))]
+    report._send(clock[0])  # what flush sends before it waits: nothing is left
+    assert len(sent) == 2
