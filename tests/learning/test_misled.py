@@ -55,16 +55,16 @@ def test_a_misled_belief_never_holds_the_true_joint(true):
     handle = torch.tensor([0.48, -0.15, 0.5], dtype=torch.float64).expand(n, 3)
     types, axis, pivot = panel_joints(panel, handle)
     g = torch.Generator().manual_seed(true)
-    h = misled_joints(
-        panel, handle, types[:, true], axis[:, true], pivot[:, true], k, g, 0.0, 0.0
-    )
+    h = misled_joints(panel, handle, types[:, true], axis[:, true], pivot[:, true], k, g, 0.0, 0.0)
     assert isinstance(h, Hypotheses) and h.types.shape == (n, k)
     seen = set()
     for c in range(len(CANDIDATES)):
         on = (h.types[:, 0] == types[0, c]) & ((h.axis[:, 0] @ axis[0, c]) > 0.999)
         if types[0, c] == REV:  # the same hinge line: the canonical pivots agree
             ref = torch.tensor([0.51, 0.0, 0.5], dtype=torch.float64)
-            want = Hypotheses.create(types[:1, c : c + 1], axis[:1, c : c + 1], pivot[:1, c : c + 1], ref[None])
+            want = Hypotheses.create(
+                types[:1, c : c + 1], axis[:1, c : c + 1], pivot[:1, c : c + 1], ref[None]
+            )
             on &= (h.pivot[:, 0] - want.pivot[0, 0]).norm(dim=-1) < 1e-9
         if bool(on.any()):
             seen.add(c)
@@ -144,7 +144,9 @@ def test_an_evaluation_starts_every_belief_from_the_prior(monkeypatch, tmp_path)
     from hiddenkin.learning.config import BeliefSettings
     from hiddenkin.learning.recipes import recipe_config
 
-    b = BeliefSettings(converged_fraction=0.3, misled_fraction=0.2, misled_share=0.5, num_particles=7)
+    b = BeliefSettings(
+        converged_fraction=0.3, misled_fraction=0.2, misled_share=0.5, num_particles=7
+    )
     e = b.evaluated()
     assert (e.converged_fraction, e.misled_fraction) == (0.0, 0.0)
     assert (e.misled_share, e.num_particles, e.prior) == (0.5, 7, b.prior)

@@ -77,7 +77,9 @@ def _is_true(
     """``(N, C)``: the candidates that are the true joint (see ``_SAME_COS``)."""
     same_type = types == true_type[:, None]
     cos = (axis * true_axis[:, None]).sum(-1)  # signed: both open with a positive q
-    off = torch.linalg.cross(pivot - true_pivot[:, None], true_axis[:, None].expand_as(pivot), dim=-1)
+    off = torch.linalg.cross(
+        pivot - true_pivot[:, None], true_axis[:, None].expand_as(pivot), dim=-1
+    )
     near = off.norm(dim=-1) <= 0.25 * scale[:, None]
     rev = true_type[:, None] == int(JointType.REVOLUTE)
     return same_type & (cos >= _SAME_COS) & (near | ~rev)
