@@ -158,6 +158,14 @@ def _task(
     import torch
 
     torch.set_num_threads(1)  # as the local workers: small tensors, one thread each
+    import gc
+
+    # A worker holds about 216,000 long-lived objects (the project's modules, torch's,
+    # MuJoCo's and Ray's, which add 27,000) that every full collection during the
+    # episodes walks again. Frozen, the collector skips them (measured on the estimation
+    # grid, docs/distributed.md: the Ray workers' CPU 306 s unfrozen, 267 s frozen, a
+    # local worker pair's 276 s).
+    gc.freeze()
     tmp = Path(tempfile.mkdtemp(prefix="hiddenkin-ray-"))
     try:
         for rel, text in seeds.items():
