@@ -99,8 +99,10 @@ class _Inbox:
 
 REPORT_EVERY_S = 1.0
 """A task sends its progress reports to the driver's inbox at most this often (the
-reports in between travel together): one actor call per report cost the daemons, the
-inbox and the workers about 5 ms of CPU each, 3-4% of a 2-core machine's episodes."""
+reports in between travel together): one actor call a second per task instead of one per
+episode. The inbox's own CPU hardly moved with it (1.5 s and 1.3 s on a 300-episode grid:
+mostly its process's own threads); what freed the workers was ``gc.freeze`` in
+:func:`_task`."""
 
 
 @dataclass
