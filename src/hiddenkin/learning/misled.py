@@ -26,7 +26,7 @@ from torch import Tensor
 from hiddenkin.articulation.joints import Hypotheses, JointType
 from hiddenkin.priors.panel import Panel
 
-__all__ = ["CANDIDATES", "panel_joints", "misled_joints", "mix_particles"]
+__all__ = ["CANDIDATES", "panel_joints", "misled_joints", "mix_particles", "jitter_joints"]
 
 CANDIDATES = (
     "hinge_left",
@@ -122,10 +122,23 @@ def misled_joints(
     t = types[rows, pick][:, None].expand(-1, k).contiguous()
     a = axis[rows, pick][:, None].expand(-1, k, -1)
     p = pivot[rows, pick][:, None].expand(-1, k, -1)
-    a = a + math.radians(axis_deg) * torch.randn(a.shape, generator=generator, dtype=a.dtype)
-    a = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    p = p + pivot_m * torch.randn(p.shape, generator=generator, dtype=p.dtype)
+    a, p = jitter_joints(a, p, generator, axis_deg, pivot_m)
     return Hypotheses.create(t, a, p, panel.reference)
+
+
+def jitter_joints(
+    axis: Tensor, pivot: Tensor, generator: torch.Generator, axis_deg: float, pivot_m: float
+) -> tuple[Tensor, Tensor]:
+    """Each particle's axis turned by about ``axis_deg`` (a normal draw per component,
+    renormalised) and its pivot moved by about ``pivot_m`` per component: a converged
+    belief's spread (``BeliefSettings.converged_axis_deg`` / ``converged_pivot_m``).
+    The axes are drawn first, then the pivots."""
+    a = axis + math.radians(axis_deg) * torch.randn(
+        axis.shape, generator=generator, dtype=axis.dtype
+    )
+    a = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    p = pivot + pivot_m * torch.randn(pivot.shape, generator=generator, dtype=pivot.dtype)
+    return a, p
 
 
 def mix_particles(take: Tensor, a: Hypotheses, b: Hypotheses) -> Hypotheses:

@@ -439,11 +439,11 @@ class BeliefVecEnv(_RslVecEnv):
         axis = priv[:, None, PRIVILEGED.axis].expand(-1, k, -1).contiguous()
         pivot = priv[:, None, PRIVILEGED.pivot].expand(-1, k, -1).contiguous()
         if jitter:
-            g = self.generator
-            step = math.radians(b.converged_axis_deg)
-            axis = axis + step * torch.randn(axis.shape, generator=g, dtype=_DT)
-            axis = axis / axis.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-            pivot = pivot + b.converged_pivot_m * torch.randn(pivot.shape, generator=g, dtype=_DT)
+            from hiddenkin.learning.misled import jitter_joints
+
+            axis, pivot = jitter_joints(
+                axis, pivot, self.generator, b.converged_axis_deg, b.converged_pivot_m
+            )
         return Hypotheses.create(types, axis, pivot, ref)
 
     def _start(self, obs: dict[str, torch.Tensor], rows: np.ndarray) -> Any:
