@@ -235,6 +235,24 @@ def test_a_learned_row_can_be_evaluated_with_the_true_joint_as_its_belief(
     assert "choose from uniform, geometric, learned, oracle" in capsys.readouterr().err
 
 
+def test_the_hold_rows_records_count_the_held_steps(tmp_path, tiny_policy):
+    """``ROW@hold``: the same checkpoint under the hold rule; its records count the held
+    steps and the overridden ones, the plain row's records have no such field."""
+    from hiddenkin.eval.rows import diagnostic
+
+    assert diagnostic("ours@hold") == "hold"
+    out = tmp_path / "manip"
+    args = ["eval", "manipulation", "--split", "train_drawer", "--seeds", "1", "--limit", "1"]
+    args += ["--robot", "gripper", "--steps", "6", "--out", str(out)]
+    args += ["--methods", "ours,ours@hold", "--checkpoint", f"ours={tiny_policy}"]
+    args += ["--checkpoint", f"ours@hold={tiny_policy}"]
+    assert main(args) == 0
+    recs = {r["row"]: r for r in collect_rows(out)}
+    assert "hold" not in recs["ours"]
+    h = recs["ours@hold"]["hold"]
+    assert set(h) == {"held", "overridden"} and 0 <= h["overridden"] <= h["held"] <= 6
+
+
 def test_every_record_names_its_row_and_old_files_read_back(tmp_path):
     """The flow-following row runs the harness's ``ours`` but its records say
     ``flow-following`` (a pooled JSONL no longer mixes it with the student); a file written

@@ -373,9 +373,10 @@ def register(subparsers) -> None:
         "comma list of expert, flow-following, wang, hsaur, akm, partmanip, "
         "nap-wo-post, obs-flow, latent, ours, or any training recipe (hiddenkin recipes: "
         "ours-ppo-dh, ours-pull, ...; a learned row runs its recipe's committed checkpoints, "
-        "one per seed); ROW@true-joint, ROW@zero-flow and ROW@still-pulls evaluate a "
-        "learned row another way (every particle the true joint; the belief inputs zeroed; "
-        "a belief that also reads failed pulls); another training as METHOD@NAME with "
+        "one per seed); ROW@true-joint, ROW@zero-flow, ROW@still-pulls and ROW@hold "
+        "evaluate a learned row another way (every particle the true joint; the belief "
+        "inputs zeroed; a belief that also reads failed pulls; the fingers kept closed "
+        "while they hold the handle); another training as METHOD@NAME with "
         "--checkpoint METHOD@NAME=PATH[,PATH...]",
     )
     m.add_argument(

@@ -194,6 +194,8 @@ class Deployment:
             raise ValueError(f"{path}: the oracle prior reads the true joint, which a robot lacks")
         if cfg.belief.still_pulls:
             raise ValueError(f"{path}: the still-pull evidence needs finger contacts (not here)")
+        if cfg.actions.hold_grip:
+            raise ValueError(f"{path}: the hold rule needs finger contacts (not here)")
         self.train_config = cfg
         self.prior = get_prior(cfg.belief.prior)
         self.belief_config = BeliefConfig(threads=cfg.belief.threads)

@@ -93,7 +93,9 @@ def imitation_run(
         objects: explicit objects instead of a split.
         diagnostic: a row's evaluation diagnostic (``hiddenkin.eval.rows``):
             ``"true-joint"`` (every particle the true joint from the first frame),
-            ``"zero-flow"`` (the policy's belief inputs read zero) or ``"still-pulls"``.
+            ``"zero-flow"`` (the policy's belief inputs read zero), ``"still-pulls"`` or
+            ``"hold"`` (the executed hand's fingers kept closed while they hold the
+            handle, ``DeltaActionConfig.hold_grip``).
         teacher: the labelling (and, for ``executor="teacher"``, executing) teacher in
             place of the checkpoint's (``"state"``, ``"belief"``; default the
             checkpoint's). With ``"state"`` the episodes a teacher executes do not depend
@@ -111,7 +113,7 @@ def imitation_run(
 
     if executor not in ("teacher", "student"):
         raise ValueError(f"executor must be 'teacher' or 'student', got {executor!r}")
-    if diagnostic not in (None, "true-joint", "zero-flow", "still-pulls"):
+    if diagnostic not in (None, "true-joint", "zero-flow", "still-pulls", "hold"):
         raise ValueError(f"no imitation diagnostic {diagnostic!r}")
     if teacher not in (None, "state", "belief"):
         raise ValueError(f"teacher must be 'state' or 'belief', got {teacher!r}")
@@ -132,10 +134,14 @@ def imitation_run(
     )
     # no released grasps: the teacher's own behaviour, as an evaluation sees the objects
     dagger = dataclasses.replace(cfg.dagger, release_prob=0.0)
+    actions = cfg.actions
+    if diagnostic == "hold":
+        actions = dataclasses.replace(actions, hold_grip=True)
     cfg = dataclasses.replace(
         cfg,
         env=env_cfg,
         belief=belief,
+        actions=actions,
         dagger=dagger,
         device="cpu",
         teacher=teacher or cfg.teacher,

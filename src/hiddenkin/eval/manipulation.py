@@ -116,6 +116,7 @@ def run_learned(
     prior: str | None = None,
     zero_flow: bool = False,
     still_pulls: bool = False,
+    hold_grip: bool = False,
 ) -> Path:
     """One learned row on one (split, kind, seed): ``N`` episodes at a time.
 
@@ -126,7 +127,9 @@ def run_learned(
     the checkpoint's ``BeliefSettings.prior`` (``"oracle"``: the true-joint diagnostic);
     the records keep the one used. ``zero_flow``: the zero-flow diagnostic
     (``BeliefSettings.zero_flow``: the policy's belief inputs read zero); ``still_pulls``:
-    the belief also reads the hand's failed pulls (``BeliefSettings.still_pulls``).
+    the belief also reads the hand's failed pulls (``BeliefSettings.still_pulls``);
+    ``hold_grip``: the hold rule (``DeltaActionConfig.hold_grip``: the fingers kept closed
+    while they hold the handle; the records count the steps it closed).
     """
     import dataclasses
 
@@ -178,7 +181,10 @@ def run_learned(
         zero_flow=bool(zero_flow or cfg.belief.zero_flow),
         still_pulls=bool(still_pulls or cfg.belief.still_pulls),
     )
-    cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, device="cpu")
+    actions = cfg.actions
+    if hold_grip:
+        actions = dataclasses.replace(actions, hold_grip=True)
+    cfg = dataclasses.replace(cfg, env=env_cfg, belief=belief, actions=actions, device="cpu")
     env = BeliefVecEnv(cfg, seed=seed, objects=objs, terminate_on_success=False, teacher=None)
     try:
         for start in range(0, len(todo), n):
@@ -199,6 +205,7 @@ def run_learned(
                         "prior": belief.prior,
                         "wall_s": round(wall, 3),
                         "returns": r.returns,
+                        **({"hold": r.hold} if r.hold is not None else {}),
                         "per_step": {"q": r.q_trace},
                     },
                 )
@@ -279,6 +286,7 @@ def _manip_job(job: tuple) -> str:
             prior=prior,
             zero_flow=diag == "zero-flow",
             still_pulls=diag == "still-pulls",
+            hold_grip=diag == "hold",
             objects=objects,
         )
     )

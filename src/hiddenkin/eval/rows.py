@@ -8,10 +8,11 @@
 - a training recipe's name (``ours-ppo-dh``, ``ours-pull``: ``hiddenkin recipes``): that
   recipe's student, from its committed checkpoints (``results/manifest.json``, one per
   seed) unless ``--checkpoint`` names others; the five learned rows are recipes too;
-- ``ROW@true-joint``, ``ROW@zero-flow`` and ``ROW@still-pulls``, a learned row or recipe
-  evaluated another way (:data:`DIAGNOSTICS`): its checkpoints with every particle the
-  true joint, with the policy's belief inputs zeroed, or with a belief that also reads
-  the hand's failed pulls (``BeliefSettings.still_pulls``);
+- ``ROW@true-joint``, ``ROW@zero-flow``, ``ROW@still-pulls`` and ``ROW@hold``, a learned
+  row or recipe evaluated another way (:data:`DIAGNOSTICS`): its checkpoints with every
+  particle the true joint, with the policy's belief inputs zeroed, with a belief that
+  also reads the hand's failed pulls (``BeliefSettings.still_pulls``), or with the
+  fingers kept closed while they hold the handle (``DeltaActionConfig.hold_grip``);
 - ``METHOD@NAME``: another training of a learned row (``ours@ppo-dq``: the ``ours``
   student fine-tuned with the ``dq`` reward), from ``--checkpoint METHOD@NAME=...``;
 - ``ROW@rgbd`` (:data:`SENSORS`), a learned row, a recipe or ``flow-following`` on
@@ -74,6 +75,7 @@ DIAGNOSTICS = {
     "true-joint": "every particle the true joint from the first frame (the oracle prior)",
     "zero-flow": "the policy's belief inputs zeroed (flow channels, motion at the hand)",
     "still-pulls": "the belief also reads the hand's pulls that moved nothing",
+    "hold": "the fingers kept closed while they hold the handle (the hold rule)",
 }
 """The diagnostics a learned row can be evaluated under, ``ROW@NAME``."""
 

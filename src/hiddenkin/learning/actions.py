@@ -89,6 +89,15 @@ class DeltaActionConfig:
     (measured with ``None``, the student's pull residual copied the motion the look
     suggests, docs/studies/held_pull.md). ``None``: the pull as above, at every step."""
 
+    hold_grip: bool = False
+    """Keep the fingers closed while they hold the handle: in a step where the hand's
+    fingers are closed on the handle with contact (the gripper's contact reading,
+    :func:`hiddenkin.controllers.grasp.scene_gripping`), the gripper command is closed
+    (``a[6] = -1``) whatever the policy's; the policy opens the hand only once the handle
+    is out of it. The flow-following controller's rule ("keep closed while the hand holds
+    the part"); the rest of the action stays the policy's. With the held pull the pull
+    ``s`` then acts in every held step. ``False``: the gripper is the policy's alone."""
+
     @property
     def dim(self) -> int:
         """Components of the policy's action."""

@@ -91,6 +91,9 @@ class EpisodeRecord:
         returns: the episode's undiscounted sum of each interaction signal,
             ``{"info_gain": sum Delta H, "kl": sum KL, "dq": sum delta q}`` (the KL is 0
             where it was not computed: ``BeliefSettings.report_kl``).
+        hold: under the hold rule (``DeltaActionConfig.hold_grip``), ``{"held": steps
+            whose fingers held the handle, "overridden": those of them where the rule
+            closed a hand the policy commanded open}``; else ``None``.
     """
 
     env: int
@@ -106,6 +109,7 @@ class EpisodeRecord:
     fault: bool
     q_trace: list[float]
     returns: dict[str, float] = field(default_factory=dict)
+    hold: dict[str, int] | None = None
 
     @property
     def estimate_type(self) -> int:
@@ -199,6 +203,10 @@ class BeliefVecEnv(_RslVecEnv):
         self._release_left = np.zeros(self.num_envs, np.int64)
         self._release_dir = np.zeros((self.num_envs, 3))
         self._release_rng = np.random.default_rng([int(seed), 0x5E1])
+        # the hold rule (DeltaActionConfig.hold_grip): per episode, the steps whose fingers
+        # held the handle and those where the rule closed a hand the policy would open
+        self._held_steps = np.zeros(self.num_envs, np.int64)
+        self._overridden = np.zeros(self.num_envs, np.int64)
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -219,6 +227,10 @@ class BeliefVecEnv(_RslVecEnv):
             self.generator.manual_seed(int(seed))
             self.assembler.reseed(int(seed))
             self._release_rng = np.random.default_rng([int(seed), 0x5E1])
+        # the hold rule (DeltaActionConfig.hold_grip): per episode, the steps whose fingers
+        # held the handle and those where the rule closed a hand the policy would open
+        self._held_steps = np.zeros(self.num_envs, np.int64)
+        self._overridden = np.zeros(self.num_envs, np.int64)
         obs, _ = self.venv.reset(seed=seed)
         return self._start(obs, np.ones(self.num_envs, bool))
 
@@ -272,6 +284,8 @@ class BeliefVecEnv(_RslVecEnv):
             raise ValueError(f"actions must be (N, {dim}) = ({n}, {dim}), got {a.shape}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (the policy produced NaN or inf)")
+        if self.config.actions.hold_grip:
+            a = self._hold(a)
         if self.config.actions.pull:
             asm = self.assembler
             a = pull_to_delta(a, asm.grasp_direction, asm.grasp_turn, self.config.actions)
@@ -454,6 +468,8 @@ class BeliefVecEnv(_RslVecEnv):
             self._start_belief(raw, idx)
         self._t[idx] = 0
         self._returns[idx] = 0.0
+        self._held_steps[idx] = 0
+        self._overridden[idx] = 0
         self._moved[idx] = False
         self.assembler.start(raw, rows)
         for i in idx:
@@ -513,6 +529,23 @@ class BeliefVecEnv(_RslVecEnv):
 
             self._contacts = StateTeacher()
         return self._contacts
+
+    def _hold(self, a: np.ndarray) -> np.ndarray:
+        """The hold rule (``DeltaActionConfig.hold_grip``): the policy's ``(N, A)`` actions
+        with the gripper command closed in the rows whose fingers hold the handle now
+        (:func:`hiddenkin.controllers.grasp.scene_gripping`); each row's overridden
+        opening commands are counted for its episode record."""
+        from hiddenkin.controllers.grasp import scene_gripping
+
+        contacts = self._contact_test()
+        rows = np.array([scene_gripping(e.scene, contacts) for e in self.venv.envs])
+        if not rows.any():
+            return a
+        self._held_steps += rows
+        self._overridden += rows & (a[:, 6] >= 0.0)
+        a = a.copy()
+        a[rows, 6] = -1.0
+        return a
 
     def _release(self, a: np.ndarray, prev: dict[str, np.ndarray]) -> np.ndarray:
         """DAgger's released grasps (``DaggerConfig.release_prob``): ``(N, 7)`` delta
@@ -660,6 +693,11 @@ class BeliefVecEnv(_RslVecEnv):
             fault=fault,
             q_trace=list(self._q_trace[i]),
             returns={k: float(v) for k, v in zip(RETURN_SIGNALS, self._returns[i], strict=True)},
+            hold=(
+                {"held": int(self._held_steps[i]), "overridden": int(self._overridden[i])}
+                if self.config.actions.hold_grip
+                else None
+            ),
         )
 
 
