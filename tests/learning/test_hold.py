@@ -17,20 +17,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 def _env(hold: bool, steps=160):
     from hiddenkin.learning.wrapper import BeliefVecEnv
 
-    from .test_wrapper_runner import tiny
+    from .test_wrapper_runner import one_drawer
 
-    cfg = tiny(
-        belief={"num_particles": 20},
-        env={
-            "num_envs": 1,
-            "num_points": 64,
-            "camera_size": 16,
-            "num_tracks": 32,
-            "episode_length": steps,
-            "max_objects": 1,
-            "splits": ("train_drawer",),
-        },
-    )
+    cfg = one_drawer(steps)
     cfg = dataclasses.replace(cfg, actions=dataclasses.replace(cfg.actions, hold_grip=hold))
     return BeliefVecEnv(cfg, seed=0, teacher="state", terminate_on_success=False)
 

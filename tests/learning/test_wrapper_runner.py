@@ -42,6 +42,23 @@ def tiny(method="ours", **kw):
     return preset("cpu", method=method, **{"teacher": "scripted", **TINY, **kw})
 
 
+def one_drawer(steps: int):
+    """A tiny configuration of one environment on the first training drawer, ``steps``
+    control steps an episode, 20 particles."""
+    return tiny(
+        belief={"num_particles": 20},
+        env={
+            "num_envs": 1,
+            "num_points": 64,
+            "camera_size": 16,
+            "num_tracks": 32,
+            "episode_length": steps,
+            "max_objects": 1,
+            "splits": ("train_drawer",),
+        },
+    )
+
+
 @pytest.mark.parametrize("method", ["ours", "partmanip", "obs-flow", "nap-wo-post"])
 def test_observation_groups_and_flow_channels(method):
     env = BeliefVecEnv(tiny(method), seed=0, teacher="scripted")
