@@ -207,6 +207,10 @@ class BeliefVecEnv(_RslVecEnv):
         # held the handle and those where the rule closed a hand the policy would open
         self._held_steps = np.zeros(self.num_envs, np.int64)
         self._overridden = np.zeros(self.num_envs, np.int64)
+        # each scene's finger-contact reading, made once per scene state (the hold rule
+        # reads before a step the state the still-pull evidence read after the last one)
+        self._scene_version = 0
+        self._gripping_cache: tuple[int, np.ndarray] | None = None
         self.reward_weights, self.info_scale = reward_weights(config, self.venv.config.reward)
         # the KL between consecutive beliefs costs as much as the env step: computed when
         # asked for or when the reward pays it
@@ -227,10 +231,7 @@ class BeliefVecEnv(_RslVecEnv):
             self.generator.manual_seed(int(seed))
             self.assembler.reseed(int(seed))
             self._release_rng = np.random.default_rng([int(seed), 0x5E1])
-        # the hold rule (DeltaActionConfig.hold_grip): per episode, the steps whose fingers
-        # held the handle and those where the rule closed a hand the policy would open
-        self._held_steps = np.zeros(self.num_envs, np.int64)
-        self._overridden = np.zeros(self.num_envs, np.int64)
+        self._scene_version += 1
         obs, _ = self.venv.reset(seed=seed)
         return self._start(obs, np.ones(self.num_envs, bool))
 
@@ -246,6 +247,7 @@ class BeliefVecEnv(_RslVecEnv):
         self.generator.manual_seed(int(seeds[0]))
         self.assembler.reseed(int(seeds[0]))
         self._release_rng = np.random.default_rng([int(seeds[0]), 0x5E1])
+        self._scene_version += 1
         obs = self.venv.reset_rows(
             list(range(self.num_envs)),
             list(seeds),
@@ -296,6 +298,7 @@ class BeliefVecEnv(_RslVecEnv):
         ee_pose = self.assembler.ee_pose(prev["proprio"])
         target = delta_to_absolute(a, *ee_pose, self.config.actions)
         obs, _, term, trunc, info = self.venv.step(target)
+        self._scene_version += 1
         done = (term | trunc).numpy()
         final = info["final_obs"]
         last = {k: v.numpy() for k, v in (final if final is not None else obs).items()}
@@ -530,15 +533,25 @@ class BeliefVecEnv(_RslVecEnv):
             self._contacts = StateTeacher()
         return self._contacts
 
+    def _gripping(self) -> np.ndarray:
+        """``(N,)``: whether each environment's fingers hold its handle with contact in
+        the scene's current state (:func:`hiddenkin.controllers.grasp.scene_gripping`),
+        read once per state."""
+        c = self._gripping_cache
+        if c is None or c[0] != self._scene_version:
+            from hiddenkin.controllers.grasp import scene_gripping
+
+            contacts = self._contact_test()
+            rows = np.array([scene_gripping(e.scene, contacts) for e in self.venv.envs])
+            c = self._gripping_cache = (self._scene_version, rows)
+        return c[1]
+
     def _hold(self, a: np.ndarray) -> np.ndarray:
         """The hold rule (``DeltaActionConfig.hold_grip``): the policy's ``(N, A)`` actions
         with the gripper command closed in the rows whose fingers hold the handle now
         (:func:`hiddenkin.controllers.grasp.scene_gripping`); each row's overridden
         opening commands are counted for its episode record."""
-        from hiddenkin.controllers.grasp import scene_gripping
-
-        contacts = self._contact_test()
-        rows = np.array([scene_gripping(e.scene, contacts) for e in self.venv.envs])
+        rows = self._gripping()
         if not rows.any():
             return a
         self._held_steps += rows
@@ -592,17 +605,9 @@ class BeliefVecEnv(_RslVecEnv):
         ``BeliefSettings.still_pulls``."""
         if not self.config.belief.still_pulls:
             return None
-        from hiddenkin.controllers.grasp import scene_gripping
-
-        contacts = self._contact_test()
         before = self.assembler.ee_pose(prev["proprio"])[0]
         after = self.assembler.ee_pose(last["proprio"])[0]
-        holding = np.array(
-            [
-                not done[i] and scene_gripping(e.scene, contacts)
-                for i, e in enumerate(self.venv.envs)
-            ]
-        )
+        holding = self._gripping() & ~done.astype(bool)
         return (
             torch.as_tensor(before),
             torch.as_tensor(target[:, :3] - before),
